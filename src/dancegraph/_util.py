@@ -1,0 +1,112 @@
+"""Small shared helpers: atomic output files, the cache folder, progress bars."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import TypeVar
+
+from .errors import OutputExistsError
+
+T = TypeVar("T")
+
+__all__ = [
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "cache_dir",
+    "check_writable",
+    "progress",
+]
+
+
+def check_writable(path: str | os.PathLike[str], force: bool = False) -> Path:
+    """Refuse to overwrite an existing file unless ``force``.
+
+    Raises
+    ------
+    OutputExistsError
+        If ``path`` exists and ``force`` is false.
+    """
+    p = Path(path)
+    if p.exists() and not force:
+        raise OutputExistsError(f"{p}: already exists (use --force to overwrite)")
+    return p
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it into place on success.
+
+    On an exception the temporary file is removed and ``path`` is untouched, so a
+    failed write never leaves a half-written output or loses the old file.
+
+    Parameters
+    ----------
+    path : path-like
+        Final destination. Its folder is created if missing.
+    force : bool
+        If false and ``path`` exists, raise :class:`OutputExistsError` first.
+    """
+    final = check_writable(path, force)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".part" + final.suffix,
+                               dir=final.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, final)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, force: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically (temporary name, then rename)."""
+    with atomic_path(path, force=force) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, force: bool = True) -> Path:
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically."""
+    return atomic_write_bytes(path, text.encode("utf-8"), force=force)
+
+
+def cache_dir(*parts: str) -> Path:
+    """The dancegraph cache folder (``DANCEGRAPH_CACHE`` or platformdirs' user cache).
+
+    Sub-folders named by ``parts`` are created on demand.
+    """
+    root = os.environ.get("DANCEGRAPH_CACHE")
+    if root:
+        base = Path(root)
+    else:
+        import platformdirs
+
+        base = Path(platformdirs.user_cache_dir("dancegraph"))
+    d = base.joinpath(*parts)
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
+
+def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "",
+             unit: str = "it", enable: bool | None = None) -> Iterable[T]:
+    """Wrap ``iterable`` in a tqdm progress bar on stderr.
+
+    The bar is shown only when stderr is a terminal (or ``enable`` is true) and
+    ``DANCEGRAPH_NO_PROGRESS`` is unset, so logs and tests stay clean.
+    """
+    if enable is None:
+        enable = sys.stderr.isatty() and not os.environ.get("DANCEGRAPH_NO_PROGRESS")
+    if not enable:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)

@@ -1,0 +1,1 @@
+"""Music analysis: audio files, beat tracking, tempo editing (WSOLA)."""

@@ -1,0 +1,108 @@
+"""Reading and writing audio files (soundfile), with resampling (scipy)."""
+
+from __future__ import annotations
+
+import os
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from .._util import atomic_path
+from ..errors import InputError
+
+__all__ = ["load_audio", "save_audio", "resample_audio", "AUDIO_EXTENSIONS"]
+
+AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
+
+
+def resample_audio(samples: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
+    """Resample along axis 0 with ``scipy.signal.resample_poly`` (float32 out)."""
+    if int(sr_in) == int(sr_out):
+        return np.asarray(samples, dtype=np.float32)
+    from scipy.signal import resample_poly
+
+    frac = Fraction(int(sr_out), int(sr_in)).limit_denominator(10000)
+    out = resample_poly(np.asarray(samples, dtype=np.float64), frac.numerator,
+                        frac.denominator, axis=0)
+    return out.astype(np.float32)
+
+
+def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
+               mono: bool = True) -> tuple[np.ndarray, int]:
+    """Read an audio file.
+
+    Parameters
+    ----------
+    path : path-like
+        A wav, flac, ogg or mp3 file (any bit depth, integer or float, any rate).
+    sr : int, optional
+        Resample to this rate (``scipy.signal.resample_poly``); default: the file's.
+    mono : bool
+        Mix channels down to one (mean). If false, the result is ``[N, C]``.
+
+    Returns
+    -------
+    samples : ndarray of float32
+        Shape ``[N]`` (mono) or ``[N, C]``, full scale ±1.
+    sr : int
+        The sample rate of ``samples``.
+
+    Raises
+    ------
+    InputError
+        The file is missing, not audio, corrupt, or holds NaN/inf samples.
+
+    Examples
+    --------
+    >>> y, sr = load_audio("song.flac", sr=22050)   # doctest: +SKIP
+    """
+    import soundfile as sf
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("no such audio file", path=p)
+    try:
+        data, file_sr = sf.read(str(p), dtype="float32", always_2d=True)
+    except Exception as exc:  # soundfile raises LibsndfileError, RuntimeError, TypeError...
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"cannot decode audio ({reason})", path=p) from None
+    if data.size and not np.all(np.isfinite(data)):
+        raise InputError("audio holds NaN or infinite samples", path=p)
+    out = data.mean(axis=1) if mono else data
+    if sr is not None and int(sr) != int(file_sr):
+        if int(sr) <= 0:
+            raise InputError(f"sample rate must be positive, got {sr}")
+        out = resample_audio(out, int(file_sr), int(sr))
+        file_sr = int(sr)
+    return np.ascontiguousarray(out, dtype=np.float32), int(file_sr)
+
+
+def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
+               force: bool = True) -> Path:
+    """Write ``samples`` (``[N]`` or ``[N, C]``, float) atomically.
+
+    The format follows the extension (wav: 16-bit PCM, flac: 16-bit, ogg: vorbis).
+    Samples are clipped to ±1.
+
+    Raises
+    ------
+    OutputExistsError
+        ``path`` exists and ``force`` is false.
+    InputError
+        Unknown extension.
+    """
+    import soundfile as sf
+
+    p = Path(path)
+    ext = p.suffix.lower()
+    formats = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
+               ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}
+    if ext not in formats:
+        raise InputError(f"unsupported audio extension {ext!r} (use .wav, .flac, .ogg, .mp3)",
+                         path=p)
+    fmt, subtype = formats[ext]
+    data = np.clip(np.nan_to_num(np.asarray(samples, dtype=np.float32)), -1.0, 1.0)
+    with atomic_path(p, force=force) as tmp:
+        sf.write(str(tmp), data, int(sr), format=fmt, subtype=subtype)
+    return p

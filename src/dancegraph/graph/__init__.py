@@ -1,0 +1,1 @@
+"""Motion analysis: key-pose segmentation, the node distance, the motion graph."""

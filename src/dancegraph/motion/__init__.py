@@ -1,0 +1,1 @@
+"""Motion data: skeletons, motions, quaternions, kinematics, and the file readers."""

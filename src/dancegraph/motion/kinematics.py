@@ -1,0 +1,147 @@
+"""Forward kinematics, resampling and the floor-plane (heading) helpers.
+
+Everything is vectorised over frames; the only Python loop is over joints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import quat
+from .skeleton import Motion
+
+__all__ = [
+    "forward_kinematics",
+    "global_rotations",
+    "resample",
+    "sample",
+    "root_yaw",
+    "floor_position",
+    "transform_floor",
+    "concatenate",
+]
+
+
+def global_rotations(motion: Motion) -> np.ndarray:
+    """World rotation of every joint, ``[F, J, 4]`` unit quaternions (w first)."""
+    sk = motion.skeleton
+    g = np.empty_like(motion.rotations)
+    g[:, 0] = motion.rotations[:, 0]
+    for j in range(1, sk.n_joints):
+        g[:, j] = quat.qmul(g[:, sk.parents[j]], motion.rotations[:, j])
+    return g
+
+
+def forward_kinematics(motion: Motion, *, return_rotations: bool = False):
+    """Global joint positions of every frame.
+
+    Parameters
+    ----------
+    motion : Motion
+    return_rotations : bool
+        Also return the global rotations ``[F, J, 4]``.
+
+    Returns
+    -------
+    positions : ndarray of float64, shape (F, J, 3)
+        World positions in metres, Y up.
+
+    Examples
+    --------
+    >>> pos = forward_kinematics(motion)   # doctest: +SKIP
+    >>> pos.shape                           # doctest: +SKIP
+    (1123, 38, 3)
+    """
+    sk = motion.skeleton
+    f, j_count = motion.n_frames, sk.n_joints
+    pos = np.empty((f, j_count, 3))
+    g = np.empty_like(motion.rotations)
+    pos[:, 0] = motion.root_positions
+    g[:, 0] = motion.rotations[:, 0]
+    parents = sk.parents
+    for j in range(1, j_count):
+        p = parents[j]
+        g[:, j] = quat.qmul(g[:, p], motion.rotations[:, j])
+        pos[:, j] = pos[:, p] + quat.qrot(g[:, p], sk.offsets[j])
+    if return_rotations:
+        return pos, g
+    return pos
+
+
+def _sample_times(n_frames: int, fps_in: float, fps_out: float) -> np.ndarray:
+    duration = n_frames / fps_in
+    n_out = max(1, int(round(duration * fps_out)))
+    return np.arange(n_out) * (fps_in / fps_out)
+
+
+def sample(motion: Motion, frames: np.ndarray) -> np.ndarray | Motion:
+    """Motion at fractional frame indices ``frames`` (slerp rotations, lerp positions).
+
+    Indices are clamped to ``[0, n_frames - 1]``. The result keeps ``motion.fps``.
+    """
+    t = np.clip(np.asarray(frames, dtype=np.float64), 0, motion.n_frames - 1)
+    i0 = np.floor(t).astype(np.int64)
+    i1 = np.minimum(i0 + 1, motion.n_frames - 1)
+    a = t - i0
+    rp = motion.root_positions[i0] * (1 - a)[:, None] + motion.root_positions[i1] * a[:, None]
+    rot = quat.qslerp(motion.rotations[i0], motion.rotations[i1], a[:, None])
+    return motion.with_arrays(rp, rot)
+
+
+def resample(motion: Motion, fps: float) -> Motion:
+    """Resample to ``fps`` frames per second, keeping the duration.
+
+    The output has ``round(n_frames * fps / motion.fps)`` frames; frame k is taken at
+    time ``k / fps``. Rotations are slerped, positions linearly interpolated.
+    """
+    if fps <= 0:
+        raise ValueError("fps must be positive")
+    if abs(fps - motion.fps) < 1e-9:
+        return motion
+    t = _sample_times(motion.n_frames, motion.fps, fps)
+    out = sample(motion, t)
+    return out.with_arrays(fps=float(fps))
+
+
+def _forward_dir(g_root: np.ndarray) -> np.ndarray:
+    # The root's local +Z axis, projected on the floor.
+    fwd = quat.qrot(g_root, np.array([0.0, 0.0, 1.0]))
+    return fwd
+
+
+def root_yaw(motion: Motion) -> np.ndarray:
+    """Heading of the root per frame, radians about +Y (0 = facing +Z, atan2(x, z)).
+
+    The heading is the root's local +Z axis projected onto the floor.
+    """
+    fwd = _forward_dir(motion.rotations[:, 0])
+    return np.arctan2(fwd[:, 0], fwd[:, 2])
+
+
+def floor_position(motion: Motion) -> np.ndarray:
+    """Root position on the floor per frame, ``[F, 2]`` as (x, z) in metres."""
+    return motion.root_positions[:, [0, 2]].copy()
+
+
+def transform_floor(motion: Motion, theta: float, x0: float, z0: float) -> Motion:
+    """Rotate the motion by ``theta`` about the vertical axis through the origin,
+    then translate it by ``(x0, 0, z0)``.
+
+    This is the transformation ``T_{θ,x0,z0}`` of the motion-graph alignment.
+    """
+    q = quat.yaw_quat(np.float64(theta))
+    rp = quat.qrot(q, motion.root_positions) + np.array([x0, 0.0, z0])
+    rot = motion.rotations.copy()
+    rot[:, 0] = quat.qmul(q, rot[:, 0])
+    return motion.with_arrays(rp, rot)
+
+
+def concatenate(motions: list[Motion]) -> Motion:
+    """Join motions of one skeleton and fps end to end (no alignment)."""
+    if not motions:
+        raise ValueError("nothing to concatenate")
+    first = motions[0]
+    return first.with_arrays(
+        np.concatenate([m.root_positions for m in motions]),
+        np.concatenate([m.rotations for m in motions]),
+    )

@@ -1,0 +1,1 @@
+"""Pictures: plots (matplotlib) and the dance video (software rasteriser + ffmpeg)."""

@@ -1,0 +1,1 @@
+"""Motion synthesis: beat-matched graph search, time warping, foot locking."""

@@ -1,0 +1,1 @@
+"""The local web app: server and three.js viewer."""

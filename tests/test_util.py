@@ -1,0 +1,34 @@
+from __future__ import annotations
+
+import pytest
+
+from dancegraph._util import atomic_path, atomic_write_text, check_writable
+from dancegraph.errors import InputError, OutputExistsError
+
+
+def test_input_error_prefixes_path_and_line():
+    e = InputError("bad token 'x'", path="a.bvh", line=12)
+    assert str(e) == "a.bvh:12: bad token 'x'"
+    assert e.reason == "bad token 'x'" and e.line == 12
+    assert str(InputError("plain")) == "plain"
+
+
+def test_refuses_overwrite_without_force(tmp_path):
+    p = tmp_path / "out.txt"
+    atomic_write_text(p, "one", force=False)
+    with pytest.raises(OutputExistsError):
+        atomic_write_text(p, "two", force=False)
+    assert p.read_text() == "one"
+    atomic_write_text(p, "three", force=True)
+    assert p.read_text() == "three"
+    assert check_writable(tmp_path / "new") == tmp_path / "new"
+
+
+def test_failed_write_keeps_old_file_and_leaves_no_temp(tmp_path):
+    p = tmp_path / "keep.txt"
+    p.write_text("precious")
+    with pytest.raises(RuntimeError), atomic_path(p, force=True) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("boom")
+    assert p.read_text() == "precious"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["keep.txt"]
