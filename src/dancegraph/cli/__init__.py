@@ -2,8 +2,8 @@
 
 Each module in this package registers the subcommands of one part of the
 mission (``motion``: convert/info/fetch/cache, ``audio``: beats/eval-beats/stretch,
-``graph``: graph build/info/plot/walk, ``dance``: dance/demo, ``web``:
-render/serve). Commands parse arguments, call the library and print; they hold
+``graph``: graph build/info/plot/walk, ``dance``: dance/demo, ``render``:
+render, ``web``: serve). Commands parse arguments, call the library and print; they hold
 no logic of their own.
 
 Every :class:`~dancegraph.errors.DanceGraphError` is printed as one line on
@@ -22,7 +22,7 @@ from ..errors import DanceGraphError
 
 __all__ = ["main", "build_parser"]
 
-_MODULES = ("motion", "audio", "graph", "dance", "web")
+_MODULES = ("motion", "audio", "graph", "dance", "render", "web")
 
 
 def build_parser() -> argparse.ArgumentParser:
