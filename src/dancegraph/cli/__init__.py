@@ -1,7 +1,8 @@
 """The ``dancegraph`` command line: git-style subcommands.
 
 Each module in this package registers the subcommands of one part of the
-mission (``motion``: convert/info/fetch/cache, ``audio``: beats/eval-beats/stretch,
+mission (``motion``: convert/info, ``data``: fetch/cache, ``audio``: beats/eval-beats,
+``tempo``: stretch,
 ``graph``: graph build/info/plot/walk, ``dance``: dance/demo, ``render``:
 render, ``web``: serve). Commands parse arguments, call the library and print; they hold
 no logic of their own.
@@ -22,7 +23,7 @@ from ..errors import DanceGraphError
 
 __all__ = ["main", "build_parser"]
 
-_MODULES = ("motion", "audio", "graph", "dance", "render", "web")
+_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web")
 
 
 def build_parser() -> argparse.ArgumentParser:
