@@ -96,7 +96,8 @@ def _flat(q: np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
 def from_euler(angles: np.ndarray, order: str, degrees: bool = False) -> np.ndarray:
     """Quaternions from Euler angles ``[..., 3]`` in channel order ``order`` (e.g. ``"ZXY"``).
 
-    ``angles[..., k]`` is the angle about axis ``order[k]``; R = R_order[0] · R_order[1] · R_order[2].
+    ``angles[..., k]`` is the angle about axis ``order[k]``;
+    R = R_order[0] · R_order[1] · R_order[2].
     """
     a, shape = _flat(angles)
     if a.shape[0] == 0:

@@ -1,0 +1,56 @@
+"""The command-line frame: --version, --help on every subcommand, error exit codes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from dancegraph import __version__
+from dancegraph.cli import build_parser, main
+
+
+def _subcommands(parser) -> list[list[str]]:
+    """Every (nested) subcommand path of the parser."""
+    out: list[list[str]] = []
+    for action in parser._actions:
+        choices = getattr(action, "choices", None)
+        if isinstance(choices, dict):
+            for name, sub in choices.items():
+                out.append([name])
+                out.extend([name, *rest] for rest in _subcommands(sub))
+    return out
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert __version__ in capsys.readouterr().out
+
+
+def test_no_command_prints_help_and_fails(capsys):
+    assert main([]) == 1
+    assert "usage" in capsys.readouterr().err
+
+
+def test_every_subcommand_has_help(capsys):
+    paths = _subcommands(build_parser())
+    assert paths, "no subcommands registered"
+    for path in paths:
+        with pytest.raises(SystemExit) as exc:
+            main([*path, "--help"])
+        assert exc.value.code == 0, path
+        assert "usage" in capsys.readouterr().out
+
+
+def test_error_is_one_line_and_exit_2(tmp_path):
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT\n")
+    proc = subprocess.run([sys.executable, "-m", "dancegraph", "info", str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert str(bad) in proc.stderr
