@@ -1,0 +1,387 @@
+"""Beat tracking: the paper's low-pass volume peaks and a stronger default tracker.
+
+``detect_beats(samples, sr, method="default")`` runs
+
+1. :func:`~dancegraph.audio.onset.onset_envelope` — multi-band log spectral flux with
+   low-frequency emphasis (about 100 frames per second);
+2. :func:`~dancegraph.audio.tempo.estimate_tempo` — comb-filtered autocorrelation with
+   a log-normal tempo prior, which picks the metrical level;
+3. :func:`~dancegraph.audio.tempo.viterbi_beats` — exact Viterbi decoding of an HMM
+   over beat phase and tempo (Krebs et al. 2015) restricted to a band around the
+   estimated tempo, so the beats follow tempo changes but keep the chosen level;
+4. downbeats: the bar length (2, 3 or 4 beats) and its phase that maximise the
+   contrast of bar-start accents (low-band onset strength and harmonic change) at beats.
+
+``method="paper"`` runs :func:`~dancegraph.audio.paper.paper_beats`.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["Beats", "detect_beats", "read_beats_file", "write_beats_file",
+           "onset_envelope", "default_beats", "estimate_downbeats"]
+
+from .onset import onset_envelope  # noqa: E402  (re-exported, public)
+
+#: Below this RMS (about -70 dBFS) the audio counts as silent.
+SILENCE_RMS = 3e-4
+
+
+@dataclass(frozen=True)
+class Beats:
+    """Detected beats of one piece of music.
+
+    Attributes
+    ----------
+    times : ndarray
+        Beat times in seconds, increasing.
+    bpm : float
+        Global tempo in beats per minute (0 when no beats were found).
+    tempo_curve : ndarray
+        Local tempo (bpm) at each beat, same length as ``times``.
+    downbeats : ndarray
+        Times (s) of the first beat of each bar (a subset of ``times``; empty for
+        ``method="paper"``).
+    strength : ndarray
+        Onset strength at each beat, scaled to [0, 1] by the song's maximum.
+    method : str
+        ``"default"`` or ``"paper"``.
+    meter : int
+        Beats per bar used for the downbeats (0 when unknown).
+    """
+
+    times: np.ndarray
+    bpm: float
+    tempo_curve: np.ndarray
+    downbeats: np.ndarray
+    strength: np.ndarray
+    method: str
+    meter: int = 0
+    params: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+
+def _empty(method: str) -> Beats:
+    z = np.zeros(0)
+    return Beats(times=z, bpm=0.0, tempo_curve=z.copy(), downbeats=z.copy(),
+                 strength=z.copy(), method=method)
+
+
+def _check_samples(samples: np.ndarray, sr: int) -> np.ndarray:
+    y = np.asarray(samples)
+    if y.ndim == 2:
+        y = y.mean(axis=1)
+    if y.ndim != 1:
+        raise InputError(f"audio must be [N] or [N, C], got shape {np.shape(samples)}")
+    if int(sr) <= 0:
+        raise InputError(f"sample rate must be positive, got {sr}")
+    y = y.astype(np.float32, copy=False)
+    if y.size and not np.all(np.isfinite(y)):
+        raise InputError("audio holds NaN or infinite samples")
+    return y
+
+
+def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
+                 **params: object) -> Beats:
+    """Find the beats of a piece of music.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Audio, ``[N]`` or ``[N, C]`` (channels are averaged), full scale ±1.
+    sr : int
+        Sample rate in Hz (any; analysis runs at a fixed internal rate).
+    method : {"default", "paper"}
+        ``"default"``: spectral-flux onsets + tempo prior + HMM decoding, with downbeats;
+        ``"paper"``: the published low-pass dB-volume peak picker
+        (:func:`dancegraph.audio.paper.paper_beats`; parameters go there).
+    **params
+        Parameters of the chosen method (see :func:`default_beats` and
+        :func:`dancegraph.audio.paper.paper_beats`).
+
+    Returns
+    -------
+    Beats
+        Zero beats (and a ``UserWarning``) for silent audio or audio too short to hold
+        two beats.
+
+    Raises
+    ------
+    InputError
+        NaN/inf samples, a bad shape or rate, an unknown method or parameter.
+
+    Examples
+    --------
+    >>> sr = 22050
+    >>> y = np.zeros(sr * 8, dtype=np.float32)
+    >>> y[(np.arange(16) * 0.5 * sr).astype(int)] = 1.0        # clicks at 120 bpm
+    >>> b = detect_beats(y, sr)
+    >>> round(b.bpm)
+    120
+    """
+    y = _check_samples(samples, sr)
+    if method not in ("default", "paper"):
+        raise InputError(f"unknown beat tracking method {method!r} (use 'default' or 'paper')")
+    if y.size == 0 or float(np.sqrt(np.mean(y.astype(np.float64) ** 2))) < SILENCE_RMS:
+        warnings.warn("audio is silent (RMS below -70 dBFS): no beats", UserWarning,
+                      stacklevel=2)
+        return _empty(method)
+    dur = y.size / float(sr)
+    if dur < 1.0:
+        warnings.warn(f"audio is {dur:.2f} s long: too short to hold two beats (need 1 s)",
+                      UserWarning, stacklevel=2)
+        return _empty(method)
+    try:
+        if method == "paper":
+            from .paper import paper_beats
+
+            return paper_beats(y, int(sr), **params)  # type: ignore[arg-type]
+        return default_beats(y, int(sr), **params)  # type: ignore[arg-type]
+    except TypeError as exc:
+        raise InputError(f"bad parameter for method {method!r}: {exc}") from None
+
+
+def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
+                  max_bpm: float = 215.0, prior_bpm: float = 120.0,
+                  prior_octaves: float = 1.0, tempo_band: float = 1.4,
+                  transition_lambda: float = 100.0, observation_lambda: int = 16,
+                  activation_scale: float = 1.0, low_weight: float = 1.5,
+                  downbeats: bool = True) -> Beats:
+    """The default tracker (see the module docstring for the steps).
+
+    Parameters
+    ----------
+    samples : ndarray
+        Mono audio, full scale ±1.
+    sr : int
+        Sample rate (Hz).
+    min_bpm, max_bpm : float
+        Overall tempo range (bpm).
+    prior_bpm, prior_octaves : float
+        Log-normal tempo prior of the global tempo estimate.
+    tempo_band : float
+        The HMM's tempo range is ``[bpm / tempo_band, bpm * tempo_band]`` around the
+        estimate (clipped to ``[min_bpm, max_bpm]``).
+    transition_lambda, observation_lambda : float
+        HMM tempo stiffness and beat-region fraction (see
+        :func:`~dancegraph.audio.tempo.viterbi_beats`).
+    activation_scale : float
+        The onset envelope is divided by ``its 99th percentile / activation_scale``
+        and clipped to (0, 1) to serve as the beat activation.
+    low_weight : float
+        Low-band weight of the onset envelope.
+    downbeats : bool
+        Also estimate the meter and downbeats.
+
+    Returns
+    -------
+    Beats
+    """
+    from .tempo import estimate_tempo, viterbi_beats
+
+    env, fps = onset_envelope(samples, sr, low_weight=low_weight)
+    if env.size < 4 or not np.any(env > 0):
+        warnings.warn("no onsets found: no beats", UserWarning, stacklevel=3)
+        return _empty("default")
+    bpm0 = estimate_tempo(env, fps, min_bpm=min_bpm, max_bpm=max_bpm, prior_bpm=prior_bpm,
+                          prior_octaves=prior_octaves)
+    if bpm0 <= 0:
+        bpm0 = prior_bpm
+    lo = max(min_bpm, bpm0 / tempo_band)
+    hi = min(max_bpm, bpm0 * tempo_band)
+    if hi <= lo:
+        lo, hi = min_bpm, max_bpm
+    ref = np.percentile(env, 99)
+    act = env / (ref / activation_scale) if ref > 0 else env
+    act = np.clip(act, 0.0, 1.0) * 0.98 + 0.01
+    frames, ints = viterbi_beats(act, fps, min_bpm=lo, max_bpm=hi,
+                                 transition_lambda=transition_lambda,
+                                 observation_lambda=observation_lambda)
+    times = frames / fps
+    if len(times) == 0:
+        return _empty("default")
+    curve = 60.0 * fps / ints.astype(float)
+    if len(times) > 1:
+        bpm = float(60.0 / np.median(np.diff(times)))
+    else:
+        bpm = float(curve[0])
+    emax = float(env.max())
+    strength = env[frames] / emax if emax > 0 else np.zeros(len(frames))
+    meter, dbs = 0, np.zeros(0)
+    if downbeats and len(times) >= 4:
+        meter, dbs = estimate_downbeats(samples, sr, times)
+    return Beats(times=times.astype(float), bpm=bpm, tempo_curve=curve,
+                 downbeats=dbs, strength=strength.astype(float), method="default",
+                 meter=meter)
+
+
+def estimate_downbeats(samples: np.ndarray, sr: int, beat_times: np.ndarray, *,
+                       meters: tuple[int, ...] = (2, 3, 4)) -> tuple[int, np.ndarray]:
+    """Bar length and downbeats from accents at the beats.
+
+    For every beat two accent features are measured: the low-band (< 200 Hz) onset
+    strength at the beat, and the harmonic change — the cosine distance between the
+    mean log spectrum of the beat interval starting at the beat and of the one before
+    (chords and bass notes tend to change on the first beat of a bar). Both are
+    z-scored and summed. For each bar length ``m`` and phase ``k`` the contrast is the
+    mean accent of beats ``k, k+m, ...`` minus that of the others; the ``(m, k)`` with the
+    largest contrast wins, with 4 preferred unless another length is clearly (10 %)
+    better.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Mono audio.
+    sr : int
+        Sample rate (Hz).
+    beat_times : ndarray
+        Beat times (s).
+    meters : tuple of int
+        Candidate bar lengths (beats).
+
+    Returns
+    -------
+    meter : int
+        Beats per bar.
+    downbeats : ndarray
+        Downbeat times (s), a subset of ``beat_times``.
+    """
+    from .onset import _HIGH_SPLIT_HZ, _LOW_SPLIT_HZ, onset_bands
+
+    beat_times = np.asarray(beat_times, dtype=float)
+    n = len(beat_times)
+    if n < 4:
+        return 0, np.zeros(0)
+    flux, centres, fps = onset_bands(samples, sr)
+    nf = flux.shape[0]
+    bf = np.clip(np.round(beat_times * fps).astype(int), 0, nf - 1)
+    low = flux[:, centres < _LOW_SPLIT_HZ].sum(axis=1)
+    w = 2
+    low_acc = np.array([low[max(0, b - w):b + w + 1].max() for b in bf])
+    # harmonic change: compare mean log-spectrum (flux-free, use the bands' flux energy
+    # proxy) of consecutive beat intervals
+    from .onset import ANALYSIS_SR, HOP, N_FFT, _prepare, _stft_mag, log_filterbank
+
+    y = _prepare(samples, sr)
+    mag = _stft_mag(y, N_FFT, HOP * 2)
+    fb, fc = log_filterbank(ANALYSIS_SR, N_FFT)
+    spec = np.log10(1.0 + mag @ fb)[:, (fc >= 60) & (fc < _HIGH_SPLIT_HZ)]
+    sb = np.clip(np.round(beat_times * fps / 2).astype(int), 0, len(spec) - 1)
+    edges = np.append(sb, len(spec))
+    seg = np.array([spec[a:max(a + 1, b)].mean(axis=0) for a, b in
+                    zip(edges[:-1], edges[1:], strict=True)])
+    seg = seg - seg.mean(axis=1, keepdims=True)
+    norm = np.linalg.norm(seg, axis=1) + 1e-9
+    cos = np.sum(seg[1:] * seg[:-1], axis=1) / (norm[1:] * norm[:-1])
+    change = np.concatenate([[0.0], 1.0 - cos])
+    change[0] = np.median(change[1:]) if n > 1 else 0.0
+
+    def z(x: np.ndarray) -> np.ndarray:
+        s = x.std()
+        return (x - x.mean()) / s if s > 0 else np.zeros_like(x)
+
+    acc = z(low_acc) + z(change)
+    best: dict[int, tuple[float, int]] = {}
+    for m in meters:
+        if n < 2 * m:
+            continue
+        scores = []
+        for k in range(m):
+            sel = np.zeros(n, dtype=bool)
+            sel[k::m] = True
+            scores.append(acc[sel].mean() - acc[~sel].mean())
+        k = int(np.argmax(scores))
+        best[m] = (float(scores[k]), k)
+    if not best:
+        return 0, np.zeros(0)
+    pref = 4 if 4 in best else max(best)
+    meter = pref
+    for m, (sc, _) in best.items():
+        if m != pref and sc > 1.1 * best[meter][0] and sc > best[meter][0] + 0.1:
+            meter = m
+    k = best[meter][1]
+    return meter, beat_times[k::meter].copy()
+
+
+def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
+    """Read beat times: one time in seconds per line (extra columns ignored).
+
+    Blank lines and lines starting with ``#`` are skipped.
+
+    Parameters
+    ----------
+    path : path-like
+        A text file.
+
+    Returns
+    -------
+    ndarray of float
+        The times, in file order.
+
+    Raises
+    ------
+    InputError
+        Missing file, or a line whose first field is not a finite number (with its
+        line number).
+
+    Examples
+    --------
+    >>> read_beats_file("song.beats")   # doctest: +SKIP
+    array([0.52, 1.04, ...])
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("no such beats file", path=p)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise InputError("not a text file", path=p) from None
+    out: list[float] = []
+    for i, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        tok = s.replace(",", " ").split()[0]
+        try:
+            v = float(tok)
+        except ValueError:
+            raise InputError(f"expected a time in seconds, got {tok!r}", path=p,
+                             line=i) from None
+        if not np.isfinite(v):
+            raise InputError(f"time is not finite: {tok!r}", path=p, line=i)
+        out.append(v)
+    return np.asarray(out, dtype=float)
+
+
+def write_beats_file(path: str | os.PathLike[str], times: np.ndarray, *,
+                     force: bool = False) -> Path:
+    """Write beat times, one per line, in seconds with millisecond-and-better precision.
+
+    Parameters
+    ----------
+    path : path-like
+        Output text file (written atomically).
+    times : array-like
+        Beat times (s).
+    force : bool
+        Overwrite an existing file.
+
+    Raises
+    ------
+    OutputExistsError
+        ``path`` exists and ``force`` is false.
+    """
+    from .._util import atomic_write_text
+
+    text = "".join(f"{float(t):.6f}\n" for t in np.asarray(times, dtype=float).ravel())
+    return atomic_write_text(path, text, force=force)

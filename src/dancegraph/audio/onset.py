@@ -1,0 +1,210 @@
+"""Onset strength: a multi-band, log-compressed spectral flux (the default tracker's input).
+
+The envelope follows the classic "LogFiltSpecFlux" recipe (Böck, Krebs & Schedl 2012)
+with a SuperFlux-style maximum filter across frequency (Böck & Widmer 2013):
+
+1. mono audio at a fixed analysis rate (22050 Hz), Hann-windowed STFT (2048 samples,
+   hop 220 samples, about 100 frames per second);
+2. magnitudes grouped by a triangular filterbank with 12 bands per octave between
+   30 Hz and 11 kHz (bands narrower than one FFT bin are merged);
+3. logarithmic compression ``log10(1 + mul * S)``;
+4. half-wave rectified difference to the (frequency-max-filtered) previous frame;
+5. the bands are summed in three groups (low < 200 Hz: kick and bass, mid, high), each
+   group is normalised by its own robust scale and the low group is weighted up
+   (``low_weight``), which keeps the low-frequency emphasis of the paper's method while
+   still hearing music without drums;
+6. a moving average (``detrend_s``) is subtracted and the result half-wave rectified.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["onset_envelope", "onset_bands", "ANALYSIS_SR", "HOP", "N_FFT",
+           "log_filterbank"]
+
+ANALYSIS_SR = 22050
+N_FFT = 2048
+HOP = 220
+_LOW_SPLIT_HZ = 200.0
+_HIGH_SPLIT_HZ = 2000.0
+
+
+def log_filterbank(sr: int, n_fft: int, *, bands_per_octave: int = 12,
+                   fmin: float = 30.0, fmax: float = 11000.0) -> tuple[np.ndarray, np.ndarray]:
+    """Triangular filters with logarithmically spaced centres.
+
+    Parameters
+    ----------
+    sr : int
+        Sample rate (Hz).
+    n_fft : int
+        FFT size; the filters act on its ``n_fft // 2 + 1`` bins.
+    bands_per_octave, fmin, fmax : float
+        Spacing and range (Hz) of the centre frequencies.
+
+    Returns
+    -------
+    fb : ndarray, shape ``[n_bins, n_bands]``
+        Filter weights (each filter's peak is 1).
+    centres : ndarray, shape ``[n_bands]``
+        Centre frequency of each band in Hz.
+
+    Examples
+    --------
+    >>> fb, fc = log_filterbank(22050, 2048)
+    >>> fb.shape[0]
+    1025
+    """
+    freqs = np.fft.rfftfreq(n_fft, 1.0 / sr)
+    fmax = min(fmax, sr / 2.0)
+    n = int(np.floor(np.log2(fmax / fmin) * bands_per_octave)) + 1
+    centres = fmin * 2.0 ** (np.arange(n) / bands_per_octave)
+    bins = np.unique(np.round(centres / (sr / n_fft)).astype(int))
+    bins = bins[(bins > 0) & (bins < len(freqs) - 1)]
+    fb = np.zeros((len(freqs), max(len(bins) - 2, 1)), dtype=np.float32)
+    for k in range(1, len(bins) - 1):
+        lo, mid, hi = bins[k - 1], bins[k], bins[k + 1]
+        fb[lo:mid + 1, k - 1] = np.linspace(0.0, 1.0, mid - lo + 1)
+        fb[mid:hi + 1, k - 1] = np.linspace(1.0, 0.0, hi - mid + 1)
+    return fb, freqs[bins[1:-1]] if len(bins) > 2 else freqs[bins[:1]]
+
+
+_FB_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _stft_mag(y: np.ndarray, n_fft: int, hop: int) -> np.ndarray:
+    """Magnitude STFT ``[frames, bins]`` with centred frames (zero padding)."""
+    pad = n_fft // 2
+    yp = np.pad(y.astype(np.float32), (pad, pad))
+    n_frames = 1 + (len(yp) - n_fft) // hop
+    if n_frames < 1:
+        return np.zeros((0, n_fft // 2 + 1), dtype=np.float32)
+    frames = np.lib.stride_tricks.as_strided(
+        yp, shape=(n_frames, n_fft), strides=(yp.strides[0] * hop, yp.strides[0]),
+        writeable=False)
+    win = np.hanning(n_fft + 1)[:-1].astype(np.float32)
+    out = np.empty((n_frames, n_fft // 2 + 1), dtype=np.float32)
+    step = 512
+    for i in range(0, n_frames, step):
+        out[i:i + step] = np.abs(np.fft.rfft(frames[i:i + step] * win, axis=1))
+    return out
+
+
+def _prepare(samples: np.ndarray, sr: int) -> np.ndarray:
+    from .io import resample_audio
+
+    y = np.asarray(samples, dtype=np.float32)
+    if y.ndim == 2:
+        y = y.mean(axis=1)
+    if int(sr) != ANALYSIS_SR:
+        y = resample_audio(y, int(sr), ANALYSIS_SR)
+    return y
+
+
+def onset_bands(samples: np.ndarray, sr: int, *, mul: float = 1.0,
+                max_bins: int = 3) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-band log spectral flux.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Mono ``[N]`` or multichannel ``[N, C]`` audio, full scale ±1.
+    sr : int
+        Sample rate of ``samples`` (Hz).
+    mul : float
+        Compression factor in ``log10(1 + mul * |X|)``.
+    max_bins : int
+        Width (bands) of the maximum filter applied across frequency to the previous
+        frame (SuperFlux vibrato suppression); 1 disables it.
+
+    Returns
+    -------
+    flux : ndarray, shape ``[frames, bands]``
+        Half-wave rectified log-magnitude increase per band.
+    centres : ndarray
+        Band centre frequencies (Hz).
+    fps : float
+        Frames per second.
+    """
+    y = _prepare(samples, sr)
+    key = (ANALYSIS_SR, N_FFT)
+    if key not in _FB_CACHE:
+        _FB_CACHE[key] = log_filterbank(ANALYSIS_SR, N_FFT)
+    fb, centres = _FB_CACHE[key]
+    mag = _stft_mag(y, N_FFT, HOP)
+    spec = np.log10(1.0 + mul * (mag @ fb))
+    prev = spec
+    if max_bins > 1 and spec.shape[1] >= max_bins:
+        from scipy.ndimage import maximum_filter1d
+
+        prev = maximum_filter1d(spec, size=max_bins, axis=1)
+    flux = np.zeros_like(spec)
+    if len(spec) > 1:
+        flux[1:] = np.maximum(spec[1:] - prev[:-1], 0.0)
+    return flux, centres, ANALYSIS_SR / HOP
+
+
+def onset_envelope(samples: np.ndarray, sr: int, *, low_weight: float = 1.5,
+                   detrend_s: float = 1.0, mul: float = 1.0) -> tuple[np.ndarray, float]:
+    """The default tracker's onset strength curve.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Mono ``[N]`` or ``[N, C]`` audio, full scale ±1.
+    sr : int
+        Sample rate of ``samples`` in Hz (resampled internally to 22050 Hz).
+    low_weight : float
+        Weight of the low band group (< 200 Hz) relative to the mid and high groups.
+    detrend_s : float
+        Length (s) of the moving average subtracted from the curve; 0 disables it.
+    mul : float
+        Log compression factor.
+
+    Returns
+    -------
+    envelope : ndarray of float32, shape ``[frames]``
+        Non-negative onset strength, one value per frame (frame ``i`` is centred at
+        ``i / fps`` seconds). Units are arbitrary but comparable within a song: it is a
+        sum of log-magnitude increases, so louder, sharper attacks give larger values.
+    fps : float
+        Frames per second of ``envelope`` (about 100.2).
+
+    Examples
+    --------
+    >>> sr = 22050
+    >>> y = np.zeros(sr * 2, dtype=np.float32); y[::sr // 2] = 1.0
+    >>> env, fps = onset_envelope(y, sr)
+    >>> round(fps, 1)
+    100.2
+    """
+    flux, centres, fps = onset_bands(samples, sr, mul=mul)
+    if flux.shape[0] == 0:
+        return np.zeros(0, dtype=np.float32), fps
+    groups = [centres < _LOW_SPLIT_HZ,
+              (centres >= _LOW_SPLIT_HZ) & (centres < _HIGH_SPLIT_HZ),
+              centres >= _HIGH_SPLIT_HZ]
+    weights = [low_weight, 1.0, 1.0]
+    env = np.zeros(flux.shape[0], dtype=np.float64)
+    for g, w in zip(groups, weights, strict=True):
+        if not np.any(g):
+            continue
+        band = flux[:, g].sum(axis=1).astype(np.float64)
+        scale = _robust_scale(band)
+        if scale > 0:
+            env += w * band / scale
+    if detrend_s > 0 and len(env) > 3:
+        from scipy.ndimage import uniform_filter1d
+
+        size = max(3, int(round(detrend_s * fps)) | 1)
+        env = np.maximum(env - uniform_filter1d(env, size=size, mode="nearest"), 0.0)
+    return env.astype(np.float32), float(fps)
+
+
+def _robust_scale(x: np.ndarray) -> float:
+    """A loudness-independent scale: the 95th percentile of the non-zero values."""
+    nz = x[x > 0]
+    if nz.size < 4:
+        return float(x.max()) if x.size else 0.0
+    return float(np.percentile(nz, 95))
