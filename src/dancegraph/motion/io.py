@@ -1,0 +1,92 @@
+"""One entry point for reading motion files: :func:`load_motion`."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+from ..errors import InputError
+from .skeleton import Motion
+
+__all__ = ["load_motion", "find_asf", "MOTION_EXTENSIONS"]
+
+MOTION_EXTENSIONS = (".bvh", ".amc")
+
+
+def find_asf(amc: str | os.PathLike[str]) -> Path:
+    """The ASF skeleton beside an AMC file: ``05_02.amc`` → ``05.asf``.
+
+    The subject is the part of the stem before the first ``_``; if that file is
+    missing, a lone ``.asf`` in the same folder is used.
+
+    Raises
+    ------
+    InputError
+        If no skeleton file can be found.
+    """
+    p = Path(amc)
+    subject = p.stem.split("_", 1)[0]
+    for cand in (p.with_name(subject + ".asf"), p.with_name(subject + ".ASF")):
+        if cand.is_file():
+            return cand
+    others = sorted(p.parent.glob("*.asf")) + sorted(p.parent.glob("*.ASF"))
+    if len(others) == 1:
+        return others[0]
+    raise InputError(f"no skeleton {subject}.asf beside the AMC file (pass asf=...)", path=p)
+
+
+def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | None = None,
+                fps: float | None = None, unit: float | str | None = None) -> Motion:
+    """Read a BVH or an ASF/AMC motion file.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.bvh`` or ``.amc`` file.
+    asf : path-like, optional
+        The skeleton of an AMC file; default ``<subject>.asf`` beside it
+        (``05_02.amc`` → ``05.asf``).
+    fps : float, optional
+        Frame rate. Overrides a BVH's ``Frame Time`` (which can be wrong); an AMC file
+        has none, so the default there is 120 (CMU's usual rate).
+    unit : float or "auto", optional
+        BVH only: metres per file unit, or ``"auto"`` (the default) to infer it from
+        the standing height (see :func:`dancegraph.motion.bvh.read_bvh`).
+
+    Returns
+    -------
+    Motion
+        Y up, metres, local unit quaternions (w first).
+
+    Raises
+    ------
+    InputError
+        Unknown extension, missing file, or malformed content (``path:line: reason``).
+
+    Examples
+    --------
+    >>> m = load_motion("cmu/60_10.amc", fps=60)     # doctest: +SKIP
+    >>> m.n_frames, m.fps                             # doctest: +SKIP
+    (1197, 60.0)
+    """
+    p = Path(path)
+    if fps is not None and (not math.isfinite(float(fps)) or float(fps) <= 0):
+        raise InputError(f"fps must be a positive number, got {fps}", path=p)
+    if not p.is_file():
+        raise InputError("no such file" if not p.exists() else "not a file", path=p)
+    ext = p.suffix.lower()
+    if ext == ".bvh":
+        from .bvh import read_bvh
+
+        return read_bvh(p, fps=fps, unit=unit)
+    if ext == ".amc":
+        from .asfamc import load_amc
+
+        if unit is not None and unit != "auto":
+            raise InputError("unit= applies to BVH files; an ASF states its own unit", path=p)
+        return load_amc(p, asf if asf is not None else find_asf(p), fps=fps)
+    if ext == ".asf":
+        raise InputError("an ASF file is a skeleton; load its AMC motion with asf=", path=p)
+    raise InputError(f"unknown motion format {ext or '(no extension)'!r}; "
+                     "expected .bvh or .amc", path=p)
