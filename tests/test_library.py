@@ -1,0 +1,293 @@
+"""load_library on the real CMU folder, library.json, unknown clips, retargeting."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import CMU, require_path
+
+from dancegraph import data
+from dancegraph.errors import InputError, LibraryError
+from dancegraph.motion import quat
+from dancegraph.motion.asfamc import load_amc, read_asf
+from dancegraph.motion.kinematics import forward_kinematics
+from dancegraph.motion.library import (
+    LibraryWarning,
+    leg_length,
+    load_library,
+    retarget,
+)
+from dancegraph.motion.skeleton import Motion, Skeleton
+
+
+def _snapshot(folder: Path) -> dict[str, tuple[int, int]]:
+    return {p.name: (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.iterdir()}
+
+
+def _cut_amc(src: Path, dst: Path, n_frames: int, rename: tuple[str, str] | None = None):
+    """Copy the first ``n_frames`` frames of an AMC file (optionally renaming a bone)."""
+    lines = src.read_text().splitlines(keepends=True)
+    out = []
+    for line in lines:
+        if line.strip() == str(n_frames + 1):
+            break
+        out.append(line)
+    text = "".join(out)
+    if rename:
+        text = text.replace(f"\n{rename[0]} ", f"\n{rename[1]} ")
+    dst.write_text(text)
+
+
+@pytest.fixture(scope="module")
+def cmu_library():
+    folder = require_path(CMU)
+    before = _snapshot(folder)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LibraryWarning)  # every CMU clip is in the registry
+        lib = load_library(folder, progress=True)
+    assert _snapshot(folder) == before  # never writes into the library folder
+    return lib
+
+
+def test_shared_library(cmu_library):
+    lib = cmu_library
+    assert len(lib) == 35 and len(lib.files) == 35 and len(lib.sha256) == 35
+    assert lib.names == [f"05_{t:02d}" for t in range(1, 21)] + [f"60_{t:02d}" for t in
+                                                                  range(1, 16)]
+    assert all(c.skeleton is lib.skeleton for c in lib.clips)  # one skeleton
+    # Subject 60 has more frames (31k at 60 fps vs 18k at 120 fps): it is the reference.
+    assert lib.reference == "60.asf"
+    for clip, f, h in zip(lib.clips, lib.files, lib.sha256, strict=True):
+        entry = data.registry_entry(f.name)
+        assert clip.fps == (120.0 if clip.name.startswith("05") else 60.0)
+        assert clip.n_frames == entry.frames
+        assert h == entry.sha256
+    assert set(lib.fps_sources) == {"registry"}
+    assert lib.skeleton_files == {"05.asf": data.registry_entry("05.asf").sha256,
+                                  "60.asf": data.registry_entry("60.asf").sha256}
+    assert lib.clip_skeletons.count("05.asf") == 20
+    assert lib.warnings == []
+    assert lib.n_frames == sum(e.frames for e in data.registry() if e.kind == "amc")
+
+
+@pytest.fixture(scope="module")
+def pair_dir(tmp_path_factory):
+    """A folder with copies of 05_03 and 60_10 and their ASFs."""
+    src, d = require_path(CMU), tmp_path_factory.mktemp("pair")
+    for e in data.select_entries(["05_03", "60_10"]):
+        shutil.copyfile(src / e.file, d / e.file)
+    return d
+
+
+def test_reference_choice_and_retarget_on_real_clips(cmu_library, pair_dir):
+    folder = CMU
+    lib05 = load_library(folder, skeleton="05")
+    assert lib05.reference == "05.asf"
+    assert lib05.fingerprint != cmu_library.fingerprint
+    a05, a60 = read_asf(folder / "05.asf"), read_asf(folder / "60.asf")
+    assert lib05.skeleton is lib05.clip("05_03").skeleton
+    assert lib05.skeleton.offsets == pytest.approx(a05.skeleton.offsets)
+
+    # Clips of the reference subject are untouched.
+    orig05 = load_amc(folder / "05_03.amc", a05)
+    np.testing.assert_array_equal(lib05.clip("05_03").rotations, orig05.rotations)
+    np.testing.assert_array_equal(lib05.clip("05_03").root_positions, orig05.root_positions)
+    # Clips of subject 60: same local rotations, root path scaled by the leg ratio.
+    orig60 = load_amc(folder / "60_10.amc", a60, fps=60)
+    ratio = leg_length(a05.skeleton) / leg_length(a60.skeleton)
+    assert 0.95 < ratio < 1.0  # subject 05's legs are a little shorter
+    got = lib05.clip("60_10")
+    np.testing.assert_allclose(got.root_positions, orig60.root_positions * ratio)
+    np.testing.assert_array_equal(got.rotations, orig60.rotations)
+    assert got.fps == 60.0
+    assert lib05.scales[lib05.names.index("60_10")] == pytest.approx(ratio)
+    assert cmu_library.scales[cmu_library.names.index("05_03")] == pytest.approx(1 / ratio)
+    # The leg is femur + tibia: hip (joint lfemur) to ankle (joint lfoot).
+    sk = a05.skeleton
+    femur_tibia = np.linalg.norm(sk.offsets[sk.index("ltibia")]) + np.linalg.norm(
+        sk.offsets[sk.index("lfoot")])
+    right = np.linalg.norm(sk.offsets[sk.index("rtibia")]) + np.linalg.norm(
+        sk.offsets[sk.index("rfoot")])
+    assert leg_length(sk) == pytest.approx((femur_tibia + right) / 2)
+    # Other spellings of the reference.
+    assert load_library(pair_dir, skeleton="60.asf").reference \
+        == "60.asf"
+    with pytest.raises(LibraryError, match="'77'.*05.asf, 60.asf"):
+        load_library(pair_dir, skeleton="77")
+
+
+def test_renamed_known_clip_found_by_sha256(tmp_path):
+    src = require_path(CMU)
+    shutil.copyfile(src / "60.asf", tmp_path / "61.asf")
+    shutil.copyfile(src / "60_10.amc", tmp_path / "61_01.amc")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LibraryWarning)
+        lib = load_library(tmp_path)
+    assert lib.clip("61_01").fps == 60.0 and lib.fps_sources == ["registry"]
+    assert lib.reference == "61.asf"
+
+
+def test_unknown_clip_warns_and_library_json_overrides(tmp_path):
+    src = require_path(CMU)
+    shutil.copyfile(src / "60.asf", tmp_path / "61.asf")
+    _cut_amc(src / "60_10.amc", tmp_path / "61_01.amc", 90)
+    before = _snapshot(tmp_path)
+    with pytest.warns(LibraryWarning, match=r"61_01\.amc: frame rate unknown.*120 fps"):
+        lib = load_library(tmp_path)
+    clip = lib.clip("61_01")
+    assert clip.n_frames == 90 and clip.fps == 120.0
+    assert lib.fps_sources == ["default"] and len(lib.warnings) == 1
+    assert _snapshot(tmp_path) == before
+
+    # library.json gives the rate (and here a skeleton file with another name).
+    shutil.move(tmp_path / "61.asf", tmp_path / "partner.asf")
+    (tmp_path / "library.json").write_text(json.dumps(
+        {"clips": [{"file": "61_01.amc", "skeleton": "partner.asf", "fps": 60}]}))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LibraryWarning)
+        lib = load_library(tmp_path)
+    assert lib.clip("61_01").fps == 60.0 and lib.fps_sources == ["library.json"]
+    assert lib.reference == "partner.asf"
+    assert lib.skeleton_files == {"partner.asf": data.registry_entry("60.asf").sha256}
+
+    # library.json wins over the registry too.
+    shutil.copyfile(src / "05_03.amc", tmp_path / "05_03.amc")
+    shutil.copyfile(src / "05.asf", tmp_path / "05.asf")
+    (tmp_path / "library.json").write_text(json.dumps(
+        {"fps": 30, "clips": [{"file": "61_01.amc", "skeleton": "partner.asf", "fps": 60}]}))
+    lib = load_library(tmp_path)
+    assert lib.clip("05_03").fps == 30.0 and lib.clip("61_01").fps == 60.0
+
+
+@pytest.mark.parametrize("text, match", [
+    ('{"clips": [{"file": "a.amc", ', r"library\.json:1: invalid JSON"),
+    ('{"clips": [{"file": "x.amc", "fps": 60}]}', r"not in the folder: x\.amc"),
+    ('{"clips": [{"file": "05_03.amc", "fps": -1}]}', "fps must be a positive number"),
+    ('{"clips": [{"fps": 60}]}', r'clips\[0\]: expected an object with a "file"'),
+    ('[1, 2]', "expected an object"),
+])
+def test_bad_library_json(tmp_path, text, match):
+    src = require_path(CMU)
+    shutil.copyfile(src / "05.asf", tmp_path / "05.asf")
+    _cut_amc(src / "05_03.amc", tmp_path / "05_03.amc", 20)
+    (tmp_path / "library.json").write_text(text)
+    with pytest.raises(InputError, match=match):
+        load_library(tmp_path)
+
+
+def test_non_sharing_skeleton_refused(tmp_path):
+    src = require_path(CMU)
+    for name in ("05.asf", "60.asf"):
+        shutil.copyfile(src / name, tmp_path / name)
+    _cut_amc(src / "05_03.amc", tmp_path / "05_03.amc", 200)
+    _cut_amc(src / "60_10.amc", tmp_path / "60_10.amc", 50)
+    # Subject "07": subject 60's skeleton with one bone renamed, in ASF and AMC alike.
+    asf = (src / "60.asf").read_text().replace("lhumerus", "lupperarm")
+    (tmp_path / "07.asf").write_text(asf)
+    _cut_amc(src / "60_10.amc", tmp_path / "07_01.amc", 30, rename=("lhumerus", "lupperarm"))
+    with pytest.raises(LibraryError) as err, pytest.warns(LibraryWarning, match="07_01"):
+        load_library(tmp_path)
+    msg = str(err.value)
+    assert "07_01" in msg and "05_03" not in msg and "60_10" not in msg
+    assert "05.asf" in msg and "lupperarm" in msg
+    # Without the odd clip the rest loads, on 05's skeleton (most frames).
+    (tmp_path / "07_01.amc").unlink()
+    lib = load_library(tmp_path)
+    assert lib.reference == "05.asf" and len(lib) == 2
+
+
+def test_empty_and_missing(tmp_path):
+    with pytest.raises(LibraryError, match="no motion clips"):
+        load_library(tmp_path)
+    shutil.copyfile(require_path(CMU) / "05.asf", tmp_path / "05.asf")
+    with pytest.raises(LibraryError, match="no motion clips"):
+        load_library(tmp_path)
+    with pytest.raises(LibraryError, match="not found"):
+        load_library(tmp_path / "nope")
+    _cut_amc(CMU / "60_10.amc", tmp_path / "60_10.amc", 10)
+    with pytest.raises(LibraryError, match=r"60_10\.amc: skeleton file 60\.asf not found"):
+        load_library(tmp_path)
+
+
+def test_corrupt_clip_is_input_error(tmp_path):
+    src = require_path(CMU)
+    shutil.copyfile(src / "05.asf", tmp_path / "05.asf")
+    (tmp_path / "05_03.amc").write_text(":FULLY-SPECIFIED\n:DEGREES\n1\nroot 1 2 x 4 5 6\n")
+    with pytest.raises(InputError, match="05_03.amc"):
+        load_library(tmp_path)
+
+
+# ------------------------------------------------------------ retarget, constructed
+
+
+def _legs(scale_legs: float = 1.0, scale_all: float = 1.0, extra: bool = False) -> Skeleton:
+    names = ["root", "lfemur", "ltibia", "lfoot", "lfoot_end", "rfemur", "rtibia", "rfoot",
+             "rfoot_end", "spine", "head_end"]
+    parents = [-1, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9]
+    leg = scale_legs
+    offsets = np.array([
+        [0, 0, 0], [0.1, 0, 0], [0, -0.45 * leg, 0], [0, -0.4 * leg, 0], [0, 0, 0.1],
+        [-0.1, 0, 0], [0, -0.45 * leg, 0], [0, -0.4 * leg, 0], [0, 0, 0.1],
+        [0, 0.5, 0], [0, 0.2, 0]]) * scale_all
+    rot3 = ("Zrotation", "Xrotation", "Yrotation")
+    channels = [("Xposition", "Yposition", "Zposition", *rot3), rot3, rot3, rot3, (),
+                rot3, rot3, rot3, (), rot3, ()]
+    if extra:  # a moving joint the others lack
+        names.append("tail")
+        parents.append(0)
+        offsets = np.vstack([offsets, [0, 0, -0.3]])
+        channels.append(rot3)
+    return Skeleton(names=tuple(names), parents=np.array(parents), offsets=offsets,
+                    channels=tuple(channels))
+
+
+def _random_motion(sk: Skeleton, n: int = 40, seed: int = 0) -> Motion:
+    rng = np.random.default_rng(seed)
+    rot = quat.from_euler(rng.uniform(-1, 1, (n, sk.n_joints, 3)), "ZXY")
+    rot[:, sk.end_sites] = quat.identity()
+    root = np.cumsum(rng.normal(0, 0.02, (n, 3)), axis=0) + [0.3, 0.9, -1.2]
+    return Motion(skeleton=sk, fps=30, root_positions=root, rotations=rot, name="m")
+
+
+def test_retarget_scales_root_by_leg_ratio():
+    src, tgt = _legs(1.0), _legs(1.5)
+    m = _random_motion(src)
+    out = retarget(m, tgt)
+    assert out.skeleton is tgt and out.fps == 30 and out.name == "m"
+    assert leg_length(src) == pytest.approx(0.85) and leg_length(tgt) == pytest.approx(1.275)
+    np.testing.assert_allclose(out.root_positions, m.root_positions * 1.5)
+    np.testing.assert_array_equal(out.rotations, m.rotations)
+    assert retarget(m, src) is m
+
+
+def test_retarget_uniformly_scaled_body_scales_fk():
+    # A body twice as big doing the same rotations: FK positions exactly double.
+    src, tgt = _legs(), _legs(scale_all=2.0)
+    m = _random_motion(src, seed=3)
+    out = retarget(m, tgt)
+    np.testing.assert_allclose(forward_kinematics(out), 2 * forward_kinematics(m), atol=1e-12)
+
+
+def test_retarget_reorders_joints_by_name():
+    src = _legs()
+    order = [0, 5, 6, 7, 8, 1, 2, 3, 4, 9, 10]  # right leg first
+    parents = [-1, 0, 1, 2, 3, 0, 5, 6, 7, 0, 9]
+    tgt = Skeleton(names=tuple(src.names[i] for i in order), parents=np.array(parents),
+                   offsets=src.offsets[order], channels=tuple(src.channels[i] for i in order))
+    m = _random_motion(src, seed=5)
+    out = retarget(m, tgt)
+    np.testing.assert_allclose(forward_kinematics(out)[:, [order.index(j) for j in range(11)]],
+                               forward_kinematics(m), atol=1e-12)
+
+
+def test_retarget_refuses_other_joint_names():
+    m = _random_motion(_legs(extra=True))
+    with pytest.raises(LibraryError, match="cannot retarget.*tail"):
+        retarget(m, _legs())
+    with pytest.raises(LibraryError, match="lacks: tail"):
+        retarget(_random_motion(_legs()), _legs(extra=True))
