@@ -156,7 +156,7 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                   prior_octaves: float = 1.0, tempo_band: float = 1.4,
                   transition_lambda: float = 100.0, observation_lambda: int = 16,
                   activation_scale: float = 1.0, low_weight: float = 1.5,
-                  downbeats: bool = True) -> Beats:
+                  fps: float = 100.0, downbeats: bool = True) -> Beats:
     """The default tracker (see the module docstring for the steps).
 
     Parameters
@@ -180,6 +180,8 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
         and clipped to (0, 1) to serve as the beat activation.
     low_weight : float
         Low-band weight of the onset envelope.
+    fps : float
+        Frame rate of the analysis (frames per second).
     downbeats : bool
         Also estimate the meter and downbeats.
 
@@ -187,9 +189,12 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     -------
     Beats
     """
+    from .onset import envelope_from_flux, log_spectrogram, spectral_flux
     from .tempo import estimate_tempo, viterbi_beats
 
-    env, fps = onset_envelope(samples, sr, low_weight=low_weight)
+    spec, centres, fps = log_spectrogram(samples, sr, fps=fps)
+    flux = spectral_flux(spec)
+    env = envelope_from_flux(flux, centres, fps, low_weight=low_weight)
     if env.size < 4 or not np.any(env > 0):
         warnings.warn("no onsets found: no beats", UserWarning, stacklevel=3)
         return _empty("default")
@@ -219,31 +224,34 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     strength = env[frames] / emax if emax > 0 else np.zeros(len(frames))
     meter, dbs = 0, np.zeros(0)
     if downbeats and len(times) >= 4:
-        meter, dbs = estimate_downbeats(samples, sr, times)
+        meter, dbs = estimate_downbeats(spec, flux, centres, fps, times)
     return Beats(times=times.astype(float), bpm=bpm, tempo_curve=curve,
                  downbeats=dbs, strength=strength.astype(float), method="default",
                  meter=meter)
 
 
-def estimate_downbeats(samples: np.ndarray, sr: int, beat_times: np.ndarray, *,
-                       meters: tuple[int, ...] = (2, 3, 4)) -> tuple[int, np.ndarray]:
+def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
+                       beat_times: np.ndarray, *, meters: tuple[int, ...] = (2, 3, 4)
+                       ) -> tuple[int, np.ndarray]:
     """Bar length and downbeats from accents at the beats.
 
     For every beat two accent features are measured: the low-band (< 200 Hz) onset
     strength at the beat, and the harmonic change — the cosine distance between the
-    mean log spectrum of the beat interval starting at the beat and of the one before
-    (chords and bass notes tend to change on the first beat of a bar). Both are
-    z-scored and summed. For each bar length ``m`` and phase ``k`` the contrast is the
-    mean accent of beats ``k, k+m, ...`` minus that of the others; the ``(m, k)`` with the
-    largest contrast wins, with 4 preferred unless another length is clearly (10 %)
-    better.
+    mean log spectrum (60 Hz – 2 kHz) of the beat interval starting at the beat and of
+    the one before (chords and bass notes tend to change on the first beat of a bar).
+    Both are z-scored and summed. For each bar length ``m`` and phase ``k`` the contrast
+    is the mean accent of beats ``k, k+m, ...`` minus that of the others; the ``(m, k)``
+    with the largest contrast wins, with 4 preferred unless another length is clearly
+    (10 %) better.
 
     Parameters
     ----------
-    samples : ndarray
-        Mono audio.
-    sr : int
-        Sample rate (Hz).
+    spec, flux : ndarray ``[frames, bands]``
+        Log spectrogram and its spectral flux (:mod:`dancegraph.audio.onset`).
+    centres : ndarray
+        Band centre frequencies (Hz).
+    fps : float
+        Frame rate of ``spec``.
     beat_times : ndarray
         Beat times (s).
     meters : tuple of int
@@ -252,39 +260,30 @@ def estimate_downbeats(samples: np.ndarray, sr: int, beat_times: np.ndarray, *,
     Returns
     -------
     meter : int
-        Beats per bar.
+        Beats per bar (0 with fewer than 4 beats).
     downbeats : ndarray
         Downbeat times (s), a subset of ``beat_times``.
     """
-    from .onset import _HIGH_SPLIT_HZ, _LOW_SPLIT_HZ, onset_bands
+    from .onset import _HIGH_SPLIT_HZ, _LOW_SPLIT_HZ
 
     beat_times = np.asarray(beat_times, dtype=float)
     n = len(beat_times)
-    if n < 4:
-        return 0, np.zeros(0)
-    flux, centres, fps = onset_bands(samples, sr)
     nf = flux.shape[0]
+    if n < 4 or nf == 0:
+        return 0, np.zeros(0)
     bf = np.clip(np.round(beat_times * fps).astype(int), 0, nf - 1)
     low = flux[:, centres < _LOW_SPLIT_HZ].sum(axis=1)
     w = 2
     low_acc = np.array([low[max(0, b - w):b + w + 1].max() for b in bf])
-    # harmonic change: compare mean log-spectrum (flux-free, use the bands' flux energy
-    # proxy) of consecutive beat intervals
-    from .onset import ANALYSIS_SR, HOP, N_FFT, _prepare, _stft_mag, log_filterbank
-
-    y = _prepare(samples, sr)
-    mag = _stft_mag(y, N_FFT, HOP * 2)
-    fb, fc = log_filterbank(ANALYSIS_SR, N_FFT)
-    spec = np.log10(1.0 + mag @ fb)[:, (fc >= 60) & (fc < _HIGH_SPLIT_HZ)]
-    sb = np.clip(np.round(beat_times * fps / 2).astype(int), 0, len(spec) - 1)
-    edges = np.append(sb, len(spec))
-    seg = np.array([spec[a:max(a + 1, b)].mean(axis=0) for a, b in
+    sp = spec[:, (centres >= 60) & (centres < _HIGH_SPLIT_HZ)]
+    edges = np.append(bf, nf)
+    seg = np.array([sp[a:max(a + 1, b)].mean(axis=0) for a, b in
                     zip(edges[:-1], edges[1:], strict=True)])
     seg = seg - seg.mean(axis=1, keepdims=True)
     norm = np.linalg.norm(seg, axis=1) + 1e-9
     cos = np.sum(seg[1:] * seg[:-1], axis=1) / (norm[1:] * norm[:-1])
     change = np.concatenate([[0.0], 1.0 - cos])
-    change[0] = np.median(change[1:]) if n > 1 else 0.0
+    change[0] = np.median(change[1:])
 
     def z(x: np.ndarray) -> np.ndarray:
         s = x.std()

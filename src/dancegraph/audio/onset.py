@@ -3,8 +3,9 @@
 The envelope follows the classic "LogFiltSpecFlux" recipe (Böck, Krebs & Schedl 2012)
 with a SuperFlux-style maximum filter across frequency (Böck & Widmer 2013):
 
-1. mono audio at a fixed analysis rate (22050 Hz), Hann-windowed STFT (2048 samples,
-   hop 220 samples, about 100 frames per second);
+1. mono audio (rates of 44.1 kHz and above decimated by an integer factor to about
+   22 kHz), Hann-windowed STFT of about 46 ms (1024 samples at 22.05 kHz), about 100
+   frames per second;
 2. magnitudes grouped by a triangular filterbank with 12 bands per octave between
    30 Hz and 11 kHz (bands narrower than one FFT bin are merged);
 3. logarithmic compression ``log10(1 + mul * S)``;
@@ -20,12 +21,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["onset_envelope", "onset_bands", "ANALYSIS_SR", "HOP", "N_FFT",
-           "log_filterbank"]
+__all__ = ["onset_envelope", "onset_bands", "log_spectrogram", "spectral_flux",
+           "envelope_from_flux", "log_filterbank", "FPS"]
 
 ANALYSIS_SR = 22050
-N_FFT = 2048
-HOP = 220
+#: Frames per second of the onset envelope.
+FPS = 100.0
+WINDOW_S = 0.046
 _LOW_SPLIT_HZ = 200.0
 _HIGH_SPLIT_HZ = 2000.0
 
@@ -74,9 +76,11 @@ _FB_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _stft_mag(y: np.ndarray, n_fft: int, hop: int) -> np.ndarray:
-    """Magnitude STFT ``[frames, bins]`` with centred frames (zero padding)."""
+    """Magnitude STFT ``[frames, bins]`` (float32) with centred frames (zero padding)."""
+    import scipy.fft
+
     pad = n_fft // 2
-    yp = np.pad(y.astype(np.float32), (pad, pad))
+    yp = np.pad(np.asarray(y, dtype=np.float32), (pad, pad))
     n_frames = 1 + (len(yp) - n_fft) // hop
     if n_frames < 1:
         return np.zeros((0, n_fft // 2 + 1), dtype=np.float32)
@@ -85,55 +89,68 @@ def _stft_mag(y: np.ndarray, n_fft: int, hop: int) -> np.ndarray:
         writeable=False)
     win = np.hanning(n_fft + 1)[:-1].astype(np.float32)
     out = np.empty((n_frames, n_fft // 2 + 1), dtype=np.float32)
-    step = 512
+    step = 1024
     for i in range(0, n_frames, step):
-        out[i:i + step] = np.abs(np.fft.rfft(frames[i:i + step] * win, axis=1))
+        out[i:i + step] = np.abs(scipy.fft.rfft(frames[i:i + step] * win, axis=1))
     return out
 
 
-def _prepare(samples: np.ndarray, sr: int) -> np.ndarray:
-    from .io import resample_audio
-
+def _prepare(samples: np.ndarray, sr: int) -> tuple[np.ndarray, int]:
+    """Mono float32; rates of 44.1 kHz and more are decimated by an integer factor
+    (block mean) to about 22 kHz, which keeps everything below 11 kHz that matters."""
     y = np.asarray(samples, dtype=np.float32)
     if y.ndim == 2:
         y = y.mean(axis=1)
-    if int(sr) != ANALYSIS_SR:
-        y = resample_audio(y, int(sr), ANALYSIS_SR)
-    return y
+    q = int(sr) // ANALYSIS_SR
+    if q >= 2:
+        n = (len(y) // q) * q
+        y = y[:n].reshape(-1, q).mean(axis=1)
+        return y, int(sr) // q if int(sr) % q == 0 else int(round(sr / q))
+    return y, int(sr)
 
 
-def onset_bands(samples: np.ndarray, sr: int, *, mul: float = 1.0,
-                max_bins: int = 3) -> tuple[np.ndarray, np.ndarray, float]:
-    """Per-band log spectral flux.
+def log_spectrogram(samples: np.ndarray, sr: int, *, fps: float = FPS,
+                    mul: float = 1.0) -> tuple[np.ndarray, np.ndarray, float]:
+    """Log-compressed, log-frequency magnitude spectrogram.
 
     Parameters
     ----------
     samples : ndarray
-        Mono ``[N]`` or multichannel ``[N, C]`` audio, full scale ±1.
+        Mono ``[N]`` or ``[N, C]`` audio, full scale ±1.
     sr : int
         Sample rate of ``samples`` (Hz).
+    fps : float
+        Requested frames per second (the hop is rounded to whole samples).
     mul : float
         Compression factor in ``log10(1 + mul * |X|)``.
-    max_bins : int
-        Width (bands) of the maximum filter applied across frequency to the previous
-        frame (SuperFlux vibrato suppression); 1 disables it.
 
     Returns
     -------
-    flux : ndarray, shape ``[frames, bands]``
-        Half-wave rectified log-magnitude increase per band.
+    spec : ndarray, shape ``[frames, bands]``
+        Log magnitudes; frame ``i`` is centred at ``i / fps_out`` seconds.
     centres : ndarray
         Band centre frequencies (Hz).
-    fps : float
-        Frames per second.
+    fps_out : float
+        The exact frame rate.
     """
-    y = _prepare(samples, sr)
-    key = (ANALYSIS_SR, N_FFT)
+    y, rate = _prepare(samples, sr)
+    n_fft = 1 << int(np.round(np.log2(WINDOW_S * rate)))
+    hop = max(1, int(round(rate / fps)))
+    key = (rate, n_fft)
     if key not in _FB_CACHE:
-        _FB_CACHE[key] = log_filterbank(ANALYSIS_SR, N_FFT)
+        _FB_CACHE[key] = log_filterbank(rate, n_fft)
     fb, centres = _FB_CACHE[key]
-    mag = _stft_mag(y, N_FFT, HOP)
+    mag = _stft_mag(y, n_fft, hop)
     spec = np.log10(1.0 + mul * (mag @ fb))
+    return spec, centres, rate / hop
+
+
+def spectral_flux(spec: np.ndarray, *, max_bins: int = 3) -> np.ndarray:
+    """Half-wave rectified increase of ``spec`` over the previous frame, per band.
+
+    ``max_bins`` is the width (bands) of the maximum filter applied across frequency to
+    the previous frame (SuperFlux vibrato suppression); 1 disables it.
+    """
     prev = spec
     if max_bins > 1 and spec.shape[1] >= max_bins:
         from scipy.ndimage import maximum_filter1d
@@ -142,46 +159,24 @@ def onset_bands(samples: np.ndarray, sr: int, *, mul: float = 1.0,
     flux = np.zeros_like(spec)
     if len(spec) > 1:
         flux[1:] = np.maximum(spec[1:] - prev[:-1], 0.0)
-    return flux, centres, ANALYSIS_SR / HOP
+    return flux
 
 
-def onset_envelope(samples: np.ndarray, sr: int, *, low_weight: float = 1.5,
-                   detrend_s: float = 1.0, mul: float = 1.0) -> tuple[np.ndarray, float]:
-    """The default tracker's onset strength curve.
+def onset_bands(samples: np.ndarray, sr: int, *, fps: float = FPS, mul: float = 1.0,
+                max_bins: int = 3) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-band log spectral flux ``[frames, bands]``, band centres (Hz) and fps.
 
-    Parameters
-    ----------
-    samples : ndarray
-        Mono ``[N]`` or ``[N, C]`` audio, full scale ±1.
-    sr : int
-        Sample rate of ``samples`` in Hz (resampled internally to 22050 Hz).
-    low_weight : float
-        Weight of the low band group (< 200 Hz) relative to the mid and high groups.
-    detrend_s : float
-        Length (s) of the moving average subtracted from the curve; 0 disables it.
-    mul : float
-        Log compression factor.
-
-    Returns
-    -------
-    envelope : ndarray of float32, shape ``[frames]``
-        Non-negative onset strength, one value per frame (frame ``i`` is centred at
-        ``i / fps`` seconds). Units are arbitrary but comparable within a song: it is a
-        sum of log-magnitude increases, so louder, sharper attacks give larger values.
-    fps : float
-        Frames per second of ``envelope`` (about 100.2).
-
-    Examples
-    --------
-    >>> sr = 22050
-    >>> y = np.zeros(sr * 2, dtype=np.float32); y[::sr // 2] = 1.0
-    >>> env, fps = onset_envelope(y, sr)
-    >>> round(fps, 1)
-    100.2
+    See :func:`log_spectrogram` and :func:`spectral_flux` for the parameters.
     """
-    flux, centres, fps = onset_bands(samples, sr, mul=mul)
+    spec, centres, fps_out = log_spectrogram(samples, sr, fps=fps, mul=mul)
+    return spectral_flux(spec, max_bins=max_bins), centres, fps_out
+
+
+def envelope_from_flux(flux: np.ndarray, centres: np.ndarray, fps: float, *,
+                       low_weight: float = 1.5, detrend_s: float = 1.0) -> np.ndarray:
+    """Combine per-band flux into one onset curve (steps 5–6 of the module docstring)."""
     if flux.shape[0] == 0:
-        return np.zeros(0, dtype=np.float32), fps
+        return np.zeros(0, dtype=np.float32)
     groups = [centres < _LOW_SPLIT_HZ,
               (centres >= _LOW_SPLIT_HZ) & (centres < _HIGH_SPLIT_HZ),
               centres >= _HIGH_SPLIT_HZ]
@@ -199,7 +194,49 @@ def onset_envelope(samples: np.ndarray, sr: int, *, low_weight: float = 1.5,
 
         size = max(3, int(round(detrend_s * fps)) | 1)
         env = np.maximum(env - uniform_filter1d(env, size=size, mode="nearest"), 0.0)
-    return env.astype(np.float32), float(fps)
+    return env.astype(np.float32)
+
+
+def onset_envelope(samples: np.ndarray, sr: int, *, low_weight: float = 1.5,
+                   detrend_s: float = 1.0, mul: float = 1.0,
+                   fps: float = FPS) -> tuple[np.ndarray, float]:
+    """The default tracker's onset strength curve.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Mono ``[N]`` or ``[N, C]`` audio, full scale ±1.
+    sr : int
+        Sample rate of ``samples`` in Hz (resampled internally to 22050 Hz).
+    low_weight : float
+        Weight of the low band group (< 200 Hz) relative to the mid and high groups.
+    detrend_s : float
+        Length (s) of the moving average subtracted from the curve; 0 disables it.
+    mul : float
+        Log compression factor.
+    fps : float
+        Requested frame rate (frames per second).
+
+    Returns
+    -------
+    envelope : ndarray of float32, shape ``[frames]``
+        Non-negative onset strength, one value per frame (frame ``i`` is centred at
+        ``i / fps`` seconds). Units are arbitrary but comparable within a song: it is a
+        sum of log-magnitude increases, so louder, sharper attacks give larger values.
+    fps : float
+        Frames per second of ``envelope`` (exactly ``sr / hop``, about 100).
+
+    Examples
+    --------
+    >>> sr = 22050
+    >>> y = np.zeros(sr * 2, dtype=np.float32); y[::sr // 2] = 1.0
+    >>> env, fps = onset_envelope(y, sr)
+    >>> round(fps)
+    100
+    """
+    flux, centres, fps = onset_bands(samples, sr, fps=fps, mul=mul)
+    env = envelope_from_flux(flux, centres, fps, low_weight=low_weight, detrend_s=detrend_s)
+    return env, float(fps)
 
 
 def _robust_scale(x: np.ndarray) -> float:

@@ -129,9 +129,20 @@ def _intervals(fps: float, min_bpm: float, max_bpm: float, num_tempi: int | None
 def viterbi_beats(activation: np.ndarray, fps: float, *, min_bpm: float = 55.0,
                   max_bpm: float = 215.0, num_tempi: int | None = 80,
                   transition_lambda: float = 100.0, observation_lambda: int = 16,
-                  tempo_prior: np.ndarray | None = None, correct: bool = True
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """Decode the most likely beat sequence.
+                  correct: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Decode the most likely beat sequence (exact Viterbi on the bar-pointer HMM).
+
+    The state space is that of madmom's ``BeatStateSpace``: (tempo ``i``, position
+    ``p``), ``p = 0 .. L_i - 1``; the observation is ``log(a_t)`` in the beat region
+    (``p < L_i / observation_lambda``) and ``log((1 - a_t) / (observation_lambda - 1))``
+    elsewhere. Inside a beat the path is deterministic, so the Viterbi recursion only
+    needs the score ``B[t, j]`` of *starting a beat* of tempo ``j`` at frame ``t``::
+
+        B[t, j] = obs_beat[t] + max_i (B[t - L_i, i] + O_i(t - L_i, t) + log A[i, j])
+
+    with ``O_i`` the (cumulative-sum) observation score of the frames in between. Since
+    ``L_i >= min L``, a block of ``min L`` frames depends only on earlier blocks and is
+    computed at once (numpy over frames x tempi x tempi), which is exact and fast.
 
     Parameters
     ----------
@@ -147,83 +158,94 @@ def viterbi_beats(activation: np.ndarray, fps: float, *, min_bpm: float = 55.0,
         Tempo-change stiffness: higher values make tempo changes less likely.
     observation_lambda : int
         The first ``1 / observation_lambda`` of each beat is the "beat" region.
-    tempo_prior : ndarray, optional
-        Log-prior added to the initial state of each tempo (length = number of
-        intervals); default uniform.
     correct : bool
-        Move each beat to the activation maximum inside its beat region.
+        Move each beat to the activation maximum within half a beat region around it.
 
     Returns
     -------
     frames : ndarray of int
-        Beat frame indices.
+        Beat frame indices, increasing.
     intervals : ndarray of int
         The beat interval (frames) of the tempo state at each beat.
+
+    Examples
+    --------
+    >>> act = np.full(500, 0.05); act[10::50] = 0.9
+    >>> f, iv = viterbi_beats(act, 100.0, min_bpm=80, max_bpm=160)
+    >>> f[:3].tolist(), int(iv[1])
+    ([10, 60, 110], 50)
     """
     act = np.clip(np.asarray(activation, dtype=np.float64), 1e-6, 1 - 1e-6)
     T = len(act)
     iv = _intervals(fps, min_bpm, max_bpm, num_tempi)
     n_t = len(iv)
-    first = np.concatenate([[0], np.cumsum(iv)[:-1]])
-    last = first + iv - 1
-    S = int(iv.sum())
-    tempo_of = np.repeat(np.arange(n_t), iv)
-    pos = np.arange(S) - first[tempo_of]
-    beat_region = pos < np.maximum(1, iv[tempo_of] / observation_lambda)
-    beat_idx = np.nonzero(beat_region)[0]
-    # tempo transitions at beat boundaries
+    if T == 0:
+        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+    region = np.maximum(1, np.floor(iv / observation_lambda).astype(int))
     ratio = iv[None, :] / iv[:, None]
     logA = -transition_lambda * np.abs(ratio - 1.0)
     logA = logA - np.log(np.exp(logA).sum(axis=1, keepdims=True))
     lb = np.log(act)
     ln = np.log((1.0 - act) / (observation_lambda - 1))
-    delta = np.full(S, -np.log(S))
-    if tempo_prior is not None:
-        delta = delta + np.asarray(tempo_prior, dtype=np.float64)[tempo_of]
-    delta = delta + ln[0]
-    delta[beat_idx] += lb[0] - ln[0]
-    bp = np.zeros((T, n_t), dtype=np.int16)
-    new = np.empty(S)
-    for t in range(1, T):
-        new[1:] = delta[:-1]
-        cand = delta[last][:, None] + logA
-        arg = np.argmax(cand, axis=0)
-        new[first] = cand[arg, np.arange(n_t)]
-        bp[t] = arg
-        new += ln[t]
-        new[beat_idx] += lb[t] - ln[t]
-        delta, new = new, delta
-    # backtrack
-    s = int(np.argmax(delta))
-    path = np.empty(T, dtype=np.int64)
-    is_first = np.zeros(S, dtype=bool)
-    is_first[first] = True
-    for t in range(T - 1, -1, -1):
-        path[t] = s
-        if t == 0:
-            break
-        if is_first[s]:
-            s = int(last[bp[t, tempo_of[s]]])
-        else:
-            s -= 1
-    ppos = pos[path]
-    starts = np.nonzero(ppos == 0)[0]
-    if len(starts) == 0:
+    d = lb - ln
+    # C[k] = sum of the first k frames
+    Cn = np.concatenate([[0.0], np.cumsum(ln)])
+    Cd = np.concatenate([[0.0], np.cumsum(d)])
+    S = float(iv.sum())
+    neg = -np.inf
+    B = np.full((T, n_t), neg)
+    bp = np.full((T, n_t), -1, dtype=np.int16)
+    # a first beat at frame t: the path started mid-beat at frame 0 (uniform prior over
+    # the S states), spending frames 0 .. t-1 outside the beat region
+    t_all = np.arange(T)
+    init = -np.log(S) + Cn[t_all][:, None] + lb[:, None]
+    init = np.where(t_all[:, None] < iv[None, :], init, neg)
+    Lmin = int(iv.min())
+    for t0 in range(0, T, Lmin):
+        t1 = min(T, t0 + Lmin)
+        tt = np.arange(t0, t1)
+        s = tt[:, None] - iv[None, :]                     # previous beat start [nb, n_t]
+        ok = s >= 0
+        sc = np.where(ok, s, 0)
+        # frames s+1 .. t-1: beat region s+1 .. s+region-1, the rest outside
+        o = (Cn[tt][:, None] - Cn[sc + 1]) + (Cd[np.minimum(sc + region[None, :], tt[:, None])]
+                                             - Cd[sc + 1])
+        prev = np.where(ok, B[sc, np.arange(n_t)[None, :]] + o, neg)     # [nb, n_t(i)]
+        cand = prev[:, :, None] + logA[None, :, :]                          # [nb, i, j]
+        arg = np.argmax(cand, axis=1)                                       # [nb, j]
+        best = np.take_along_axis(cand, arg[:, None, :], axis=1)[:, 0, :] + lb[tt][:, None]
+        ini = init[t0:t1]
+        use_init = ini >= best
+        B[t0:t1] = np.where(use_init, ini, best)
+        bp[t0:t1] = np.where(use_init, -1, arg)
+    # the path ends inside a beat that started at s (tempo i), frames s+1 .. T-1 after it
+    best_score, best_s, best_i = neg, -1, -1
+    for i in range(n_t):
+        s0 = max(0, T - int(iv[i]))
+        ss = np.arange(s0, T)
+        o = (Cn[T] - Cn[ss + 1]) + (Cd[np.minimum(ss + region[i], T)] - Cd[ss + 1])
+        v = B[ss, i] + o
+        k = int(np.argmax(v))
+        if v[k] > best_score:
+            best_score, best_s, best_i = float(v[k]), int(ss[k]), i
+    if best_s < 0:
         return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-    ints = iv[tempo_of[path[starts]]]
+    starts, tempi = [], []
+    t, i = best_s, best_i
+    while t >= 0 and i >= 0:
+        starts.append(t)
+        tempi.append(i)
+        j = int(bp[t, i])
+        if j < 0:
+            break
+        t, i = t - int(iv[j]), j
+    starts_a = np.asarray(starts[::-1], dtype=int)
+    ints = iv[np.asarray(tempi[::-1], dtype=int)]
     if correct:
-        inb = beat_region[path]
-        out = []
-        for b in starts:
-            e = b
-            while e + 1 < T and inb[e + 1] and ppos[e + 1] != 0:
-                e += 1
-            lo = b
-            # also look back a little (symmetric window) for the activation peak
-            w = e - b
-            lo = max(0, b - w)
-            out.append(lo + int(np.argmax(act[lo:e + 1])))
-        frames = np.asarray(out, dtype=int)
-    else:
-        frames = starts
-    return frames, ints
+        out = np.empty(len(starts_a), dtype=int)
+        for k, (b, L) in enumerate(zip(starts_a, ints, strict=True)):
+            w = max(1, int(L // observation_lambda))
+            lo, hi = max(0, b - w), min(T, b + w + 1)
+            out[k] = lo + int(np.argmax(act[lo:hi]))
+        starts_a = np.maximum.accumulate(out)
+    return starts_a, ints
