@@ -35,7 +35,8 @@ VENDOR_FILES: dict[str, str] = {
     "OrbitControls.js": "examples/jsm/controls/OrbitControls.js",
 }
 
-INSTALL_HINT = "run `python -m dancegraph.web.assets` (needs node/npm) or `dancegraph serve --install-assets`"
+INSTALL_HINT = ("run `python -m dancegraph.web.assets` (needs node/npm) "
+                "or `dancegraph serve --install-assets`")
 
 
 def vendor_dir() -> Path:
