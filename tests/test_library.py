@@ -291,3 +291,22 @@ def test_retarget_refuses_other_joint_names():
         retarget(m, _legs())
     with pytest.raises(LibraryError, match="lacks: tail"):
         retarget(_random_motion(_legs()), _legs(extra=True))
+
+
+def test_bvh_clips(tmp_path):
+    src = require_path(CMU.parent / "bvh" / "cmu_60_10_daz.bvh")
+    shutil.copyfile(src, tmp_path / "daz.bvh")
+    lib = load_library(tmp_path)
+    assert lib.fps_sources == ["header"] and lib.clip("daz").fps == 120.0  # the header's rate
+    assert lib.reference == "daz.bvh" and lib.skeleton_files == {}
+    assert lib.sha256 == [data.sha256_file(src)]
+    (tmp_path / "library.json").write_text('{"clips": [{"file": "daz.bvh", "fps": 60}]}')
+    lib = load_library(tmp_path)
+    assert lib.clip("daz").fps == 60.0 and lib.clip("daz").n_frames == 1198
+
+    # A CMU clip (ASF bone names) next to the DAZ BVH (hip/lThigh/...): the BVH has the
+    # most frames, so it is the reference and the AMC clip is refused by name.
+    shutil.copyfile(CMU / "05.asf", tmp_path / "05.asf")
+    _cut_amc(CMU / "05_03.amc", tmp_path / "05_03.amc", 100)
+    with pytest.raises(LibraryError, match=r"1 clip\(s\) do not share .* daz\.bvh .*: 05_03"):
+        load_library(tmp_path)

@@ -144,36 +144,16 @@ class Library:
 
 # ------------------------------------------------------------------------ retarget
 
-# Leg joint names per convention: (hip, ankle) for left and right; the joint *at*
-# the hip and the joint *at* the ankle. Used when motion.joints is unavailable.
-_LEG_NAMES = (
-    (("lfemur", "lfoot"), ("rfemur", "rfoot")),                  # CMU ASF
-    (("LeftUpLeg", "LeftFoot"), ("RightUpLeg", "RightFoot")),    # common BVH
-    (("lThigh", "lFoot"), ("rThigh", "rFoot")),                  # DAZ
-    (("LeftHip", "LeftAnkle"), ("RightHip", "RightAnkle")),
-)
-
-
 def _leg_joints(skeleton: Skeleton) -> list[tuple[int, int]]:
-    """(hip, ankle) joint index pairs of the legs found in ``skeleton``."""
-    pairs: list[tuple[int, int]] = []
-    try:
-        from .joints import find_joints
-    except ImportError:  # pragma: no cover - joints.py is part of the package
-        find_joints = None
-    if find_joints is not None:
-        roles = find_joints(skeleton)
-        for side in ("left", "right"):
-            h, a = roles.get(f"{side}_hip"), roles.get(f"{side}_ankle")
-            if h is not None and a is not None:
-                pairs.append((int(h), int(a)))
-        if pairs:
-            return pairs
-    names = {n: i for i, n in enumerate(skeleton.names)}
-    for convention in _LEG_NAMES:
-        found = [(names[h], names[a]) for h, a in convention if h in names and a in names]
-        if found:
-            return found
+    """(hip, ankle) joint index pairs of the legs found in ``skeleton`` (by role)."""
+    from .joints import find_joints
+
+    roles = find_joints(skeleton)
+    pairs = []
+    for side in ("left", "right"):
+        h, a = roles.get(f"{side}_hip"), roles.get(f"{side}_ankle")
+        if h is not None and a is not None:
+            pairs.append((int(h), int(a)))
     return pairs
 
 
