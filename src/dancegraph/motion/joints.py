@@ -53,7 +53,8 @@ def find_joints(skeleton: Skeleton) -> dict[str, int]:
         Keys among ``hips``, ``left_hip``, ``right_hip``, ``left_knee``,
         ``right_knee``, ``left_ankle``, ``right_ankle``, ``left_toe``, ``right_toe``,
         ``head``, ``left_hand``, ``right_hand``; roles that cannot be found are absent.
-        ``hips`` falls back to the root joint (index 0).
+        ``hips`` falls back to the root joint (index 0); a missing toe falls back to
+        the ankle's only child when that is an end site (DAZ ``lFoot`` → its End Site).
 
     Examples
     --------
@@ -79,4 +80,10 @@ def find_joints(skeleton: Skeleton) -> dict[str, int]:
                 if key in index:
                     out[f"{side}_{part}"] = index[key]
                     break
+    for side in ("left", "right"):
+        ankle = out.get(f"{side}_ankle")
+        if f"{side}_toe" not in out and ankle is not None:
+            kids = skeleton.children(ankle)
+            if len(kids) == 1 and not skeleton.children(kids[0]):
+                out[f"{side}_toe"] = kids[0]  # e.g. DAZ lFoot -> its End Site
     return {r: out[r] for r in ROLES if r in out}

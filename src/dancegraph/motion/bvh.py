@@ -1,0 +1,547 @@
+"""BVH (Biovision Hierarchy) files: :func:`read_bvh` and :func:`save_bvh`.
+
+Reading
+-------
+* Any rotation channel order per joint (``Zrotation Xrotation Yrotation`` means
+  R = Rz · Rx · Ry), 1–3 rotation and 0–3 position channels on any joint, End Sites,
+  tabs, CRLF, numbers like ``.0083333``, trailing blank lines.
+* Position channels give the joint's *absolute* local position (they replace the
+  OFFSET, as Blender and pybvh read the root). A non-root joint's translation is
+  folded into its offset as its mean over the clip (a ``UserWarning`` says so when
+  it varies by more than 1e-4 of the skeleton height); dancegraph's data model has
+  root translation only.
+* **Up axis** (``up=None``): if the hips and an ankle or toe are found by name
+  (:func:`~dancegraph.motion.joints.find_joints`), the up axis is whichever of Y and
+  Z the rest-pose vector from the ankles to the hips lies along most; otherwise the
+  one of Y and Z along which the rest skeleton is tallest. Z-up data is rotated by
+  -90° about X into dancegraph's Y-up frame (``(x, y, z) → (x, z, -y)``), and the
+  skeleton remembers ``up="z"``.
+* **Unit** (``unit="auto"``, the default): the rest-pose height ``h`` along the up
+  axis, in file units, is compared with a 1.7 m person: the unit is the one of metre,
+  centimetre, millimetre, inch and the CMU Acclaim unit (1/0.45 inch) that brings
+  ``h`` nearest to 1.7 m on a log scale. A number gives metres per file unit.
+* ``fps`` overrides ``Frame Time``; a frame time within 0.01 % of a whole frame rate
+  is snapped to it (``0.0083333`` → 120 fps).
+
+Writing
+-------
+:func:`save_bvh` writes the skeleton's unit, up axis and channel orders, so
+read → write → read reproduces FK positions and rotations to about 1e-9.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import warnings
+from itertools import chain
+from pathlib import Path
+
+import numpy as np
+
+from .._util import atomic_path
+from ..errors import InputError
+from . import quat
+from .asfamc import _read_text
+from .skeleton import Motion, Skeleton
+
+__all__ = ["read_bvh", "parse_bvh", "save_bvh", "format_bvh", "auto_unit", "UNITS"]
+
+UNITS = {"metre": 1.0, "centimetre": 0.01, "millimetre": 0.001, "inch": 0.0254,
+         "acclaim": 0.0254 / 0.45}
+_CHANNELS = {f"{a}{k}": (k, "XYZ".index(a)) for a in "XYZ" for k in ("position", "rotation")}
+_CHANNEL_FIX = {c.lower(): c for c in _CHANNELS}
+# Z-up → Y-up: -90° about X.
+_Z_TO_Y = np.array([math.cos(-math.pi / 4), math.sin(-math.pi / 4), 0.0, 0.0])
+_MOTION_RE = re.compile(r"^[ \t]*MOTION[ \t]*\r?$", re.M)
+
+
+def auto_unit(height: float) -> float:
+    """Metres per file unit for a rest skeleton ``height`` file units tall.
+
+    The candidate (metre, centimetre, millimetre, inch, Acclaim 1/0.45 inch) that
+    makes the height closest to 1.7 m in log ratio.
+
+    Examples
+    --------
+    >>> auto_unit(170.0), auto_unit(1.8), auto_unit(68.0)
+    (0.01, 1.0, 0.0254)
+    """
+    if not height > 0 or not math.isfinite(height):
+        return 1.0
+    return min(UNITS.values(), key=lambda u: abs(math.log(height * u / 1.7)))
+
+
+class _Tokens:
+    """Header tokens with their line numbers."""
+
+    def __init__(self, header: str, path: str) -> None:
+        self.toks: list[tuple[str, int]] = []
+        for ln, line in enumerate(header.splitlines(), 1):
+            for t in line.split():
+                if len(t) > 1 and ("{" in t or "}" in t):
+                    for part in re.split(r"([{}])", t):
+                        if part:
+                            self.toks.append((part, ln))
+                else:
+                    self.toks.append((t, ln))
+        self.i = 0
+        self.path = path
+        self.last_line = max(1, header.count("\n") + 1)
+
+    def next(self, what: str) -> tuple[str, int]:
+        if self.i >= len(self.toks):
+            raise InputError(f"unexpected end of HIERARCHY, expected {what}", path=self.path,
+                             line=self.last_line)
+        t = self.toks[self.i]
+        self.i += 1
+        return t
+
+    def expect(self, word: str) -> int:
+        t, ln = self.next(repr(word))
+        if t != word:
+            raise InputError(f"expected {word!r}, found {t[:40]!r}", path=self.path, line=ln)
+        return ln
+
+    def number(self, what: str) -> float:
+        t, ln = self.next(what)
+        try:
+            v = float(t)
+        except ValueError:
+            raise InputError(f"{what}: not a number: {t[:40]!r}", path=self.path,
+                             line=ln) from None
+        if not math.isfinite(v):
+            raise InputError(f"{what}: NaN or infinite value", path=self.path, line=ln)
+        return v
+
+
+def _parse_hierarchy(tk: _Tokens):
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    path = tk.path
+    t, ln = tk.next("'HIERARCHY'")
+    if t != "HIERARCHY":
+        raise InputError(f"not a BVH file: expected 'HIERARCHY', found {t[:40]!r}", path=path,
+                         line=ln)
+    t, ln = tk.next("'ROOT'")
+    if t != "ROOT":
+        raise InputError(f"expected 'ROOT', found {t[:40]!r}", path=path, line=ln)
+
+    def node(name: str, parent: int, line: int, end_site: bool) -> None:
+        if name in names:
+            raise InputError(f"duplicate joint name {name!r}", path=path, line=line)
+        j = len(names)
+        names.append(name)
+        parents.append(parent)
+        tk.expect("{")
+        tk.expect("OFFSET")
+        offsets.append([tk.number("OFFSET") for _ in range(3)])
+        chans: tuple[str, ...] = ()
+        if not end_site:
+            tk.expect("CHANNELS")
+            cline = tk.toks[tk.i - 1][1]
+            n = tk.number("channel count")
+            if n != int(n) or not 0 <= n <= 6:
+                raise InputError(f"bad channel count {n:g}", path=path, line=cline)
+            got = []
+            for _ in range(int(n)):
+                c, cl = tk.next("a channel name")
+                fixed = _CHANNEL_FIX.get(c.lower())
+                if fixed is None:
+                    raise InputError(f"unknown channel {c[:40]!r} (CHANNELS {int(n)} expects "
+                                     f"{int(n)} names)", path=path, line=cl)
+                got.append(fixed)
+            if len(set(got)) != len(got):
+                raise InputError("a channel is listed twice", path=path, line=cline)
+            chans = tuple(got)
+        channels.append(chans)
+        while True:
+            t, tl = tk.next(f"'}}' closing {name!r} (opened at line {line})")
+            if t == "}":
+                return
+            if end_site:
+                raise InputError(f"expected '}}' closing the End Site of {names[parent]!r},"
+                                 f" found {t[:40]!r}", path=path, line=tl)
+            if t == "JOINT":
+                cname, cl = tk.next("a joint name")
+                node(cname, j, cl, False)
+            elif t == "End":
+                t2, l2 = tk.next("'Site'")
+                if t2 != "Site":
+                    raise InputError(f"expected 'End Site', found 'End {t2[:30]}'", path=path,
+                                     line=l2)
+                base = f"{name}_end"
+                ename, k = base, 2
+                while ename in names:
+                    ename, k = f"{base}{k}", k + 1
+                node(ename, j, tl, True)
+            else:
+                raise InputError(f"expected JOINT, End Site or '}}' in {name!r}, found "
+                                 f"{t[:40]!r}", path=path, line=tl)
+
+    rname, rl = tk.next("the root joint name")
+    node(rname, -1, rl, False)
+    if tk.i < len(tk.toks):
+        t, ln = tk.toks[tk.i]
+        raise InputError(f"unexpected {t[:40]!r} after the root joint (a second ROOT or "
+                         "an extra '}'?)", path=path, line=ln)
+    return names, parents, np.array(offsets, dtype=np.float64), channels
+
+
+def _motion_header(lines: list[str], first: int, path: str) -> tuple[int, float, int]:
+    """Parse ``Frames:`` and ``Frame Time:``; returns (frames, frame time, data start)."""
+    vals: dict[str, str] = {}
+    i = first
+    for key in ("frames:", "frame time:"):
+        while i < len(lines) and not lines[i].strip():
+            i += 1
+        if i >= len(lines):
+            raise InputError(f"truncated MOTION section: no {key.capitalize()!r} line",
+                             path=path, line=len(lines))
+        s = lines[i].strip()
+        if not s.lower().startswith(key):
+            raise InputError(f"expected {key.capitalize()!r}, found {s[:40]!r}", path=path,
+                             line=i + 1)
+        vals[key] = s[len(key):].strip()
+        i += 1
+    try:
+        n = int(vals["frames:"])
+    except ValueError:
+        raise InputError(f"Frames: not a whole number: {vals['frames:'][:40]!r}", path=path,
+                         line=first + 1) from None
+    try:
+        ft = float(vals["frame time:"])
+    except ValueError:
+        ft = float("nan")
+    if n < 0:
+        raise InputError("Frames: negative", path=path, line=first + 1)
+    return n, ft, i
+
+
+def _locate_bad(rows: list[str], start: int, width: int, path: str) -> None:
+    """Raise an InputError naming the first bad data line."""
+    for k, line in enumerate(rows):
+        tok = line.split()
+        if len(tok) != width:
+            raise InputError(f"frame {k + 1} has {len(tok)} values, expected {width} channels",
+                             path=path, line=start + k + 1)
+        for t in tok:
+            try:
+                v = float(t)
+            except ValueError:
+                raise InputError(f"frame {k + 1}: not a number: {t[:40]!r}", path=path,
+                                 line=start + k + 1) from None
+            if not math.isfinite(v):
+                raise InputError(f"frame {k + 1}: NaN or infinite value {t!r}", path=path,
+                                 line=start + k + 1)
+    raise InputError("malformed MOTION data", path=path, line=start + 1)  # pragma: no cover
+
+
+# q · e_axis for a pure axis quaternion e_axis = (0, e): a signed permutation of q.
+_PERM = np.array([[1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+_SIGN = np.array([[-1.0, 1, 1, -1], [-1.0, -1, 1, 1], [-1.0, 1, -1, 1]])
+
+
+def _euler_quats(angles: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """``q = R_axes[0] · R_axes[1] · R_axes[2]`` for angles ``[F, J, 3]`` (radians).
+
+    ``axes[j, k]`` is 0, 1 or 2 (X, Y, Z). Each step multiplies by an axis rotation
+    ``cos(a/2) + sin(a/2) e`` in closed form, vectorised over frames and joints.
+    """
+    f, j, _ = angles.shape
+    half = 0.5 * angles
+    c, s = np.cos(half), np.sin(half)
+    cols = np.arange(j)
+    q = np.zeros((f, j, 4))
+    q[:, :, 0] = c[:, :, 0]
+    q[:, cols, 1 + axes[:, 0]] = s[:, :, 0]
+    for k in (1, 2):
+        perm, sign = _PERM[axes[:, k]], _SIGN[axes[:, k]]
+        qe = q[:, cols[:, None], perm] * sign
+        q = q * c[:, :, k, None] + qe * s[:, :, k, None]
+    return q
+
+
+def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
+              unit: float | str | None = "auto", up: str | None = None,
+              name: str = "") -> Motion:
+    """Build a :class:`Motion` from BVH text (see :func:`read_bvh`)."""
+    m = _MOTION_RE.search(text)
+    if m is None:
+        if not text.lstrip().startswith("HIERARCHY"):
+            raise InputError("not a BVH file: no HIERARCHY", path=path, line=1)
+        raise InputError("truncated file: no MOTION section", path=path,
+                         line=text.count("\n") + 1)
+    header = text[:m.start()]
+    motion_line = header.count("\n") + 1
+    names, parents, offsets, channels = _parse_hierarchy(_Tokens(header, path))
+    lines = text[m.end():].split("\n")
+    n, ft, start = _motion_header(lines, 1, path)
+    start_line = motion_line + start
+    if fps is None:
+        if not (ft > 0 and math.isfinite(ft)):
+            raise InputError(f"bad Frame Time {ft!r} (pass fps= to override)", path=path,
+                             line=start_line - 1)
+        rate = 1.0 / ft
+        if abs(rate - round(rate)) <= 1e-4 * rate:
+            rate = float(round(rate))
+    else:
+        rate = float(fps)
+    rows = lines[start:]
+    while rows and not rows[-1].strip():
+        rows.pop()
+    width = sum(len(c) for c in channels)
+    if len(rows) < n:
+        raise InputError(f"truncated MOTION section: Frames: {n} but {len(rows)} frame lines",
+                         path=path, line=start_line + len(rows))
+    if len(rows) > n:
+        raise InputError(f"Frames: {n} but more frame lines follow", path=path,
+                         line=start_line + n)
+    if n and width:
+        split = list(map(str.split, rows))
+        counts = np.fromiter(map(len, split), np.int64, n)
+        data = None
+        if np.all(counts == width):
+            try:
+                data = np.array(list(map(float, chain.from_iterable(split))))
+            except ValueError:
+                data = None
+        if data is None or not np.isfinite(data).all():
+            _locate_bad(rows, start_line - 1, width, path)
+        data = data.reshape(n, width)
+    else:
+        if width == 0 and any(r.strip() for r in rows):
+            _locate_bad(rows, start_line - 1, width, path)
+        data = np.zeros((n, width))
+    return _build(names, parents, offsets, channels, data, rate, unit, up, path, name)
+
+
+def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) -> Motion:
+    from .joints import find_joints
+
+    n = data.shape[0]
+    j_count = len(names)
+    parents = np.array(parents)
+    col, c0 = [], 0
+    for ch in channels:
+        col.append(c0)
+        c0 += len(ch)
+    # Positions: channel values replace the offset (file units).
+    root_file = np.broadcast_to(offsets[0], (n, 3)).copy()
+    offsets = offsets.copy()
+    moving: list[str] = []
+    drift = 0.0
+    for j, ch in enumerate(channels):
+        pos = [(c0, _CHANNELS[c][1]) for c0, c in enumerate(ch, col[j]) if c.endswith("position")]
+        if not pos:
+            continue
+        t = np.broadcast_to(offsets[j], (n, 3)).copy()
+        for c, ax in pos:
+            t[:, ax] = data[:, c]
+        if j == 0:
+            root_file = t
+        elif n:
+            offsets[j] = t.mean(axis=0)
+            dev = float(np.abs(t - offsets[j]).max())
+            if dev > 0:
+                moving.append(names[j])
+                drift = max(drift, dev)
+    # Rotations, all joints at once.
+    axes = np.zeros((j_count, 3), dtype=np.int64)
+    angles = np.zeros((n, j_count, 3))
+    for j, ch in enumerate(channels):
+        rot = [(c, _CHANNELS[ch_][1]) for c, ch_ in enumerate(ch, col[j])
+               if ch_.endswith("rotation")]
+        for k, (c, ax) in enumerate(rot):
+            axes[j, k] = ax
+            angles[:, j, k] = data[:, c]
+    rot = _euler_quats(np.deg2rad(angles), axes)
+    sk = Skeleton(names=tuple(names), parents=parents, offsets=offsets,
+                  channels=tuple(channels), unit=1.0, up="y")
+    rest = sk.rest_positions()
+    if up is None:
+        roles = find_joints(sk)
+        feet = [roles[r] for r in ("left_ankle", "right_ankle", "left_toe", "right_toe")
+                if r in roles]
+        if feet and roles.get("hips", 0) not in feet:
+            d = rest[roles["hips"]] - rest[feet].mean(axis=0)
+            up = "z" if abs(d[2]) > abs(d[1]) else "y"
+        else:
+            ext = rest.max(axis=0) - rest.min(axis=0) if len(rest) else np.zeros(3)
+            up = "z" if ext[2] > ext[1] else "y"
+    if up not in ("y", "z"):
+        raise InputError(f"up must be 'y' or 'z', got {up!r}", path=path)
+    height_file = float(np.ptp(rest[:, 1 if up == "y" else 2])) if len(rest) else 0.0
+    if unit is None or unit == "auto":
+        u = auto_unit(height_file)
+    elif isinstance(unit, str):
+        raise InputError(f"unit must be a number (metres per file unit) or 'auto', "
+                         f"got {unit!r}", path=path)
+    else:
+        u = float(unit)
+        if not (u > 0 and math.isfinite(u)):
+            raise InputError(f"unit must be positive, got {unit!r}", path=path)
+    if moving and drift > 1e-4 * height_file:
+        warnings.warn(f"{path}: translation channels of {', '.join(moving[:3])} vary; "
+                      "they are replaced by their mean offset", UserWarning, stacklevel=3)
+    offsets_m = offsets * u
+    root_m = root_file * u
+    if up == "z":
+        offsets_m = quat.qrot(_Z_TO_Y, offsets_m)
+        root_m = quat.qrot(_Z_TO_Y, root_m)
+        rot = quat.qmul(quat.qmul(_Z_TO_Y, rot), quat.qconj(_Z_TO_Y))
+    end = np.array([len(c) == 0 for c in channels])
+    rot[:, end] = quat.identity()
+    sk = Skeleton(names=tuple(names), parents=parents, offsets=offsets_m,
+                  channels=tuple(channels), unit=u, up=up)
+    return Motion(skeleton=sk, fps=rate, root_positions=root_m, rotations=rot, name=name)
+
+
+def read_bvh(path: str | os.PathLike[str], *, fps: float | None = None,
+             unit: float | str | None = "auto", up: str | None = None) -> Motion:
+    """Read a BVH file.
+
+    Parameters
+    ----------
+    path : path-like
+    fps : float, optional
+        Frames per second, overriding the file's ``Frame Time``.
+    unit : float or "auto"
+        Metres per file unit; ``"auto"`` (or None) infers it from the rest height
+        (see the module docstring: the nearest of m, cm, mm, inch, 1/0.45 inch to a
+        1.7 m person).
+    up : {"y", "z"}, optional
+        The file's up axis; default: detected from the rest pose.
+
+    Returns
+    -------
+    Motion
+        Y up, metres; ``skeleton.unit``, ``skeleton.up`` and ``skeleton.channels``
+        record the file's layout for :func:`save_bvh`.
+
+    Examples
+    --------
+    >>> m = read_bvh("cmu_60_10_daz.bvh", fps=60)     # doctest: +SKIP
+    >>> m.n_frames                                     # doctest: +SKIP
+    1198
+    """
+    if fps is not None and not (float(fps) > 0 and math.isfinite(float(fps))):
+        raise InputError(f"fps must be positive, got {fps}", path=path)
+    text = _read_text(path)
+    return parse_bvh(text, path=os.fspath(path), fps=fps, unit=unit, up=up,
+                     name=Path(path).stem)
+
+
+def _write_channels(sk: Skeleton) -> list[tuple[str, ...]]:
+    """The channel layout to write: the skeleton's, completed where it cannot hold
+    the motion (root without position channels, joints with < 3 rotation channels)."""
+    out = []
+    for j, ch in enumerate(sk.channels):
+        if sk.end_sites[j]:
+            out.append(())
+            continue
+        rot = [c for c in ch if c.endswith("rotation")]
+        if len(rot) < 3:
+            missing = [f"{a}rotation" for a in "ZXY" if f"{a}rotation" not in rot]
+            ch = tuple(ch) + tuple(missing)
+        if j == 0 and not any(c.endswith("position") for c in ch):
+            ch = ("Xposition", "Yposition", "Zposition") + tuple(ch)
+        out.append(tuple(ch))
+    return out
+
+
+def _fmt(v: float) -> str:
+    s = f"{v:.9g}"
+    return "0" if s == "-0" else s
+
+
+def format_bvh(motion: Motion) -> str:
+    """The BVH text of ``motion`` (see :func:`save_bvh`)."""
+    sk = motion.skeleton
+    u = sk.unit if sk.unit > 0 else 1.0
+    offsets = sk.offsets / u
+    root = motion.root_positions / u
+    rot = motion.rotations
+    if sk.up == "z":
+        inv = quat.qconj(_Z_TO_Y)
+        offsets = quat.qrot(inv, offsets)
+        root = quat.qrot(inv, root)
+        rot = quat.qmul(quat.qmul(inv, rot), _Z_TO_Y)
+    chans = _write_channels(sk)
+    kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
+    for j in range(1, sk.n_joints):
+        kids[sk.parents[j]].append(j)
+    out = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        if not chans[j] and not kids[j]:
+            out.append(f"{ind}End Site")
+        else:
+            out.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {sk.names[j]}")
+        out.append(ind + "{")
+        out.append(f"{ind}\tOFFSET {' '.join(_fmt(v) for v in offsets[j])}")
+        if chans[j] or kids[j]:
+            ch = chans[j] or ("Zrotation", "Xrotation", "Yrotation")
+            chans[j] = ch
+            out.append(f"{ind}\tCHANNELS {len(ch)} {' '.join(ch)}")
+        for c in kids[j]:
+            emit(c, depth + 1)
+        out.append(ind + "}")
+
+    emit(0, 0)
+    n = motion.n_frames
+    cols = []
+    for j, ch in enumerate(chans):
+        if not ch:
+            continue
+        rch = [c for c in ch if c.endswith("rotation")]
+        order = "".join(c[0] for c in rch)
+        eul = np.rad2deg(quat.to_euler(rot[:, j], order)) if n else np.zeros((0, 3))
+        pos = root if j == 0 else np.broadcast_to(offsets[j], (n, 3))
+        k = 0
+        for c in ch:
+            if c.endswith("rotation"):
+                cols.append(eul[:, k])
+                k += 1
+            else:
+                cols.append(pos[:, "XYZ".index(c[0])])
+    data = np.stack(cols, axis=1) if cols else np.zeros((n, 0))
+    out.append("MOTION")
+    out.append(f"Frames: {n}")
+    out.append(f"Frame Time: {1.0 / motion.fps:.8f}")
+    row = " ".join(["%.6f"] * data.shape[1])
+    out.extend(row % tuple(r) for r in data.tolist())
+    return "\n".join(out) + "\n"
+
+
+def save_bvh(motion: Motion, path: str | os.PathLike[str], *, force: bool = True) -> Path:
+    """Write ``motion`` as a BVH file, atomically.
+
+    The file uses the skeleton's unit (``skeleton.unit`` metres per file unit), its up
+    axis and its channel orders; Euler angles in degrees with 6 decimals.
+
+    Parameters
+    ----------
+    motion : Motion
+    path : path-like
+    force : bool
+        Overwrite an existing file (default True for the library API; the CLI passes
+        ``--force``).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Examples
+    --------
+    >>> save_bvh(load_motion("05_02.amc"), "05_02.bvh")   # doctest: +SKIP
+    """
+    text = format_bvh(motion)
+    with atomic_path(path, force=force) as tmp:
+        tmp.write_text(text, encoding="ascii", newline="\n")
+    return Path(path)
