@@ -1,9 +1,106 @@
-"""Subcommands of the ``motion`` part of dancegraph."""
+"""Subcommands of the ``motion`` part of dancegraph: ``convert`` and ``info``."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from ._common import add_force, print_json
+
+
+def _add_input(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--asf", metavar="ASF",
+                   help="ASF skeleton of an AMC file (default: <subject>.asf beside it)")
+    p.add_argument("--fps", type=float, metavar="N",
+                   help="frame rate (AMC default 120; overrides a BVH's Frame Time)")
+    p.add_argument("--unit", metavar="M",
+                   help="BVH input: metres per file unit, or 'auto' (default)")
+
+
+def _unit(value: str | None) -> float | str | None:
+    from ..errors import InputError
+
+    if value is None or value == "auto":
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        raise InputError(f"--unit must be a number or 'auto', got {value!r}") from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
+    p = sub.add_parser("convert", help="convert a motion file (AMC or BVH) to BVH",
+                       description="Convert ASF/AMC or BVH motion to BVH. The BVH keeps the "
+                       "source's unit and rotation orders; its forward kinematics equal the "
+                       "source's.")
+    p.add_argument("input", help="input motion file (.amc or .bvh)")
+    p.add_argument("output", help="output .bvh file")
+    _add_input(p)
+    add_force(p)
+    p.set_defaults(func=cmd_convert)
+
+    p = sub.add_parser("info", help="describe a motion file",
+                       description="Print the format, joints, frames, frame rate, duration "
+                       "and skeleton height of a motion file.")
+    p.add_argument("file", help="motion file (.amc or .bvh)")
+    _add_input(p)
+    p.add_argument("--json", action="store_true", help="print a JSON object")
+    p.set_defaults(func=cmd_info)
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    """``dancegraph convert IN OUT``: read any motion file, write BVH."""
+    from .._util import check_writable
+    from ..errors import InputError
+    from ..motion.bvh import save_bvh
+    from ..motion.io import load_motion
+
+    out = Path(args.output)
+    if out.suffix.lower() != ".bvh":
+        raise InputError(f"{out}: output must be a .bvh file")
+    check_writable(out, args.force)
+    motion = load_motion(args.input, asf=args.asf, fps=args.fps, unit=_unit(args.unit))
+    save_bvh(motion, out, force=args.force)
+    ends = int(motion.skeleton.end_sites.sum())
+    print(f"wrote {out} ({motion.n_frames} frames at {motion.fps:g} fps, "
+          f"{motion.skeleton.n_joints - ends} joints + {ends} end sites)")
+    return 0
+
+
+def describe(path: str | Path, *, asf: str | None = None, fps: float | None = None,
+             unit: float | str | None = None) -> dict:
+    """The facts ``dancegraph info`` prints, as a dict (JSON-ready)."""
+    from ..motion.io import load_motion
+
+    m = load_motion(path, asf=asf, fps=fps, unit=unit)
+    sk = m.skeleton
+    ends = int(sk.end_sites.sum())
+    return {
+        "file": str(path),
+        "format": "amc" if Path(path).suffix.lower() == ".amc" else "bvh",
+        "joints": sk.n_joints - ends,
+        "end_sites": ends,
+        "frames": m.n_frames,
+        "fps": m.fps,
+        "seconds": m.duration,
+        "height_m": sk.height(),
+        "unit_m": sk.unit,
+        "up": sk.up,
+        "root": sk.names[0] if sk.n_joints else None,
+    }
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """``dancegraph info FILE``: format, joints, frames, fps, duration, height."""
+    info = describe(args.file, asf=args.asf, fps=args.fps, unit=_unit(args.unit))
+    if args.json:
+        print_json(info)
+        return 0
+    print(f"{info['file']}: {info['format'].upper()}")
+    print(f"  joints   {info['joints']} (+{info['end_sites']} end sites, root "
+          f"{info['root']!r})")
+    print(f"  frames   {info['frames']} at {info['fps']:g} fps = {info['seconds']:.2f} s")
+    print(f"  height   {info['height_m']:.3f} m (rest pose; file unit {info['unit_m']:.6g} m, "
+          f"{info['up'].upper()} up)")
+    return 0
