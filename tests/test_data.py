@@ -16,7 +16,8 @@ from conftest import CMU, MOCAP, require_path
 from dancegraph import data
 from dancegraph.errors import InputError, LibraryError
 
-SUBSET = ["05_03", "60_10"]  # two small clips of both subjects, plus their two ASFs
+SUBSET = ["05_03", "60_10"]
+short: set[str] = set()  # two small clips of both subjects, plus their two ASFs
 
 
 # ------------------------------------------------------------------------ registry
@@ -76,11 +77,13 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
 def server(tmp_path):
     """Serve a copy of the shared CMU folder in CMU's layout on 127.0.0.1 (port 0).
 
+    Paths added to ``server.short`` (module global, reset per test) are cut mid-transfer.
     Yields ``(base_url, root, hits)``: ``root / "05" / "05_02.amc"`` (served as
     ``{base_url}/05/05_02.amc``) can be corrupted
     by the test; ``hits`` lists the requested paths.
     """
     src = require_path(CMU)
+    short.clear()
     top = tmp_path / "served"
     root = top / "subjects"
     for e in data.registry():
@@ -91,6 +94,15 @@ def server(tmp_path):
     class Handler(_Handler):
         def do_GET(self):
             hits.append(self.path)
+            if self.path in short:  # announce the full length, send half, hang up
+                body = (top / self.path.lstrip("/")).read_bytes()
+                self.send_response(200)
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body[: len(body) // 2])
+                self.wfile.flush()
+                self.close_connection = True
+                return
             super().do_GET()
 
     httpd = http.server.ThreadingHTTPServer(
@@ -184,6 +196,28 @@ def test_missing_file_on_server(server, tmp_path):
     with pytest.raises(LibraryError, match=r"05/05_03\.amc: HTTP 404"):
         data.fetch(dest, base_url=base, clips=["05_03"])
     assert [p.name for p in dest.iterdir()] == ["05.asf"]
+
+
+def test_connection_closed_mid_transfer(server, tmp_path):
+    base, _root, _hits = server
+    short.add("/subjects/60/60_10.amc")
+    dest = tmp_path / "lib"
+    with pytest.raises(LibraryError, match=r"60_10\.amc: (download from .* failed|corrupt)"):
+        data.fetch(dest, base_url=base, clips=["60_10"])
+    assert [p.name for p in dest.iterdir()] == ["60.asf"]
+
+
+def test_silent_server_times_out(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # listens, never answers
+        s.bind(("127.0.0.1", 0))
+        s.listen(4)
+        port = s.getsockname()[1]
+        with pytest.raises(LibraryError, match="timed out after 0.3 s"):
+            data.fetch(tmp_path / "lib", base_url=f"http://127.0.0.1:{port}", clips=["05_03"],
+                       timeout=0.3)
+    assert list((tmp_path / "lib").iterdir()) == []
 
 
 def test_unreachable_server(tmp_path):

@@ -142,6 +142,11 @@ def test_unknown_clip_warns_and_library_json_overrides(tmp_path):
     clip = lib.clip("61_01")
     assert clip.n_frames == 90 and clip.fps == 120.0
     assert lib.fps_sources == ["default"] and len(lib.warnings) == 1
+    seen: list[str] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LibraryWarning)
+        load_library(tmp_path, on_warning=seen.append)  # the CLI's route: no warnings.warn
+    assert seen == lib.warnings
     assert _snapshot(tmp_path) == before
 
     # library.json gives the rate (and here a skeleton file with another name).

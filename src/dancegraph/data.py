@@ -21,6 +21,7 @@ import contextlib
 import csv
 import functools
 import hashlib
+import http.client
 import io
 import os
 import shutil
@@ -260,8 +261,8 @@ def _open_url(url: str, timeout: float):
         raise LibraryError(f"cannot download {url}: {exc.reason}") from None
     except TimeoutError:
         raise LibraryError(f"cannot download {url}: timed out after {timeout:g} s") from None
-    except (OSError, ValueError) as exc:
-        raise LibraryError(f"cannot download {url}: {exc}") from None
+    except (OSError, ValueError, http.client.HTTPException) as exc:
+        raise LibraryError(f"cannot download {url}: {exc or type(exc).__name__}") from None
 
 
 def _copy_verified(src_stream, tmp: Path, entry: RegistryEntry, source: str) -> int:
@@ -296,8 +297,12 @@ def _download(entry: RegistryEntry, dest: Path, base_url: str, timeout: float) -
         except TimeoutError:
             raise LibraryError(f"{entry.file}: download from {url} timed out after "
                                f"{timeout:g} s (file not saved)") from None
-        except OSError as exc:
-            raise LibraryError(f"{entry.file}: download from {url} failed: {exc} "
+        except (OSError, http.client.HTTPException) as exc:
+            if isinstance(exc, http.client.IncompleteRead):
+                why = f"connection closed after {len(exc.partial)} more bytes"
+            else:
+                why = str(exc) or type(exc).__name__
+            raise LibraryError(f"{entry.file}: download from {url} failed: {why} "
                                f"(file not saved)") from None
 
 

@@ -28,7 +28,7 @@ import hashlib
 import json
 import os
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -339,7 +339,8 @@ def _reference_key(skeleton: str, keys: Sequence[str]) -> str | None:
 
 
 def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | None = None,
-                 progress: bool = False) -> Library:
+                 progress: bool = False,
+                 on_warning: Callable[[str], None] | None = None) -> Library:
     """Load every clip of a folder onto one skeleton.
 
     Parameters
@@ -353,6 +354,9 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
         a :class:`Skeleton`. Default: the skeleton with the most frames in the library.
     progress : bool
         Show a progress bar on a terminal.
+    on_warning : callable, optional
+        Called with each warning message instead of :func:`warnings.warn` (the command
+        line passes its one-line ``warn``).
 
     Returns
     -------
@@ -371,7 +375,8 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     Warns
     -----
     LibraryWarning
-        For each clip whose frame rate is unknown (120 fps assumed).
+        For each clip whose frame rate is unknown (120 fps assumed), unless
+        ``on_warning`` is given.
 
     Examples
     --------
@@ -419,7 +424,10 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                 fps, src = DEFAULT_FPS, "default"
                 msg = (f"{path.name}: frame rate unknown (not in library.json or the CMU "
                        f"registry); assuming {DEFAULT_FPS:g} fps")
-                warnings.warn(msg, LibraryWarning, stacklevel=2)
+                if on_warning is not None:
+                    on_warning(msg)
+                else:
+                    warnings.warn(msg, LibraryWarning, stacklevel=2)
                 messages.append(msg)
             asf_name = entry.get("skeleton") or f"{path.stem.split('_')[0]}.asf"
             asf_path = by_lower.get(asf_name.lower())
