@@ -329,3 +329,14 @@ def test_clear_refuses_home(monkeypatch):
     monkeypatch.setenv("DANCEGRAPH_CACHE", str(Path.home()))
     with pytest.raises(LibraryError, match="refusing"):
         data.clear_cache()
+
+
+def test_stale_temp_files_are_removed(tmp_path):
+    dest = tmp_path / "lib"
+    dest.mkdir()
+    stale = dest / ".05_03.amc.abc123.part.amc"  # what a killed fetch leaves behind
+    stale.write_bytes(b"half")
+    keep = dest / "notes.txt"
+    keep.write_text("mine")
+    data.fetch(dest, from_dir=require_path(CMU), clips=["05_03"])
+    assert sorted(p.name for p in dest.iterdir()) == ["05.asf", "05_03.amc", "notes.txt"]

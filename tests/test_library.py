@@ -315,3 +315,11 @@ def test_bvh_clips(tmp_path):
     _cut_amc(CMU / "05_03.amc", tmp_path / "05_03.amc", 100)
     with pytest.raises(LibraryError, match=r"1 clip\(s\) do not share .* daz\.bvh .*: 05_03"):
         load_library(tmp_path)
+
+
+def test_hidden_files_ignored(pair_dir, tmp_path):
+    for p in pair_dir.iterdir():
+        shutil.copyfile(p, tmp_path / p.name)
+    (tmp_path / ".05_03.amc.x1.part.amc").write_text("half a download")
+    lib = load_library(tmp_path)
+    assert lib.names == ["05_03", "60_10"]

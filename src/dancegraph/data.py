@@ -258,7 +258,8 @@ def _open_url(url: str, timeout: float):
     except urllib.error.HTTPError as exc:
         raise LibraryError(f"cannot download {url}: HTTP {exc.code} {exc.reason}") from None
     except urllib.error.URLError as exc:
-        raise LibraryError(f"cannot download {url}: {exc.reason}") from None
+        raise LibraryError(f"cannot download {url}: {exc.reason} (offline? a local copy can "
+                           f"be imported with `dancegraph fetch --from-dir DIR`)") from None
     except TimeoutError:
         raise LibraryError(f"cannot download {url}: timed out after {timeout:g} s") from None
     except (OSError, ValueError, http.client.HTTPException) as exc:
@@ -323,6 +324,14 @@ def _import(entry: RegistryEntry, dest: Path, from_dir: Path) -> int:
             raise LibraryError(f"{src}: cannot read: {exc.strerror or exc}") from None
 
 
+def _remove_stale_parts(folder: Path, entries: Iterable[RegistryEntry]) -> None:
+    """Delete temporary files an interrupted (killed) fetch may have left behind."""
+    for e in entries:
+        for stale in folder.glob(f".{e.file}.*.part{Path(e.file).suffix}"):
+            with contextlib.suppress(OSError):
+                stale.unlink()
+
+
 def fetch(dest: str | os.PathLike[str] | None = None, *, base_url: str = DEFAULT_BASE_URL,
           from_dir: str | os.PathLike[str] | None = None, force: bool = False,
           clips: Iterable[str] | None = None, timeout: float = 60.0,
@@ -375,6 +384,7 @@ def fetch(dest: str | os.PathLike[str] | None = None, *, base_url: str = DEFAULT
         target.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LibraryError(f"{target}: cannot create folder: {exc.strerror or exc}") from None
+    _remove_stale_parts(target, entries)
     result = FetchResult(dest=target)
     desc = "importing" if src_dir is not None else "downloading"
     for entry in progress(entries, total=len(entries), desc=desc, unit="file",

@@ -62,6 +62,8 @@ def _fetch(args: argparse.Namespace) -> int:
     verb = "imported" if args.from_dir else "downloaded"
     print(f"{verb} {len(result.fetched)} file(s) ({_mb(result.bytes)}), "
           f"{len(result.skipped)} already verified; library: {result.dest}")
+    print("The data was obtained from mocap.cs.cmu.edu; the database was created with "
+          "funding from NSF EIA-0196217.")
     return 0
 
 

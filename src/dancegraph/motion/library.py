@@ -347,7 +347,8 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     ----------
     folder : path-like
         A folder of ``.amc`` clips (each with ``<subject>.asf`` beside it, or the
-        skeleton named in ``library.json``) and/or ``.bvh`` clips. Not recursive.
+        skeleton named in ``library.json``) and/or ``.bvh`` clips. Not recursive;
+        hidden files (names starting with ``.``) are ignored.
     skeleton : str or Skeleton, optional
         The reference skeleton: a skeleton file of the folder (``"05.asf"``), a
         subject (``"05"``), a BVH clip (``"x.bvh"``), a path to an ASF or BVH file, or
@@ -389,7 +390,10 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     root = Path(folder).expanduser()
     if not root.is_dir():
         raise LibraryError(f"{root}: library folder not found")
-    listing = sorted((p for p in root.iterdir() if p.is_file()), key=lambda p: p.name)
+    # Hidden files are skipped: editors' backups and interrupted downloads
+    # (``.05_02.amc.x1y2.part.amc``) must not become clips.
+    listing = sorted((p for p in root.iterdir() if p.is_file() and not p.name.startswith(".")),
+                     key=lambda p: p.name)
     files = [p for p in listing if p.suffix.lower() in _CLIP_EXTENSIONS]
     if not files:
         raise LibraryError(f"{root}: no motion clips (.amc or .bvh files) in this folder")
