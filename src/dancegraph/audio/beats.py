@@ -153,10 +153,11 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
 
 def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                   max_bpm: float = 215.0, prior_bpm: float = 120.0,
-                  prior_octaves: float = 1.0, tempo_band: float = 1.4,
+                  prior_octaves: float = 0.5, tempo_band: float = 1.4,
                   transition_lambda: float = 100.0, observation_lambda: int = 16,
                   activation_scale: float = 1.0, low_weight: float = 1.5,
-                  fps: float = 100.0, downbeats: bool = True) -> Beats:
+                  fps: float = 50.0, tempo_harmonics: int = 1, coarse_pass: bool = True,
+                  downbeats: bool = True) -> Beats:
     """The default tracker (see the module docstring for the steps).
 
     Parameters
@@ -169,6 +170,12 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
         Overall tempo range (bpm).
     prior_bpm, prior_octaves : float
         Log-normal tempo prior of the global tempo estimate.
+    coarse_pass : bool
+        Find the pulse with a first full-range HMM pass on a 25 fps grid, then pick
+        its octave (half, same, double) by prior-weighted tempo salience; otherwise the
+        global tempo is the salience maximum alone.
+    tempo_harmonics : int
+        Number of lag multiples in the tempo comb.
     tempo_band : float
         The HMM's tempo range is ``[bpm / tempo_band, bpm * tempo_band]`` around the
         estimate (clipped to ``[min_bpm, max_bpm]``).
@@ -190,7 +197,7 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     Beats
     """
     from .onset import envelope_from_flux, log_spectrogram, spectral_flux
-    from .tempo import estimate_tempo, viterbi_beats
+    from .tempo import estimate_tempo, tempo_strengths, viterbi_beats
 
     spec, centres, fps = log_spectrogram(samples, sr, fps=fps)
     flux = spectral_flux(spec)
@@ -198,17 +205,38 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     if env.size < 4 or not np.any(env > 0):
         warnings.warn("no onsets found: no beats", UserWarning, stacklevel=3)
         return _empty("default")
-    bpm0 = estimate_tempo(env, fps, min_bpm=min_bpm, max_bpm=max_bpm, prior_bpm=prior_bpm,
-                          prior_octaves=prior_octaves)
+    ref = np.percentile(env, 99)
+    act = env / (ref / activation_scale) if ref > 0 else env
+    act = np.clip(act, 0.0, 1.0) * 0.98 + 0.01
+    bpm0 = 0.0
+    if coarse_pass:
+        # pass 1: full tempo range on a coarse (max-pooled) grid finds the pulse family
+        q = max(1, int(round(fps / 25.0)))
+        n = (len(act) // q) * q
+        ca = act[:n].reshape(-1, q).max(axis=1)
+        cf, _ = viterbi_beats(ca, fps / q, min_bpm=min_bpm, max_bpm=max_bpm,
+                              transition_lambda=transition_lambda,
+                              observation_lambda=observation_lambda, correct=False)
+        if len(cf) >= 3:
+            th = 60.0 * fps / q / float(np.median(np.diff(cf)))
+            # metrical level: the octave of the pulse with the best prior-weighted salience
+            bpm_grid, sal = tempo_strengths(env, fps, min_bpm=min_bpm / 1.2,
+                                            max_bpm=max_bpm * 1.2, prior_bpm=prior_bpm,
+                                            prior_octaves=prior_octaves,
+                                            harmonics=tempo_harmonics)
+            cands = [c for c in (th / 2, th, th * 2) if min_bpm <= c <= max_bpm] or [th]
+            score = [float(np.interp(-c, -bpm_grid, sal)) for c in cands]
+            bpm0 = cands[int(np.argmax(score))]
+    if bpm0 <= 0:
+        bpm0 = estimate_tempo(env, fps, min_bpm=min_bpm, max_bpm=max_bpm,
+                              prior_bpm=prior_bpm, prior_octaves=prior_octaves,
+                              harmonics=tempo_harmonics)
     if bpm0 <= 0:
         bpm0 = prior_bpm
     lo = max(min_bpm, bpm0 / tempo_band)
     hi = min(max_bpm, bpm0 * tempo_band)
     if hi <= lo:
         lo, hi = min_bpm, max_bpm
-    ref = np.percentile(env, 99)
-    act = env / (ref / activation_scale) if ref > 0 else env
-    act = np.clip(act, 0.0, 1.0) * 0.98 + 0.01
     frames, ints = viterbi_beats(act, fps, min_bpm=lo, max_bpm=hi,
                                  transition_lambda=transition_lambda,
                                  observation_lambda=observation_lambda)
