@@ -85,6 +85,11 @@ async function selectSong(id) {
 
 async function upload(file) {
   if (!file) return;
+  const cap = state.config ? state.config.max_upload_mb : Infinity;
+  if (file.size > cap * 1048576) {
+    setStatus(`upload refused: ${file.name} is larger than ${cap} MiB`, true);
+    return;
+  }
   setStatus(`uploading ${file.name}…`);
   try {
     const { song } = await api('/api/upload', {
@@ -265,12 +270,12 @@ async function showDance(st) {
 const renderer = new THREE.WebGLRenderer({ canvas: view, antialias: true });
 renderer.setPixelRatio(Math.min(2, window.devicePixelRatio || 1));
 renderer.shadowMap.enabled = true;
-renderer.shadowMap.type = THREE.PCFSoftShadowMap;
+renderer.shadowMap.type = THREE.PCFShadowMap;
 const scene = new THREE.Scene();
 scene.background = new THREE.Color(0x0d0f13);
 scene.fog = new THREE.Fog(0x0d0f13, 12, 30);
 const camera = new THREE.PerspectiveCamera(45, 16 / 9, 0.05, 100);
-camera.position.set(3.2, 2.0, 4.2);
+camera.position.set(2.2, 1.6, 3.2);
 const controls = new OrbitControls(camera, view);
 controls.target.set(0, 0.9, 0);
 controls.enableDamping = true;
@@ -286,7 +291,7 @@ const floor = new THREE.Mesh(new THREE.PlaneGeometry(60, 60),
 floor.rotation.x = -Math.PI / 2;
 floor.receiveShadow = true;
 scene.add(floor);
-const grid = new THREE.GridHelper(60, 60, 0x566076, 0x3a4150);
+const grid = new THREE.GridHelper(60, 60, 0x8090b0, 0x4a5366);
 grid.position.y = 0.002;
 scene.add(grid);
 
