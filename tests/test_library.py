@@ -85,10 +85,13 @@ def pair_dir(tmp_path_factory):
 
 
 def test_reference_choice_and_retarget_on_real_clips(cmu_library, pair_dir):
-    folder = CMU
+    folder = pair_dir
     lib05 = load_library(folder, skeleton="05")
     assert lib05.reference == "05.asf"
-    assert lib05.fingerprint != cmu_library.fingerprint
+    lib60 = load_library(folder)
+    assert lib60.reference == "60.asf"  # 1197 frames of 60_10 against 434 of 05_03
+    assert lib05.fingerprint != lib60.fingerprint
+    assert load_library(folder, skeleton="05.asf").fingerprint == lib05.fingerprint
     a05, a60 = read_asf(folder / "05.asf"), read_asf(folder / "60.asf")
     assert lib05.skeleton is lib05.clip("05_03").skeleton
     assert lib05.skeleton.offsets == pytest.approx(a05.skeleton.offsets)
