@@ -1,0 +1,276 @@
+"""MotionGraph: build, transitions, pruning, save/load, cache, walks, bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from conftest import CMU, require_path
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from test_distance import oracle_distance
+
+from dancegraph.errors import InputError, LibraryError
+from dancegraph.graph import build as build_mod
+from dancegraph.graph.build import MotionGraph, blend_weights, build_graph, graph_windows
+from dancegraph.graph.distance import node_windows, pairwise_distances
+from dancegraph.graph.walk import assemble, compose, place, random_walk
+from dancegraph.motion import quat
+from dancegraph.motion.kinematics import forward_kinematics, transform_floor
+from dancegraph.motion.skeleton import Motion, Skeleton
+
+FPS = 30.0
+
+
+def dancer(names: tuple[str, ...] = ("hips", "spine", "head", "head_end", "larm", "lhand",
+                                     "rarm", "rhand", "lleg", "lfoot", "rleg", "rfoot")
+           ) -> Skeleton:
+    parents = np.array([-1, 0, 1, 2, 1, 4, 1, 6, 0, 8, 0, 10])
+    offsets = np.array([[0, 0, 0], [0, .3, 0], [0, .3, 0], [0, .15, 0], [.2, .25, 0],
+                        [.3, 0, 0], [-.2, .25, 0], [-.3, 0, 0], [.1, -.05, 0], [0, -.85, 0],
+                        [-.1, -.05, 0], [0, -.85, 0.0]])
+    ch = tuple(("Zrotation", "Xrotation", "Yrotation") if i else
+               ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
+               for i in range(12))
+    ch = tuple(() if n.endswith("_end") else c for n, c in zip(names, ch, strict=True))
+    return Skeleton(names, parents, offsets, ch)
+
+
+_POSES = np.random.default_rng(42).uniform(-1.2, 1.2, size=(6, 5))   # shared key poses
+_SWING = ((4, 2), (6, 2), (8, 0), (10, 0), (1, 0))                     # (joint, axis)
+
+
+def dance_clip(sk: Skeleton, seconds: float, seed: int, name: str, fps: float = 60.0) -> Motion:
+    """Moves between key poses of a shared vocabulary (eased, so speed is zero at each
+    pose), in a random order with random timing, while walking slowly round a circle."""
+    rng = np.random.default_rng(seed)
+    f = int(seconds * fps)
+    t = np.arange(f) / fps
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.4, 1.0, int(seconds / 0.4) + 2))])
+    order = rng.integers(0, len(_POSES), len(times))
+    i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    u = (t - times[i]) / (times[i + 1] - times[i])
+    u = 3 * u * u - 2 * u ** 3
+    angles = _POSES[order[i]] * (1 - u)[:, None] + _POSES[order[i + 1]] * u[:, None]
+    rot = quat.identity((f, sk.n_joints))
+    for c, (j, axis) in enumerate(_SWING):
+        rot[:, j] = quat.from_axis_angle(np.eye(3)[axis], angles[:, c])
+    heading = rng.uniform(-3, 3) + 0.2 * t
+    rot[:, 0] = quat.yaw_quat(heading)
+    root = np.stack([np.sin(0.2 * t) * 2, 0.95 + 0.03 * angles[:, 2], np.cos(0.2 * t) * 2],
+                    axis=1)
+    return Motion(sk, fps, root, rot, name=name)
+
+
+@pytest.fixture(scope="module")
+def clips() -> list[Motion]:
+    sk = dancer()
+    return [dance_clip(sk, 12.0, s, f"clip{s}") for s in range(4)]
+
+
+@pytest.fixture(scope="module")
+def graph(clips) -> MotionGraph:
+    return build_graph(clips, cache=False, threshold_percentile=10.0)
+
+
+def test_structure_and_invariants(graph: MotionGraph):
+    segs = graph.segments
+    assert len(graph.clip_names) == 4 and graph.fps == FPS
+    assert all(s.index == i for i, s in enumerate(segs))
+    regular = [s for s in segs if not s.transition]
+    trans = [s for s in segs if s.transition]
+    assert trans, "expected transitions"
+    for s in regular:
+        assert 0.25 - 1e-9 <= s.n_frames / FPS <= 2.0 + 1e-9
+        assert s.n_frames == s.stop - s.start
+        assert s.src_start == round(s.start * 2) and s.src_stop == round(s.stop * 2)
+    assert all(s.kind == "tiny" and s.n_frames == graph.blend_frames for s in trans)
+    assert {s.kind for s in regular} == {"big", "tiny"}
+    thr = graph.stats["energy_threshold"]
+    assert all((s.kind == "big") == (s.energy >= thr) for s in regular)
+    # natural successors are edges with the identity transform
+    for a, b in zip(regular[:-1], regular[1:], strict=True):
+        if a.clip == b.clip and a.stop == b.start:
+            e = graph.edge(a.index, b.index)
+            assert graph.edge_transform(e) == (0.0, 0.0, 0.0)
+    # a transition has exactly one way in and out: source -> T -> target
+    for t in trans:
+        assert [int(graph.edges.dst[e]) for e in graph.successors(t.index)] == [t.target]
+        assert t.index in [int(graph.edges.dst[e]) for e in graph.successors(t.source)]
+        assert t.label == f"{graph.clip_names[t.clip]}->{graph.clip_names[segs[t.target].clip]}"
+        assert t.start == segs[t.source].stop
+    # pruned to one strongly connected component
+    n = len(segs)
+    adj = coo_matrix((np.ones(len(graph.edges)), (graph.edges.src, graph.edges.dst)),
+                     shape=(n, n))
+    assert connected_components(adj, directed=True, connection="strong")[0] == 1
+    assert 0 < graph.stats["scc_fraction"] <= 1
+    summary = graph.summary()
+    assert summary["segments"] == n and summary["big"] + summary["tiny"] == n
+    assert summary["cross_clip_transitions"] > 0
+    assert graph.stats["jerk_p95"] > graph.stats["jerk_p50"] > 0
+
+
+def test_transition_blend_and_alignment(graph: MotionGraph):
+    k = graph.blend_frames
+    beta = blend_weights(k)
+    assert beta[-1] == pytest.approx(1.0) and np.all(np.diff(beta) > 0)
+    for t in [s for s in graph.segments if s.transition][:20]:
+        a, b = graph.segments[t.source], graph.segments[t.target]
+        blend = graph.segment_motion(t.index)
+        assert blend.n_frames == k
+        e = graph.edge(t.index, b.index)
+        theta, x0, z0 = graph.edge_transform(e)
+        clip_b = transform_floor(graph.clip_motion(b.clip), theta, x0, z0)
+        # the last blended frame is B's lead-in frame s-1, aligned into A's coordinates
+        np.testing.assert_allclose(blend.root_positions[-1], clip_b.root_positions[b.start - 1],
+                                   atol=1e-9)
+        # the first blended frame is mostly A's continuation frame e
+        clip_a = graph.clip_motion(a.clip)
+        step = np.linalg.norm(blend.root_positions[0] - clip_a.root_positions[a.stop])
+        gap = np.linalg.norm(clip_b.root_positions[b.start - k] - clip_a.root_positions[a.stop])
+        assert step <= beta[0] * gap + 1e-9
+        # the recorded alignment is the closed-form optimum of the two windows
+        pa = forward_kinematics(clip_a)
+        pb = forward_kinematics(graph.clip_motion(b.clip))
+        wa = node_windows(pa, np.array([a.stop]), k, "after")[0]
+        wb = node_windows(pb, np.array([b.start]), k, "before")[0]
+        w = np.broadcast_to((~graph.skeleton.end_sites).astype(float), (k, 12))
+        od, *_ = oracle_distance(wa, wb, w)
+        r = graph._blend_row[t.index]
+        assert abs(graph.blend["distance"][r] - od) <= 1e-6 * od + 1e-9
+        assert graph.blend["distance"][r] <= graph.stats["distance_threshold"] + 1e-12
+
+
+def test_walk_is_continuous_and_deterministic(graph: MotionGraph):
+    path = random_walk(graph, 600, np.random.default_rng(7))
+    assert path == random_walk(graph, 600, np.random.default_rng(7))
+    assert sum(graph.segments[i].n_frames for i in path) >= 600
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        graph.edge(a, b)  # raises if not an edge
+    m = assemble(graph, path)
+    assert m.n_frames == sum(graph.segments[i].n_frames for i in path)
+    steps = np.linalg.norm(np.diff(m.root_positions[:, [0, 2]], axis=0), axis=1)
+    # the clips walk at 0.4 m/s (0.013 m per frame); no jump at any segment boundary
+    assert steps.max() < 0.05
+    world = place(graph, path)
+    assert world[0] == (0.0, 0.0, 0.0) and len(world) == len(path)
+    with pytest.raises(InputError):
+        place(graph, [path[0], path[0] + 10_000])
+
+
+def test_compose_matches_sequential_transforms():
+    rng = np.random.default_rng(3)
+    p = rng.normal(size=(5, 3))
+    t1, t2 = (0.4, 1.0, -2.0), (-2.5, 0.3, 0.7)
+
+    def apply(t, v):
+        c, s = np.cos(t[0]), np.sin(t[0])
+        return np.stack([c * v[:, 0] + s * v[:, 2] + t[1], v[:, 1],
+                         -s * v[:, 0] + c * v[:, 2] + t[2]], axis=1)
+
+    np.testing.assert_allclose(apply(compose(t1, t2), p), apply(t1, apply(t2, p)), atol=1e-12)
+
+
+def test_save_load_round_trip(graph: MotionGraph, tmp_path):
+    path = graph.save(tmp_path / "lib.graph", force=False)
+    g2 = MotionGraph.load(path)
+    assert g2.segments == graph.segments
+    assert g2.clip_names == graph.clip_names
+    for k in ("src", "dst", "theta", "x0", "z0"):
+        np.testing.assert_array_equal(getattr(g2.edges, k), getattr(graph.edges, k))
+    np.testing.assert_array_equal(g2.rotations, graph.rotations)
+    assert g2.skeleton.names == graph.skeleton.names
+    np.testing.assert_array_equal(g2.stats["segment_energy"], graph.stats["segment_energy"])
+    assert g2.stats["jerk_p95"] == graph.stats["jerk_p95"]
+    t = next(s.index for s in graph.segments if s.transition)
+    np.testing.assert_array_equal(g2.segment_motion(t).rotations,
+                                  graph.segment_motion(t).rotations)
+    assert g2.summary() == graph.summary()
+    from dancegraph.errors import OutputExistsError
+    with pytest.raises(OutputExistsError):
+        graph.save(path, force=False)
+    (tmp_path / "junk.graph").write_bytes(b"not a graph")
+    with pytest.raises(InputError, match="junk.graph"):
+        MotionGraph.load(tmp_path / "junk.graph")
+    with pytest.raises(InputError):
+        MotionGraph.load(tmp_path / "missing.graph")
+
+
+def test_cache_second_build_is_a_lookup(clips, monkeypatch):
+    g1 = build_graph(clips[:2], threshold_percentile=10.0)
+    calls = []
+    monkeypatch.setattr(build_mod, "_build", lambda *a, **k: calls.append(1))
+    g2 = build_graph(clips[:2], threshold_percentile=10.0)
+    assert not calls and g2.segments == g1.segments
+    assert g2.stats["build_seconds"] == g1.stats["build_seconds"]
+    # other parameters or other data: a new build
+    with pytest.raises(AttributeError):
+        build_graph(clips[:2], threshold_percentile=11.0)
+    assert calls
+    with pytest.raises(TypeError):
+        build_graph(clips[:2], no_such_param=1)
+
+
+def test_bad_input(clips):
+    with pytest.raises(LibraryError, match="empty"):
+        build_graph([], cache=False)
+    other = dancer(("root", "spine", "head", "head_end", "larm", "lhand", "rarm", "rhand",
+                    "lleg", "lfoot", "rleg", "rfoot"))
+    odd = dance_clip(other, 5.0, 9, "odd_one")
+    with pytest.raises(LibraryError, match="odd_one"):
+        build_graph([clips[0], odd], cache=False)
+    tiny = clips[1][:20].with_arrays(name="tiny_clip")
+    with pytest.warns(UserWarning, match="tiny_clip"):
+        g = build_graph([clips[0], tiny], cache=False, threshold_percentile=10.0)
+    assert g.clip_names == ["clip0"]
+    with pytest.raises(LibraryError, match="long enough"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        build_graph([tiny], cache=False)
+    rp = clips[2].root_positions.copy()
+    rp[100] = np.nan
+    nan_clip = clips[2].with_arrays(root_positions=rp, name="nan_clip")
+    with pytest.warns(UserWarning, match="nan_clip.*frame 100"):
+        g = build_graph([clips[0], nan_clip], cache=False, threshold_percentile=10.0)
+    assert "nan_clip" not in g.clip_names
+
+
+def test_single_clip_builds(clips):
+    g = build_graph(clips[:1], cache=False, threshold_percentile=10.0)
+    assert g.summary()["cross_clip_transitions"] == 0 and g.summary()["transitions"] > 0
+
+
+def test_no_cycle_is_refused(clips):
+    with pytest.raises(LibraryError, match="no cycle"):
+        build_graph(clips[:1], cache=False, threshold=0.0)
+
+
+def test_real_library_graph(tmp_path):
+    cmu = require_path(CMU)
+    from dancegraph.motion.library import load_library
+
+    lib = load_library(cmu)
+    g = build_graph(lib)
+    s = g.summary()
+    assert s["clips"] == 35
+    assert s["cross_clip_transitions"] > 50 and s["big"] > 50 and s["tiny"] > s["transitions"]
+    assert 0.5 < g.stats["scc_fraction"] <= 1.0
+    assert 10 < g.stats["jerk_p95"] < 5000
+    assert g.library["sha256"] == list(lib.sha256)
+    # the blocked all-pairs distance equals the oracle on real node windows
+    end_w, start_w, regular = graph_windows(g)
+    d = pairwise_distances(end_w, start_w)
+    k = g.blend_frames
+    w = np.broadcast_to((~g.skeleton.end_sites).astype(float), (k, g.skeleton.n_joints))
+    rng = np.random.default_rng(0)
+    for i, j in rng.integers(0, len(regular), size=(6, 2)):
+        a, b = g.segments[regular[i]], g.segments[regular[j]]
+        pa = forward_kinematics(g.clip_motion(a.clip))
+        pb = forward_kinematics(g.clip_motion(b.clip))
+        od, *_ = oracle_distance(node_windows(pa, np.array([a.stop]), k, "after")[0],
+                                 node_windows(pb, np.array([b.start]), k, "before")[0], w)
+        assert abs(d[i, j] - od) <= 1e-6 * od + 1e-9
+    # a 10 s walk of the real graph: continuous root (no jump over 10 cm between frames)
+    m = assemble(g, random_walk(g, 300, np.random.default_rng(1)))
+    assert np.linalg.norm(np.diff(m.root_positions, axis=0), axis=1).max() < 0.1
