@@ -1,0 +1,215 @@
+"""Plots (matplotlib, Agg backend): the shared home of every dancegraph figure.
+
+A module of plain functions; each writes one image file atomically and returns its path.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..audio.beats import Beats
+    from ..graph.build import MotionGraph
+
+__all__ = ["plot_graph", "plot_beats"]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_beats(samples: np.ndarray, sr: int, beats: Beats, path: str | os.PathLike[str], *,
+               reference: np.ndarray | None = None, title: str | None = None,
+               force: bool = False, cutoff_hz: float = 150.0, order: int = 4,
+               size: tuple[float, float] = (12.0, 5.0), dpi: int = 110) -> Path:
+    """Waveform, low-pass dB volume curve, detected beats/downbeats and reference beats.
+
+    Top panel: the waveform with the detected beats (thin red lines) and downbeats
+    (thick dark red). Bottom panel: the paper's low-pass frame volume in dB
+    (:func:`dancegraph.audio.paper.paper_volume`), the same beats, and, when given, the
+    reference beats as green ticks along the bottom.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Audio ``[N]`` or ``[N, C]``.
+    sr : int
+        Sample rate (Hz).
+    beats : Beats
+        Detection result.
+    path : path-like
+        Output image (``.png``, ``.pdf``, ``.svg``: whatever matplotlib writes).
+    reference : array-like, optional
+        Reference beat times (s).
+    title : str, optional
+        Figure title; default names the method and tempo.
+    force : bool
+        Overwrite an existing file.
+    cutoff_hz, order : float, int
+        Low-pass filter of the volume curve.
+    size, dpi
+        Figure size (inches) and resolution.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OutputExistsError
+        ``path`` exists and ``force`` is false.
+
+    Examples
+    --------
+    >>> plot_beats(y, sr, detect_beats(y, sr), "beats.png")   # doctest: +SKIP
+    """
+    from .._util import atomic_path
+    from ..audio.paper import paper_volume
+
+    y = np.asarray(samples, dtype=np.float32)
+    if y.ndim == 2:
+        y = y.mean(axis=1)
+    p = Path(path)
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=size, sharex=True,
+                                   gridspec_kw={"height_ratios": [1, 1.3]})
+    try:
+        dur = len(y) / float(sr) if sr else 0.0
+        step = max(1, len(y) // 20000)
+        t = np.arange(0, len(y), step) / float(sr)
+        if len(y):
+            # min/max envelope per block keeps peaks visible after decimation
+            n = (len(y) // step) * step
+            blocks = y[:n].reshape(-1, step) if n else y[:0].reshape(0, 1)
+            tb = t[:len(blocks)]
+            ax1.fill_between(tb, blocks.min(axis=1), blocks.max(axis=1), color="0.55",
+                             lw=0)
+        ax1.set_ylabel("amplitude")
+        times, vol = paper_volume(y, sr, cutoff_hz=cutoff_hz, order=order)
+        if len(vol):
+            ax2.plot(times, vol, color="tab:blue", lw=1.0,
+                     label=f"low-pass volume (< {cutoff_hz:g} Hz), dB")
+        bt = np.asarray(beats.times, dtype=float)
+        db = np.asarray(beats.downbeats, dtype=float)
+        for ax in (ax1, ax2):
+            for k, x in enumerate(bt):
+                ax.axvline(x, color="tab:red", lw=0.7, alpha=0.8,
+                           label="beats" if (k == 0 and ax is ax2) else None)
+            for k, x in enumerate(db):
+                ax.axvline(x, color="darkred", lw=2.0, alpha=0.9,
+                           label="downbeats" if (k == 0 and ax is ax2) else None)
+        if reference is not None and len(reference):
+            r = np.asarray(reference, dtype=float)
+            lo = float(np.min(vol)) if len(vol) else 0.0
+            ax2.plot(r, np.full(len(r), lo), "|", color="tab:green", ms=18, mew=2,
+                     label="reference beats")
+        ax2.set_xlabel("time (s)")
+        ax2.set_ylabel("dB")
+        ax2.set_xlim(0, max(dur, 1e-3))
+        if ax2.get_legend_handles_labels()[0]:
+            ax2.legend(loc="upper right", fontsize=8)
+        ax1.set_title(title or f"{len(bt)} beats, {beats.bpm:.1f} bpm "
+                      f"(method {beats.method})")
+        fig.tight_layout()
+        with atomic_path(p, force=force) as tmp:
+            fig.savefig(tmp, dpi=dpi, format=p.suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)
+    return p
+
+
+def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool = False,
+               max_nodes: int = 1500, size: tuple[float, float] = (14.0, 6.0),
+               dpi: int = 110) -> Path:
+    """The motion graph's node distance matrix and its segment lengths by kind.
+
+    Left: the distance (as RMS joint distance after alignment, cm, i.e. ``100·√D``)
+    from every end node (rows) to every start node (columns) of the graph's regular
+    segments, clips in order and separated by thin lines; the chosen transitions are
+    marked with red dots. Right: histograms of segment lengths (s) for big actions, tiny
+    actions and transitions.
+
+    Parameters
+    ----------
+    graph : MotionGraph
+    path : path-like
+        Output image.
+    force : bool
+        Overwrite an existing file.
+    max_nodes : int
+        Larger graphs show every n-th node so the matrix stays readable.
+
+    Examples
+    --------
+    >>> plot_graph(MotionGraph.load("lib.graph"), "graph.png")   # doctest: +SKIP
+    """
+    from .._util import atomic_path, check_writable
+    from ..graph.build import graph_windows
+    from ..graph.distance import pairwise_distances
+
+    p = check_writable(path, force)
+    end_w, start_w, regular = graph_windows(graph)
+    step = max(1, -(-len(regular) // max_nodes))
+    keep = np.arange(0, len(regular), step)
+    from dataclasses import replace
+
+    def _sub(w):
+        return replace(w, x=w.x[keep], z=w.z[keep], y=w.y[keep], centroid=w.centroid[keep],
+                       norm2=w.norm2[keep])
+
+    rms = 100.0 * np.sqrt(pairwise_distances(_sub(end_w), _sub(start_w)))
+    pos_of = {int(regular[i]): n for n, i in enumerate(keep)}
+    segs = graph.segments
+    marks = [(pos_of[t.source], pos_of[t.target]) for t in segs
+             if t.transition and t.source in pos_of and t.target in pos_of]
+    clips = np.array([segs[int(regular[i])].clip for i in keep])
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=size, gridspec_kw={"width_ratios": [1.2, 1]})
+    try:
+        im = ax1.imshow(rms, cmap="viridis_r", interpolation="nearest", origin="upper",
+                        vmax=float(np.percentile(rms, 50)) if rms.size else None)
+        fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label="RMS joint distance (cm)")
+        for b in np.flatnonzero(np.diff(clips)) + 0.5:
+            ax1.axhline(b, color="w", lw=0.3)
+            ax1.axvline(b, color="w", lw=0.3)
+        if marks:
+            r, c = np.array(marks).T
+            ax1.plot(c, r, ".", color="red", ms=2.5, label=f"{len(marks)} transitions")
+            ax1.legend(loc="upper right", fontsize=8)
+        ax1.set_xlabel("start node (segment)")
+        ax1.set_ylabel("end node (segment)")
+        thr = graph.stats.get("distance_threshold", float("nan"))
+        ax1.set_title(f"node distances, {len(keep)} nodes"
+                      + (f" (every {step}th)" if step > 1 else "")
+                      + f"; threshold {100 * np.sqrt(thr):.1f} cm RMS")
+        groups = {"big": [], "tiny": [], "transition": []}
+        for s in segs:
+            groups["transition" if s.transition else s.kind].append(s.n_frames / graph.fps)
+        bins = np.linspace(0, max(2.0, max((max(v) for v in groups.values() if v),
+                                           default=2.0)), 33)
+        for (name, vals), color in zip(groups.items(), ("tab:red", "tab:blue", "tab:gray"),
+                                       strict=True):
+            if vals:
+                ax2.hist(vals, bins=bins, alpha=0.6, color=color,
+                         label=f"{name} ({len(vals)})")
+        ax2.set_xlabel("segment length (s)")
+        ax2.set_ylabel("segments")
+        ax2.legend(fontsize=8)
+        ax2.set_title(f"{len(graph.clip_names)} clips at {graph.fps:g} fps, "
+                      f"{len(graph.edges)} edges")
+        fig.tight_layout()
+        with atomic_path(p, force=force) as tmp:
+            fig.savefig(tmp, dpi=dpi, format=p.suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)
+    return p
