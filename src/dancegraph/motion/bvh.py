@@ -52,9 +52,24 @@ UNITS = {"metre": 1.0, "centimetre": 0.01, "millimetre": 0.001, "inch": 0.0254,
          "acclaim": 0.0254 / 0.45}
 _CHANNELS = {f"{a}{k}": (k, "XYZ".index(a)) for a in "XYZ" for k in ("position", "rotation")}
 _CHANNEL_FIX = {c.lower(): c for c in _CHANNELS}
-# Z-up → Y-up: -90° about X.
-_Z_TO_Y = np.array([math.cos(-math.pi / 4), math.sin(-math.pi / 4), 0.0, 0.0])
 _MOTION_RE = re.compile(r"^[ \t]*MOTION[ \t]*\r?$", re.M)
+_FRAMES_RE = re.compile(r"frames\s*:\s*(.*)$", re.I)
+_FRAME_TIME_RE = re.compile(r"frame\s+time\s*:\s*(.*)$", re.I)
+
+
+def _z_to_y(v: np.ndarray) -> np.ndarray:
+    """Z-up → Y-up, -90° about X, exactly: ``(x, y, z) → (x, z, -y)``; for quaternions
+    (the vector part turns like a vector) ``(w, x, y, z) → (w, x, z, -y)``."""
+    out = v.copy()
+    out[..., -2], out[..., -1] = v[..., -1], -v[..., -2]
+    return out
+
+
+def _y_to_z(v: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`_z_to_y`: ``(x, y, z) → (x, -z, y)``."""
+    out = v.copy()
+    out[..., -2], out[..., -1] = -v[..., -1], v[..., -2]
+    return out
 
 
 def auto_unit(height: float) -> float:
@@ -195,25 +210,25 @@ def _motion_header(lines: list[str], first: int, path: str) -> tuple[int, float,
     """Parse ``Frames:`` and ``Frame Time:``; returns (frames, frame time, data start)."""
     vals: dict[str, str] = {}
     i = first
-    for key in ("frames:", "frame time:"):
+    for key, pattern in (("Frames:", _FRAMES_RE), ("Frame Time:", _FRAME_TIME_RE)):
         while i < len(lines) and not lines[i].strip():
             i += 1
         if i >= len(lines):
-            raise InputError(f"truncated MOTION section: no {key.capitalize()!r} line",
-                             path=path, line=len(lines))
+            raise InputError(f"truncated MOTION section: no {key!r} line", path=path,
+                             line=len(lines))
         s = lines[i].strip()
-        if not s.lower().startswith(key):
-            raise InputError(f"expected {key.capitalize()!r}, found {s[:40]!r}", path=path,
-                             line=i + 1)
-        vals[key] = s[len(key):].strip()
+        hit = pattern.match(s)
+        if hit is None:
+            raise InputError(f"expected {key!r}, found {s[:40]!r}", path=path, line=i + 1)
+        vals[key] = hit.group(1)
         i += 1
     try:
-        n = int(vals["frames:"])
+        n = int(vals["Frames:"])
     except ValueError:
-        raise InputError(f"Frames: not a whole number: {vals['frames:'][:40]!r}", path=path,
+        raise InputError(f"Frames: not a whole number: {vals['Frames:'][:40]!r}", path=path,
                          line=first + 1) from None
     try:
-        ft = float(vals["frame time:"])
+        ft = float(vals["Frame Time:"])
     except ValueError:
         ft = float("nan")
     if n < 0:
@@ -390,9 +405,7 @@ def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) 
     offsets_m = offsets * u
     root_m = root_file * u
     if up == "z":
-        offsets_m = quat.qrot(_Z_TO_Y, offsets_m)
-        root_m = quat.qrot(_Z_TO_Y, root_m)
-        rot = quat.qmul(quat.qmul(_Z_TO_Y, rot), quat.qconj(_Z_TO_Y))
+        offsets_m, root_m, rot = _z_to_y(offsets_m), _z_to_y(root_m), _z_to_y(rot)
     end = np.array([len(c) == 0 for c in channels])
     rot[:, end] = quat.identity()
     sk = Skeleton(names=tuple(names), parents=parents, offsets=offsets_m,
@@ -466,10 +479,7 @@ def format_bvh(motion: Motion) -> str:
     root = motion.root_positions / u
     rot = motion.rotations
     if sk.up == "z":
-        inv = quat.qconj(_Z_TO_Y)
-        offsets = quat.qrot(inv, offsets)
-        root = quat.qrot(inv, root)
-        rot = quat.qmul(quat.qmul(inv, rot), _Z_TO_Y)
+        offsets, root, rot = _y_to_z(offsets), _y_to_z(root), _y_to_z(rot)
     chans = _write_channels(sk)
     kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
     for j in range(1, sk.n_joints):
