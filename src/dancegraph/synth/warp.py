@@ -1,0 +1,104 @@
+"""Time warping and assembly of a path of graph segments.
+
+:func:`assemble_source` places every played segment in the world with the graph's
+edge transforms, composed along the path (so each segment's first frame continues
+the previous segment's last frame, and blended transitions are played as the
+graph built them), and joins the frames into one source motion at the graph's fps.
+
+:func:`time_warp` then plays that source at the output fps with a monotone,
+piecewise-linear time map that sends segment boundary k to time ``bounds[k]``
+(seconds): each segment is resampled (slerp of rotations, linear root) to fill
+exactly its slot, so segment boundaries land on the beats. Before ``bounds[0]``
+and after ``bounds[-1]`` the pose is held.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..graph.walk import compose, place
+from ..motion import quat
+from ..motion.kinematics import root_yaw, sample
+from ..motion.skeleton import Motion
+
+__all__ = ["assemble_source", "time_warp"]
+
+
+def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
+    """The played segments joined in world coordinates, unwarped, at ``graph.fps``.
+
+    Segments are placed by :func:`dancegraph.graph.walk.place` (the graph's edge
+    transforms composed along the path), then the whole dance is moved so that it
+    starts at the floor origin facing +Z.
+
+    Returns
+    -------
+    motion : Motion
+        All frames of all segments, placed.
+    offsets : ndarray of float, shape (len(path) + 1,)
+        Frame index where each segment starts in ``motion`` (last: total frames).
+
+    Examples
+    --------
+    >>> src, offsets = assemble_source(graph, [3, 4, 9])   # doctest: +SKIP
+    """
+    if not path:
+        raise ValueError("empty path")
+    motions = [graph.segment_motion(int(i)) for i in path]
+    first = motions[0]
+    yaw0 = float(root_yaw(first[0:1])[0])
+    theta0 = -yaw0
+    c, s = math.cos(theta0), math.sin(theta0)
+    x, z = first.root_positions[0, 0], first.root_positions[0, 2]
+    start = (theta0, -(c * x + s * z), -(-s * x + c * z))
+    transforms = [compose(start, w) for w in place(graph, path)]
+    n = [m.n_frames for m in motions]
+    total = int(sum(n))
+    j = first.skeleton.n_joints
+    rp = np.empty((total, 3))
+    rot = np.empty((total, j, 4))
+    k = 0
+    for m, (theta, x0, z0) in zip(motions, transforms, strict=True):
+        q = quat.yaw_quat(np.float64(theta))
+        f = m.n_frames
+        rp[k:k + f] = quat.qrot(q, m.root_positions) + np.array([x0, 0.0, z0])
+        rot[k:k + f] = m.rotations
+        rot[k:k + f, 0] = quat.qmul(q, m.rotations[:, 0])
+        k += f
+    offsets = np.concatenate([[0], np.cumsum(n)]).astype(np.float64)
+    return first.with_arrays(rp, rot, fps=float(graph.fps), name="dance"), offsets
+
+
+def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames: int,
+              fps: float) -> Motion:
+    """Play ``source`` so that segment k spans ``bounds[k] .. bounds[k+1]`` seconds.
+
+    Parameters
+    ----------
+    source : Motion
+        From :func:`assemble_source`.
+    offsets : ndarray, shape (n + 1,)
+        Segment start frames in ``source``.
+    bounds : ndarray, shape (n + 1,)
+        Output times of the segment boundaries, strictly increasing (seconds).
+    n_frames : int
+        Output length; frame i is at time ``i / fps``.
+    fps : float
+        Output frame rate.
+
+    Returns
+    -------
+    Motion
+        ``n_frames`` frames at ``fps``.
+
+    Examples
+    --------
+    >>> dance = time_warp(src, offsets, np.array([0.0, 0.5, 1.0, 1.5]), 45, 30.0)  # doctest: +SKIP
+    """
+    t = np.arange(int(n_frames)) / float(fps)
+    frames = np.interp(t, np.asarray(bounds, dtype=np.float64),
+                       np.asarray(offsets, dtype=np.float64))
+    out = sample(source, frames)
+    return out.with_arrays(fps=float(fps))
