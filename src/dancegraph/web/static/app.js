@@ -427,6 +427,7 @@ window.dancegraph = {
   files: () => state.files,
   error: () => state.error,
   ready: () => !!state.dance,
+  loaded: () => state.loaded === true,
 };
 
 // ----------------------------------------------------------------------------- start
@@ -440,6 +441,7 @@ window.addEventListener('resize', drawWaveform);
       setStatus(`three.js assets missing: ${state.config.assets_missing.join(', ')}`, true);
     }
     await loadSongs();
+    state.loaded = true;
   } catch (e) {
     setStatus(`cannot reach the server: ${e.message}`, true);
   }
