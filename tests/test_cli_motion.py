@@ -1,0 +1,94 @@
+"""The ``dancegraph convert`` and ``dancegraph info`` commands."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import CMU, MOCAP, require_path
+
+from dancegraph.cli import main
+from dancegraph.motion.io import load_motion
+from dancegraph.motion.kinematics import forward_kinematics
+
+
+@pytest.fixture(scope="module")
+def amc_motion():
+    return load_motion(require_path(CMU / "05_02.amc"), asf=CMU / "05.asf")
+
+
+def test_convert_amc_to_bvh_keeps_the_kinematics(tmp_path, amc_motion, capsys):
+    out = tmp_path / "05_02.bvh"
+    status = main(["convert", str(CMU / "05_02.amc"), "--asf", str(CMU / "05.asf"), str(out),
+                   "--fps", "120"])
+    assert status == 0
+    assert "1123 frames" in capsys.readouterr().out
+    bvh = load_motion(out)
+    assert bvh.fps == 120.0 and bvh.n_frames == 1123
+    assert bvh.skeleton.names == amc_motion.skeleton.names
+    assert bvh.skeleton.unit == pytest.approx(0.0254 / 0.45)
+    err = np.abs(forward_kinematics(bvh) - forward_kinematics(amc_motion)).max()
+    assert err < 1e-4
+
+
+def test_convert_refuses_to_overwrite_without_force(tmp_path, capsys):
+    out = tmp_path / "x.bvh"
+    out.write_text("keep me")
+    argv = ["convert", str(require_path(CMU / "05_03.amc")), str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "already exists" in err and err.count("\n") == 1
+    assert out.read_text() == "keep me"
+    assert main([*argv, "--force"]) == 0
+    assert load_motion(out).n_frames == 434
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.bvh"]
+
+
+def test_convert_bvh_with_fps_override(tmp_path):
+    out = tmp_path / "daz.bvh"
+    assert main(["convert", str(require_path(MOCAP / "bvh" / "cmu_60_10_daz.bvh")), str(out),
+                 "--fps", "60"]) == 0
+    m = load_motion(out)
+    assert m.fps == 60.0 and m.n_frames == 1198 and m.skeleton.unit == 0.01
+
+
+def test_convert_rejects_other_outputs_and_bad_inputs(tmp_path, capsys):
+    assert main(["convert", str(require_path(CMU / "05_03.amc")), str(tmp_path / "x.csv")]) == 2
+    assert "must be a .bvh" in capsys.readouterr().err
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT a\n{\n  OFFSET 0 0\n")
+    assert main(["convert", str(bad), str(tmp_path / "y.bvh")]) == 2
+    err = capsys.readouterr().err
+    assert f"{bad}:" in err and err.count("\n") == 1
+    assert not (tmp_path / "y.bvh").exists()
+
+
+def test_info_text_and_json(capsys):
+    amc = require_path(CMU / "60_10.amc")
+    assert main(["info", str(amc), "--fps", "60"]) == 0
+    text = capsys.readouterr().out
+    assert "AMC" in text and "1197 at 60 fps" in text and "height" in text
+    assert main(["info", str(amc), "--fps", "60", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["format"] == "amc" and info["frames"] == 1197 and info["fps"] == 60.0
+    assert info["joints"] == 31 and info["seconds"] == pytest.approx(19.95)
+    assert 1.4 < info["height_m"] < 2.0
+
+
+def test_info_bvh_json(capsys):
+    daz = require_path(MOCAP / "bvh" / "cmu_60_10_daz.bvh")
+    assert main(["info", str(daz), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["format"] == "bvh" and info["fps"] == 120.0 and info["joints"] == 43
+    assert info["seconds"] == pytest.approx(1198 / 120)
+    assert main(["info", str(daz), "--json", "--unit", "0.0254"]) == 0
+    inch = json.loads(capsys.readouterr().out)
+    assert inch["height_m"] == pytest.approx(info["height_m"] * 2.54)
+
+
+def test_info_errors_are_one_line(tmp_path, capsys):
+    assert main(["info", str(tmp_path / "missing.amc")]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    assert main(["info", str(require_path(CMU / "05_03.amc")), "--unit", "inches"]) == 2
+    assert "unit" in capsys.readouterr().err
