@@ -1,9 +1,128 @@
-"""Subcommands of the ``graph`` part of dancegraph."""
+"""Subcommands of the ``graph`` part of dancegraph: ``graph build|info|plot|walk``."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+
+from ._common import add_force, print_json, warn
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
+    g = sub.add_parser("graph", help="build and inspect motion graphs",
+                       description="Motion graphs: key-pose segments of a mocap library "
+                       "joined by natural succession and blended Kovar transitions.")
+    gs = g.add_subparsers(dest="graph_command", metavar="SUBCOMMAND")
+
+    p = gs.add_parser("build", help="build the motion graph of a library folder",
+                      description="Load LIBRARY (a folder of ASF/AMC or BVH clips), segment "
+                      "it at key poses, compute transitions and write one graph file.")
+    p.add_argument("library", help="library folder")
+    p.add_argument("-o", "--output", required=True, help="output graph file (e.g. lib.graph)")
+    p.add_argument("--fps", type=float, default=30.0, help="graph frame rate (default 30)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="build from scratch, neither reading nor writing the cache")
+    add_force(p)
+    p.set_defaults(func=cmd_build)
+
+    p = gs.add_parser("info", help="describe a graph file")
+    p.add_argument("graph", help="graph file")
+    p.add_argument("--json", action="store_true", help="print a JSON object")
+    p.set_defaults(func=cmd_info)
+
+    p = gs.add_parser("plot", help="plot the node distances and segment lengths",
+                      description="Image of the node distance matrix with the chosen "
+                      "transitions marked, and segment-length histograms by kind.")
+    p.add_argument("graph", help="graph file")
+    p.add_argument("-o", "--output", required=True, help="output image (png, pdf, svg)")
+    add_force(p)
+    p.set_defaults(func=cmd_plot)
+
+    p = gs.add_parser("walk", help="write a random walk through the graph as BVH",
+                      description="A uniform random walk along the graph's edges (the "
+                      "beat-blind baseline), assembled and written as BVH.")
+    p.add_argument("graph", help="graph file")
+    p.add_argument("--seconds", type=float, default=30.0, help="length (default 30 s)")
+    p.add_argument("-o", "--output", required=True, help="output .bvh file")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_force(p)
+    p.set_defaults(func=cmd_walk)
+
+    g.set_defaults(func=lambda args: (g.print_help(), 1)[1])
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    """``dancegraph graph build LIBRARY -o lib.graph``."""
+    import warnings
+
+    from .._util import check_writable
+    from ..errors import InputError
+    from ..graph.build import build_graph
+    from ..motion.library import load_library
+
+    if not args.fps > 0:
+        raise InputError(f"--fps must be positive, got {args.fps}")
+    check_writable(args.output, args.force)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        lib = load_library(args.library, progress=True)
+        graph = build_graph(lib, fps=args.fps, cache=not args.no_cache, progress=True)
+    for w in caught:
+        warn(str(w.message))
+    graph.save(args.output, force=args.force)
+    s = graph.summary()
+    print(f"wrote {Path(args.output)}: {s['segments']} segments ({s['big']} big, "
+          f"{s['tiny']} tiny, {s['transitions']} transitions), {s['edges']} edges, "
+          f"{100 * s['scc_fraction']:.1f}% of the segmented library kept, "
+          f"built in {s['build_seconds']:.1f} s")
+    return 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """``dancegraph graph info lib.graph [--json]``."""
+    from ..graph.build import MotionGraph
+
+    s = MotionGraph.load(args.graph).summary()
+    if args.json:
+        print_json(s)
+        return 0
+    width = max(len(k) for k in s)
+    for k, v in s.items():
+        print(f"{k:<{width}}  {v:.4g}" if isinstance(v, float) else f"{k:<{width}}  {v}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """``dancegraph graph plot lib.graph -o graph.png``."""
+    from .._util import check_writable
+    from ..graph.build import MotionGraph
+    from ..render.plots import plot_graph
+
+    check_writable(args.output, args.force)
+    out = plot_graph(MotionGraph.load(args.graph), args.output, force=args.force)
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_walk(args: argparse.Namespace) -> int:
+    """``dancegraph graph walk lib.graph --seconds 30 -o walk.bvh [--seed N]``."""
+    import numpy as np
+
+    from .._util import check_writable
+    from ..errors import InputError
+    from ..graph.build import MotionGraph
+    from ..graph.walk import assemble, random_walk
+    from ..motion.bvh import save_bvh
+
+    if not args.seconds > 0:
+        raise InputError(f"--seconds must be positive, got {args.seconds}")
+    check_writable(args.output, args.force)
+    graph = MotionGraph.load(args.graph)
+    n = int(round(args.seconds * graph.fps))
+    path = random_walk(graph, n, np.random.default_rng(args.seed))
+    motion = assemble(graph, path)[:n]
+    save_bvh(motion, args.output, force=args.force)
+    print(f"wrote {args.output}: {motion.n_frames} frames at {graph.fps:g} fps, "
+          f"{len(path)} segments")
+    return 0

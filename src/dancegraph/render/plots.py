@@ -136,7 +136,7 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
     Left: the distance (as RMS joint distance after alignment, cm, i.e. ``100·√D``)
     from every end node (rows) to every start node (columns) of the graph's regular
     segments, clips in order and separated by thin lines; the chosen transitions are
-    marked with red dots. Right: histograms of segment lengths (s) for big actions, tiny
+    marked with cyan dots. Right: histograms of segment lengths (s) for big actions, tiny
     actions and transitions.
 
     Parameters
@@ -176,34 +176,36 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
     plt = _pyplot()
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=size, gridspec_kw={"width_ratios": [1.2, 1]})
     try:
-        im = ax1.imshow(rms, cmap="viridis_r", interpolation="nearest", origin="upper",
-                        vmax=float(np.percentile(rms, 50)) if rms.size else None)
+        thr_cm = 100.0 * np.sqrt(graph.stats.get("distance_threshold", np.nan))
+        vmax = 3 * thr_cm if np.isfinite(thr_cm) and thr_cm > 0 else None
+        im = ax1.imshow(rms, cmap="magma", interpolation="nearest", origin="upper",
+                        vmin=0.0, vmax=vmax)
         fig.colorbar(im, ax=ax1, fraction=0.046, pad=0.04, label="RMS joint distance (cm)")
         for b in np.flatnonzero(np.diff(clips)) + 0.5:
             ax1.axhline(b, color="w", lw=0.3)
             ax1.axvline(b, color="w", lw=0.3)
         if marks:
             r, c = np.array(marks).T
-            ax1.plot(c, r, ".", color="red", ms=2.5, label=f"{len(marks)} transitions")
+            ax1.plot(c, r, ".", color="cyan", ms=2.0, label=f"{len(marks)} transitions")
             ax1.legend(loc="upper right", fontsize=8)
         ax1.set_xlabel("start node (segment)")
         ax1.set_ylabel("end node (segment)")
-        thr = graph.stats.get("distance_threshold", float("nan"))
         ax1.set_title(f"node distances, {len(keep)} nodes"
                       + (f" (every {step}th)" if step > 1 else "")
-                      + f"; threshold {100 * np.sqrt(thr):.1f} cm RMS")
+                      + f"; threshold {thr_cm:.1f} cm RMS")
         groups = {"big": [], "tiny": [], "transition": []}
         for s in segs:
             groups["transition" if s.transition else s.kind].append(s.n_frames / graph.fps)
         bins = np.linspace(0, max(2.0, max((max(v) for v in groups.values() if v),
                                            default=2.0)), 33)
-        for (name, vals), color in zip(groups.items(), ("tab:red", "tab:blue", "tab:gray"),
+        for (name, vals), color in zip(groups.items(), ("tab:red", "tab:blue", "0.4"),
                                        strict=True):
             if vals:
                 ax2.hist(vals, bins=bins, alpha=0.6, color=color,
                          label=f"{name} ({len(vals)})")
+        ax2.set_yscale("log")
         ax2.set_xlabel("segment length (s)")
-        ax2.set_ylabel("segments")
+        ax2.set_ylabel("segments (log scale)")
         ax2.legend(fontsize=8)
         ax2.set_title(f"{len(graph.clip_names)} clips at {graph.fps:g} fps, "
                       f"{len(graph.edges)} edges")

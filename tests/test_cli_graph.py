@@ -1,0 +1,99 @@
+"""``dancegraph graph build|info|plot|walk`` end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import CMU, require_path
+from test_graph import dance_clip, dancer
+
+from dancegraph.cli import main
+
+
+@pytest.fixture(scope="module")
+def cmu_graph(tmp_path_factory) -> tuple[str, str]:
+    cmu = require_path(CMU)
+    out = tmp_path_factory.mktemp("g") / "lib.graph"
+    mp = pytest.MonkeyPatch()
+    mp.setenv("DANCEGRAPH_CACHE", str(tmp_path_factory.mktemp("cache")))
+    mp.setenv("DANCEGRAPH_NO_PROGRESS", "1")
+    try:
+        assert main(["graph", "build", str(cmu), "-o", str(out)]) == 0
+    finally:
+        mp.undo()
+    return str(cmu), str(out)
+
+
+def test_build_info_json(cmu_graph, capsys):
+    _, out = cmu_graph
+    capsys.readouterr()
+    assert main(["graph", "info", out, "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    for key in ("clips", "segments", "big", "tiny", "edges", "cross_clip_transitions",
+                "scc_fraction", "build_seconds"):
+        assert key in info
+    assert info["clips"] == 35 and info["big"] + info["tiny"] == info["segments"]
+    assert info["edges"] > info["segments"] and 0 < info["scc_fraction"] <= 1
+    assert main(["graph", "info", out]) == 0
+    assert "cross_clip_transitions" in capsys.readouterr().out
+
+
+def test_build_refuses_overwrite(cmu_graph, capsys):
+    cmu, out = cmu_graph
+    assert main(["graph", "build", cmu, "-o", out]) == 2
+    assert "already exists" in capsys.readouterr().err
+
+
+def test_plot(cmu_graph, tmp_path, capsys):
+    _, out = cmu_graph
+    png = tmp_path / "graph.png"
+    assert main(["graph", "plot", out, "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["graph", "plot", out, "-o", str(png)]) == 2
+    assert main(["graph", "plot", out, "-o", str(png), "--force"]) == 0
+
+
+def test_walk_writes_bvh_deterministically(cmu_graph, tmp_path):
+    _, out = cmu_graph
+    from dancegraph.motion.io import load_motion
+
+    a, b = tmp_path / "a.bvh", tmp_path / "b.bvh"
+    assert main(["graph", "walk", out, "--seconds", "5", "-o", str(a), "--seed", "4"]) == 0
+    assert main(["graph", "walk", out, "--seconds", "5", "-o", str(b), "--seed", "4"]) == 0
+    assert a.read_bytes() == b.read_bytes()
+    m = load_motion(a)
+    assert m.n_frames == 150 and m.fps == pytest.approx(30.0)
+    assert np.linalg.norm(np.diff(m.root_positions, axis=0), axis=1).max() < 0.1
+    assert main(["graph", "walk", out, "--seconds", "5", "-o", str(a)]) == 2
+
+
+def test_constructed_bvh_library(tmp_path, capsys):
+    from dancegraph.motion.bvh import save_bvh
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    sk = dancer()
+    for s in range(3):
+        save_bvh(dance_clip(sk, 10.0, s, f"c{s}", fps=30.0), lib / f"c{s}.bvh")
+    out = tmp_path / "c.graph"
+    assert main(["graph", "build", str(lib), "-o", str(out), "--fps", "24"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert main(["graph", "info", str(out), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["clips"] == 3 and info["fps"] == 24.0
+
+
+def test_bad_input_is_one_line(tmp_path, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["graph", "build", str(empty), "-o", str(tmp_path / "x.graph")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("dancegraph: error:") and err.count("\n") == 1
+    junk = tmp_path / "junk.graph"
+    junk.write_text("hello")
+    assert main(["graph", "info", str(junk)]) == 2
+    assert "junk.graph" in capsys.readouterr().err
+    assert main(["graph", "walk", str(junk), "--seconds", "-1", "-o",
+                 str(tmp_path / "w.bvh")]) == 2
