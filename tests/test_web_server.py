@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from conftest import CMU, MUSIC, require_path
+from conftest import CMU, MUSIC, require_path, require_tool
 
 EXCERPT_SONGS = ("annotated/gtzan_disco.00000.wav", "annotated/gtzan_pop.00001.wav",
                  "annotated/gtzan_rock.00002.wav", "midi/openmsx_city_blues_redfarn_0s-30s.wav")
@@ -120,7 +119,7 @@ def server(small_graph, tmp_path_factory):
     from dancegraph.web.server import ServerConfig
 
     cfg = ServerConfig(port=0, graph=small_graph, workers=2, max_upload_mb=4,
-                       max_duration=30, max_pending=40, video=False,
+                       max_duration=30, max_pending=40,
                        work_dir=tmp_path_factory.mktemp("webwork"))
     srv = _start(cfg)
     yield srv
@@ -344,30 +343,25 @@ def test_job_errors_are_reported(tmp_path):
 
 
 # ---------------------------------------------------------------------------- dances
-def _check_dance(client: Client, st: dict, song_seconds: float):
+def test_dance_of_the_demo_song(client, tmp_path):
     from dancegraph.motion.io import load_motion
 
-    assert st["status"] == "done", st
-    assert st["progress"] == 1.0
-    status, headers, bvh = client.request("GET", st["files"]["bvh"])
-    assert status == 200 and bvh.startswith(b"HIERARCHY")
-    assert "dance.bvh" in headers.get("Content-Disposition", "")
-    status, _, report = client.request("GET", st["files"]["report"])
-    assert status == 200 and isinstance(json.loads(report), dict)
-    return bvh, load_motion, song_seconds
-
-
-def test_dance_of_the_demo_song(client, tmp_path):
     status, body = client.json("GET", "/api/songs")
     assert status == 200 and body["songs"][0]["id"] == "demo"
+    demo_seconds = body["songs"][0]["duration"]
     status, body = client.json("POST", "/api/dance", {"song": "demo", "seed": 3})
     assert status == 202
     st = client.wait(body["job"])
-    bvh, load_motion, _ = _check_dance(client, st, 0)
+    assert st["status"] == "done" and st["progress"] == 1.0, st
+    assert set(st["files"]) >= {"bvh", "report", "audio"}
+    status, headers, bvh = client.request("GET", st["files"]["bvh"])
+    assert status == 200 and bvh.startswith(b"HIERARCHY")
+    assert 'filename="dance.bvh"' in headers["Content-Disposition"]
     (tmp_path / "d.bvh").write_bytes(bvh)
     m = load_motion(tmp_path / "d.bvh")
-    demo = body  # noqa: F841
-    assert m.n_frames > 30
+    assert abs(m.n_frames / m.fps - demo_seconds) < 0.15
+    status, _, report = client.request("GET", st["files"]["report"])
+    assert status == 200 and json.loads(report) == st["report"]
 
 
 def test_twenty_concurrent_dances(client, excerpts, tmp_path):
@@ -388,7 +382,7 @@ def test_twenty_concurrent_dances(client, excerpts, tmp_path):
     with ThreadPoolExecutor(20) as pool:
         posted = list(pool.map(lambda a: client.json("POST", "/api/dance",
                                                      {"song": a[0], "seed": a[1]}),
-                               zip(ids, seeds)))
+                               zip(ids, seeds, strict=True)))
         assert all(s == 202 for s, _ in posted), posted
         states = list(pool.map(lambda p: client.wait(p[1]["job"]), posted))
     elapsed = time.monotonic() - t0
@@ -411,3 +405,52 @@ def test_twenty_concurrent_dances(client, excerpts, tmp_path):
         bvhs.append(bvh)
     assert bvhs[10] == bvhs[0]
     assert len(set(bvhs)) == 19
+
+
+def test_mp4_export_of_a_dance(client, excerpts):
+    """Make MP4: the render job muxes the dance with its song (needs ffmpeg)."""
+    require_tool("ffmpeg")
+    _, body = client.upload(excerpts[0])
+    _, body = client.json("POST", "/api/dance", {"song": body["song"]["id"], "seed": 5})
+    dance = client.wait(body["job"])
+    assert dance["status"] == "done", dance
+    assert client.json("POST", "/api/jobs/0123456789abcdef/video", {})[0] == 404
+    status, body = client.json("POST", f"/api/jobs/{dance['id']}/video", {})
+    assert status == 202, body
+    video = client.wait(body["job"], timeout=300)
+    assert video["status"] == "done", video
+    status, headers, mp4 = client.request("GET", video["files"]["mp4"])
+    assert status == 200 and headers["Content-Type"] == "video/mp4"
+    assert mp4[4:8] == b"ftyp" and len(mp4) > 10_000
+
+
+def test_serve_command_starts_and_answers(tmp_path):
+    """`dancegraph serve --port 0` listens on 127.0.0.1 and prints its URL."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "dancegraph", "serve", "--port", "0",
+                             "--no-video", "--songs", str(require_path(MUSIC / "midi"))],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert "serving on http://localhost:" in line, line + proc.stderr.read()
+        url = line.split("serving on ", 1)[1].split()[0]
+        c = Client(url.replace("localhost", "127.0.0.1"))
+        status, body = c.json("GET", "/api/songs")
+        assert status == 200
+        library = [s for s in body["songs"] if s["kind"] == "library"]
+        assert {s["name"] for s in library} == {p.name for p in (MUSIC / "midi").glob("*.wav")}
+        assert all(s["id"].startswith("lib-") for s in library)
+        status, _, audio = c.request("GET", f"/api/songs/{library[0]['id']}/audio")
+        assert status == 200 and audio[:4] == b"RIFF"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+def test_serve_command_rejects_bad_limits(capsys):
+    from dancegraph.cli import main
+
+    assert main(["serve", "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err

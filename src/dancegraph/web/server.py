@@ -196,6 +196,7 @@ class DanceApp:
         self._lock = threading.Lock()
         self._graph_lock = threading.Lock()
         self._graph: Any = None
+        self._last_housekeeping = time.monotonic()
         self._scan_songs_dir()
 
     # -- resources ----------------------------------------------------------------------
@@ -307,6 +308,12 @@ class DanceApp:
     def _register(self, song: Song) -> Song:
         with self._lock:
             self._songs[song.id] = song
+        self._expire_songs()
+        return song
+
+    def _expire_songs(self) -> None:
+        """Delete uploaded/edited songs older than ``job_ttl`` or beyond ``max_songs``."""
+        with self._lock:
             mine = sorted((s for s in self._songs.values() if s.kind in ("upload", "edit")),
                           key=lambda s: s.created)
             now = time.time()
@@ -318,7 +325,15 @@ class DanceApp:
                 del self._songs[s.id]
         for s in drop:
             shutil.rmtree(s.path.parent, ignore_errors=True)
-        return song
+
+    def housekeep(self, *, every: float = 30.0) -> None:
+        """Expire old jobs and songs (at most once per ``every`` seconds)."""
+        now = time.monotonic()
+        if now - self._last_housekeeping < every:
+            return
+        self._last_housekeeping = now
+        self.jobs.cleanup()
+        self._expire_songs()
 
     def add_upload(self, data: bytes, name: str = "") -> Song:
         """Store an uploaded song after checking it decodes and is short enough.
@@ -471,14 +486,11 @@ class DanceApp:
             from ..render.video import render
 
             motion = load_motion(bvh)
-            beats = None
+            beats = None  # the report's beats when it has them, else render tracks them
             if report:
                 rep = json.loads(Path(report).read_text(encoding="utf-8"))
-                bt = rep.get("beats") or rep.get("beat_times")
-                if isinstance(bt, dict):
-                    bt = bt.get("times")
-                if bt is not None:
-                    beats = np.asarray(bt, dtype=float)
+                if isinstance(rep.get("beats"), (dict, list)):
+                    beats = rep["beats"]
             out = render(motion, audio, folder / "dance.mp4", beats=beats, force=True,
                          on_progress=progress)
             return {"files": {"mp4": Path(out)}}
@@ -602,6 +614,7 @@ class Handler(BaseHTTPRequestHandler):
     def _dispatch(self, routes: tuple, method: str) -> None:
         try:
             self._check_host()
+            self.app.housekeep()
             path = urllib.parse.urlsplit(self.path).path
             for pattern, name in routes:
                 m = pattern.fullmatch(path)
