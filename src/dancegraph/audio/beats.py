@@ -157,6 +157,7 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                   transition_lambda: float = 100.0, observation_lambda: int = 16,
                   activation_scale: float = 1.0, low_weight: float = 1.5,
                   fps: float = 50.0, tempo_harmonics: int = 1, coarse_pass: bool = True,
+                  level_contrast: float = 0.1,
                   downbeats: bool = True) -> Beats:
     """The default tracker (see the module docstring for the steps).
 
@@ -174,6 +175,11 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
         Find the pulse with a first full-range HMM pass on a 25 fps grid, then pick
         its octave (half, same, double) by prior-weighted tempo salience; otherwise the
         global tempo is the salience maximum alone.
+    level_contrast : float
+        A metrical level keeps its full score only when its beats carry at least this
+        much more onset strength than the positions halfway between them (relative
+        contrast, see ``_level_contrast``); below, its score is scaled down linearly
+        (0 disables the check).
     tempo_harmonics : int
         Number of lag multiples in the tempo comb.
     tempo_band : float
@@ -219,13 +225,19 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                               observation_lambda=observation_lambda, correct=False)
         if len(cf) >= 3:
             th = 60.0 * fps / q / float(np.median(np.diff(cf)))
-            # metrical level: the octave of the pulse with the best prior-weighted salience
+            cands = [c for c in (th / 2, th, th * 2) if min_bpm <= c <= max_bpm] or [th]
+            # the octave of the pulse with the best prior-weighted salience; a level
+            # needs evidence: its beats must be stronger than the points between them
             bpm_grid, sal = tempo_strengths(env, fps, min_bpm=min_bpm / 1.2,
                                             max_bpm=max_bpm * 1.2, prior_bpm=prior_bpm,
                                             prior_octaves=prior_octaves,
                                             harmonics=tempo_harmonics)
-            cands = [c for c in (th / 2, th, th * 2) if min_bpm <= c <= max_bpm] or [th]
             score = [float(np.interp(-c, -bpm_grid, sal)) for c in cands]
+            if level_contrast > 0:
+                lc = dict(zip((th / 2, th, th * 2), _level_contrast(env, cf * q, fps),
+                              strict=True))
+                score = [sc * float(np.clip(lc[c] / level_contrast, 0.0, 1.0))
+                         for sc, c in zip(score, cands, strict=True)]
             bpm0 = cands[int(np.argmax(score))]
     if bpm0 <= 0:
         bpm0 = estimate_tempo(env, fps, min_bpm=min_bpm, max_bpm=max_bpm,
@@ -256,6 +268,37 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     return Beats(times=times.astype(float), bpm=bpm, tempo_curve=curve,
                  downbeats=dbs, strength=strength.astype(float), method="default",
                  meter=meter)
+
+
+def _level_contrast(env: np.ndarray, beat_frames: np.ndarray, fps: float
+                    ) -> tuple[float, float, float]:
+    """How much stronger the beats of the half, same and double metrical level of a beat
+    sequence are than the positions halfway between them.
+
+    For a level with beats ``b`` and in-between positions ``m`` the contrast is
+    ``1 - sum(onset at m) / sum(onset at b)`` (onset = envelope maximum within 40 ms),
+    clipped to [0, 1]: 0 means the in-between positions are as strong as the beats, so
+    the level is not supported by the music.
+    """
+    n = len(env)
+    w = max(1, int(round(0.04 * fps)))
+    bf = np.clip(np.asarray(beat_frames, dtype=int), 0, n - 1)
+
+    def peak(fr: np.ndarray) -> float:
+        return float(sum(env[max(0, f - w):min(n, f + w + 1)].max() for f in fr))
+
+    def contrast(on: float, off: float) -> float:
+        return float(np.clip(1.0 - off / on, 0.0, 1.0)) if on > 0 else 0.0
+
+    if len(bf) < 3:
+        return 1.0, 1.0, 1.0
+    mids = (bf[:-1] + bf[1:]) // 2
+    quarters = np.concatenate([(3 * bf[:-1] + bf[1:]) // 4, (bf[:-1] + 3 * bf[1:]) // 4])
+    even, odd = peak(bf[0::2]), peak(bf[1::2])
+    on, mid, qu = even + odd, peak(mids), peak(quarters)
+    c_half = contrast(max(even, odd), min(even, odd))
+    return c_half, contrast(on, mid * len(bf) / max(len(mids), 1)), \
+        contrast(on + mid, qu * (len(bf) + len(mids)) / max(len(quarters), 1))
 
 
 def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
