@@ -271,7 +271,10 @@ def read_asf(path: str | os.PathLike[str]) -> Asf:
             else:
                 visit(c, joint[c])
 
-    visit("root", 0)
+    try:
+        visit("root", 0)
+    except RecursionError:
+        raise InputError("hierarchy nested too deeply", path=spath, line=1) from None
     skel = Skeleton(names=tuple(names), parents=np.array(parents), offsets=np.array(offsets),
                     channels=tuple(channels), unit=unit, up="y")
     dofs = {"root": root_order}
@@ -345,8 +348,8 @@ def _fast_values(lines: list[str], start: int, asf: Asf) -> tuple[list[str], np.
     if any(len(h) != 1 for h in heads):
         return None
     try:
-        nums = np.array([h[0] for h in heads], dtype=np.int64)
-    except ValueError:
+        nums = np.array([int(h[0]) for h in heads], dtype=np.int64)
+    except (ValueError, OverflowError):
         return None
     if np.any(np.diff(nums) != 1):
         return None

@@ -292,7 +292,10 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
                          line=text.count("\n") + 1)
     header = text[:m.start()]
     motion_line = header.count("\n") + 1
-    names, parents, offsets, channels = _parse_hierarchy(_Tokens(header, path))
+    try:
+        names, parents, offsets, channels = _parse_hierarchy(_Tokens(header, path))
+    except RecursionError:
+        raise InputError("HIERARCHY nested too deeply", path=path, line=1) from None
     lines = text[m.end():].split("\n")
     n, ft, start = _motion_header(lines, 1, path)
     start_line = motion_line + start
@@ -301,6 +304,9 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
             raise InputError(f"bad Frame Time {ft!r} (pass fps= to override)", path=path,
                              line=start_line - 1)
         rate = 1.0 / ft
+        if not math.isfinite(rate):
+            raise InputError(f"bad Frame Time {ft!r} (pass fps= to override)", path=path,
+                             line=start_line - 1)
         if abs(rate - round(rate)) <= 1e-4 * rate:
             rate = float(round(rate))
     else:
