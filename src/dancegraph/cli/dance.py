@@ -1,9 +1,113 @@
-"""Subcommands of the ``dance`` part of dancegraph."""
+"""Subcommands of the ``dance`` part of dancegraph: ``dance`` and ``demo``."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Any
+
+from ._common import add_force
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
+    p = sub.add_parser(
+        "dance", help="choreograph a dance to a song",
+        description="Find the beats of AUDIO, search the motion graph for segments that "
+        "fill the beats, warp them onto the beats, lock the feet, and write "
+        "OUTDIR/dance.bvh and OUTDIR/report.json.")
+    p.add_argument("audio", help="the song (wav, flac, ogg, mp3)")
+    p.add_argument("--library", metavar="DIR|GRAPH",
+                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY or the "
+                   "fetched library)")
+    p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--beats", metavar="FILE", help="beat times file (one time per line)")
+    src.add_argument("--bpm", type=float, metavar="B",
+                     help="skip beat detection: a steady grid at B bpm from the first strong "
+                     "onset")
+    p.add_argument("--edit", action="append", default=[], metavar="START-END:RATE|START-END@BPM",
+                   help="stretch a part of the song first (repeatable); the dance follows "
+                   "the edited song, written beside the dance")
+    p.add_argument("--video", action="store_true", help="also render OUTDIR/dance.mp4")
+    add_force(p)
+    p.set_defaults(func=cmd_dance)
+
+    p = sub.add_parser(
+        "demo", help="dance to the built-in demo song",
+        description="Write a dance (BVH, report, and a video when ffmpeg is available) to a "
+        "demo song synthesised in code (drums, bass, chords, a tempo change), or to "
+        "--music.")
+    p.add_argument("--music", metavar="AUDIO", help="dance to this song instead")
+    p.add_argument("--library", metavar="DIR|GRAPH", help="library folder or graph file")
+    p.add_argument("-o", "--output", default="dancegraph-demo", metavar="DIR",
+                   help="output folder (default ./dancegraph-demo)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_force(p)
+    p.set_defaults(func=cmd_demo)
+
+
+def _progress(args: argparse.Namespace):
+    if not sys.stderr.isatty():
+        return None
+
+    def show(fraction: float, message: str) -> None:
+        print(f"\r[{100 * fraction:3.0f}%] {message:<40}", end="", file=sys.stderr, flush=True)
+        if fraction >= 1.0:
+            print(file=sys.stderr)
+
+    return show
+
+
+def _fmt(v: Any, spec: str = ".2f") -> str:
+    return "n/a" if v is None else format(v, spec)
+
+
+def summary(result: dict[str, Any]) -> str:
+    """The short summary ``dance`` and ``demo`` print."""
+    rep = result["report"]
+    m = rep["metrics"]
+    base = m.get("baseline_random_walk") or {}
+    sets = {s["set"] for s in rep["segments"] if s["set"] >= 0}
+    sig = [s["sigma"] for s in rep["segments"] if s["set"] >= 0]
+    lines = [
+        f"music: {rep['music']}  bpm {rep['bpm']:.1f}  beats {len(rep['beats'])}  "
+        f"beat sets {len(sets)} (filled {100 * m['beat_sets_filled']:.0f}%)",
+        f"segments {len(rep['segments'])}  mean sigma {_fmt(sum(sig) / len(sig) if sig else None)}"
+        f"  mean |sigma-1| {_fmt(m['mean_abs_sigma_minus_1'], '.3f')}",
+        f"BAS (FACT) {_fmt(m['bas_fact'], '.3f')} vs random walk "
+        f"{_fmt(base.get('bas_fact'), '.3f')};  BAS (Bailando) {_fmt(m['bas_bailando'], '.3f')} vs "
+        f"{_fmt(base.get('bas_bailando'), '.3f')}",
+        f"foot skating {_fmt(m['foot_skate'], '.3f')} m/s (before locking "
+        f"{_fmt(m['foot_skate_before'], '.3f')})",
+    ]
+    for key, label in (("bvh", "dance"), ("report_json", "report"), ("audio", "edited song"),
+                       ("video", "video")):
+        if key in result:
+            lines.append(f"wrote {label}: {result[key]}")
+    return "\n".join(lines)
+
+
+def cmd_dance(args: argparse.Namespace) -> int:
+    """``dancegraph dance AUDIO -o OUTDIR``."""
+    from ..pipeline import run_dance
+
+    result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
+                       beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
+                       video=args.video, force=args.force, on_progress=_progress(args))
+    print(summary(result))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """``dancegraph demo [--music AUDIO] [--library DIR] [-o DIR]``."""
+    from ..pipeline import run_demo
+
+    result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
+                      seed=args.seed, on_progress=_progress(args))
+    print(summary(result))
+    print(f"music: {result['music']}")
+    if "video_skipped" in result:
+        print(f"no video: {result['video_skipped']}")
+    return 0
