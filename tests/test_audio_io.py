@@ -1,0 +1,161 @@
+"""audio/io.py: formats, bit depths, rates, mixdown, resampling, bad files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import soundfile as sf
+from conftest import MUSIC, require_path
+
+from dancegraph.audio.io import AUDIO_EXTENSIONS, load_audio, resample_audio, save_audio
+from dancegraph.errors import InputError, OutputExistsError
+
+
+def tone(sr: int, seconds: float = 0.5, f: float = 440.0, amp: float = 0.5) -> np.ndarray:
+    t = np.arange(int(sr * seconds)) / sr
+    return (amp * np.sin(2 * np.pi * f * t)).astype(np.float32)
+
+
+@pytest.mark.parametrize("subtype,tol", [("PCM_U8", 1 / 64), ("PCM_16", 1e-4),
+                                         ("PCM_24", 1e-6), ("PCM_32", 1e-6),
+                                         ("FLOAT", 1e-7), ("DOUBLE", 1e-7)])
+def test_wav_bit_depths(tmp_path, subtype, tol):
+    x = tone(16000)
+    p = tmp_path / f"t_{subtype}.wav"
+    sf.write(p, x, 16000, subtype=subtype)
+    y, sr = load_audio(p)
+    assert sr == 16000 and y.dtype == np.float32 and y.shape == x.shape
+    assert np.max(np.abs(y - x)) < tol
+
+
+@pytest.mark.parametrize("ext,fmt,subtype,tol", [(".flac", "FLAC", "PCM_16", 1e-4),
+                                                 (".flac", "FLAC", "PCM_24", 1e-6),
+                                                 (".flac", "FLAC", "PCM_S8", 1 / 64),
+                                                 (".ogg", "OGG", "VORBIS", 0.05)])
+def test_flac_and_ogg(tmp_path, ext, fmt, subtype, tol):
+    x = tone(22050)
+    p = tmp_path / f"t{ext}"
+    sf.write(p, x, 22050, format=fmt, subtype=subtype)
+    y, sr = load_audio(p)
+    assert sr == 22050 and abs(len(y) - len(x)) < 2048
+    n = min(len(x), len(y))
+    # lossy vorbis: compare energy and correlation rather than samples
+    assert np.corrcoef(x[:n], y[:n])[0, 1] > 0.99
+    assert np.sqrt(np.mean(y ** 2)) == pytest.approx(np.sqrt(np.mean(x ** 2)), abs=tol)
+
+
+def test_mp3_round_trip(tmp_path):
+    if "MP3" not in sf.available_formats():
+        pytest.skip("this libsndfile has no MP3 support")
+    x = tone(44100, 1.0)
+    p = save_audio(tmp_path / "t.mp3", x, 44100)
+    y, sr = load_audio(p)
+    assert sr == 44100
+    assert np.sqrt(np.mean(y ** 2)) == pytest.approx(np.sqrt(np.mean(x ** 2)), rel=0.1)
+
+
+@pytest.mark.parametrize("rate", [8000, 11025, 32000, 44100, 48000, 96000])
+def test_any_rate_and_resampling(tmp_path, rate):
+    x = tone(rate, 0.5, f=300.0)
+    p = tmp_path / "r.wav"
+    sf.write(p, x, rate, subtype="PCM_16")
+    y, sr = load_audio(p)
+    assert sr == rate and len(y) == len(x)
+    z, sr2 = load_audio(p, sr=22050)
+    assert sr2 == 22050
+    assert len(z) == pytest.approx(len(x) * 22050 / rate, abs=2)
+    # the tone survives resampling: same frequency, same level
+    spec = np.abs(np.fft.rfft(z * np.hanning(len(z))))
+    peak_hz = np.argmax(spec) * 22050 / len(z)
+    assert peak_hz == pytest.approx(300.0, abs=5)
+    assert np.sqrt(np.mean(z[500:-500] ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.02)
+
+
+def test_stereo_mixdown_and_multichannel(tmp_path):
+    left, right = tone(8000, f=200.0), tone(8000, f=200.0, amp=0.1)
+    p = tmp_path / "s.wav"
+    sf.write(p, np.stack([left, right], axis=1), 8000, subtype="FLOAT")
+    y, _ = load_audio(p)
+    np.testing.assert_allclose(y, (left + right) / 2, atol=1e-6)
+    st, _ = load_audio(p, mono=False)
+    assert st.shape == (len(left), 2)
+    np.testing.assert_allclose(st[:, 1], right, atol=1e-6)
+    st2, sr = load_audio(p, mono=False, sr=16000)
+    assert sr == 16000 and st2.shape[1] == 2
+    six = np.tile(left[:, None], (1, 6))
+    sf.write(tmp_path / "six.wav", six, 8000, subtype="PCM_16")
+    y6, _ = load_audio(tmp_path / "six.wav")
+    assert y6.ndim == 1 and np.max(np.abs(y6 - left)) < 1e-3
+
+
+def test_resample_audio_identity_and_dtype():
+    x = tone(8000).astype(np.float64)
+    y = resample_audio(x, 8000, 8000)
+    assert y.dtype == np.float32 and np.allclose(y, x, atol=1e-7)
+    assert len(resample_audio(x, 8000, 12000)) == len(x) * 3 // 2
+
+
+def test_corrupt_unsupported_missing_and_nan(tmp_path):
+    bad = tmp_path / "corrupt.wav"
+    bad.write_bytes(b"RIFF\x10\x00\x00\x00WAVEfmt junkjunkjunk")
+    with pytest.raises(InputError, match="corrupt.wav"):
+        load_audio(bad)
+    txt = tmp_path / "notes.flac"
+    txt.write_text("this is not audio\n")
+    with pytest.raises(InputError, match="notes.flac"):
+        load_audio(txt)
+    with pytest.raises(InputError, match="no such"):
+        load_audio(tmp_path / "missing.wav")
+    x = tone(8000)
+    x[10] = np.nan
+    p = tmp_path / "nan.wav"
+    sf.write(p, x, 8000, subtype="FLOAT")
+    with pytest.raises(InputError, match=r"nan\.wav.*NaN"):
+        load_audio(p)
+    x[10] = np.inf
+    sf.write(p, x, 8000, subtype="FLOAT")
+    with pytest.raises(InputError, match="NaN or infinite"):
+        load_audio(p)
+    with pytest.raises(InputError):
+        load_audio(tmp_path / "nan.wav", sr=0)
+
+
+def test_truncated_file_is_an_input_error_or_shorter(tmp_path):
+    p = tmp_path / "full.flac"
+    sf.write(p, tone(22050, 2.0), 22050, format="FLAC")
+    data = p.read_bytes()
+    cut = tmp_path / "cut.flac"
+    cut.write_bytes(data[: len(data) // 3])
+    try:
+        y, _ = load_audio(cut)
+    except InputError as exc:
+        assert "cut.flac" in str(exc)
+    else:
+        assert len(y) < 2 * 22050
+
+
+def test_save_audio(tmp_path):
+    x = tone(16000)
+    p = save_audio(tmp_path / "o.wav", x * 3, 16000)     # clipped to ±1
+    y, sr = load_audio(p)
+    assert sr == 16000 and np.max(np.abs(y)) <= 1.0
+    with pytest.raises(OutputExistsError):
+        save_audio(p, x, 16000, force=False)
+    save_audio(p, x, 16000, force=True)
+    with pytest.raises(InputError, match="extension"):
+        save_audio(tmp_path / "o.xyz", x, 16000)
+    for ext in (".flac", ".ogg"):
+        q = save_audio(tmp_path / f"o{ext}", np.stack([x, x], axis=1), 16000)
+        y, _ = load_audio(q, mono=False)
+        assert y.shape[1] == 2
+    assert set(AUDIO_EXTENSIONS) == {".wav", ".flac", ".ogg", ".mp3"}
+
+
+def test_shared_music_loads():
+    music = require_path(MUSIC)
+    f = music / "annotated" / "tutorial_easy_pop_Shampoo.flac"
+    y, sr = load_audio(f)
+    assert sr == 44100 and y.ndim == 1 and len(y) / sr == pytest.approx(23.66, abs=0.05)
+    ogg = sorted((music / "unannotated").glob("*.ogg"))[0]
+    y2, sr2 = load_audio(ogg, sr=22050)
+    assert sr2 == 22050 and y2.ndim == 1 and np.all(np.isfinite(y2))
