@@ -8,10 +8,14 @@ sample ``k * hop``) is cut from the input near the original position of that
 instant, ``to_original(k * hop)``, but shifted by up to ``tolerance`` samples to
 the offset whose waveform best matches the *natural continuation* of the previous
 frame, i.e. the input that followed the previous chosen frame by one hop. The
-match is the normalised cross-correlation, computed for all offsets at once with
-real FFTs (the analysis regions of a block of frames are transformed in one
-batched call; each frame then costs one FFT of the template and one inverse FFT).
-Frames are overlap-added and divided by the window sum.
+match is the normalised cross-correlation (summed over channels), searched in
+two whole-array steps: ``np.correlate`` over every offset of the tolerance window
+on a low-passed copy decimated to about 11 kHz, then at full rate over the few
+offsets around the coarse winner. Ties (the periods of a steady tone) go to the
+offset nearest the time map (a small quadratic preference, ``NEAR_BIAS``). When
+the natural continuation itself lies inside the tolerance window it is taken
+directly: it is the exact maximiser of the normalised correlation. Frames are
+overlap-added (vectorised, block by block) and divided by the window sum.
 
 Each frame's search depends on the previous choice, so the loop runs over frames,
 never over samples. All channels share one offset per frame (their
@@ -58,6 +62,8 @@ MAX_RATE = 4.0
 FRAME_LENGTH_44K = 1024
 TOLERANCE_44K = 512
 OVERLAP = 0.5
+NEAR_BIAS = 0.2
+KEEP = 0.5
 
 _BLOCK = 128  # frames overlap-added per vectorised block
 
@@ -183,6 +189,12 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     else:
         dchans, Nd, inv_norm_d = chans, N, inv_norm
 
+    # Gentle preference for the nominal position (ties, e.g. the periods of a steady
+    # tone, go to the offset nearest the time map): NEAR_BIAS * (offset / tol)^2 is
+    # subtracted from the coarse normalised correlation (which lies in [-1, 1]).
+    lags = np.arange(2 * tol // D + 2) * D - tol
+    penalty = NEAR_BIAS * (lags / max(tol, 1)) ** 2
+    keep = int(KEEP * tol)
     nominal = starts.tolist()
     positions = list(nominal)
     prev = nominal[0]
@@ -198,13 +210,20 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
                 continue
             lo = nominal[k] - tol
             hi = lo + 2 * tol
+            if -keep <= nat - nominal[k] <= keep:
+                # The continuation itself is a candidate and maximises the normalised
+                # correlation (Cauchy-Schwarz): the full search would return it.
+                prev = nat
+                positions[k] = nat
+                continue
             if D > 1:
                 ct, phase = divmod(nat, D)
                 qlo, qhi = (lo - phase) // D, (hi - phase) // D
                 corr = correlate(dch0[qlo:qhi + Nd], dch0[ct:ct + Nd])
                 for c in rest:
                     corr += correlate(dchans[c][qlo:qhi + Nd], dchans[c][ct:ct + Nd])
-                corr *= inv_norm_d[qlo:qhi + 1]
+                corr *= inv_norm_d[qlo:qhi + 1] * inv_norm_d[ct]
+                corr -= penalty[:corr.size]
                 guess = (qlo + int(corr.argmax())) * D + phase
                 plo, phi = max(lo, guess - D), min(hi, guess + D)
                 if phi < plo:
@@ -268,7 +287,7 @@ def _work_array(samples: np.ndarray) -> tuple[np.ndarray, bool]:
     x = _check_samples(samples)
     mono = x.ndim == 1
     dtype = np.float64 if x.dtype == np.float64 else np.float32
-    x2 = np.ascontiguousarray(x.reshape(x.shape[0], -1), dtype=dtype)
+    x2 = np.ascontiguousarray(x[:, None] if mono else x, dtype=dtype)
     return x2, mono
 
 
