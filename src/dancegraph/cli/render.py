@@ -1,9 +1,87 @@
-"""Subcommands of the ``render`` part of dancegraph."""
+"""Subcommands of the ``render`` part of dancegraph: ``dancegraph render``."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+from ._common import add_force
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
+    p = sub.add_parser(
+        "render",
+        help="render a dance (BVH/AMC) as an MP4 video with its music",
+        description="Render a motion as a video: a shaded 3D figure on a floor grid with a "
+                    "soft shadow, a following camera, a beat indicator, and the music "
+                    "muxed in (needs ffmpeg).",
+    )
+    p.add_argument("motion", help="the dance: a .bvh (or .amc) file")
+    p.add_argument("--music", required=True, help="the song (wav, flac, mp3, ...)")
+    p.add_argument("-o", "--output", required=True, help="output video (.mp4)")
+    p.add_argument("--report", help="report.json of `dancegraph dance`: its beats are used "
+                                    "(else the beats are tracked in the song)")
+    p.add_argument("--size", default="1280x720", type=_parse_size,
+                   help="WIDTHxHEIGHT in pixels, even numbers (default 1280x720)")
+    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    add_force(p)
+    p.set_defaults(func=_cmd_render)
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def report_beats(path: str | Path) -> dict[str, Any]:
+    """Beat times (and downbeats, if any) from a report.json's ``"beats"`` entry.
+
+    ``"beats"`` may be a list of seconds or an object with ``"times"`` (and optionally
+    ``"downbeats"``); a top-level ``"downbeats"`` list is used too.
+    """
+    import numpy as np
+
+    from ..errors import InputError
+
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("report not found", path=p) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"not a readable JSON report ({exc})", path=p) from None
+    if not isinstance(data, dict) or "beats" not in data:
+        raise InputError('no "beats" in the report', path=p)
+    beats = data["beats"]
+    down = data.get("downbeats")
+    if isinstance(beats, dict):
+        down = beats.get("downbeats", down)
+        beats = beats.get("times")
+    try:
+        times = np.asarray(beats, dtype=np.float64).ravel()
+        downs = None if down is None else np.asarray(down, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise InputError('"beats" must be a list of times in seconds', path=p) from None
+    if not np.all(np.isfinite(times)) or (downs is not None and not np.all(np.isfinite(downs))):
+        raise InputError('"beats" holds non-finite times', path=p)
+    return {"times": np.sort(times), "downbeats": downs}
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from .._util import check_writable
+    from ..motion.io import load_motion
+    from ..render.video import render
+
+    check_writable(args.output, args.force)
+    motion = load_motion(args.motion)
+    beats = report_beats(args.report) if args.report else None
+    out = render(motion, args.music, args.output, beats=beats, size=args.size,
+                 fps=args.fps, force=args.force)
+    print(out)
+    return 0

@@ -194,7 +194,7 @@ def bone_styles(skeleton: Skeleton) -> list[BoneStyle]:
         frac = dist[p] / max(limb_len[k], 1e-9)
         side = 1.08 if limb_x[k] > 0 else 0.92
         is_leg = limb_low[k] < rest[0, 1] - 0.2 * height
-        tiny = length < 0.04 * height
+        tiny = length < 0.05 * height
         if is_leg:
             radius = 0.074 * s * (1.0 - 0.45 * frac)
             colour = _SHOES if frac > 0.86 else _TROUSERS
@@ -245,6 +245,7 @@ class Scene:
     fog_near = 6.0
     fog_far = 16.0
     pulse_tau = 0.16  # seconds
+    shadow_dir = (0.38, 0.22)  # floor offset of a shadow per metre of height (x, z)
 
     def __init__(self, motion: Motion, size: tuple[int, int], beats: np.ndarray, *,
                  downbeats: np.ndarray | None = None,
@@ -457,26 +458,39 @@ class Scene:
         a = cov[ok].astype(np.float32)[:, None]
         out[rr, cc] = (out[rr, cc] * (1 - a) + _GRID * a + 0.5).astype(np.uint8)
 
+    @staticmethod
+    def _taper(n: int) -> np.ndarray:
+        k = np.arange(n, dtype=np.float32)
+        edge = np.minimum(k + 0.5, n - 0.5 - k) / max(0.18 * n, 1.0)
+        e = np.clip(edge, 0, 1)
+        return e * e * (3 - 2 * e)
+
     def _draw_shadow(self, out: np.ndarray, i: int, cam: np.ndarray) -> None:
         pos = self.pos[i]
-        styles = [s for s in self.styles if s.shadow]
+        styles = self._shadow_styles
         if not styles:
             return
-        a = pos[[s.parent for s in styles]]
-        b = pos[[s.child for s in styles]]
+        a = pos[[s.parent for s in styles]].copy()
+        b = pos[[s.child for s in styles]].copy()
+        # The light comes from above, behind and to the left: a point at height y
+        # casts its shadow y * (sx, sz) away on the floor.
+        for p_ in (a, b):
+            hgt_ = np.clip(p_[:, 1], 0, None)
+            p_[:, 0] += self.shadow_dir[0] * hgt_
+            p_[:, 2] += self.shadow_dir[1] * hgt_
         rad = np.array([s.radius for s in styles])
         pulse = float(self.pulse[i])
         since = float(self.since_beat[i])
         ring_r = 0.0
-        ring_on = pulse > 0.03 and np.isfinite(since)
+        ring_on = pulse > 0.08 and np.isfinite(since)
         centre = pos[0, [0, 2]]
         if ring_on:
-            ring_r = 0.32 * self.sk_height + 0.55 * self.sk_height * min(since / 0.45, 1.0)
+            ring_r = 0.3 * self.sk_height + 0.3 * self.sk_height * min(since / 0.4, 1.0)
         # Floor rectangle to evaluate: the figure's footprint plus margins.
         xz = np.concatenate([a[:, [0, 2]], b[:, [0, 2]]])
-        margin = 0.36 * self.sk_height
-        lo = np.minimum(xz.min(axis=0) - margin, centre - ring_r - 0.1)
-        hi = np.maximum(xz.max(axis=0) + margin, centre + ring_r + 0.1)
+        margin = 0.3 * self.sk_height
+        lo = np.minimum(xz.min(axis=0) - margin, centre - ring_r - 0.06 * self.sk_height)
+        hi = np.maximum(xz.max(axis=0) + margin, centre + ring_r + 0.06 * self.sk_height)
         corners = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [lo[0], hi[1]], [hi[0], hi[1]]])
         # Project the floor corners.
         rx = corners[:, 0] - cam[0]
@@ -488,7 +502,7 @@ class Scene:
         yc = ry * self.cos_phi - rz * self.sin_phi
         us = self.cx + self.f * rx / zc
         vs = self.cy - self.f * yc / zc
-        step = max(3, self.width // 128)
+        step = max(3, self.width // 110)
         x0 = int(max(0, np.floor(us.min())))
         x1 = int(min(self.width, np.ceil(us.max()) + 1))
         y0 = int(max(self.floor_top, np.floor(vs.min())))
@@ -526,22 +540,29 @@ class Scene:
         # Contact blob under the root.
         r0 = np.hypot(fx - pos[0, 0], fzz - pos[0, 2]) / (0.3 * self.sk_height)
         dark = np.maximum(dark, 0.4 * np.exp(-r0 * r0))
-        shade = 1.0 - 0.7 * np.clip(dark, 0, 1)
-        region = out[y0:y1, x0:x1]
-        rh, rw = region.shape[:2]
-        shade_img = Image.fromarray((shade * 255).astype(np.uint8)).resize(
-            (nw * step, nh * step), Image.BILINEAR)
-        sh = np.asarray(shade_img, dtype=np.float32)[:rh, :rw, None] * (1 / 255)
-        res = region * sh
+        # Fade to nothing at the border of the evaluated rectangle.
+        dark *= self._taper(nh)[:, None] * self._taper(nw)[None, :]
+        keep = 1.0 - 0.7 * np.clip(dark, 0, 1)  # light kept by the shadow, [nh, nw]
+        glow = None
         if ring_on:
             rr = np.hypot(fx - centre[0], fzz - centre[1])
             width = 0.035 * self.sk_height
-            ring = pulse * np.exp(-(((rr - ring_r) / width) ** 2))
-            ring_img = Image.fromarray((np.clip(ring, 0, 1) * 255).astype(np.uint8)).resize(
-                (nw * step, nh * step), Image.BILINEAR)
-            g = np.asarray(ring_img, dtype=np.float32)[:rh, :rw, None] * (0.8 / 255)
-            res = res * (1 - g) + _RING * g
-        region[:] = (res + 0.5).astype(np.uint8)
+            glow = 0.8 * pulse * np.exp(-(((rr - ring_r) / width) ** 2))
+            keep = keep * (1.0 - glow)
+        region = out[y0:y1, x0:x1]
+        rh, rw = region.shape[:2]
+        full = (nw * step, nh * step)
+        a_img = Image.fromarray((keep * 255 + 0.5).astype(np.uint8)).resize(full, Image.BILINEAR)
+        res = region.astype(np.uint16)
+        res *= np.asarray(a_img)[:rh, :rw, None]
+        if glow is not None:
+            g_img = Image.fromarray((np.clip(glow, 0, 1) * 255 + 0.5).astype(np.uint8)).resize(
+                full, Image.BILINEAR)
+            g = np.asarray(g_img)[:rh, :rw]
+            for c in range(3):
+                res[..., c] += g * self._ring_u16[c]
+        res >>= 8
+        region[:] = res
 
     def _prepare_bones(self) -> None:
         """Per-bone constant arrays for the vectorised figure pass."""
@@ -556,6 +577,8 @@ class Scene:
         half = self._light + np.array([0, 0, 1], np.float32)
         self._half = half / np.linalg.norm(half)
         self._zflat = np.full(self.width * self.height, np.inf, np.float32)
+        self._ring_u16 = _RING.astype(np.uint16)
+        self._shadow_styles = [s for s in st if s.shadow]
 
     def _draw_figure(self, out: np.ndarray, i: int) -> None:
         """All capsules in one vectorised pass over the union of their bounding boxes.
@@ -597,8 +620,8 @@ class Scene:
         total = int(counts.sum())
         bid = np.repeat(order, counts)
         starts = np.repeat(np.cumsum(counts) - counts, counts)
-        local = np.arange(total, dtype=np.intp) - starts
-        bwid = bw[bid]
+        local = np.arange(total, dtype=np.int32) - starts.astype(np.int32)
+        bwid = bw.astype(np.int32)[bid]
         ly = local // bwid
         px = x0[bid] + (local - ly * bwid)
         py = y0[bid] + ly
@@ -628,6 +651,16 @@ class Scene:
         pix = py[sel] * w + px[sel]
         nz = np.sqrt(np.clip(1.0 - rho2, 0, 1))
         zpix = (za[bsel] + t * (zb - za)[bsel] - rw[bsel] * nz).astype(np.float32)
+        # Opaque cores: per-pixel z-buffer; fringes: kept where no nearer core hides them.
+        zf = self._zflat
+        core = cov >= 0.999
+        cpix = pix[core]
+        np.minimum.at(zf, cpix, zpix[core])
+        keep = zpix <= zf[pix]
+        keep &= core | (zpix < zf[pix])
+        idx = np.flatnonzero(keep)
+        nx, ny, nz, cov, bsel, pix = nx[idx], ny[idx], nz[idx], cov[idx], bsel[idx], pix[idx]
+        core = core[idx]
         # Lighting: Lambert + Blinn specular + rim darkening.
         L, H = self._light, self._half
         lam = nx * L[0] + ny * L[1] + nz * L[2]
@@ -640,24 +673,15 @@ class Scene:
         hh *= hh
         shade = (0.30 + 0.78 * lam) * (0.55 + 0.45 * nz)
         col = shade[:, None] * self._b_col[bsel]
-        col += (110.0 * hh)[:, None]
+        col += (110.0 * hh + 0.5)[:, None]
         np.clip(col, 0, 255, out=col)
-        # Opaque cores: per-pixel z-buffer.
-        zf = self._zflat
-        core = cov >= 0.999
-        cpix = pix[core]
-        np.minimum.at(zf, cpix, zpix[core])
-        front = zpix[core] <= zf[cpix]
         flat = out.reshape(-1, 3)
-        flat[cpix[front]] = (col[core][front] + 0.5).astype(np.uint8)
-        # Fringes: blended over what is there if not hidden by a nearer core.
+        flat[pix[core]] = col[core].astype(np.uint8)
+        # Fringes are blended after the cores, over whatever is now behind them.
         fr = ~core
+        a = cov[fr][:, None]
         fpix = pix[fr]
-        vis = zpix[fr] < zf[fpix]
-        fpix = fpix[vis]
-        a = cov[fr][vis][:, None]
-        fcol = col[fr][vis]
-        flat[fpix] = (flat[fpix] * (1 - a) + fcol * a + 0.5).astype(np.uint8)
+        flat[fpix] = (flat[fpix] * (1 - a) + col[fr] * a).astype(np.uint8)
         zf[cpix] = np.inf
 
     def _draw_indicator(self, out: np.ndarray, i: int) -> None:

@@ -1,0 +1,111 @@
+"""`dancegraph render`: BVH + song (+ report) -> MP4."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+from conftest import require_tool
+from test_render import SIZE, decode, ffprobe, swinging_motion
+
+from dancegraph.audio.io import save_audio
+from dancegraph.cli import main
+from dancegraph.cli.render import report_beats
+from dancegraph.errors import InputError
+from dancegraph.motion.bvh import save_bvh
+from dancegraph.render.raster import Scene
+
+
+@pytest.fixture()
+def inputs(tmp_path):
+    motion = swinging_motion(seconds=2.0, fps=60.0)
+    bvh = tmp_path / "dance.bvh"
+    save_bvh(motion, bvh)
+    sr = 16000
+    t = np.arange(2 * sr) / sr
+    song = tmp_path / "song.wav"
+    save_audio(song, 0.2 * np.sin(2 * np.pi * 330 * t), sr)
+    report = tmp_path / "report.json"
+    report.write_text(json.dumps({"beats": [0.5, 1.0, 1.5], "seed": 0}))
+    return {"bvh": bvh, "song": song, "report": report, "motion": motion, "dir": tmp_path}
+
+
+def test_render_command(inputs, capsys):
+    require_tool("ffmpeg")
+    out = inputs["dir"] / "dance.mp4"
+    w, h = SIZE
+    code = main(["render", str(inputs["bvh"]), "--music", str(inputs["song"]), "-o", str(out),
+                 "--report", str(inputs["report"]), "--size", f"{w}x{h}", "--fps", "25"])
+    assert code == 0
+    assert capsys.readouterr().out.strip() == str(out)
+    info = ffprobe(out)
+    v = [s for s in info["streams"] if s["codec_type"] == "video"][0]
+    assert (v["width"], v["height"]) == SIZE
+    assert int(v["nb_read_frames"]) == 50
+    assert any(s["codec_type"] == "audio" for s in info["streams"])
+    # The report's beats drive the indicator: lit at 1.0 s, dark 0.1 s before.
+    frames = decode(out, SIZE).astype(np.float32)
+    scene = Scene(inputs["motion"], SIZE, [])
+    cx, cy = (int(c) for c in scene.indicator_centre)
+    r = int(scene.indicator_radius)
+    patch = frames[:, cy - r:cy + r, cx - r:cx + r].mean(axis=(1, 2, 3))
+    assert patch[25] > patch[22] + 40
+
+
+def test_render_command_refuses_overwrite(inputs, capsys):
+    require_tool("ffmpeg")
+    out = inputs["dir"] / "dance.mp4"
+    out.write_bytes(b"old")
+    args = ["render", str(inputs["bvh"]), "--music", str(inputs["song"]), "-o", str(out),
+            "--report", str(inputs["report"]), "--size", "128x96"]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "already exists" in err and len(err.strip().splitlines()) == 1
+    assert out.read_bytes() == b"old"
+    assert main([*args, "--force"]) == 0
+    assert out.stat().st_size > 1000
+
+
+def test_render_command_bad_inputs(inputs, capsys):
+    require_tool("ffmpeg")
+    out = inputs["dir"] / "x.mp4"
+    base = ["render", str(inputs["bvh"]), "--music", str(inputs["song"]), "-o", str(out)]
+    with pytest.raises(SystemExit) as exc:
+        main([*base, "--size", "big"])
+    assert exc.value.code == 2
+    bad = inputs["dir"] / "bad.json"
+    bad.write_text("{not json")
+    assert main([*base, "--report", str(bad)]) == 2
+    assert "bad.json" in capsys.readouterr().err
+    missing = inputs["dir"] / "missing.bvh"
+    assert main(["render", str(missing), "--music", str(inputs["song"]), "-o", str(out)]) == 2
+    assert not out.exists()
+
+
+def test_report_beats_formats(tmp_path):
+    p = tmp_path / "r.json"
+    p.write_text(json.dumps({"beats": {"times": [1.0, 0.5], "downbeats": [0.5]}}))
+    got = report_beats(p)
+    assert got["times"].tolist() == [0.5, 1.0] and got["downbeats"].tolist() == [0.5]
+    p.write_text(json.dumps({"beats": [0.25, 0.75], "downbeats": [0.25]}))
+    assert report_beats(p)["downbeats"].tolist() == [0.25]
+    p.write_text(json.dumps({"bpm": 120}))
+    with pytest.raises(InputError, match='no "beats"'):
+        report_beats(p)
+    p.write_text(json.dumps({"beats": ["a", "b"]}))
+    with pytest.raises(InputError, match="list of times"):
+        report_beats(p)
+
+
+def test_render_command_tracks_beats_without_report(inputs):
+    require_tool("ffmpeg")
+    out = inputs["dir"] / "tracked.mp4"
+    code = main(["render", str(inputs["bvh"]), "--music", str(inputs["song"]), "-o", str(out),
+                 "--size", "128x96"])
+    assert code == 0
+    probe = subprocess.run([require_tool("ffprobe"), "-v", "error", "-show_entries",
+                            "stream=codec_type", "-of", "csv=p=0", str(out)],
+                           capture_output=True, text=True, check=True).stdout.split()
+    assert sorted(probe) == ["audio", "video"]
