@@ -75,8 +75,9 @@ def demo_song(sr: int = 22050) -> tuple[np.ndarray, int]:
 
     Six bars at 100 bpm, then eight bars at 128 bpm (4/4, about 30 s, first beat at
     0.5 s): a kick on every beat (stronger on 1 and 3, plus a pickup before each bar
-    in the fast part), snare on 2 and 4, closed hi-hats on the off-beats, a bass line on the chord roots, and pad chords
-    (C, G, Am, F, one per bar). Deterministic: the noise comes from a fixed seed.
+    in the fast part), snare on 2 and 4, closed hi-hats on the off-beats, a bass
+    line on the chord roots, and pad chords (C, G, Am, F, one per bar).
+    Deterministic: the noise comes from a fixed seed.
 
     Parameters
     ----------

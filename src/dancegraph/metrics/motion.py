@@ -4,7 +4,8 @@ Definitions used throughout (and in ``report.json``):
 
 * **Motion beats** are the local minima of the mean joint speed (all joints that
   are not end sites, world positions), after Gaussian smoothing with σ = 5/60 s
-  (Bailando smooths by 5 frames at 60 fps), as in FACT/AIST++ and Bailando.
+  (Bailando smooths by 5 frames at 60 fps), as in FACT/AIST++ and Bailando; a
+  two-frame plateau counts once.
 * **BAS, FACT** (Li et al. 2021): the mean over *motion* beats of
   ``exp(-d² / (2 σ²))``, d the distance to the nearest music beat.
 * **BAS, Bailando** (Siyao et al. 2022): the mean over *music* beats of the same
@@ -20,7 +21,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
-from scipy.signal import argrelextrema
 
 __all__ = [
     "BAS_SIGMA",
@@ -72,7 +72,9 @@ def motion_beats(positions: np.ndarray, fps: float, *, smooth: float = 5.0 / 60.
     if len(speed) < 3:
         return np.zeros(0)
     speed = gaussian_filter1d(speed, sigma=max(smooth * fps, 1e-6), mode="nearest")
-    idx = argrelextrema(speed, np.less)[0]
+    # Strictly lower than the previous frame, not higher than the next: a two-frame
+    # plateau counts once, at its first frame.
+    idx = np.flatnonzero((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])) + 1
     return idx / float(fps)
 
 

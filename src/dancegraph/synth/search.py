@@ -281,7 +281,6 @@ def _segment_minima(graph) -> list[tuple[float, ...]]:
     after the end node (its blend's first half follows them).
     """
     from scipy.ndimage import gaussian_filter1d
-    from scipy.signal import argrelextrema
 
     from ..metrics.motion import mean_joint_speed
     from ..motion.kinematics import forward_kinematics
@@ -295,7 +294,8 @@ def _segment_minima(graph) -> list[tuple[float, ...]]:
             continue
         speed = mean_joint_speed(forward_kinematics(m)[:, keep], graph.fps)
         speed = gaussian_filter1d(speed, sigma=5.0 / 60.0 * graph.fps, mode="nearest")
-        minima_by_clip.append(argrelextrema(speed, np.less)[0].astype(np.float64))
+        idx = np.flatnonzero((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])) + 1
+        minima_by_clip.append(idx.astype(np.float64))
     out = []
     for s in graph.segments:
         mins = minima_by_clip[s.clip]
