@@ -12,9 +12,10 @@ match is the normalised cross-correlation (summed over channels), searched in
 two whole-array steps: ``np.correlate`` over every offset of the tolerance window
 on a low-passed copy decimated to about 11 kHz, then at full rate over the few
 offsets around the coarse winner. Ties (the periods of a steady tone) go to the
-offset nearest the time map (a small quadratic preference, ``NEAR_BIAS``). When
-the natural continuation itself lies inside the tolerance window it is taken
-directly: it is the exact maximiser of the normalised correlation. Frames are
+offset nearest the time map (a small quadratic preference, ``NEAR_BIAS``). While
+the natural continuation itself lies within half the tolerance of the nominal
+position (``KEEP``) it is taken without a search: it is the exact maximiser of
+the normalised correlation. Frames are
 overlap-added (vectorised, block by block) and divided by the window sum.
 
 Each frame's search depends on the previous choice, so the loop runs over frames,
@@ -30,13 +31,16 @@ cannot click.
 
 Defaults (chosen by measurement, see ``benchmarks/tsm.py``): ``frame_length``
 1024 samples at 44.1 kHz (23 ms; scaled with the sample rate), ``overlap`` 0.5,
-``tolerance`` 512 samples at 44.1 kHz (11.6 ms; scaled with the sample rate).
+``tolerance`` 512 samples at 44.1 kHz (11.6 ms; scaled with the sample rate),
+``NEAR_BIAS`` 0.2, ``KEEP`` 0.5 (the measurements are in BENCHMARKS.md). Sound is placed within the tolerance of where the time map says (a click
+typically within 2-4 ms). Known WSOLA limit: when speeding up, a short transient
+that falls in a skipped stretch can be attenuated or lost.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,7 +66,11 @@ MAX_RATE = 4.0
 FRAME_LENGTH_44K = 1024
 TOLERANCE_44K = 512
 OVERLAP = 0.5
+#: Preference for the nominal offset: NEAR_BIAS * (offset / tolerance)**2 is subtracted
+#: from the coarse normalised correlation (in [-1, 1]).
 NEAR_BIAS = 0.2
+#: The natural continuation is kept without a search while it lies within
+#: KEEP * tolerance of the nominal position.
 KEEP = 0.5
 
 _BLOCK = 128  # frames overlap-added per vectorised block
@@ -155,10 +163,14 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     -----
     The best offset maximises the normalised cross-correlation between the
     candidate frame and the natural continuation of the previous frame, summed over
-    channels. It is found in two steps, both whole-array ``np.correlate`` calls: over
-    all offsets of the tolerance window on a low-passed copy decimated by
-    ``decimation`` (``scipy.signal.resample_poly``, zero phase), then at full rate
-    over the ``2 * decimation + 1`` offsets around the coarse winner.
+    channels. The continuation itself is the exact maximiser; while it lies within
+    ``KEEP * tolerance`` of the nominal position it is taken without a search (this
+    is most frames near rate 1, and keeps the output close to the time map).
+    Otherwise the search runs in two whole-array ``np.correlate`` steps: over all
+    offsets of the tolerance window on a copy decimated by ``decimation`` (block
+    means smoothed by [1, 2, 1] / 4), minus ``NEAR_BIAS * (offset / tolerance)**2``
+    so that near-ties go to the nominal position, then at full rate over the
+    ``2 * decimation + 1`` offsets around the coarse winner.
     """
     n_in, n_ch = x.shape
     n_frames = int(centres.size)
@@ -178,14 +190,16 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     # 1 / sqrt(energy) of every window of N samples (all channels), for normalisation.
     eps = 1e-10 * N * n_ch
     energy = _window_energy(xp, N)
-    inv_norm = 1.0 / np.sqrt(energy + eps)
     silent = energy <= eps
+    inv_norm = (1.0 / np.sqrt(energy + eps)).astype(np.float32)
+    del energy
     chans = [np.ascontiguousarray(xp[:, c]) for c in range(n_ch)]
     if D > 1:
         xd = _decimate(xp, D)
         dchans = [np.ascontiguousarray(xd[:, c]) for c in range(n_ch)]
         Nd = max(1, N // D)
-        inv_norm_d = 1.0 / np.sqrt(_window_energy(xd, Nd) + 1e-10 * Nd * n_ch)
+        inv_norm_d = (1.0 / np.sqrt(_window_energy(xd, Nd) + 1e-10 * Nd * n_ch)).astype(
+            np.float32)
     else:
         dchans, Nd, inv_norm_d = chans, N, inv_norm
 
@@ -211,8 +225,8 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
             lo = nominal[k] - tol
             hi = lo + 2 * tol
             if -keep <= nat - nominal[k] <= keep:
-                # The continuation itself is a candidate and maximises the normalised
-                # correlation (Cauchy-Schwarz): the full search would return it.
+                # The continuation maximises the normalised correlation (Cauchy-
+                # Schwarz); near the nominal position take it without a search.
                 prev = nat
                 positions[k] = nat
                 continue
@@ -521,8 +535,3 @@ def edit_tempo(samples: np.ndarray, sr: int, edits: Iterable[TempoEdit | str], *
     out_len = int(round(tmap.duration_edited * sr_i))
     y = _render(x2, mono, sr_i, tmap, out_len, frame_length, overlap, tolerance)
     return y, tmap
-
-
-def map_times(times: Sequence[float] | np.ndarray, timemap: TimeMap) -> np.ndarray:
-    """Map original times (s) through ``timemap`` to edited times (s)."""
-    return np.atleast_1d(np.asarray(timemap.to_edited(np.asarray(times, dtype=np.float64))))
