@@ -325,7 +325,9 @@ def _header_end(lines: list[str], path: str) -> tuple[int, bool | None]:
 def _fast_values(lines: list[str], start: int, asf: Asf) -> tuple[list[str], np.ndarray] | None:
     """Parse a regular AMC body (same bone list every frame) in a few numpy calls.
 
-    Returns ``(bone order, values [F, total dofs])`` or None when anything is irregular
+    Each bone's column of lines goes through one ``np.loadtxt`` call (C speed, exact
+    value count per line). Returns ``(bone order, values [F, total dofs])`` or None
+    when anything is irregular
     (the caller then runs the line-by-line parser, which reports the exact problem).
     """
     body = lines[start:]
@@ -353,24 +355,28 @@ def _fast_values(lines: list[str], start: int, asf: Asf) -> tuple[list[str], np.
         return None
     if np.any(np.diff(nums) != 1):
         return None
-    counts = [len(asf.dofs[b]) for b in order]
-    width = sum(counts)
-    text = " ".join(grid[:, 1:].ravel().tolist())
-    toks = text.split()
-    if len(toks) != n_frames * (width + len(order)):
-        return None
-    arr = np.array(toks, dtype=object).reshape(n_frames, width + len(order))
-    name_cols, val_cols, k = [], [], 0
-    for c in counts:
-        name_cols.append(k)
-        val_cols.extend(range(k + 1, k + 1 + c))
-        k += 1 + c
-    if np.any(arr[:, name_cols] != np.array(order, dtype=object)):
-        return None
-    try:
-        vals = arr[:, val_cols].astype(np.float64)
-    except ValueError:
-        return None
+    cols = []
+    for k, bone in enumerate(order):
+        n = len(asf.dofs[bone])
+        joined = "\n" + "\n".join(grid[:, k + 1].tolist())
+        name = "\n" + bone + " "
+        if joined.count(name) != n_frames:
+            return None
+        values = joined.replace(name, "\n").split("\n")[1:]
+        if n == 0:
+            if any(v.strip() for v in values):
+                return None
+            continue
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+                v = np.loadtxt(values, dtype=np.float64, comments=None, ndmin=2)
+        except ValueError:
+            return None
+        if v.shape != (n_frames, n):
+            return None
+        cols.append(v)
+    vals = np.concatenate(cols, axis=1) if cols else np.zeros((n_frames, 0))
     if not np.all(np.isfinite(vals)):
         return None
     return order, vals

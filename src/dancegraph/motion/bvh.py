@@ -35,7 +35,6 @@ import math
 import os
 import re
 import warnings
-from itertools import chain
 from pathlib import Path
 
 import numpy as np
@@ -255,28 +254,32 @@ def _locate_bad(rows: list[str], start: int, width: int, path: str) -> None:
     raise InputError("malformed MOTION data", path=path, line=start + 1)  # pragma: no cover
 
 
-# q · e_axis for a pure axis quaternion e_axis = (0, e): a signed permutation of q.
-_PERM = np.array([[1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
-_SIGN = np.array([[-1.0, 1, 1, -1], [-1.0, -1, 1, 1], [-1.0, 1, -1, 1]])
-
-
 def _euler_quats(angles: np.ndarray, axes: np.ndarray) -> np.ndarray:
-    """``q = R_axes[0] · R_axes[1] · R_axes[2]`` for angles ``[F, J, 3]`` (radians).
+    """``q = R_axes[0] · R_axes[1] · R_axes[2]`` for angles ``[3, F, J]`` (radians).
 
-    ``axes[j, k]`` is 0, 1 or 2 (X, Y, Z). Each step multiplies by an axis rotation
-    ``cos(a/2) + sin(a/2) e`` in closed form, vectorised over frames and joints.
+    ``axes[j]`` is a permutation of (0, 1, 2) (X, Y, Z); returns ``[F, J, 4]``. Closed
+    form per order, with ``e = ±1`` the parity of the permutation (``e_a × e_b = e e_c``)::
+
+        w   = ca cb cc - e sa sb sc        x_a = sa cb cc + e ca sb sc
+        x_b = ca sb cc - e sa cb sc        x_c = ca cb sc + e sa sb cc
     """
-    f, j, _ = angles.shape
+    _, f, j = angles.shape
     half = 0.5 * angles
     c, s = np.cos(half), np.sin(half)
-    cols = np.arange(j)
-    q = np.zeros((f, j, 4))
-    q[:, :, 0] = c[:, :, 0]
-    q[:, cols, 1 + axes[:, 0]] = s[:, :, 0]
-    for k in (1, 2):
-        perm, sign = _PERM[axes[:, k]], _SIGN[axes[:, k]]
-        qe = q[:, cols[:, None], perm] * sign
-        q = q * c[:, :, k, None] + qe * s[:, :, k, None]
+    q = np.empty((f, j, 4))
+    keys = [tuple(int(v) for v in r) for r in axes]
+    for key in set(keys):
+        idx = [k for k, kk in enumerate(keys) if kk == key]
+        sel = slice(idx[0], idx[-1] + 1) if idx == list(range(idx[0], idx[-1] + 1)) else idx
+        ca, cb, cc = c[:, :, sel]
+        sa, sb, sc = s[:, :, sel]
+        e = 1.0 if key in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+        a, b, cx = key
+        cacb, sasb = ca * cb, sa * sb
+        q[:, sel, 0] = cacb * cc - e * sasb * sc
+        q[:, sel, 1 + a] = sa * cb * cc + e * ca * sb * sc
+        q[:, sel, 1 + b] = ca * sb * cc - e * sa * cb * sc
+        q[:, sel, 1 + cx] = cacb * sc + e * sasb * cc
     return q
 
 
@@ -322,17 +325,13 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
         raise InputError(f"Frames: {n} but more frame lines follow", path=path,
                          line=start_line + n)
     if n and width:
-        split = list(map(str.split, rows))
-        counts = np.fromiter(map(len, split), np.int64, n)
         data = None
-        if np.all(counts == width):
-            try:
-                data = np.array(list(map(float, chain.from_iterable(split))))
-            except ValueError:
-                data = None
-        if data is None or not np.isfinite(data).all():
+        try:
+            data = np.loadtxt(rows, dtype=np.float64, comments=None, ndmin=2)
+        except ValueError:
+            pass
+        if data is None or data.shape != (n, width) or not np.isfinite(data).all():
             _locate_bad(rows, start_line - 1, width, path)
-        data = data.reshape(n, width)
     else:
         if width == 0 and any(r.strip() for r in rows):
             _locate_bad(rows, start_line - 1, width, path)
@@ -371,14 +370,18 @@ def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) 
                 moving.append(names[j])
                 drift = max(drift, dev)
     # Rotations, all joints at once.
-    axes = np.zeros((j_count, 3), dtype=np.int64)
-    angles = np.zeros((n, j_count, 3))
+    axes = np.tile(np.arange(3), (j_count, 1))
+    angles = np.zeros((3, n, j_count))
     for j, ch in enumerate(channels):
         rot = [(c, _CHANNELS[ch_][1]) for c, ch_ in enumerate(ch, col[j])
                if ch_.endswith("rotation")]
-        for k, (c, ax) in enumerate(rot):
-            axes[j, k] = ax
-            angles[:, j, k] = data[:, c]
+        if not rot:
+            continue
+        # Missing axes (1 or 2 rotation channels) follow with zero angles.
+        used = [ax for _, ax in rot]
+        axes[j] = used + [ax for ax in range(3) if ax not in used]
+        for k, (c, _) in enumerate(rot):
+            angles[k, :, j] = data[:, c]
     rot = _euler_quats(np.deg2rad(angles), axes)
     sk = Skeleton(names=tuple(names), parents=parents, offsets=offsets,
                   channels=tuple(channels), unit=1.0, up="y")
