@@ -20,7 +20,6 @@ import textwrap
 
 import numpy as np
 import pytest
-
 from conftest import CMU, MUSIC, require_path, require_tool
 
 SONG = "annotated/gtzan_hiphop.00003.wav"
@@ -53,20 +52,18 @@ BLENDER_SCRIPT = textwrap.dedent("""
 
 @pytest.fixture(scope="module")
 def dance_bvh(tmp_path_factory):
-    """dance.bvh from the real pipeline: a shared song, a two-clip CMU library."""
+    """dance.bvh from the real pipeline: a shared song, a nine-clip CMU library (05_02-05_10)."""
+    from dancegraph import pipeline
     from dancegraph.graph.build import build_graph
     from dancegraph.motion.library import load_library
-    from dancegraph.pipeline import run_dance
 
-    lib = tmp_path_factory.mktemp("lib2")
-    for name in ("05.asf", "05_02.amc", "05_03.amc"):
+    lib = tmp_path_factory.mktemp("lib9")
+    for name in ("05.asf", *(f"05_{i:02d}.amc" for i in range(2, 11))):
         (lib / name).symlink_to(require_path(CMU / name))
     graph = build_graph(load_library(lib), cache=False)
     out = tmp_path_factory.mktemp("dance")
-    result = run_dance(require_path(MUSIC / SONG), out, graph=graph, seed=1)
-    bvh = next(v for v in result.values() if isinstance(v, (str, type(out)))
-               and str(v).endswith(".bvh"))
-    return bvh
+    result = pipeline.run_dance(require_path(MUSIC / SONG), out, graph=graph, seed=1)
+    return result["bvh"]
 
 
 def _blender(bvh) -> dict:

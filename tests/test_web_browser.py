@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import CMU, MUSIC, ROOT, require_module, require_path, require_tool
 
 SONG = "annotated/gtzan_disco.00000.wav"
@@ -39,13 +38,13 @@ ARTIFACTS = ROOT / "test-artifacts"
 
 @pytest.fixture(scope="module")
 def web(tmp_path_factory):
-    """The app on a free loopback port, with a graph from two CMU clips."""
+    """The app on a free loopback port, with a graph from nine CMU clips (05_02-05_10)."""
     from dancegraph.graph.build import build_graph
     from dancegraph.motion.library import load_library
     from dancegraph.web.server import ServerConfig, make_server
 
-    lib = tmp_path_factory.mktemp("lib2")
-    for name in ("05.asf", "05_02.amc", "05_03.amc"):
+    lib = tmp_path_factory.mktemp("lib9")
+    for name in ("05.asf", *(f"05_{i:02d}.amc" for i in range(2, 11))):
         (lib / name).symlink_to(require_path(CMU / name))
     graph = build_graph(load_library(lib), cache=False)
     srv = make_server(ServerConfig(port=0, graph=graph, workers=1, video=False,

@@ -2,8 +2,8 @@
 
 A real :class:`~dancegraph.web.server.DanceServer` runs on 127.0.0.1 in a thread;
 requests go over HTTP with urllib. Dances run the real pipeline
-(:func:`dancegraph.pipeline.run_dance`) on a motion graph built from a two-clip
-library (CMU 05_02 and 05_03, symlinked from the shared data) and on short
+(:func:`dancegraph.pipeline.run_dance`) on a motion graph built from a small
+library (CMU 05_02 to 05_10, symlinked from the shared data) and on short
 excerpts of shared songs, so the whole file stays fast.
 """
 
@@ -29,9 +29,9 @@ EXCERPT_SONGS = ("annotated/gtzan_disco.00000.wav", "annotated/gtzan_pop.00001.w
 # ------------------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def small_library(tmp_path_factory) -> Path:
-    """A two-clip CMU library folder (symlinks to the shared files)."""
-    d = tmp_path_factory.mktemp("lib2")
-    for name in ("05.asf", "05_02.amc", "05_03.amc"):
+    """A nine-clip CMU library (05_02-05_10) folder (symlinks to the shared files)."""
+    d = tmp_path_factory.mktemp("lib9")
+    for name in ("05.asf", *(f"05_{i:02d}.amc" for i in range(2, 11))):
         (d / name).symlink_to(require_path(CMU / name))
     return d
 
@@ -285,6 +285,45 @@ def test_tempo_edit_makes_a_new_song(client, excerpts):
     status, _ = client.json("POST", "/api/songs/up-doesnotexist/tempo",
                             {"start": 0, "end": 1, "rate": 1.2})
     assert status == 404
+
+
+def test_dance_of_a_tempo_edited_song(client, excerpts, tmp_path):
+    """Edits stay in the original's seconds; the dance follows run_dance's edited audio."""
+    from dancegraph.audio.io import load_audio
+    from dancegraph.motion.io import load_motion
+
+    _, body = client.upload(excerpts[6])                     # 5.8 s
+    sid = body["song"]["id"]
+    _, body = client.json("POST", f"/api/songs/{sid}/tempo", {"start": 1, "end": 3, "rate": 2})
+    once = body["song"]
+    assert once["duration"] == pytest.approx(4.8, abs=0.03)
+    # 3.5-4.5 s of the edited song is 4.5-5.5 s of the original
+    status, body = client.json("POST", f"/api/songs/{once['id']}/tempo",
+                               {"start": 3.5, "end": 4.5, "rate": 0.5})
+    assert status == 201, body
+    twice = body["song"]
+    assert twice["edits"] == ["1.000-3.000:2.0000", "4.500-5.500:0.5000"]
+    assert twice["duration"] == pytest.approx(4.8 + 1.0, abs=0.03)
+    status, body = client.json("POST", f"/api/songs/{twice['id']}/tempo",
+                               {"start": 1.2, "end": 1.8, "rate": 1.5})
+    assert status == 400 and "overlaps" in body["error"]
+
+    _, body = client.json("POST", "/api/dance", {"song": twice["id"], "seed": 2})
+    st = client.wait(body["job"])
+    assert st["status"] == "done", st
+    assert st["files"]["audio"].startswith(f"/api/jobs/{st['id']}/files/")
+    status, _, wav = client.request("GET", st["files"]["audio"])
+    assert status == 200
+    (tmp_path / "a.wav").write_bytes(wav)
+    y, sr = load_audio(tmp_path / "a.wav")
+    _, _, ours = client.request("GET", f"/api/songs/{twice['id']}/audio")
+    (tmp_path / "b.wav").write_bytes(ours)
+    y2, _ = load_audio(tmp_path / "b.wav")
+    np.testing.assert_array_equal(y, y2)  # what the page plays == what was danced to
+    _, _, bvh = client.request("GET", st["files"]["bvh"])
+    (tmp_path / "d.bvh").write_bytes(bvh)
+    m = load_motion(tmp_path / "d.bvh")
+    assert abs(m.n_frames / m.fps - len(y) / sr) < 0.1
 
 
 def test_bad_dance_requests(client):

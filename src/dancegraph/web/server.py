@@ -145,7 +145,8 @@ class Song:
     duration: float = 0.0
     sr: int = 0
     source: Path | None = None     # original audio when this is a tempo edit
-    edits: tuple[str, ...] = ()    # tempo edits applied to ``source`` (parse_edit text)
+    edits: tuple[str, ...] = ()    # tempo edits of ``source`` (parse_edit text, its seconds)
+    timemap: Any = None            # source time <-> this song's time, for an edit
     created: float = field(default_factory=time.time)
     analysis: dict[str, Any] | None = None
 
@@ -411,8 +412,10 @@ class DanceApp:
 
         Give ``rate`` (tempo factor: 1.25 = 25 % faster) or ``bpm`` (the region's new
         tempo; :func:`dancegraph.audio.tsm.edit_tempo` divides it by the region's
-        tracked tempo). WSOLA keeps the pitch. A ``start`` before 0 or an ``end``
-        past the song is an error (HTTP 400); ``end`` is clipped to the song.
+        tracked tempo). WSOLA keeps the pitch. ``end`` is clipped to the song. Edits
+        are kept in the original song's seconds (``START-END:RATE``), so editing an
+        edited song adds an edit to the original (not overlapping the earlier ones),
+        and a dance of it runs :func:`~dancegraph.pipeline.run_dance` with ``edits``.
         """
         from ..audio.io import load_audio, save_audio
         from ..audio.tsm import edit_tempo, parse_edit
@@ -423,28 +426,43 @@ class DanceApp:
         end = min(end, song.duration)
         if end - start < 0.25:
             raise HTTPError(400, "select a region of at least 0.25 s")
+        # an edit of an edited song: its region goes back to the original's seconds, and
+        # the new song is the original with every edit applied (as run_dance does it)
+        source = song.source or song.path
+        o_start, o_end = start, end
+        if song.timemap is not None:
+            o_start = float(song.timemap.to_original(start))
+            o_end = float(song.timemap.to_original(end))
+        span = f"{o_start:.3f}-{o_end:.3f}"
         if bpm is not None:
             if not math.isfinite(bpm) or not 20 <= bpm <= 400:
                 raise HTTPError(400, "bpm must be between 20 and 400")
-            text = f"{start:.3f}-{end:.3f}@{bpm:.2f}"  # edit_tempo tracks the region's tempo
+            text = f"{span}@{bpm:.2f}"  # edit_tempo tracks the region's own tempo
         else:
             if rate is None or not math.isfinite(rate) or not 0.25 <= rate <= 4.0:
                 raise HTTPError(400, "tempo rate must be between 0.25 and 4")
-            text = f"{start:.3f}-{end:.3f}:{rate:.4f}"
+            text = f"{span}:{rate:.4f}"
+        edits = (*song.edits, text)
         try:
-            edit = parse_edit(text)
+            parsed = [parse_edit(e) for e in edits]
         except InputError as exc:
             raise HTTPError(400, str(exc)) from None
-        # an edit of an edit applies to the edited audio (its times are the edited song's)
-        y, sr = load_audio(song.path)
-        y2, _ = edit_tempo(y, sr, [edit])
+        for e in parsed[:-1]:
+            if e.start < o_end and o_start < e.end:
+                raise HTTPError(400, f"the region overlaps the earlier edit {e.text}; "
+                                     "pick another region or start from the original song")
+        y, sr = load_audio(source)
+        try:
+            y2, timemap = edit_tempo(y, sr, parsed)
+        except InputError as exc:
+            raise HTTPError(400, str(exc)) from None
         sid, folder = self._new_song_folder("ed")
         path = save_audio(folder / "audio.wav", y2, sr, force=True)
         change = f"x{rate:.2f}" if bpm is None else f"{bpm:.0f} bpm"
         name = f"{song.name} [{start:.1f}-{end:.1f} s {change}]"
         return self._register(Song(id=sid, name=name[:120], kind="edit", path=path,
-                                   duration=len(y2) / sr, sr=sr, source=song.source or song.path,
-                                   edits=(*song.edits, text)))
+                                   duration=len(y2) / sr, sr=sr, source=source, edits=edits,
+                                   timemap=timemap))
 
     # -- jobs ---------------------------------------------------------------------------
     def start_dance(self, song_id: str, *, seed: int = 0) -> Any:
@@ -462,8 +480,12 @@ class DanceApp:
             kwargs = dict(graph=graph, seed=int(seed), video=False, force=True,
                           on_progress=lambda f, m="": progress(0.05 + 0.95 * float(f), m),
                           **extra)
-            # a tempo-edited song is danced to its edited audio, exactly what the page plays
-            out = dance_fn(song.path, folder / "out", **kwargs)
+            if song.kind == "edit":
+                # run_dance stretches the original itself and moves its beats through the
+                # time map; the page then plays the edited audio run_dance wrote
+                out = dance_fn(song.source, folder / "out", edits=list(song.edits), **kwargs)
+            else:
+                out = dance_fn(song.path, folder / "out", **kwargs)
             return _job_result(out, folder)
 
         return self.jobs.submit("dance", work, meta={"song": song.id, "seed": int(seed)})

@@ -291,7 +291,7 @@ const floor = new THREE.Mesh(new THREE.PlaneGeometry(60, 60),
 floor.rotation.x = -Math.PI / 2;
 floor.receiveShadow = true;
 scene.add(floor);
-const grid = new THREE.GridHelper(60, 60, 0x8090b0, 0x4a5366);
+const grid = new THREE.GridHelper(60, 60, 0xa0aac4, 0x5f6980);
 grid.position.y = 0.002;
 scene.add(grid);
 
