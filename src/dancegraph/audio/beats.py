@@ -308,8 +308,9 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
 
     For every beat two accent features are measured: the low-band (< 200 Hz) onset
     strength at the beat, and the harmonic change — the cosine distance between the
-    mean log spectrum (60 Hz – 2 kHz) of the beat interval starting at the beat and of
-    the one before (chords and bass notes tend to change on the first beat of a bar).
+    mean chroma (60 Hz – 2 kHz folded to 12 pitch classes) of the beat interval
+    starting at the beat and of the one before (chords and bass notes tend to change on
+    the first beat of a bar).
     Both are z-scored and summed. For each bar length ``m`` and phase ``k`` the contrast
     is the mean accent of beats ``k, k+m, ...`` minus that of the others; the ``(m, k)``
     with the largest contrast wins, with 4 preferred unless another length is clearly
@@ -346,11 +347,14 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     low = flux[:, centres < _LOW_SPLIT_HZ].sum(axis=1)
     w = 2
     low_acc = np.array([low[max(0, b - w):b + w + 1].max() for b in bf])
-    sp = spec[:, (centres >= 60) & (centres < _HIGH_SPLIT_HZ)]
+    sel = (centres >= 60) & (centres < _HIGH_SPLIT_HZ)
+    pc = np.round(12 * np.log2(centres[sel] / 440.0)).astype(int) % 12
+    fold = np.zeros((int(sel.sum()), 12))
+    fold[np.arange(int(sel.sum())), pc] = 1.0
+    chroma = (10.0 ** spec[:, sel] - 1.0) @ fold          # undo the log, fold to 12 classes
     edges = np.append(bf, nf)
-    seg = np.array([sp[a:max(a + 1, b)].mean(axis=0) for a, b in
+    seg = np.array([chroma[a:max(a + 1, b)].mean(axis=0) for a, b in
                     zip(edges[:-1], edges[1:], strict=True)])
-    seg = seg - seg.mean(axis=1, keepdims=True)
     norm = np.linalg.norm(seg, axis=1) + 1e-9
     cos = np.sum(seg[1:] * seg[:-1], axis=1) / (norm[1:] * norm[:-1])
     change = np.concatenate([[0.0], 1.0 - cos])

@@ -117,8 +117,8 @@ def _period(vol: np.ndarray, dt: float, min_bpm: float, max_bpm: float) -> float
 def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order: int = 4,
                 frame_size: int = 1024, overlap: int = 128, analysis_sr: int = 22050,
                 volume_step_db: float = 0.5, time_step: float = 0.01,
-                threshold_db: float = 3.0, shift_db: float = 3.0,
-                period_fraction: float = 0.6, min_bpm: float = 60.0,
+                threshold_db: float = 2.0, shift_db: float = 1.0,
+                period_fraction: float = 0.4, min_bpm: float = 60.0,
                 max_bpm: float = 200.0):
     """The paper's beat tracker (steps 1–6 of the module docstring).
 
