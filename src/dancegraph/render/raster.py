@@ -46,6 +46,8 @@ _BEAT_ON = np.array([255, 222, 96], np.float32)
 _DOWNBEAT_ON = np.array([255, 120, 150], np.float32)
 _BEAT_OFF = np.array([70, 72, 92], np.float32)
 
+_RGB = np.dtype("V3")  # one packed RGB pixel
+
 _SHIRT = (214, 74, 64)
 _SKIN = (232, 190, 156)
 _TROUSERS = (52, 72, 136)
@@ -611,46 +613,70 @@ class Scene:
         y0 = np.clip(np.floor(np.minimum(ay, by) - rmax), 0, h).astype(np.intp)
         y1 = np.clip(np.ceil(np.maximum(ay, by) + rmax) + 1, 0, h).astype(np.intp)
         bw, bh = x1 - x0, y1 - y0
-        n = np.where(ok & (bw > 0) & (bh > 0), bw * bh, 0)
+        ok &= (bw > 0) & (bh > 0)
         order = np.argsort(-(za + zb), kind="stable")  # back to front
-        order = order[n[order] > 0]
+        order = order[ok[order]]
         if not len(order):
             return
-        counts = n[order]
-        total = int(counts.sum())
-        bid = np.repeat(order, counts)
-        starts = np.repeat(np.cumsum(counts) - counts, counts)
-        local = np.arange(total, dtype=np.int32) - starts.astype(np.int32)
-        bwid = bw.astype(np.int32)[bid]
-        ly = local // bwid
-        px = x0[bid] + (local - ly * bwid)
-        py = y0[bid] + ly
-        # Distance field to the projected segment.
         ux, uy = bx - ax, by - ay
+        # Rows of every bone's bounding box, then per row the x-span that the capsule
+        # can touch (the centre points within rmax of the row, widened by rmax).
+        rcount = bh[order]
+        rtot = int(rcount.sum())
+        rb_id = np.repeat(order, rcount)
+        rstart = np.repeat(np.cumsum(rcount) - rcount, rcount)
+        ry = y0[rb_id] + (np.arange(rtot) - rstart)
+        yf = ry.astype(np.float32)
+        uyr = uy[rb_id]
+        ayr = ay[rb_id]
+        rr = rmax[rb_id]
+        flat_row = np.abs(uyr) < 1e-4
+        inv_uy = 1.0 / np.where(flat_row, 1.0, uyr)
+        ta = (yf - rr - ayr) * inv_uy
+        tb = (yf + rr - ayr) * inv_uy
+        t_lo = np.where(flat_row, 0.0, np.clip(np.minimum(ta, tb), 0, 1))
+        t_hi = np.where(flat_row, 1.0, np.clip(np.maximum(ta, tb), 0, 1))
+        axr, uxr = ax[rb_id], ux[rb_id]
+        xa = axr + t_lo * uxr
+        xb = axr + t_hi * uxr
+        xlo = np.clip(np.floor(np.minimum(xa, xb) - rr), 0, w).astype(np.intp)
+        xhi = np.clip(np.ceil(np.maximum(xa, xb) + rr) + 1, 0, w).astype(np.intp)
+        span = np.maximum(xhi - xlo, 0)
+        total = int(span.sum())
+        if not total:
+            return
+        srow = np.repeat(np.arange(rtot), span)
+        sstart = np.repeat(np.cumsum(span) - span, span)
+        px = xlo[srow] + (np.arange(total) - sstart)
+        py = ry[srow]
+        bid = rb_id[srow]
+        # Per-bone parameters gathered in one go.
         inv = 1.0 / np.maximum(ux * ux + uy * uy, 1e-6)
-        dx = px.astype(np.float32) - ax[bid]
-        dy = py.astype(np.float32) - ay[bid]
-        uxs, uys = ux[bid], uy[bid]
-        t = (dx * uxs + dy * uys) * inv[bid]
+        params = np.stack([ax, ay, ux, uy, inv, ra, rb - ra, za, zb - za, rw]).astype(
+            np.float32)
+        g_ax, g_ay, uxs, uys, g_inv, g_ra, g_dr, g_za, g_dz, g_rw = np.take(params, bid, axis=1)
+        # Distance field to the projected segment.
+        dx = px.astype(np.float32) - g_ax
+        dy = py.astype(np.float32) - g_ay
+        t = (dx * uxs + dy * uys) * g_inv
         np.clip(t, 0, 1, out=t)
         ex = dx - t * uxs
         ey = dy - t * uys
-        r = ra[bid] + t * (rb - ra)[bid]
+        r = g_ra + t * g_dr
         inv_r = 1.0 / r
         nx = ex * inv_r
         ny = ey * inv_r
         rho2 = nx * nx + ny * ny
         cov = r * (1.0 - np.sqrt(rho2)) + 0.5
         np.clip(cov, 0, 1, out=cov)
-        inside = cov > 0
-        if not inside.any():
+        sel = np.flatnonzero(cov > 0)
+        if not len(sel):
             return
-        sel = np.flatnonzero(inside)
         nx, ny, rho2, cov, t = nx[sel], ny[sel], rho2[sel], cov[sel], t[sel]
         bsel = bid[sel]
         pix = py[sel] * w + px[sel]
         nz = np.sqrt(np.clip(1.0 - rho2, 0, 1))
-        zpix = (za[bsel] + t * (zb - za)[bsel] - rw[bsel] * nz).astype(np.float32)
+        zpix = g_za[sel] + t * g_dz[sel] - g_rw[sel] * nz
         # Opaque cores: per-pixel z-buffer; fringes: kept where no nearer core hides them.
         zf = self._zflat
         core = cov >= 0.999
@@ -672,16 +698,21 @@ class Scene:
         hh *= hh
         hh *= hh
         shade = (0.30 + 0.78 * lam) * (0.55 + 0.45 * nz)
-        col = shade[:, None] * self._b_col[bsel]
+        col = np.take(self._b_col, bsel, axis=0)
+        col *= shade[:, None]
         col += (110.0 * hh + 0.5)[:, None]
         np.clip(col, 0, 255, out=col)
-        flat = out.reshape(-1, 3)
-        flat[pix[core]] = col[core].astype(np.uint8)
+        col8 = col.astype(np.uint8)
+        # Pixels as 3-byte items: one fancy index moves a whole RGB triple.
+        flat = out.reshape(-1).view(_RGB)
+        flat[pix[core]] = col8[core].view(_RGB).ravel()
         # Fringes are blended after the cores, over whatever is now behind them.
         fr = ~core
         a = cov[fr][:, None]
         fpix = pix[fr]
-        flat[fpix] = (flat[fpix] * (1 - a) + col[fr] * a).astype(np.uint8)
+        behind = flat[fpix].view(np.uint8).reshape(-1, 3)
+        mixed = (behind * (1 - a) + col[fr] * a).astype(np.uint8)
+        flat[fpix] = mixed.view(_RGB).ravel()
         zf[cpix] = np.inf
 
     def _draw_indicator(self, out: np.ndarray, i: int) -> None:
