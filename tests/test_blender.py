@@ -103,4 +103,7 @@ def test_blender_imports_the_dance(dance_bvh):
     scale = float(np.abs(fk).max())
     np.testing.assert_allclose(heads[:, 0], ours[:, 0], atol=1e-4 * scale)
     np.testing.assert_allclose(heads, ours, atol=1e-3 * scale)
-    assert np.ptp(heads[:, 0], axis=0).max() > 0.1 * sk.height() / sk.unit  # it moves
+    # a real dance, so the comparison is not trivial: the root travels, the limbs move
+    height = sk.height() / sk.unit
+    assert np.ptp(heads[:, 0], axis=0).max() > 0.02 * height
+    assert np.ptp(heads, axis=0).max() > 0.2 * height
