@@ -455,10 +455,12 @@ class Scene:
         hi = np.minimum(px + 0.5, (uc + hw[:, None])[:, :, None])
         cov = np.clip(hi - lo, 0, 1) * fade[vis][:, None, None]
         ok = (cov > 1.0 / 255) & (px >= 0) & (px < self.width)
-        rr = np.broadcast_to(vis[:, None, None] + ft, px.shape)[ok]
-        cc = px[ok].astype(np.intp)
+        rr = np.broadcast_to((vis[:, None, None] + ft) * self.width, px.shape)[ok]
+        idx = rr + px[ok].astype(np.intp)
         a = cov[ok].astype(np.float32)[:, None]
-        out[rr, cc] = (out[rr, cc] * (1 - a) + _GRID * a + 0.5).astype(np.uint8)
+        flat = out.reshape(-1).view(_RGB)
+        cur = flat[idx].view(np.uint8).reshape(-1, 3)
+        flat[idx] = (cur * (1 - a) + _GRID * a + 0.5).astype(np.uint8).view(_RGB).ravel()
 
     @staticmethod
     def _taper(n: int) -> np.ndarray:
@@ -504,7 +506,7 @@ class Scene:
         yc = ry * self.cos_phi - rz * self.sin_phi
         us = self.cx + self.f * rx / zc
         vs = self.cy - self.f * yc / zc
-        step = max(3, self.width // 110)
+        step = int(np.clip(self.width // 110, 3, 8))
         x0 = int(max(0, np.floor(us.min())))
         x1 = int(min(self.width, np.ceil(us.max()) + 1))
         y0 = int(max(self.floor_top, np.floor(vs.min())))
@@ -548,7 +550,9 @@ class Scene:
         glow = None
         if ring_on:
             rr = np.hypot(fx - centre[0], fzz - centre[1])
-            width = 0.035 * self.sk_height
+            # At least ~1.5 samples wide, so the ring never breaks into dots.
+            metres_per_px = float(np.linalg.norm(pos[0] - cam)) / self.f
+            width = max(0.035 * self.sk_height, 1.5 * step * metres_per_px)
             glow = 0.8 * pulse * np.exp(-(((rr - ring_r) / width) ** 2))
             keep = keep * (1.0 - glow)
         region = out[y0:y1, x0:x1]
@@ -561,8 +565,8 @@ class Scene:
             g_img = Image.fromarray((np.clip(glow, 0, 1) * 255 + 0.5).astype(np.uint8)).resize(
                 full, Image.BILINEAR)
             g = np.asarray(g_img)[:rh, :rw]
-            for c in range(3):
-                res[..., c] += g * self._ring_u16[c]
+            lit = g > 0
+            res[lit] += g[lit][:, None] * self._ring_u16
         res >>= 8
         region[:] = res
 
