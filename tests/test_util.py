@@ -32,3 +32,13 @@ def test_failed_write_keeps_old_file_and_leaves_no_temp(tmp_path):
         raise RuntimeError("boom")
     assert p.read_text() == "precious"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_atomic_output_has_ordinary_permissions(tmp_path):
+    import os
+
+    p = tmp_path / "perm.txt"
+    atomic_write_text(p, "x")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert p.stat().st_mode & 0o777 == 0o666 & ~mask

@@ -60,11 +60,22 @@ def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        # mkstemp makes the file private (0600); give it the usual mode (0666 & ~umask),
+        # or keep the mode of the file it replaces.
+        mode = final.stat().st_mode & 0o777 if final.exists() else 0o666 & ~_umask()
+        with contextlib.suppress(FileNotFoundError):
+            os.chmod(tmp_path, mode)
         os.replace(tmp_path, final)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, force: bool = True) -> Path:
