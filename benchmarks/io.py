@@ -27,13 +27,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def median_time(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+def timed(fn) -> tuple[float, float]:
+    """(wall, CPU) seconds of one call; CPU time is less disturbed by a loaded machine."""
+    t, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - t, time.process_time() - c
+
+
+def medians(runs: list[tuple[float, float]]) -> tuple[float, float]:
+    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
 
 
 def tile(motion, n_frames: int):
@@ -83,29 +85,31 @@ def main() -> int:
         save_bvh(tile(load_motion(cmu / "05_02.amc"), 12000), big_cmu)
 
         n_lib = ours_library()
-        rows.append((f"shared library: 35 ASF/AMC + 1 BVH, {n_lib} frames",
-                     median_time(ours_library, args.repeat), None))
+        rows.append((f"shared library: {len(clips)} ASF/AMC + 1 BVH, {n_lib} frames",
+                     medians([timed(ours_library) for _ in range(args.repeat)]), None))
         for label, path in [("DAZ BVH, 1198 frames x 43 joints", daz),
                             ("BVH 12,000 frames x 43 joints (DAZ skeleton)", big_daz),
                             ("BVH 12,000 frames x 31 joints (CMU skeleton)", big_cmu)]:
             a, b = ours(path), peer(path)
             ta, tb = [], []
             for _ in range(args.repeat):
-                ta.append(median_time(a, 1))
-                tb.append(median_time(b, 1))
+                ta.append(timed(a))
+                tb.append(timed(b))
             # Same answer (pybvh reports positions in file units).
             diff = np.abs(a() * 1.0 - b() * load_motion(path).skeleton.unit).max()
             assert diff < 1e-6, diff
-            rows.append((label, statistics.median(ta), statistics.median(tb)))
+            rows.append((label, medians(ta), medians(tb)))
 
-    print(f"median of {args.repeat} runs, read + forward kinematics (seconds)\n")
-    print("| input | dancegraph | pybvh | pybvh / dancegraph |")
+    print(f"median of {args.repeat} runs, read + forward kinematics, seconds wall (CPU)\n")
+    print("| input | dancegraph | pybvh | pybvh / dancegraph, wall (CPU) |")
     print("|---|---:|---:|---:|")
     for label, ta, tb in rows:
+        ours_s = f"{ta[0]:.3f} ({ta[1]:.3f})"
         if tb is None:
-            print(f"| {label} | {ta:.3f} | n/a (no ASF/AMC) | |")
+            print(f"| {label} | {ours_s} | n/a (reads no ASF/AMC) | |")
         else:
-            print(f"| {label} | {ta:.3f} | {tb:.3f} | {tb / ta:.2f}x |")
+            print(f"| {label} | {ours_s} | {tb[0]:.3f} ({tb[1]:.3f}) | "
+                  f"{tb[0] / ta[0]:.2f}x ({tb[1] / ta[1]:.2f}x) |")
     return 0
 
 
