@@ -70,8 +70,8 @@ DEFAULTS: dict[str, Any] = {
     "w_sigma": 1.0,
     "w_repeat": 0.6,
     "w_intensity": 0.5,
-    "w_transition": 0.05,
-    "w_beat": 0.4,             # per kinematic beat off the music beats, and vice versa
+    "w_transition": 0.4,
+    "w_beat": 1.0,             # per kinematic beat off the music beats, and vice versa
     "beat_width": 0.08,        # s, the Gaussian width of that alignment term
     "set_seconds": None,       # target set length; None: 1.5 x median regular segment
     "set_sizes": (1, 2, 4),
@@ -80,6 +80,7 @@ DEFAULTS: dict[str, Any] = {
     "lead_min": 0.2,           # lead-ins and tails shorter than this (s) hold the pose
     "lead_sigma_max": 6.0,     # how slow a calm start / settle may play
     "snap": True,              # move inner segment boundaries onto inner beats
+    "anchor_beats": True,      # pin the motion's kinematic beats inside sets onto beats
 }
 
 
@@ -269,6 +270,21 @@ class _Tables:
                             if not self.big[i] and not self.trans[i] and self.succ[i]]
         self.all_starts = [(i, -1) for i in range(self.n) if not self.trans[i] and self.succ[i]]
         self.minima = _segment_minima(graph)
+        self.hops_to_big = _hops_to_big(self.n, src, dst, self.big)
+
+
+def _hops_to_big(n: int, src: np.ndarray, dst: np.ndarray, big: list[bool]) -> list[float]:
+    """Per segment, the fewest edges to a big action (0 for a big action; inf if none)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    bigs = np.flatnonzero(np.asarray(big, dtype=bool))
+    if not len(bigs) or not len(src):
+        return [math.inf] * n
+    # Distances *to* the big actions: search from them along the reversed edges.
+    rev = csr_matrix((np.ones(len(src)), (dst, src)), shape=(n, n))
+    d = dijkstra(rev, indices=bigs, min_only=True, unweighted=True)
+    return [float(v) for v in d]
 
 
 def _segment_minima(graph) -> list[tuple[float, ...]]:
@@ -385,6 +401,7 @@ def _fill(tab: _Tables, beams: list[_Beam], length: float, sig_lo: float, sig_hi
     bias = p["rank_bias"]
     minf = tab.min_frames
     minima = tab.minima
+    hops = tab.hops_to_big
     w_beat = p["w_beat"] if rel_beats else 0.0
     inv2w = 1.0 / (2.0 * p["beat_width"] ** 2)
     inner_beats = rel_beats[1:-1]
@@ -430,16 +447,23 @@ def _fill(tab: _Tables, beams: list[_Beam], length: float, sig_lo: float, sig_hi
                                                             inner_beats, inv2w, exp)
                         comp.append((total, n, link))
                     if n + minf <= hi and len(link) < p["max_chain"]:
-                        # Rank continuations by their cost so far plus a small jitter
-                        # so that equal options are drawn fairly.
-                        cont.append((c + 1e-3 * u(), n, nb, link))
+                        # Rank continuations by their cost so far, the intensity term they
+                        # are heading for (a loud set wants a big action within reach,
+                        # a quiet one none), and a small jitter so that ties are fair.
+                        if nb:
+                            h = w_int * (1.0 - z)
+                        else:
+                            h = w_int * (z * min(1.0, hops[d] / 3.0) + (1.0 - z) * 0.0)
+                        cont.append((c + h + 1e-3 * u(), n, nb, link))
+                # From the virtual start every segment is a first option: draw more.
+                k = branch if (chain or beam.last >= 0) else max(branch, 4 * p["beam"])
                 if comp:
                     comp.sort(key=lambda x: x[0])
-                    for total, n, link in _rank_biased(comp, branch, bias, u):
+                    for total, n, link in _rank_biased(comp, k, bias, u):
                         out.append((beam.cost + total, bi, link, n))
                 if cont:
                     cont.sort(key=lambda x: x[0])
-                    nxt.extend(_rank_biased(cont, branch, bias, u))
+                    nxt.extend(_rank_biased(cont, k, bias, u))
             if not nxt:
                 break
             nxt.sort(key=lambda x: x[0])
@@ -558,10 +582,12 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
             f"but the shortest segment lasts {tab.min_frames / tab.fps:.2f} s")
     beams = [_Beam(0.0, -1, None, ())]
     lead = None
+    prev: tuple[list, list[_Beam]] | None = None
     if lead_in >= p["lead_min"]:
         cands = _fill(tab, beams, lead_in, 1.0, p["lead_sigma_max"], 0.0, p, u, tiny_only=True,
                       starts=tab.tiny_starts, w_sigma=0.02)
         if cands:
+            prev = (cands, beams)
             beams = _select(cands, beams, p["beam"], p["repeat_window"])
             lead = True
     for i, s in enumerate(sets):
@@ -572,6 +598,23 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
         if not cands:
             cands = _fill(tab, beams, s.length, smin, smax, s.intensity, p, u, tiny_only=False,
                           starts=starts, w_sigma=p["w_sigma"], rel_beats=rel, exhaustive=True)
+        if not cands and prev is not None:
+            # Backtrack one set: re-choose the previous set's chains among those from
+            # whose end this set can be filled.
+            prev_cands, prev_beams = prev
+            alive: list[_Beam] = []
+            for cost, bi, chain, _n in sorted(prev_cands, key=lambda x: x[0]):
+                b = _make_beam(prev_beams[bi], cost, chain, p["repeat_window"])
+                if _fill(tab, [b], s.length, smin, smax, s.intensity, p, u, tiny_only=False,
+                         starts=None, w_sigma=p["w_sigma"], rel_beats=rel, exhaustive=True):
+                    alive.append(b)
+                    if len(alive) >= p["beam"]:
+                        break
+            if alive:
+                beams = alive
+                cands = _fill(tab, beams, s.length, smin, smax, s.intensity, p, u,
+                              tiny_only=False, starts=None, w_sigma=p["w_sigma"], rel_beats=rel,
+                              exhaustive=True)
         if not cands:
             lo, hi = s.length / smax, s.length / smin
             raise SearchError(
@@ -580,6 +623,7 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
                 f"searched has a natural length within {lo:.2f}-{hi:.2f} s "
                 f"(sigma in [{smin}, {smax}]) with at most one big action; segments last "
                 f"{tab.min_frames / tab.fps:.2f}-{tab.max_frames / tab.fps:.2f} s")
+        prev = (cands, beams)
         beams = _select(cands, beams, p["beam"], p["repeat_window"])
     settle = None
     if tail >= p["lead_min"]:
@@ -690,7 +734,10 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     times = np.asarray(beats.times, dtype=np.float64)
     if duration is None:
         duration = float(times[-1] + (np.median(np.diff(times)) if len(times) > 1 else 0.0))
-    times = times[(times >= 0) & (times <= duration)]
+    inside = (times >= 0) & (times <= duration)
+    times = times[inside]
+    strength = np.asarray(getattr(beats, "strength", ()), dtype=np.float64)
+    strength = strength[inside] if len(strength) == len(inside) else np.zeros(0)
     if len(times) < 2:
         raise InputError(
             f"the music is shorter than two beats ({len(times)} beat(s) in {duration:.2f} s); "
@@ -703,7 +750,6 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     spans = plan_beat_sets(times, set_seconds=set_seconds, downbeats=downbeats,
                            sizes=tuple(p["set_sizes"]), switch_penalty=p["switch_penalty"],
                            min_seconds=tab.min_frames / tab.fps / p["sigma_min"])
-    strength = np.asarray(getattr(beats, "strength", ()), dtype=np.float64)
     z = set_intensity(spans, times, strength=strength if len(strength) == len(times) else None,
                       envelope=envelope)
     sets = [BeatSet(a, b, float(times[a]), float(times[b]), float(z[i]))
@@ -719,6 +765,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     bounds: list[float] = []
     rows: list[dict] = []
 
+    fixed: list[int] = [0]
+
     def _add(chain: tuple, b: np.ndarray, set_index: int, beat_a: int, beat_b: int) -> None:
         for k, (d, e) in enumerate(chain):
             played.append(d)
@@ -728,6 +776,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
             bounds.append(float(b[k + 1]))
             rows.append({"set": set_index, "beat_start": beat_a, "beat_end": beat_b,
                          "t_start": float(b[k]), "t_end": float(b[k + 1]), "seg": d})
+        fixed.append(len(bounds) - 1)
 
     if lead:
         nat = np.cumsum([0] + [tab.frames[d] for d, _ in lead]).astype(float)
@@ -745,7 +794,16 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
 
     n_out = max(1, int(round(duration * fps)))
     source, offsets = warp.assemble_source(graph, played)
-    unlocked = warp.time_warp(source, offsets, np.asarray(bounds), n_out, fps)
+    if p["anchor_beats"]:
+        a_frames, a_times = warp.beat_anchors(source, offsets, np.asarray(bounds),
+                                              np.asarray(fixed), times,
+                                              sigma_min=p["sigma_min"], sigma_max=p["sigma_max"])
+        bounds = [float(v) for v in np.interp(offsets, a_frames, a_times)]
+        for k, r in enumerate(rows):
+            r["t_start"], r["t_end"] = bounds[k], bounds[k + 1]
+    else:
+        a_frames, a_times = offsets, np.asarray(bounds)
+    unlocked = warp.time_warp(source, a_frames, a_times, n_out, fps)
     motion = unlocked
     from .footlock import find_legs, foot_lock
 

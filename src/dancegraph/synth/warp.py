@@ -23,7 +23,7 @@ from ..motion import quat
 from ..motion.kinematics import root_yaw, sample
 from ..motion.skeleton import Motion
 
-__all__ = ["assemble_source", "time_warp"]
+__all__ = ["assemble_source", "time_warp", "beat_anchors", "kinematic_beat_frames"]
 
 
 def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
@@ -73,16 +73,16 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
 
 def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames: int,
               fps: float) -> Motion:
-    """Play ``source`` so that segment k spans ``bounds[k] .. bounds[k+1]`` seconds.
+    """Play ``source`` so that source frame ``offsets[k]`` is shown at ``bounds[k]`` s.
 
     Parameters
     ----------
     source : Motion
         From :func:`assemble_source`.
     offsets : ndarray, shape (n + 1,)
-        Segment start frames in ``source``.
+        Anchor frames in ``source`` (segment starts, or :func:`beat_anchors`).
     bounds : ndarray, shape (n + 1,)
-        Output times of the segment boundaries, strictly increasing (seconds).
+        Output times of the anchors, strictly increasing (seconds).
     n_frames : int
         Output length; frame i is at time ``i / fps``.
     fps : float
@@ -102,3 +102,75 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
                        np.asarray(offsets, dtype=np.float64))
     out = sample(source, frames)
     return out.with_arrays(fps=float(fps))
+
+
+def kinematic_beat_frames(source: Motion, *, smooth: float = 5.0 / 60.0) -> np.ndarray:
+    """Frames of ``source`` at its kinematic beats (see ``metrics.motion.motion_beats``)."""
+    from ..metrics.motion import motion_beats
+    from ..motion.kinematics import forward_kinematics
+
+    keep = ~source.skeleton.end_sites
+    return motion_beats(forward_kinematics(source)[:, keep], source.fps, smooth=smooth) * source.fps
+
+
+def beat_anchors(source: Motion, offsets: np.ndarray, bounds: np.ndarray, fixed: np.ndarray,
+                 beats: np.ndarray, *, sigma_min: float, sigma_max: float,
+                 tolerance: float = 0.35) -> tuple[np.ndarray, np.ndarray]:
+    """The time map's anchors: fixed boundaries plus kinematic beats moved onto beats.
+
+    Between two fixed boundaries (the beat sets' ends, where segments start and end
+    exactly on beats), each kinematic beat of the source that the current map
+    (``offsets`` → ``bounds``) places within ``tolerance`` beat intervals of a music
+    beat inside that span is pinned to that beat, when the playback rate on both
+    sides stays within ``[sigma_min, sigma_max]``; the inner segment boundaries then
+    follow the piecewise-linear map. This is what makes the motion's own accents,
+    not just the segment cuts, fall on the beats.
+
+    Parameters
+    ----------
+    source : Motion
+    offsets, bounds : ndarray
+        Segment start frames in ``source`` and their output times (s).
+    fixed : ndarray of int
+        Indices into ``offsets`` that must keep their time (set boundaries).
+    beats : ndarray
+        Music beat times (s).
+
+    Returns
+    -------
+    frames, times : ndarray
+        Increasing anchor frames of ``source`` and their output times.
+    """
+    fps = source.fps
+    kb = kinematic_beat_frames(source)
+    offsets = np.asarray(offsets, dtype=np.float64)
+    bounds = np.asarray(bounds, dtype=np.float64)
+    fixed = np.unique(np.asarray(fixed, dtype=np.int64))
+    beats = np.asarray(beats, dtype=np.float64)
+    frames_out = [offsets[fixed[0]]]
+    times_out = [bounds[fixed[0]]]
+    for a, b in zip(fixed[:-1], fixed[1:], strict=True):
+        fa, fb, ta, tb = offsets[a], offsets[b], bounds[a], bounds[b]
+        inner = beats[(beats > ta + 0.5 / fps) & (beats < tb - 0.5 / fps)]
+        ks = kb[(kb > fa + 1) & (kb < fb - 1)]
+        if len(inner) and len(ks):
+            span = beats[(beats >= ta - 1e-9) & (beats <= tb + 1e-9)]
+            ibi = float(np.median(np.diff(span))) if len(span) > 1 else tb - ta
+            tau = np.interp(ks, offsets, bounds)
+            claimed: set[int] = set()
+            pf, pt = fa, ta
+            for f, t in zip(ks, tau, strict=True):
+                j = int(np.argmin(np.abs(inner - t)))
+                if j in claimed or abs(inner[j] - t) > tolerance * ibi:
+                    continue
+                bt = inner[j]
+                r1 = (bt - pt) * fps / (f - pf)
+                r2 = (tb - bt) * fps / (fb - f)
+                if sigma_min <= r1 <= sigma_max and sigma_min <= r2 <= sigma_max:
+                    frames_out.append(f)
+                    times_out.append(bt)
+                    claimed.add(j)
+                    pf, pt = f, bt
+        frames_out.append(fb)
+        times_out.append(tb)
+    return np.asarray(frames_out), np.asarray(times_out)
