@@ -130,7 +130,7 @@ def test_channel_orders_and_layouts_match_reference(sample):
 
 
 @pytest.mark.parametrize("variant", ["tabs", "crlf", "blank_tail", "brace_same_line",
-                                     "dot_number"])
+                                     "dot_number", "bom", "root_rotation_first"])
 def test_format_variants_read_the_same(tmp_path, sample, variant):
     path, data = sample
     text = path.read_text()
@@ -144,8 +144,16 @@ def test_format_variants_read_the_same(tmp_path, sample, variant):
         text = text.replace("ROOT Hips\n{", "ROOT Hips {").replace("}\n}\nMOTION", "}}\nMOTION")
     elif variant == "dot_number":
         text = text.replace("Frame Time: 0.0083333", "Frame Time:\t.0083333")
+    elif variant == "root_rotation_first":
+        text = text.replace("CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation "
+                            "Yrotation", "CHANNELS 6 Zrotation Xrotation Yrotation Xposition "
+                            "Yposition Zposition")
+        head, _, rows = text.partition("Frame Time: 0.0083333\n")
+        swapped = [" ".join(r.split()[3:6] + r.split()[:3] + r.split()[6:])
+                   for r in rows.strip().split("\n")]
+        text = head + "Frame Time: 0.0083333\n" + "\n".join(swapped) + "\n"
     other = tmp_path / "variant.bvh"
-    other.write_bytes(text.encode())
+    other.write_bytes((b"\xef\xbb\xbf" if variant == "bom" else b"") + text.encode())
     a, b = read_bvh(path), read_bvh(other)
     assert b.fps == 120.0
     np.testing.assert_allclose(forward_kinematics(b), forward_kinematics(a), atol=1e-12)

@@ -108,7 +108,7 @@ def _read_text(path: str | os.PathLike[str]) -> str:
         line = data[: data.index(b"\x00")].count(b"\n") + 1
         raise InputError("binary data (NUL byte) in a text file", path=p, line=line)
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data[: exc.start].count(b"\n") + 1
         raise InputError("not a text file (invalid UTF-8)", path=p, line=line) from None
