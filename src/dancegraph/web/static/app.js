@@ -286,14 +286,32 @@ sun.castShadow = true;
 sun.shadow.mapSize.set(1024, 1024);
 Object.assign(sun.shadow.camera, { left: -3, right: 3, top: 3, bottom: -3, near: 0.5, far: 20 });
 scene.add(sun, sun.target);
+// floor: a tiled texture with 1 m grid lines (line primitives crossing the camera plane
+// are dropped by some software rasterisers, so the grid is drawn into the texture)
+function gridTexture() {
+  const c = document.createElement('canvas');
+  c.width = c.height = 256;
+  const g = c.getContext('2d');
+  g.fillStyle = '#262b36';
+  g.fillRect(0, 0, 256, 256);
+  g.fillStyle = '#3a4252';
+  g.fillRect(0, 126, 256, 4);
+  g.fillRect(126, 0, 4, 256);
+  g.fillStyle = '#59637a';
+  g.fillRect(0, 0, 256, 3);
+  g.fillRect(0, 0, 3, 256);
+  const tex = new THREE.CanvasTexture(c);
+  tex.wrapS = tex.wrapT = THREE.RepeatWrapping;
+  tex.repeat.set(60, 60);
+  tex.colorSpace = THREE.SRGBColorSpace;
+  tex.anisotropy = renderer.capabilities.getMaxAnisotropy();
+  return tex;
+}
 const floor = new THREE.Mesh(new THREE.PlaneGeometry(60, 60),
-  new THREE.MeshStandardMaterial({ color: 0x2a2f3a, roughness: 0.95 }));
+  new THREE.MeshStandardMaterial({ map: gridTexture(), roughness: 0.95 }));
 floor.rotation.x = -Math.PI / 2;
 floor.receiveShadow = true;
 scene.add(floor);
-const grid = new THREE.GridHelper(60, 60, 0xa0aac4, 0x5f6980);
-grid.position.y = 0.002;
-scene.add(grid);
 
 const boneMat = new THREE.MeshStandardMaterial({ color: 0xff9f43, roughness: 0.5, metalness: 0.1 });
 const jointMat = new THREE.MeshStandardMaterial({ color: 0xf2f2f2, roughness: 0.4 });
@@ -434,6 +452,8 @@ window.dancegraph = {
 $('song-select').addEventListener('change', (ev) => selectSong(ev.target.value));
 $('upload').addEventListener('change', (ev) => upload(ev.target.files[0]));
 window.addEventListener('resize', drawWaveform);
+audio.addEventListener('play', () => { if (state.dance) setStatus('dancing'); });
+audio.addEventListener('ended', () => { if (state.dance) setStatus('the end — play again?'); });
 (async () => {
   try {
     state.config = await api('/api/config');
