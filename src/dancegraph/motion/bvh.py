@@ -355,7 +355,7 @@ def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) 
     moving: list[str] = []
     drift = 0.0
     for j, ch in enumerate(channels):
-        pos = [(c0, _CHANNELS[c][1]) for c0, c in enumerate(ch, col[j]) if c.endswith("position")]
+        pos = [(ci, _CHANNELS[c][1]) for ci, c in enumerate(ch, col[j]) if c.endswith("position")]
         if not pos:
             continue
         t = np.broadcast_to(offsets[j], (n, 3)).copy()
