@@ -274,3 +274,38 @@ def test_real_library_graph(tmp_path):
     # a 10 s walk of the real graph: continuous root (no jump over 10 cm between frames)
     m = assemble(g, random_walk(g, 300, np.random.default_rng(1)))
     assert np.linalg.norm(np.diff(m.root_positions, axis=0), axis=1).max() < 0.1
+
+
+def test_refinement_moves_transitions_off_nodes(clips):
+    g0 = build_graph(clips, cache=False, threshold_percentile=10.0)
+    g = build_graph(clips, cache=False, threshold_percentile=10.0, refine=3)
+    k = g.blend_frames
+    trans = [s for s in g.segments if s.transition]
+    bl = g.blend
+    assert np.any(bl["pre"] > 0) and np.any(bl["post"] > 0)
+    assert bl["pre"].max() <= 3 and bl["post"].max() <= 3
+    # refined distances never exceed the node distance of the same pair
+    node_d = {(g0.segments[t.source].clip, g0.segments[t.source].stop,
+               g0.segments[t.target].start): g0.blend["distance"][g0._blend_row[t.index]]
+              for t in g0.segments if t.transition}
+    for t in trans:
+        r = g._blend_row[t.index]
+        a, b = g.segments[t.source], g.segments[t.target]
+        pre, post = int(bl["pre"][r]), int(bl["post"][r])
+        assert t.n_frames == k + pre + post and t.stop - t.start == k + pre
+        m = g.segment_motion(t.index)
+        assert m.n_frames == t.n_frames
+        clip_a = g.clip_motion(a.clip)
+        np.testing.assert_allclose(m.root_positions[:pre], clip_a.root_positions[a.stop:
+                                                                                 a.stop + pre])
+        theta, x0, z0 = g.edge_transform(g.edge(t.index, b.index))
+        clip_b = transform_floor(g.clip_motion(b.clip), theta, x0, z0)
+        np.testing.assert_allclose(m.root_positions[-1], clip_b.root_positions[b.start - 1],
+                                   atol=1e-9)
+        key = (a.clip, a.stop, b.start)
+        if key in node_d:
+            assert bl["distance"][r] <= node_d[key] + 1e-12
+    m = assemble(g, random_walk(g, 600, np.random.default_rng(2)))
+    assert np.linalg.norm(np.diff(m.root_positions[:, [0, 2]], axis=0), axis=1).max() < 0.05
+    with pytest.raises(InputError):
+        build_graph(clips, cache=False, refine=-1)

@@ -15,6 +15,12 @@ slerped and the root position interpolated with the ease-in/out weight
 frame ``s-1`` aligned). The played order is A, transition (k frames, a tiny action, in A's
 coordinates), B. The node distance compares exactly those two windows.
 
+Optional refinement (``refine=r``, as Kovar takes local minima of the frame distance):
+the blend may start up to ``r`` frames after A's end node (those frames of A are played
+first, unblended) and end up to ``r`` frames before B's start node (B's remaining lead-in
+frames follow, aligned), at the shift with the smallest window distance; the transition
+segment then has ``k + pre + post`` frames. Nodes and regular segments do not move.
+
 Graph nodes are segments; edges are ``A → A+1`` (natural successor in the clip, always
 present), ``A → T`` and ``T → B`` for each transition segment T. An edge's ``(θ, x0, z0)``
 places the destination's coordinates into the source's (identity except ``T → B``).
@@ -34,6 +40,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+import tracemalloc
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,7 +52,7 @@ from .._util import atomic_path, cache_dir
 from .._util import progress as progress_bar
 from ..errors import InputError, LibraryError
 from ..motion import quat
-from ..motion.kinematics import forward_kinematics, resample
+from ..motion.kinematics import forward_kinematics, resample, transform_floor
 from ..motion.skeleton import Motion, Skeleton
 from . import distance as dist
 from . import segment as seg
@@ -65,6 +72,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
     "max_out": 4,
     "big_percentile": 50.0,
     "block": 256,
+    "refine": 0,
 }
 
 
@@ -187,7 +195,9 @@ class MotionGraph:
         """The ``n_frames`` frames played for segment ``i``, at ``graph.fps``.
 
         Regular segments are in their clip's coordinates; a transition holds the ``k``
-        blended frames following its source's last frame, in the source's coordinates.
+        blended frames following its source's last frame, in the source's coordinates
+        (with ``refine``: first ``pre`` unblended frames of the source clip, then the
+        blend, then ``post`` frames of the target's lead-in, aligned).
         """
         s = self.segments[i]
         if not s.transition:
@@ -197,10 +207,20 @@ class MotionGraph:
                           self.rotations[a:b], name=s.label)
         r = self._blend_row[i]
         bl = self.blend
-        rp, rot = _blend(self.root_positions, self.rotations, bl["a0"][r:r + 1],
-                         bl["b0"][r:r + 1], bl["theta"][r:r + 1], bl["x0"][r:r + 1],
-                         bl["z0"][r:r + 1], self.blend_frames)
-        return Motion(self.skeleton, self.fps, rp[0], rot[0], name=s.label)
+        k = self.blend_frames
+        a0, b0 = int(bl["a0"][r]), int(bl["b0"][r])
+        pre, post = int(bl["pre"][r]), int(bl["post"][r])
+        th, x0, z0 = float(bl["theta"][r]), float(bl["x0"][r]), float(bl["z0"][r])
+        rp, rot = _blend(self.root_positions, self.rotations, np.array([a0]), np.array([b0]),
+                         np.array([th]), np.array([x0]), np.array([z0]), k)
+        rp, rot = rp[0], rot[0]
+        if pre or post:   # refined transition: A's own frames before, aligned B's after
+            after = transform_floor(
+                Motion(self.skeleton, self.fps, self.root_positions[b0 + k:b0 + k + post],
+                       self.rotations[b0 + k:b0 + k + post]), th, x0, z0)
+            rp = np.concatenate([self.root_positions[a0 - pre:a0], rp, after.root_positions])
+            rot = np.concatenate([self.rotations[a0 - pre:a0], rot, after.rotations])
+        return Motion(self.skeleton, self.fps, rp, rot, name=s.label)
 
     def segment_arrays(self) -> dict[str, np.ndarray]:
         """Per-segment arrays: ``clip``, ``n_frames``, ``big``, ``transition``, ``energy``."""
@@ -466,7 +486,9 @@ def build_graph(library: Any, *, fps: float = 30.0, cache: bool = True, progress
         (array or ``{name: w}``, default 1 for every joint except end sites);
         ``threshold`` (m², absolute) or ``threshold_percentile`` (5): transition
         threshold; ``max_out`` (4): best targets per end node; ``big_percentile`` (50):
-        big/tiny energy percentile; ``block`` (256): rows per distance block.
+        big/tiny energy percentile; ``block`` (256): rows per distance block;
+        ``refine`` (0): Kovar's refinement, each transition may move up to ``refine``
+        frames off its nodes (see ``_refine``); 0 keeps transitions exactly at the nodes.
 
     Returns
     -------
@@ -509,6 +531,9 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
            show: bool) -> MotionGraph:
     t0 = time.perf_counter()
     fps, k = p["fps"], p["k"]
+    refine = int(p["refine"])
+    if refine < 0:
+        raise InputError(f"refine must be a non-negative number of frames, got {refine}")
     timings: dict[str, float] = {}
     jw = _joint_weights(p["weights"], skeleton)
     body = ~skeleton.end_sites if (~skeleton.end_sites).any() else np.ones(skeleton.n_joints,
@@ -534,7 +559,7 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
         pos = forward_kinematics(r)
         speed = seg.body_speed(pos, fps, smooth_seconds=p["smooth_seconds"], joints=body)
         nodes = seg.find_nodes(speed, fps, min_seconds=p["min_seconds"],
-                               max_seconds=p["max_seconds"], margin=k)
+                               max_seconds=p["max_seconds"], margin=k + refine)
         if len(nodes) < 2:
             short.append(f"{label} ({m.duration:.2f} s)")
             continue
@@ -558,6 +583,7 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
     root_all = np.concatenate(roots)
     rot_all = np.concatenate(rots)
     pos_cat = np.concatenate(pos_all)
+    del roots, rots, pos_all          # the concatenated arrays are the only copies
     rows = np.array(seg_rows, dtype=np.int64)
     energy = np.array(energies)
     e_thr = seg.energy_threshold(energy, p["big_percentile"])
@@ -565,6 +591,10 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
 
     # 2. node windows and all-pairs distance
     t1 = time.perf_counter()
+    tracing = tracemalloc.is_tracing()
+    if tracing:                       # benchmarks: the distance stage's own peak memory
+        tracemalloc.reset_peak()
+        mem0 = tracemalloc.get_traced_memory()[0]
     n = len(rows)
     glob_start = offsets[rows[:, 0]] + rows[:, 1]
     glob_end = offsets[rows[:, 0]] + rows[:, 2]
@@ -604,6 +634,8 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
     else:
         d_thr = 0.0
     timings["distance"] = time.perf_counter() - t1
+    if tracing:
+        timings["distance_peak_mb"] = (tracemalloc.get_traced_memory()[1] - mem0) / 1e6
 
     # 3. transitions
     t2 = time.perf_counter()
@@ -612,8 +644,13 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
     dst_seg = best_idx.ravel()[ok.ravel()]
     td, theta, x0, z0 = dist.align_pairs(end_w, start_w, src_seg, dst_seg)
     n_tr = len(src_seg)
-    a0 = glob_end[src_seg]                     # blend covers A frames e .. e+k-1
-    b0 = glob_start[dst_seg] - k               # and B frames s-k .. s-1
+    pre = np.zeros(n_tr, np.int64)
+    post = np.zeros(n_tr, np.int64)
+    if refine and n_tr:
+        pre, post, td, theta, x0, z0 = _refine(pos_cat, glob_end[src_seg], glob_start[dst_seg],
+                                               k, refine, jw, td, theta, x0, z0)
+    a0 = glob_end[src_seg] + pre               # blend covers A frames e+pre .. e+pre+k-1
+    b0 = glob_start[dst_seg] - post - k        # and B frames s-post-k .. s-post-1
     tr_energy = np.zeros(n_tr)
     if n_tr:
         brp, brot = _blend(root_all, rot_all, a0, b0, theta, x0, z0, k)
@@ -663,16 +700,18 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
         si, di = int(src_seg[t]), int(dst_seg[t])
         c, a = int(clip_of[si]), int(e_frame[si])
         r_ = cfps[c] / fps
+        stop = a + int(pre[t]) + k
         segments.append(Segment(
-            index=len(segments), clip=c, start=a, stop=a + k, src_start=int(round(a * r_)),
-            src_stop=int(round((a + k) * r_)), kind="tiny", transition=True,
-            label=f"{names[c]}->{names[int(clip_of[di])]}", n_frames=k,
+            index=len(segments), clip=c, start=a, stop=stop, src_start=int(round(a * r_)),
+            src_stop=int(round(stop * r_)), kind="tiny", transition=True,
+            label=f"{names[c]}->{names[int(clip_of[di])]}",
+            n_frames=k + int(pre[t]) + int(post[t]),
             energy=float(tr_energy[t]), source=int(new_id[si]), target=int(new_id[di])))
     edges = Edges(new_id[e_src[ekeep]], new_id[e_dst[ekeep]], e_th[ekeep], e_x0[ekeep],
                   e_z0[ekeep])
     blend = {"seg": new_id[n + kept_tr], "a0": a0[kept_tr], "b0": b0[kept_tr],
              "theta": theta[kept_tr], "x0": x0[kept_tr], "z0": z0[kept_tr],
-             "distance": td[kept_tr]}
+             "distance": td[kept_tr], "pre": pre[kept_tr], "post": post[kept_tr]}
     timings["graph"] = time.perf_counter() - t2
 
     seg_frames = float((e_frame - s_frame).sum())
@@ -692,13 +731,43 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
         "distance_seconds": timings["distance"],
         "segment_seconds": timings["segment"],
         "graph_seconds": timings["graph"],
+        "distance_block": int(p["block"]),
         "skipped_clips": short,
         "segment_energy": np.array([s.energy for s in segments]),
         "segment_seconds_hist": np.array([s.n_frames / fps for s in segments]),
     }
+    if "distance_peak_mb" in timings:
+        stats["distance_peak_mb"] = timings["distance_peak_mb"]
     stats["build_seconds"] = time.perf_counter() - t0
     return MotionGraph(fps, skeleton, names, np.asarray(cfps, dtype=np.float64), offsets,
                        root_all, rot_all, segments, edges, blend, stats, p, ident)
+
+
+def _refine(pos: np.ndarray, ends: np.ndarray, starts: np.ndarray, k: int, r: int,
+            jw: np.ndarray, d: np.ndarray, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray):
+    """Kovar's refinement: move each transition up to ``r`` frames off its nodes.
+
+    The blend may start ``pre`` ∈ [0, r] frames after A's end node (A plays those frames
+    itself first) and end ``post`` ∈ [0, r] frames before B's start node (B's lead-in
+    frames ``s-post .. s-1`` follow it, aligned), whichever of the ``(r+1)²`` shifts has
+    the smallest window distance. Shifting only that way keeps every segment intact.
+    """
+    pre = np.zeros(len(ends), np.int64)
+    post = np.zeros(len(ends), np.int64)
+    d, theta, x0, z0 = d.copy(), theta.copy(), x0.copy(), z0.copy()
+    for da in range(r + 1):
+        wa = dist.prepare_windows(dist.node_windows(pos, ends + da, k, "after"), jw)
+        for db in range(r + 1):
+            if da == 0 and db == 0:
+                continue
+            wb = dist.prepare_windows(dist.node_windows(pos, starts - db, k, "before"), jw)
+            idx = np.arange(len(ends))
+            dd, th, xx, zz = dist.align_pairs(wa, wb, idx, idx)
+            better = dd < d
+            pre[better], post[better] = da, db
+            d[better], theta[better], x0[better], z0[better] = (
+                dd[better], th[better], xx[better], zz[better])
+    return pre, post, d, theta, x0, z0
 
 
 def graph_windows(graph: MotionGraph, weights: Any = None

@@ -78,13 +78,14 @@ class Windows:
     Attributes
     ----------
     x, z, y : ndarray (N, n)
-        Floor-centred x, z and raw y of the ``n = k·J`` points of each window.
+        Floor-centred x, z and raw y of the ``n ≤ k·J`` points of each window with a
+        non-zero weight.
     centroid : ndarray (N, 2)
         Weighted floor centroid ``(x, z)`` of each window, metres.
     norm2 : ndarray (N,)
         ``Σ w (x̃² + z̃² + y²)``.
     w : ndarray (n,)
-        Point weights, summing to 1.
+        Point weights (the non-zero ones), summing to 1.
     """
 
     x: np.ndarray
@@ -114,6 +115,9 @@ def prepare_windows(windows: np.ndarray, weights: np.ndarray | None = None) -> W
     n_win, k, j = p.shape[:3]
     w = normalise_weights(weights, k, j).reshape(-1)
     flat = p.reshape(n_win, k * j, 3)
+    used = w > 0                      # zero-weight points (end sites by default) drop out
+    if not used.all():
+        w, flat = w[used], flat[:, used]
     x, y, z = flat[..., 0], flat[..., 1], flat[..., 2]
     cx = x @ w
     cz = z @ w
