@@ -94,7 +94,7 @@ def demo_song(sr: int = 22050) -> tuple[np.ndarray, int]:
     --------
     >>> y, sr = demo_song()
     >>> round(len(y) / sr, 1)
-    30.0
+    30.5
     """
     if int(sr) < 4000:
         raise InputError(f"demo song: sample rate {sr} is too low (need >= 4000 Hz)")

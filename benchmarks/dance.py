@@ -1,0 +1,148 @@
+"""Benchmark of the choreography on every shared annotated and MIDI song.
+
+Run: /work/venv/bin/python benchmarks/dance.py [--songs N] [--seed S]
+
+For each song of ../shared/data/music/annotated and ../shared/data/music/midi, with
+the reference beats (``NAME.beats``; MIDI songs also give ``.downbeats``) and with
+the beats detected by dancegraph, it choreographs a dance from the shared CMU
+library's graph (30 fps) and reports mean |σ-1|, the share of beat sets filled, the
+Beat Align Score (FACT and Bailando) against a beat-blind random walk of the same
+length, and foot skating before and after locking. Then it times search + warp
+(+ foot locking and metrics, without the baseline) of a 3-minute song: the longest
+shared song's reference beats repeated to 180 s, with the graph already loaded.
+Prints a markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+SHARED = Path(os.environ.get("DANCEGRAPH_SHARED", ROOT.parent / "shared"))
+MUSIC = SHARED / "data" / "music"
+CMU = SHARED / "data" / "mocap" / "cmu"
+
+
+def songs() -> list[tuple[Path, Path]]:
+    out = []
+    for sub in ("annotated", "midi"):
+        for beats in sorted((MUSIC / sub).glob("*.beats")):
+            stem = beats.name[: -len(".beats")]
+            audio = [p for p in (MUSIC / sub).glob(stem + ".*")
+                     if p.suffix in (".wav", ".flac", ".ogg")]
+            if audio:
+                out.append((audio[0], beats))
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--songs", type=int, default=0, help="only the first N songs")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+
+    from dancegraph.audio.beats import onset_envelope
+    from dancegraph.audio.io import load_audio
+    from dancegraph.pipeline import _beats_obj, load_graph, song_beats
+    from dancegraph.synth.search import choreograph
+
+    t0 = time.perf_counter()
+    graph = load_graph(CMU)
+    print(f"graph: {len(graph.segments)} segments, loaded in {time.perf_counter() - t0:.1f} s",
+          file=sys.stderr)
+    rows = []
+    failures = []
+    longest = None
+    todo = songs()[: args.songs or None]
+    for audio, beats_file in todo:
+        y, sr = load_audio(audio)
+        dur = len(y) / sr
+        env = onset_envelope(y, sr)
+        if longest is None or dur > longest[1]:
+            longest = (beats_file, dur, env)
+        for source in ("reference", "detected"):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    beats = song_beats(y, sr, beats_file=beats_file if source == "reference"
+                                       else None, envelope=env, audio_name=audio.name)
+                except Exception as exc:  # noqa: BLE001 - report and go on
+                    failures.append((audio.stem, source, str(exc)))
+                    continue
+            t1 = time.perf_counter()
+            try:
+                dance = choreograph(beats, graph, rng=np.random.default_rng(args.seed),
+                                    duration=dur, envelope=env, music=audio.name)
+            except Exception as exc:  # noqa: BLE001
+                failures.append((audio.stem, source, str(exc)))
+                continue
+            sec = time.perf_counter() - t1
+            m = dance.report["metrics"]
+            b = m["baseline_random_walk"]
+            sets = len({s["set"] for s in dance.report["segments"] if s["set"] >= 0})
+            rows.append((audio.stem, source, dance.report["bpm"], sets, m, b, sec))
+            print(f"{audio.stem} {source}: |σ-1| {m['mean_abs_sigma_minus_1']:.3f} "
+                  f"BAS {m['bas_fact']:.3f}/{b['bas_fact']:.3f}", file=sys.stderr)
+
+    print("| song | beats | bpm | sets | mean abs(σ-1) | filled | BAS FACT (walk) | "
+          "BAS Bailando (walk) | skate before → after (m/s) | distinct | time (s) |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    ok = {"sigma": True, "filled": True, "bas": True, "skate": True}
+    for stem, source, bpm, sets, m, b, sec in rows:
+        ok["sigma"] &= m["mean_abs_sigma_minus_1"] <= 0.10
+        ok["filled"] &= m["beat_sets_filled"] == 1.0
+        ok["bas"] &= m["bas_fact"] > b["bas_fact"] and m["bas_bailando"] > b["bas_bailando"]
+        ok["skate"] &= m["foot_skate"] <= 0.5 * m["foot_skate_before"]
+        print(f"| {stem} | {source} | {bpm:.1f} | {sets} | {m['mean_abs_sigma_minus_1']:.3f} | "
+              f"{m['beat_sets_filled']:.2f} | {m['bas_fact']:.3f} ({b['bas_fact']:.3f}) | "
+              f"{m['bas_bailando']:.3f} ({b['bas_bailando']:.3f}) | "
+              f"{m['foot_skate_before']:.3f} → {m['foot_skate']:.3f} | "
+              f"{m['distinct_segments']:.2f} | {sec:.2f} |")
+    if rows:
+        sig = [r[4]["mean_abs_sigma_minus_1"] for r in rows]
+        fb = np.mean([r[4]["bas_fact"] / max(r[5]["bas_fact"], 1e-9) for r in rows])
+        bb = np.mean([r[4]["bas_bailando"] / max(r[5]["bas_bailando"], 1e-9) for r in rows])
+        print(f"\n{len(rows)} dances: mean abs(σ-1) worst {max(sig):.3f}; BAS over the random "
+              f"walk: FACT x{fb:.2f}, Bailando x{bb:.2f} (mean ratio)")
+        print("targets: " + ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in ok.items()))
+    for stem, source, msg in failures:
+        print(f"\nFAILED {stem} ({source}): {msg}")
+
+    if longest is not None:
+        from dancegraph.audio.beats import read_beats_file
+
+        ref = read_beats_file(longest[0])
+        dur = longest[1]
+        reps = int(np.ceil(180.0 / dur))
+        times = np.concatenate([ref + k * dur for k in range(reps)])
+        times = times[times <= 180.0]
+        env, efps = longest[2]
+        env3 = (np.tile(np.asarray(env), reps), efps)
+        beats = _beats_obj(times, np.zeros(0), np.ones(len(times)), "file")
+        best = []
+        for _ in range(3):
+            t1 = time.perf_counter()
+            choreograph(beats, graph, rng=np.random.default_rng(args.seed), duration=180.0,
+                        envelope=env3, baseline=False)
+            best.append(time.perf_counter() - t1)
+        t1 = time.perf_counter()
+        choreograph(beats, graph, rng=np.random.default_rng(args.seed), duration=180.0,
+                    envelope=env3, baseline=False, lock_feet=False)
+        nolock = time.perf_counter() - t1
+        print(f"\n3-minute song ({longest[0].name[:-6]} repeated, {len(times)} beats), cached "
+              f"graph: search + warp + foot locking + metrics {min(best):.2f} s (best of 3; "
+              f"{', '.join(f'{b:.2f}' for b in best)}), without foot locking {nolock:.2f} s; "
+              f"target <= 2 s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

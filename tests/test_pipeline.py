@@ -1,0 +1,149 @@
+"""End-to-end jobs: run_dance, run_demo, the demo song, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import MUSIC, require_path
+from test_search import SCHEMA_METRICS, SCHEMA_SEGMENT, shared_graph
+
+from dancegraph.audio.io import save_audio
+from dancegraph.errors import InputError, OutputExistsError
+from dancegraph.pipeline import demo_song, demo_song_beats, run_dance, run_demo, song_beats
+
+SONG = MUSIC / "annotated" / "gtzan_blues.00001.wav"
+BEATS = MUSIC / "annotated" / "gtzan_blues.00001.beats"
+
+
+@pytest.fixture(scope="module")
+def graph_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("graph") / "lib.graph"
+    shared_graph().save(path)
+    return path
+
+
+def test_demo_song_is_deterministic_with_a_tempo_change():
+    y, sr = demo_song()
+    y2, _ = demo_song()
+    assert sr == 22050 and y.dtype == np.float32
+    assert len(y) / sr == pytest.approx(30.5, abs=0.01)
+    assert np.array_equal(y, y2) and np.abs(y).max() == pytest.approx(0.8, rel=1e-5)
+    beats, down = demo_song_beats()
+    ibi = np.diff(beats)
+    assert ibi[0] == pytest.approx(0.6) and ibi[-1] == pytest.approx(60 / 128)
+    assert np.all(np.isin(down, beats)) and len(down) * 4 == len(beats)
+
+
+def test_demo_song_beats_are_trackable():
+    import mir_eval
+
+    from dancegraph.audio.beats import detect_beats
+
+    y, sr = demo_song()
+    det = detect_beats(y, sr)
+    ref, _ = demo_song_beats()
+    f = mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref, 0), mir_eval.beat.trim_beats(
+        det.times, 0))
+    assert f > 0.9
+
+
+def test_run_dance_writes_bvh_and_report(tmp_path, graph_file):
+    require_path(SONG)
+    from dancegraph.motion.io import load_motion
+
+    progress = []
+    out = run_dance(SONG, tmp_path / "out", library=graph_file, seed=2, beats_file=BEATS,
+                    on_progress=lambda f, m: progress.append(f))
+    rep = json.loads(out["report_json"].read_text())
+    assert rep == out["report"]
+    assert rep["schema"] == 1 and rep["music"] == SONG.name
+    assert all(set(s) == SCHEMA_SEGMENT for s in rep["segments"])
+    assert set(rep["metrics"]) == SCHEMA_METRICS | {"baseline_random_walk"}
+    assert rep["metrics"]["beat_sets_filled"] == 1.0
+    assert progress == sorted(progress) and progress[-1] == 1.0
+    m = load_motion(out["bvh"])
+    from dancegraph.audio.io import load_audio
+
+    y, sr = load_audio(SONG)
+    assert m.n_frames == round(len(y) / sr * 30) and m.fps == pytest.approx(30.0)
+    assert m.skeleton.names == shared_graph().skeleton.names
+    # Never overwrite without force.
+    before = out["bvh"].read_bytes()
+    with pytest.raises(OutputExistsError):
+        run_dance(SONG, tmp_path / "out", library=graph_file, seed=3, beats_file=BEATS)
+    assert out["bvh"].read_bytes() == before
+    run_dance(SONG, tmp_path / "out", library=graph_file, seed=3, beats_file=BEATS, force=True)
+    assert out["bvh"].read_bytes() != before
+
+
+def test_same_seed_gives_byte_identical_bvh(tmp_path, graph_file):
+    require_path(SONG)
+    a = run_dance(SONG, tmp_path / "a", library=graph_file, seed=5, beats_file=BEATS)
+    b = run_dance(SONG, tmp_path / "b", library=graph_file, seed=5, beats_file=BEATS)
+    assert a["bvh"].read_bytes() == b["bvh"].read_bytes()
+    assert a["report_json"].read_bytes() == b["report_json"].read_bytes()
+
+
+def test_bpm_grid_starts_at_the_first_strong_onset(tmp_path):
+    sr = 22050
+    y = np.zeros(6 * sr, np.float32)
+    for t in 0.7 + 0.5 * np.arange(10):
+        y[int(t * sr):int(t * sr) + 200] = 0.8
+    b = song_beats(y, sr, bpm=120)
+    assert b.times[0] == pytest.approx(0.7, abs=0.03)
+    np.testing.assert_allclose(np.diff(b.times), 0.5)
+    assert b.bpm == pytest.approx(120) and len(b.downbeats) == (len(b.times) + 3) // 4
+    with pytest.raises(InputError, match="--bpm must be"):
+        song_beats(y, sr, bpm=5)
+
+
+def test_no_beats_suggests_bpm(tmp_path, graph_file):
+    sr = 22050
+    silent = tmp_path / "silent.wav"
+    save_audio(silent, np.zeros(5 * sr, np.float32), sr)
+    with pytest.raises(InputError, match="--bpm"):
+        run_dance(silent, tmp_path / "o", library=graph_file)
+    assert not (tmp_path / "o" / "dance.bvh").exists()
+
+
+def test_song_shorter_than_two_beats(tmp_path, graph_file):
+    sr = 22050
+    y = np.zeros(int(1.0 * sr), np.float32)
+    y[int(0.2 * sr):int(0.2 * sr) + 200] = 0.8
+    short = tmp_path / "short.wav"
+    save_audio(short, y, sr)
+    with pytest.raises(InputError, match="shorter than two beats"):
+        run_dance(short, tmp_path / "o", library=graph_file, bpm=60)
+
+
+def test_tempo_edit_stretches_song_and_moves_beats(tmp_path, graph_file):
+    require_path(SONG)
+    from dancegraph.audio.beats import read_beats_file
+    from dancegraph.audio.io import load_audio
+
+    out = run_dance(SONG, tmp_path / "e", library=graph_file, beats_file=BEATS,
+                    edits=["4-8:0.8"])
+    edited = out["audio"]
+    assert edited.name == "gtzan_blues.00001-edited.wav" and edited.is_file()
+    y0, sr0 = load_audio(SONG)
+    y1, sr1 = load_audio(edited)
+    assert len(y1) / sr1 == pytest.approx(len(y0) / sr0 + 1.0, abs=0.01)
+    ref = read_beats_file(BEATS)
+    rep = out["report"]
+    expect = np.where(ref < 4, ref, np.where(ref < 8, 4 + (ref - 4) / 0.8, ref + 1.0))
+    np.testing.assert_allclose(rep["beats"], expect[expect <= len(y1) / sr1], atol=1e-6)
+    assert rep["music"] == edited.name
+
+
+def test_run_demo_writes_song_dance_and_report(tmp_path, graph_file, monkeypatch):
+    monkeypatch.setenv("DANCEGRAPH_FFMPEG", str(tmp_path / "no-ffmpeg"))   # skip the video
+    out = run_demo(library=graph_file, out_dir=tmp_path / "demo")
+    assert (tmp_path / "demo" / "demo-song.wav").is_file()
+    assert out["bvh"].is_file() and out["report_json"].is_file()
+    assert "video_skipped" in out
+    rep = out["report"]
+    assert 95 < rep["bpm"] < 135 and rep["metrics"]["beat_sets_filled"] == 1.0
+    with pytest.raises(OutputExistsError):
+        run_demo(library=graph_file, out_dir=tmp_path / "demo")

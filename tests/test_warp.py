@@ -1,0 +1,84 @@
+"""Time warping and assembly: constructed sources and real graph paths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_footlock import legs_skeleton
+from test_search import shared_graph
+
+from dancegraph.motion import quat
+from dancegraph.motion.kinematics import root_yaw
+from dancegraph.motion.skeleton import Motion
+from dancegraph.synth.warp import assemble_source, beat_anchors, time_warp
+
+
+def ramp_source(f: int = 60, fps: float = 30.0) -> Motion:
+    sk = legs_skeleton()
+    root = np.zeros((f, 3))
+    root[:, 0] = np.arange(f)                 # x = source frame index
+    rot = quat.identity((f, sk.n_joints))
+    return Motion(sk, fps, root, rot)
+
+
+def test_time_warp_puts_boundaries_on_their_times():
+    src = ramp_source()
+    offsets = np.array([0.0, 20.0, 45.0, 60.0])
+    bounds = np.array([0.5, 1.0, 2.0, 2.4])
+    out = time_warp(src, offsets, bounds, 90, 30.0)
+    assert out.n_frames == 90 and out.fps == 30.0
+    t = np.arange(90) / 30.0
+    x = out.root_positions[:, 0]
+    np.testing.assert_allclose(x, np.clip(np.interp(t, bounds, offsets), 0, 59), atol=1e-9)
+    # Boundary times that fall on output frames show exactly the segment's first frame.
+    assert x[30] == pytest.approx(20.0) and x[60] == pytest.approx(45.0)
+    assert np.all(x[:15] == 0.0) and np.all(x[72:] == 59.0)       # held before and after
+
+
+def test_assembled_path_is_continuous_and_starts_at_the_origin():
+    from dancegraph.graph.walk import assemble, random_walk
+
+    graph = shared_graph()
+    path = random_walk(graph, 600, np.random.default_rng(5))
+    src, offsets = assemble_source(graph, path)
+    assert offsets[-1] == src.n_frames == sum(graph.segments[i].n_frames for i in path)
+    assert np.allclose(src.root_positions[0, [0, 2]], 0.0)
+    assert abs(root_yaw(src[0:1])[0]) < 1e-9
+    step = np.linalg.norm(np.diff(src.root_positions[:, [0, 2]], axis=0), axis=1)
+    assert step.max() < 0.1
+    # Same motion as the graph's own assembly, up to one rigid floor transform.
+    ref = assemble(graph, path)
+    d_ref = np.linalg.norm(ref.root_positions[1:, [0, 2]] - ref.root_positions[0, [0, 2]], axis=1)
+    d_src = np.linalg.norm(src.root_positions[1:, [0, 2]] - src.root_positions[0, [0, 2]], axis=1)
+    np.testing.assert_allclose(d_src, d_ref, atol=1e-9)
+    np.testing.assert_allclose(src.root_positions[:, 1], ref.root_positions[:, 1])
+    np.testing.assert_allclose(src.rotations[:, 1:], ref.rotations[:, 1:])
+
+
+def test_beat_anchors_keep_fixed_boundaries_and_respect_sigma():
+    graph = shared_graph()
+    path = random_walk_path(graph)
+    src, offsets = assemble_source(graph, path)
+    bounds = offsets / graph.fps
+    fixed = np.arange(0, len(offsets), 3)
+    if fixed[-1] != len(offsets) - 1:
+        fixed = np.r_[fixed, len(offsets) - 1]
+    beats = np.arange(0.0, bounds[-1], 0.5)
+    frames, times = beat_anchors(src, offsets, bounds, fixed, beats, sigma_min=0.8,
+                                 sigma_max=1.25)
+    assert np.all(np.diff(frames) > 0) and np.all(np.diff(times) > 0)
+    for k in fixed:
+        j = np.flatnonzero(frames == offsets[k])
+        assert len(j) == 1 and times[j[0]] == pytest.approx(bounds[k])
+    rate = np.diff(times) * graph.fps / np.diff(frames)
+    assert np.all((rate >= 0.8 - 1e-9) & (rate <= 1.25 + 1e-9))
+    moved = np.setdiff1d(frames, offsets[fixed])
+    for f in moved:
+        t = times[frames == f][0]
+        assert np.min(np.abs(beats - t)) < 1e-9         # pinned onto a beat
+
+
+def random_walk_path(graph):
+    from dancegraph.graph.walk import random_walk
+
+    return random_walk(graph, 450, np.random.default_rng(11))
