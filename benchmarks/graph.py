@@ -48,8 +48,10 @@ def child(library: str, copies: int, block: int) -> dict:
 
         tracemalloc.start()
     t2 = time.perf_counter()
+    c2 = time.process_time()
     g = build_graph(lib, fps=30.0, block=block)
     t_graph = time.perf_counter() - t2
+    cpu_graph = time.process_time() - c2
     if trace:
         tracemalloc.stop()
     t3 = time.perf_counter()
@@ -65,6 +67,8 @@ def child(library: str, copies: int, block: int) -> dict:
         "transitions_s": g.stats["graph_seconds"], "cached_s": t_cached,
         "total_s": time.perf_counter() - t0,
         "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "cpu_s": sum(resource.getrusage(resource.RUSAGE_SELF)[:2]),
+        "graph_cpu_s": cpu_graph,
         "distance_peak_mb": g.stats.get("distance_peak_mb", float("nan")),
     }
 
@@ -84,7 +88,7 @@ def run_child(library: str, copies: int, block: int, trace: bool = False) -> dic
     return res
 
 
-def distance_speed(library: str, n_oracle: int = 30) -> dict:
+def distance_speed(library: str, n_oracle: int = 20) -> dict:
     """All-pairs closed form vs the brute-force oracle (and a per-pair closed-form loop)
     on the node windows of the real library graph."""
     import numpy as np
@@ -152,15 +156,17 @@ def main() -> None:
            for b in (32, 256, 1024, 4096)]
     print("### Whole build, cold cache (fresh process each)\n")
     print("| library | block | frames @30fps | nodes | segments | edges | load s | "
-          "graph s | (segment / distance / transitions+SCC) | cached rebuild s | "
-          "process wall s | peak RSS MB |")
+          "graph s wall (CPU) | (segment / distance / transitions+SCC) | cached rebuild s | "
+          "process wall s (CPU) | peak RSS MB |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         name = {1: "CMU shared (35 clips)", 2: "doubled", 4: "quadrupled"}[r["copies"]]
         print(f"| {name} | {r['block']} | {r['frames']} | {r['nodes']} | {r['segments']} | "
-              f"{r['edges']} | {r['load_s']:.2f} | {r['graph_s']:.2f} | "
+              f"{r['edges']} | {r['load_s']:.2f} | {r['graph_s']:.2f} "
+              f"({r['graph_cpu_s']:.2f}) | "
               f"{r['segment_s']:.2f} / {r['distance_s']:.2f} / {r['transitions_s']:.2f} | "
-              f"{r['cached_s']:.2f} | {r['wall_s']:.1f} | {r['peak_mb']:.0f} |")
+              f"{r['cached_s']:.2f} | {r['wall_s']:.1f} ({r['cpu_s']:.1f}) | "
+              f"{r['peak_mb']:.0f} |")
     print("\n### Distance stage memory against the block size (tracemalloc)\n")
     print("| library | nodes | block (rows) | distance-stage peak MB | block matrix MB "
           "(block × nodes × 8 B) |")

@@ -454,9 +454,13 @@ def _joint_weights(weights: Any, skeleton: Skeleton) -> np.ndarray:
     return w
 
 
-def _cache_key(ident: dict[str, Any], params: dict[str, Any]) -> str:
-    blob = json.dumps({"format": FORMAT_VERSION, "params": params, "clips": ident["files"],
-                       "sha256": ident["sha256"], "skeleton_files": ident["skeleton_files"]},
+def _cache_key(ident: dict[str, Any], params: dict[str, Any], skeleton: Skeleton) -> str:
+    from .. import __version__
+
+    sk = hashlib.sha256(repr(skeleton.names).encode() + skeleton.offsets.tobytes()).hexdigest()
+    blob = json.dumps({"format": FORMAT_VERSION, "version": __version__, "params": params,
+                       "clips": ident["files"], "sha256": ident["sha256"],
+                       "skeleton_files": ident["skeleton_files"], "skeleton": sk},
                       sort_keys=True, default=_json_default)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
@@ -476,7 +480,8 @@ def build_graph(library: Any, *, fps: float = 30.0, cache: bool = True, progress
         Graph frame rate; every clip is resampled to it.
     cache : bool
         Look up / store the graph in ``cache_dir("graphs")``, keyed by the format
-        version, the build parameters and the library files' sha256.
+        version, the package version, the build parameters, the library files' sha256
+        and the reference skeleton.
     progress : bool
         Show progress bars on stderr.
     **params
@@ -514,7 +519,7 @@ def build_graph(library: Any, *, fps: float = 30.0, cache: bool = True, progress
         p["weights"] = p["weights"].tolist()
     skeleton, clips, ident = _library_inputs(library)
     p["k"] = max(2, int(round(p["blend_seconds"] * fps)))
-    key = _cache_key(ident, p)
+    key = _cache_key(ident, p, skeleton)
     cpath = cache_dir("graphs") / f"{key}.graph" if cache else None
     if cpath is not None and cpath.exists():
         try:
