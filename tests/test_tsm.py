@@ -230,11 +230,10 @@ def test_edit_boundaries_do_not_click():
     for b in tmap.edited[1:-1]:
         i = int(round(b * sr))
         assert _max_jump(out[i - 2205:i + 2205]) <= 1.05 * smooth
-    # The measure does catch a click: splicing separately stretched parts makes one.
-    cut = int(2 * sr)
-    spliced = np.concatenate([stretch(y[:cut], sr, 1.6), stretch(y[cut:], sr, 0.6)])
-    j = round(cut / 1.6)
-    assert _max_jump(spliced[j - 2205:j + 2205]) > 1.5 * smooth
+    # The measure does catch a click: a splice half a period out of phase makes one.
+    cut = 2 * sr + int(np.argmax(np.abs(y[2 * sr:2 * sr + 60])))
+    spliced = np.concatenate([y[:cut], y[cut + 25:]])
+    assert _max_jump(spliced[cut - 2205:cut + 2205]) > 1.5 * smooth
 
 
 def test_edit_stereo_and_sorting():

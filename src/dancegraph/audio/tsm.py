@@ -25,14 +25,16 @@ cross-correlations are summed), so the stereo image is kept.
 Segment edits (:func:`edit_tempo`) are rendered in the same single pass: the
 analysis positions follow the :class:`~dancegraph.audio.timemap.TimeMap`, whose
 local rate jumps at the edit boundaries. There is therefore no splice anywhere:
-at a boundary the rate changes from one hop (11.6 ms at 44.1 kHz) to the next and
+at a boundary the rate changes from one hop (23 ms at 44.1 kHz) to the next and
 every frame is cross-faded with its neighbours by the window, so boundaries
 cannot click.
 
 Defaults (chosen by measurement, see ``benchmarks/tsm.py``): ``frame_length``
-1024 samples at 44.1 kHz (23 ms; scaled with the sample rate), ``overlap`` 0.5,
+2048 samples at 44.1 kHz (46 ms; scaled with the sample rate), ``overlap`` 0.5,
 ``tolerance`` 512 samples at 44.1 kHz (11.6 ms; scaled with the sample rate),
-``NEAR_BIAS`` 0.2, ``KEEP`` 0.5 (the measurements are in BENCHMARKS.md). Sound is placed within the tolerance of where the time map says (a click
+``NEAR_BIAS`` 0.2, ``KEEP`` 0.5 (the measurements are in BENCHMARKS.md: 2048-sample
+frames beat 1024 and 1536 on every synthetic measure; a 256 tolerance was clearly
+worse). Sound is placed within the tolerance of where the time map says (a click
 typically within 2-4 ms). Known WSOLA limit: when speeding up, a short transient
 that falls in a skipped stretch can be attenuated or lost.
 """
@@ -63,7 +65,7 @@ MIN_RATE = 0.25
 MAX_RATE = 4.0
 
 #: Default frame length and tolerance at 44.1 kHz (scaled with the sample rate).
-FRAME_LENGTH_44K = 1024
+FRAME_LENGTH_44K = 2048
 TOLERANCE_44K = 512
 OVERLAP = 0.5
 #: Preference for the nominal offset: NEAR_BIAS * (offset / tolerance)**2 is subtracted
@@ -331,7 +333,7 @@ def stretch(samples: np.ndarray, sr: int, rate: float, *, frame_length: int | No
     rate : float
         Tempo factor in ``[0.25, 4]``: 1.25 plays 25 % faster, 0.8 plays slower.
     frame_length : int, optional
-        Frame length (samples); default 1024 at 44.1 kHz (23 ms), scaled with ``sr``.
+        Frame length (samples); default 2048 at 44.1 kHz (46 ms), scaled with ``sr``.
     overlap : float
         Overlap of successive synthesis frames, in ``[0, 1)``; default 0.5.
     tolerance : int, optional
