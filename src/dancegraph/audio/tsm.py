@@ -74,6 +74,8 @@ NEAR_BIAS = 0.2
 #: The natural continuation is kept without a search while it lies within
 #: KEEP * tolerance of the nominal position.
 KEEP = 0.5
+#: Sample rate (Hz) of the coarse search's decimated copy.
+COARSE_SR = 11025
 
 _BLOCK = 128  # frames overlap-added per vectorised block
 
@@ -153,7 +155,7 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     frame_length, hop, tolerance : int
         Frame length, synthesis hop and maximum shift of an analysis frame (samples).
     decimation : int, optional
-        Factor of the coarse search (default: ``round(sr / 11025)`` is chosen by the
+        Factor of the coarse search (default: ``round(sr / COARSE_SR)`` is chosen by the
         callers; 1 searches every offset at full rate).
 
     Returns
@@ -189,21 +191,19 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     xp[pad_left:pad_left + n_in] = x
     starts = starts + pad_left
 
-    # 1 / sqrt(energy) of every window of N samples (all channels), for normalisation.
+    # Cumulative energy (all channels): the energy of x[p:p+n] is cs[p+n] - cs[p].
     eps = 1e-10 * N * n_ch
-    energy = _window_energy(xp, N)
-    silent = energy <= eps
-    inv_norm = (1.0 / np.sqrt(energy + eps)).astype(np.float32)
-    del energy
+    cs = _cumulative_energy(xp)
     chans = [np.ascontiguousarray(xp[:, c]) for c in range(n_ch)]
     if D > 1:
         xd = _decimate(xp, D)
         dchans = [np.ascontiguousarray(xd[:, c]) for c in range(n_ch)]
         Nd = max(1, N // D)
-        inv_norm_d = (1.0 / np.sqrt(_window_energy(xd, Nd) + 1e-10 * Nd * n_ch)).astype(
-            np.float32)
+        csd = _cumulative_energy(xd)
     else:
-        dchans, Nd, inv_norm_d = chans, N, inv_norm
+        dchans, Nd, csd = chans, N, cs
+    epsd = 1e-10 * Nd * n_ch
+    sqrt = np.sqrt
 
     # Gentle preference for the nominal position (ties, e.g. the periods of a steady
     # tone, go to the offset nearest the time map): NEAR_BIAS * (offset / tol)^2 is
@@ -220,7 +220,7 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     if tol > 0:
         for k in range(1, n_frames):
             nat = prev + H                                  # natural continuation
-            if silent[nat]:
+            if cs[nat + N] - cs[nat] <= eps:
                 prev = nominal[k]                           # silent template: stay nominal
                 positions[k] = prev
                 continue
@@ -238,7 +238,8 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
                 corr = correlate(dch0[qlo:qhi + Nd], dch0[ct:ct + Nd])
                 for c in rest:
                     corr += correlate(dchans[c][qlo:qhi + Nd], dchans[c][ct:ct + Nd])
-                corr *= inv_norm_d[qlo:qhi + 1] * inv_norm_d[ct]
+                corr /= sqrt((csd[qlo + Nd:qhi + 1 + Nd] - csd[qlo:qhi + 1] + epsd)
+                             * (csd[ct + Nd] - csd[ct] + epsd))
                 corr -= penalty[:corr.size]
                 guess = (qlo + int(corr.argmax())) * D + phase
                 plo, phi = max(lo, guess - D), min(hi, guess + D)
@@ -249,7 +250,7 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
             corr = correlate(ch0[plo:phi + N], ch0[nat:nat + N])
             for c in rest:
                 corr += correlate(chans[c][plo:phi + N], chans[c][nat:nat + N])
-            corr *= inv_norm[plo:phi + 1]
+            corr /= sqrt(cs[plo + N:phi + 1 + N] - cs[plo:phi + 1] + eps)
             prev = plo + int(corr.argmax())
             positions[k] = prev
 
@@ -274,15 +275,15 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     return out / wnorm[:, None]
 
 
-def _window_energy(x: np.ndarray, n: int) -> np.ndarray:
-    """Energy of every window ``x[p:p+n]`` summed over channels (float64, len(x)-n+1)."""
-    sq = np.square(x[:, 0], dtype=np.float64)
+def _cumulative_energy(x: np.ndarray) -> np.ndarray:
+    """``cs[i] = sum(x[:i] ** 2)`` over all channels (float64, length ``len(x) + 1``)."""
+    sq = np.square(x[:, 0])
     for c in range(1, x.shape[1]):
-        sq += np.square(x[:, c], dtype=np.float64)
+        sq += np.square(x[:, c])
     cs = np.empty(sq.size + 1)
     cs[0] = 0.0
-    np.cumsum(sq, out=cs[1:])
-    return np.maximum(cs[n:] - cs[:-n], 0.0)
+    np.cumsum(sq, dtype=np.float64, out=cs[1:])
+    return cs
 
 
 def _decimate(x: np.ndarray, d: int) -> np.ndarray:
@@ -315,7 +316,7 @@ def _render(x2: np.ndarray, mono: bool, sr: int, timemap: TimeMap, out_len: int,
         return np.zeros(shape, dtype=x2.dtype)
     n_frames = out_len // H + 2
     centres = np.asarray(timemap.to_original(np.arange(n_frames) * (H / sr))) * sr
-    decim = max(1, int(round(sr / 11025))) if tol >= 8 else 1
+    decim = max(1, int(round(sr / COARSE_SR))) if tol >= 8 else 1
     y = wsola(x2, centres, out_len, frame_length=N, hop=H, tolerance=tol, decimation=decim)
     return y[:, 0].copy() if mono else y
 
