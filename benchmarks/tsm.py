@@ -1,7 +1,8 @@
 """Benchmark: dancegraph WSOLA against audiotsm, libtsm, librosa and rubberband.
 
 Run as ``/work/venv/bin/python benchmarks/tsm.py`` (one run, a few minutes on 2 cores).
-Prints markdown tables for the ``## tsm`` section of BENCHMARKS.md.
+Prints markdown tables for the ``## tsm`` section of BENCHMARKS.md. With ``--params``
+it prints instead the study of our own parameters that picked the defaults.
 
 Material
 --------
@@ -185,6 +186,31 @@ def beat_f(y: np.ndarray, sr: int, ref: np.ndarray) -> float:
                                              mir_eval.beat.trim_beats(est)))
 
 
+def clicks_on_tone(sr: int = SR, seconds: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """Clicks every 0.37 s over a two-tone background (the time-map consistency check)."""
+    t = np.arange(int(seconds * sr)) / sr
+    y = 0.2 * np.sin(2 * np.pi * 220 * t) + 0.1 * np.sin(2 * np.pi * 331 * t)
+    clicks = np.arange(0.3, seconds - 0.3, 0.37)
+    for c in clicks:
+        i = int(round(c * sr))
+        y[i:i + 3] += (0.9, -0.9, 0.5)
+    return y.astype(np.float32), clicks
+
+
+def click_errors(out: np.ndarray, sr: int, expected: np.ndarray) -> tuple[float, float]:
+    """(median timing error in ms of the clicks found, fraction of clicks found)."""
+    from scipy.signal import find_peaks
+
+    jump = np.abs(np.diff(out, prepend=out[:1]))
+    peaks, _ = find_peaks(jump, height=0.5, distance=int(0.05 * sr))
+    found = peaks / sr
+    if found.size == 0:
+        return float("nan"), 0.0
+    err = np.array([np.min(np.abs(found - e)) for e in expected])
+    ok = err < 0.025
+    return float(np.median(err[ok]) * 1000) if ok.any() else float("nan"), float(ok.mean())
+
+
 def timed(f: Callable[[], object], runs: int = 5) -> float:
     ts = []
     for _ in range(runs):
@@ -194,7 +220,54 @@ def timed(f: Callable[[], object], runs: int = 5) -> float:
     return statistics.median(ts)
 
 
+VARIANTS = (  # (label, stretch keyword arguments, module constants)
+    ("default: frame 2048, tol 512, bias 0.2, keep 0.5", {}, {}),
+    ("frame 1024", {"frame_length": 1024}, {}),
+    ("frame 1536", {"frame_length": 1536}, {}),
+    ("tolerance 256", {"tolerance": 256}, {}),
+    ("tolerance 768", {"tolerance": 768}, {}),
+    ("no nominal preference (bias 0)", {}, {"NEAR_BIAS": 0.0}),
+    ("keep continuation in the whole window (keep 1)", {}, {"KEEP": 1.0}),
+    ("search every frame (keep 0)", {}, {"KEEP": 0.0}),
+    ("coarse search at 5.5 kHz", {}, {"COARSE_SR": 5512.5}),
+)
+
+
+def params_table() -> None:
+    """Our own parameter study on the synthetic signal (how the defaults were picked)."""
+    from dancegraph.audio import tsm as T
+
+    x, steady = synth(1.0), tone()
+    cx, cl = clicks_on_tone()
+    ideals = {r: synth(r) for r in RATES}
+    print("| variant | LSD dB | LSD at r=1.25 | SC | f0 error % (max) | click ms | "
+          "clicks kept |")
+    print("|---|---|---|---|---|---|---|")
+    for label, kwargs, consts in VARIANTS:
+        saved = {k: getattr(T, k) for k in consts}
+        for k, v in consts.items():
+            setattr(T, k, v)
+        try:
+            ls, ss, fe, ce, kp = [], [], [], [], []
+            for r in RATES:
+                lsd, sc = lsd_sc(T.stretch(x, SR, r, **kwargs), ideals[r])
+                ls.append(lsd)
+                ss.append(sc)
+                fe.append(abs(f0_of(T.stretch(steady, SR, r, **kwargs), SR) / 440 - 1) * 100)
+                c, k = click_errors(T.stretch(cx, SR, r, **kwargs), SR, cl / r)
+                ce.append(c)
+                kp.append(k)
+        finally:
+            for k, v in saved.items():
+                setattr(T, k, v)
+        print(f"| {label} | {np.mean(ls):.2f} | {ls[-1]:.2f} | {np.mean(ss):.3f} | "
+              f"{max(fe):.3f} | {np.nanmean(ce):.1f} | {np.mean(kp):.2f} |")
+
+
 def main() -> int:
+    if "--params" in sys.argv[1:]:
+        params_table()
+        return 0
     from dancegraph.audio.beats import read_beats_file
     from dancegraph.audio.io import load_audio
     from dancegraph.audio.tsm import TimeMap
@@ -209,6 +282,7 @@ def main() -> int:
     # (a) synthetic: quality against the ideal, pitch, length.
     x = synth(1.0)
     steady = tone()
+    cx, cl = clicks_on_tone()
     per_rate: dict[float, dict[str, tuple[float, float]]] = {}
     for r in RATES:
         ideal = synth(r)
@@ -222,6 +296,9 @@ def main() -> int:
             per_rate[r][m] = (lsd, sc)
             f = f0_of(METHODS[m](steady, SR, r), SR)
             add(m, "f0_err", abs(f / 440.0 - 1) * 100)
+            ce, kept = click_errors(METHODS[m](cx, SR, r), SR, cl / r)
+            add(m, "click_ms", ce)
+            add(m, "click_kept", kept)
         print(f"synthetic rate {r} done", file=sys.stderr)
 
     # (b) real songs: beat F-measure against annotations mapped through the TimeMap.
@@ -255,16 +332,17 @@ def main() -> int:
     print(f"Synthetic signal ({x.size / SR:.1f} s, 44.1 kHz) and {len(songs)} songs; "
           f"rates {', '.join(map(str, RATES))}; means over rates (and songs).\n")
     print("| method | length error (samples, max) | f0 error % (max) | LSD dB | SC | "
-          "beat F | median s (" + f"{ys.size / srs:.1f} s song, mean over rates) | "
-          "speed vs audiotsm |")
-    print("|---|---|---|---|---|---|---|---|")
+          "beat F | click error ms (median) | clicks kept | median s (" +
+          f"{ys.size / srs:.1f} s song, mean over rates) | speed vs audiotsm |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     t_ref = float(np.mean(list(speed[ref_m].values())))
     for m in names:
         d = rows[m]
         t = float(np.mean(list(speed[m].values())))
         lens = d["len_err"] + d.get("len_err_song", [])
         print(f"| {m} | {max(lens):.0f} | {max(d['f0_err']):.3f} | {np.mean(d['lsd']):.2f} | "
-              f"{np.mean(d['sc']):.3f} | {np.mean(d['beat_f']):.3f} | {t:.3f} | "
+              f"{np.mean(d['sc']):.3f} | {np.mean(d['beat_f']):.3f} | "
+              f"{np.nanmean(d['click_ms']):.1f} | {np.mean(d['click_kept']):.2f} | {t:.3f} | "
               f"{t_ref / t:.2f}x |")
     print(f"\nBeat F of the unedited songs (tracker ceiling): {np.mean(unedited):.3f}\n")
     print("Per rate (synthetic LSD dB / SC; seconds on the song):\n")

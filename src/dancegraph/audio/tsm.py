@@ -32,10 +32,12 @@ cannot click.
 Defaults (chosen by measurement, see ``benchmarks/tsm.py``): ``frame_length``
 2048 samples at 44.1 kHz (46 ms; scaled with the sample rate), ``overlap`` 0.5,
 ``tolerance`` 512 samples at 44.1 kHz (11.6 ms; scaled with the sample rate),
-``NEAR_BIAS`` 0.2, ``KEEP`` 0.5 (the measurements are in BENCHMARKS.md: 2048-sample
-frames beat 1024 and 1536 on every synthetic measure; a 256 tolerance was clearly
-worse). Sound is placed within the tolerance of where the time map says (a click
-typically within 2-4 ms). Known WSOLA limit: when speeding up, a short transient
+``NEAR_BIAS`` 0.2, ``KEEP`` 0.5 (the study is in BENCHMARKS.md: 2048-sample frames
+gave the best spectral convergence and f0 among 1024/1536/2048, 1536 a slightly
+lower LSD; tolerance 256 and 768 both had clearly worse spectral convergence;
+without the nominal preference a steady tone drifted 0.2 % in pitch). Sound is
+placed within the tolerance of where the time map says (a click typically within
+2-4 ms). Known WSOLA limit: when speeding up, a short transient
 that falls in a skipped stretch can be attenuated or lost.
 """
 
