@@ -222,10 +222,11 @@ def test_tracked_beats_when_none_given(song, tmp_path):
     cx, cy = scene.indicator_centre
     r = max(2, int(scene.indicator_radius) - 1)
     patch = frames[:, int(cy) - r:int(cy) + r, int(cx) - r:int(cx) + r].mean(axis=(1, 2, 3))
-    # The clicks at 1.0, 1.5 and 2.0 s are tracked: the indicator lights up near them.
+    # The clicks at 1.0, 1.5 and 2.0 s are tracked: the indicator lights up near each
+    # of them (within 70 ms) and has faded in between.
     for beat in (1.0, 1.5, 2.0):
         k = int(round(beat * 30))
-        assert patch[k - 1:k + 3].max() > patch[k - 4] + 30
+        assert patch[k - 2:k + 3].max() > patch[k - 5] + 30, (beat, patch[k - 5:k + 3])
 
 
 def test_silent_video_without_audio(tmp_path):

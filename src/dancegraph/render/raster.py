@@ -350,12 +350,13 @@ class Scene:
             self._row_zhi = self._row_z(rows[ft:] + 0.5, cam_y)
             # metres per pixel across each row.
             self._row_scale = self._ray_t(rows[ft:]) * cam_y / self.f
-        # A soft vignette.
+        # A soft vertical vignette. Every row is one colour, so a row crossed by a grid
+        # line is one colour too.
         yy = (rows - self.cy) / h
-        xx = (np.arange(w) - self.cx) / w
-        vig = 1.0 - 0.35 * (xx[None, :] ** 2 + yy[:, None] ** 2)
-        self.background = np.clip(bg[:, None, :] * vig[:, :, None] + 0.5, 0, 255).astype(
-            np.uint8)
+        bg *= (1.0 - 0.35 * yy ** 2)[:, None]
+        self._floor_rgb = bg[ft:].copy()
+        self.background = np.ascontiguousarray(np.broadcast_to(
+            np.clip(bg + 0.5, 0, 255).astype(np.uint8)[:, None, :], (h, w, 3)))
         # x-line window half-size in pixels, from the widest line (bottom row).
         if ft < h:
             hw_max = self.grid_width / 2 / self._row_scale[-1]
@@ -437,9 +438,9 @@ class Scene:
         cz = (cz * fade).astype(np.float32)
         rows = np.flatnonzero(cz > 1.0 / 255)
         if len(rows):
-            a = cz[rows][:, None, None]
-            block = out[ft + rows]
-            out[ft + rows] = (block * (1 - a) + _GRID * a + 0.5).astype(np.uint8)
+            a = cz[rows][:, None]
+            colour = self._floor_rgb[rows] * (1 - a) + _GRID * a + 0.5
+            out[ft + rows] = colour.astype(np.uint8)[:, None, :]
         # Lines of constant x: a few pixels per row per line.
         vis = np.flatnonzero(fade > 0)
         if not len(vis) or not self._xwin:
@@ -555,19 +556,32 @@ class Scene:
             width = max(0.035 * self.sk_height, 1.5 * step * metres_per_px)
             glow = 0.8 * pulse * np.exp(-(((rr - ring_r) / width) ** 2))
             keep = keep * (1.0 - glow)
+        # Only the samples that change anything are composited.
+        touched = keep < 0.99
+        if not touched.any():
+            return
+        rows_t = np.flatnonzero(touched.any(axis=1))
+        cols_t = np.flatnonzero(touched.any(axis=0))
+        r0, r1 = int(rows_t[0]), int(rows_t[-1]) + 1
+        c0, c1 = int(cols_t[0]), int(cols_t[-1]) + 1
+        keep = keep[r0:r1, c0:c1]
+        if glow is not None:
+            glow = glow[r0:r1, c0:c1]
+        nh, nw = keep.shape
+        y0, x0 = y0 + r0 * step, x0 + c0 * step
+        y1, x1 = min(y1, y0 + nh * step), min(x1, x0 + nw * step)
         region = out[y0:y1, x0:x1]
         rh, rw = region.shape[:2]
         full = (nw * step, nh * step)
         a_img = Image.fromarray((keep * 255 + 0.5).astype(np.uint8)).resize(full, Image.BILINEAR)
         res = region.astype(np.uint16)
         res *= np.asarray(a_img)[:rh, :rw, None]
-        if glow is not None:
-            g_img = Image.fromarray((np.clip(glow, 0, 1) * 255 + 0.5).astype(np.uint8)).resize(
-                full, Image.BILINEAR)
-            g = np.asarray(g_img)[:rh, :rw]
-            lit = g > 0
-            res[lit] += g[lit][:, None] * self._ring_u16
         res >>= 8
+        if glow is not None:
+            # keep <= 1 - glow, so shadowed floor + ring light stays within 0..255.
+            add = (np.clip(glow, 0, 1)[..., None] * _RING + 0.5).astype(np.uint8)
+            g_img = Image.fromarray(add, "RGB").resize(full, Image.BILINEAR)
+            res += np.asarray(g_img)[:rh, :rw]
         region[:] = res
 
     def _prepare_bones(self) -> None:
@@ -583,7 +597,6 @@ class Scene:
         half = self._light + np.array([0, 0, 1], np.float32)
         self._half = half / np.linalg.norm(half)
         self._zflat = np.full(self.width * self.height, np.inf, np.float32)
-        self._ring_u16 = _RING.astype(np.uint16)
         self._shadow_styles = [s for s in st if s.shadow]
 
     def _draw_figure(self, out: np.ndarray, i: int) -> None:
