@@ -309,3 +309,18 @@ def test_refinement_moves_transitions_off_nodes(clips):
     assert np.linalg.norm(np.diff(m.root_positions[:, [0, 2]], axis=0), axis=1).max() < 0.05
     with pytest.raises(InputError):
         build_graph(clips, cache=False, refine=-1)
+
+
+def test_jumpy_blends_are_rejected():
+    k = 4
+    # one joint moving 1 cm per frame along x in both source windows
+    pos = np.zeros((40, 1, 3))
+    pos[:, 0, 0] = 0.01 * np.arange(40)
+    a0, b0 = np.array([10, 10]), np.array([20, 20])
+    zero = np.zeros(2)
+    # blends continuing A's motion: frames 10..13 (B aligned so that its next frame,
+    # frame 24, lands where A's frame 14 is)
+    bpos = np.repeat(pos[None, 10:14], 2, axis=0).copy()
+    bpos[1, 2, 0, 1] += 0.5                      # a limb swinging 50 cm in one frame
+    ok = build_mod._smooth_blends(pos, bpos, a0, b0, zero, zero - 0.10, zero, k)
+    assert ok.tolist() == [True, False]

@@ -21,6 +21,10 @@ first, unblended) and end up to ``r`` frames before B's start node (B's remainin
 frames follow, aligned), at the shift with the smallest window distance; the transition
 segment then has ``k + pre + post`` frames. Nodes and regular segments do not move.
 
+A blend is rejected when its largest per-frame joint step exceeds twice the largest of
+its two source windows plus 2 cm (slerping nearly opposite joint rotations can swing a
+limb through the body in one frame although the joint positions matched).
+
 Graph nodes are segments; edges are ``A → A+1`` (natural successor in the clip, always
 present), ``A → T`` and ``T → B`` for each transition segment T. An edge's ``(θ, x0, z0)``
 places the destination's coordinates into the source's (identity except ``T → B``).
@@ -59,7 +63,7 @@ from . import segment as seg
 
 __all__ = ["Segment", "Edges", "MotionGraph", "build_graph", "DEFAULT_PARAMS", "FORMAT_VERSION"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 3
 
 DEFAULT_PARAMS: dict[str, Any] = {
     "min_seconds": 0.25,
@@ -657,12 +661,20 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
     a0 = glob_end[src_seg] + pre               # blend covers A frames e+pre .. e+pre+k-1
     b0 = glob_start[dst_seg] - post - k        # and B frames s-post-k .. s-post-1
     tr_energy = np.zeros(n_tr)
+    n_rejected = 0
     if n_tr:
         brp, brot = _blend(root_all, rot_all, a0, b0, theta, x0, z0, k)
         bm = Motion(skeleton, fps, brp.reshape(-1, 3), brot.reshape(-1, *brot.shape[2:]))
         bpos = forward_kinematics(bm).reshape(n_tr, k, skeleton.n_joints, 3)
         bsp = np.linalg.norm(np.gradient(bpos, axis=1), axis=-1)[..., body] * fps
         tr_energy = bsp.mean(axis=(1, 2))
+        smooth = _smooth_blends(pos_cat, bpos, a0, b0, theta, x0, z0, k)
+        if not smooth.all():
+            src_seg, dst_seg, td, theta, x0, z0, pre, post, a0, b0, tr_energy = (
+                v[smooth] for v in (src_seg, dst_seg, td, theta, x0, z0, pre, post, a0, b0,
+                                    tr_energy))
+        n_rejected = int((~smooth).sum())
+        n_tr = len(src_seg)
 
     # graph over n regular + n_tr transition nodes
     nat = np.flatnonzero((clip_of[:-1] == clip_of[1:]) & (e_frame[:-1] == s_frame[1:]))
@@ -731,6 +743,7 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
         "library_fraction": kept_frames / float(offsets[-1]),
         "segments_before_pruning": int(n),
         "transitions_before_pruning": int(n_tr),
+        "transitions_rejected_jumpy": n_rejected,
         "nodes_compared": int(n),
         "pairs_compared": int(total_pairs),
         "distance_seconds": timings["distance"],
@@ -746,6 +759,32 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
     stats["build_seconds"] = time.perf_counter() - t0
     return MotionGraph(fps, skeleton, names, np.asarray(cfps, dtype=np.float64), offsets,
                        root_all, rot_all, segments, edges, blend, stats, p, ident)
+
+
+def _smooth_blends(pos: np.ndarray, bpos: np.ndarray, a0: np.ndarray, b0: np.ndarray,
+                   theta: np.ndarray, x0: np.ndarray, z0: np.ndarray, k: int,
+                   factor: float = 2.0, slack: float = 0.02) -> np.ndarray:
+    """Which blends move no faster than their sources (a rejection test).
+
+    Slerping two poses whose joint rotations are nearly opposite can swing a limb
+    through the body in one frame, although the joint positions of the two windows are
+    close. A blend is kept when its largest per-frame joint step, including the steps
+    in from A's previous frame and out to B's next frame, is at most ``factor`` times
+    the largest step of A's continuation and B's lead-in plus ``slack`` metres.
+    """
+    n_tr = len(a0)
+    idx = np.arange(-1, k)
+    pa = pos[a0[:, None] + idx]                                 # A frames a0-1 .. a0+k-1
+    pb = pos[b0[:, None] + np.arange(k + 1)]                    # B frames b0 .. b0+k
+    natural = np.maximum(np.linalg.norm(np.diff(pa, axis=1), axis=-1).max(axis=(1, 2)),
+                         np.linalg.norm(np.diff(pb, axis=1), axis=-1).max(axis=(1, 2)))
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    nxt = pos[b0 + k]                                           # B's next frame, aligned
+    nxt_al = np.stack([c * nxt[..., 0] + s * nxt[..., 2] + x0[:, None], nxt[..., 1],
+                       -s * nxt[..., 0] + c * nxt[..., 2] + z0[:, None]], axis=-1)
+    seq = np.concatenate([pa[:, :1], bpos, nxt_al[:, None]], axis=1)
+    blend_step = np.linalg.norm(np.diff(seq, axis=1), axis=-1).reshape(n_tr, -1).max(axis=1)
+    return blend_step <= factor * natural + slack
 
 
 def _refine(pos: np.ndarray, ends: np.ndarray, starts: np.ndarray, k: int, r: int,
