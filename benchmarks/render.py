@@ -50,13 +50,14 @@ def dance(seconds: float, fps: float = 30.0):
     return concatenate(parts)[: int(round(seconds * fps))].with_arrays(name="05_02 looped")
 
 
-def cpu() -> float:
+def cpu() -> np.ndarray:
+    """CPU seconds used so far by this process and by its (finished) children."""
     me = resource.getrusage(resource.RUSAGE_SELF)
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+    return np.array([me.ru_utime + me.ru_stime, kids.ru_utime + kids.ru_stime])
 
 
-def run_ours(motion, out: Path, size, beats) -> tuple[float, float]:
+def run_ours(motion, out: Path, size, beats) -> tuple[float, np.ndarray]:
     from dancegraph.render.video import render
 
     c0, t0 = cpu(), time.perf_counter()
@@ -64,7 +65,7 @@ def run_ours(motion, out: Path, size, beats) -> tuple[float, float]:
     return time.perf_counter() - t0, cpu() - c0
 
 
-def run_matplotlib(motion, out: Path, size) -> tuple[float, float]:
+def run_matplotlib(motion, out: Path, size) -> tuple[float, np.ndarray]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -106,6 +107,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=30.0)
     ap.add_argument("--hd", action="store_true", help="also time ours at 1280x720")
     args = ap.parse_args()
+    load = os.getloadavg()[0]
     for p in (CLIP, SONG, BEATS):
         if not p.exists():
             print(f"missing shared data: {p}", file=sys.stderr)
@@ -119,7 +121,7 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         ours = [run_ours(motion, Path(tmp) / f"ours{k}.mp4", size, beats) for k in range(2)]
-        wall, cpu_s = min(ours)
+        wall, cpu_s = min(ours, key=lambda r: r[0])
         rows.append(("dancegraph render (shaded capsules, floor, shadow, beat, audio)",
                      "640x480", wall, cpu_s))
         base_wall, base_cpu = run_matplotlib(motion, Path(tmp) / "mpl.mp4", size)
@@ -129,12 +131,18 @@ def main() -> int:
             w2, c2 = run_ours(motion, Path(tmp) / "hd.mp4", (1280, 720), beats)
             rows.append(("dancegraph render", "1280x720", w2, c2))
     print(f"{n} frames ({args.seconds:g} s at 30 fps), CMU 05_02 looped, "
-          f"song {SONG.name}\n")
-    print("| renderer | size | wall s | frames/s | CPU s (all processes) | vs matplotlib |")
-    print("|---|---|---:|---:|---:|---:|")
-    for name, sz, wall, cpu_s in rows:
-        print(f"| {name} | {sz} | {wall:.2f} | {n / wall:.0f} | {cpu_s:.2f} | "
-              f"{base_wall / wall:.1f}x |")
+          f"song {SONG.name}; load average at start: {load:.1f} (2 cores)\n")
+    print("| renderer | size | wall s | frames/s (wall) | CPU s: renderer + ffmpeg "
+          "| frames/s, CPU-bound on 2 idle cores* | vs matplotlib (wall) "
+          "| vs matplotlib (CPU-bound) |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|")
+    base_est = n / base_cpu.max()
+    for name, sz, wall, c in rows:
+        est = n / c.max()
+        print(f"| {name} | {sz} | {wall:.2f} | {n / wall:.0f} | {c[0]:.2f} + {c[1]:.2f} | "
+              f"{est:.0f} | {base_wall / wall:.1f}x | {est / base_est:.1f}x |")
+    print("\n*frames / max(renderer CPU s, ffmpeg CPU s): the two processes run in "
+          "parallel, so on an otherwise idle 2-core machine the slower one sets the pace.")
     return 0
 
 
