@@ -243,7 +243,8 @@ def distinct_share(segment_ids: np.ndarray) -> float:
 def dance_metrics(unlocked, locked, legs, contacts, music_beats: np.ndarray, graph, *,
                   sigmas: np.ndarray, durations: np.ndarray, transition: np.ndarray,
                   join_times: np.ndarray, segment_ids: np.ndarray,
-                  sets_filled: float) -> dict[str, object]:
+                  sets_filled: float,
+                  positions_before: np.ndarray | None = None) -> dict[str, object]:
     """The ``metrics`` block of ``report.json`` for one dance.
 
     Parameters
@@ -265,12 +266,14 @@ def dance_metrics(unlocked, locked, legs, contacts, music_beats: np.ndarray, gra
         Graph segments played, in order.
     sets_filled : float
         Share of beat sets filled.
+    positions_before : ndarray, optional
+        ``forward_kinematics(unlocked)``, if already computed.
     """
     from ..motion.kinematics import forward_kinematics
     from ..synth.footlock import foot_contacts
 
     fps = locked.fps
-    pos_before = forward_kinematics(unlocked)
+    pos_before = forward_kinematics(unlocked) if positions_before is None else positions_before
     pos_after = forward_kinematics(locked) if locked is not unlocked else pos_before
     if contacts is None:
         contacts = foot_contacts(pos_before, fps, legs)

@@ -251,6 +251,7 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
 
 def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
               contacts: np.ndarray | None = None, blend: float = 0.2,
+              positions: np.ndarray | None = None, grotations: np.ndarray | None = None,
               **contact_params: float) -> tuple[Motion, np.ndarray]:
     """Remove foot sliding during contacts with two-bone IK, blended in and out.
 
@@ -263,6 +264,8 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
         Default: :func:`foot_contacts` of the motion.
     blend : float
         Seconds over which the correction eases in before and out after each run.
+    positions, grotations : ndarray, optional
+        ``forward_kinematics(motion, return_rotations=True)``, if already computed.
     **contact_params
         Passed to :func:`foot_contacts`.
 
@@ -280,7 +283,9 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
     if legs is None:
         legs = find_legs(motion.skeleton)
     f = motion.n_frames
-    positions, grot = forward_kinematics(motion, return_rotations=True)
+    if positions is None or grotations is None:
+        positions, grotations = forward_kinematics(motion, return_rotations=True)
+    grot = grotations
     if contacts is None:
         contacts = foot_contacts(positions, motion.fps, legs, **contact_params)
     if f == 0 or not legs:

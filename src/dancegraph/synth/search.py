@@ -41,6 +41,7 @@ same way; shorter lead-ins and tails hold the pose.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -81,6 +82,8 @@ DEFAULTS: dict[str, Any] = {
     "lead_sigma_max": 6.0,     # how slow a calm start / settle may play
     "snap": True,              # move inner segment boundaries onto inner beats
     "anchor_beats": True,      # pin the motion's kinematic beats inside sets onto beats
+    "anchor_sigma_min": 0.8,   # local playback rates allowed around a pinned beat
+    "anchor_sigma_max": 1.25,  # (the set as a whole keeps its σ in [sigma_min, sigma_max])
 }
 
 
@@ -405,6 +408,7 @@ def _fill(tab: _Tables, beams: list[_Beam], length: float, sig_lo: float, sig_hi
     w_beat = p["w_beat"] if rel_beats else 0.0
     inv2w = 1.0 / (2.0 * p["beat_width"] ** 2)
     inner_beats = rel_beats[1:-1]
+    shortlist = 10 ** 6 if exhaustive else 2 * branch
     exp = math.exp
     out: list[tuple[float, int, tuple, int]] = []
     for bi, beam in enumerate(beams):
@@ -441,10 +445,6 @@ def _fill(tab: _Tables, beams: list[_Beam], length: float, sig_lo: float, sig_hi
                     if n >= lo:
                         dist = math.log(target / n) / 0.1
                         total = c + w_sigma * dist * dist + w_int * ((1.0 - z) if nb else z)
-                        if w_beat:
-                            total += w_beat * _misalignment(link, frames, minima,
-                                                            length / n, rel_beats,
-                                                            inner_beats, inv2w, exp)
                         comp.append((total, n, link))
                     if n + minf <= hi and len(link) < p["max_chain"]:
                         # Rank continuations by their cost so far, the intensity term they
@@ -459,6 +459,12 @@ def _fill(tab: _Tables, beams: list[_Beam], length: float, sig_lo: float, sig_hi
                 k = branch if (chain or beam.last >= 0) else max(branch, 4 * p["beam"])
                 if comp:
                     comp.sort(key=lambda x: x[0])
+                    if w_beat:
+                        # The alignment term, on a shortlist of the otherwise cheapest.
+                        comp = [(t + w_beat * _misalignment(lk, frames, minima, length / n,
+                                                            rel_beats, inner_beats, inv2w, exp),
+                                 n, lk) for t, n, lk in comp[:shortlist]]
+                        comp.sort(key=lambda x: x[0])
                     for total, n, link in _rank_biased(comp, k, bias, u):
                         out.append((beam.cost + total, bi, link, n))
                 if cont:
@@ -477,24 +483,39 @@ def _misalignment(chain: tuple, frames: list, minima: list, sec_per_frame: float
 
     Each kinematic beat adds ``1 - exp(-d² / 2w²)`` for its distance d to the nearest
     beat of the set; each inner beat of the set adds the same for its nearest
-    kinematic beat (1 when there is none).
+    kinematic beat (1 when there is none). ``beats`` is sorted.
     """
-    times = []
+    times: list[float] = []
     off = 0
     for d, _e in chain:
-        for m in minima[d]:
-            times.append((off + m) * sec_per_frame)
+        mins = minima[d]
+        if mins:
+            times.extend((off + m) * sec_per_frame for m in mins)
         off += frames[d]
     pen = 0.0
+    nb = len(beats)
     for x in times:
-        dm = min(abs(x - b) for b in beats)
-        pen += 1.0 - exp(-dm * dm * inv2w)
-    for b in inner:
-        if times:
-            dm = min(abs(x - b) for x in times)
-            pen += 1.0 - exp(-dm * dm * inv2w)
+        i = bisect_left(beats, x)
+        if i >= nb:
+            dm = x - beats[-1]
+        elif i == 0:
+            dm = beats[0] - x
         else:
-            pen += 1.0
+            dm = min(beats[i] - x, x - beats[i - 1])
+        pen += 1.0 - exp(-dm * dm * inv2w)
+    if inner:
+        if not times:
+            return pen + len(inner)
+        nt = len(times)
+        for y in inner:
+            i = bisect_left(times, y)
+            if i >= nt:
+                dm = y - times[-1]
+            elif i == 0:
+                dm = times[0] - y
+            else:
+                dm = min(times[i] - y, y - times[i - 1])
+            pen += 1.0 - exp(-dm * dm * inv2w)
     return pen
 
 
@@ -797,7 +818,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     if p["anchor_beats"]:
         a_frames, a_times = warp.beat_anchors(source, offsets, np.asarray(bounds),
                                               np.asarray(fixed), times,
-                                              sigma_min=p["sigma_min"], sigma_max=p["sigma_max"])
+                                              sigma_min=p["anchor_sigma_min"],
+                                              sigma_max=p["anchor_sigma_max"])
         bounds = [float(v) for v in np.interp(offsets, a_frames, a_times)]
         for k, r in enumerate(rows):
             r["t_start"], r["t_end"] = bounds[k], bounds[k + 1]
@@ -805,12 +827,14 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         a_frames, a_times = offsets, np.asarray(bounds)
     unlocked = warp.time_warp(source, a_frames, a_times, n_out, fps)
     motion = unlocked
+    from ..motion.kinematics import forward_kinematics
     from .footlock import find_legs, foot_lock
 
     legs = find_legs(graph.skeleton)
     contacts = None
+    pos_u, grot_u = forward_kinematics(unlocked, return_rotations=True)
     if lock_feet and legs:
-        motion, contacts = foot_lock(unlocked, legs=legs)
+        motion, contacts = foot_lock(unlocked, legs=legs, positions=pos_u, grotations=grot_u)
 
     segments = []
     for r in rows:
@@ -831,7 +855,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         durations=np.array([rows[i]["t_end"] - rows[i]["t_start"] for i in in_sets]),
         transition=np.array([segments[i]["transition"] for i in in_sets], dtype=bool),
         join_times=np.asarray(bounds[1:-1]), segment_ids=np.asarray(played),
-        sets_filled=_sets_filled(sets, rows, segments, p["sigma_min"], p["sigma_max"]))
+        sets_filled=_sets_filled(sets, rows, segments, p["sigma_min"], p["sigma_max"]),
+        positions_before=pos_u)
     if baseline:
         metrics["baseline_random_walk"] = _baseline(
             graph, n_out, fps, times, sets, legs, lock_feet, np.random.default_rng(baseline_seed))
@@ -870,6 +895,7 @@ def _baseline(graph, n_out: int, fps: float, times: np.ndarray, sets: list[BeatS
     """Metrics of a beat-blind random walk of the same length on the same song."""
     from ..graph.walk import random_walk
     from ..metrics import motion as mm
+    from ..motion.kinematics import forward_kinematics
     from . import warp
     from .footlock import foot_lock
 
@@ -879,8 +905,9 @@ def _baseline(graph, n_out: int, fps: float, times: np.ndarray, sets: list[BeatS
     source, offsets = warp.assemble_source(graph, path)
     bounds = offsets / graph.fps
     unlocked = warp.time_warp(source, offsets, bounds, n_out, fps)
-    motion, contacts = (foot_lock(unlocked, legs=legs) if (lock_feet and legs)
-                        else (unlocked, None))
+    pos_u, grot_u = forward_kinematics(unlocked, return_rotations=True)
+    motion, contacts = (foot_lock(unlocked, legs=legs, positions=pos_u, grotations=grot_u)
+                        if (lock_feet and legs) else (unlocked, None))
     duration = n_out / fps
     keep = bounds[:-1] < duration
     nat = np.diff(bounds)[keep]
@@ -897,4 +924,4 @@ def _baseline(graph, n_out: int, fps: float, times: np.ndarray, sets: list[BeatS
         unlocked, motion, legs, contacts, times, graph,
         sigmas=np.ones(len(nat)), durations=nat, transition=trans,
         join_times=bounds[1:][bounds[1:] < duration], segment_ids=seg_ids,
-        sets_filled=filled / len(sets) if sets else 0.0)
+        sets_filled=filled / len(sets) if sets else 0.0, positions_before=pos_u)
