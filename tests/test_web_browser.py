@@ -62,9 +62,24 @@ def _variance(png: bytes) -> float:
     return float(img.reshape(-1, 3).var(axis=0).sum())
 
 
-# the page's own rAF callback runs first in a frame, so both numbers belong to one frame
-SAMPLE = """() => new Promise(r => requestAnimationFrame(() =>
-    r([window.dancegraph.frame(), window.dancegraph.audioTime()])))"""
+# The page's own rAF callback runs first in a frame, so the frame shown and the audio
+# clock read here belong to one frame; poseAge (ms since the page computed the pose)
+# tells a clean reading from one where the machine stalled the page in between.
+SAMPLE = """() => new Promise(r => requestAnimationFrame(() => r([window.dancegraph.frame(),
+    window.dancegraph.audioTime(), window.dancegraph.poseAge()])))"""
+
+
+def _clean_samples(page, n: int = 6, max_age_ms: float = 8.0, tries: int = 60) -> list:
+    """``n`` readings of (frame, audio time) taken within ``max_age_ms`` of the pose."""
+    out = []
+    for _ in range(tries):
+        frame, t, age = page.evaluate(SAMPLE)
+        if age <= max_age_ms:
+            out.append((frame, t))
+            if len(out) == n:
+                break
+    assert len(out) == n, f"only {len(out)} clean readings in {tries}"
+    return out
 
 
 def test_dance_in_the_browser(web, tmp_path):
@@ -127,7 +142,7 @@ def test_dance_in_the_browser(web, tmp_path):
             # play: the animation clock is the audio element's currentTime
             page.evaluate("document.getElementById('audio').play()")
             page.wait_for_function("window.dancegraph.audioTime() > 1.0", timeout=30_000)
-            samples = [page.evaluate(SAMPLE) for _ in range(6)]
+            samples = _clean_samples(page)
             times = [t for _, t in samples]
             assert all(b > a for a, b in zip(times, times[1:], strict=False)), samples
             for frame, t in samples:
@@ -137,10 +152,15 @@ def test_dance_in_the_browser(web, tmp_path):
 
             # paused: the displayed pose is our FK at the audio time (file units)
             page.evaluate("document.getElementById('audio').pause()")
-            page.evaluate(SAMPLE)
-            frame, t = page.evaluate(SAMPLE)
+            last = None
+            for _ in range(50):  # until the paused clock and the pose stand still
+                frame, t, _ = page.evaluate(SAMPLE)
+                if last == (frame, t):
+                    break
+                last = (frame, t)
             root = np.asarray(page.evaluate("window.dancegraph.rootPosition()"))
-            assert abs(frame - t * fps) <= 0.5 + 1e-6
+            assert page.evaluate("window.dancegraph.renderedTime()") == t
+            assert abs(frame - t * fps) <= 0.5 + 1e-6, (frame, t)
             fk_root = forward_kinematics(ours)[:, 0] / sk.unit
             x = min(t * ours.fps, ours.n_frames - 1)
             i = int(np.floor(x))

@@ -392,6 +392,7 @@ function poseAt(t) {
   }
   state.frame = Math.min(d.nFrames - 1, Math.round(tc / d.frameTime));
   state.renderedTime = t;
+  state.poseAt = performance.now();
   // camera follows the root smoothly on the floor plane
   d.root.getWorldPosition(tmpA);
   const goal = new THREE.Vector3(tmpA.x, 0.9, tmpA.z);
@@ -439,6 +440,7 @@ window.dancegraph = {
   boneNames: () => (state.dance ? state.dance.boneNames : []),
   rootPosition: () => (state.dance ? state.dance.root.position.toArray() : null),
   renderedTime: () => state.renderedTime,
+  poseAge: () => performance.now() - (state.poseAt || 0), // ms since the pose was computed
   renders: () => state.renders,
   song: () => (state.song ? state.song.id : null),
   analysis: () => state.analysis,
