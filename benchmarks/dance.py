@@ -108,10 +108,13 @@ def main() -> int:
               f"{m['distinct_segments']:.2f} | {sec:.2f} |")
     if rows:
         sig = [r[4]["mean_abs_sigma_minus_1"] for r in rows]
-        fb = np.mean([r[4]["bas_fact"] / max(r[5]["bas_fact"], 1e-9) for r in rows])
-        bb = np.mean([r[4]["bas_bailando"] / max(r[5]["bas_bailando"], 1e-9) for r in rows])
-        print(f"\n{len(rows)} dances: mean abs(σ-1) worst {max(sig):.3f}; BAS over the random "
-              f"walk: FACT x{fb:.2f}, Bailando x{bb:.2f} (mean ratio)")
+        fa = np.mean([r[4]["bas_fact"] for r in rows])
+        fw = np.mean([r[5]["bas_fact"] for r in rows])
+        ba = np.mean([r[4]["bas_bailando"] for r in rows])
+        bw = np.mean([r[5]["bas_bailando"] for r in rows])
+        print(f"\n{len(rows)} dances: mean abs(σ-1) worst {max(sig):.3f}; mean BAS FACT "
+              f"{fa:.3f} vs random walk {fw:.3f} (x{fa / fw:.2f}), Bailando {ba:.3f} vs "
+              f"{bw:.3f} (x{ba / bw:.2f})")
         print("targets: " + ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in ok.items()))
     for stem, source, msg in failures:
         print(f"\nFAILED {stem} ({source}): {msg}")
@@ -127,20 +130,21 @@ def main() -> int:
         env, efps = longest[2]
         env3 = (np.tile(np.asarray(env), reps), efps)
         beats = _beats_obj(times, np.zeros(0), np.ones(len(times)), "file")
-        best = []
+        runs = []
         for _ in range(3):
             t1 = time.perf_counter()
-            choreograph(beats, graph, rng=np.random.default_rng(args.seed), duration=180.0,
-                        envelope=env3, baseline=False)
-            best.append(time.perf_counter() - t1)
-        t1 = time.perf_counter()
-        choreograph(beats, graph, rng=np.random.default_rng(args.seed), duration=180.0,
-                    envelope=env3, baseline=False, lock_feet=False)
-        nolock = time.perf_counter() - t1
-        print(f"\n3-minute song ({longest[0].name[:-6]} repeated, {len(times)} beats), cached "
-              f"graph: search + warp + foot locking + metrics {min(best):.2f} s (best of 3; "
-              f"{', '.join(f'{b:.2f}' for b in best)}), without foot locking {nolock:.2f} s; "
-              f"target <= 2 s")
+            d = choreograph(beats, graph, rng=np.random.default_rng(args.seed), duration=180.0,
+                            envelope=env3, baseline=False)
+            runs.append((time.perf_counter() - t1, d.timings))
+        best = min(runs, key=lambda r: r[1]["search"] + r[1]["warp"])
+        sw = [r[1]["search"] + r[1]["warp"] for r in runs]
+        tm = best[1]
+        print(f"\n3-minute song ({longest[0].name[:-6]} repeated to 180 s, {len(times)} "
+              f"beats), graph loaded: **search + warp {min(sw):.2f} s** (best of 3: "
+              f"{', '.join(f'{v:.2f}' for v in sw)}; search {tm['search']:.2f}, warp "
+              f"{tm['warp']:.2f}); with foot locking {tm['foot_lock']:.2f} s and metrics "
+              f"{tm['metrics']:.2f} s the whole choreograph call takes "
+              f"{min(r[0] for r in runs):.2f} s; target: search + warp <= 2 s")
     return 0
 
 

@@ -41,6 +41,7 @@ same way; shorter lead-ins and tails hold the pose.
 from __future__ import annotations
 
 import math
+import time
 from bisect import bisect_left
 from dataclasses import dataclass, field
 from typing import Any
@@ -122,12 +123,16 @@ class Dance:
         Segment indices played, in order (lead-in and tail included).
     unlocked : Motion
         The motion before foot locking.
+    timings : dict
+        Seconds spent in ``search``, ``warp``, ``foot_lock``, ``metrics`` and
+        ``baseline``.
     """
 
     motion: Motion
     report: dict
     path: list[int] = field(default_factory=list)
     unlocked: Motion | None = None
+    timings: dict = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- beat sets
@@ -776,6 +781,13 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     sets = [BeatSet(a, b, float(times[a]), float(times[b]), float(z[i]))
             for i, (a, b) in enumerate(spans)]
     baseline_seed = int(rng.integers(2 ** 63 - 1))
+    clock = [time.perf_counter()]
+    timings: dict[str, float] = {}
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        timings[name] = now - clock[0]
+        clock[0] = now
     lead_in, tail = float(times[0]), float(duration - times[-1])
     chains, lead, settle = search_path(graph, sets, rng=rng, lead_in=lead_in, tail=tail,
                                        beat_times=times, **p)
@@ -813,6 +825,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         nat = np.cumsum([0] + [tab.frames[d] for d, _ in settle]).astype(float)
         _add(settle, times[-1] + tail * nat / nat[-1], -1, len(times) - 1, len(times) - 1)
 
+    lap("search")
     n_out = max(1, int(round(duration * fps)))
     source, offsets = warp.assemble_source(graph, played)
     if p["anchor_beats"]:
@@ -831,11 +844,13 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     from .footlock import find_legs, foot_lock
 
     legs = find_legs(graph.skeleton)
+    lap("warp")
     contacts = None
     pos_u, grot_u = forward_kinematics(unlocked, return_rotations=True)
     if lock_feet and legs:
         motion, contacts = foot_lock(unlocked, legs=legs, positions=pos_u, grotations=grot_u)
 
+    lap("foot_lock")
     segments = []
     for r in rows:
         seg = graph.segments[r["seg"]]
@@ -857,6 +872,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         join_times=np.asarray(bounds[1:-1]), segment_ids=np.asarray(played),
         sets_filled=_sets_filled(sets, rows, segments, p["sigma_min"], p["sigma_max"]),
         positions_before=pos_u)
+    lap("metrics")
     if baseline:
         metrics["baseline_random_walk"] = _baseline(
             graph, n_out, fps, times, sets, legs, lock_feet, np.random.default_rng(baseline_seed))
@@ -869,7 +885,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         "segments": segments,
         "metrics": metrics,
     }
-    return Dance(motion=motion, report=report, path=played, unlocked=unlocked)
+    lap("baseline")
+    return Dance(motion=motion, report=report, path=played, unlocked=unlocked, timings=timings)
 
 
 def _sets_filled(sets: list[BeatSet], rows: list[dict], segments: list[dict],
