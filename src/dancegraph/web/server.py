@@ -233,6 +233,21 @@ class DanceApp:
                 self._graph = g
             return self._graph
 
+    def warm_up(self) -> threading.Thread:
+        """Load or build the motion graph in the background, so the first dance is quick.
+
+        A failure (no library, say) is not raised here: the first dance job reports it.
+        """
+        def run() -> None:
+            try:
+                self.graph()
+            except Exception:  # noqa: BLE001 - reported by the job that needs the graph
+                pass
+
+        t = threading.Thread(target=run, name="dancegraph-graph", daemon=True)
+        t.start()
+        return t
+
     def video_available(self) -> bool:
         """Whether MP4 export can run (ffmpeg found, unless configured off)."""
         if self.config.video is not None:
@@ -899,6 +914,7 @@ def make_server(config: ServerConfig | None = None, *, app: DanceApp | None = No
 def serve(config: ServerConfig | None = None) -> None:
     """Run the web app until interrupted (Ctrl-C)."""
     srv = make_server(config)
+    srv.app.warm_up()
     print(f"dancegraph: serving on {srv.url}  (Ctrl-C to stop)", flush=True)
     try:
         srv.serve_forever()
