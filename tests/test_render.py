@@ -334,3 +334,19 @@ def test_bone_styles_stick_figure_classification():
     assert styles["neck"].radius > styles["l_knee"].radius
     assert styles["head_end"].shrink > 0 and styles["head_end"].radius > styles["neck"].radius / 2
     assert set(styles) >= {"l_knee", "r_knee", "l_ankle", "l_elbow", "r_hand", "neck"}
+
+
+def test_downbeats_flash_in_their_own_colour():
+    motion = swinging_motion(seconds=2.0, fps=30)
+    beats = np.array([0.5, 1.0, 1.5])
+    scene = Scene(motion, SIZE, beats, downbeats=np.array([1.0]))
+    cx, cy = (int(c) for c in scene.indicator_centre)
+    r = int(scene.indicator_radius) // 2
+
+    def centre_rgb(k: int) -> np.ndarray:
+        return scene.frame(k)[cy - r:cy + r, cx - r:cx + r].reshape(-1, 3).mean(axis=0)
+
+    beat, down, off = centre_rgb(15), centre_rgb(30), centre_rgb(27)
+    assert beat.sum() > off.sum() + 150 and down.sum() > off.sum() + 150
+    # Downbeat: pinker (more red than green); ordinary beat: yellow.
+    assert down[0] - down[1] > 80 and abs(beat[0] - beat[1]) < 60

@@ -393,6 +393,7 @@ class Scene:
         self._ind_r0 = 0.032 * h
         self._ind_grow = 0.022 * h
         self.indicator_centre = (cx, cy)
+        self._ind_cache: dict[tuple[int, bool], tuple[np.ndarray, np.ndarray]] = {}
         self.indicator_radius = self._ind_r0
 
     def _build_timeline(self) -> None:
@@ -441,24 +442,41 @@ class Scene:
             a = cz[rows][:, None]
             colour = self._floor_rgb[rows] * (1 - a) + _GRID * a + 0.5
             out[ft + rows] = colour.astype(np.uint8)[:, None, :]
-        # Lines of constant x: a few pixels per row per line.
+        # Lines of constant x: a few pixels per row per line, only the lines on screen.
         vis = np.flatnonzero(fade > 0)
         if not len(vis) or not self._xwin:
             return
-        scale = self._row_scale[vis]  # metres per pixel
-        half_m = (self.width / 2 + self._xwin) * scale.max()
-        ks = np.arange(np.floor(cam[0] - half_m), np.ceil(cam[0] + half_m) + 1)
-        uc = self.cx + (ks[None, :] - cam[0]) / scale[:, None]  # [R, K] line centres (px)
-        hw = (self.grid_width / 2) / scale  # [R]
-        offs = np.arange(-self._xwin, self._xwin + 1)
-        px = np.floor(uc)[:, :, None] + offs[None, None, :]  # [R, K, O]
-        lo = np.maximum(px - 0.5, (uc - hw[:, None])[:, :, None])
-        hi = np.minimum(px + 0.5, (uc + hw[:, None])[:, :, None])
-        cov = np.clip(hi - lo, 0, 1) * fade[vis][:, None, None]
-        ok = (cov > 1.0 / 255) & (px >= 0) & (px < self.width)
-        rr = np.broadcast_to((vis[:, None, None] + ft) * self.width, px.shape)[ok]
+        hw_all = (self.grid_width / 2) / self._row_scale[vis]
+        thin = hw_all <= 1.0  # far rows: a line touches at most 4 pixels
+        for rows, win in ((vis[thin], 2), (vis[~thin], self._xwin)):
+            if len(rows):
+                self._draw_x_lines(out, cam, rows, win)
+
+    def _draw_x_lines(self, out: np.ndarray, cam: np.ndarray, rows: np.ndarray,
+                      win: int) -> None:
+        ft, w = self.floor_top, self.width
+        scale = self._row_scale[rows]  # metres per pixel
+        half = (w / 2 + win + 1) * scale
+        k_lo = np.ceil(cam[0] - half)
+        count = (np.floor(cam[0] + half) - k_lo + 1).astype(np.intp)
+        count = np.maximum(count, 0)
+        total = int(count.sum())
+        if not total:
+            return
+        rid = np.repeat(np.arange(len(rows)), count)
+        k = k_lo[rid] + (np.arange(total) - np.repeat(np.cumsum(count) - count, count))
+        sc = scale[rid]
+        uc = (self.cx + (k - cam[0]) / sc).astype(np.float32)  # line centres (px)
+        hw = ((self.grid_width / 2) / sc).astype(np.float32)
+        offs = np.arange(-win, win + 1, dtype=np.float32)
+        px = np.floor(uc)[:, None] + offs[None, :]  # [M, O]
+        lo = np.maximum(px - 0.5, (uc - hw)[:, None])
+        hi = np.minimum(px + 0.5, (uc + hw)[:, None])
+        cov = np.clip(hi - lo, 0, 1) * self._grid_fade[rows][rid][:, None]
+        ok = (cov > 1.0 / 255) & (px >= 0) & (px < w)
+        rr = np.broadcast_to(((rows[rid] + ft) * w)[:, None], px.shape)[ok]
         idx = rr + px[ok].astype(np.intp)
-        a = cov[ok].astype(np.float32)[:, None]
+        a = cov[ok][:, None]
         flat = out.reshape(-1).view(_RGB)
         cur = flat[idx].view(np.uint8).reshape(-1, 3)
         flat[idx] = (cur * (1 - a) + _GRID * a + 0.5).astype(np.uint8).view(_RGB).ravel()
@@ -732,20 +750,34 @@ class Scene:
         flat[fpix] = mixed.view(_RGB).ravel()
         zf[cpix] = np.inf
 
+    def _indicator_layer(self, level: int, down: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(1 - alpha, colour * alpha) of the indicator at pulse ``level / 64``, cached."""
+        key = (level, down)
+        layer = self._ind_cache.get(key)
+        if layer is None:
+            p = level / 64.0
+            on = _DOWNBEAT_ON if down else _BEAT_ON
+            r = self._ind_r0 + self._ind_grow * p
+            d = self._ind_d
+            disc = np.clip(r - d + 0.5, 0, 1)[..., None]
+            glow = (0.7 * p * np.exp(-(((d - r) / (0.35 * r)) ** 2)) * (d > r - 1))[..., None]
+            col = _BEAT_OFF + (on - _BEAT_OFF) * p
+            # disc over the frame, then the glow over that.
+            keep = (1 - disc) * (1 - glow)
+            add = col * disc * (1 - glow) + on * glow
+            layer = (keep.astype(np.float32), add.astype(np.float32))
+            self._ind_cache[key] = layer
+        return layer
+
     def _draw_indicator(self, out: np.ndarray, i: int) -> None:
         y0, y1, x0, x1 = self._ind_box
-        p = float(self.pulse[i])
-        on = _DOWNBEAT_ON if self.is_down[i] else _BEAT_ON
-        r = self._ind_r0 + self._ind_grow * p
-        d = self._ind_d
-        disc = np.clip(r - d + 0.5, 0, 1)
-        glow = p * np.exp(-(((d - r) / (0.35 * r)) ** 2)) * (d > r - 1)
-        col = _BEAT_OFF + (on - _BEAT_OFF) * p
+        level = int(round(min(float(self.pulse[i]), 1.0) * 64))
+        keep, add = self._indicator_layer(level, bool(self.is_down[i]))
         box = out[y0:y1, x0:x1]
-        res = box * (1 - disc[..., None]) + col * disc[..., None]
-        g = (0.7 * glow)[..., None]
-        res = res * (1 - g) + on * g
-        box[:] = (res + 0.5).astype(np.uint8)
+        res = box * keep
+        res += add
+        res += 0.5
+        box[:] = res
 
     def _draw_timeline(self, out: np.ndarray, i: int) -> None:
         r0, r1 = self._tl_rows

@@ -103,7 +103,8 @@ def ffmpeg_command(ffmpeg: str, out: Path, size: tuple[int, int], fps: float,
         cmd += ["-i", str(audio_path)]
     cmd += ["-map", "0:v:0"]
     if audio_path is not None:
-        cmd += ["-map", "1:a:0", "-c:a", "aac", "-b:a", "160k", "-af", "apad"]
+        cmd += ["-map", "1:a:0", "-c:a", "aac", "-aac_coder", "fast", "-b:a", "160k",
+                "-af", "apad"]
     cmd += ["-c:v", "libx264", "-preset", "ultrafast", "-tune", "animation", "-crf", "21",
             "-pix_fmt", "yuv420p", "-threads", "2", "-t", f"{duration:.6f}"]
     if fmt in ("mp4", "mov"):
