@@ -350,3 +350,14 @@ def test_downbeats_flash_in_their_own_colour():
     assert beat.sum() > off.sum() + 150 and down.sum() > off.sum() + 150
     # Downbeat: pinker (more red than green); ordinary beat: yellow.
     assert down[0] - down[1] > 80 and abs(beat[0] - beat[1]) < 60
+
+
+def test_motion_far_above_the_floor_is_put_on_it():
+    motion = swinging_motion(seconds=1.0, fps=30)
+    lifted = motion.with_arrays(root_positions=motion.root_positions + [0.0, 5.0, 0.0])
+    scene = Scene(lifted, SIZE, [])
+    assert scene.floor_shift == pytest.approx(5.0, abs=0.1)
+    frame = scene.frame(10).astype(int)
+    shirt = (frame[..., 0] > 140) & (frame[..., 1] < 110) & (frame[..., 2] < 110)
+    assert shirt.sum() > 150
+    assert Scene(motion, SIZE, []).floor_shift == 0.0

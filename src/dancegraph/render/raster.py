@@ -263,8 +263,14 @@ class Scene:
 
         # -- camera: fixed orientation, follows the root's floor position smoothly.
         pos = forward_kinematics(motion)  # [F, J, 3]
+        # The floor is y = 0. A file whose feet are far from it (a BVH in another
+        # convention) is shifted so that its usual lowest point touches the floor.
+        lowest = float(np.percentile(pos[..., 1].min(axis=1), 5)) if len(pos) else 0.0
+        if abs(lowest) > 0.1 * sk_height:
+            pos = pos - np.array([0.0, lowest, 0.0])
+        self.floor_shift = lowest if abs(lowest) > 0.1 * sk_height else 0.0
         self.pos = pos
-        root = motion.root_positions
+        root = pos[:, 0]
         from scipy.ndimage import gaussian_filter1d
 
         sigma = max(1.0, 0.7 * motion.fps)

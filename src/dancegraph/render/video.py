@@ -14,7 +14,7 @@ import os
 import shutil
 import subprocess
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -83,7 +83,7 @@ def _beat_arrays(beats: Any) -> tuple[np.ndarray, np.ndarray | None, np.ndarray 
     return np.asarray(beats, np.float64).ravel(), None, None
 
 
-def _track_beats(audio_path: Path):
+def _track_beats(audio_path: Path) -> Any:
     from ..audio.beats import detect_beats
     from ..audio.io import load_audio
 
@@ -114,7 +114,7 @@ def ffmpeg_command(ffmpeg: str, out: Path, size: tuple[int, int], fps: float,
 
 
 def render_frames(motion: Motion, *, beats: Any = (), size: tuple[int, int] = (1280, 720),
-                  fps: float = 30):
+                  fps: float = 30) -> Iterator[np.ndarray]:
     """Yield the video frames (``[H, W, 3]`` uint8 arrays, reused) without encoding.
 
     Useful for previews and tests; :func:`render` uses the same scene. The array
