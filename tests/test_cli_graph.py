@@ -51,8 +51,9 @@ def test_plot(cmu_graph, tmp_path, capsys):
     png = tmp_path / "graph.png"
     assert main(["graph", "plot", out, "-o", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    size = png.stat().st_size
     assert main(["graph", "plot", out, "-o", str(png)]) == 2
-    assert main(["graph", "plot", out, "-o", str(png), "--force"]) == 0
+    assert png.stat().st_size == size
 
 
 def test_walk_writes_bvh_deterministically(cmu_graph, tmp_path):
@@ -83,6 +84,10 @@ def test_constructed_bvh_library(tmp_path, capsys):
     assert main(["graph", "info", str(out), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     assert info["clips"] == 3 and info["fps"] == 24.0
+    png = tmp_path / "c.png"
+    png.write_bytes(b"old")
+    assert main(["graph", "plot", str(out), "-o", str(png), "--force"]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_bad_input_is_one_line(tmp_path, capsys):

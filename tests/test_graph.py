@@ -264,10 +264,13 @@ def test_real_library_graph(tmp_path):
     k = g.blend_frames
     w = np.broadcast_to((~g.skeleton.end_sites).astype(float), (k, g.skeleton.n_joints))
     rng = np.random.default_rng(0)
+    fk = {}
     for i, j in rng.integers(0, len(regular), size=(6, 2)):
         a, b = g.segments[regular[i]], g.segments[regular[j]]
-        pa = forward_kinematics(g.clip_motion(a.clip))
-        pb = forward_kinematics(g.clip_motion(b.clip))
+        for c in (a.clip, b.clip):
+            if c not in fk:
+                fk[c] = forward_kinematics(g.clip_motion(c))
+        pa, pb = fk[a.clip], fk[b.clip]
         od, *_ = oracle_distance(node_windows(pa, np.array([a.stop]), k, "after")[0],
                                  node_windows(pb, np.array([b.start]), k, "before")[0], w)
         assert abs(d[i, j] - od) <= 1e-6 * od + 1e-9
