@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -65,7 +65,6 @@ class Beats:
     strength: np.ndarray
     method: str
     meter: int = 0
-    params: dict = field(default_factory=dict, compare=False, repr=False)
 
     def __len__(self) -> int:
         return len(self.times)
@@ -157,7 +156,7 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                   transition_lambda: float = 100.0, observation_lambda: int = 16,
                   activation_scale: float = 1.0, low_weight: float = 1.5,
                   fps: float = 50.0, tempo_harmonics: int = 1, coarse_pass: bool = True,
-                  level_contrast: float = 0.1,
+                  level_contrast: float = 0.1, tempo_spread: float = 0.0,
                   downbeats: bool = True) -> Beats:
     """The default tracker (see the module docstring for the steps).
 
@@ -185,6 +184,9 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     tempo_band : float
         The HMM's tempo range is ``[bpm / tempo_band, bpm * tempo_band]`` around the
         estimate (clipped to ``[min_bpm, max_bpm]``).
+    tempo_spread : float
+        If positive, a soft log-normal preference (this standard deviation in octaves)
+        for tempi near the estimate, paid at every beat, on top of the hard band.
     transition_lambda, observation_lambda : float
         HMM tempo stiffness and beat-region fraction (see
         :func:`~dancegraph.audio.tempo.viterbi_beats`).
@@ -249,9 +251,14 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     hi = min(max_bpm, bpm0 * tempo_band)
     if hi <= lo:
         lo, hi = min_bpm, max_bpm
+    logprior = None
+    if tempo_spread:
+        def logprior(b: np.ndarray) -> np.ndarray:
+            return -0.5 * (np.log2(b / bpm0) / tempo_spread) ** 2
     frames, ints = viterbi_beats(act, fps, min_bpm=lo, max_bpm=hi,
                                  transition_lambda=transition_lambda,
-                                 observation_lambda=observation_lambda)
+                                 observation_lambda=observation_lambda,
+                                 tempo_logprior=logprior)
     times = frames / fps
     if len(times) == 0:
         return _empty("default")

@@ -129,7 +129,8 @@ def _intervals(fps: float, min_bpm: float, max_bpm: float, num_tempi: int | None
 def viterbi_beats(activation: np.ndarray, fps: float, *, min_bpm: float = 55.0,
                   max_bpm: float = 215.0, num_tempi: int | None = 80,
                   transition_lambda: float = 100.0, observation_lambda: int = 16,
-                  correct: bool = True) -> tuple[np.ndarray, np.ndarray]:
+                  tempo_logprior=None, correct: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """Decode the most likely beat sequence (exact Viterbi on the bar-pointer HMM).
 
     The state space is that of madmom's ``BeatStateSpace``: (tempo ``i``, position
@@ -158,6 +159,9 @@ def viterbi_beats(activation: np.ndarray, fps: float, *, min_bpm: float = 55.0,
         Tempo-change stiffness: higher values make tempo changes less likely.
     observation_lambda : int
         The first ``1 / observation_lambda`` of each beat is the "beat" region.
+    tempo_logprior : callable, optional
+        ``f(bpm array) -> log weights`` added every time a beat of that tempo starts
+        (a soft preference for tempi near a global estimate); default none.
     correct : bool
         Move each beat to the activation maximum within half a beat region around it.
 
@@ -185,6 +189,8 @@ def viterbi_beats(activation: np.ndarray, fps: float, *, min_bpm: float = 55.0,
     ratio = iv[None, :] / iv[:, None]
     logA = -transition_lambda * np.abs(ratio - 1.0)
     logA = logA - np.log(np.exp(logA).sum(axis=1, keepdims=True))
+    if tempo_logprior is not None:
+        logA = logA + np.asarray(tempo_logprior(60.0 * fps / iv), dtype=np.float64)[None, :]
     lb = np.log(act)
     ln = np.log((1.0 - act) / (observation_lambda - 1))
     d = lb - ln
