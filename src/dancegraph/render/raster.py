@@ -686,16 +686,17 @@ class Scene:
         total = int(span.sum())
         if not total:
             return
-        srow = np.repeat(np.arange(rtot), span)
-        sstart = np.repeat(np.cumsum(span) - span, span)
-        px = xlo[srow] + (np.arange(total) - sstart)
-        py = ry[srow]
-        bid = rb_id[srow]
-        # Per-bone parameters gathered in one go.
+        # Samples are grouped by row and rows by bone, so per-row and per-bone values
+        # are spread with np.repeat (a copy) rather than gathered.
+        px = np.repeat(xlo - (np.cumsum(span) - span), span) + np.arange(total)
+        py = np.repeat(ry, span)
+        bid = np.repeat(rb_id, span)
+        per_bone = np.add.reduceat(span, np.cumsum(rcount) - rcount)
         inv = 1.0 / np.maximum(ux * ux + uy * uy, 1e-6)
         params = np.stack([ax, ay, ux, uy, inv, ra, rb - ra, za, zb - za, rw]).astype(
-            np.float32)
-        g_ax, g_ay, uxs, uys, g_inv, g_ra, g_dr, g_za, g_dz, g_rw = np.take(params, bid, axis=1)
+            np.float32)[:, order]
+        g_ax, g_ay, uxs, uys, g_inv, g_ra, g_dr, g_za, g_dz, g_rw = np.repeat(
+            params, per_bone, axis=1)
         # Distance field to the projected segment.
         dx = px.astype(np.float32) - g_ax
         dy = py.astype(np.float32) - g_ay
