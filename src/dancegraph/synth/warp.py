@@ -15,6 +15,7 @@ and after ``bounds[-1]`` the pose is held.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -24,6 +25,24 @@ from ..motion.kinematics import root_yaw, sample
 from ..motion.skeleton import Motion
 
 __all__ = ["assemble_source", "time_warp", "beat_anchors", "kinematic_beat_frames"]
+
+
+_BLENDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _segment_motion(graph, i: int) -> Motion:
+    """``graph.segment_motion(i)``, with blended transitions memoised per graph."""
+    seg = graph.segments[i]
+    if not seg.transition:
+        return graph.segment_motion(i)
+    try:
+        memo = _BLENDS.setdefault(graph, {})
+    except TypeError:          # a graph object that cannot be weakly referenced
+        return graph.segment_motion(i)
+    m = memo.get(i)
+    if m is None:
+        m = memo[i] = graph.segment_motion(i)
+    return m
 
 
 def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
@@ -46,7 +65,7 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
     """
     if not path:
         raise ValueError("empty path")
-    motions = [graph.segment_motion(int(i)) for i in path]
+    motions = [_segment_motion(graph, int(i)) for i in path]
     first = motions[0]
     yaw0 = float(root_yaw(first[0:1])[0])
     theta0 = -yaw0
@@ -54,19 +73,15 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
     x, z = first.root_positions[0, 0], first.root_positions[0, 2]
     start = (theta0, -(c * x + s * z), -(-s * x + c * z))
     transforms = [compose(start, w) for w in place(graph, path)]
-    n = [m.n_frames for m in motions]
-    total = int(sum(n))
-    j = first.skeleton.n_joints
-    rp = np.empty((total, 3))
-    rot = np.empty((total, j, 4))
-    k = 0
-    for m, (theta, x0, z0) in zip(motions, transforms, strict=True):
-        q = quat.yaw_quat(np.float64(theta))
-        f = m.n_frames
-        rp[k:k + f] = quat.qrot(q, m.root_positions) + np.array([x0, 0.0, z0])
-        rot[k:k + f] = m.rotations
-        rot[k:k + f, 0] = quat.qmul(q, m.rotations[:, 0])
-        k += f
+    n = np.array([m.n_frames for m in motions])
+    # One batched transform of all frames: each frame gets its segment's (θ, x0, z0).
+    tr = np.repeat(np.asarray(transforms, dtype=np.float64), n, axis=0)
+    q = quat.yaw_quat(tr[:, 0])
+    rp = quat.qrot(q, np.concatenate([m.root_positions for m in motions]))
+    rp[:, 0] += tr[:, 1]
+    rp[:, 2] += tr[:, 2]
+    rot = np.concatenate([m.rotations for m in motions])
+    rot[:, 0] = quat.qmul(q, rot[:, 0])
     offsets = np.concatenate([[0], np.cumsum(n)]).astype(np.float64)
     return first.with_arrays(rp, rot, fps=float(graph.fps), name="dance"), offsets
 
