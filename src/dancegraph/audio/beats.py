@@ -271,7 +271,10 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     strength = env[frames] / emax if emax > 0 else np.zeros(len(frames))
     meter, dbs = 0, np.zeros(0)
     if downbeats and len(times) >= 4:
-        meter, dbs = estimate_downbeats(spec, flux, centres, fps, times)
+        from .onset import chromagram
+
+        meter, dbs = estimate_downbeats(spec, flux, centres, fps, times,
+                                        chroma=chromagram(samples, sr))
     return Beats(times=times.astype(float), bpm=bpm, tempo_curve=curve,
                  downbeats=dbs, strength=strength.astype(float), method="default",
                  meter=meter)
@@ -309,7 +312,8 @@ def _level_contrast(env: np.ndarray, beat_frames: np.ndarray, fps: float
 
 
 def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
-                       beat_times: np.ndarray, *, meters: tuple[int, ...] = (2, 3, 4)
+                       beat_times: np.ndarray, *, meters: tuple[int, ...] = (2, 3, 4),
+                       chroma: tuple[np.ndarray, float] | None = None
                        ) -> tuple[int, np.ndarray]:
     """Bar length and downbeats from accents at the beats.
 
@@ -335,6 +339,9 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
         Beat times (s).
     meters : tuple of int
         Candidate bar lengths (beats).
+    chroma : (ndarray ``[frames, 12]``, fps), optional
+        A chromagram (:func:`~dancegraph.audio.onset.chromagram`); default: one folded
+        from ``spec`` (coarser at low frequencies).
 
     Returns
     -------
@@ -354,14 +361,18 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     low = flux[:, centres < _LOW_SPLIT_HZ].sum(axis=1)
     w = 2
     low_acc = np.array([low[max(0, b - w):b + w + 1].max() for b in bf])
-    sel = (centres >= 60) & (centres < _HIGH_SPLIT_HZ)
-    pc = np.round(12 * np.log2(centres[sel] / 440.0)).astype(int) % 12
-    fold = np.zeros((int(sel.sum()), 12))
-    fold[np.arange(int(sel.sum())), pc] = 1.0
-    chroma = (10.0 ** spec[:, sel] - 1.0) @ fold          # undo the log, fold to 12 classes
-    edges = np.append(bf, nf)
-    seg = np.array([chroma[a:max(a + 1, b)].mean(axis=0) for a, b in
+    if chroma is None:
+        sel = (centres >= 60) & (centres < _HIGH_SPLIT_HZ)
+        pc = np.round(12 * np.log2(centres[sel] / 440.0)).astype(int) % 12
+        fold = np.zeros((int(sel.sum()), 12))
+        fold[np.arange(int(sel.sum())), pc] = 1.0
+        chroma = (spec[:, sel] @ fold, fps)
+    cg, cfps = chroma
+    cb = np.clip(np.round(beat_times * cfps).astype(int), 0, len(cg) - 1)
+    edges = np.append(cb, len(cg))
+    seg = np.array([cg[a:max(a + 1, b)].mean(axis=0) for a, b in
                     zip(edges[:-1], edges[1:], strict=True)])
+    seg = seg - seg.mean(axis=1, keepdims=True)
     norm = np.linalg.norm(seg, axis=1) + 1e-9
     cos = np.sum(seg[1:] * seg[:-1], axis=1) / (norm[1:] * norm[:-1])
     change = np.concatenate([[0.0], 1.0 - cos])

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["onset_envelope", "onset_bands", "log_spectrogram", "spectral_flux",
-           "envelope_from_flux", "log_filterbank", "FPS"]
+           "envelope_from_flux", "log_filterbank", "chromagram", "FPS"]
 
 ANALYSIS_SR = 22050
 #: Frames per second of the onset envelope.
@@ -143,6 +143,40 @@ def log_spectrogram(samples: np.ndarray, sr: int, *, fps: float = FPS,
     mag = _stft_mag(y, n_fft, hop)
     spec = np.log10(1.0 + mul * (mag @ fb))
     return spec, centres, rate / hop
+
+
+def chromagram(samples: np.ndarray, sr: int, *, window_s: float = 0.186,
+               fmin: float = 100.0, fmax: float = 2000.0) -> tuple[np.ndarray, float]:
+    """A simple chromagram: log magnitudes of a long-window STFT folded to 12 classes.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Mono ``[N]`` or ``[N, C]`` audio.
+    sr : int
+        Sample rate (Hz).
+    window_s : float
+        STFT window (s); long, so low notes are resolved (4096 samples at 22.05 kHz).
+    fmin, fmax : float
+        Frequency range (Hz) folded into pitch classes (A = 440 Hz equal temperament).
+
+    Returns
+    -------
+    chroma : ndarray, shape ``[frames, 12]``
+        Non-negative pitch-class energy per frame (hop = a quarter window).
+    fps : float
+        Frames per second.
+    """
+    y, rate = _prepare(samples, sr)
+    n_fft = 1 << int(np.round(np.log2(window_s * rate)))
+    hop = n_fft // 4
+    mag = _stft_mag(y, n_fft, hop)
+    freqs = np.fft.rfftfreq(n_fft, 1.0 / rate)
+    sel = (freqs >= fmin) & (freqs < fmax)
+    pc = np.round(12 * np.log2(freqs[sel] / 440.0)).astype(int) % 12
+    fold = np.zeros((int(sel.sum()), 12), dtype=np.float32)
+    fold[np.arange(int(sel.sum())), pc] = 1.0
+    return np.log1p(mag[:, sel]) @ fold, rate / hop
 
 
 def spectral_flux(spec: np.ndarray, *, max_bins: int = 3) -> np.ndarray:
