@@ -173,6 +173,22 @@ def test_no_path_outside_the_served_files(client, path):
     assert status == 404, (path, body)
 
 
+def test_keep_alive_connection_survives_head_and_errors(server):
+    import http.client
+
+    conn = http.client.HTTPConnection("127.0.0.1", server.server_address[1], timeout=10)
+    conn.request("HEAD", "/static/style.css")
+    r = conn.getresponse()
+    assert r.status == 200 and r.read() == b"" and int(r.headers["Content-Length"]) > 100
+    conn.request("GET", "/nope")
+    r = conn.getresponse()
+    assert r.status == 404 and b"not found" in r.read()
+    conn.request("GET", "/static/style.css")  # same socket: a full body again
+    r = conn.getresponse()
+    assert r.status == 200 and len(r.read()) == int(r.headers["Content-Length"]) > 100
+    conn.close()
+
+
 def test_foreign_host_header_is_refused(client):
     status, _, body = client.request("GET", "/api/songs", headers={"Host": "evil.example:80"})
     assert status == 421 and b"Host" in body

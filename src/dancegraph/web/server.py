@@ -659,16 +659,29 @@ class Handler(BaseHTTPRequestHandler):
                     getattr(self, f"{method}_{name}")(*m.groups())
                     return
             raise HTTPError(404, f"not found: {path}")
+        except (BrokenPipeError, ConnectionResetError):
+            self.close_connection = True
+            return
         except HTTPError as exc:
-            self._send_json({"error": exc.message}, exc.status)
+            status, message = exc.status, exc.message
         except QueueFullError as exc:
-            self._send_json({"error": str(exc)}, 503)
+            status, message = 503, str(exc)
         except DanceGraphError as exc:
-            self._send_json({"error": str(exc)}, 422)
+            status, message = 422, str(exc)
+        except Exception as exc:  # a bug: answer 500 and keep the trace in the log
+            import traceback
+
+            traceback.print_exc()
+            status, message = 500, f"internal error: {type(exc).__name__}"
+        if method == "post":
+            self.close_connection = True  # the body may be unread: do not reuse the socket
+        try:
+            self._send_json({"error": message}, status)
         except (BrokenPipeError, ConnectionResetError):
             self.close_connection = True
 
     def do_GET(self) -> None:  # noqa: N802
+        self._head_only = False
         self._dispatch(self.routes_get, "get")
 
     def do_HEAD(self) -> None:  # noqa: N802
@@ -676,6 +689,7 @@ class Handler(BaseHTTPRequestHandler):
         self._dispatch(self.routes_get, "get")
 
     def do_POST(self) -> None:  # noqa: N802
+        self._head_only = False
         self._dispatch(self.routes_post, "post")
 
     def _check_host(self) -> None:
