@@ -211,13 +211,26 @@ def click_errors(out: np.ndarray, sr: int, expected: np.ndarray) -> tuple[float,
     return float(np.median(err[ok]) * 1000) if ok.any() else float("nan"), float(ok.mean())
 
 
-def timed(f: Callable[[], object], runs: int = 5) -> float:
-    ts = []
+def _fmt_ms(values: list[float]) -> str:
+    v = np.asarray(values, dtype=float)
+    return f"{np.nanmean(v):.1f}" if np.isfinite(v).any() else "n/a"
+
+
+def timed(f: Callable[[], object], runs: int = 5) -> tuple[float, float]:
+    """Median wall seconds and median CPU seconds (this process + children) of ``runs``."""
+    import os
+
+    walls, cpus = [], []
     for _ in range(runs):
+        t = os.times()
         t0 = time.perf_counter()
         f()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+        walls.append(time.perf_counter() - t0)
+        u = os.times()
+        cpus.append((u.user - t.user) + (u.system - t.system)
+                    + (u.children_user - t.children_user)
+                    + (u.children_system - t.children_system))
+    return statistics.median(walls), statistics.median(cpus)
 
 
 VARIANTS = (  # (label, stretch keyword arguments, module constants)
@@ -323,27 +336,31 @@ def main() -> int:
     ys, srs = load_audio(MUSIC / SPEED_SONG)
     assert srs == 44100
     speed: dict[str, dict[float, float]] = {m: {} for m in names}
+    cpu: dict[str, dict[float, float]] = {m: {} for m in names}
     for r in RATES:
-        for m in names:
-            speed[m][r] = timed(lambda m=m, r=r: METHODS[m](ys, srs, r))
+        for m in names:  # interleaved, so every method sees the same machine load
+            speed[m][r], cpu[m][r] = timed(lambda m=m, r=r: METHODS[m](ys, srs, r))
         print(f"speed rate {r} done", file=sys.stderr)
 
     ref_m = "audiotsm WSOLA"
     print(f"Synthetic signal ({x.size / SR:.1f} s, 44.1 kHz) and {len(songs)} songs; "
           f"rates {', '.join(map(str, RATES))}; means over rates (and songs).\n")
     print("| method | length error (samples, max) | f0 error % (max) | LSD dB | SC | "
-          "beat F | click error ms (median) | clicks kept | median s (" +
-          f"{ys.size / srs:.1f} s song, mean over rates) | speed vs audiotsm |")
+          "beat F | click error ms (median) | clicks kept | median s wall (CPU), " +
+          f"{ys.size / srs:.1f} s song, mean over rates | speed vs audiotsm, wall (CPU) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     t_ref = float(np.mean(list(speed[ref_m].values())))
+    c_ref = float(np.mean(list(cpu[ref_m].values())))
     for m in names:
         d = rows[m]
         t = float(np.mean(list(speed[m].values())))
+        c = float(np.mean(list(cpu[m].values())))
         lens = d["len_err"] + d.get("len_err_song", [])
         print(f"| {m} | {max(lens):.0f} | {max(d['f0_err']):.3f} | {np.mean(d['lsd']):.2f} | "
               f"{np.mean(d['sc']):.3f} | {np.mean(d['beat_f']):.3f} | "
-              f"{np.nanmean(d['click_ms']):.1f} | {np.mean(d['click_kept']):.2f} | {t:.3f} | "
-              f"{t_ref / t:.2f}x |")
+              f"{_fmt_ms(d['click_ms'])} | "
+              f"{np.mean(d['click_kept']):.2f} | {t:.3f} ({c:.3f}) | "
+              f"{t_ref / t:.2f}x ({c_ref / c:.2f}x) |")
     print(f"\nBeat F of the unedited songs (tracker ceiling): {np.mean(unedited):.3f}\n")
     print("Per rate (synthetic LSD dB / SC; seconds on the song):\n")
     print("| method | " + " | ".join(f"r={r}" for r in RATES) + " |")
@@ -352,10 +369,9 @@ def main() -> int:
         cells = [f"{per_rate[r][m][0]:.2f} / {per_rate[r][m][1]:.3f} / {speed[m][r]:.3f}s"
                  for r in RATES]
         print(f"| {m} | " + " | ".join(cells) + " |")
-    ours_t = np.array([speed["dancegraph"][r] for r in RATES])
-    ref_t = np.array([speed[ref_m][r] for r in RATES])
-    print("\nSpeed-up over audiotsm WSOLA per rate: "
-          + ", ".join(f"{r}: {a / b:.1f}x" for r, a, b in zip(RATES, ref_t, ours_t, strict=True)))
+    print("\nSpeed-up of dancegraph over audiotsm WSOLA per rate, wall (CPU): " + ", ".join(
+        f"{r}: {speed[ref_m][r] / speed['dancegraph'][r]:.1f}x "
+        f"({cpu[ref_m][r] / cpu['dancegraph'][r]:.1f}x)" for r in RATES))
     return 0
 
 
