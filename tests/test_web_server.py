@@ -366,6 +366,22 @@ def test_bad_dance_requests(client):
     assert client.json("GET", "/api/jobs/0123456789abcdef")[0] == 404
 
 
+def test_graph_from_a_file_or_a_library_folder(small_graph, small_library, tmp_path):
+    from dancegraph.web.server import DanceApp, ServerConfig
+
+    small_graph.save(tmp_path / "g.graph", force=True)
+    for cfg in (ServerConfig(graph=tmp_path / "g.graph", work_dir=tmp_path / "w1"),
+                ServerConfig(library=small_library, work_dir=tmp_path / "w2")):
+        app = DanceApp(cfg)
+        try:
+            g = app.graph()
+            assert g is app.graph()  # loaded once
+            assert g.clip_names == small_graph.clip_names
+            assert len(g.segments) == len(small_graph.segments)
+        finally:
+            app.close()
+
+
 # ----------------------------------------------------------------------------- jobs
 def test_job_pool_is_bounded_and_expires(tmp_path):
     from dancegraph.web.jobs import JobManager, QueueFullError

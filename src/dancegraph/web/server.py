@@ -220,16 +220,10 @@ class DanceApp:
         with self._graph_lock:
             if self._graph is None:
                 g = self.config.graph
-                if g is None:
-                    from ..data import find_library
-                    from ..graph.build import build_graph
-                    from ..motion.library import load_library
+                if g is None or isinstance(g, (str, os.PathLike)):
+                    from ..pipeline import load_graph  # a graph file, a folder, or the default
 
-                    g = build_graph(load_library(find_library(self.config.library)), cache=True)
-                elif isinstance(g, (str, os.PathLike)):
-                    from ..graph.build import MotionGraph
-
-                    g = MotionGraph.load(g)
+                    g = load_graph(g if g is not None else self.config.library)
                 self._graph = g
             return self._graph
 
