@@ -17,25 +17,40 @@ sᵢ (seconds, every frame played, blends included) has the rescaling ratio
          + w_repeat · (segments used in the last ``repeat_window`` sets)
          + w_intensity · |z − big|                        # music vs motion intensity
          + w_transition · (blended transitions played)
+         + w_beat · misalignment                          # kinematic beats vs music beats
 
 where ``big`` is 1 when the chain holds a big action (at most one per set: a
 chain adding a second is dropped) and ``z`` in [0, 1] is the set's music
 intensity: the mean onset strength over the set (the onset envelope of
 :func:`dancegraph.audio.beats.onset_envelope` when given, else ``Beats.strength``
 at the set's beats), turned into its rank among the song's sets, so loud,
-accented sets ask for big actions and quiet ones for tiny actions.
+accented sets ask for big actions and quiet ones for tiny actions. The
+misalignment counts, with a Gaussian of width ``beat_width``, the chain's
+kinematic beats (speed minima of its clips, warped by σ) that miss the set's
+beats and the set's inner beats that no kinematic beat meets.
 
-The beam keeps the ``beam`` best partial paths by total cost. Inside a set each
-partial chain extends by at most ``branch`` completions and ``branch``
-continuations, chosen by **rank-biased randomisation**: candidates are ranked
-by cost and the r-th best is drawn with probability proportional to
-``rank_bias ** r`` (0.5: the best is drawn about half the time), without
-replacement; at most ``frontier`` partial chains per beam path survive each
-step. All randomness comes from the ``numpy.random.Generator`` passed in.
+The beam keeps the ``beam`` best partial paths by total cost (at most half of
+them children of one path). Inside a set each partial chain extends by at most
+``branch`` completions and ``branch`` continuations, chosen by **rank-biased
+randomisation**: candidates are ranked by cost and the r-th best is drawn with
+probability proportional to ``rank_bias ** r`` (0.5: the best is drawn about
+half the time), without replacement; continuations are ranked by their cost so
+far plus the intensity term they head for (on a loud set, a chain without a big
+action pays ``w_intensity · z · min(1, hops/3)``, hops = edges to the nearest big
+action); at most ``frontier`` partial chains per beam path survive each step. If
+no beam path can fill a set, the search retries exhaustively and then
+backtracks one set. All randomness comes from the ``numpy.random.Generator``
+passed in.
+
+After the search, the warp (:mod:`dancegraph.synth.warp`) keeps every set's
+ends on its beats and pins the motion's own kinematic beats inside a set onto
+the set's inner beats when the local playback rate stays within
+``[anchor_sigma_min, anchor_sigma_max]``.
 
 Before the first beat the dancer does a calm start (tiny actions warped to the
 lead-in, ``σ`` up to ``lead_sigma_max``) and after the last beat it settles the
-same way; shorter lead-ins and tails hold the pose.
+same way; lead-ins and tails shorter than ``lead_min`` (or that no tiny action
+fits) hold the pose. In the report those segments have ``"set": -1``.
 """
 
 from __future__ import annotations
