@@ -107,10 +107,11 @@ def distance_speed(library: str, n_oracle: int = 20) -> dict:
     n = len(regular)
     pairwise_distances(end_w, start_w)             # warm up
     reps = 3
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(reps):
         d = pairwise_distances(end_w, start_w)
     t_all = (time.perf_counter() - t0) / reps
+    c_all = (time.process_time() - c0) / reps
     # the oracle needs the raw windows (uncentred points): rebuild them from the graph
     from dancegraph.graph.distance import node_windows
     from dancegraph.motion.kinematics import forward_kinematics
@@ -125,18 +126,21 @@ def distance_speed(library: str, n_oracle: int = 20) -> dict:
     w = np.broadcast_to((~g.skeleton.end_sites).astype(float), (k, g.skeleton.n_joints))
     rng = np.random.default_rng(0)
     pairs = rng.integers(0, n, size=(n_oracle, 2))
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     worst = 0.0
     for i, j in pairs:
         od = oracle_distance(wa[i], wb[j], w)[0]
         worst = max(worst, abs(od - d[i, j]) / (1e-6 * od + 1e-9))
     t_oracle = (time.perf_counter() - t1) / n_oracle
-    t2 = time.perf_counter()
+    c_oracle = (time.process_time() - c1) / n_oracle
+    t2, c2 = time.perf_counter(), time.process_time()
     loop_pairs = rng.integers(0, n, size=(2000, 2))
     for i, j in loop_pairs:
         align_pairs(end_w, start_w, [i], [j])
     t_loop = (time.perf_counter() - t2) / len(loop_pairs)
+    c_loop = (time.process_time() - c2) / len(loop_pairs)
     return {"nodes": n, "pairs": n * n, "all_pairs_s": t_all, "oracle_pair_s": t_oracle,
+            "all_pairs_cpu": c_all, "oracle_cpu": c_oracle * n * n, "loop_cpu": c_loop * n * n,
             "oracle_pairs_timed": n_oracle, "oracle_total_s": t_oracle * n * n,
             "loop_pair_s": t_loop, "loop_total_s": t_loop * n * n,
             "worst_error_in_tolerance_units": worst}
@@ -178,18 +182,21 @@ def main() -> None:
               f"{rows_ * r['nodes'] * 8 / 1e6:.1f} |")
     d = distance_speed(args.library)
     print("\n### Distance stage vs the per-pair oracle (same nodes)\n")
-    print("| method | time for all pairs | per pair | speed-up of all-pairs |")
-    print("|---|---|---|---|")
+    print("| method | wall time, all pairs | per pair | CPU time, all pairs | "
+          "all-pairs speed-up, wall (CPU) |")
+    print("|---|---|---|---|---|")
     print(f"| all-pairs closed form, matrix products (measured, mean of 3) | "
           f"{d['all_pairs_s'] * 1e3:.1f} ms | {d['all_pairs_s'] / d['pairs'] * 1e9:.0f} ns "
-          f"| 1x |")
+          f"| {d['all_pairs_cpu'] * 1e3:.1f} ms | 1x |")
     print(f"| per-pair oracle, brute-force θ search (timed on {d['oracle_pairs_timed']} "
           f"pairs, extrapolated) | {d['oracle_total_s']:.0f} s | "
-          f"{d['oracle_pair_s'] * 1e3:.1f} ms | "
-          f"{d['oracle_total_s'] / d['all_pairs_s']:.0f}x |")
+          f"{d['oracle_pair_s'] * 1e3:.1f} ms | {d['oracle_cpu']:.0f} s | "
+          f"{d['oracle_total_s'] / d['all_pairs_s']:.0f}x "
+          f"({d['oracle_cpu'] / d['all_pairs_cpu']:.0f}x) |")
     print(f"| per-pair closed form, Python loop (timed on 2000 pairs, extrapolated) | "
           f"{d['loop_total_s']:.1f} s | {d['loop_pair_s'] * 1e6:.0f} µs | "
-          f"{d['loop_total_s'] / d['all_pairs_s']:.0f}x |")
+          f"{d['loop_cpu']:.1f} s | {d['loop_total_s'] / d['all_pairs_s']:.0f}x "
+          f"({d['loop_cpu'] / d['all_pairs_cpu']:.0f}x) |")
     print(f"\n{d['nodes']} end nodes × {d['nodes']} start nodes = {d['pairs']} pairs; "
           f"largest oracle disagreement {d['worst_error_in_tolerance_units']:.2g} of the "
           "tolerance (1e-6 relative + 1e-9 m²).")
