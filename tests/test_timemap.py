@@ -43,6 +43,21 @@ def test_from_segments_breakpoints_and_rates():
     np.testing.assert_allclose(m2.edited, [0, 1, 9])
 
 
+@pytest.mark.parametrize("segs", [
+    [(2.0, 4.0, 2.0), (3.0, 5.0, 0.5)],      # overlap
+    [(2.0, 2.0, 2.0)],                        # empty
+    [(2.0, 3.0, 0.0)],                        # rate 0
+])
+def test_from_segments_rejects(segs):
+    with pytest.raises(InputError, match="segment"):
+        TimeMap.from_segments(10.0, segs)
+
+
+def test_from_segments_merges_nanosecond_gaps():
+    m = TimeMap.from_segments(10.0, [(1.0, 2.0, 2.0), (2.0 + 1e-15, 3.0, 0.5)])
+    np.testing.assert_allclose(m.original, [0, 1, 2, 3, 10])
+
+
 def test_extrapolates_past_the_ends():
     m = TimeMap.constant(2.0, 10.0)
     assert m.to_edited(12.0) == pytest.approx(6.0)

@@ -16,6 +16,8 @@ from ..errors import InputError
 
 __all__ = ["TimeMap"]
 
+_MERGE = 1e-9  # breakpoints closer than a nanosecond are merged
+
 
 @dataclass(frozen=True)
 class TimeMap:
@@ -78,17 +80,20 @@ class TimeMap:
         """The map of a song whose ``(start, end, rate)`` segments change tempo.
 
         Segments are in original seconds, sorted and non-overlapping; the rest of the
-        song keeps rate 1.
+        song keeps rate 1. Breakpoints less than a nanosecond apart are merged.
         """
         d = max(float(duration), 1e-9)
         pts: list[tuple[float, float]] = [(0.0, 1.0)]  # (breakpoint, rate of the piece after)
         for start, end, rate in segments:
-            if start > pts[-1][0]:
+            if not (end > start + _MERGE and start >= pts[-1][0] - _MERGE and rate > 0):
+                raise InputError(f"time map segment {start:g}-{end:g} (rate {rate:g}) is "
+                                 "empty, overlaps the previous one or has a rate <= 0")
+            if start > pts[-1][0] + _MERGE:
                 pts.append((float(start), float(rate)))
             else:
                 pts[-1] = (pts[-1][0], float(rate))
             pts.append((float(end), 1.0))
-        if pts[-1][0] >= d:
+        if pts[-1][0] >= d - _MERGE:
             pts.pop()
         orig = [p for p, _ in pts] + [d]
         edit = [0.0]

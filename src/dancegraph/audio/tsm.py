@@ -526,8 +526,8 @@ def edit_tempo(samples: np.ndarray, sr: int, edits: Iterable[TempoEdit | str], *
     for e in parsed:
         if e.start < 0 or e.end > duration + slack or e.start >= duration:
             raise InputError(f"tempo edit {e}: outside the song (0-{duration:.3f} s)")
-        if not e.end > e.start:
-            raise InputError(f"tempo edit {e}: end must be after start")
+        if not e.end - e.start >= 1.0 / sr_i:
+            raise InputError(f"tempo edit {e}: shorter than one sample")
     order = sorted(parsed, key=lambda e: (e.start, e.end))
     for a, b in zip(order, order[1:], strict=False):
         if b.start < a.end:
