@@ -79,9 +79,9 @@ __all__ = [
 DEFAULTS: dict[str, Any] = {
     "sigma_min": 0.8,          # fastest allowed playback of a set (σ = played / natural)
     "sigma_max": 1.25,         # slowest allowed
-    "beam": 8,                 # partial paths kept after each set
+    "beam": 16,                # partial paths kept after each set
     "branch": 3,               # successors drawn per partial chain (completions, continuations)
-    "frontier": 8,             # partial chains per beam path kept inside a set
+    "frontier": 6,             # partial chains per beam path kept inside a set
     "rank_bias": 0.5,          # P(rank r) ∝ rank_bias ** r
     "repeat_window": 4,        # sets within which a repeated segment is penalised
     "w_sigma": 1.0,
@@ -100,6 +100,7 @@ DEFAULTS: dict[str, Any] = {
     "anchor_beats": True,      # pin the motion's kinematic beats inside sets onto beats
     "anchor_sigma_min": 0.8,   # local playback rates allowed around a pinned beat
     "anchor_sigma_max": 1.25,  # (the set as a whole keeps its σ in [sigma_min, sigma_max])
+    "anchor_tolerance": 0.35,  # beat intervals a kinematic beat may move to meet a beat
 }
 
 
@@ -847,7 +848,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         a_frames, a_times = warp.beat_anchors(source, offsets, np.asarray(bounds),
                                               np.asarray(fixed), times,
                                               sigma_min=p["anchor_sigma_min"],
-                                              sigma_max=p["anchor_sigma_max"])
+                                              sigma_max=p["anchor_sigma_max"],
+                                              tolerance=p["anchor_tolerance"])
         bounds = [float(v) for v in np.interp(offsets, a_frames, a_times)]
         for k, r in enumerate(rows):
             r["t_start"], r["t_end"] = bounds[k], bounds[k + 1]
