@@ -7,7 +7,8 @@ Run::
 Every audio file in ``annotated/`` and ``midi/`` with a ``.beats`` file beside it and at
 least one reference beat after mir_eval's standard 5 s trim is tracked by every method;
 the table gives mean F-measure, CMLt, AMLt, P-score, the paper's redundant and missing
-rates (±70 ms one-to-one) and the median seconds to load and track one file. Each method
+rates (±70 ms one-to-one) and the median seconds to load and track one file (wall clock
+and process CPU time, which is less sensitive to a loaded machine). Each method
 runs once on the first file before timing (warm: librosa/numba compilation and madmom's
 model loading excluded). Peers are imported here only, never by the package.
 """
@@ -92,31 +93,36 @@ def main() -> int:
     results = {}
     for name, run in methods.items():
         run(files[0][0])                                 # warm-up
-        scores, secs = [], []
+        scores, secs, cpus = [], [], []
         for f, ref in files:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             est = run(f)
             secs.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
             scores.append(beat_scores(ref, est))
         results[name] = {k: float(np.mean([s[k] for s in scores])) for k in KEYS}
         results[name]["seconds"] = float(np.median(secs))
+        results[name]["cpu"] = float(np.median(cpus))
         results[name]["per_file"] = [s["f_measure"] for s in scores]
         print(f"{name}: done", file=sys.stderr)
     lib = results["librosa beat_track"]
     mad = results.get("madmom RNN+DBN")
     print(f"{len(files)} files scored ({', '.join(skipped)} skipped: no beat after 5 s); "
           f"{TRIM_NOTE}.\n")
-    head = "| method | F | CMLt | AMLt | P | redundant | missing | s/file | time vs librosa |"
+    head = ("| method | F | CMLt | AMLt | P | redundant | missing | s/file wall (CPU) | "
+            "wall vs librosa (CPU) |")
     if mad:
-        head += " time vs madmom |"
+        head += " wall vs madmom (CPU) |"
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
     for name, r in results.items():
         row = (f"| {name} | {r['f_measure']:.3f} | {r['cmlt']:.3f} | {r['amlt']:.3f} | "
                f"{r['p_score']:.3f} | {r['redundant_rate']:.3f} | {r['missing_rate']:.3f} | "
-               f"{r['seconds']:.3f} | {r['seconds'] / lib['seconds']:.2f}x |")
+               f"{r['seconds']:.3f} ({r['cpu']:.3f}) | {r['seconds'] / lib['seconds']:.2f}x "
+               f"({r['cpu'] / lib['cpu']:.2f}x) |")
         if mad:
-            row += f" 1/{mad['seconds'] / r['seconds']:.0f} |"
+            row += (f" 1/{mad['seconds'] / r['seconds']:.0f} "
+                    f"(1/{mad['cpu'] / max(r['cpu'], 1e-9):.0f}) |")
         print(row)
     print("\nPer-file F-measure:\n")
     names = list(results)

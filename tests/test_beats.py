@@ -199,12 +199,14 @@ def test_bad_samples_raise_input_error():
 def test_onset_envelope_peaks_at_the_kicks():
     y, ref = click_track(120, 6.0)
     env, fps = onset_envelope(y, SR)
-    assert 99 < fps < 101
+    assert fps == pytest.approx(50.0)
     assert env.ndim == 1 and np.all(env >= 0)
     assert len(env) == pytest.approx(6.0 * fps, abs=2)
     peaks = [int(np.argmax(env[max(0, int(t * fps) - 5): int(t * fps) + 6])) - 5 +
              int(t * fps) for t in ref]
     assert np.all(np.abs(np.asarray(peaks) / fps - ref) < 0.03)
+    env100, fps100 = onset_envelope(y, SR, fps=100)
+    assert fps100 == pytest.approx(100, abs=0.5) and len(env100) > 1.9 * len(env)
     between = env[[int((t + 0.25) * fps) for t in ref[:-1]]]
     assert between.max() < 0.2 * env.max()
 

@@ -4,8 +4,8 @@ The envelope follows the classic "LogFiltSpecFlux" recipe (Böck, Krebs & Schedl
 with a SuperFlux-style maximum filter across frequency (Böck & Widmer 2013):
 
 1. mono audio (rates of 44.1 kHz and above decimated by an integer factor to about
-   22 kHz), Hann-windowed STFT of about 46 ms (1024 samples at 22.05 kHz), about 100
-   frames per second;
+   22 kHz), Hann-windowed STFT of about 46 ms (1024 samples at 22.05 kHz), 50 frames
+   per second (the beat tracker's rate; the ±70 ms beat tolerance needs no more);
 2. magnitudes grouped by a triangular filterbank with 12 bands per octave between
    30 Hz and 11 kHz (bands narrower than one FFT bin are merged);
 3. logarithmic compression ``log10(1 + mul * S)``;
@@ -26,7 +26,7 @@ __all__ = ["onset_envelope", "onset_bands", "log_spectrogram", "spectral_flux",
 
 ANALYSIS_SR = 22050
 #: Frames per second of the onset envelope.
-FPS = 100.0
+FPS = 50.0
 WINDOW_S = 0.046
 _LOW_SPLIT_HZ = 200.0
 _HIGH_SPLIT_HZ = 2000.0
@@ -258,7 +258,7 @@ def onset_envelope(samples: np.ndarray, sr: int, *, low_weight: float = 1.5,
         ``i / fps`` seconds). Units are arbitrary but comparable within a song: it is a
         sum of log-magnitude increases, so louder, sharper attacks give larger values.
     fps : float
-        Frames per second of ``envelope`` (exactly ``sr / hop``, about 100).
+        Frames per second of ``envelope`` (``sr / hop``, 50 by default, exact for common rates).
 
     Examples
     --------
@@ -266,7 +266,7 @@ def onset_envelope(samples: np.ndarray, sr: int, *, low_weight: float = 1.5,
     >>> y = np.zeros(sr * 2, dtype=np.float32); y[::sr // 2] = 1.0
     >>> env, fps = onset_envelope(y, sr)
     >>> round(fps)
-    100
+    50
     """
     flux, centres, fps = onset_bands(samples, sr, fps=fps, mul=mul)
     env = envelope_from_flux(flux, centres, fps, low_weight=low_weight, detrend_s=detrend_s)
