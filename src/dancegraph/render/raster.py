@@ -25,6 +25,7 @@ computed up front, vectorised over frames; the per-frame loop only rasterises.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +80,14 @@ class BoneStyle:
     colour: tuple[float, float, float]
     shrink: float = 0.0
     shadow: bool = True
+
+
+def _clamp(a, lo, hi, out=None):
+    """``np.clip`` without its Python-level overhead (two ufunc calls)."""
+    r = np.maximum(a, lo, out=out)
+    if isinstance(r, np.ndarray):
+        return np.minimum(r, hi, out=r)
+    return np.minimum(r, hi)
 
 
 def _tint(colour: tuple[int, int, int], k: float) -> tuple[float, float, float]:
@@ -310,7 +319,7 @@ class Scene:
         st = np.ones(len(self.beats)) if strength is None else np.asarray(strength, np.float64)
         if st.shape != self.beats.shape:
             st = np.ones(len(self.beats))
-        self.strength = np.clip(st, 0.0, 1.0)
+        self.strength = _clamp(st, 0.0, 1.0)
         t = np.arange(self.n_frames) / self.fps
         self.pulse, self.since_beat, self.is_down = self._pulses(t)
         self._build_indicator()
@@ -341,15 +350,15 @@ class Scene:
         self.cam_y = cam_y
         rows = np.arange(h, dtype=np.float64)
         bg = np.empty((h, 3), np.float32)
-        sky_t = np.clip(rows / max(self.horizon, 1.0), 0, 1)[:, None]
+        sky_t = _clamp(rows / max(self.horizon, 1.0), 0, 1)[:, None]
         bg[:] = _SKY_TOP * (1 - sky_t) + _SKY_HORIZON * sky_t
         ft = self.floor_top
         if ft < h:
             d = self._row_dist(rows[ft:], cam_y)
-            fog = np.clip((d - 2.0) / (self.fog_far - 2.0), 0, 1)[:, None] ** 0.7
+            fog = _clamp((d - 2.0) / (self.fog_far - 2.0), 0, 1)[:, None] ** 0.7
             bg[ft:] = _FLOOR_NEAR * (1 - fog) + _FLOOR_FAR * fog
             # grid visibility per row: full up close, gone at fog_far.
-            self._grid_fade = np.clip((self.fog_far - d) / (self.fog_far - self.fog_near),
+            self._grid_fade = _clamp((self.fog_far - d) / (self.fog_far - self.fog_near),
                                       0, 1).astype(np.float32)
             # z-range of each row (for exact box-filter coverage of z-lines).
             self._row_zlo = self._row_z(rows[ft:] - 0.5, cam_y)
@@ -362,7 +371,7 @@ class Scene:
         bg *= (1.0 - 0.35 * yy ** 2)[:, None]
         self._floor_rgb = bg[ft:].copy()
         self.background = np.ascontiguousarray(np.broadcast_to(
-            np.clip(bg + 0.5, 0, 255).astype(np.uint8)[:, None, :], (h, w, 3)))
+            _clamp(bg + 0.5, 0, 255).astype(np.uint8)[:, None, :], (h, w, 3)))
         # x-line window half-size in pixels, from the widest line (bottom row).
         if ft < h:
             hw_max = self.grid_width / 2 / self._row_scale[-1]
@@ -376,7 +385,7 @@ class Scene:
             return zeros, np.full_like(t, np.inf), np.zeros(t.shape, bool)
         idx = np.searchsorted(self.beats, t + 1e-9, side="right") - 1
         valid = idx >= 0
-        ci = np.clip(idx, 0, None)
+        ci = np.maximum(idx, 0)
         since = np.where(valid, t - self.beats[ci], np.inf)
         amp = 0.55 + 0.45 * self.strength[ci]
         pulse = np.where(valid, amp * np.exp(-since / self.pulse_tau), 0.0)
@@ -478,7 +487,7 @@ class Scene:
         px = np.floor(uc)[:, None] + offs[None, :]  # [M, O]
         lo = np.maximum(px - 0.5, (uc - hw)[:, None])
         hi = np.minimum(px + 0.5, (uc + hw)[:, None])
-        cov = np.clip(hi - lo, 0, 1) * self._grid_fade[rows][rid][:, None]
+        cov = _clamp(hi - lo, 0, 1) * self._grid_fade[rows][rid][:, None]
         ok = (cov > 1.0 / 255) & (px >= 0) & (px < w)
         rr = np.broadcast_to(((rows[rid] + ft) * w)[:, None], px.shape)[ok]
         idx = rr + px[ok].astype(np.intp)
@@ -491,7 +500,7 @@ class Scene:
     def _taper(n: int) -> np.ndarray:
         k = np.arange(n, dtype=np.float32)
         edge = np.minimum(k + 0.5, n - 0.5 - k) / max(0.18 * n, 1.0)
-        e = np.clip(edge, 0, 1)
+        e = _clamp(edge, 0, 1)
         return e * e * (3 - 2 * e)
 
     def _draw_shadow(self, out: np.ndarray, i: int, cam: np.ndarray) -> None:
@@ -504,7 +513,7 @@ class Scene:
         # The light comes from above, behind and to the left: a point at height y
         # casts its shadow y * (sx, sz) away on the floor.
         for p_ in (a, b):
-            hgt_ = np.clip(p_[:, 1], 0, None)
+            hgt_ = np.maximum(p_[:, 1], 0)
             p_[:, 0] += self.shadow_dir[0] * hgt_
             p_[:, 2] += self.shadow_dir[1] * hgt_
         rad = np.array([s.radius for s in styles])
@@ -531,7 +540,7 @@ class Scene:
         yc = ry * self.cos_phi - rz * self.sin_phi
         us = self.cx + self.f * rx / zc
         vs = self.cy - self.f * yc / zc
-        step = int(np.clip(self.width // 110, 3, 8))
+        step = int(_clamp(self.width // 110, 3, 8))
         x0 = int(max(0, np.floor(us.min())))
         x1 = int(min(self.width, np.ceil(us.max()) + 1))
         y0 = int(max(self.floor_top, np.floor(vs.min())))
@@ -549,7 +558,7 @@ class Scene:
         f32 = np.float32
         ax, az = a[:, 0].astype(f32), a[:, 2].astype(f32)
         ux, uz = (b[:, 0] - a[:, 0]).astype(f32), (b[:, 2] - a[:, 2]).astype(f32)
-        hgt = np.clip((a[:, 1] + b[:, 1]) / 2, 0, None)
+        hgt = np.maximum((a[:, 1] + b[:, 1]) / 2, 0)
         inv = (1.0 / np.maximum(ux * ux + uz * uz, 1e-8)).astype(f32)
         soft = 0.8 * rad + 0.05 * self.sk_height + 0.32 * hgt
         inv_s2 = (1.0 / (soft * soft)).astype(f32)
@@ -559,7 +568,7 @@ class Scene:
         dx = fx32 - ax
         dz = fz32 - az
         tt = (dx * ux + dz * uz) * inv
-        np.clip(tt, 0, 1, out=tt)
+        _clamp(tt, 0, 1, out=tt)
         dx -= tt * ux
         dz -= tt * uz
         d2 = dx * dx
@@ -571,7 +580,7 @@ class Scene:
         dark = np.maximum(dark, 0.4 * np.exp(-r0 * r0))
         # Fade to nothing at the border of the evaluated rectangle.
         dark *= self._taper(nh)[:, None] * self._taper(nw)[None, :]
-        keep = 1.0 - 0.7 * np.clip(dark, 0, 1)  # light kept by the shadow, [nh, nw]
+        keep = 1.0 - 0.7 * _clamp(dark, 0, 1)  # light kept by the shadow, [nh, nw]
         glow = None
         if ring_on:
             rr = np.hypot(fx - centre[0], fzz - centre[1])
@@ -603,7 +612,7 @@ class Scene:
         res >>= 8
         if glow is not None:
             # keep <= 1 - glow, so shadowed floor + ring light stays within 0..255.
-            add = (np.clip(glow, 0, 1)[..., None] * _RING + 0.5).astype(np.uint8)
+            add = (_clamp(glow, 0, 1)[..., None] * _RING + 0.5).astype(np.uint8)
             g_img = Image.fromarray(add, "RGB").resize(full, Image.BILINEAR)
             res += np.asarray(g_img)[:rh, :rw]
         region[:] = res
@@ -620,7 +629,7 @@ class Scene:
         self._light = light / np.linalg.norm(light)
         half = self._light + np.array([0, 0, 1], np.float32)
         self._half = half / np.linalg.norm(half)
-        self._zflat = np.full(self.width * self.height, np.inf, np.float32)
+        self._local = threading.local()  # per-thread scratch z-buffer
         self._shadow_styles = [s for s in st if s.shadow]
 
     def _draw_figure(self, out: np.ndarray, i: int) -> None:
@@ -649,10 +658,10 @@ class Scene:
         ra = self.f * rw / np.maximum(za, near)
         rb = self.f * rw / np.maximum(zb, near)
         rmax = np.maximum(ra, rb) + 1.0
-        x0 = np.clip(np.floor(np.minimum(ax, bx) - rmax), 0, w).astype(np.intp)
-        x1 = np.clip(np.ceil(np.maximum(ax, bx) + rmax) + 1, 0, w).astype(np.intp)
-        y0 = np.clip(np.floor(np.minimum(ay, by) - rmax), 0, h).astype(np.intp)
-        y1 = np.clip(np.ceil(np.maximum(ay, by) + rmax) + 1, 0, h).astype(np.intp)
+        x0 = _clamp(np.floor(np.minimum(ax, bx) - rmax), 0, w).astype(np.intp)
+        x1 = _clamp(np.ceil(np.maximum(ax, bx) + rmax) + 1, 0, w).astype(np.intp)
+        y0 = _clamp(np.floor(np.minimum(ay, by) - rmax), 0, h).astype(np.intp)
+        y1 = _clamp(np.ceil(np.maximum(ay, by) + rmax) + 1, 0, h).astype(np.intp)
         bw, bh = x1 - x0, y1 - y0
         ok &= (bw > 0) & (bh > 0)
         order = np.argsort(-(za + zb), kind="stable")  # back to front
@@ -675,13 +684,13 @@ class Scene:
         inv_uy = 1.0 / np.where(flat_row, 1.0, uyr)
         ta = (yf - rr - ayr) * inv_uy
         tb = (yf + rr - ayr) * inv_uy
-        t_lo = np.where(flat_row, 0.0, np.clip(np.minimum(ta, tb), 0, 1))
-        t_hi = np.where(flat_row, 1.0, np.clip(np.maximum(ta, tb), 0, 1))
+        t_lo = np.where(flat_row, 0.0, _clamp(np.minimum(ta, tb), 0, 1))
+        t_hi = np.where(flat_row, 1.0, _clamp(np.maximum(ta, tb), 0, 1))
         axr, uxr = ax[rb_id], ux[rb_id]
         xa = axr + t_lo * uxr
         xb = axr + t_hi * uxr
-        xlo = np.clip(np.floor(np.minimum(xa, xb) - rr), 0, w).astype(np.intp)
-        xhi = np.clip(np.ceil(np.maximum(xa, xb) + rr) + 1, 0, w).astype(np.intp)
+        xlo = _clamp(np.floor(np.minimum(xa, xb) - rr), 0, w).astype(np.intp)
+        xhi = _clamp(np.ceil(np.maximum(xa, xb) + rr) + 1, 0, w).astype(np.intp)
         span = np.maximum(xhi - xlo, 0)
         total = int(span.sum())
         if not total:
@@ -701,7 +710,7 @@ class Scene:
         dx = px.astype(np.float32) - g_ax
         dy = py.astype(np.float32) - g_ay
         t = (dx * uxs + dy * uys) * g_inv
-        np.clip(t, 0, 1, out=t)
+        _clamp(t, 0, 1, out=t)
         ex = dx - t * uxs
         ey = dy - t * uys
         r = g_ra + t * g_dr
@@ -710,17 +719,20 @@ class Scene:
         ny = ey * inv_r
         rho2 = nx * nx + ny * ny
         cov = r * (1.0 - np.sqrt(rho2)) + 0.5
-        np.clip(cov, 0, 1, out=cov)
+        _clamp(cov, 0, 1, out=cov)
         sel = np.flatnonzero(cov > 0)
         if not len(sel):
             return
         nx, ny, rho2, cov, t = nx[sel], ny[sel], rho2[sel], cov[sel], t[sel]
         bsel = bid[sel]
         pix = py[sel] * w + px[sel]
-        nz = np.sqrt(np.clip(1.0 - rho2, 0, 1))
+        nz = np.sqrt(_clamp(1.0 - rho2, 0, 1))
         zpix = g_za[sel] + t * g_dz[sel] - g_rw[sel] * nz
         # Opaque cores: per-pixel z-buffer; fringes: kept where no nearer core hides them.
-        zf = self._zflat
+        zf = getattr(self._local, "zbuf", None)
+        if zf is None:
+            zf = np.full(self.width * self.height, np.inf, np.float32)
+            self._local.zbuf = zf
         core = cov >= 0.999
         cpix = pix[core]
         np.minimum.at(zf, cpix, zpix[core])
@@ -732,9 +744,9 @@ class Scene:
         # Lighting: Lambert + Blinn specular + rim darkening.
         L, H = self._light, self._half
         lam = nx * L[0] + ny * L[1] + nz * L[2]
-        np.clip(lam, 0, 1, out=lam)
+        _clamp(lam, 0, 1, out=lam)
         hh = nx * H[0] + ny * H[1] + nz * H[2]
-        np.clip(hh, 0, 1, out=hh)
+        _clamp(hh, 0, 1, out=hh)
         hh *= hh
         hh *= hh
         hh *= hh
@@ -743,7 +755,7 @@ class Scene:
         col = np.take(self._b_col, bsel, axis=0)
         col *= shade[:, None]
         col += (110.0 * hh + 0.5)[:, None]
-        np.clip(col, 0, 255, out=col)
+        _clamp(col, 0, 255, out=col)
         col8 = col.astype(np.uint8)
         # Pixels as 3-byte items: one fancy index moves a whole RGB triple.
         flat = out.reshape(-1).view(_RGB)
@@ -766,7 +778,7 @@ class Scene:
             on = _DOWNBEAT_ON if down else _BEAT_ON
             r = self._ind_r0 + self._ind_grow * p
             d = self._ind_d
-            disc = np.clip(r - d + 0.5, 0, 1)[..., None]
+            disc = _clamp(r - d + 0.5, 0, 1)[..., None]
             glow = (0.7 * p * np.exp(-(((d - r) / (0.35 * r)) ** 2)) * (d > r - 1))[..., None]
             col = _BEAT_OFF + (on - _BEAT_OFF) * p
             # disc over the frame, then the glow over that.
