@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import CMU, require_path, require_tool
+from conftest import CMU, MOCAP, require_path, require_tool
 
 from dancegraph.audio.io import save_audio
 from dancegraph.errors import InputError, OutputExistsError, ToolMissingError
@@ -361,3 +361,17 @@ def test_motion_far_above_the_floor_is_put_on_it():
     shirt = (frame[..., 0] > 140) & (frame[..., 1] < 110) & (frame[..., 2] < 110)
     assert shirt.sum() > 150
     assert Scene(motion, SIZE, []).floor_shift == 0.0
+
+
+def test_bone_styles_on_daz_bvh_skeleton():
+    bvh = require_path(MOCAP / "bvh" / "cmu_60_10_daz.bvh")
+    from dancegraph.motion.io import load_motion
+
+    sk = load_motion(bvh, fps=60)[:1].skeleton
+    styles = bone_styles(sk)
+    pairs = {(sk.names[s.parent], sk.names[s.child]): s for s in styles}
+    heads = [s for s in styles if s.shrink > 0]
+    assert len(heads) == 1 and sk.names[heads[0].parent] == "head"  # eyes folded in
+    assert not any("Eye" in sk.names[s.parent] for s in styles)
+    assert pairs[("chest", "neck")].radius > pairs[("lThigh", "lShin")].radius  # torso
+    assert pairs[("neck", "head")].radius < pairs[("chest", "neck")].radius / 2

@@ -180,6 +180,22 @@ def bone_styles(skeleton: Skeleton) -> list[BoneStyle]:
             merged[j] = far
             skip.update(descendants[j])
 
+    # The head: the highest spine joint whose whole subtree (eyes, a head-top end
+    # site...) stays within 0.085 of the height; drawn as one near-sphere from it to
+    # its farthest descendant.
+    head = int(parents[top]) if parents[top] >= 0 else top
+    while parents[head] > 0:
+        up = int(parents[head])
+        ext = np.linalg.norm(rest[descendants[up]] - rest[up], axis=1).max()
+        if ext > 0.085 * height:
+            break
+        head = up
+    head_far = top
+    if descendants[head]:
+        ext = np.linalg.norm(rest[descendants[head]] - rest[head], axis=1)
+        head_far = descendants[head][int(np.argmax(ext))]
+        skip.update(descendants[head])
+
     pairs: list[tuple[int, int]] = []
     for j0 in range(1, n):
         if j0 in skip:
@@ -187,16 +203,19 @@ def bone_styles(skeleton: Skeleton) -> list[BoneStyle]:
         pairs.append((int(parents[j0]), j0))
         if j0 in merged:
             pairs.append((j0, merged[j0]))
+        if j0 == head and head_far != head:
+            pairs.append((head, head_far))
 
     styles: list[BoneStyle] = []
     for p, j in pairs:
         length = float(np.linalg.norm(rest[j] - rest[p]))
         if length < 1e-3 * height:
             continue
+        if p == head and j == head_far:
+            styles.append(BoneStyle(p, j, 0.092 * s, _SKIN, shrink=0.42))
+            continue
         if j in spine_set:
-            if j == top:
-                styles.append(BoneStyle(p, j, 0.092 * s, _SKIN, shrink=0.42))
-            elif rel_y[j] > 0.86:
+            if rel_y[p] > 0.8:
                 styles.append(BoneStyle(p, j, 0.05 * s, _SKIN))
             else:
                 styles.append(BoneStyle(p, j, 0.115 * s, _SHIRT))
