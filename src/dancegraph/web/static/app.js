@@ -62,6 +62,9 @@ async function selectSong(id) {
   if (!song) return;
   state.song = song;
   state.sel = null;
+  clearDance(); // a dance belongs to its song
+  state.files = null;
+  $('downloads').innerHTML = '';
   state.analysis = null;
   updateSelection();
   audio.src = `/api/songs/${id}/audio`;
@@ -325,11 +328,7 @@ function loadBVH(text) {
   const result = new BVHLoader().parse(text);
   const bones = result.skeleton.bones;
   const root = bones[0];
-  // dispose of the previous dance
-  if (state.dance) {
-    figure.remove(state.dance.root);
-    for (const m of state.dance.meshes) scene.remove(m.mesh, m.joint);
-  }
+  clearDance();
   figure.scale.setScalar(1);
   figure.add(root);
   figure.updateMatrixWorld(true);
@@ -372,6 +371,15 @@ function loadBVH(text) {
   };
   state.frame = -1;
   poseAt(0);
+}
+
+function clearDance() {
+  if (!state.dance) return;
+  figure.remove(state.dance.root);
+  for (const m of state.dance.meshes) scene.remove(m.mesh, m.joint);
+  state.dance = null;
+  state.frame = -1;
+  $('hud').textContent = '';
 }
 
 function poseAt(t) {
