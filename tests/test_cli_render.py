@@ -109,3 +109,14 @@ def test_render_command_tracks_beats_without_report(inputs):
                             "stream=codec_type", "-of", "csv=p=0", str(out)],
                            capture_output=True, text=True, check=True).stdout.split()
     assert sorted(probe) == ["audio", "video"]
+
+
+def test_render_command_motion_fps_override(inputs):
+    require_tool("ffmpeg")
+    out = inputs["dir"] / "half.mp4"
+    # The BVH holds 2 s at 60 fps; read as 30 fps it lasts 4 s.
+    code = main(["render", str(inputs["bvh"]), "--music", str(inputs["song"]), "-o", str(out),
+                 "--report", str(inputs["report"]), "--size", "128x96", "--motion-fps", "30"])
+    assert code == 0
+    v = [s for s in ffprobe(out)["streams"] if s["codec_type"] == "video"][0]
+    assert int(v["nb_read_frames"]) == 120

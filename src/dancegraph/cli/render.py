@@ -28,6 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--size", default="1280x720", type=_parse_size,
                    help="WIDTHxHEIGHT in pixels, even numbers (default 1280x720)")
     p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--motion-fps", type=float, default=None,
+                   help="frame rate of the motion file, overriding a BVH header (or the "
+                        "AMC default of 120)")
     add_force(p)
     p.set_defaults(func=_cmd_render)
 
@@ -79,7 +82,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from ..render.video import render
 
     check_writable(args.output, args.force)
-    motion = load_motion(args.motion)
+    motion = load_motion(args.motion, fps=args.motion_fps)
     beats = report_beats(args.report) if args.report else None
     out = render(motion, args.music, args.output, beats=beats, size=args.size,
                  fps=args.fps, force=args.force)
