@@ -264,6 +264,20 @@ def test_missing_ffmpeg_raises_tool_missing(monkeypatch, tmp_path, song):
     assert not out.exists()
 
 
+def test_ffmpeg_from_the_imageio_ffmpeg_wheel(monkeypatch, tmp_path, song):
+    import types
+
+    system = require_tool("ffmpeg")
+    monkeypatch.delenv("DANCEGRAPH_FFMPEG", raising=False)
+    monkeypatch.setattr(video.shutil, "which", lambda name: None)
+    fake = types.ModuleType("imageio_ffmpeg")
+    fake.get_ffmpeg_exe = lambda: system  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", fake)
+    assert find_ffmpeg() == system
+    out = render(swinging_motion(0.5), song, tmp_path / "wheel.mp4", beats=[], size=(128, 96))
+    assert out.stat().st_size > 1000
+
+
 def test_ffmpeg_from_env_variable(monkeypatch, tmp_path):
     monkeypatch.setenv("DANCEGRAPH_FFMPEG", str(tmp_path / "nope"))
     with pytest.raises(ToolMissingError, match="DANCEGRAPH_FFMPEG"):
