@@ -389,3 +389,13 @@ def test_bone_styles_on_daz_bvh_skeleton():
     assert not any("Eye" in sk.names[s.parent] for s in styles)
     assert pairs[("chest", "neck")].radius > pairs[("lThigh", "lShin")].radius  # torso
     assert pairs[("neck", "head")].radius < pairs[("chest", "neck")].radius / 2
+
+
+def test_unsorted_beats_keep_their_strength():
+    motion = swinging_motion(seconds=2.0, fps=30)
+    scene = Scene(motion, SIZE, [1.5, 0.5, float("nan"), 1.0], strength=[0.0, 1.0, 1.0, 0.5])
+    assert scene.beats.tolist() == [0.5, 1.0, 1.5]
+    assert scene.strength.tolist() == [1.0, 0.5, 0.0]
+    # Weaker beats pulse less, but every beat pulses.
+    p = scene.pulse
+    assert p[15] > p[30] > p[45] > p[44]

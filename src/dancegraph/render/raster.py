@@ -309,7 +309,7 @@ class Scene:
         self.sin_phi, self.cos_phi = float(np.sin(phi)), float(np.cos(phi))
         dist = 1.12 * sk_height / np.tan(np.radians(self.fov_deg) / 2)
         look_y = 0.52 * sk_height
-        cam = np.stack([tx, look_y + dist * self.sin_phi + 0 * tx,
+        cam = np.stack([tx, np.full_like(tx, look_y + dist * self.sin_phi),
                         tz + dist * self.cos_phi], axis=1)
         self.cam = cam  # [F, 3]
         self.cx, self.cy = (w - 1) / 2, (h - 1) / 2
@@ -333,12 +333,15 @@ class Scene:
         self._build_background()
 
         # -- beats.
-        self.beats = np.sort(np.asarray(beats, dtype=np.float64).ravel())
+        times = np.asarray(beats, dtype=np.float64).ravel()
+        st = np.ones(len(times)) if strength is None else np.asarray(strength, np.float64).ravel()
+        if st.shape != times.shape:
+            st = np.ones(len(times))
+        keep = np.isfinite(times)
+        order = np.argsort(times[keep], kind="stable")
+        self.beats = times[keep][order]
+        self.strength = _clamp(np.nan_to_num(st[keep][order], nan=1.0), 0.0, 1.0)
         self.downbeats = np.asarray(downbeats if downbeats is not None else [], np.float64)
-        st = np.ones(len(self.beats)) if strength is None else np.asarray(strength, np.float64)
-        if st.shape != self.beats.shape:
-            st = np.ones(len(self.beats))
-        self.strength = _clamp(st, 0.0, 1.0)
         t = np.arange(self.n_frames) / self.fps
         self.pulse, self.since_beat, self.is_down = self._pulses(t)
         self._build_indicator()
