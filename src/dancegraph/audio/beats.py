@@ -294,8 +294,13 @@ def _level_contrast(env: np.ndarray, beat_frames: np.ndarray, fps: float
     w = max(1, int(round(0.04 * fps)))
     bf = np.clip(np.asarray(beat_frames, dtype=int), 0, n - 1)
 
+    from scipy.ndimage import maximum_filter1d
+
+    env_max = maximum_filter1d(np.asarray(env, dtype=np.float64), size=2 * w + 1,
+                               mode="nearest")
+
     def peak(fr: np.ndarray) -> float:
-        return float(sum(env[max(0, f - w):min(n, f + w + 1)].max() for f in fr))
+        return float(env_max[np.clip(fr, 0, n - 1)].sum())
 
     def contrast(on: float, off: float) -> float:
         return float(np.clip(1.0 - off / on, 0.0, 1.0)) if on > 0 else 0.0
@@ -309,6 +314,14 @@ def _level_contrast(env: np.ndarray, beat_frames: np.ndarray, fps: float
     c_half = contrast(max(even, odd), min(even, odd))
     return c_half, contrast(on, mid * len(bf) / max(len(mids), 1)), \
         contrast(on + mid, qu * (len(bf) + len(mids)) / max(len(quarters), 1))
+
+
+def _segment_means(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Mean of rows ``edges[k] : max(edges[k] + 1, edges[k + 1])`` of ``x`` for each k."""
+    c = np.concatenate([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0, dtype=np.float64)])
+    a = np.clip(edges[:-1], 0, len(x) - 1)
+    b = np.clip(np.maximum(edges[1:], a + 1), 1, len(x))
+    return (c[b] - c[a]) / (b - a)[:, None]
 
 
 def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
@@ -360,7 +373,9 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     bf = np.clip(np.round(beat_times * fps).astype(int), 0, nf - 1)
     low = flux[:, centres < _LOW_SPLIT_HZ].sum(axis=1)
     w = 2
-    low_acc = np.array([low[max(0, b - w):b + w + 1].max() for b in bf])
+    from scipy.ndimage import maximum_filter1d
+
+    low_acc = maximum_filter1d(low, size=2 * w + 1, mode="nearest")[bf]
     if chroma is None:
         sel = (centres >= 60) & (centres < _HIGH_SPLIT_HZ)
         pc = np.round(12 * np.log2(centres[sel] / 440.0)).astype(int) % 12
@@ -370,8 +385,7 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     cg, cfps = chroma
     cb = np.clip(np.round(beat_times * cfps).astype(int), 0, len(cg) - 1)
     edges = np.append(cb, len(cg))
-    seg = np.array([cg[a:max(a + 1, b)].mean(axis=0) for a, b in
-                    zip(edges[:-1], edges[1:], strict=True)])
+    seg = _segment_means(cg, edges)
     seg = seg - seg.mean(axis=1, keepdims=True)
     norm = np.linalg.norm(seg, axis=1) + 1e-9
     cos = np.sum(seg[1:] * seg[:-1], axis=1) / (norm[1:] * norm[:-1])

@@ -168,6 +168,11 @@ def chromagram(samples: np.ndarray, sr: int, *, window_s: float = 0.186,
         Frames per second.
     """
     y, rate = _prepare(samples, sr)
+    q = max(1, int(rate // (4 * fmax)))            # keep > 2 x fmax after decimation
+    if q > 1:
+        n = (len(y) // q) * q
+        y = y[:n].reshape(-1, q).mean(axis=1)
+        rate = rate / q
     n_fft = 1 << int(np.round(np.log2(window_s * rate)))
     hop = n_fft // 4
     mag = _stft_mag(y, n_fft, hop)

@@ -206,20 +206,22 @@ def viterbi_beats(activation: np.ndarray, fps: float, *, min_bpm: float = 55.0,
     t_all = np.arange(T)
     init = -np.log(S) + Cn[t_all][:, None] + lb[:, None]
     init = np.where(t_all[:, None] < iv[None, :], init, neg)
+    # O[t, i]: observation score of frames s+1 .. t-1 of a beat of tempo i that started
+    # at s = t - L_i (beat region s+1 .. s+region-1, the rest outside); -inf if s < 0
+    sfull = t_all[:, None] - iv[None, :]
+    ok = sfull >= 0
+    sc = np.where(ok, sfull, 0)
+    O = (Cn[t_all][:, None] - Cn[sc + 1]) + (Cd[sc + region[None, :]] - Cd[sc + 1])
+    O = np.where(ok, O, neg)
+    flat_idx = sc * n_t + np.arange(n_t)[None, :]
+    Bf = B.reshape(-1)
     Lmin = int(iv.min())
     for t0 in range(0, T, Lmin):
         t1 = min(T, t0 + Lmin)
-        tt = np.arange(t0, t1)
-        s = tt[:, None] - iv[None, :]                     # previous beat start [nb, n_t]
-        ok = s >= 0
-        sc = np.where(ok, s, 0)
-        # frames s+1 .. t-1: beat region s+1 .. s+region-1, the rest outside
-        o = (Cn[tt][:, None] - Cn[sc + 1]) + (Cd[np.minimum(sc + region[None, :], tt[:, None])]
-                                             - Cd[sc + 1])
-        prev = np.where(ok, B[sc, np.arange(n_t)[None, :]] + o, neg)     # [nb, n_t(i)]
+        prev = Bf[flat_idx[t0:t1]] + O[t0:t1]                               # [nb, i]
         cand = prev[:, :, None] + logA[None, :, :]                          # [nb, i, j]
-        arg = np.argmax(cand, axis=1)                                       # [nb, j]
-        best = np.take_along_axis(cand, arg[:, None, :], axis=1)[:, 0, :] + lb[tt][:, None]
+        arg = cand.argmax(axis=1)                                           # [nb, j]
+        best = cand.max(axis=1) + lb[t0:t1, None]
         ini = init[t0:t1]
         use_init = ini >= best
         B[t0:t1] = np.where(use_init, ini, best)

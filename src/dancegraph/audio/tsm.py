@@ -123,7 +123,7 @@ def _check_rate(rate: float, what: str = "rate") -> float:
 def _params(sr: int, frame_length: int | None, overlap: float,
             tolerance: int | None) -> tuple[int, int, int]:
     if frame_length is None:
-        frame_length = int(round(FRAME_LENGTH_44K * sr / 44100 / 2)) * 2
+        frame_length = max(16, int(round(FRAME_LENGTH_44K * sr / 44100 / 2)) * 2)
     if tolerance is None:
         tolerance = int(round(TOLERANCE_44K * sr / 44100))
     frame_length = int(frame_length)
