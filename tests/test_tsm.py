@@ -28,7 +28,7 @@ def f0_of(y: np.ndarray, sr: int, lo: float, hi: float) -> float:
     return float(freqs[i] + 0.5 * (a - c) / (a - 2 * b + c) * (freqs[1] - freqs[0]))
 
 
-@pytest.mark.parametrize("sr", [8000, 22050, 44100, 48000])
+@pytest.mark.parametrize("sr", [100, 8000, 22050, 44100, 48000])
 @pytest.mark.parametrize("rate", [0.25, 0.8, 1.0, 1.25, 1 / 3, 4.0])
 def test_length_is_exact(sr, rate):
     rng = np.random.default_rng(1)
