@@ -194,6 +194,8 @@ def test_bad_samples_raise_input_error():
         detect_beats(np.zeros(SR * 3), SR, method="nope")
     with pytest.raises(InputError, match="parameter"):
         detect_beats(click_track(120, 4)[0], SR, no_such_param=1)
+    with pytest.raises(InputError, match="cutoff"):
+        detect_beats(click_track(120, 4)[0], SR, method="paper", cutoff_hz=20000)
 
 
 def test_onset_envelope_peaks_at_the_kicks():
@@ -275,3 +277,32 @@ def test_shared_set_scores():
     assert np.mean(fs) >= 0.86
     assert np.mean(amls) >= 0.90
     assert np.mean(fp) >= 0.25
+
+
+@pytest.mark.parametrize("bpm", [80, 120, 160])
+def test_paper_method_on_kicks(bpm):
+    y, ref = click_track(bpm, 20.0)
+    b = detect_beats(y, SR, method="paper")
+    f, _ = scores(ref, b.times)
+    assert f > 0.95
+    assert b.method == "paper" and len(b.downbeats) == 0
+    assert b.bpm == pytest.approx(bpm, rel=0.05)
+    assert len(b.tempo_curve) == len(b.times) == len(b.strength)
+
+
+def test_paper_volume_and_parameters():
+    from dancegraph.audio.paper import paper_volume
+
+    y, _ = click_track(120, 6.0)
+    t, v = paper_volume(y, SR)
+    # frames of 1024 samples, hop 896 at the 22.05 kHz analysis rate
+    assert len(t) == 1 + (len(y) - 1024) // 896
+    assert t[1] - t[0] == pytest.approx(896 / 22050)
+    # the same signal at 44.1 kHz gives the same frames (fixed analysis rate)
+    from dancegraph.audio.io import resample_audio
+
+    t2, v2 = paper_volume(resample_audio(y, SR, 44100), 44100)
+    assert len(t2) == len(t) and np.corrcoef(v, v2)[0, 1] > 0.99
+    # a lower cutoff removes the kick's upper partials: less energy
+    _, v_low = paper_volume(y, SR, cutoff_hz=40.0)
+    assert np.max(v_low) < np.max(v) - 1.0

@@ -146,7 +146,9 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
 
             return paper_beats(y, int(sr), **params)  # type: ignore[arg-type]
         return default_beats(y, int(sr), **params)  # type: ignore[arg-type]
-    except TypeError as exc:
+    except InputError:
+        raise
+    except (TypeError, ValueError) as exc:
         raise InputError(f"bad parameter for method {method!r}: {exc}") from None
 
 
