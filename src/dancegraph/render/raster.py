@@ -651,8 +651,33 @@ class Scene:
         self._light = light / np.linalg.norm(light)
         half = self._light + np.array([0, 0, 1], np.float32)
         self._half = half / np.linalg.norm(half)
+        self._build_lut()
         self._local = threading.local()  # per-thread scratch z-buffer
         self._shadow_styles = [s for s in st if s.shadow]
+
+    _lut_n = 64  # normal quantisation per axis for the shading table
+
+    def _build_lut(self) -> None:
+        """Shaded colour of every bone for a grid of screen-space normals.
+
+        Lambert + Blinn specular + rim darkening, light from the upper left front.
+        Stored as packed 3-byte RGB items, ``[bone * n * n + iy * n + ix]``.
+        """
+        q = self._lut_n
+        c = (np.arange(q, dtype=np.float32) + 0.5) / (q / 2) - 1.0
+        nx, ny = np.meshgrid(c, c)  # [iy, ix]
+        r = np.sqrt(nx * nx + ny * ny)
+        scale = np.where(r > 1, 1 / np.maximum(r, 1e-6), 1.0)
+        nx, ny = nx * scale, ny * scale
+        nz = np.sqrt(np.clip(1 - nx * nx - ny * ny, 0, 1))
+        L, H = self._light, self._half
+        lam = np.clip(nx * L[0] + ny * L[1] + nz * L[2], 0, 1)
+        spec = np.clip(nx * H[0] + ny * H[1] + nz * H[2], 0, 1) ** 16
+        shade = (0.30 + 0.78 * lam) * (0.55 + 0.45 * nz)
+        col = shade[None, ..., None] * self._b_col[:, None, None, :] + (110.0 * spec)[
+            None, ..., None]
+        lut = (np.clip(col, 0, 255) + 0.5).astype(np.uint8).reshape(-1, 3)
+        self._lut = np.ascontiguousarray(lut).view(_RGB).ravel()
 
     def _draw_figure(self, out: np.ndarray, i: int) -> None:
         """All capsules in one vectorised pass over the union of their bounding boxes.
@@ -761,33 +786,26 @@ class Scene:
         keep = zpix <= zf[pix]
         keep &= core | (zpix < zf[pix])
         idx = np.flatnonzero(keep)
-        nx, ny, nz, cov, bsel, pix = nx[idx], ny[idx], nz[idx], cov[idx], bsel[idx], pix[idx]
+        nx, ny, cov, bsel, pix = nx[idx], ny[idx], cov[idx], bsel[idx], pix[idx]
         core = core[idx]
-        # Lighting: Lambert + Blinn specular + rim darkening.
-        L, H = self._light, self._half
-        lam = nx * L[0] + ny * L[1] + nz * L[2]
-        _clamp(lam, 0, 1, out=lam)
-        hh = nx * H[0] + ny * H[1] + nz * H[2]
-        _clamp(hh, 0, 1, out=hh)
-        hh *= hh
-        hh *= hh
-        hh *= hh
-        hh *= hh
-        shade = (0.30 + 0.78 * lam) * (0.55 + 0.45 * nz)
-        col = np.take(self._b_col, bsel, axis=0)
-        col *= shade[:, None]
-        col += (110.0 * hh + 0.5)[:, None]
-        _clamp(col, 0, 255, out=col)
-        col8 = col.astype(np.uint8)
+        # Lighting from the per-bone table, indexed by the quantised normal.
+        q = self._lut_n
+        ix = nx * (q / 2) + (q / 2)
+        iy = ny * (q / 2) + (q / 2)
+        _clamp(ix, 0, q - 1, out=ix)
+        _clamp(iy, 0, q - 1, out=iy)
+        lut_idx = bsel * (q * q) + iy.astype(np.intp) * q + ix.astype(np.intp)
+        col8 = self._lut[lut_idx]  # packed RGB items
         # Pixels as 3-byte items: one fancy index moves a whole RGB triple.
         flat = out.reshape(-1).view(_RGB)
-        flat[pix[core]] = col8[core].view(_RGB).ravel()
+        flat[pix[core]] = col8[core]
         # Fringes are blended after the cores, over whatever is now behind them.
         fr = ~core
         a = cov[fr][:, None]
         fpix = pix[fr]
         behind = flat[fpix].view(np.uint8).reshape(-1, 3)
-        mixed = (behind * (1 - a) + col[fr] * a).astype(np.uint8)
+        front = col8[fr].view(np.uint8).reshape(-1, 3)
+        mixed = (behind * (1 - a) + front * a + 0.5).astype(np.uint8)
         flat[fpix] = mixed.view(_RGB).ravel()
         zf[cpix] = np.inf
 
