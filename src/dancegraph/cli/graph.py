@@ -119,7 +119,7 @@ def cmd_walk(args: argparse.Namespace) -> int:
         raise InputError(f"--seconds must be positive, got {args.seconds}")
     check_writable(args.output, args.force)
     graph = MotionGraph.load(args.graph)
-    n = int(round(args.seconds * graph.fps))
+    n = max(1, int(round(args.seconds * graph.fps)))
     path = random_walk(graph, n, np.random.default_rng(args.seed))
     motion = assemble(graph, path)[:n]
     save_bvh(motion, args.output, force=args.force)
