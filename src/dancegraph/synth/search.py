@@ -284,8 +284,10 @@ class _Tables:
             es = [int(e) for e in np.asarray(graph.successors(i))]
             self.succ.append([(int(dst[e]), e) for e in es])
         self.edge_of: dict[tuple[int, int], int] = {}
+        self.pred: list[list[tuple[int, int]]] = [[] for _ in range(self.n)]
         for e in range(len(src)):
             self.edge_of.setdefault((int(src[e]), int(dst[e])), e)
+            self.pred[int(dst[e])].append((int(src[e]), e))
         regular = [f for f, t in zip(self.frames, self.trans, strict=True) if not t] or self.frames
         self.median_regular = float(np.median(regular)) / self.fps
         self.min_frames = min(self.frames)
@@ -540,6 +542,35 @@ def _misalignment(chain: tuple, frames: list, minima: list, sec_per_frame: float
     return pen
 
 
+def _lead_in(tab: _Tables, first: int, length: float, sigma_max: float, bias: float,
+             u: _Uniforms) -> tuple | None:
+    """The calm start: one or two tiny actions leading into segment ``first``.
+
+    Searched backwards along the edges into ``first`` (its natural predecessor in
+    its clip among them), so the start does not constrain the dance; the chain must
+    play at σ in ``[1, sigma_max]`` over ``length`` seconds (never faster than
+    captured). Chains are ranked by ``|log σ|`` and drawn rank-biased. None when
+    nothing fits: the first pose is then held.
+    """
+    target = length * tab.fps
+    lo, hi = target / sigma_max, target
+    cands = []
+    for p2, _e2 in tab.pred[first]:
+        if tab.big[p2]:
+            continue
+        n2 = tab.frames[p2]
+        if lo <= n2 <= hi:
+            cands.append((abs(math.log(target / n2)), ((p2, -1),)))
+        for p1, e1 in tab.pred[p2]:
+            n = n2 + tab.frames[p1]
+            if not tab.big[p1] and lo <= n <= hi:
+                cands.append((abs(math.log(target / n)), ((p1, -1), (p2, e1))))
+    if not cands:
+        return None
+    cands.sort(key=lambda c: (c[0], c[1]))
+    return _rank_biased(cands, 1, bias, u)[0][1]
+
+
 def _select(cands: list, beams: list[_Beam], n_keep: int, window: int) -> list[_Beam]:
     """The ``n_keep`` cheapest candidates, at most half of them from one parent."""
     cands.sort(key=lambda x: x[0])
@@ -623,15 +654,7 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
             f"sigma_min={smin} they need {min(s.length for s in sets) / smin:.2f} s of motion, "
             f"but the shortest segment lasts {tab.min_frames / tab.fps:.2f} s")
     beams = [_Beam(0.0, -1, None, ())]
-    lead = None
     prev: tuple[list, list[_Beam]] | None = None
-    if lead_in >= p["lead_min"]:
-        cands = _fill(tab, beams, lead_in, 1.0, p["lead_sigma_max"], 0.0, p, u, tiny_only=True,
-                      starts=tab.tiny_starts, w_sigma=0.02)
-        if cands:
-            prev = (cands, beams)
-            beams = _select(cands, beams, p["beam"], p["repeat_window"])
-            lead = True
     for i, s in enumerate(sets):
         starts = tab.all_starts if beams[0].last < 0 else None
         rel = tuple(float(t) - s.t0 for t in beat_times[s.start:s.stop + 1])
@@ -681,8 +704,12 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
         node, chain = node
         chains.append(chain)
     chains.reverse()
-    if lead:
-        lead = chains.pop(0)
+    lead = None
+    if lead_in >= p["lead_min"] and chains:
+        lead = _lead_in(tab, chains[0][0][0], lead_in, p["lead_sigma_max"], p["rank_bias"], u)
+        if lead:
+            first = chains[0][0][0]
+            chains[0] = ((first, tab.edge_of[(lead[-1][0], first)]),) + chains[0][1:]
     if settle:
         settle = chains.pop()
     return chains, lead, settle
