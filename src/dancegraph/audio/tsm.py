@@ -202,9 +202,10 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
         dchans = [np.ascontiguousarray(xd[:, c]) for c in range(n_ch)]
         Nd = max(1, N // D)
         csd = _cumulative_energy(xd)
+        inv_d = (1.0 / np.sqrt(csd[Nd:] - csd[:-Nd] + 1e-10 * Nd * n_ch)).astype(np.float32)
     else:
-        dchans, Nd, csd = chans, N, cs
-    epsd = 1e-10 * Nd * n_ch
+        dchans, Nd = chans, N
+        inv_d = (1.0 / np.sqrt(cs[N:] - cs[:-N] + eps)).astype(np.float32)
     sqrt = np.sqrt
 
     # Gentle preference for the nominal position (ties, e.g. the periods of a steady
@@ -240,8 +241,8 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
                 corr = correlate(dch0[qlo:qhi + Nd], dch0[ct:ct + Nd])
                 for c in rest:
                     corr += correlate(dchans[c][qlo:qhi + Nd], dchans[c][ct:ct + Nd])
-                corr /= sqrt((csd[qlo + Nd:qhi + 1 + Nd] - csd[qlo:qhi + 1] + epsd)
-                             * (csd[ct + Nd] - csd[ct] + epsd))
+                corr *= inv_d[qlo:qhi + 1]
+                corr *= inv_d[ct]
                 corr -= penalty[:corr.size]
                 guess = (qlo + int(corr.argmax())) * D + phase
                 plo, phi = max(lo, guess - D), min(hi, guess + D)
@@ -260,11 +261,11 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
     window = (0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(N) / N)).astype(x.dtype)
     buf = np.zeros((n_frames * H + N + H, n_ch), dtype=x.dtype)
     wsum = np.zeros(n_frames * H + N + H, dtype=np.float64)
-    idx = np.arange(N)
     positions = np.asarray(positions, dtype=np.int64)
+    views = np.lib.stride_tricks.sliding_window_view(xp, N, axis=0)   # [len, C, N]
     for b0 in range(0, n_frames, _BLOCK):
         b1 = min(n_frames, b0 + _BLOCK)
-        frames = xp[positions[b0:b1, None] + idx] * window[:, None]   # [B, N, C]
+        frames = (views[positions[b0:b1]] * window).transpose(0, 2, 1)  # [B, N, C]
         for m in range(0, N, H):
             w = min(H, N - m)
             s = b0 * H + m
@@ -279,12 +280,12 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
 
 def _cumulative_energy(x: np.ndarray) -> np.ndarray:
     """``cs[i] = sum(x[:i] ** 2)`` over all channels (float64, length ``len(x) + 1``)."""
-    sq = np.square(x[:, 0])
+    sq = np.square(x[:, 0], dtype=np.float64)
     for c in range(1, x.shape[1]):
-        sq += np.square(x[:, c])
+        sq += np.square(x[:, c], dtype=np.float64)
     cs = np.empty(sq.size + 1)
     cs[0] = 0.0
-    np.cumsum(sq, dtype=np.float64, out=cs[1:])
+    np.cumsum(sq, out=cs[1:])
     return cs
 
 
@@ -295,7 +296,11 @@ def _decimate(x: np.ndarray, d: int) -> np.ndarray:
     candidates are both taken from the decimated signal.
     """
     m = x.shape[0] // d
-    b = x[:m * d].reshape(m, d, x.shape[1]).mean(axis=1)
+    v = x[:m * d]
+    b = v[0::d].copy()
+    for i in range(1, d):
+        b += v[i::d]
+    b *= 1.0 / d
     out = 0.5 * b
     out[1:] += 0.25 * b[:-1]
     out[:-1] += 0.25 * b[1:]
