@@ -147,6 +147,15 @@ class MotionGraph:
     """A built motion graph (see the module docstring for the semantics).
 
     Use :func:`build_graph` to make one and :meth:`load` to read a saved one.
+
+    ``stats`` holds, among others: ``jerk_p95`` / ``jerk_p50`` (percentiles of the
+    library's joint jerk at graph fps, m/s³, end sites excluded), ``energy_threshold``
+    (m/s, the big/tiny cut), ``segment_energy`` (array, per segment, m/s),
+    ``distance_threshold`` (m², the transition cut), ``scc_fraction`` (regular-segment
+    frames kept by the pruning / all segmented frames), ``library_fraction`` (kept /
+    all clip frames at graph fps, the clips' ends and unsegmentable tails included),
+    ``transitions_before_pruning``, ``transitions_rejected_jumpy``, ``build_seconds``
+    and the per-stage times.
     """
 
     fps: float
