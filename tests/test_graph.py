@@ -200,15 +200,18 @@ def test_save_load_round_trip(graph: MotionGraph, tmp_path):
 
 def test_cache_second_build_is_a_lookup(clips, monkeypatch):
     g1 = build_graph(clips[:2], threshold_percentile=10.0)
-    calls = []
-    monkeypatch.setattr(build_mod, "_build", lambda *a, **k: calls.append(1))
-    g2 = build_graph(clips[:2], threshold_percentile=10.0)
-    assert not calls and g2.segments == g1.segments
+    def rebuilt(*args, **kwargs):
+        raise RuntimeError("rebuilt")
+
+    monkeypatch.setattr(build_mod, "_build", rebuilt)
+    g2 = build_graph(clips[:2], threshold_percentile=10.0)     # no rebuild: from the cache
+    assert g2.segments == g1.segments
     assert g2.stats["build_seconds"] == g1.stats["build_seconds"]
     # other parameters or other data: a new build
-    with pytest.raises(AttributeError):
+    with pytest.raises(RuntimeError, match="rebuilt"):
         build_graph(clips[:2], threshold_percentile=11.0)
-    assert calls
+    with pytest.raises(RuntimeError, match="rebuilt"):
+        build_graph(clips[1:3], threshold_percentile=10.0)
     with pytest.raises(TypeError):
         build_graph(clips[:2], no_such_param=1)
 
