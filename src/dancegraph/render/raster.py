@@ -542,7 +542,7 @@ class Scene:
         pulse = float(self.pulse[i])
         since = float(self.since_beat[i])
         ring_r = 0.0
-        ring_on = pulse > 0.08 and np.isfinite(since)
+        ring_on = pulse > 0.15 and np.isfinite(since)
         centre = pos[0, [0, 2]]
         if ring_on:
             ring_r = 0.3 * self.sk_height + 0.3 * self.sk_height * min(since / 0.4, 1.0)
@@ -562,7 +562,7 @@ class Scene:
         yc = ry * self.cos_phi - rz * self.sin_phi
         us = self.cx + self.f * rx / zc
         vs = self.cy - self.f * yc / zc
-        step = int(_clamp(self.width // 110, 3, 8))
+        step = int(_clamp(self.width // 100, 3, 8))
         x0 = int(max(0, np.floor(us.min())))
         x1 = int(min(self.width, np.ceil(us.max()) + 1))
         y0 = int(max(self.floor_top, np.floor(vs.min())))
