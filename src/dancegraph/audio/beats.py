@@ -2,15 +2,23 @@
 
 ``detect_beats(samples, sr, method="default")`` runs
 
-1. :func:`~dancegraph.audio.onset.onset_envelope` — multi-band log spectral flux with
-   low-frequency emphasis (about 100 frames per second);
-2. :func:`~dancegraph.audio.tempo.estimate_tempo` — comb-filtered autocorrelation with
-   a log-normal tempo prior, which picks the metrical level;
-3. :func:`~dancegraph.audio.tempo.viterbi_beats` — exact Viterbi decoding of an HMM
-   over beat phase and tempo (Krebs et al. 2015) restricted to a band around the
-   estimated tempo, so the beats follow tempo changes but keep the chosen level;
+1. :mod:`~dancegraph.audio.onset` — multi-band log-compressed spectral flux with
+   low-frequency emphasis, 50 frames per second (the public
+   :func:`~dancegraph.audio.onset.onset_envelope`), scaled to a (0, 1) activation;
+2. a first, coarse pass (25 fps) of the beat HMM over the whole tempo range
+   (55–215 bpm) finds the pulse; its metrical level (half, same or double tempo) is
+   chosen by autocorrelation salience times a log-normal tempo prior (120 bpm,
+   0.5 octave), and a level is only allowed where its beats are clearly stronger than
+   the points between them (a click track at 200 bpm stays at 200);
+3. :func:`~dancegraph.audio.tempo.viterbi_beats` — exact Viterbi decoding of the
+   bar-pointer HMM over beat phase and tempo (Krebs, Böck & Widmer 2015, as in madmom's
+   DBN tracker, but on the hand-made onset curve) at 50 fps within ±40 % of that tempo,
+   so the beats follow tempo changes while keeping the chosen level;
 4. downbeats: the bar length (2, 3 or 4 beats) and its phase that maximise the
-   contrast of bar-start accents (low-band onset strength and harmonic change) at beats.
+   contrast of bar-start accents (low-band onset strength and harmonic change of a
+   chromagram) at the beats (:func:`estimate_downbeats`).
+
+No trained model is involved.
 
 ``method="paper"`` runs :func:`~dancegraph.audio.paper.paper_beats`.
 """
@@ -35,7 +43,7 @@ from .onset import onset_envelope  # noqa: E402  (re-exported, public)
 SILENCE_RMS = 3e-4
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Beats:
     """Detected beats of one piece of music.
 
@@ -56,6 +64,8 @@ class Beats:
         ``"default"`` or ``"paper"``.
     meter : int
         Beats per bar used for the downbeats (0 when unknown).
+
+    Instances compare by identity (the fields are arrays).
     """
 
     times: np.ndarray
