@@ -151,6 +151,15 @@ def test_offbeat_hihats_do_not_pull_the_beat_off_the_kick():
     assert f > 0.95 and cmlt > 0.9
 
 
+def test_no_beats_in_leading_and_trailing_silence():
+    y, ref = click_track(120, 15.0)
+    pad = np.zeros(SR * 6, dtype=np.float32)
+    b = detect_beats(np.concatenate([pad, y, pad]), SR)
+    assert b.times[0] > 6.0 and b.times[-1] < 6.0 + 15.0
+    f, _ = scores(ref + 6.0, b.times)
+    assert f > 0.95
+
+
 def test_stereo_and_other_rates_give_the_same_beats():
     y, ref = click_track(120, 12.0, sr=44100)
     b44 = detect_beats(np.stack([y, y], axis=1), 44100)

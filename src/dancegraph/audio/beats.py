@@ -169,6 +169,7 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                   activation_scale: float = 1.0, low_weight: float = 1.5,
                   fps: float = 50.0, tempo_harmonics: int = 1, coarse_pass: bool = True,
                   level_contrast: float = 0.1, tempo_spread: float = 0.0,
+                  silence_db: float = 50.0,
                   downbeats: bool = True) -> Beats:
     """The default tracker (see the module docstring for the steps).
 
@@ -199,6 +200,9 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     tempo_spread : float
         If positive, a soft log-normal preference (this standard deviation in octaves)
         for tempi near the estimate, paid at every beat, on top of the hard band.
+    silence_db : float
+        Beats are dropped before the first and after the last 20 ms block that is
+        within this many dB of the loudest block (and above -70 dBFS).
     transition_lambda, observation_lambda : float
         HMM tempo stiffness and beat-region fraction (see
         :func:`~dancegraph.audio.tempo.viterbi_beats`).
@@ -271,6 +275,10 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                                  transition_lambda=transition_lambda,
                                  observation_lambda=observation_lambda,
                                  tempo_logprior=logprior)
+    # no beats in silence before the music starts or after it ends
+    t_on, t_off = _active_span(samples, sr, silence_db)
+    keep = (frames / fps >= t_on - 0.05) & (frames / fps <= t_off + 0.05)
+    frames, ints = frames[keep], ints[keep]
     times = frames / fps
     if len(times) == 0:
         return _empty("default")
@@ -290,6 +298,23 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     return Beats(times=times.astype(float), bpm=bpm, tempo_curve=curve,
                  downbeats=dbs, strength=strength.astype(float), method="default",
                  meter=meter)
+
+
+def _active_span(samples: np.ndarray, sr: int, silence_db: float) -> tuple[float, float]:
+    """First and last time (s) of a 20 ms block louder than the silence floor."""
+    y = np.asarray(samples, dtype=np.float32)
+    if y.ndim == 2:
+        y = y.mean(axis=1)
+    blk = max(1, int(0.02 * sr))
+    n = (len(y) // blk) * blk
+    if n == 0:
+        return 0.0, len(y) / float(sr)
+    rms = np.sqrt(np.mean(y[:n].reshape(-1, blk).astype(np.float64) ** 2, axis=1))
+    floor = max(SILENCE_RMS, float(rms.max()) * 10.0 ** (-silence_db / 20.0))
+    on = np.nonzero(rms > floor)[0]
+    if len(on) == 0:
+        return 0.0, len(y) / float(sr)
+    return on[0] * blk / float(sr), (on[-1] + 1) * blk / float(sr)
 
 
 def _level_contrast(env: np.ndarray, beat_frames: np.ndarray, fps: float
