@@ -8,12 +8,13 @@ near the floor and slow:
   point of either foot within ``floor_window`` seconds (default ±1 s) of the frame;
   a local floor, rather than one global height, tolerates clips whose floors differ
   by a few centimetres after the graph's alignment;
-* **slow**: its horizontal speed is at most ``speed_tol`` (default 0.6 m/s,
+* **slow**: its horizontal speed is at most ``speed_tol`` (default 0.5 m/s,
   central differences at the motion's fps);
 * runs shorter than ``min_frames`` (default 3 frames) are dropped.
 
 A foot is in contact when its ball or its ankle is. Foot locking pins the
-contact point of each contact run to one floor position (the mean of its
+contact point of each contact run (the ball or the ankle, whichever is down for
+more of the run) to one floor position (the mean of its
 horizontal positions over the run, so the correction stays small), eases that
 correction in and out over ``blend`` seconds (default 0.2 s, smoothstep) beside the
 run, and solves the legs by two-bone IK (hip and knee rotations; the foot keeps its
@@ -44,7 +45,7 @@ __all__ = [
 
 HEIGHT_TOL = 0.05
 """Metres above the local floor within which a foot point can be in contact."""
-SPEED_TOL = 0.6
+SPEED_TOL = 0.5
 """Horizontal speed in m/s below which a foot point near the floor is in contact."""
 
 
@@ -303,8 +304,9 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
         weight = np.zeros(f)
         frames_all = np.arange(f)
         for s, e in runs:
-            # Lock the ball of the foot when it is down at the start of the run, else the ankle.
-            point = toe if (leg.toe >= 0 and contacts[s:e, li, 1].any()) else ankle
+            # Lock the foot point that is down for more of the run (ball or ankle).
+            toe_down = int(contacts[s:e, li, 1].sum()) if leg.toe >= 0 else -1
+            point = toe if toe_down > int(contacts[s:e, li, 0].sum()) else ankle
             lock = point[s:e][:, [0, 2]].mean(axis=0)
             lo, hi = max(0, s - ramp), min(f, e + ramp)
             idx = frames_all[lo:hi]

@@ -84,7 +84,7 @@ DEFAULTS: dict[str, Any] = {
     "frontier": 6,             # partial chains per beam path kept inside a set
     "rank_bias": 0.5,          # P(rank r) ∝ rank_bias ** r
     "repeat_window": 4,        # sets within which a repeated segment is penalised
-    "w_sigma": 1.0,
+    "w_sigma": 2.0,
     "w_repeat": 0.6,
     "w_intensity": 0.5,
     "w_transition": 0.4,
@@ -447,7 +447,11 @@ def _fill(tab: _Tables, beams: list[_Beam], length: float, sig_lo: float, sig_hi
                 elif beam.last >= 0:
                     options = succ[beam.last]
                 else:
-                    options = starts or []
+                    # The dance's first segment: a uniform draw of a few candidates, so
+                    # that different seeds start (and so dance) differently.
+                    pool = starts or []
+                    picks = {int(u() * len(pool)) for _ in range(min(len(pool), 4 * p["beam"]))}
+                    options = [pool[j] for j in sorted(picks)]
                 used = {c[0] for c in chain}
                 comp = []
                 cont = []
