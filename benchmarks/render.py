@@ -141,6 +141,9 @@ def main() -> int:
         est = n / c.max()
         print(f"| {name} | {sz} | {wall:.2f} | {n / wall:.0f} | {c[0]:.2f} + {c[1]:.2f} | "
               f"{est:.0f} | {base_wall / wall:.1f}x | {est / base_est:.1f}x |")
+    print("\nOurs at 640x480, every run: "
+          + ", ".join(f"{n / r[0]:.0f} frames/s ({r[0]:.2f} s)" for r in ours)
+          + "; the table shows the fastest.")
     print("\n*frames / max(renderer CPU s, ffmpeg CPU s): the two processes run in "
           "parallel, so on an otherwise idle 2-core machine the slower one sets the pace.")
     return 0
