@@ -42,6 +42,10 @@ no beam path can fill a set, the search retries exhaustively and then
 backtracks one set. All randomness comes from the ``numpy.random.Generator``
 passed in.
 
+For songs up to ``rerank_max_seconds`` the ``rerank`` cheapest complete paths
+are all warped and the one whose warped motion has the best Beat Align Score
+(FACT + Bailando, against the song's beats) is kept.
+
 After the search, the warp (:mod:`dancegraph.synth.warp`) keeps every set's
 ends on its beats and pins the motion's own kinematic beats inside a set onto
 the set's inner beats when the local playback rate stays within
@@ -101,6 +105,8 @@ DEFAULTS: dict[str, Any] = {
     "anchor_sigma_min": 0.8,   # local playback rates allowed around a pinned beat
     "anchor_sigma_max": 1.25,  # (the set as a whole keeps its σ in [sigma_min, sigma_max])
     "anchor_tolerance": 0.35,  # beat intervals a kinematic beat may move to meet a beat
+    "rerank": 3,               # warp the best N paths, keep the one with the best BAS
+    "rerank_max_seconds": 90.0,  # ... for songs up to this long (longer: the best path only)
 }
 
 
@@ -603,7 +609,7 @@ def _make_beam(parent: _Beam, cost: float, chain: tuple, window: int) -> _Beam:
 
 def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
                 lead_in: float = 0.0, tail: float = 0.0, beat_times: np.ndarray | None = None,
-                **params: Any) -> tuple[list[tuple], tuple | None, tuple | None]:
+                n_paths: int = 1, **params: Any) -> tuple[list[tuple], tuple | None, tuple | None]:
     """Beam search for the chains of segments that fill each beat set.
 
     Parameters
@@ -615,6 +621,8 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
         Seconds before the first beat and after the last beat.
     beat_times : ndarray, optional
         All beat times (s), for the alignment term (default: the sets' ends only).
+    n_paths : int
+        Return the ``n_paths`` cheapest complete paths (a list), not just the best.
     **params
         See :data:`DEFAULTS`.
 
@@ -699,24 +707,26 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
         cands = _fill(tab, beams, tail, 1.0, p["lead_sigma_max"], 0.0, p, u, tiny_only=True,
                       starts=None, w_sigma=0.02)
         if cands:
-            beams = _select(cands, beams, 1, p["repeat_window"])
+            beams = _select(cands, beams, p["beam"], p["repeat_window"])
             settle = True
-    best = min(beams, key=lambda b: b.cost)
-    chains: list[tuple] = []
-    node = best.node
-    while node is not None:
-        node, chain = node
-        chains.append(chain)
-    chains.reverse()
-    lead = None
-    if lead_in >= p["lead_min"] and chains:
-        lead = _lead_in(tab, chains[0][0][0], lead_in, p["lead_sigma_max"], p["rank_bias"], u)
-        if lead:
-            first = chains[0][0][0]
-            chains[0] = ((first, tab.edge_of[(lead[-1][0], first)]),) + chains[0][1:]
-    if settle:
-        settle = chains.pop()
-    return chains, lead, settle
+    out = []
+    for best in sorted(beams, key=lambda b: b.cost)[:max(1, int(n_paths))]:
+        chains: list[tuple] = []
+        node = best.node
+        while node is not None:
+            node, chain = node
+            chains.append(chain)
+        chains.reverse()
+        lead = None
+        if lead_in >= p["lead_min"] and chains:
+            lead = _lead_in(tab, chains[0][0][0], lead_in, p["lead_sigma_max"], p["rank_bias"],
+                            u)
+            if lead:
+                first = chains[0][0][0]
+                chains[0] = ((first, tab.edge_of[(lead[-1][0], first)]),) + chains[0][1:]
+        last = chains.pop() if settle else None
+        out.append((chains, lead, last))
+    return out if n_paths > 1 else out[0]
 
 
 # --------------------------------------------------------------------------- the dance
@@ -801,7 +811,6 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     0.04
     """
     from ..metrics import motion as mm
-    from . import warp
 
     p = {**DEFAULTS, **params}
     times = np.asarray(beats.times, dtype=np.float64)
@@ -836,57 +845,26 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         timings[name] = now - clock[0]
         clock[0] = now
     lead_in, tail = float(times[0]), float(duration - times[-1])
-    chains, lead, settle = search_path(graph, sets, rng=rng, lead_in=lead_in, tail=tail,
-                                       beat_times=times, **p)
-
-    # The played segments and their boundary times.
-    played: list[int] = []
-    edges: list[int] = []
-    bounds: list[float] = []
-    rows: list[dict] = []
-
-    fixed: list[int] = [0]
-
-    def _add(chain: tuple, b: np.ndarray, set_index: int, beat_a: int, beat_b: int) -> None:
-        for k, (d, e) in enumerate(chain):
-            played.append(d)
-            edges.append(e)
-            if not bounds:
-                bounds.append(float(b[0]))
-            bounds.append(float(b[k + 1]))
-            rows.append({"set": set_index, "beat_start": beat_a, "beat_end": beat_b,
-                         "t_start": float(b[k]), "t_end": float(b[k + 1]), "seg": d})
-        fixed.append(len(bounds) - 1)
-
-    if lead:
-        nat = np.cumsum([0] + [tab.frames[d] for d, _ in lead]).astype(float)
-        _add(lead, times[0] * nat / nat[-1], -1, 0, 0)
-    for i, (s, chain) in enumerate(zip(sets, chains, strict=True)):
-        b = (_snap_boundaries(tab, chain, times, s, p["sigma_min"], p["sigma_max"])
-             if p["snap"] else None)
-        if b is None:
-            nat = np.cumsum([0] + [tab.frames[d] for d, _ in chain]).astype(float)
-            b = s.t0 + s.length * nat / nat[-1]
-        _add(chain, b, i, s.start, s.stop)
-    if settle:
-        nat = np.cumsum([0] + [tab.frames[d] for d, _ in settle]).astype(float)
-        _add(settle, times[-1] + tail * nat / nat[-1], -1, len(times) - 1, len(times) - 1)
-
+    n_paths = max(1, int(p["rerank"])) if duration <= p["rerank_max_seconds"] else 1
+    found = search_path(graph, sets, rng=rng, lead_in=lead_in, tail=tail, beat_times=times,
+                        n_paths=n_paths, **p)
+    candidates = found if n_paths > 1 else [found]
     lap("search")
     n_out = max(1, int(round(duration * fps)))
-    source, offsets = warp.assemble_source(graph, played)
-    if p["anchor_beats"]:
-        a_frames, a_times = warp.beat_anchors(source, offsets, np.asarray(bounds),
-                                              np.asarray(fixed), times,
-                                              sigma_min=p["anchor_sigma_min"],
-                                              sigma_max=p["anchor_sigma_max"],
-                                              tolerance=p["anchor_tolerance"])
-        bounds = [float(v) for v in np.interp(offsets, a_frames, a_times)]
-        for k, r in enumerate(rows):
-            r["t_start"], r["t_end"] = bounds[k], bounds[k + 1]
-    else:
-        a_frames, a_times = offsets, np.asarray(bounds)
-    unlocked = warp.time_warp(source, a_frames, a_times, n_out, fps)
+    best = None
+    for cand in candidates:
+        real = _realise(graph, tab, cand, sets, times, tail, n_out, fps, p)
+        if len(candidates) > 1:
+            from ..motion.kinematics import forward_kinematics as fk
+
+            mb = mm.motion_beats(fk(real["unlocked"])[:, ~graph.skeleton.end_sites], fps)
+            score = mm.bas_fact(mb, times) + mm.bas_bailando(mb, times, duration=duration)
+        else:
+            score = 0.0
+        if best is None or score > best[0] + 1e-12:
+            best = (score, real)
+    real = best[1]
+    played, rows, bounds, unlocked = real["played"], real["rows"], real["bounds"], real["unlocked"]
     motion = unlocked
     from ..motion.kinematics import forward_kinematics
     from .footlock import find_legs, foot_lock
@@ -935,6 +913,57 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     }
     lap("baseline")
     return Dance(motion=motion, report=report, path=played, unlocked=unlocked, timings=timings)
+
+
+def _realise(graph, tab: _Tables, cand: tuple, sets: list[BeatSet], times: np.ndarray,
+             tail: float, n_out: int, fps: float, p: dict) -> dict:
+    """Boundary times, anchors and the warped (unlocked) motion of one searched path."""
+    from . import warp
+
+    chains, lead, settle = cand
+    played: list[int] = []
+    bounds: list[float] = []
+    rows: list[dict] = []
+    fixed: list[int] = [0]
+
+    def _add(chain: tuple, b: np.ndarray, set_index: int, beat_a: int, beat_b: int) -> None:
+        for k, (d, _e) in enumerate(chain):
+            played.append(d)
+            if not bounds:
+                bounds.append(float(b[0]))
+            bounds.append(float(b[k + 1]))
+            rows.append({"set": set_index, "beat_start": beat_a, "beat_end": beat_b,
+                         "t_start": float(b[k]), "t_end": float(b[k + 1]), "seg": d})
+        fixed.append(len(bounds) - 1)
+
+    if lead:
+        nat = np.cumsum([0] + [tab.frames[d] for d, _ in lead]).astype(float)
+        _add(lead, times[0] * nat / nat[-1], -1, 0, 0)
+    for i, (s, chain) in enumerate(zip(sets, chains, strict=True)):
+        if p["snap"]:
+            b = _snap_boundaries(tab, chain, times, s, p["sigma_min"], p["sigma_max"])
+        else:
+            nat = np.cumsum([0] + [tab.frames[d] for d, _ in chain]).astype(float)
+            b = s.t0 + s.length * nat / nat[-1]
+        _add(chain, b, i, s.start, s.stop)
+    if settle:
+        nat = np.cumsum([0] + [tab.frames[d] for d, _ in settle]).astype(float)
+        _add(settle, times[-1] + tail * nat / nat[-1], -1, len(times) - 1, len(times) - 1)
+
+    source, offsets = warp.assemble_source(graph, played)
+    if p["anchor_beats"]:
+        a_frames, a_times = warp.beat_anchors(source, offsets, np.asarray(bounds),
+                                              np.asarray(fixed), times,
+                                              sigma_min=p["anchor_sigma_min"],
+                                              sigma_max=p["anchor_sigma_max"],
+                                              tolerance=p["anchor_tolerance"])
+        bounds = [float(v) for v in np.interp(offsets, a_frames, a_times)]
+        for k, r in enumerate(rows):
+            r["t_start"], r["t_end"] = bounds[k], bounds[k + 1]
+    else:
+        a_frames, a_times = offsets, np.asarray(bounds)
+    unlocked = warp.time_warp(source, a_frames, a_times, n_out, fps)
+    return {"played": played, "rows": rows, "bounds": bounds, "unlocked": unlocked}
 
 
 def _sets_filled(sets: list[BeatSet], rows: list[dict], segments: list[dict],
