@@ -248,13 +248,19 @@ def wsola(x: np.ndarray, centres: np.ndarray, out_len: int, *, frame_length: int
                 plo, phi = max(lo, guess - D), min(hi, guess + D)
                 if phi < plo:
                     plo = phi = min(max(guess, lo), hi)
-            else:
-                plo, phi = lo, hi
-            corr = correlate(ch0[plo:phi + N], ch0[nat:nat + N])
-            for c in rest:
-                corr += correlate(chans[c][plo:phi + N], chans[c][nat:nat + N])
-            corr /= sqrt(cs[plo + N:phi + 1 + N] - cs[plo:phi + 1] + eps)
-            prev = plo + int(corr.argmax())
+                corr = correlate(ch0[plo:phi + N], ch0[nat:nat + N])
+                for c in rest:
+                    corr += correlate(chans[c][plo:phi + N], chans[c][nat:nat + N])
+                corr /= sqrt(cs[plo + N:phi + 1 + N] - cs[plo:phi + 1] + eps)
+                prev = plo + int(corr.argmax())
+            else:                                           # low rates: one full search
+                corr = correlate(ch0[lo:hi + N], ch0[nat:nat + N])
+                for c in rest:
+                    corr += correlate(chans[c][lo:hi + N], chans[c][nat:nat + N])
+                corr *= inv_d[lo:hi + 1]
+                corr *= inv_d[nat]
+                corr -= penalty[:corr.size]
+                prev = lo + int(corr.argmax())
             positions[k] = prev
 
     # Overlap-add, block by block, without a per-frame loop.
