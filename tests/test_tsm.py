@@ -39,7 +39,7 @@ def test_length_is_exact(sr, rate):
         assert np.all(np.isfinite(out))
 
 
-@pytest.mark.parametrize("sr", [22050, 44100])
+@pytest.mark.parametrize("sr", [8000, 22050, 44100])  # 8 kHz: full-rate search
 @pytest.mark.parametrize("rate", [0.5, 0.8, 0.9, 1.1, 1.25, 2.0])
 def test_pitch_of_a_tone_is_kept(sr, rate):
     y = tone(sr, 2.0, 440.0)
