@@ -105,6 +105,7 @@ DEFAULTS: dict[str, Any] = {
     "anchor_sigma_min": 0.8,   # local playback rates allowed around a pinned beat
     "anchor_sigma_max": 1.25,  # (the set as a whole keeps its σ in [sigma_min, sigma_max])
     "anchor_tolerance": 0.35,  # beat intervals a kinematic beat may move to meet a beat
+    "smooth_warp": True,       # C1 (PCHIP) time map through the anchors
     "rerank": 3,               # warp the best N paths, keep the one with the best BAS
     "rerank_max_seconds": 90.0,  # ... for songs up to this long (longer: the best path only)
 }
@@ -962,7 +963,7 @@ def _realise(graph, tab: _Tables, cand: tuple, sets: list[BeatSet], times: np.nd
             r["t_start"], r["t_end"] = bounds[k], bounds[k + 1]
     else:
         a_frames, a_times = offsets, np.asarray(bounds)
-    unlocked = warp.time_warp(source, a_frames, a_times, n_out, fps)
+    unlocked = warp.time_warp(source, a_frames, a_times, n_out, fps, smooth=p["smooth_warp"])
     return {"played": played, "rows": rows, "bounds": bounds, "unlocked": unlocked}
 
 

@@ -87,7 +87,7 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
 
 
 def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames: int,
-              fps: float) -> Motion:
+              fps: float, *, smooth: bool = False) -> Motion:
     """Play ``source`` so that source frame ``offsets[k]`` is shown at ``bounds[k]`` s.
 
     Parameters
@@ -102,6 +102,11 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
         Output length; frame i is at time ``i / fps``.
     fps : float
         Output frame rate.
+    smooth : bool
+        Interpolate the time map with a monotone cubic (PCHIP) instead of straight
+        lines: it still passes through every anchor, but the playback rate changes
+        smoothly, so a rate change at a boundary does not shift the motion's own
+        speed minimum off the boundary.
 
     Returns
     -------
@@ -113,8 +118,16 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
     >>> dance = time_warp(src, offsets, np.array([0.0, 0.5, 1.0, 1.5]), 45, 30.0)  # doctest: +SKIP
     """
     t = np.arange(int(n_frames)) / float(fps)
-    frames = np.interp(t, np.asarray(bounds, dtype=np.float64),
-                       np.asarray(offsets, dtype=np.float64))
+    xb = np.asarray(bounds, dtype=np.float64)
+    yf = np.asarray(offsets, dtype=np.float64)
+    if smooth and len(xb) > 2:
+        from scipy.interpolate import PchipInterpolator
+
+        inside = (t >= xb[0]) & (t <= xb[-1])
+        frames = np.interp(t, xb, yf)
+        frames[inside] = PchipInterpolator(xb, yf)(t[inside])
+    else:
+        frames = np.interp(t, xb, yf)
     out = sample(source, frames)
     return out.with_arrays(fps=float(fps))
 
