@@ -87,9 +87,9 @@ DEFAULTS: dict[str, Any] = {
     "branch": 3,               # successors drawn per partial chain (completions, continuations)
     "frontier": 6,             # partial chains per beam path kept inside a set
     "rank_bias": 0.5,          # P(rank r) ∝ rank_bias ** r
-    "repeat_window": 4,        # sets within which a repeated segment is penalised
+    "repeat_window": 8,        # sets within which a repeated segment is penalised
     "w_sigma": 2.0,
-    "w_repeat": 0.6,
+    "w_repeat": 1.0,
     "w_intensity": 0.5,
     "w_transition": 0.4,
     "w_beat": 1.0,             # per kinematic beat off the music beats, and vice versa
