@@ -234,11 +234,13 @@ def test_intensity_puts_big_actions_on_loud_sets(graph):
     times = 0.5 + 0.5 * np.arange(65)
     strength = np.where((np.arange(65) // 8) % 2 == 0, 0.05, 1.0)   # quiet and loud bars
     beats = FakeBeats(times, strength=strength)
-    d = choreograph(beats, graph, rng=np.random.default_rng(0), duration=33.0, baseline=False,
-                    w_intensity=1.0)
-    loud, quiet = [], []
+    d = choreograph(beats, graph, rng=np.random.default_rng(0), duration=33.0, baseline=False)
+    has_big: dict[int, list[bool]] = {}
     for s in d.report["segments"]:
-        if s["set"] < 0:
-            continue
-        (loud if strength[s["beat_start"]] > 0.5 else quiet).append(s["kind"] == "big")
-    assert np.mean(loud) > np.mean(quiet) + 0.1
+        if s["set"] >= 0:
+            loud = bool(strength[s["beat_start"]] > 0.5)
+            entry = has_big.setdefault(s["set"], [loud, False])
+            entry[1] |= s["kind"] == "big"
+    loud = [b for is_loud, b in has_big.values() if is_loud]
+    quiet = [b for is_loud, b in has_big.values() if not is_loud]
+    assert np.mean(loud) > np.mean(quiet) + 0.25

@@ -90,7 +90,7 @@ DEFAULTS: dict[str, Any] = {
     "repeat_window": 8,        # sets within which a repeated segment is penalised
     "w_sigma": 2.0,
     "w_repeat": 1.0,
-    "w_intensity": 0.5,
+    "w_intensity": 2.0,
     "w_transition": 0.4,
     "w_beat": 1.0,             # per kinematic beat off the music beats, and vice versa
     "beat_width": 0.08,        # s, the Gaussian width of that alignment term
