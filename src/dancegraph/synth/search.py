@@ -102,8 +102,8 @@ DEFAULTS: dict[str, Any] = {
     "lead_sigma_max": 6.0,     # how slow a calm start / settle may play
     "snap": True,              # move inner segment boundaries onto inner beats
     "anchor_beats": True,      # pin the motion's kinematic beats inside sets onto beats
-    "anchor_sigma_min": 0.8,   # local playback rates allowed around a pinned beat
-    "anchor_sigma_max": 1.25,  # (the set as a whole keeps its σ in [sigma_min, sigma_max])
+    "anchor_sigma_min": 0.85,  # local playback rates allowed around a pinned beat
+    "anchor_sigma_max": 1.18,  # (the set as a whole keeps its σ in [sigma_min, sigma_max])
     "anchor_tolerance": 0.35,  # beat intervals a kinematic beat may move to meet a beat
     "smooth_warp": True,       # C1 (PCHIP) time map through the anchors
     "rerank": 3,               # warp the best N paths, keep the one with the best BAS
