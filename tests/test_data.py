@@ -340,3 +340,37 @@ def test_stale_temp_files_are_removed(tmp_path):
     keep.write_text("mine")
     data.fetch(dest, from_dir=require_path(CMU), clips=["05_03"])
     assert sorted(p.name for p in dest.iterdir()) == ["05.asf", "05_03.amc", "notes.txt"]
+
+
+def test_demo_fetches_the_library_when_none_is_set_up(server, monkeypatch):
+    base, _root, hits = server
+    monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
+    said = []
+    folder = data.find_or_fetch_library(base_url=base, show_progress=False, notify=said.append)
+    assert folder == data.library_cache_path() and data.missing_files(folder) == []
+    assert len(said) == 1 and "fetching" in said[0]
+    hits.clear()
+    assert data.find_or_fetch_library(base_url=base, notify=said.append) == folder
+    assert hits == [] and len(said) == 1  # found, nothing downloaded again
+
+
+def test_fetch_fallback_never_replaces_a_named_library(tmp_path, monkeypatch):
+    monkeypatch.setenv("DANCEGRAPH_LIBRARY", str(tmp_path / "nowhere"))
+    with pytest.raises(LibraryError, match="DANCEGRAPH_LIBRARY"):
+        data.find_or_fetch_library(base_url="http://127.0.0.1:9")
+    monkeypatch.delenv("DANCEGRAPH_LIBRARY")
+    with pytest.raises(LibraryError, match="library folder not found"):
+        data.find_or_fetch_library(tmp_path / "nope", base_url="http://127.0.0.1:9")
+
+
+def test_failed_fetch_fallback_says_what_to_do(monkeypatch):
+    import socket
+
+    monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    with pytest.raises(LibraryError, match="fetching it failed.*--from-dir") as err:
+        data.find_or_fetch_library(base_url=f"http://127.0.0.1:{port}", show_progress=False)
+    assert "\n" not in str(err.value)

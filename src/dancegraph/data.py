@@ -467,6 +467,52 @@ def find_library(explicit: str | os.PathLike[str] | None = None) -> Path:
                        "--library) to a folder of AMC/ASF or BVH files")
 
 
+
+def find_or_fetch_library(explicit: str | os.PathLike[str] | None = None, *,
+                          base_url: str = DEFAULT_BASE_URL, show_progress: bool = True,
+                          notify: Callable[[str], None] | None = None) -> Path:
+    """:func:`find_library`, fetching the CMU library into the cache when none is set up.
+
+    Used by ``dancegraph demo``, so that ``pip install . && dancegraph demo`` works on a
+    fresh machine with internet. A library named by ``explicit`` or by
+    ``DANCEGRAPH_LIBRARY`` is never replaced by a download: if it is missing, that is
+    the error.
+
+    Parameters
+    ----------
+    explicit : path-like, optional
+        The ``--library`` option.
+    base_url : str
+        Where to download from (CMU's server by default).
+    show_progress : bool
+        Progress bar while downloading.
+    notify : callable, optional
+        Called with a one-line message before the download starts.
+
+    Raises
+    ------
+    LibraryError
+        No library configured and the download failed; the message gives the cause and
+        the ways out (``DANCEGRAPH_LIBRARY``, ``dancegraph fetch --from-dir``).
+    """
+    try:
+        return find_library(explicit)
+    except LibraryError:
+        if (explicit is not None and str(explicit) != "") or os.environ.get(
+                "DANCEGRAPH_LIBRARY"):
+            raise
+    if notify is not None:
+        notify(f"no motion library yet: fetching the CMU dance clips (37 files, 40 MB) into "
+               f"{library_cache_path()}")
+    try:
+        fetch(base_url=base_url, show_progress=show_progress)
+    except LibraryError as exc:
+        raise LibraryError(f"no motion library found and fetching it failed ({exc}); set "
+                           "DANCEGRAPH_LIBRARY to a folder of AMC/ASF or BVH files, or run "
+                           "`dancegraph fetch --from-dir DIR`") from None
+    return find_library()
+
+
 # ------------------------------------------------------------------------ the cache
 
 

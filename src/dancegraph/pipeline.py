@@ -273,11 +273,14 @@ def _library_key(folder: Path) -> str:
 
 
 def load_graph(library: str | os.PathLike | None = None, *, fps: float = 30.0,
-               progress: bool = False):
+               progress: bool = False, fetch_missing: bool = False,
+               notify: Callable[[str], None] | None = None):
     """The motion graph of a library folder (cached) or a saved graph file.
 
     ``library`` is a graph file written by ``dancegraph graph build``, a library
-    folder, or None (then :func:`dancegraph.data.find_library` chooses the folder).
+    folder, or None (then :func:`dancegraph.data.find_library` chooses the folder; with
+    ``fetch_missing`` the CMU library is downloaded into the cache when none is set up,
+    see :func:`dancegraph.data.find_or_fetch_library`, and ``notify`` hears of it).
     A folder's graph is cached under the sha256 of its files, so a second run reads
     the graph without parsing the clips again.
 
@@ -285,12 +288,15 @@ def load_graph(library: str | os.PathLike | None = None, *, fps: float = 30.0,
     --------
     >>> graph = load_graph("../shared/data/mocap/cmu")   # doctest: +SKIP
     """
-    from .data import find_library
+    from .data import find_library, find_or_fetch_library
     from .graph.build import MotionGraph, build_graph
 
     if library is not None and Path(library).is_file():
         return MotionGraph.load(library)
-    folder = find_library(library)
+    if fetch_missing:
+        folder = find_or_fetch_library(library, show_progress=progress, notify=notify)
+    else:
+        folder = find_library(library)
     key = _library_key(folder)
     cached = cache_dir("dance-graphs") / f"{key}-{fps:g}.graph"
     if cached.is_file():
@@ -440,13 +446,15 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
 
 def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLike | None = None,
              out_dir: str | os.PathLike = "dancegraph-demo", force: bool = False,
-             video: bool | None = None, seed: int = 0, on_progress: Progress = None
-             ) -> dict[str, Any]:
+             video: bool | None = None, seed: int = 0, on_progress: Progress = None,
+             notify: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The README's main job: a dance to the demo song (or ``music``).
 
     Without ``music`` the synthesised :func:`demo_song` is written to
     ``OUT_DIR/demo-song.wav`` and danced to. The library comes from
-    :func:`dancegraph.data.find_library`. ``video=None`` renders ``dance.mp4`` when
+    :func:`dancegraph.data.find_or_fetch_library`: ``library``, ``DANCEGRAPH_LIBRARY``,
+    the fetched copy, or else a download of the CMU clips into the cache (``notify``
+    hears of it). ``video=None`` renders ``dance.mp4`` when
     ffmpeg is available and skips it otherwise (``result["video_skipped"]`` says why).
 
     Returns
@@ -474,7 +482,8 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
         check_writable(t, force)
     if on_progress is not None:
         on_progress(0.01, "loading the motion graph")
-    graph = load_graph(library)
+    graph = load_graph(library, fetch_missing=True, notify=notify,
+                       progress=on_progress is not None)
     if music is None:
         song = out / "demo-song.wav"
         check_writable(song, force)

@@ -48,6 +48,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_demo)
 
 
+def _say(message: str) -> None:
+    print(f"dancegraph: {message}", file=sys.stderr)
+
+
 def _progress(args: argparse.Namespace):
     if not sys.stderr.isatty():
         return None
@@ -105,7 +109,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ..pipeline import run_demo
 
     result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
-                      seed=args.seed, on_progress=_progress(args))
+                      seed=args.seed, on_progress=_progress(args), notify=_say)
     print(summary(result))
     print(f"music: {result['music']}")
     if "video_skipped" in result:
