@@ -102,3 +102,22 @@ def test_bad_input_is_one_line(tmp_path, capsys):
     assert "junk.graph" in capsys.readouterr().err
     assert main(["graph", "walk", str(junk), "--seconds", "-1", "-o",
                  str(tmp_path / "w.bvh")]) == 2
+
+
+def test_build_with_reference_skeleton(tmp_path, capsys):
+    from dancegraph.graph.build import MotionGraph
+    from dancegraph.motion.io import load_motion
+
+    src = require_path(CMU)
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for name in ("05.asf", "05_02.amc", "60.asf", "60_10.amc"):
+        (lib / name).symlink_to(src / name)
+    sk05 = load_motion(src / "05_02.amc").skeleton
+    sk60 = load_motion(src / "60_10.amc", fps=60).skeleton
+    for choice, want in ((None, sk60), ("05.asf", sk05)):
+        out = tmp_path / f"{choice}.graph"
+        args = ["graph", "build", str(lib), "-o", str(out), "--no-cache"]
+        assert main(args + (["--skeleton", choice] if choice else [])) == 0, capsys.readouterr()
+        got = MotionGraph.load(out).skeleton
+        np.testing.assert_allclose(got.offsets, want.offsets)

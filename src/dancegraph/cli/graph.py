@@ -21,6 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("library", help="library folder")
     p.add_argument("-o", "--output", required=True, help="output graph file (e.g. lib.graph)")
     p.add_argument("--fps", type=float, default=30.0, help="graph frame rate (default 30)")
+    p.add_argument("--skeleton", metavar="NAME",
+                   help="reference skeleton every clip is retargeted onto (e.g. 05.asf or "
+                   "a BVH file name; default: the skeleton with the most frames)")
     p.add_argument("--no-cache", action="store_true",
                    help="build from scratch, neither reading nor writing the cache")
     add_force(p)
@@ -66,7 +69,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     check_writable(args.output, args.force)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        lib = load_library(args.library, progress=True)
+        lib = load_library(args.library, skeleton=args.skeleton, progress=True)
         graph = build_graph(lib, fps=args.fps, cache=not args.no_cache, progress=True)
     for w in caught:
         warn(str(w.message))
