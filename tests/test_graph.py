@@ -216,6 +216,28 @@ def test_cache_second_build_is_a_lookup(clips, monkeypatch):
         build_graph(clips[:2], no_such_param=1)
 
 
+def test_cache_key_sees_clip_rates(clips, monkeypatch):
+    """Same files (same sha256) but other frame rates, as library.json can set: rebuilt."""
+    from types import SimpleNamespace
+
+    def library(fps: float) -> SimpleNamespace:
+        return SimpleNamespace(clips=[c.with_arrays(fps=fps) for c in clips[:2]],
+                               skeleton=clips[0].skeleton, folder="lib",
+                               files=["a.amc", "b.amc"], sha256=["a" * 64, "b" * 64],
+                               skeleton_files={"a.asf": "c" * 64})
+
+    g60 = build_graph(library(60.0), threshold_percentile=10.0)
+    assert g60.clip_fps.tolist() == [60.0, 60.0]
+
+    def rebuilt(*args, **kwargs):
+        raise RuntimeError("rebuilt")
+
+    monkeypatch.setattr(build_mod, "_build", rebuilt)
+    assert build_graph(library(60.0), threshold_percentile=10.0).segments == g60.segments
+    with pytest.raises(RuntimeError, match="rebuilt"):
+        build_graph(library(120.0), threshold_percentile=10.0)
+
+
 def test_bad_input(clips):
     with pytest.raises(LibraryError, match="empty"):
         build_graph([], cache=False)

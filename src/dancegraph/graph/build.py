@@ -420,12 +420,15 @@ def _library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any
         ident = {"folder": str(getattr(library, "folder", "")),
                  "files": [Path(f).name for f in getattr(library, "files", [])],
                  "sha256": list(getattr(library, "sha256", [])),
-                 "skeleton_files": _as_list(getattr(library, "skeleton_files", []))}
+                 "skeleton_files": _as_list(getattr(library, "skeleton_files", [])),
+                 # the rates may come from library.json, which the file hashes miss
+                 "fps": [float(m.fps) for m in clips]}
     else:
         clips = list(library)
         skeleton = clips[0].skeleton if clips else None
         ident = {"folder": "", "files": [m.name for m in clips],
-                 "sha256": [_motion_hash(m) for m in clips], "skeleton_files": []}
+                 "sha256": [_motion_hash(m) for m in clips], "skeleton_files": [],
+                 "fps": [float(m.fps) for m in clips]}
     if not clips:
         raise LibraryError("the motion library is empty: no clips to build a graph from")
     assert skeleton is not None
@@ -473,6 +476,7 @@ def _cache_key(ident: dict[str, Any], params: dict[str, Any], skeleton: Skeleton
     sk = hashlib.sha256(repr(skeleton.names).encode() + skeleton.offsets.tobytes()).hexdigest()
     blob = json.dumps({"format": FORMAT_VERSION, "version": __version__, "params": params,
                        "clips": ident["files"], "sha256": ident["sha256"],
+                       "fps": ident.get("fps"),
                        "skeleton_files": ident["skeleton_files"], "skeleton": sk},
                       sort_keys=True, default=_json_default)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
@@ -493,8 +497,9 @@ def build_graph(library: Any, *, fps: float = 30.0, cache: bool = True, progress
         Graph frame rate; every clip is resampled to it.
     cache : bool
         Look up / store the graph in ``cache_dir("graphs")``, keyed by the format
-        version, the package version, the build parameters, the library files' sha256
-        and the reference skeleton.
+        version, the package version, the build parameters, the library files' sha256,
+        each clip's frame rate (``library.json`` can change it) and the reference
+        skeleton.
     progress : bool
         Show progress bars on stderr.
     **params
