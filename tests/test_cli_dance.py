@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import MUSIC, require_path
+from conftest import MUSIC, require_path, require_tool
 from test_search import shared_graph
 
 from dancegraph.audio.io import save_audio
@@ -65,3 +65,56 @@ def test_demo_command(tmp_path, graph_file, capsys, monkeypatch):
     text = capsys.readouterr().out
     assert str(out / "dance.bvh") in text and "demo-song.wav" in text
     assert (out / "report.json").is_file()
+
+
+def _click_song(path, seconds: float = 6.0, period: float = 0.5, sr: int = 22050):
+    y = np.zeros(int(seconds * sr), np.float32)
+    for t in 0.4 + period * np.arange(int((seconds - 0.4) / period)):
+        y[int(t * sr):int(t * sr) + 300] = 0.8
+    save_audio(path, y, sr)
+    return path
+
+
+def test_dance_video_renders_the_dance_with_its_music(tmp_path, graph_file, capsys):
+    """``dance --video`` writes OUTDIR/dance.mp4: the dance's frames, the song's sound."""
+    import json
+    import subprocess
+
+    ffprobe = require_tool("ffprobe")
+    require_tool("ffmpeg")
+    song = _click_song(tmp_path / "clicks.wav")
+    out = tmp_path / "v"
+    assert main(["dance", str(song), "--library", str(graph_file), "-o", str(out), "--bpm",
+                 "120", "--video"]) == 0
+    assert f"wrote video: {out / 'dance.mp4'}" in capsys.readouterr().out
+    info = json.loads(subprocess.run(
+        [ffprobe, "-v", "error", "-count_frames", "-show_streams", "-of", "json",
+         str(out / "dance.mp4")], capture_output=True, text=True, check=True).stdout)
+    kinds = sorted(s["codec_type"] for s in info["streams"])
+    assert kinds == ["audio", "video"]
+    video = next(s for s in info["streams"] if s["codec_type"] == "video")
+    assert (video["width"], video["height"]) == (1280, 720)
+    assert int(video["nb_read_frames"]) == 180          # 6 s at 30 fps, like dance.bvh
+    assert "Frames: 180" in (out / "dance.bvh").read_text()
+
+
+def test_same_seed_same_bvh_across_processes(tmp_path, graph_file):
+    """Two separate processes (different hash seeds) write byte-identical dances."""
+    import os
+    import subprocess
+    import sys
+
+    require_path(SONG)
+    outs = []
+    for hash_seed in ("1", "2"):
+        out = tmp_path / f"p{hash_seed}"
+        env = {**os.environ, "PYTHONHASHSEED": hash_seed}
+        proc = subprocess.run(
+            [sys.executable, "-m", "dancegraph", "dance", str(SONG), "--library",
+             str(graph_file), "-o", str(out), "--beats", str(BEATS), "--seed", "11"],
+            capture_output=True, text=True, env=env, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        outs.append(out)
+    a, b = ((o / "dance.bvh").read_bytes() for o in outs)
+    assert a == b and len(a) > 10_000
+    assert (outs[0] / "report.json").read_bytes() == (outs[1] / "report.json").read_bytes()
