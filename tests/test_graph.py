@@ -198,6 +198,37 @@ def test_save_load_round_trip(graph: MotionGraph, tmp_path):
         MotionGraph.load(tmp_path / "missing.graph")
 
 
+def test_load_refuses_other_files_with_input_error(graph: MotionGraph, tmp_path):
+    import io
+    import json as json_mod
+
+    good = graph.save(tmp_path / "good.graph")
+    npy = io.BytesIO()
+    np.save(npy, np.zeros(3))
+    other = io.BytesIO()
+    np.savez(other, x=np.zeros(3))
+    z = dict(np.load(good))
+    wrong_meta = io.BytesIO()
+    np.savez(wrong_meta, **{**z, "meta": np.frombuffer(b"[1, 2]", np.uint8)})
+    meta = json_mod.loads(bytes(z["meta"]).decode())
+    missing = io.BytesIO()
+    np.savez(missing, **{k: v for k, v in z.items() if k != "rotations"})
+    cases = {
+        "npy": (npy.getvalue(), "not an npz archive"),
+        "truncated": (good.read_bytes()[:2000], "not a dancegraph motion graph"),
+        "other_npz": (other.getvalue(), "no metadata"),
+        "meta_list": (wrong_meta.getvalue(), "no metadata"),
+        "missing_array": (missing.getvalue(), "damaged motion graph.*rotations"),
+    }
+    assert meta["format_version"] == build_mod.FORMAT_VERSION
+    for name, (blob, pattern) in cases.items():
+        bad = tmp_path / f"{name}.graph"
+        bad.write_bytes(blob)
+        with pytest.raises(InputError, match=pattern) as info:
+            MotionGraph.load(bad)
+        assert str(info.value).startswith(f"{bad}:"), name
+
+
 def test_cache_second_build_is_a_lookup(clips, monkeypatch):
     g1 = build_graph(clips[:2], threshold_percentile=10.0)
     def rebuilt(*args, **kwargs):

@@ -46,6 +46,7 @@ import json
 import time
 import tracemalloc
 import warnings
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -311,34 +312,48 @@ class MotionGraph:
         """Read a graph written by :meth:`save` (InputError if it is not one)."""
         p = Path(path)
         try:
-            with np.load(p, allow_pickle=False) as z:
-                data = {k: z[k] for k in z.files}
+            with open(p, "rb") as fh:
+                magic = fh.read(4)
         except FileNotFoundError:
             raise InputError("no such file", path=p) from None
-        except (OSError, ValueError) as exc:
+        except OSError as exc:
+            raise InputError(f"cannot read: {exc.strerror or exc}", path=p) from None
+        if magic != b"PK\x03\x04":      # an npz archive is a zip file
+            raise InputError("not a dancegraph motion graph (not an npz archive)", path=p)
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
             raise InputError(f"not a dancegraph motion graph ({exc})", path=p) from None
         try:
             meta = json.loads(bytes(data["meta"]).decode())
-            if meta.get("format") != "dancegraph.motiongraph":
+            if not isinstance(meta, dict) or meta.get("format") != "dancegraph.motiongraph":
                 raise KeyError("format")
         except (KeyError, ValueError):
             raise InputError("not a dancegraph motion graph (no metadata)", path=p) from None
-        if meta["format_version"] != FORMAT_VERSION:
-            raise InputError(f"motion graph format {meta['format_version']} is not supported "
-                             f"(this version reads {FORMAT_VERSION}); rebuild it", path=p)
-        skm = meta["skeleton"]
-        sk = Skeleton(tuple(skm["names"]), data["sk_parents"], data["sk_offsets"],
-                      tuple(tuple(c) for c in skm["channels"]), unit=skm["unit"], up=skm["up"])
-        names = list(meta["clip_names"])
-        segs = _segments_from_arrays({k[4:]: v for k, v in data.items() if k.startswith("seg_")},
-                                     names, data["clip_fps"], float(meta["fps"]))
-        edges = Edges(*(data[f"edge_{k}"] for k in ("src", "dst", "theta", "x0", "z0")))
-        blend = {k[6:]: v for k, v in data.items() if k.startswith("blend_")}
-        stats = dict(meta["stats"])
-        stats.update({k[5:]: v for k, v in data.items() if k.startswith("stat_")})
-        return cls(float(meta["fps"]), sk, names, data["clip_fps"], data["clip_offsets"],
-                   data["root_positions"], data["rotations"], segs, edges, blend, stats,
-                   meta["params"], meta["library"])
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise InputError(f"motion graph format {meta.get('format_version')} is not "
+                             f"supported (this version reads {FORMAT_VERSION}); rebuild it",
+                             path=p)
+        try:
+            skm = meta["skeleton"]
+            sk = Skeleton(tuple(skm["names"]), data["sk_parents"], data["sk_offsets"],
+                          tuple(tuple(c) for c in skm["channels"]), unit=skm["unit"],
+                          up=skm["up"])
+            names = list(meta["clip_names"])
+            segs = _segments_from_arrays(
+                {k[4:]: v for k, v in data.items() if k.startswith("seg_")},
+                names, data["clip_fps"], float(meta["fps"]))
+            edges = Edges(*(data[f"edge_{k}"] for k in ("src", "dst", "theta", "x0", "z0")))
+            blend = {k[6:]: v for k, v in data.items() if k.startswith("blend_")}
+            stats = dict(meta["stats"])
+            stats.update({k[5:]: v for k, v in data.items() if k.startswith("stat_")})
+            return cls(float(meta["fps"]), sk, names, data["clip_fps"], data["clip_offsets"],
+                       data["root_positions"], data["rotations"], segs, edges, blend, stats,
+                       meta["params"], meta["library"])
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise InputError(f"damaged motion graph ({type(exc).__name__}: {exc}); rebuild it",
+                             path=p) from None
 
 
 def _json_default(o: Any) -> Any:
