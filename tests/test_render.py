@@ -399,3 +399,13 @@ def test_unsorted_beats_keep_their_strength():
     # Weaker beats pulse less, but every beat pulses.
     p = scene.pulse
     assert p[15] > p[30] > p[45] > p[44]
+
+
+def test_a_beat_between_frames_lights_the_nearest_frame():
+    motion = swinging_motion(seconds=2.0, fps=30)
+    # 0.51 s and 1.21 s lie 0.3 frame after frames 15 and 36: those, the nearest, light up.
+    scene = Scene(motion, SIZE, np.array([0.51, 1.21]))
+    p = scene.pulse
+    assert p[15] == pytest.approx(1.0) and p[14] < 0.01
+    assert p[36] == pytest.approx(1.0) and p[35] < p[16]
+    assert p[16] < p[15]

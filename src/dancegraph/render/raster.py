@@ -405,10 +405,13 @@ class Scene:
         if len(self.beats) == 0:
             zeros = np.zeros_like(t)
             return zeros, np.full_like(t, np.inf), np.zeros(t.shape, bool)
-        idx = np.searchsorted(self.beats, t + 1e-9, side="right") - 1
+        # A beat lights the frame nearest to it (up to half a frame early), so the
+        # flash is never more than half a frame away from the sound.
+        half = 0.5 / self.fps
+        idx = np.searchsorted(self.beats, t + half - 1e-9, side="right") - 1
         valid = idx >= 0
         ci = np.maximum(idx, 0)
-        since = np.where(valid, t - self.beats[ci], np.inf)
+        since = np.where(valid, np.maximum(t - self.beats[ci], 0.0), np.inf)
         amp = 0.55 + 0.45 * self.strength[ci]
         pulse = np.where(valid, amp * np.exp(-since / self.pulse_tau), 0.0)
         if len(self.downbeats):
