@@ -92,3 +92,25 @@ def test_info_errors_are_one_line(tmp_path, capsys):
     assert capsys.readouterr().err.count("\n") == 1
     assert main(["info", str(require_path(CMU / "05_03.amc")), "--unit", "inches"]) == 2
     assert "unit" in capsys.readouterr().err
+
+
+def test_amc_rate_comes_from_the_registry_without_fps(tmp_path, capsys):
+    amc = require_path(CMU / "60_10.amc")
+    assert main(["info", str(amc), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["fps"] == 60.0 and info["fps_source"] == "registry"
+    assert info["seconds"] == pytest.approx(1197 / 60)
+    out = tmp_path / "60_10.bvh"
+    assert main(["convert", str(amc), str(out)]) == 0
+    assert load_motion(out).fps == 60.0
+    capsys.readouterr()
+    # An AMC clip the registry does not know: 120 fps, said so.
+    lines = (CMU / "05_03.amc").read_text().splitlines(keepends=True)
+    clip = tmp_path / "77_01.amc"
+    clip.write_text("".join(lines[:lines.index("31\n")]))
+    (tmp_path / "77.asf").write_bytes((CMU / "05.asf").read_bytes())
+    assert main(["info", str(clip), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["fps"] == 120.0 and info["fps_source"] == "default" and info["frames"] == 30
+    assert main(["convert", str(clip), str(tmp_path / "77_01.bvh")]) == 0
+    assert "assuming 120 fps" in capsys.readouterr().err

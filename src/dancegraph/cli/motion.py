@@ -5,14 +5,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._common import add_force, print_json
+from ._common import add_force, print_json, warn
 
 
 def _add_input(p: argparse.ArgumentParser) -> None:
     p.add_argument("--asf", metavar="ASF",
                    help="ASF skeleton of an AMC file (default: <subject>.asf beside it)")
     p.add_argument("--fps", type=float, metavar="N",
-                   help="frame rate (AMC default 120; overrides a BVH's Frame Time)")
+                   help="frame rate (overrides a BVH's Frame Time; AMC default: the CMU "
+                   "registry's rate for a known clip, e.g. 60 for subject 60, else 120)")
     p.add_argument("--unit", metavar="M",
                    help="BVH input: metres per file unit, or 'auto' (default)")
 
@@ -60,7 +61,11 @@ def cmd_convert(args: argparse.Namespace) -> int:
     if out.suffix.lower() != ".bvh":
         raise InputError(f"{out}: output must be a .bvh file")
     check_writable(out, args.force)
-    motion = load_motion(args.input, asf=args.asf, fps=args.fps, unit=_unit(args.unit))
+    fps, source = clip_fps(args.input, args.fps)
+    if source == "default":
+        warn(f"{Path(args.input).name}: frame rate unknown (not a CMU clip of the registry); "
+             "assuming 120 fps (pass --fps)")
+    motion = load_motion(args.input, asf=args.asf, fps=fps, unit=_unit(args.unit))
     save_bvh(motion, out, force=args.force)
     ends = int(motion.skeleton.end_sites.sum())
     print(f"wrote {out} ({motion.n_frames} frames at {motion.fps:g} fps, "
@@ -68,11 +73,71 @@ def cmd_convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def clip_fps(path: str | Path, fps: float | None) -> tuple[float | None, str]:
+    """The frame rate to read ``path`` at, and where it comes from.
+
+    Parameters
+    ----------
+    path : path-like
+        A motion file.
+    fps : float or None
+        The ``--fps`` option (frames per second), which always wins.
+
+    Returns
+    -------
+    fps : float or None
+        ``fps`` if given; for an AMC file (which stores no rate) the rate of the CMU
+        registry entry with the same sha256 or file name (subject 05: 120, subject 60:
+        60); None otherwise (BVH: the header's ``Frame Time``; an unknown AMC: 120).
+    source : str
+        ``"option"``, ``"registry"``, ``"header"`` (BVH) or ``"default"`` (AMC, 120 fps).
+
+    Examples
+    --------
+    >>> clip_fps("cmu/60_10.amc", None)   # doctest: +SKIP
+    (60.0, 'registry')
+    """
+    p = Path(path)
+    if fps is not None:
+        return fps, "option"
+    if p.suffix.lower() != ".amc":
+        return None, "header"
+    if p.is_file():
+        from ..data import registry_by_sha256, registry_entry, sha256_file
+
+        try:
+            e = registry_by_sha256(sha256_file(p))
+        except OSError:
+            e = None
+        if e is None or e.kind != "amc":
+            e = registry_entry(p.name)
+        if e is not None and e.fps:
+            return float(e.fps), "registry"
+    return None, "default"
+
+
 def describe(path: str | Path, *, asf: str | None = None, fps: float | None = None,
              unit: float | str | None = None) -> dict:
-    """The facts ``dancegraph info`` prints, as a dict (JSON-ready)."""
+    """The facts ``dancegraph info`` prints, as a dict (JSON-ready).
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.bvh`` or ``.amc`` file.
+    asf, fps, unit
+        As for :func:`dancegraph.motion.io.load_motion`; without ``fps`` an AMC clip
+        known to the CMU registry gets its registry rate (see :func:`clip_fps`).
+
+    Returns
+    -------
+    dict
+        ``file``, ``format``, ``joints`` (without end sites), ``end_sites``, ``frames``,
+        ``fps``, ``fps_source``, ``seconds``, ``height_m`` (rest pose, metres),
+        ``unit_m`` (metres per file unit), ``up`` and ``root``.
+    """
     from ..motion.io import load_motion
 
+    fps, source = clip_fps(path, fps)
     m = load_motion(path, asf=asf, fps=fps, unit=unit)
     sk = m.skeleton
     ends = int(sk.end_sites.sum())
@@ -83,6 +148,7 @@ def describe(path: str | Path, *, asf: str | None = None, fps: float | None = No
         "end_sites": ends,
         "frames": m.n_frames,
         "fps": m.fps,
+        "fps_source": source,
         "seconds": m.duration,
         "height_m": sk.height(),
         "unit_m": sk.unit,
@@ -100,7 +166,9 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"{info['file']}: {info['format'].upper()}")
     print(f"  joints   {info['joints']} (+{info['end_sites']} end sites, root "
           f"{info['root']!r})")
-    print(f"  frames   {info['frames']} at {info['fps']:g} fps = {info['seconds']:.2f} s")
+    where = {"registry": " (CMU registry rate)", "default": " (assumed; pass --fps)"}
+    print(f"  frames   {info['frames']} at {info['fps']:g} fps = {info['seconds']:.2f} s"
+          f"{where.get(info['fps_source'], '')}")
     print(f"  height   {info['height_m']:.3f} m (rest pose; file unit {info['unit_m']:.6g} m, "
           f"{info['up'].upper()} up)")
     return 0
