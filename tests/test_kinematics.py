@@ -89,3 +89,20 @@ def test_transform_floor_rotates_heading_and_translates():
     out = transform_floor(m, np.pi / 2, 2.0, 3.0)
     np.testing.assert_allclose(out.root_positions[0], [2.0, 0.5, 2.0], atol=1e-12)
     assert root_yaw(out)[0] == pytest.approx(np.pi / 2)
+
+
+@pytest.mark.parametrize("clip,fps", [("05_02", 120.0), ("60_10", 60.0)])
+def test_resample_real_clip_to_30_fps_keeps_duration(clip, fps):
+    from conftest import CMU, require_path
+
+    from dancegraph.motion.io import load_motion
+
+    m = load_motion(require_path(CMU / f"{clip}.amc"), fps=fps)
+    r = resample(m, 30)
+    assert r.fps == 30.0 and r.n_frames == round(m.n_frames * 30 / fps)
+    assert abs(r.duration - m.duration) <= 0.5 / 30
+    step = int(fps // 30)
+    np.testing.assert_allclose(r.root_positions, m.root_positions[::step][:r.n_frames],
+                               atol=1e-12)
+    np.testing.assert_allclose(forward_kinematics(r), forward_kinematics(m)[::step][:r.n_frames],
+                               atol=1e-9)
