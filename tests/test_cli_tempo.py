@@ -125,3 +125,20 @@ def test_real_song_with_annotated_beats(tmp_path, capsys):
     inside = (ref > 4) & (ref < 10)
     np.testing.assert_allclose(np.diff(mapped)[inside[1:] & inside[:-1]],
                                np.diff(ref)[inside[1:] & inside[:-1]] / 1.2, atol=1e-5)
+
+
+def test_unknown_output_extension_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    import dancegraph.audio.io as audio_io
+
+    src = tmp_path / "in.wav"
+    _write_tone(src, seconds=1.0)
+
+    def no_load(*args, **kwargs):
+        raise AssertionError("the input was read before the output was checked")
+
+    monkeypatch.setattr(audio_io, "load_audio", no_load)
+    out = tmp_path / "out.aiff"
+    assert main(["stretch", str(src), str(out), "--rate", "1.1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert f"{out}: unsupported audio extension '.aiff'" in err and len(err.splitlines()) == 1
+    assert not out.exists()

@@ -40,13 +40,16 @@ def run_stretch(args: argparse.Namespace) -> int:
 
     from .._util import check_writable
     from ..audio.beats import read_beats_file, write_beats_file
-    from ..audio.io import load_audio, save_audio
+    from ..audio.io import AUDIO_EXTENSIONS, load_audio, save_audio
     from ..audio.tsm import TimeMap, edit_tempo, parse_edit, stretch
     from ..errors import InputError
 
     if args.beats_out and not args.beats_in:
         raise InputError("--beats-out needs --beats-in (the beats to map)")
     out = Path(args.output)
+    if out.suffix.lower() not in AUDIO_EXTENSIONS:   # before the work, not after it
+        raise InputError(f"unsupported audio extension {out.suffix.lower() or '(none)'!r} "
+                         f"(use {', '.join(AUDIO_EXTENSIONS)})", path=out)
     check_writable(out, args.force)
     if args.beats_out:
         check_writable(args.beats_out, args.force)
