@@ -1,12 +1,13 @@
 """Beat-matched choreography: the paper's section 5.4, made sound.
 
 The song's beat intervals are grouped into **beat sets** of 1, 2 or 4 beats
-(:func:`plan_beat_sets`); a dynamic programme picks the sizes so that each set's
-length is close to ``set_seconds`` (default: 1.5 times the median length of the
-graph's regular segments), changes size only between sections (a penalty per
-change), and starts sets of 4 on downbeats when the beats carry any. So slow
-songs get sets of one beat and fast songs sets of two or four, and σ stays near 1
-for both.
+(:func:`~dancegraph.synth.plan.plan_beat_sets` in :mod:`dancegraph.synth.plan`,
+re-exported here with :class:`BeatSet` and :func:`set_intensity`); a dynamic
+programme picks the sizes so that each set's length is close to ``set_seconds``
+(default: 1.5 times the median length of the graph's regular segments), changes
+size only between sections (a penalty per change), and starts sets of 4 on
+downbeats when the beats carry any. So slow songs get sets of one beat and fast
+songs sets of two or four, and σ stays near 1 for both.
 
 For every set the search chains segments along the graph's edges
 (:func:`search_path`). A set of length L filled by segments of natural lengths
@@ -69,6 +70,7 @@ import numpy as np
 
 from ..errors import InputError, SearchError
 from ..motion.skeleton import Motion
+from .plan import BeatSet, plan_beat_sets, set_intensity
 
 __all__ = [
     "Dance",
@@ -112,26 +114,6 @@ DEFAULTS: dict[str, Any] = {
 
 
 @dataclass(frozen=True)
-class BeatSet:
-    """A run of beat intervals filled by one chain of segments.
-
-    ``start``/``stop`` are beat indices (the set spans ``times[start]..times[stop]``),
-    ``t0``/``t1`` the times (s), ``intensity`` the music intensity z in [0, 1].
-    """
-
-    start: int
-    stop: int
-    t0: float
-    t1: float
-    intensity: float = 0.5
-
-    @property
-    def length(self) -> float:
-        """Duration in seconds."""
-        return self.t1 - self.t0
-
-
-@dataclass(frozen=True)
 class Dance:
     """A choreography: the motion and its report.
 
@@ -156,119 +138,6 @@ class Dance:
     path: list[int] = field(default_factory=list)
     unlocked: Motion | None = None
     timings: dict = field(default_factory=dict)
-
-
-# --------------------------------------------------------------------------- beat sets
-
-
-def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarray | None = None,
-                   sizes: tuple[int, ...] = (1, 2, 4), switch_penalty: float = 0.5,
-                   min_seconds: float = 0.0) -> list[tuple[int, int]]:
-    """Group the beat intervals into sets of ``sizes`` beats.
-
-    Dynamic programming over (beat, last size) minimising, per set,
-    ``log(L / set_seconds)²`` plus ``switch_penalty`` when the size changes.
-    A set shorter than ``min_seconds`` is allowed only if no size avoids it. When
-    ``downbeats`` are given, the largest size starts only on a downbeat beat
-    (within a quarter of the local beat interval) inside the span they cover.
-
-    Parameters
-    ----------
-    times : ndarray
-        Beat times in seconds, increasing, at least two.
-    set_seconds : float
-        Target set length in seconds.
-
-    Returns
-    -------
-    list of (start, stop)
-        Beat indices; consecutive sets share their boundary beat; they cover
-        ``0 .. len(times) - 1``.
-
-    Examples
-    --------
-    >>> plan_beat_sets(np.arange(9) * 0.5, set_seconds=1.0, sizes=(1, 2, 4))
-    [(0, 2), (2, 4), (4, 6), (6, 8)]
-    """
-    t = np.asarray(times, dtype=np.float64)
-    n = len(t) - 1
-    if n < 1:
-        raise InputError("need at least two beats to plan beat sets")
-    sizes = tuple(sorted(set(int(k) for k in sizes)))
-    big = max(sizes)
-    allowed_big = np.ones(n + 1, dtype=bool)
-    if downbeats is not None and len(downbeats) and big > 1:
-        db = np.asarray(downbeats, dtype=np.float64)
-        ibi = np.diff(t)
-        local = np.concatenate([ibi, ibi[-1:]])
-        near = np.abs(t[:, None] - db[None, :]).min(axis=1) <= 0.25 * local
-        inside = (t >= db.min() - 0.25 * local) & (t <= db.max() + local * big)
-        allowed_big = near | ~inside
-    inf = math.inf
-    # cost[j][ki]: best cost covering intervals 0..j-1 with the last set of size sizes[ki]
-    cost = [[inf] * len(sizes) for _ in range(n + 1)]
-    back: list[list[tuple[int, int] | None]] = [[None] * len(sizes) for _ in range(n + 1)]
-    start_cost = [0.0] * len(sizes)
-    for j in range(n):
-        prev = start_cost if j == 0 else cost[j]
-        if all(c == inf for c in prev):
-            continue
-        for ki, k in enumerate(sizes):
-            if j + k > n or (k == big and big > 1 and not allowed_big[j]):
-                continue
-            length = t[j + k] - t[j]
-            c = math.log(max(length, 1e-9) / set_seconds) ** 2
-            if length < min_seconds:
-                c += 100.0
-            for pi, pc in enumerate(prev):
-                if pc == inf:
-                    continue
-                total = pc + c + (switch_penalty if (j > 0 and pi != ki) else 0.0)
-                if total < cost[j + k][ki] - 1e-12:
-                    cost[j + k][ki] = total
-                    back[j + k][ki] = (j, pi if j > 0 else -1)
-    ki = int(np.argmin(cost[n]))
-    if cost[n][ki] == inf:
-        raise InputError("cannot group the beats into sets")  # pragma: no cover
-    out = []
-    j = n
-    while j > 0:
-        prev_j, prev_ki = back[j][ki]  # type: ignore[misc]
-        out.append((prev_j, j))
-        j, ki = prev_j, prev_ki
-    return out[::-1]
-
-
-def set_intensity(sets: list[tuple[int, int]], times: np.ndarray, *,
-                  strength: np.ndarray | None = None,
-                  envelope: tuple[np.ndarray, float] | None = None) -> np.ndarray:
-    """Music intensity z in [0, 1] per beat set: the rank of its mean onset strength.
-
-    With ``envelope`` (onset envelope, frames per second) the mean is taken over
-    the set's time span; otherwise over ``strength`` at the set's beats
-    (``start .. stop - 1``). Ties share their mean rank; one set gives 0.5.
-    """
-    vals = np.zeros(len(sets))
-    for i, (a, b) in enumerate(sets):
-        if envelope is not None:
-            env, efps = envelope
-            lo = int(np.floor(times[a] * efps))
-            hi = max(lo + 1, int(np.ceil(times[b] * efps)))
-            seg = np.asarray(env)[lo:hi]
-            vals[i] = float(seg.mean()) if len(seg) else 0.0
-        elif strength is not None and len(strength):
-            vals[i] = float(np.mean(np.asarray(strength)[a:b]))
-    if len(vals) < 2 or np.ptp(vals) == 0:
-        return np.full(len(vals), 0.5)
-    order = np.argsort(vals, kind="stable")
-    ranks = np.empty(len(vals))
-    ranks[order] = np.arange(len(vals))
-    # Average the ranks of ties so equal music gets equal intensity.
-    for v in np.unique(vals):
-        m = vals == v
-        if m.sum() > 1:
-            ranks[m] = ranks[m].mean()
-    return ranks / (len(vals) - 1)
 
 
 # --------------------------------------------------------------------------- graph tables
