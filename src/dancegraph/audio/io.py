@@ -17,7 +17,25 @@ AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 
 
 def resample_audio(samples: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
-    """Resample along axis 0 with ``scipy.signal.resample_poly`` (float32 out)."""
+    """Resample along axis 0 with ``scipy.signal.resample_poly`` (float32 out).
+
+    Parameters
+    ----------
+    samples : ndarray
+        Audio ``[N]`` or ``[N, C]``.
+    sr_in, sr_out : int
+        Sample rates in Hz (the ratio is approximated with denominators up to 10,000).
+
+    Returns
+    -------
+    ndarray of float32
+        About ``N * sr_out / sr_in`` samples, same channel layout.
+
+    Examples
+    --------
+    >>> resample_audio(np.zeros(8000), 8000, 12000).shape
+    (12000,)
+    """
     if int(sr_in) == int(sr_out):
         return np.asarray(samples, dtype=np.float32)
     from scipy.signal import resample_poly
@@ -82,8 +100,28 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
                force: bool = True) -> Path:
     """Write ``samples`` (``[N]`` or ``[N, C]``, float) atomically.
 
-    The format follows the extension (wav: 16-bit PCM, flac: 16-bit, ogg: vorbis).
-    Samples are clipped to ±1.
+    The format follows the extension (wav: 16-bit PCM, flac: 16-bit, ogg: vorbis,
+    mp3). Samples are clipped to ±1 (full scale); NaN becomes 0.
+
+    Parameters
+    ----------
+    path : path-like
+        Output file; ``.wav``, ``.flac``, ``.ogg`` or ``.mp3``.
+    samples : ndarray
+        Audio ``[N]`` or ``[N, C]``, float, full scale ±1.
+    sr : int
+        Sample rate, Hz.
+    force : bool
+        Overwrite an existing file (written to a temporary name, then renamed).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Examples
+    --------
+    >>> save_audio("out.flac", y, 44100, force=False)   # doctest: +SKIP
 
     Raises
     ------

@@ -70,7 +70,20 @@ class TimeMap:
 
     @classmethod
     def constant(cls, rate: float, duration: float) -> TimeMap:
-        """The map of a whole song of ``duration`` s played ``rate`` times as fast."""
+        """The map of a whole song of ``duration`` s played ``rate`` times as fast.
+
+        Parameters
+        ----------
+        rate : float
+            Tempo factor (> 0; 1.25 plays 25 % faster).
+        duration : float
+            Length of the original song, seconds.
+
+        Examples
+        --------
+        >>> float(TimeMap.constant(1.25, 10.0).to_edited(5.0))
+        4.0
+        """
         d = max(float(duration), 1e-9)
         return cls(np.array([0.0, d]), np.array([0.0, d / float(rate)]))
 
@@ -81,6 +94,24 @@ class TimeMap:
 
         Segments are in original seconds, sorted and non-overlapping; the rest of the
         song keeps rate 1. Breakpoints less than a nanosecond apart are merged.
+
+        Parameters
+        ----------
+        duration : float
+            Length of the original song, seconds.
+        segments : sequence of (float, float, float)
+            ``(start, end, rate)``: original seconds and the tempo factor (> 0).
+
+        Raises
+        ------
+        InputError
+            An empty or overlapping segment, or a rate <= 0.
+
+        Examples
+        --------
+        >>> m = TimeMap.from_segments(10.0, [(2.0, 4.0, 2.0)])
+        >>> m.edited.tolist()
+        [0.0, 2.0, 3.0, 9.0]
         """
         d = max(float(duration), 1e-9)
         pts: list[tuple[float, float]] = [(0.0, 1.0)]  # (breakpoint, rate of the piece after)

@@ -22,7 +22,25 @@ __all__ = ["random_walk", "place", "assemble", "compose"]
 
 def compose(outer: tuple[float, float, float], inner: tuple[float, float, float]
             ) -> tuple[float, float, float]:
-    """The floor transform ``outer ∘ inner`` (apply ``inner`` first), as ``(θ, x0, z0)``."""
+    """The floor transform ``outer ∘ inner`` (apply ``inner`` first), as ``(θ, x0, z0)``.
+
+    Parameters
+    ----------
+    outer, inner : tuple of float
+        Floor transforms ``(θ, x0, z0)`` as in
+        :func:`~dancegraph.motion.kinematics.transform_floor`: θ radians about +Y, then
+        a translation of ``(x0, z0)`` metres.
+
+    Returns
+    -------
+    tuple of float
+        ``(θ, x0, z0)`` with θ wrapped to ``(-π, π]``.
+
+    Examples
+    --------
+    >>> compose((0.0, 1.0, 0.0), (0.0, 0.0, 2.0))
+    (0.0, 1.0, 2.0)
+    """
     t1, x1, z1 = outer
     t2, x2, z2 = inner
     c, s = np.cos(t1), np.sin(t1)
@@ -76,7 +94,27 @@ def place(graph: MotionGraph, path: Sequence[int]) -> list[tuple[float, float, f
 
     The first segment stays in its own coordinates; each next one is placed by the
     composed edge transforms, so its first frame continues the previous segment's last.
-    InputError if two consecutive segments are not joined by an edge.
+
+    Parameters
+    ----------
+    graph : MotionGraph
+    path : sequence of int
+        Segment indices, consecutive ones joined by an edge.
+
+    Returns
+    -------
+    list of tuple of float
+        Per segment ``(θ, x0, z0)``: radians about +Y and metres on the floor, to apply
+        with :func:`~dancegraph.motion.kinematics.transform_floor`.
+
+    Raises
+    ------
+    InputError
+        If two consecutive segments are not joined by an edge.
+
+    Examples
+    --------
+    >>> place(graph, random_walk(graph, 300, np.random.default_rng(0)))  # doctest: +SKIP
     """
     out: list[tuple[float, float, float]] = []
     world = (0.0, 0.0, 0.0)
@@ -94,7 +132,28 @@ def place(graph: MotionGraph, path: Sequence[int]) -> list[tuple[float, float, f
 def assemble(graph: MotionGraph, path: Sequence[int], *, name: str = "walk") -> Motion:
     """The frames of ``path`` played one after the other, placed by :func:`place`.
 
-    The result is at ``graph.fps``, unwarped, with a continuous root trajectory.
+    Parameters
+    ----------
+    graph : MotionGraph
+    path : sequence of int
+        Segment indices along edges (from :func:`random_walk`, for example).
+    name : str
+        Name of the returned motion.
+
+    Returns
+    -------
+    Motion
+        The sum of the segments' ``n_frames`` frames at ``graph.fps``, unwarped, on the
+        graph's skeleton, with a continuous root trajectory (metres, Y up).
+
+    Raises
+    ------
+    InputError
+        An empty path, or consecutive segments without an edge.
+
+    Examples
+    --------
+    >>> walk = assemble(graph, random_walk(graph, 900, np.random.default_rng(0)))  # doctest: +SKIP
     """
     if not path:
         raise InputError("empty path")

@@ -32,7 +32,8 @@ def global_rotations(motion: Motion) -> np.ndarray:
     return g
 
 
-def forward_kinematics(motion: Motion, *, return_rotations: bool = False):
+def forward_kinematics(motion: Motion, *, return_rotations: bool = False
+                       ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Global joint positions of every frame.
 
     Parameters
@@ -45,6 +46,8 @@ def forward_kinematics(motion: Motion, *, return_rotations: bool = False):
     -------
     positions : ndarray of float64, shape (F, J, 3)
         World positions in metres, Y up.
+    rotations : ndarray of float64, shape (F, J, 4)
+        Only with ``return_rotations``: world rotations, unit quaternions, w first.
 
     Examples
     --------
@@ -77,7 +80,21 @@ def _sample_times(n_frames: int, fps_in: float, fps_out: float) -> np.ndarray:
 def sample(motion: Motion, frames: np.ndarray) -> np.ndarray | Motion:
     """Motion at fractional frame indices ``frames`` (slerp rotations, lerp positions).
 
-    Indices are clamped to ``[0, n_frames - 1]``. The result keeps ``motion.fps``.
+    Parameters
+    ----------
+    motion : Motion
+    frames : array_like of float, shape (N,)
+        Fractional frame indices into ``motion`` (frame ``i`` is at ``i / fps`` s);
+        clamped to ``[0, n_frames - 1]``.
+
+    Returns
+    -------
+    Motion
+        ``N`` frames; keeps ``motion.fps``, skeleton and name.
+
+    Examples
+    --------
+    >>> half = sample(motion, np.arange(0, motion.n_frames - 1, 0.5))   # doctest: +SKIP
     """
     t = np.clip(np.asarray(frames, dtype=np.float64), 0, motion.n_frames - 1)
     i0 = np.floor(t).astype(np.int64)
@@ -93,6 +110,23 @@ def resample(motion: Motion, fps: float) -> Motion:
 
     The output has ``round(n_frames * fps / motion.fps)`` frames; frame k is taken at
     time ``k / fps``. Rotations are slerped, positions linearly interpolated.
+
+    Parameters
+    ----------
+    motion : Motion
+    fps : float
+        Target frame rate, frames per second (> 0).
+
+    Returns
+    -------
+    Motion
+        At ``fps``; ``motion`` itself when the rate is already ``fps``.
+
+    Examples
+    --------
+    >>> m = load_motion("05_02.amc")         # 1123 frames at 120 fps  # doctest: +SKIP
+    >>> resample(m, 30).n_frames             # doctest: +SKIP
+    281
     """
     if fps <= 0:
         raise ValueError("fps must be positive")
@@ -128,6 +162,23 @@ def transform_floor(motion: Motion, theta: float, x0: float, z0: float) -> Motio
     then translate it by ``(x0, 0, z0)``.
 
     This is the transformation ``T_{θ,x0,z0}`` of the motion-graph alignment.
+
+    Parameters
+    ----------
+    motion : Motion
+    theta : float
+        Rotation about +Y, radians (right-handed: θ = π/2 turns +Z into +X).
+    x0, z0 : float
+        Floor translation, metres.
+
+    Returns
+    -------
+    Motion
+        The root path and root rotation transformed; other joints unchanged.
+
+    Examples
+    --------
+    >>> turned = transform_floor(motion, np.pi / 2, 1.0, 0.0)   # doctest: +SKIP
     """
     q = quat.yaw_quat(np.float64(theta))
     rp = quat.qrot(q, motion.root_positions) + np.array([x0, 0.0, z0])
