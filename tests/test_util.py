@@ -42,3 +42,21 @@ def test_atomic_output_has_ordinary_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert p.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_cache_dir_that_cannot_be_created_is_a_one_line_input_error(tmp_path, monkeypatch,
+                                                                    capsys):
+    from dancegraph._util import cache_dir
+    from dancegraph.cli import main
+
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("DANCEGRAPH_CACHE", str(blocker))
+    with pytest.raises(InputError, match="cannot create the cache folder.*DANCEGRAPH_CACHE"):
+        cache_dir("graphs")
+    assert main(["cache", "info"]) == 2
+    err = capsys.readouterr().err
+    assert str(blocker) in err and err.count("\n") == 1
+    monkeypatch.setenv("DANCEGRAPH_CACHE", str(tmp_path / "fresh"))
+    assert cache_dir("graphs") == tmp_path / "fresh" / "graphs"
+    assert (tmp_path / "fresh" / "graphs").is_dir()

@@ -10,7 +10,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TypeVar
 
-from .errors import OutputExistsError
+from .errors import InputError, OutputExistsError
 
 T = TypeVar("T")
 
@@ -94,16 +94,42 @@ def cache_dir(*parts: str) -> Path:
     """The dancegraph cache folder (``DANCEGRAPH_CACHE`` or platformdirs' user cache).
 
     Sub-folders named by ``parts`` are created on demand.
+
+    Parameters
+    ----------
+    *parts : str
+        Sub-folder names below the cache root, e.g. ``cache_dir("graphs")``.
+
+    Returns
+    -------
+    Path
+        The folder (created if missing).
+
+    Raises
+    ------
+    InputError
+        If the folder cannot be created (``DANCEGRAPH_CACHE`` names a file, or a
+        place without write permission).
+
+    Examples
+    --------
+    >>> cache_dir("graphs")   # doctest: +SKIP
+    PosixPath('/home/me/.cache/dancegraph/graphs')
     """
     root = os.environ.get("DANCEGRAPH_CACHE")
     if root:
-        base = Path(root)
+        base = Path(root).expanduser()
     else:
         import platformdirs
 
         base = Path(platformdirs.user_cache_dir("dancegraph"))
     d = base.joinpath(*parts)
-    d.mkdir(parents=True, exist_ok=True)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        hint = " (set by DANCEGRAPH_CACHE)" if root else ""
+        raise InputError(f"cannot create the cache folder{hint}: {exc.strerror or exc}",
+                         path=d) from None
     return d
 
 
