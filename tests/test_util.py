@@ -60,3 +60,20 @@ def test_cache_dir_that_cannot_be_created_is_a_one_line_input_error(tmp_path, mo
     monkeypatch.setenv("DANCEGRAPH_CACHE", str(tmp_path / "fresh"))
     assert cache_dir("graphs") == tmp_path / "fresh" / "graphs"
     assert (tmp_path / "fresh" / "graphs").is_dir()
+
+
+def test_unwritable_destinations_are_input_errors_and_leave_nothing(tmp_path):
+    folder = tmp_path / "out.bvh"
+    folder.mkdir()
+    for force in (False, True):
+        with pytest.raises(InputError, match="is a folder"):
+            check_writable(folder, force=force)
+        with pytest.raises(InputError, match="is a folder"):
+            atomic_write_text(folder, "x", force=force)
+    assert list(folder.iterdir()) == []
+    blocker = tmp_path / "a-file"
+    blocker.write_text("keep")
+    with pytest.raises(InputError, match=r"a-file/x\.txt: cannot write here"):
+        atomic_write_text(blocker / "x.txt", "x")
+    assert blocker.read_text() == "keep"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file", "out.bvh"]

@@ -27,12 +27,28 @@ __all__ = [
 def check_writable(path: str | os.PathLike[str], force: bool = False) -> Path:
     """Refuse to overwrite an existing file unless ``force``.
 
+    Parameters
+    ----------
+    path : path-like
+        An output file about to be written.
+    force : bool
+        Allow replacing an existing file.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
     Raises
     ------
     OutputExistsError
         If ``path`` exists and ``force`` is false.
+    InputError
+        If ``path`` is an existing folder (never replaced, even with ``force``).
     """
     p = Path(path)
+    if p.is_dir():
+        raise InputError("is a folder; the output must be a file name", path=p)
     if p.exists() and not force:
         raise OutputExistsError(f"{p}: already exists (use --force to overwrite)")
     return p
@@ -53,9 +69,12 @@ def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator
         If false and ``path`` exists, raise :class:`OutputExistsError` first.
     """
     final = check_writable(path, force)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".part" + final.suffix,
-                               dir=final.parent)
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".part" + final.suffix,
+                                   dir=final.parent)
+    except OSError as exc:
+        raise InputError(f"cannot write here: {exc.strerror or exc}", path=final) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -65,7 +84,10 @@ def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator
         mode = final.stat().st_mode & 0o777 if final.exists() else 0o666 & ~_umask()
         with contextlib.suppress(FileNotFoundError):
             os.chmod(tmp_path, mode)
-        os.replace(tmp_path, final)
+        try:
+            os.replace(tmp_path, final)
+        except OSError as exc:
+            raise InputError(f"cannot write: {exc.strerror or exc}", path=final) from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
