@@ -102,6 +102,14 @@ def test_bad_input_is_one_line(tmp_path, capsys):
     assert "junk.graph" in capsys.readouterr().err
     assert main(["graph", "walk", str(junk), "--seconds", "-1", "-o",
                  str(tmp_path / "w.bvh")]) == 2
+    capsys.readouterr()
+    # non-finite or runaway sizes are refused before any work, in one line
+    for argv in (["walk", str(junk), "--seconds", "inf"], ["walk", str(junk), "--seconds", "nan"],
+                 ["build", str(empty), "--fps", "inf"], ["build", str(empty), "--fps", "1e5"]):
+        assert main(["graph", *argv, "-o", str(tmp_path / "out")]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and ("--seconds" in err or "--fps" in err), err
+    assert not (tmp_path / "out").exists()
 
 
 def test_build_with_reference_skeleton(tmp_path, capsys):

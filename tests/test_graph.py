@@ -292,6 +292,12 @@ def test_bad_input(clips):
     assert "nan_clip" not in g.clip_names
 
 
+def test_bad_fps_refused(clips):
+    for fps in (0.0, -30.0, float("nan"), float("inf")):
+        with pytest.raises(InputError, match="fps"):
+            build_graph(clips[:1], fps=fps, cache=False)
+
+
 def test_single_clip_builds(clips):
     g = build_graph(clips[:1], cache=False, threshold_percentile=10.0)
     assert g.summary()["cross_clip_transitions"] == 0 and g.summary()["transitions"] > 0

@@ -7,6 +7,11 @@ from pathlib import Path
 
 from ._common import add_force, print_json, warn
 
+MAX_FPS = 480.0
+"""Highest graph frame rate ``graph build --fps`` accepts (memory grows with it)."""
+MAX_WALK_SECONDS = 3600.0
+"""Longest ``graph walk --seconds`` (an hour)."""
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
@@ -20,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       "it at key poses, compute transitions and write one graph file.")
     p.add_argument("library", help="library folder")
     p.add_argument("-o", "--output", required=True, help="output graph file (e.g. lib.graph)")
-    p.add_argument("--fps", type=float, default=30.0, help="graph frame rate (default 30)")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="graph frame rate, at most 480 (default 30)")
     p.add_argument("--skeleton", metavar="NAME",
                    help="reference skeleton every clip is retargeted onto (e.g. 05.asf or "
                    "a BVH file name; default: the skeleton with the most frames)")
@@ -46,7 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       description="A uniform random walk along the graph's edges (the "
                       "beat-blind baseline), assembled and written as BVH.")
     p.add_argument("graph", help="graph file")
-    p.add_argument("--seconds", type=float, default=30.0, help="length (default 30 s)")
+    p.add_argument("--seconds", type=float, default=30.0,
+                   help="length, at most 3600 (default 30 s)")
     p.add_argument("-o", "--output", required=True, help="output .bvh file")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     add_force(p)
@@ -64,8 +71,8 @@ def cmd_build(args: argparse.Namespace) -> int:
     from ..graph.build import build_graph
     from ..motion.library import load_library
 
-    if not args.fps > 0:
-        raise InputError(f"--fps must be positive, got {args.fps}")
+    if not 0 < args.fps <= MAX_FPS:
+        raise InputError(f"--fps must be a frame rate in (0, {MAX_FPS:g}], got {args.fps}")
     check_writable(args.output, args.force)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -118,8 +125,8 @@ def cmd_walk(args: argparse.Namespace) -> int:
     from ..graph.walk import assemble, random_walk
     from ..motion.bvh import save_bvh
 
-    if not args.seconds > 0:
-        raise InputError(f"--seconds must be positive, got {args.seconds}")
+    if not 0 < args.seconds <= MAX_WALK_SECONDS:
+        raise InputError(f"--seconds must be in (0, {MAX_WALK_SECONDS:g}], got {args.seconds}")
     check_writable(args.output, args.force)
     graph = MotionGraph.load(args.graph)
     n = max(1, int(round(args.seconds * graph.fps)))

@@ -536,6 +536,8 @@ def build_graph(library: Any, *, fps: float = 30.0, cache: bool = True, progress
     ------
     LibraryError
         Empty library, clips on other skeletons, nothing long enough, no cycle.
+    InputError
+        ``fps`` not a positive finite number, bad ``weights`` or ``refine``.
 
     Examples
     --------
@@ -547,6 +549,8 @@ def build_graph(library: Any, *, fps: float = 30.0, cache: bool = True, progress
     unknown = set(params) - set(DEFAULT_PARAMS)
     if unknown:
         raise TypeError(f"build_graph: unknown parameters {sorted(unknown)}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise InputError(f"fps must be a positive frame rate, got {fps}")
     p = {**DEFAULT_PARAMS, **params, "fps": float(fps)}
     if isinstance(p["weights"], np.ndarray):
         p["weights"] = p["weights"].tolist()
