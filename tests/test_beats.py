@@ -151,6 +151,34 @@ def test_offbeat_hihats_do_not_pull_the_beat_off_the_kick():
     assert f > 0.95 and cmlt > 0.9
 
 
+@pytest.mark.parametrize("bpm", [75, 90, 130])
+def test_shuffle_beats_sit_on_the_long_note(bpm):
+    """Swing / shuffle: equal kicks on the beat and 2/3 into it (long-short). Both
+    phases have the same period and strength; the beat is the one followed by the long
+    gap, not the swung note (without the swing check the tracker locks onto the latter
+    at several of these tempi)."""
+    rng = np.random.default_rng(1)
+    p = 60.0 / bpm
+    beats = np.arange(0.4, 19.7, p)
+    y = np.zeros(20 * SR, dtype=np.float32)
+    for t0, g in ((0.0, 1.0), (2 * p / 3, 1.2)):        # the swung note even louder
+        place(y, kick(gain=g), beats + t0)
+        place(y, hihat(rng), beats + t0)
+    b = detect_beats(y, SR)
+    f, _ = scores(beats, b.times)
+    assert f > 0.9
+    assert b.bpm == pytest.approx(bpm, rel=0.05)
+
+
+def test_straight_eighths_are_not_moved_by_the_swing_check():
+    """Kick on the beats, hi-hats on straight eighths: the beat stays on the kick."""
+    rng = np.random.default_rng(2)
+    y, ref = click_track(110, 20.0)
+    place(y, hihat(rng, gain=0.8), np.concatenate([ref, ref + 30.0 / 110]))
+    f, _ = scores(ref, detect_beats(y, SR).times)
+    assert f > 0.95
+
+
 def test_no_beats_in_leading_and_trailing_silence():
     y, ref = click_track(120, 15.0)
     pad = np.zeros(SR * 6, dtype=np.float32)

@@ -169,8 +169,9 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                   activation_scale: float = 1.0, low_weight: float = 1.5,
                   fps: float = 50.0, tempo_harmonics: int = 1, coarse_pass: bool = True,
                   level_contrast: float = 0.1, tempo_spread: float = 0.0,
-                  silence_db: float = 50.0,
-                  downbeats: bool = True) -> Beats:
+                  silence_db: float = 50.0, coarse_lambda: float | None = None,
+                  swing_check: bool = True,
+                  swing_ratio: float = 0.5, downbeats: bool = True) -> Beats:
     """The default tracker (see the module docstring for the steps).
 
     Parameters
@@ -206,6 +207,12 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     transition_lambda, observation_lambda : float
         HMM tempo stiffness and beat-region fraction (see
         :func:`~dancegraph.audio.tempo.viterbi_beats`).
+    coarse_lambda : float, optional
+        Tempo stiffness of the coarse pass. Default ``transition_lambda`` scaled by the
+        coarse grid's frame-rate ratio (50 at 25 fps for 100 at 50 fps): on a coarser
+        grid neighbouring beat intervals differ by a larger ratio, so the same lambda
+        would make the small tempo changes needed to follow a tempo between two grid
+        intervals far costlier (swung 90 bpm, for one, then locks to a wrong tempo).
     activation_scale : float
         The onset envelope is divided by ``its 99th percentile / activation_scale``
         and clipped to (0, 1) to serve as the beat activation.
@@ -213,6 +220,11 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
         Low-band weight of the onset envelope.
     fps : float
         Frame rate of the analysis (frames per second).
+    swing_check, swing_ratio : bool, float
+        Swing / shuffle phase check (:func:`_swing_shift`): when the onsets one third
+        of a beat after the decoded beats carry at least ``swing_ratio`` of the beats'
+        strength while two thirds and halfway are quiet, the decoded beats sit on the
+        short swung note and move one third of a beat later, onto the long note.
     downbeats : bool
         Also estimate the meter and downbeats.
 
@@ -239,7 +251,8 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
         n = (len(act) // q) * q
         ca = act[:n].reshape(-1, q).max(axis=1)
         cf, _ = viterbi_beats(ca, fps / q, min_bpm=min_bpm, max_bpm=max_bpm,
-                              transition_lambda=transition_lambda,
+                              transition_lambda=(transition_lambda / q if coarse_lambda
+                                                 is None else coarse_lambda),
                               observation_lambda=observation_lambda, correct=False)
         if len(cf) >= 3:
             th = 60.0 * fps / q / float(np.median(np.diff(cf)))
@@ -275,6 +288,8 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
                                  transition_lambda=transition_lambda,
                                  observation_lambda=observation_lambda,
                                  tempo_logprior=logprior)
+    if swing_check and len(frames) >= 8:
+        frames, ints = _swing_shift(env, frames, ints, fps, ratio=swing_ratio)
     # no beats in silence before the music starts or after it ends
     t_on, t_off = _active_span(samples, sr, silence_db)
     keep = (frames / fps >= t_on - 0.05) & (frames / fps <= t_off + 0.05)
@@ -298,6 +313,51 @@ def default_beats(samples: np.ndarray, sr: int, *, min_bpm: float = 55.0,
     return Beats(times=times.astype(float), bpm=bpm, tempo_curve=curve,
                  downbeats=dbs, strength=strength.astype(float), method="default",
                  meter=meter)
+
+
+def _swing_shift(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, fps: float, *,
+                 ratio: float = 0.5, quiet: float = 0.35
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Move beats that sit on the short note of a swing / shuffle pattern.
+
+    In swing the beat is divided long-short (2/3 + 1/3): onsets fall on the beat and
+    two thirds into it. A tracker with the right period may lock onto the swung note
+    instead; its beats then see a strong onset one third of a beat *later* (the real
+    beat) and silence two thirds later, while on the real beats the pattern is the
+    reverse (onset at 2/3, nothing at 1/3). So, with ``s(p)`` the mean onset peak
+    (envelope maximum within 40 ms) at phase ``p`` of every beat interval: if
+    ``s(1/3) >= ratio * s(0)`` and both ``s(2/3)`` and ``s(1/2)`` are below
+    ``quiet * s(1/3)`` (which rules out straight eighths, full triplets and a half-tempo
+    lock), every beat moves one third of its interval later, to the envelope maximum
+    there (and a beat is added before the first when it fits). Otherwise the beats
+    are returned unchanged. Returns ``(frames, intervals)``.
+    """
+    from scipy.ndimage import maximum_filter1d
+
+    n = len(env)
+    w = max(1, int(round(0.04 * fps)))
+    em = maximum_filter1d(np.asarray(env, dtype=np.float64), size=2 * w + 1, mode="nearest")
+    f = np.asarray(frames, dtype=int)
+    gaps = np.diff(f).astype(float)
+
+    def s(ph: float) -> float:
+        return float(em[np.clip(np.round(f[:-1] + ph * gaps).astype(int), 0, n - 1)].mean())
+
+    s0, s13, s12, s23 = s(0.0), s(1 / 3), s(0.5), s(2 / 3)
+    if not (s0 > 0 and s13 >= ratio * s0 and s23 < quiet * s13 and s12 < quiet * s13):
+        return f, np.asarray(ints)
+    ints = np.asarray(ints)
+    step = np.round(np.asarray(ints, dtype=float) / 3.0).astype(int)
+    target = np.clip(f + step, 0, n - 1)
+    first = int(f[0] + step[0] - ints[0])
+    if first - w >= 0:                       # the real beat before the first swung note
+        target = np.concatenate([[first], target])
+        ints = np.concatenate([ints[:1], ints])
+    out = np.empty_like(target)
+    for k, t in enumerate(target):
+        lo, hi = max(0, t - w), min(n, t + w + 1)
+        out[k] = lo + int(np.argmax(env[lo:hi]))
+    return np.maximum.accumulate(out), ints
 
 
 def _active_span(samples: np.ndarray, sr: int, silence_db: float) -> tuple[float, float]:
