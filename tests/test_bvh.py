@@ -412,3 +412,14 @@ def test_z_up_detected_from_extent_without_known_names(sample, tmp_path):
     b = read_bvh(anon)
     assert b.skeleton.up == "z" and "j5" in b.skeleton.names
     np.testing.assert_allclose(forward_kinematics(b), forward_kinematics(a), atol=1e-7)
+
+
+@pytest.mark.parametrize("frame_time", ["1e-300", "1e300", "0.000001", "1000"])
+def test_implausible_frame_time_is_located_error(tmp_path, frame_time):
+    path = tmp_path / "ft.bvh"
+    text = bvh_text(sample_data(3), frame_time=frame_time)
+    path.write_text(text)
+    line = text.split("\n").index(f"Frame Time: {frame_time}") + 1
+    with pytest.raises(InputError, match=rf"^{re.escape(str(path))}:{line}: implausible Frame"):
+        read_bvh(path)
+    assert read_bvh(path, fps=30).fps == 30.0     # fps= still overrides it

@@ -54,6 +54,7 @@ _CHANNEL_FIX = {c.lower(): c for c in _CHANNELS}
 _MOTION_RE = re.compile(r"^[ \t]*MOTION[ \t]*\r?$", re.M)
 _FRAMES_RE = re.compile(r"frames\s*:\s*(.*)$", re.I)
 _FRAME_TIME_RE = re.compile(r"frame\s+time\s*:\s*(.*)$", re.I)
+_MIN_FPS, _MAX_FPS = 0.01, 10000.0   # plausible frame rates of a Frame Time
 
 
 def _z_to_y(v: np.ndarray) -> np.ndarray:
@@ -309,6 +310,10 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
         rate = 1.0 / ft
         if not math.isfinite(rate):
             raise InputError(f"bad Frame Time {ft!r} (pass fps= to override)", path=path,
+                             line=start_line - 1)
+        if not _MIN_FPS <= rate <= _MAX_FPS:
+            raise InputError(f"implausible Frame Time {ft!r} ({rate:.3g} fps, outside "
+                             f"{_MIN_FPS:g}-{_MAX_FPS:g}; pass fps= to override)", path=path,
                              line=start_line - 1)
         if abs(rate - round(rate)) <= 1e-4 * rate:
             rate = float(round(rate))
