@@ -176,6 +176,7 @@ def test_unknown_clip_warns_and_library_json_overrides(tmp_path):
     ('{"clips": [{"file": "a.amc", ', r"library\.json:1: invalid JSON"),
     ('{"clips": [{"file": "x.amc", "fps": 60}]}', r"not in the folder: x\.amc"),
     ('{"clips": [{"file": "05_03.amc", "fps": -1}]}', "fps must be a positive number"),
+    ('{"fps": 1e-300}', "top level: fps must be a positive number"),
     ('{"clips": [{"fps": 60}]}', r'clips\[0\]: expected an object with a "file"'),
     ('[1, 2]', "expected an object"),
 ])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
@@ -12,6 +11,8 @@ from .skeleton import Motion
 __all__ = ["load_motion", "find_asf", "MOTION_EXTENSIONS"]
 
 MOTION_EXTENSIONS = (".bvh", ".amc")
+MIN_FPS, MAX_FPS = 0.01, 10000.0
+"""Frame rates :func:`load_motion` and ``library.json`` accept (frames per second)."""
 
 
 def find_asf(amc: str | os.PathLike[str]) -> Path:
@@ -48,8 +49,9 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         The skeleton of an AMC file; default ``<subject>.asf`` beside it
         (``05_02.amc`` → ``05.asf``).
     fps : float, optional
-        Frame rate. Overrides a BVH's ``Frame Time`` (which can be wrong); an AMC file
-        has none, so the default there is 120 (CMU's usual rate).
+        Frame rate, frames per second in ``[0.01, 10000]``. Overrides a BVH's
+        ``Frame Time`` (which can be wrong); an AMC file has none, so the default there
+        is 120 (CMU's usual rate).
     unit : float or "auto", optional
         BVH only: metres per file unit, or ``"auto"`` (the default) to infer it from
         the standing height (see :func:`dancegraph.motion.bvh.read_bvh`).
@@ -71,8 +73,9 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
     (1197, 60.0)
     """
     p = Path(path)
-    if fps is not None and (not math.isfinite(float(fps)) or float(fps) <= 0):
-        raise InputError(f"fps must be a positive number, got {fps}", path=p)
+    if fps is not None and not (MIN_FPS <= float(fps) <= MAX_FPS):   # also NaN
+        raise InputError(f"fps must be a frame rate in {MIN_FPS:g}-{MAX_FPS:g}, got {fps}",
+                         path=p)
     if not p.is_file():
         raise InputError("no such file" if not p.exists() else "not a file", path=p)
     ext = p.suffix.lower()

@@ -285,11 +285,13 @@ def _read_library_json(folder: Path) -> tuple[dict[str, dict], float | None]:
     if not isinstance(doc, dict):
         raise InputError('expected an object {"clips": [...]}', path=path)
 
+    from .io import MAX_FPS, MIN_FPS
+
     def _fps(value: object, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not np.isfinite(value) or value <= 0:
-            raise InputError(f"{where}: fps must be a positive number, got {value!r}",
-                             path=path)
+                or not MIN_FPS <= value <= MAX_FPS:
+            raise InputError(f"{where}: fps must be a positive number (a frame rate in "
+                             f"{MIN_FPS:g}-{MAX_FPS:g}), got {value!r}", path=path)
         return float(value)
 
     default = _fps(doc["fps"], "top level") if "fps" in doc else None
