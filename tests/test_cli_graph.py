@@ -129,3 +129,18 @@ def test_build_with_reference_skeleton(tmp_path, capsys):
         assert main(args + (["--skeleton", choice] if choice else [])) == 0, capsys.readouterr()
         got = MotionGraph.load(out).skeleton
         np.testing.assert_allclose(got.offsets, want.offsets)
+
+
+def test_warnings_are_printed_when_the_build_fails(tmp_path, capsys):
+    src = require_path(CMU)
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    (lib / "77.asf").write_bytes((src / "05.asf").read_bytes())
+    lines = (src / "05_03.amc").read_text().splitlines(keepends=True)
+    (lib / "77_01.amc").write_text("".join(lines[:lines.index("21\n")]))   # 20 frames
+    assert main(["graph", "build", str(lib), "-o", str(tmp_path / "x.graph")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert any("warning: 77_01.amc: frame rate unknown" in e for e in err)
+    assert any("warning: clips too short" in e and "77_01" in e for e in err)
+    assert err[-1].startswith("dancegraph: error:") and "long enough" in err[-1]
+    assert not (tmp_path / "x.graph").exists()

@@ -76,10 +76,12 @@ def cmd_build(args: argparse.Namespace) -> int:
     check_writable(args.output, args.force)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        lib = load_library(args.library, skeleton=args.skeleton, progress=True)
-        graph = build_graph(lib, fps=args.fps, cache=not args.no_cache, progress=True)
-    for w in caught:
-        warn(str(w.message))
+        try:
+            lib = load_library(args.library, skeleton=args.skeleton, progress=True)
+            graph = build_graph(lib, fps=args.fps, cache=not args.no_cache, progress=True)
+        finally:   # the warnings (guessed rates, short clips) matter most when it fails
+            for w in caught:
+                warn(str(w.message))
     graph.save(args.output, force=args.force)
     s = graph.summary()
     print(f"wrote {Path(args.output)}: {s['segments']} segments ({s['big']} big, "
