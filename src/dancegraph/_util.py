@@ -101,14 +101,46 @@ def _umask() -> int:
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, force: bool = True) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary name, then rename)."""
+    """Write ``data`` to ``path`` atomically (temporary name, then rename).
+
+    Parameters
+    ----------
+    path : path-like
+        Destination file; its folder is created if missing.
+    data : bytes
+        The whole content.
+    force : bool
+        Replace an existing file (else :class:`OutputExistsError`).
+
+    Returns
+    -------
+    Path
+
+    Examples
+    --------
+    >>> atomic_write_bytes("out.bin", b"\\x00\\x01", force=False)   # doctest: +SKIP
+    PosixPath('out.bin')
+    """
     with atomic_path(path, force=force) as tmp:
         tmp.write_bytes(data)
     return Path(path)
 
 
 def atomic_write_text(path: str | os.PathLike[str], text: str, *, force: bool = True) -> Path:
-    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically."""
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : path-like
+    text : str
+    force : bool
+        As for :func:`atomic_write_bytes`.
+
+    Examples
+    --------
+    >>> atomic_write_text("report.json", "{}\\n", force=True)   # doctest: +SKIP
+    PosixPath('report.json')
+    """
     return atomic_write_bytes(path, text.encode("utf-8"), force=force)
 
 
@@ -161,6 +193,28 @@ def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "",
 
     The bar is shown only when stderr is a terminal (or ``enable`` is true) and
     ``DANCEGRAPH_NO_PROGRESS`` is unset, so logs and tests stay clean.
+
+    Parameters
+    ----------
+    iterable : iterable
+    total : int, optional
+        Number of items, for the bar's length.
+    desc : str
+        Label before the bar.
+    unit : str
+        Name of one item (``"clip"``, ``"file"``).
+    enable : bool, optional
+        Force the bar on (true) or off (false); default: on a terminal only.
+
+    Returns
+    -------
+    iterable
+        ``iterable`` itself, or a tqdm wrapper yielding the same items.
+
+    Examples
+    --------
+    >>> [x for x in progress(range(3), total=3, desc="demo", enable=False)]
+    [0, 1, 2]
     """
     if enable is None:
         enable = sys.stderr.isatty() and not os.environ.get("DANCEGRAPH_NO_PROGRESS")

@@ -414,7 +414,25 @@ def fetch(dest: str | os.PathLike[str] | None = None, *, base_url: str = DEFAULT
 
 def missing_files(folder: str | os.PathLike[str],
                   entries: Iterable[RegistryEntry] | None = None) -> list[str]:
-    """Registry files absent from ``folder`` or of the wrong size (a quick check, no hashing)."""
+    """Registry files absent from ``folder`` or of the wrong size (a quick check, no hashing).
+
+    Parameters
+    ----------
+    folder : path-like
+        A library folder (flat: ``05.asf``, ``05_02.amc``, ...).
+    entries : iterable of RegistryEntry, optional
+        The files to look for; default the whole registry (37 files).
+
+    Returns
+    -------
+    list of str
+        File names, in registry order.
+
+    Examples
+    --------
+    >>> missing_files("../shared/data/mocap/cmu")   # doctest: +SKIP
+    []
+    """
     folder = Path(folder)
     out = []
     for e in registry() if entries is None else entries:

@@ -149,6 +149,23 @@ def segment_energy(speed: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> 
 
     ``speed`` is the unsmoothed mean joint speed ``[F]`` of one clip, so the result is the
     joints' average path length per second over the segment.
+
+    Parameters
+    ----------
+    speed : ndarray (F,)
+        Per-frame mean joint speed, m/s.
+    starts, stops : ndarray of int (S,)
+        Half-open frame ranges of the segments.
+
+    Returns
+    -------
+    ndarray (S,)
+        Mean speed of each segment, m/s.
+
+    Examples
+    --------
+    >>> segment_energy(np.array([1.0, 1.0, 3.0, 3.0]), np.array([0, 2]), np.array([2, 4]))
+    array([1., 3.])
     """
     c = np.concatenate([[0.0], np.cumsum(speed)])
     starts = np.asarray(starts, dtype=np.int64)
@@ -166,7 +183,25 @@ def joint_jerk(positions: np.ndarray, fps: float) -> np.ndarray:
 
 
 def energy_threshold(energies: np.ndarray, big_percentile: float = 50.0) -> float:
-    """The big/tiny threshold: the ``big_percentile``-th percentile of segment energies."""
+    """The big/tiny threshold: the ``big_percentile``-th percentile of segment energies.
+
+    Parameters
+    ----------
+    energies : ndarray
+        Segment energies (mean joint speed, m/s) of the whole library.
+    big_percentile : float
+        Percentile in [0, 100]; segments at or above it are big (default the median).
+
+    Returns
+    -------
+    float
+        The threshold in m/s (NaN for no segments).
+
+    Examples
+    --------
+    >>> energy_threshold(np.array([0.2, 0.4, 0.6]))
+    0.4
+    """
     e = np.asarray(energies, dtype=np.float64)
     if e.size == 0:
         return float("nan")
