@@ -247,3 +247,19 @@ def test_missing_asf_is_reported(tmp_path):
     asf.unlink()
     err = error_of(load_motion, amc)
     assert "t.asf" in str(err)
+
+
+def test_root_order_permutes_the_amc_root_values(tmp_path):
+    """``order`` in :root says which AMC root value is which; rotations apply in the
+    listed order (first listed first), as for a bone's ``dof``."""
+    _, asf = write_tiny(tmp_path, axis="0")
+    asf.write_text(asf.read_text().replace("order TX TY TZ RX RY RZ", "order RZ TX RY TY RX TZ"))
+    amc = tmp_path / "t_01.amc"
+    az, ay, ax = 30.0, -50.0, 70.0
+    amc.write_text(f":FULLY-SPECIFIED\n:DEGREES\n1\nroot {az} 1 {ay} 2 {ax} 3\narm 0\n")
+    m = load_amc(amc, asf)
+    np.testing.assert_allclose(m.root_positions[0], np.array([1, 2, 3]) * 0.0254)
+    expect = quat.from_euler(np.array([ax, ay, az]), "XYZ", degrees=True)   # Rx · Ry · Rz
+    assert quat.qangle(m.rotations[0, 0], expect) < 1e-7
+    asf.write_text(asf.read_text().replace("order RZ TX RY TY RX TZ", "order TX TY TQ"))
+    assert_located(error_of(read_asf, asf), asf, "bad root order")
