@@ -293,8 +293,10 @@ def _shared_files():
 def test_shared_set_scores():
     """Mean scores over the 16 scored shared files (5 s trim).
 
-    Measured on 2026-12-12: default F 0.889, AMLt 0.947; paper F 0.35. The floors
-    leave a margin for numerical differences across platforms.
+    Measured on 2026-12-12: default F 0.947, AMLt 0.956 (0.889 / 0.947 before the
+    swing check); paper F 0.44. The floors leave a margin for numerical differences
+    across platforms. The shuffle blues must stay on the beat (F 0 before the swing
+    check, which put its beats on the swung note).
     """
     from dancegraph.audio.io import load_audio
 
@@ -306,6 +308,8 @@ def test_shared_set_scores():
         b = detect_beats(y, sr)
         e = mir_eval.beat.trim_beats(b.times)
         fs.append(mir_eval.beat.f_measure(ref, e))
+        if f.name.startswith("gtzan_blues"):
+            assert fs[-1] > 0.85
         amls.append(mir_eval.beat.continuity(ref, e)[3])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

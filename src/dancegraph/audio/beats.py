@@ -320,44 +320,58 @@ def _swing_shift(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, fps: flo
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Move beats that sit on the short note of a swing / shuffle pattern.
 
-    In swing the beat is divided long-short (2/3 + 1/3): onsets fall on the beat and
-    two thirds into it. A tracker with the right period may lock onto the swung note
-    instead; its beats then see a strong onset one third of a beat *later* (the real
-    beat) and silence two thirds later, while on the real beats the pattern is the
-    reverse (onset at 2/3, nothing at 1/3). So, with ``s(p)`` the mean onset peak
-    (envelope maximum within 40 ms) at phase ``p`` of every beat interval: if
-    ``s(1/3) >= ratio * s(0)`` and both ``s(2/3)`` and ``s(1/2)`` are below
-    ``quiet * s(1/3)`` (which rules out straight eighths, full triplets and a half-tempo
-    lock), every beat moves one third of its interval later, to the envelope maximum
-    there (and a beat is added before the first when it fits). Otherwise the beats
-    are returned unchanged. Returns ``(frames, intervals)``.
+    In swing the beat is divided long-short (about 2/3 + 1/3): onsets fall on the beat
+    and about two thirds into it. A tracker with the right period may lock onto the
+    swung note instead; its beats then see a strong onset about one third of a beat
+    *later* (the real beat) and nothing two thirds later, while on the real beats the
+    pattern is the reverse. With ``s(a, b)`` the mean over beat intervals of the
+    envelope maximum between phases ``a`` and ``b`` of the interval, the beats move
+    when the swung window ``s(0.29, 0.43)`` holds at least ``ratio`` of the beats' own
+    ``s(-0.04, 0.04)`` while the sixteenth ``s(0.19, 0.27)``, the half ``s(0.46, 0.54)``
+    and the two-thirds ``s(0.6, 0.73)`` windows stay below ``quiet`` times the swung
+    window (which rules out straight eighths and sixteenths, full triplets, echoes
+    right after a hit, and a half-tempo lock). Every beat then moves to the envelope
+    maximum in its swung window (and a beat is added before the first when it fits).
+    Otherwise the beats are returned unchanged. Returns ``(frames, intervals)``.
     """
-    from scipy.ndimage import maximum_filter1d
-
     n = len(env)
-    w = max(1, int(round(0.04 * fps)))
-    em = maximum_filter1d(np.asarray(env, dtype=np.float64), size=2 * w + 1, mode="nearest")
+    e = np.asarray(env, dtype=np.float64)
     f = np.asarray(frames, dtype=int)
-    gaps = np.diff(f).astype(float)
-
-    def s(ph: float) -> float:
-        return float(em[np.clip(np.round(f[:-1] + ph * gaps).astype(int), 0, n - 1)].mean())
-
-    s0, s13, s12, s23 = s(0.0), s(1 / 3), s(0.5), s(2 / 3)
-    if not (s0 > 0 and s13 >= ratio * s0 and s23 < quiet * s13 and s12 < quiet * s13):
-        return f, np.asarray(ints)
     ints = np.asarray(ints)
-    step = np.round(np.asarray(ints, dtype=float) / 3.0).astype(int)
-    target = np.clip(f + step, 0, n - 1)
-    first = int(f[0] + step[0] - ints[0])
-    if first - w >= 0:                       # the real beat before the first swung note
-        target = np.concatenate([[first], target])
-        ints = np.concatenate([ints[:1], ints])
-    out = np.empty_like(target)
-    for k, t in enumerate(target):
-        lo, hi = max(0, t - w), min(n, t + w + 1)
-        out[k] = lo + int(np.argmax(env[lo:hi]))
-    return np.maximum.accumulate(out), ints
+    gaps = np.diff(f).astype(float)
+    if len(gaps) == 0 or np.any(gaps < 6):
+        return f, ints
+
+    def window(a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per-interval envelope maximum and its frame within phases [a, b]."""
+        lo = np.clip(f[:-1] + np.round(a * gaps).astype(int), 0, n - 1)
+        hi = np.clip(f[:-1] + np.round(b * gaps).astype(int), lo, n - 1)
+        width = int((hi - lo).max()) + 1
+        idx = np.minimum(lo[:, None] + np.arange(width)[None, :], hi[:, None])
+        vals = e[idx]
+        k = vals.argmax(axis=1)
+        return vals[np.arange(len(lo)), k], idx[np.arange(len(lo)), k]
+
+    s0 = float(window(-0.04, 0.04)[0].mean())
+    sw_v, sw_at = window(0.29, 0.43)
+    sw = float(sw_v.mean())
+    others = [float(window(a, b)[0].mean()) for a, b in ((0.19, 0.27), (0.46, 0.54),
+                                                          (0.6, 0.73))]
+    if not (s0 > 0 and sw >= ratio * s0 and max(others) < quiet * sw):
+        return f, ints
+    last_gap = float(gaps[-1])
+    lo = int(min(n - 1, f[-1] + round(0.29 * last_gap)))
+    hi = int(min(n, f[-1] + round(0.43 * last_gap) + 1))
+    tail = [lo + int(np.argmax(e[lo:hi]))] if hi > lo else []
+    target = np.concatenate([sw_at, tail]).astype(int)
+    out_ints = ints[:len(target)]
+    first = int(target[0] - ints[0])
+    if first >= 1:                           # the real beat before the first swung note
+        w = max(1, int(round(0.04 * fps)))
+        a, b = max(0, first - w), min(n, first + w + 1)
+        target = np.concatenate([[a + int(np.argmax(e[a:b]))], target])
+        out_ints = np.concatenate([ints[:1], out_ints])
+    return np.maximum.accumulate(target), out_ints
 
 
 def _active_span(samples: np.ndarray, sr: int, silence_db: float) -> tuple[float, float]:
