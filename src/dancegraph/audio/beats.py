@@ -437,7 +437,8 @@ def _segment_means(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
 
 def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
                        beat_times: np.ndarray, *, meters: tuple[int, ...] = (2, 3, 4),
-                       chroma: tuple[np.ndarray, float] | None = None
+                       chroma: tuple[np.ndarray, float] | None = None,
+                       prefer: int = 4, margin: float = 1.3, min_gain: float = 0.2
                        ) -> tuple[int, np.ndarray]:
     """Bar length and downbeats from accents at the beats.
 
@@ -448,8 +449,8 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     the first beat of a bar).
     Both are z-scored and summed. For each bar length ``m`` and phase ``k`` the contrast
     is the mean accent of beats ``k, k+m, ...`` minus that of the others; the ``(m, k)``
-    with the largest contrast wins, with 4 preferred unless another length is clearly
-    (10 %) better.
+    with the largest contrast wins, with ``prefer`` (4) beats kept unless another
+    length's contrast is both ``margin`` times and ``min_gain`` larger.
 
     Parameters
     ----------
@@ -466,6 +467,9 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     chroma : (ndarray ``[frames, 12]``, fps), optional
         A chromagram (:func:`~dancegraph.audio.onset.chromagram`); default: one folded
         from ``spec`` (coarser at low frequencies).
+    prefer, margin, min_gain : int, float, float
+        The preferred bar length and how much clearer another must be to replace it
+        (most music is in 4; a 2-beat answer for a 4-beat bar doubles the downbeats).
 
     Returns
     -------
@@ -521,10 +525,10 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
         best[m] = (float(scores[k]), k)
     if not best:
         return 0, np.zeros(0)
-    pref = 4 if 4 in best else max(best)
+    pref = prefer if prefer in best else max(best)
     meter = pref
     for m, (sc, _) in best.items():
-        if m != pref and sc > 1.1 * best[meter][0] and sc > best[meter][0] + 0.1:
+        if m != pref and sc > margin * best[meter][0] and sc > best[meter][0] + min_gain:
             meter = m
     k = best[meter][1]
     return meter, beat_times[k::meter].copy()
