@@ -144,3 +144,23 @@ def test_warnings_are_printed_when_the_build_fails(tmp_path, capsys):
     assert any("warning: clips too short" in e and "77_01" in e for e in err)
     assert err[-1].startswith("dancegraph: error:") and "long enough" in err[-1]
     assert not (tmp_path / "x.graph").exists()
+
+
+def test_build_without_library_argument_uses_dancegraph_library(tmp_path, capsys,
+                                                                 monkeypatch):
+    from dancegraph.motion.bvh import save_bvh
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for s in range(2):
+        save_bvh(dance_clip(dancer(), 10.0, s, f"c{s}", fps=30.0), lib / f"c{s}.bvh")
+    monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
+    out = tmp_path / "g.graph"
+    assert main(["graph", "build", "-o", str(out)]) == 2     # nothing set up: say how
+    err = capsys.readouterr().err
+    assert "dancegraph fetch" in err and "DANCEGRAPH_LIBRARY" in err and err.count("\n") == 1
+    monkeypatch.setenv("DANCEGRAPH_LIBRARY", str(lib))
+    assert main(["graph", "build", "-o", str(out)]) == 0
+    assert capsys.readouterr().out.startswith(f"wrote {out}")
+    assert main(["graph", "info", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["clips"] == 2

@@ -23,7 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = gs.add_parser("build", help="build the motion graph of a library folder",
                       description="Load LIBRARY (a folder of ASF/AMC or BVH clips), segment "
                       "it at key poses, compute transitions and write one graph file.")
-    p.add_argument("library", help="library folder")
+    p.add_argument("library", nargs="?", default=None,
+                   help="library folder (default: DANCEGRAPH_LIBRARY, else the copy fetched "
+                   "by `dancegraph fetch`)")
     p.add_argument("-o", "--output", required=True, help="output graph file (e.g. lib.graph)")
     p.add_argument("--fps", type=float, default=30.0,
                    help="graph frame rate, at most 480 (default 30)")
@@ -63,10 +65,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    """``dancegraph graph build LIBRARY -o lib.graph``."""
+    """``dancegraph graph build [LIBRARY] -o lib.graph``."""
     import warnings
 
     from .._util import check_writable
+    from ..data import find_library
     from ..errors import InputError
     from ..graph.build import build_graph
     from ..motion.library import load_library
@@ -77,7 +80,8 @@ def cmd_build(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            lib = load_library(args.library, skeleton=args.skeleton, progress=True)
+            lib = load_library(find_library(args.library), skeleton=args.skeleton,
+                               progress=True)
             graph = build_graph(lib, fps=args.fps, cache=not args.no_cache, progress=True)
         finally:   # the warnings (guessed rates, short clips) matter most when it fails
             for w in caught:
