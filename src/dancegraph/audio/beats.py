@@ -9,14 +9,18 @@
    (55–215 bpm) finds the pulse; its metrical level (half, same or double tempo) is
    chosen by autocorrelation salience times a log-normal tempo prior (120 bpm,
    0.5 octave), and a level is only allowed where its beats are clearly stronger than
-   the points between them (a click track at 200 bpm stays at 200);
+   the points between them (a click track at 200 bpm stays at 200); the coarse pass's
+   tempo stiffness is scaled to its frame rate (``coarse_lambda``);
 3. :func:`~dancegraph.audio.tempo.viterbi_beats` — exact Viterbi decoding of the
    bar-pointer HMM over beat phase and tempo (Krebs, Böck & Widmer 2015, as in madmom's
    DBN tracker, but on the hand-made onset curve) at 50 fps within ±40 % of that tempo,
    so the beats follow tempo changes while keeping the chosen level;
-4. downbeats: the bar length (2, 3 or 4 beats) and its phase that maximise the
-   contrast of bar-start accents (low-band onset strength and harmonic change of a
-   chromagram) at the beats (:func:`estimate_downbeats`).
+4. the swing check (:func:`_swing_shift`): beats that sit on the short swung note of
+   a long-short (shuffle) pattern move one third of a beat later, onto the beat;
+5. downbeats: the bar length (2, 3 or 4 beats, 4 unless another is clearly better)
+   and its phase that maximise the contrast of bar-start accents (low-band onset
+   strength and harmonic change of a chromagram) at the beats
+   (:func:`estimate_downbeats`).
 
 No trained model is involved.
 
