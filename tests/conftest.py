@@ -55,8 +55,11 @@ def require_module(name: str):
 @pytest.fixture(autouse=True)
 def _isolated_cache(tmp_path_factory, monkeypatch):
     """Every test gets its own cache folder, so tests never share or leak state."""
+    from dancegraph._util import cache_dir
+
     monkeypatch.setenv("DANCEGRAPH_CACHE", str(tmp_path_factory.mktemp("cache")))
     monkeypatch.setenv("DANCEGRAPH_NO_PROGRESS", "1")
+    cache_dir()  # tag it as a dancegraph cache, as first use does
 
 
 @pytest.fixture(scope="session")

@@ -88,7 +88,7 @@ def test_cache_info_and_clear_cli(capsys):
     assert info["library"]["complete"] is False
     assert main(["cache", "clear"]) == 0
     assert "removed graphs" in capsys.readouterr().out
-    assert list(root.iterdir()) == []
+    assert [p.name for p in root.iterdir()] == ["CACHEDIR.TAG"]
     assert main(["cache", "info"]) == 0
     assert "empty" in capsys.readouterr().out
 

@@ -321,7 +321,7 @@ def test_cache_info_and_clear(tmp_path):
     assert (root / "library" / "cmu" / "05_03.amc").exists()
     out = data.clear_cache()
     assert out["removed"] == ["library"]
-    assert list(root.iterdir()) == []
+    assert [p.name for p in root.iterdir()] == ["CACHEDIR.TAG"]
     assert data.cache_info()["bytes"] == 0
 
 
@@ -374,3 +374,24 @@ def test_failed_fetch_fallback_says_what_to_do(monkeypatch):
     with pytest.raises(LibraryError, match="fetching it failed.*--from-dir") as err:
         data.find_or_fetch_library(base_url=f"http://127.0.0.1:{port}", show_progress=False)
     assert "\n" not in str(err.value)
+
+
+def test_clear_refuses_a_folder_that_is_not_our_cache(tmp_path, monkeypatch):
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "thesis.tex").write_text("precious")
+    monkeypatch.setenv("DANCEGRAPH_CACHE", str(project))
+    data.cache_info()  # using it as a cache must not make it clearable
+    with pytest.raises(LibraryError, match="did not create"):
+        data.clear_cache()
+    assert (project / "thesis.tex").read_text() == "precious"
+
+
+def test_clear_keeps_the_cache_tag(tmp_path, monkeypatch):
+    from dancegraph._util import cache_dir, is_tagged_cache
+
+    monkeypatch.setenv("DANCEGRAPH_CACHE", str(tmp_path / "new-cache"))
+    (cache_dir("graphs") / "x.graph").write_bytes(b"x")
+    assert is_tagged_cache(tmp_path / "new-cache")
+    assert data.clear_cache()["removed"] == ["graphs"]
+    assert is_tagged_cache(tmp_path / "new-cache")

@@ -144,10 +144,26 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, force: bool = 
     return atomic_write_bytes(path, text.encode("utf-8"), force=force)
 
 
+#: The cache-directory tag (https://bford.info/cachedir/) written into a new cache folder.
+CACHEDIR_TAG = "CACHEDIR.TAG"
+CACHEDIR_SIGNATURE = "Signature: 8a477f597d28d172789f06886806bc55"
+
+
+def is_tagged_cache(folder: str | os.PathLike[str]) -> bool:
+    """Whether ``folder`` carries the cache tag that :func:`cache_dir` writes."""
+    try:
+        head = (Path(folder) / CACHEDIR_TAG).read_text(errors="replace")[:43]
+    except OSError:
+        return False
+    return head == CACHEDIR_SIGNATURE
+
+
 def cache_dir(*parts: str) -> Path:
     """The dancegraph cache folder (``DANCEGRAPH_CACHE`` or platformdirs' user cache).
 
-    Sub-folders named by ``parts`` are created on demand.
+    Sub-folders named by ``parts`` are created on demand. A cache root that is new
+    (or empty) gets a ``CACHEDIR.TAG``; ``dancegraph cache clear`` empties only a
+    folder that has one, so a mistaken ``DANCEGRAPH_CACHE`` never costs the user files.
 
     Parameters
     ----------
@@ -179,7 +195,13 @@ def cache_dir(*parts: str) -> Path:
         base = Path(platformdirs.user_cache_dir("dancegraph"))
     d = base.joinpath(*parts)
     try:
+        fresh = not base.is_dir() or not any(base.iterdir())
         d.mkdir(parents=True, exist_ok=True)
+        tag = base / CACHEDIR_TAG
+        if fresh and not tag.exists():
+            # Mark the folder as ours (and as a cache, for backup tools): only a folder so
+            # marked is ever emptied by ``dancegraph cache clear``.
+            tag.write_text(CACHEDIR_SIGNATURE + "\n# dancegraph cache (safe to delete)\n")
     except OSError as exc:
         hint = " (set by DANCEGRAPH_CACHE)" if root else ""
         raise InputError(f"cannot create the cache folder{hint}: {exc.strerror or exc}",

@@ -570,10 +570,14 @@ def cache_info() -> dict:
     >>> cache_info()["path"]  # doctest: +SKIP
     '/home/me/.cache/dancegraph'
     """
+    from ._util import CACHEDIR_TAG
+
     root = _cache_root()
     entries = {}
     total = files = 0
     for child in sorted(root.iterdir(), key=lambda p: p.name):
+        if child.name == CACHEDIR_TAG:
+            continue
         b, n = _tree_size(child)
         entries[child.name] = {"bytes": b, "files": n}
         total += b
@@ -608,15 +612,21 @@ def clear_cache(*, keep_library: bool = False) -> dict:
     ------
     LibraryError
         If the cache folder is the file-system root or the home folder (or above it),
-        which a mistaken ``DANCEGRAPH_CACHE`` could point at.
+        or lacks the ``CACHEDIR.TAG`` that dancegraph writes into a cache it creates:
+        a mistaken ``DANCEGRAPH_CACHE`` could point at a folder of the user's.
     """
+    from ._util import CACHEDIR_TAG, is_tagged_cache
+
     root = _cache_root().resolve()
     home = Path.home().resolve()
     if root == Path(root.anchor) or root == home or root in home.parents:
         raise LibraryError(f"{root}: refusing to empty this folder (check DANCEGRAPH_CACHE)")
+    if not is_tagged_cache(root):
+        raise LibraryError(f"{root}: refusing to empty a folder that dancegraph did not create "
+                           f"as its cache (no {CACHEDIR_TAG}; check DANCEGRAPH_CACHE)")
     removed, freed = [], 0
     for child in sorted(root.iterdir(), key=lambda p: p.name):
-        if keep_library and child.name == "library":
+        if child.name == CACHEDIR_TAG or (keep_library and child.name == "library"):
             continue
         b, _ = _tree_size(child)
         try:
