@@ -118,7 +118,7 @@ def _array_trackers() -> dict:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 b = detect_beats(y, sr, method=method)
-            return b.times, b.downbeats
+            return b.times, (b.downbeats if method == "default" else None)
         return run
 
     def lib(y: np.ndarray, sr: int):
