@@ -1,0 +1,115 @@
+"""Transition blending: the blend weights, the blend itself, its rejection test, refinement.
+
+Transition semantics (Kovar et al. 2002): a transition leaves segment A at its end node
+``e`` and enters segment B at its start node ``s``. Over ``k`` frames it blends A's
+natural continuation (A's clip frames ``e .. e+k-1``) with B's lead-in (B's clip frames
+``s-k .. s-1``, aligned by ``T(θ, x0, z0)`` into A's coordinates): joint rotations are
+slerped and the root position interpolated with the ease-in/out weight
+``β(i) = 3u² − 2u³``, ``u = (i+1)/k`` (β = 1 on the last frame, which is B's lead-in
+frame ``s-1`` aligned). The played order is A, transition (k frames, a tiny action, in A's
+coordinates), B. The node distance compares exactly those two windows.
+
+Optional refinement (``refine=r``, as Kovar takes local minima of the frame distance):
+the blend may start up to ``r`` frames after A's end node (those frames of A are played
+first, unblended) and end up to ``r`` frames before B's start node (B's remaining lead-in
+frames follow, aligned), at the shift with the smallest window distance; the transition
+segment then has ``k + pre + post`` frames. Nodes and regular segments do not move.
+
+A blend is rejected when its largest per-frame joint step exceeds twice the largest of
+its two source windows plus 2 cm (slerping nearly opposite joint rotations can swing a
+limb through the body in one frame although the joint positions matched).
+
+:func:`dancegraph.graph.build.build_graph` uses these on every candidate transition at
+once; :meth:`dancegraph.graph.model.MotionGraph.segment_motion` replays one blend.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..motion import quat
+from . import distance as dist
+
+__all__ = ["blend_weights"]
+
+
+def blend_weights(k: int) -> np.ndarray:
+    """Ease-in/out weight of the target, ``β(i) = 3u² − 2u³`` with ``u = (i+1)/k``."""
+    u = (np.arange(k) + 1.0) / k
+    return 3 * u * u - 2 * u ** 3
+
+
+def _blend(root: np.ndarray, rot: np.ndarray, a0: np.ndarray, b0: np.ndarray,
+           theta: np.ndarray, x0: np.ndarray, z0: np.ndarray, k: int
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Blend ``T`` transitions at once: frames ``a0+i`` with aligned frames ``b0+i``.
+
+    ``a0``/``b0`` index the concatenated frame arrays. Returns root ``[T, k, 3]`` and
+    rotations ``[T, k, J, 4]``.
+    """
+    idx = np.arange(k)
+    ia = np.asarray(a0)[:, None] + idx
+    ib = np.asarray(b0)[:, None] + idx
+    q = quat.yaw_quat(np.asarray(theta, dtype=np.float64))[:, None]       # [T, 1, 4]
+    ra, rb = root[ia], quat.qrot(q, root[ib])
+    rb[..., 0] += np.asarray(x0)[:, None]
+    rb[..., 2] += np.asarray(z0)[:, None]
+    qa, qb = rot[ia], rot[ib].copy()
+    qb[:, :, 0] = quat.qmul(q, qb[:, :, 0])
+    beta = blend_weights(k)
+    rp = ra * (1 - beta)[None, :, None] + rb * beta[None, :, None]
+    rq = quat.qslerp(qa, qb, np.broadcast_to(beta[None, :, None], qa.shape[:3]))
+    return rp, rq
+
+
+def _smooth_blends(pos: np.ndarray, bpos: np.ndarray, a0: np.ndarray, b0: np.ndarray,
+                   theta: np.ndarray, x0: np.ndarray, z0: np.ndarray, k: int,
+                   factor: float = 2.0, slack: float = 0.02) -> np.ndarray:
+    """Which blends move no faster than their sources (a rejection test).
+
+    Slerping two poses whose joint rotations are nearly opposite can swing a limb
+    through the body in one frame, although the joint positions of the two windows are
+    close. A blend is kept when its largest per-frame joint step, including the steps
+    in from A's previous frame and out to B's next frame, is at most ``factor`` times
+    the largest step of A's continuation and B's lead-in plus ``slack`` metres.
+    """
+    n_tr = len(a0)
+    idx = np.arange(-1, k)
+    pa = pos[a0[:, None] + idx]                                 # A frames a0-1 .. a0+k-1
+    pb = pos[b0[:, None] + np.arange(k + 1)]                    # B frames b0 .. b0+k
+    natural = np.maximum(np.linalg.norm(np.diff(pa, axis=1), axis=-1).max(axis=(1, 2)),
+                         np.linalg.norm(np.diff(pb, axis=1), axis=-1).max(axis=(1, 2)))
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    nxt = pos[b0 + k]                                           # B's next frame, aligned
+    nxt_al = np.stack([c * nxt[..., 0] + s * nxt[..., 2] + x0[:, None], nxt[..., 1],
+                       -s * nxt[..., 0] + c * nxt[..., 2] + z0[:, None]], axis=-1)
+    seq = np.concatenate([pa[:, :1], bpos, nxt_al[:, None]], axis=1)
+    blend_step = np.linalg.norm(np.diff(seq, axis=1), axis=-1).reshape(n_tr, -1).max(axis=1)
+    return blend_step <= factor * natural + slack
+
+
+def _refine(pos: np.ndarray, ends: np.ndarray, starts: np.ndarray, k: int, r: int,
+            jw: np.ndarray, d: np.ndarray, theta: np.ndarray, x0: np.ndarray, z0: np.ndarray):
+    """Kovar's refinement: move each transition up to ``r`` frames off its nodes.
+
+    The blend may start ``pre`` ∈ [0, r] frames after A's end node (A plays those frames
+    itself first) and end ``post`` ∈ [0, r] frames before B's start node (B's lead-in
+    frames ``s-post .. s-1`` follow it, aligned), whichever of the ``(r+1)²`` shifts has
+    the smallest window distance. Shifting only that way keeps every segment intact.
+    """
+    pre = np.zeros(len(ends), np.int64)
+    post = np.zeros(len(ends), np.int64)
+    d, theta, x0, z0 = d.copy(), theta.copy(), x0.copy(), z0.copy()
+    for da in range(r + 1):
+        wa = dist.prepare_windows(dist.node_windows(pos, ends + da, k, "after"), jw)
+        for db in range(r + 1):
+            if da == 0 and db == 0:
+                continue
+            wb = dist.prepare_windows(dist.node_windows(pos, starts - db, k, "before"), jw)
+            idx = np.arange(len(ends))
+            dd, th, xx, zz = dist.align_pairs(wa, wb, idx, idx)
+            better = dd < d
+            pre[better], post[better] = da, db
+            d[better], theta[better], x0[better], z0[better] = (
+                dd[better], th[better], xx[better], zz[better])
+    return pre, post, d, theta, x0, z0

@@ -1,0 +1,237 @@
+"""The motion graph's data model: :class:`Segment`, :class:`Edges`, :class:`MotionGraph`.
+
+Graph nodes are segments; edges are ``A → A+1`` (natural successor in the clip, always
+present), ``A → T`` and ``T → B`` for each transition segment T. An edge's ``(θ, x0, z0)``
+places the destination's coordinates into the source's (identity except ``T → B``).
+
+:func:`dancegraph.graph.build.build_graph` makes a graph, :mod:`dancegraph.graph.blend`
+says what a transition segment plays, and :mod:`dancegraph.graph.store` writes and reads
+the graph file behind :meth:`MotionGraph.save` / :meth:`MotionGraph.load`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..motion.kinematics import transform_floor
+from ..motion.skeleton import Motion, Skeleton
+from .blend import _blend
+
+__all__ = ["Segment", "Edges", "MotionGraph"]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One node of the motion graph.
+
+    Attributes
+    ----------
+    index : int
+        Position in ``graph.segments``.
+    clip : int
+        Index into ``graph.clip_names`` (for a transition: the source clip A).
+    start, stop : int
+        Half-open frame range at ``graph.fps`` in the clip's resampled motion; for a
+        transition, the range of A's clip after its end node that the blend covers.
+    src_start, src_stop : int
+        The same range at the clip's native fps.
+    kind : str
+        ``"big"`` or ``"tiny"`` (transitions are tiny).
+    transition : bool
+    label : str
+        Clip name, or ``"A->B"`` for a transition.
+    n_frames : int
+        Frames played at ``graph.fps``.
+    energy : float
+        Mean joint speed over the played frames, m/s (see :mod:`dancegraph.graph.segment`).
+    source, target : int
+        For a transition: the segment it leaves and the segment it enters; else -1.
+    """
+
+    index: int
+    clip: int
+    start: int
+    stop: int
+    src_start: int
+    src_stop: int
+    kind: str
+    transition: bool
+    label: str
+    n_frames: int
+    energy: float = 0.0
+    source: int = -1
+    target: int = -1
+
+    @property
+    def big(self) -> bool:
+        """True for a big action."""
+        return self.kind == "big"
+
+
+@dataclass(frozen=True)
+class Edges:
+    """Edge arrays: ``src[e] → dst[e]`` with the transform ``(theta, x0, z0)``."""
+
+    src: np.ndarray
+    dst: np.ndarray
+    theta: np.ndarray
+    x0: np.ndarray
+    z0: np.ndarray
+
+    def __len__(self) -> int:
+        return int(len(self.src))
+
+
+@dataclass(eq=False)
+class MotionGraph:
+    """A built motion graph (see :mod:`dancegraph.graph.build` and
+    :mod:`dancegraph.graph.blend` for the semantics).
+
+    Use :func:`build_graph` to make one and :meth:`load` to read a saved one.
+
+    ``stats`` holds, among others: ``jerk_p95`` / ``jerk_p50`` (percentiles of the
+    library's joint jerk at graph fps, m/s³, end sites excluded), ``energy_threshold``
+    (m/s, the big/tiny cut), ``segment_energy`` (array, per segment, m/s),
+    ``distance_threshold`` (m², the transition cut), ``scc_fraction`` (regular-segment
+    frames kept by the pruning / all segmented frames), ``library_fraction`` (kept /
+    all clip frames at graph fps, the clips' ends and unsegmentable tails included),
+    ``transitions_before_pruning``, ``transitions_rejected_jumpy``, ``build_seconds``
+    and the per-stage times.
+    """
+
+    fps: float
+    skeleton: Skeleton
+    clip_names: list[str]
+    clip_fps: np.ndarray
+    clip_offsets: np.ndarray          # [C+1] into the frame arrays
+    root_positions: np.ndarray        # [F, 3] all clips at graph fps, concatenated
+    rotations: np.ndarray             # [F, J, 4]
+    segments: list[Segment]
+    edges: Edges
+    blend: dict[str, np.ndarray]      # per transition segment: seg, a0, b0, theta, x0, z0
+    stats: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, Any] = field(default_factory=dict)
+    library: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        order = np.argsort(self.edges.src, kind="stable")
+        self._out_order = order
+        self._out_start = np.searchsorted(self.edges.src[order], np.arange(len(self.segments) + 1))
+        self._edge_of = {(int(s), int(d)): i for i, (s, d)
+                         in enumerate(zip(self.edges.src, self.edges.dst, strict=True))}
+        self._blend_row = {int(s): i for i, s in enumerate(self.blend["seg"])}
+
+    # -- structure ---------------------------------------------------------------------
+    @property
+    def blend_frames(self) -> int:
+        """``k``: frames of a blended transition."""
+        return int(self.params.get("k", 0))
+
+    def successors(self, i: int) -> np.ndarray:
+        """Indices into ``edges`` of the edges leaving segment ``i``."""
+        return self._out_order[self._out_start[i]:self._out_start[i + 1]]
+
+    def edge(self, src: int, dst: int) -> int:
+        """Index of the edge ``src → dst`` (KeyError if there is none)."""
+        return self._edge_of[(int(src), int(dst))]
+
+    def edge_transform(self, e: int) -> tuple[float, float, float]:
+        """``(θ, x0, z0)`` placing edge ``e``'s destination coordinates into its source's."""
+        return (float(self.edges.theta[e]), float(self.edges.x0[e]), float(self.edges.z0[e]))
+
+    def clip_motion(self, c: int) -> Motion:
+        """Clip ``c`` resampled to the graph fps (retargeted onto the reference skeleton)."""
+        a, b = int(self.clip_offsets[c]), int(self.clip_offsets[c + 1])
+        return Motion(self.skeleton, self.fps, self.root_positions[a:b], self.rotations[a:b],
+                      name=self.clip_names[c])
+
+    def segment_motion(self, i: int) -> Motion:
+        """The ``n_frames`` frames played for segment ``i``, at ``graph.fps``.
+
+        Regular segments are in their clip's coordinates; a transition holds the ``k``
+        blended frames following its source's last frame, in the source's coordinates
+        (with ``refine``: first ``pre`` unblended frames of the source clip, then the
+        blend, then ``post`` frames of the target's lead-in, aligned).
+        """
+        s = self.segments[i]
+        if not s.transition:
+            base = int(self.clip_offsets[s.clip])
+            a, b = base + s.start, base + s.stop
+            return Motion(self.skeleton, self.fps, self.root_positions[a:b],
+                          self.rotations[a:b], name=s.label)
+        r = self._blend_row[i]
+        bl = self.blend
+        k = self.blend_frames
+        a0, b0 = int(bl["a0"][r]), int(bl["b0"][r])
+        pre, post = int(bl["pre"][r]), int(bl["post"][r])
+        th, x0, z0 = float(bl["theta"][r]), float(bl["x0"][r]), float(bl["z0"][r])
+        rp, rot = _blend(self.root_positions, self.rotations, np.array([a0]), np.array([b0]),
+                         np.array([th]), np.array([x0]), np.array([z0]), k)
+        rp, rot = rp[0], rot[0]
+        if pre or post:   # refined transition: A's own frames before, aligned B's after
+            after = transform_floor(
+                Motion(self.skeleton, self.fps, self.root_positions[b0 + k:b0 + k + post],
+                       self.rotations[b0 + k:b0 + k + post]), th, x0, z0)
+            rp = np.concatenate([self.root_positions[a0 - pre:a0], rp, after.root_positions])
+            rot = np.concatenate([self.rotations[a0 - pre:a0], rot, after.rotations])
+        return Motion(self.skeleton, self.fps, rp, rot, name=s.label)
+
+    def segment_arrays(self) -> dict[str, np.ndarray]:
+        """Per-segment arrays: ``clip``, ``n_frames``, ``big``, ``transition``, ``energy``."""
+        return {
+            "clip": np.array([s.clip for s in self.segments], dtype=np.int64),
+            "n_frames": np.array([s.n_frames for s in self.segments], dtype=np.int64),
+            "big": np.array([s.big for s in self.segments], dtype=bool),
+            "transition": np.array([s.transition for s in self.segments], dtype=bool),
+            "energy": np.array([s.energy for s in self.segments], dtype=np.float64),
+        }
+
+    def summary(self) -> dict[str, Any]:
+        """The figures of ``dancegraph graph info``."""
+        arr = self.segment_arrays()
+        trans = [s for s in self.segments if s.transition]
+        cross = sum(1 for s in trans if self.segments[s.target].clip != s.clip)
+        return {
+            "clips": len(self.clip_names),
+            "clips_in_graph": int(len({s.clip for s in self.segments if not s.transition})),
+            "segments": len(self.segments),
+            "big": int(arr["big"].sum()),
+            "tiny": int((~arr["big"]).sum()),
+            "transitions": len(trans),
+            "edges": len(self.edges),
+            "cross_clip_transitions": int(cross),
+            "scc_fraction": float(self.stats.get("scc_fraction", float("nan"))),
+            "library_fraction": float(self.stats.get("library_fraction", float("nan"))),
+            "fps": self.fps,
+            "seconds": float(arr["n_frames"][~arr["transition"]].sum() / self.fps),
+            "distance_threshold": float(self.stats.get("distance_threshold", float("nan"))),
+            "energy_threshold": float(self.stats.get("energy_threshold", float("nan"))),
+            "jerk_p95": float(self.stats.get("jerk_p95", float("nan"))),
+            "build_seconds": float(self.stats.get("build_seconds", float("nan"))),
+        }
+
+    # -- persistence (in dancegraph.graph.store, which imports this module) --------------
+    def save(self, path: str | Path, *, force: bool = True) -> Path:
+        """Write the graph to one file (an npz archive with a JSON metadata member).
+
+        See :func:`dancegraph.graph.store.write_graph`.
+
+        Examples
+        --------
+        >>> graph.save("lib.graph", force=True)        # doctest: +SKIP
+        >>> MotionGraph.load("lib.graph").summary()     # doctest: +SKIP
+        """
+        from .store import write_graph
+
+        return write_graph(self, path, force=force)
+
+    @classmethod
+    def load(cls, path: str | Path) -> MotionGraph:
+        """Read a graph written by :meth:`save` (InputError if it is not one)."""
+        from .store import read_graph
+
+        return read_graph(path, cls)
