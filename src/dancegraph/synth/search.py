@@ -108,7 +108,7 @@ DEFAULTS: dict[str, Any] = {
     "anchor_sigma_max": 1.18,  # (the set as a whole keeps its σ in [sigma_min, sigma_max])
     "anchor_tolerance": 0.35,  # beat intervals a kinematic beat may move to meet a beat
     "smooth_warp": True,       # C1 (PCHIP) time map through the anchors
-    "rerank": 3,               # warp the best N paths, keep the one with the best BAS
+    "rerank": 8,               # warp the best N paths, keep the one with the best BAS
     "rerank_max_seconds": 90.0,  # ... for songs up to this long (longer: the best path only)
 }
 
