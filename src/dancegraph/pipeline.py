@@ -260,13 +260,14 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
 
 
 def _library_key(folder: Path) -> str:
-    """A key of a library folder's contents and the graph build defaults."""
+    """A key of a library folder's contents, the graph build defaults and the version."""
+    from . import __version__
     from .data import sha256_file
     from .graph.build import DEFAULT_PARAMS, FORMAT_VERSION
 
     h = hashlib.sha256()
-    h.update(json.dumps({"format": FORMAT_VERSION, "params": DEFAULT_PARAMS}, sort_keys=True,
-                        default=str).encode())
+    h.update(json.dumps({"format": FORMAT_VERSION, "params": DEFAULT_PARAMS,
+                         "version": __version__}, sort_keys=True, default=str).encode())
     for f in sorted(p for p in folder.iterdir() if p.is_file()):
         h.update(f.name.encode() + b"\0" + sha256_file(f).encode() + b"\n")
     return h.hexdigest()[:24]
@@ -307,7 +308,9 @@ def load_graph(library: str | os.PathLike | None = None, *, fps: float = 30.0,
     from .motion.library import load_library
 
     lib = load_library(folder, progress=progress)
-    graph = build_graph(lib, fps=fps, cache=True, progress=progress)
+    # This cache (keyed on the folder's files) replaces build_graph's own, which would
+    # keep a second copy of the same graph.
+    graph = build_graph(lib, fps=fps, cache=False, progress=progress)
     graph.save(cached, force=True)
     return graph
 
