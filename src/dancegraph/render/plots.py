@@ -73,7 +73,6 @@ def plot_beats(samples: np.ndarray, sr: int, beats: Beats, path: str | os.PathLi
     --------
     >>> plot_beats(y, sr, detect_beats(y, sr), "beats.png")   # doctest: +SKIP
     """
-    from .._util import atomic_path
     from ..audio.paper import paper_volume
 
     y = np.asarray(samples, dtype=np.float32)
@@ -120,9 +119,7 @@ def plot_beats(samples: np.ndarray, sr: int, beats: Beats, path: str | os.PathLi
             ax2.legend(loc="upper right", fontsize=8)
         ax1.set_title(title or f"{len(bt)} beats, {beats.bpm:.1f} bpm "
                       f"(method {beats.method})")
-        fig.tight_layout()
-        with atomic_path(p, force=force) as tmp:
-            fig.savefig(tmp, dpi=dpi, format=p.suffix.lstrip(".").lower() or "png")
+        _save(fig, p, force=force, dpi=dpi)
     finally:
         plt.close(fig)
     return p
@@ -153,7 +150,7 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
     --------
     >>> plot_graph(MotionGraph.load("lib.graph"), "graph.png")   # doctest: +SKIP
     """
-    from .._util import atomic_path, check_writable
+    from .._util import check_writable
     from ..graph.build import graph_windows
     from ..graph.distance import pairwise_distances
 
@@ -209,9 +206,16 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
         ax2.legend(fontsize=8)
         ax2.set_title(f"{len(graph.clip_names)} clips at {graph.fps:g} fps, "
                       f"{len(graph.edges)} edges")
-        fig.tight_layout()
-        with atomic_path(p, force=force) as tmp:
-            fig.savefig(tmp, dpi=dpi, format=p.suffix.lstrip(".").lower() or "png")
+        _save(fig, p, force=force, dpi=dpi)
     finally:
         plt.close(fig)
     return p
+
+
+def _save(fig, path: Path, *, force: bool, dpi: int) -> None:
+    """Lay out ``fig`` and write it atomically, in the format of the file's extension."""
+    from .._util import atomic_path
+
+    fig.tight_layout()
+    with atomic_path(path, force=force) as tmp:
+        fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")

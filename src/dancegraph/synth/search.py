@@ -395,30 +395,29 @@ def _misalignment(chain: tuple, frames: list, minima: list, sec_per_frame: float
         if mins:
             times.extend((off + m) * sec_per_frame for m in mins)
         off += frames[d]
-    pen = 0.0
-    nb = len(beats)
-    for x in times:
-        i = bisect_left(beats, x)
-        if i >= nb:
-            dm = x - beats[-1]
-        elif i == 0:
-            dm = beats[0] - x
-        else:
-            dm = min(beats[i] - x, x - beats[i - 1])
-        pen += 1.0 - exp(-dm * dm * inv2w)
+    pen = _miss_penalty(times, beats, inv2w)
     if inner:
         if not times:
             return pen + len(inner)
-        nt = len(times)
-        for y in inner:
-            i = bisect_left(times, y)
-            if i >= nt:
-                dm = y - times[-1]
-            elif i == 0:
-                dm = times[0] - y
-            else:
-                dm = min(times[i] - y, y - times[i - 1])
-            pen += 1.0 - exp(-dm * dm * inv2w)
+        pen += _miss_penalty(inner, times, inv2w)
+    return pen
+
+
+def _miss_penalty(points, refs, inv2w: float) -> float:
+    """Sum over ``points`` of 1 - exp(-d²·inv2w), d the distance to the nearest of the
+    sorted, non-empty ``refs`` (plain Python: called on short lists in the inner loop)."""
+    exp = math.exp
+    pen = 0.0
+    n = len(refs)
+    for x in points:
+        i = bisect_left(refs, x)
+        if i >= n:
+            dm = x - refs[-1]
+        elif i == 0:
+            dm = refs[0] - x
+        else:
+            dm = min(refs[i] - x, x - refs[i - 1])
+        pen += 1.0 - exp(-dm * dm * inv2w)
     return pen
 
 
