@@ -149,6 +149,25 @@ def build_graph(library: Any, *, fps: float = 30.0, cache: bool = True, progress
     return graph
 
 
+def _smallest(d: np.ndarray, m: int) -> np.ndarray:
+    """Column indices of the ``m`` smallest values of each row of ``d``, by (value, index).
+
+    ``np.argpartition`` alone orders ties differently across numpy releases, and that
+    order becomes the transition ids: ties are broken by the column index here.
+    """
+    part = np.argpartition(d, m - 1, axis=1)[:, :m]
+    kth = np.take_along_axis(d, part, axis=1).max(axis=1)
+    rows, cols = np.nonzero(d <= kth[:, None])
+    order = np.lexsort((cols, d[rows, cols], rows))
+    rows, cols = rows[order], cols[order]
+    starts = np.searchsorted(rows, np.arange(d.shape[0]))
+    rank = np.arange(len(rows)) - starts[rows]
+    keep = rank < m
+    out = np.empty((d.shape[0], m), np.int64)
+    out[rows[keep], rank[keep]] = cols[keep]
+    return out
+
+
 def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: dict[str, Any],
            show: bool) -> MotionGraph:
     t0 = time.perf_counter()
@@ -245,7 +264,7 @@ def _build(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any], p: di
         sample.append(picked[np.isfinite(picked)].astype(np.float32))
         pos_counter += flat.size
         m_out = min(max_out, d.shape[1])
-        part = np.argpartition(d, m_out - 1, axis=1)[:, :m_out]
+        part = _smallest(d, m_out)
         pd = np.take_along_axis(d, part, axis=1)
         best_idx[rs, :m_out], best_d[rs, :m_out] = part, pd
     sample_all = np.concatenate(sample) if sample else np.zeros(0, np.float32)

@@ -480,6 +480,9 @@ def _write_channels(sk: Skeleton) -> list[tuple[str, ...]]:
     return out
 
 
+_NEG_ZERO = re.compile(r"(?<![0-9.])-0\.000000(?![0-9])")
+
+
 def _fmt(v: float) -> str:
     s = f"{v:.9g}"
     return "0" if s == "-0" else s
@@ -538,8 +541,10 @@ def format_bvh(motion: Motion) -> str:
     out.append(f"Frames: {n}")
     out.append(f"Frame Time: {1.0 / motion.fps:.8f}")
     row = " ".join(["%.6f"] * data.shape[1])
-    out.extend(row % tuple(r) for r in data.tolist())
-    return "\n".join(out) + "\n"
+    frames = "\n".join(row % tuple(r) for r in data.tolist())
+    # "%.6f" prints tiny negative values as "-0.000000": write zero one way only
+    out.append(_NEG_ZERO.sub("0.000000", frames) if frames else frames)
+    return "\n".join(out).rstrip("\n") + "\n"
 
 
 def save_bvh(motion: Motion, path: str | os.PathLike[str], *, force: bool = True) -> Path:
