@@ -13,6 +13,42 @@ def test_input_error_prefixes_path_and_line():
     assert str(InputError("plain")) == "plain"
 
 
+def test_errors_carry_path_reason_and_a_known_remedy_key():
+    import pickle
+
+    from dancegraph.errors import REMEDIES, DanceGraphError, LibraryError, ToolMissingError
+
+    e = InputError("4 beats, need 2 per bar", path="song.beats", line=3, remedy="beats_file")
+    assert (e.path, e.line, e.reason, e.remedy) == ("song.beats", 3, "4 beats, need 2 per bar",
+                                                   "beats_file")
+    assert isinstance(e, ValueError) and isinstance(e, DanceGraphError)
+    # class defaults, overridable at the raise site
+    assert OutputExistsError("exists", path="o.bvh").remedy == "force"
+    assert LibraryError("empty").remedy == "library"
+    assert LibraryError("offline", remedy="download").remedy == "download"
+    assert ToolMissingError("no ffmpeg").remedy is None
+    assert InputError("x").remedy is None and InputError("x").path is None
+    assert {"bpm", "beats_file", "force", "install_ffmpeg", "library"} <= REMEDIES
+    with pytest.raises(ValueError, match="unknown remedy key 'nope'"):
+        InputError("x", remedy="nope")
+    # the fields and the message survive pickling (worker processes, job queues)
+    for err in (e, OutputExistsError("exists", path="o.bvh"), LibraryError("empty")):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err)
+        assert (back.path, back.line, back.reason, back.remedy) == (
+            err.path, err.line, err.reason, err.remedy)
+
+
+def test_output_exists_error_names_the_file_and_the_force_remedy(tmp_path):
+    p = tmp_path / "out.txt"
+    p.write_text("x")
+    with pytest.raises(OutputExistsError) as info:
+        check_writable(p)
+    assert str(info.value) == f"{p}: already exists (use --force to overwrite)"
+    assert info.value.path == str(p) and info.value.remedy == "force"
+    assert isinstance(info.value, FileExistsError)
+
+
 def test_refuses_overwrite_without_force(tmp_path):
     p = tmp_path / "out.txt"
     atomic_write_text(p, "one", force=False)

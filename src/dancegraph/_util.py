@@ -48,9 +48,10 @@ def check_writable(path: str | os.PathLike[str], force: bool = False) -> Path:
     """
     p = Path(path)
     if p.is_dir():
-        raise InputError("is a folder; the output must be a file name", path=p)
+        raise InputError("is a folder; the output must be a file name", path=p,
+                         remedy="output_path")
     if p.exists() and not force:
-        raise OutputExistsError(f"{p}: already exists (use --force to overwrite)")
+        raise OutputExistsError("already exists (use --force to overwrite)", path=p)
     return p
 
 
@@ -74,7 +75,8 @@ def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator
         fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".part" + final.suffix,
                                    dir=final.parent)
     except OSError as exc:
-        raise InputError(f"cannot write here: {exc.strerror or exc}", path=final) from None
+        raise InputError(f"cannot write here: {exc.strerror or exc}", path=final,
+                         remedy="output_path") from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -87,7 +89,8 @@ def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator
         try:
             os.replace(tmp_path, final)
         except OSError as exc:
-            raise InputError(f"cannot write: {exc.strerror or exc}", path=final) from None
+            raise InputError(f"cannot write: {exc.strerror or exc}", path=final,
+                             remedy="output_path") from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
@@ -205,7 +208,7 @@ def cache_dir(*parts: str) -> Path:
     except OSError as exc:
         hint = " (set by DANCEGRAPH_CACHE)" if root else ""
         raise InputError(f"cannot create the cache folder{hint}: {exc.strerror or exc}",
-                         path=d) from None
+                         path=d, remedy="output_path") from None
     return d
 
 

@@ -50,7 +50,8 @@ def find_ffmpeg() -> str:
     if env:
         if Path(env).is_file() and os.access(env, os.X_OK):
             return env
-        raise ToolMissingError(f"DANCEGRAPH_FFMPEG={env} is not an executable file")
+        raise ToolMissingError(f"DANCEGRAPH_FFMPEG={env} is not an executable file",
+                               remedy="install_ffmpeg")
     found = shutil.which("ffmpeg")
     if found:
         return found
@@ -64,7 +65,8 @@ def find_ffmpeg() -> str:
         pass
     raise ToolMissingError(
         "ffmpeg not found: install it (Debian/Ubuntu: apt-get install ffmpeg; macOS: brew "
-        "install ffmpeg) or install the optional wheel with pip install 'dancegraph[video]'"
+        "install ffmpeg) or install the optional wheel with pip install 'dancegraph[video]'",
+        remedy="install_ffmpeg",
     )
 
 
@@ -195,7 +197,7 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
         raise InputError("the motion has no frames")
     audio = None if audio_path is None else Path(audio_path)
     if audio is not None and not audio.is_file():
-        raise InputError("audio file not found", path=audio)
+        raise InputError("audio file not found", path=audio, remedy="audio_file")
     ffmpeg = find_ffmpeg()
 
     def report(frac: float, msg: str) -> None:
@@ -223,7 +225,8 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                     stderr=err)
         except OSError as exc:
-            raise ToolMissingError(f"cannot run ffmpeg ({ffmpeg}): {exc}") from exc
+            raise ToolMissingError(f"cannot run ffmpeg ({ffmpeg}): {exc}",
+                                   remedy="install_ffmpeg") from exc
         assert proc.stdin is not None
         _set_pipe_size(proc.stdin, 1 << 20)
         buf = np.empty((h, w, 3), np.uint8)
@@ -252,7 +255,8 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
             message = err.read().decode("utf-8", "replace").strip().splitlines()
             tail = "; ".join(message[-3:]) or f"exit status {code}"
             if audio is not None and any(str(audio) in line for line in message):
-                raise InputError(f"ffmpeg cannot use the audio: {tail}", path=audio)
+                raise InputError(f"ffmpeg cannot use the audio: {tail}", path=audio,
+                                 remedy="audio_file")
             raise DanceGraphError(f"ffmpeg failed writing {out}: {tail}")
     report(1.0, "done")
     return out
