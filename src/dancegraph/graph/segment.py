@@ -19,7 +19,8 @@ Blended transitions are always tiny.
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+
+from ..motion import features
 
 __all__ = [
     "joint_speed",
@@ -35,22 +36,23 @@ __all__ = [
 def joint_speed(positions: np.ndarray, fps: float) -> np.ndarray:
     """Speed of every joint, ``[F, J]`` in m/s (central differences; one-sided at the ends).
 
+    The graph's convention of :func:`dancegraph.motion.features.joint_speed`.
+
     Examples
     --------
     >>> p = np.zeros((4, 1, 3)); p[:, 0, 0] = [0, 1, 2, 3]
     >>> joint_speed(p, 30.0)[:, 0].tolist()
     [30.0, 30.0, 30.0, 30.0]
     """
-    p = np.asarray(positions, dtype=np.float64)
-    if len(p) < 2:
-        return np.zeros(p.shape[:2])
-    v = np.gradient(p, axis=0) * float(fps)
-    return np.linalg.norm(v, axis=-1)
+    return features.joint_speed(positions, fps, scheme="central")
 
 
 def body_speed(positions: np.ndarray, fps: float, *, smooth_seconds: float = 0.1,
                joints: np.ndarray | None = None) -> np.ndarray:
     """Whole-body speed ``[F]`` (m/s): the mean joint speed, Gaussian-smoothed.
+
+    The graph's convention (central differences) of
+    :func:`dancegraph.motion.features.body_speed`.
 
     Parameters
     ----------
@@ -62,21 +64,8 @@ def body_speed(positions: np.ndarray, fps: float, *, smooth_seconds: float = 0.1
     joints : ndarray of bool or int, optional
         The joints to average (default: all).
     """
-    s = joint_speed(positions, fps)
-    if joints is not None:
-        s = s[:, joints]
-    speed = s.mean(axis=1) if s.shape[1] else np.zeros(len(s))
-    sigma = smooth_seconds * fps
-    if sigma > 0 and len(speed) > 1:
-        speed = gaussian_filter1d(speed, sigma, mode="nearest")
-    return speed
-
-
-def _local_minima(x: np.ndarray) -> np.ndarray:
-    if len(x) < 3:
-        return np.zeros(0, dtype=np.int64)
-    inner = (x[1:-1] < x[:-2]) & (x[1:-1] <= x[2:])
-    return np.flatnonzero(inner) + 1
+    return features.body_speed(positions, fps, scheme="central",
+                               smooth_seconds=smooth_seconds, joints=joints)
 
 
 def find_nodes(speed: np.ndarray, fps: float, *, min_seconds: float = 0.25,
@@ -120,7 +109,7 @@ def find_nodes(speed: np.ndarray, fps: float, *, min_seconds: float = 0.25,
     max_len = max(min_len, int(round(max_seconds * fps)))
     if hi - lo < min_len:
         return np.zeros(0, dtype=np.int64)
-    minima = _local_minima(speed)
+    minima = features.local_minima(speed)
     minima = minima[(minima >= lo) & (minima <= hi)]
     # first node: the first key pose early in the usable range, else its start
     early = minima[minima <= lo + max_len - min_len]
@@ -174,12 +163,11 @@ def segment_energy(speed: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> 
 
 
 def joint_jerk(positions: np.ndarray, fps: float) -> np.ndarray:
-    """Jerk magnitude of every joint, ``[F-3, J]`` in m/s³ (third finite difference)."""
-    p = np.asarray(positions, dtype=np.float64)
-    if len(p) < 4:
-        return np.zeros((0,) + p.shape[1:2])
-    d3 = p[3:] - 3.0 * p[2:-1] + 3.0 * p[1:-2] - p[:-3]
-    return np.linalg.norm(d3, axis=-1) * float(fps) ** 3
+    """Jerk magnitude of every joint, ``[F-3, J]`` in m/s³ (third finite difference).
+
+    The graph's form (``"stencil"``) of :func:`dancegraph.motion.features.joint_jerk`.
+    """
+    return features.joint_jerk(positions, fps, scheme="stencil")
 
 
 def energy_threshold(energies: np.ndarray, big_percentile: float = 50.0) -> float:

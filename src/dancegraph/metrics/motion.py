@@ -1,29 +1,46 @@
-"""Motion metrics: Beat Align Score (FACT and Bailando), foot skating, join jerk, σ.
+"""Motion metrics of a dance: Beat Align Score (FACT and Bailando), foot skating, jerk, σ.
 
-Definitions used throughout (and in ``report.json``):
+* :func:`motion_beats`, :func:`bas_fact`, :func:`bas_bailando` -- beat alignment;
+* :func:`foot_skate` -- foot sliding during contacts;
+* :func:`joint_jerk`, :func:`max_join_jerk` -- smoothness at the joins;
+* :func:`sigma_stats`, :func:`distinct_share` -- rescaling and variety;
+* :func:`dance_metrics` -- the ``metrics`` block of ``report.json``.
+
+Definitions (also those of ``report.json``):
 
 * **Motion beats** are the local minima of the mean joint speed (all joints that
-  are not end sites, world positions), after Gaussian smoothing with σ = 5/60 s
-  (Bailando smooths by 5 frames at 60 fps), as in FACT/AIST++ and Bailando; a
-  two-frame plateau counts once.
+  are not end sites, world positions, forward differences), after Gaussian smoothing
+  with σ = 5/60 s (Bailando smooths by 5 frames at 60 fps), as in FACT/AIST++ and
+  Bailando; a two-frame plateau counts once. The kinematic features themselves are
+  in :mod:`dancegraph.motion.features`.
 * **BAS, FACT** (Li et al. 2021): the mean over *motion* beats of
   ``exp(-d² / (2 σ²))``, d the distance to the nearest music beat.
 * **BAS, Bailando** (Siyao et al. 2022): the mean over *music* beats of the same
   kernel, d the distance to the nearest motion beat. σ = 0.05 s in both (the
   published 3 frames at 60 fps). Music beats after the motion's end are ignored.
 * **Foot skating**: the mean horizontal speed (m/s) of the foot points in contact
-  (see :mod:`dancegraph.synth.footlock`), over all contact samples.
+  (see :mod:`dancegraph.motion.contacts`), over all contact samples.
 * **Jerk**: the norm of the third time derivative of each joint's world position
   (m/s³, finite differences at the motion's fps).
+
+References
+----------
+Li, Yang, Ross, Kanazawa (2021), "AI Choreographer: Music Conditioned 3D Dance
+Generation with AIST++" (FACT). Siyao et al. (2022), "Bailando: 3D Dance Generation by
+Actor-Critic GPT with Choreographic Memory".
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+
+from ..motion import features
+from ..motion.contacts import Leg, foot_contacts
+from ..motion.kinematics import forward_kinematics
 
 __all__ = [
     "BAS_SIGMA",
+    "MOTION_BEAT_SMOOTH",
     "mean_joint_speed",
     "motion_beats",
     "bas_fact",
@@ -40,20 +57,27 @@ BAS_SIGMA = 0.05
 """The Beat Align Score kernel width in seconds (3 frames at 60 fps)."""
 
 
+MOTION_BEAT_SMOOTH = 5.0 / 60.0
+"""Gaussian smoothing (s) of the speed before its minima are taken (Bailando's 5 frames
+at 60 fps)."""
+
+
 def mean_joint_speed(positions: np.ndarray, fps: float) -> np.ndarray:
     """Mean joint speed per frame (m/s), ``[F]``, from world positions ``[F, J, 3]``.
 
-    Frame 0 repeats frame 1's speed so the output has one value per frame.
+    Forward differences (the metrics' convention of
+    :func:`dancegraph.motion.features.mean_joint_speed`); frame 0 repeats frame 1's
+    speed so the output has one value per frame.
     """
-    p = np.asarray(positions, dtype=np.float64)
-    if len(p) < 2:
-        return np.zeros(len(p))
-    v = np.linalg.norm(np.diff(p, axis=0), axis=-1).mean(axis=1) * fps
-    return np.concatenate([v[:1], v])
+    return features.mean_joint_speed(positions, fps, scheme="forward")
 
 
-def motion_beats(positions: np.ndarray, fps: float, *, smooth: float = 5.0 / 60.0) -> np.ndarray:
+def motion_beats(positions: np.ndarray, fps: float, *,
+                 smooth: float = MOTION_BEAT_SMOOTH) -> np.ndarray:
     """Times (s) of the motion's kinematic beats: local minima of smoothed joint speed.
+
+    The metrics' convention (forward differences) of
+    :func:`dancegraph.motion.features.kinematic_beats`.
 
     Parameters
     ----------
@@ -65,17 +89,12 @@ def motion_beats(positions: np.ndarray, fps: float, *, smooth: float = 5.0 / 60.
 
     Examples
     --------
-    >>> motion_beats(forward_kinematics(m), m.fps)   # doctest: +SKIP
-    array([0.4 , 0.93, 1.47, ...])
+    >>> t = np.arange(90) / 30.0
+    >>> p = np.zeros((90, 1, 3)); p[:, 0, 0] = np.sin(2 * np.pi * t)   # still twice a second
+    >>> motion_beats(p, 30.0).round(2).tolist()
+    [0.27, 0.77, 1.27, 1.77, 2.27, 2.77]
     """
-    speed = mean_joint_speed(positions, fps)
-    if len(speed) < 3:
-        return np.zeros(0)
-    speed = gaussian_filter1d(speed, sigma=max(smooth * fps, 1e-6), mode="nearest")
-    # Strictly lower than the previous frame, not higher than the next: a two-frame
-    # plateau counts once, at its first frame.
-    idx = np.flatnonzero((speed[1:-1] < speed[:-2]) & (speed[1:-1] <= speed[2:])) + 1
-    return idx / float(fps)
+    return features.kinematic_beats(positions, fps, scheme="forward", smooth_seconds=smooth)
 
 
 def _nearest_sq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -125,14 +144,15 @@ def bas_bailando(motion_beat_times: np.ndarray, music_beat_times: np.ndarray, *,
     return float(np.mean(np.exp(-_nearest_sq(yb, mb) / (2 * sigma ** 2))))
 
 
-def foot_skate(positions: np.ndarray, fps: float, legs, contacts: np.ndarray) -> float:
+def foot_skate(positions: np.ndarray, fps: float, legs: list[Leg],
+               contacts: np.ndarray) -> float:
     """Mean horizontal speed (m/s) of the foot points while in contact.
 
     Parameters
     ----------
     positions : ndarray, shape (F, J, 3)
     fps : float
-    legs : list of :class:`~dancegraph.synth.footlock.Leg`
+    legs : list of :class:`~dancegraph.motion.contacts.Leg`
     contacts : ndarray of bool, shape (F, len(legs), 2)
         Ankle and ball-of-foot contacts (e.g. detected on the unlocked motion, so
         that before and after are measured on the same frames).
@@ -158,12 +178,11 @@ def foot_skate(positions: np.ndarray, fps: float, legs, contacts: np.ndarray) ->
 
 
 def joint_jerk(positions: np.ndarray, fps: float) -> np.ndarray:
-    """Jerk magnitude (m/s³) of every joint, ``[F-3, J]``; row i spans frames i..i+3."""
-    p = np.asarray(positions, dtype=np.float64)
-    if len(p) < 4:
-        return np.zeros((0, p.shape[1] if p.ndim == 3 else 0))
-    j = np.diff(p, n=3, axis=0) * fps ** 3
-    return np.linalg.norm(j, axis=-1)
+    """Jerk magnitude (m/s³) of every joint, ``[F-3, J]``; row i spans frames i..i+3.
+
+    The metrics' form (``"iterated"``) of :func:`dancegraph.motion.features.joint_jerk`.
+    """
+    return features.joint_jerk(positions, fps, scheme="iterated")
 
 
 def max_join_jerk(positions: np.ndarray, fps: float, join_frames: np.ndarray, *,
@@ -269,9 +288,6 @@ def dance_metrics(unlocked, locked, legs, contacts, music_beats: np.ndarray, gra
     positions_before : ndarray, optional
         ``forward_kinematics(unlocked)``, if already computed.
     """
-    from ..motion.kinematics import forward_kinematics
-    from ..synth.footlock import foot_contacts
-
     fps = locked.fps
     pos_before = forward_kinematics(unlocked) if positions_before is None else positions_before
     pos_after = forward_kinematics(locked) if locked is not unlocked else pos_before

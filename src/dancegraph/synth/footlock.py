@@ -1,20 +1,11 @@
-"""Foot contacts and foot locking with analytic two-bone IK.
+"""Foot locking with analytic two-bone IK.
 
-A foot point (ankle or ball of the foot) is *in contact* on a frame when it is
-near the floor and slow:
+* :func:`two_bone_ik` -- move an ankle to a target by hip and knee rotations;
+* :func:`foot_lock` -- pin each foot contact run to the floor.
 
-* **near the floor**: its height is at most ``height_tol`` (default 0.05 m) above
-  the *local floor* of that point type, the lowest height reached by the same
-  point of either foot within ``floor_window`` seconds (default ±1 s) of the frame;
-  a local floor, rather than one global height, tolerates clips whose floors differ
-  by a few centimetres after the graph's alignment;
-* **slow**: its horizontal speed is at most ``speed_tol`` (default 0.5 m/s,
-  central differences at the motion's fps);
-* runs shorter than ``min_frames`` (default 3 frames) are dropped.
-
-A foot is in contact when its ball or its ankle is. Foot locking pins the
-contact point of each contact run (the ball or the ankle, whichever is down for
-more of the run) to one floor position (the mean of its
+Contacts and legs come from :mod:`dancegraph.motion.contacts` (re-exported here).
+Foot locking pins the contact point of each contact run (the ball or the ankle,
+whichever is down for more of the run) to one floor position (the mean of its
 horizontal positions over the run, so the correction stays small), eases that
 correction in and out over ``blend`` seconds (default 0.2 s, smoothstep) beside the
 run, and solves the legs by two-bone IK (hip and knee rotations; the foot keeps its
@@ -23,12 +14,17 @@ world orientation), so the toes follow the ankle rigidly.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-from scipy.ndimage import minimum_filter1d
 
 from ..motion import quat
+from ..motion.contacts import (
+    HEIGHT_TOL,
+    SPEED_TOL,
+    Leg,
+    contact_runs,
+    find_legs,
+    foot_contacts,
+)
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 
@@ -42,117 +38,6 @@ __all__ = [
     "HEIGHT_TOL",
     "SPEED_TOL",
 ]
-
-HEIGHT_TOL = 0.05
-"""Metres above the local floor within which a foot point can be in contact."""
-SPEED_TOL = 0.5
-"""Horizontal speed in m/s below which a foot point near the floor is in contact."""
-
-
-@dataclass(frozen=True)
-class Leg:
-    """Joint indices of one leg: hip, knee, ankle and (optionally, -1) ball of the foot."""
-
-    hip: int
-    knee: int
-    ankle: int
-    toe: int = -1
-
-
-def find_legs(skeleton) -> list[Leg]:
-    """The legs of ``skeleton`` from :func:`dancegraph.motion.joints.find_joints`.
-
-    Returns an empty list when the hip, knee or ankle of a side cannot be found.
-    """
-    from ..motion.joints import find_joints
-
-    roles = find_joints(skeleton)
-    legs = []
-    for side in ("left", "right"):
-        try:
-            legs.append(Leg(roles[f"{side}_hip"], roles[f"{side}_knee"], roles[f"{side}_ankle"],
-                            roles.get(f"{side}_toe", -1)))
-        except KeyError:
-            continue
-    return legs
-
-
-def _speed_xz(p: np.ndarray, fps: float) -> np.ndarray:
-    """Horizontal speed (m/s) of points ``p[F, ..., 3]`` by central differences."""
-    if len(p) < 2:
-        return np.zeros(p.shape[:-1])
-    v = np.gradient(p[..., [0, 2]], axis=0) * fps
-    return np.linalg.norm(v, axis=-1)
-
-
-def _local_floor(heights: np.ndarray, fps: float, window: float) -> np.ndarray:
-    """Lowest of ``heights[F, K]`` over all K and within ±window seconds, per frame."""
-    low = heights.min(axis=1)
-    size = max(1, int(round(2 * window * fps)) + 1)
-    return minimum_filter1d(low, size=size, mode="nearest")
-
-
-def _drop_short(mask: np.ndarray, min_frames: int) -> np.ndarray:
-    out = mask.copy()
-    for col in range(mask.shape[1]):
-        for s, e in contact_runs(mask[:, col]):
-            if e - s < min_frames:
-                out[s:e, col] = False
-    return out
-
-
-def contact_runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """Half-open ``(start, stop)`` frame ranges where the boolean ``mask`` is true."""
-    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
-    d = np.diff(m.astype(np.int8))
-    starts = np.flatnonzero(d == 1)
-    stops = np.flatnonzero(d == -1)
-    return [(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
-
-
-def foot_contacts(positions: np.ndarray, fps: float, legs: list[Leg], *,
-                  height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL,
-                  floor_window: float = 1.0, min_frames: int = 3) -> np.ndarray:
-    """Foot contacts per frame and foot point.
-
-    Parameters
-    ----------
-    positions : ndarray, shape (F, J, 3)
-        World joint positions in metres (Y up), e.g. from ``forward_kinematics``.
-    fps : float
-        Frames per second.
-    legs : list of Leg
-    height_tol, speed_tol, floor_window, min_frames
-        Thresholds, see the module docstring (metres, m/s, seconds, frames).
-
-    Returns
-    -------
-    ndarray of bool, shape (F, len(legs), 2)
-        ``[..., 0]`` the ankle, ``[..., 1]`` the ball of the foot (all false when a
-        leg has no toe joint) is in contact.
-
-    Examples
-    --------
-    >>> c = foot_contacts(forward_kinematics(m), m.fps, find_legs(m.skeleton))  # doctest: +SKIP
-    """
-    f = positions.shape[0]
-    out = np.zeros((f, len(legs), 2), dtype=bool)
-    if f == 0 or not legs:
-        return out
-    for k, attr in enumerate(("ankle", "toe")):
-        idx = [getattr(leg, attr) for leg in legs]
-        have = [i for i in idx if i >= 0]
-        if not have:
-            continue
-        h = positions[:, have, 1]
-        floor = _local_floor(h, fps, floor_window)
-        sp = _speed_xz(positions[:, have], fps)
-        near = (h - floor[:, None]) <= height_tol
-        slow = sp <= speed_tol
-        cols = [c for c, i in enumerate(idx) if i >= 0]
-        out[:, cols, k] = near & slow
-    flat = out.reshape(f, -1)
-    return _drop_short(flat, min_frames).reshape(out.shape)
 
 
 def two_bone_ik(motion: Motion, leg: Leg, targets: np.ndarray, frames: np.ndarray,
