@@ -432,7 +432,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     atomic_write_text(report_path, json.dumps(dance.report, indent=1, allow_nan=False) + "\n",
                       force=force)
     result: dict[str, Any] = {"out_dir": out, "bvh": bvh_path, "report_json": report_path,
-                              "report": dance.report}
+                              "report": dance.report, "path": list(dance.path)}
     if edits:
         result["audio"] = edited_path
     if video:
