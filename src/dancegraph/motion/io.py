@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 
 from ..errors import InputError
+from .asfamc import load_amc
+from .bvh import read_bvh
 from .skeleton import Motion
 
 __all__ = ["load_motion", "find_asf", "MOTION_EXTENSIONS"]
@@ -80,12 +82,8 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         raise InputError("no such file" if not p.exists() else "not a file", path=p)
     ext = p.suffix.lower()
     if ext == ".bvh":
-        from .bvh import read_bvh
-
         return read_bvh(p, fps=fps, unit=unit)
     if ext == ".amc":
-        from .asfamc import load_amc
-
         if unit is not None and unit != "auto":
             raise InputError("unit= applies to BVH files; an ASF states its own unit", path=p)
         return load_amc(p, asf if asf is not None else find_asf(p), fps=fps)

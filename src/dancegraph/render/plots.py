@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from ..audio.beats import Beats
-    from ..graph.build import MotionGraph
+from .._util import atomic_path, check_writable
+from ..audio.beats import Beats
+from ..audio.paper import paper_volume
+from ..graph.build import graph_windows
+from ..graph.distance import pairwise_distances
+from ..graph.model import MotionGraph
 
 __all__ = ["plot_graph", "plot_beats"]
 
@@ -73,8 +75,6 @@ def plot_beats(samples: np.ndarray, sr: int, beats: Beats, path: str | os.PathLi
     --------
     >>> plot_beats(y, sr, detect_beats(y, sr), "beats.png")   # doctest: +SKIP
     """
-    from ..audio.paper import paper_volume
-
     y = np.asarray(samples, dtype=np.float32)
     if y.ndim == 2:
         y = y.mean(axis=1)
@@ -150,10 +150,6 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
     --------
     >>> plot_graph(MotionGraph.load("lib.graph"), "graph.png")   # doctest: +SKIP
     """
-    from .._util import check_writable
-    from ..graph.build import graph_windows
-    from ..graph.distance import pairwise_distances
-
     p = check_writable(path, force)
     end_w, start_w, regular = graph_windows(graph)
     step = max(1, -(-len(regular) // max_nodes))
@@ -214,8 +210,6 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
 
 def _save(fig, path: Path, *, force: bool, dpi: int) -> None:
     """Lay out ``fig`` and write it atomically, in the format of the file's extension."""
-    from .._util import atomic_path
-
     fig.tight_layout()
     with atomic_path(path, force=force) as tmp:
         fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")

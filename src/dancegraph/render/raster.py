@@ -1,21 +1,17 @@
-"""A small vectorised software rasteriser for the dance video.
+"""The dance video's scene: everything drawn around the figure, frame by frame.
 
 The scene is drawn with numpy only, frame by frame, into a ``uint8`` RGB buffer:
 
 * a static sky/floor gradient with distance fog (computed once);
-* an anti-aliased floor grid. The camera keeps a fixed orientation (it only
-  translates to follow the dancer), so every floor row has a fixed distance: lines of
-  constant z are exact per-row box-filter coverages, lines of constant x are a few
-  pixels per row per line;
+* an anti-aliased floor grid. The camera (:mod:`.camera`) keeps a fixed orientation
+  (it only translates to follow the dancer), so every floor row has a fixed distance:
+  lines of constant z are exact per-row box-filter coverages, lines of constant x are
+  a few pixels per row per line;
 * a soft shadow: each bone projected straight down onto the floor as a blurred
   capsule whose penumbra widens and fades with the bone's height, evaluated at a
   reduced resolution over the shadow's screen rectangle and upsampled;
 * an expanding light ring on the floor under the dancer on every beat;
-* the figure: one shaded capsule per bone, rendered as a screen-space impostor
-  (distance field to the projected segment, a per-pixel sphere-like normal, Lambert
-  and Blinn lighting, a rim term), anti-aliased at the edge, drawn back to front
-  (painter's algorithm by mean depth) *and* z-tested per pixel so crossing limbs
-  occlude correctly;
+* the figure: shaded capsules (:mod:`.figure`, styled by :mod:`.styles`);
 * a beat indicator (a glowing disc in the top-right corner that flashes and swells on
   every beat) and a timeline strip with the beats marked.
 
@@ -25,14 +21,16 @@ computed up front, vectorised over frames; the per-frame loop only rasterises.
 
 from __future__ import annotations
 
-import threading
-from dataclasses import dataclass
-
 import numpy as np
 from PIL import Image
 
 from ..motion.kinematics import forward_kinematics
-from ..motion.skeleton import Motion, Skeleton
+from ..motion.skeleton import Motion
+from .camera import Camera
+from .figure import RGB as _RGB
+from .figure import Figure
+from .figure import clamp as _clamp
+from .styles import BoneStyle, bone_styles
 
 __all__ = ["BoneStyle", "bone_styles", "Scene"]
 
@@ -46,193 +44,6 @@ _RING = np.array([255, 214, 110], np.float32)
 _BEAT_ON = np.array([255, 222, 96], np.float32)
 _DOWNBEAT_ON = np.array([255, 120, 150], np.float32)
 _BEAT_OFF = np.array([70, 72, 92], np.float32)
-
-_RGB = np.dtype("V3")  # one packed RGB pixel
-
-_SHIRT = (214, 74, 64)
-_SKIN = (232, 190, 156)
-_TROUSERS = (52, 72, 136)
-_SHOES = (44, 44, 52)
-
-
-@dataclass(frozen=True)
-class BoneStyle:
-    """How one bone is drawn.
-
-    Attributes
-    ----------
-    parent, child : int
-        Joint indices of the bone's two ends.
-    radius : float
-        Capsule radius in metres.
-    colour : tuple of float
-        Base colour, sRGB 0-255.
-    shrink : float
-        Fraction by which both ends are pulled towards the middle (a head is a
-        near-sphere around its bone).
-    shadow : bool
-        Whether the bone casts a shadow (tiny finger bones do not).
-    """
-
-    parent: int
-    child: int
-    radius: float
-    colour: tuple[float, float, float]
-    shrink: float = 0.0
-    shadow: bool = True
-
-
-def _clamp(a, lo, hi, out=None):
-    """``np.clip`` without its Python-level overhead (two ufunc calls)."""
-    r = np.maximum(a, lo, out=out)
-    if isinstance(r, np.ndarray):
-        return np.minimum(r, hi, out=r)
-    return np.minimum(r, hi)
-
-
-def _tint(colour: tuple[int, int, int], k: float) -> tuple[float, float, float]:
-    return tuple(float(min(255.0, c * k)) for c in colour)  # type: ignore[return-value]
-
-
-def bone_styles(skeleton: Skeleton) -> list[BoneStyle]:
-    """Radius and colour of every drawable bone of ``skeleton``, from its rest pose.
-
-    The spine chain is the path from the root to the highest end site; other chains
-    hanging off it are legs (they reach below the root) or arms. Radii taper along
-    each limb; the top bone of the spine is the head. Works for any hierarchy (CMU,
-    common BVH naming, or none), since it only looks at the geometry.
-
-    Parameters
-    ----------
-    skeleton : Skeleton
-
-    Returns
-    -------
-    list of BoneStyle
-        One per bone with non-zero rest length, in joint order.
-    """
-    rest = skeleton.rest_positions()
-    parents = skeleton.parents
-    n = skeleton.n_joints
-    if n < 2:
-        return []
-    height = skeleton.height()
-    if not height > 0:
-        height = float(np.ptp(rest, axis=0).max()) or 1.75
-    s = height / 1.75
-    floor_y = rest[:, 1].min()
-    rel_y = (rest[:, 1] - floor_y) / height
-
-    children: list[list[int]] = [[] for _ in range(n)]
-    for j in range(1, n):
-        children[int(parents[j])].append(j)
-    leaves = [j for j in range(n) if not children[j]]
-    top = max(leaves, key=lambda j: rest[j, 1])
-    spine: list[int] = []
-    j = top
-    while j >= 0:
-        spine.append(j)
-        j = int(parents[j])
-    spine_set = set(spine)
-
-    # For each joint: the spine joint its limb hangs from, and the chain length to it.
-    attach = np.full(n, -1)
-    dist = np.zeros(n)
-    for j in range(n):
-        if j in spine_set:
-            attach[j] = j
-        else:
-            p = int(parents[j])
-            attach[j] = attach[p]
-            dist[j] = dist[p] + float(np.linalg.norm(skeleton.offsets[j]))
-    # Per limb (keyed by its first joint below the spine): length and lowest point.
-    limb_of = np.full(n, -1)
-    for j in range(n):
-        if j in spine_set:
-            continue
-        p = int(parents[j])
-        limb_of[j] = j if p in spine_set else limb_of[p]
-    limb_len: dict[int, float] = {}
-    limb_low: dict[int, float] = {}
-    limb_x: dict[int, float] = {}
-    for j in range(n):
-        if limb_of[j] < 0:
-            continue
-        k = int(limb_of[j])
-        limb_len[k] = max(limb_len.get(k, 0.0), dist[j])
-        limb_low[k] = min(limb_low.get(k, np.inf), rest[j, 1])
-        limb_x[k] = limb_x.get(k, 0.0) + rest[j, 0] - rest[0, 0]
-
-    # Small extremities (a hand of five finger bones, say) become one capsule from the
-    # extremity's root joint to its farthest descendant.
-    descendants: list[list[int]] = [[] for _ in range(n)]
-    for j in range(n - 1, 0, -1):
-        p = int(parents[j])
-        descendants[p].extend([j, *descendants[j]])
-    merged: dict[int, int] = {}  # bone child joint -> replacement end joint
-    skip: set[int] = set()
-    for j in range(1, n):
-        if j in spine_set or j in skip or not descendants[j] or len(children[j]) < 2:
-            continue
-        ext = np.linalg.norm(rest[descendants[j]] - rest[j], axis=1)
-        if ext.max() <= 0.1 * height:
-            far = descendants[j][int(np.argmax(ext))]
-            merged[j] = far
-            skip.update(descendants[j])
-
-    # The head: the highest spine joint whose whole subtree (eyes, a head-top end
-    # site...) stays within 0.085 of the height; drawn as one near-sphere from it to
-    # its farthest descendant.
-    head = int(parents[top]) if parents[top] >= 0 else top
-    while parents[head] > 0:
-        up = int(parents[head])
-        ext = np.linalg.norm(rest[descendants[up]] - rest[up], axis=1).max()
-        if ext > 0.085 * height:
-            break
-        head = up
-    head_far = top
-    if descendants[head]:
-        ext = np.linalg.norm(rest[descendants[head]] - rest[head], axis=1)
-        head_far = descendants[head][int(np.argmax(ext))]
-        skip.update(descendants[head])
-
-    pairs: list[tuple[int, int]] = []
-    for j0 in range(1, n):
-        if j0 in skip:
-            continue
-        pairs.append((int(parents[j0]), j0))
-        if j0 in merged:
-            pairs.append((j0, merged[j0]))
-        if j0 == head and head_far != head:
-            pairs.append((head, head_far))
-
-    styles: list[BoneStyle] = []
-    for p, j in pairs:
-        length = float(np.linalg.norm(rest[j] - rest[p]))
-        if length < 1e-3 * height:
-            continue
-        if p == head and j == head_far:
-            styles.append(BoneStyle(p, j, 0.092 * s, _SKIN, shrink=0.42))
-            continue
-        if j in spine_set:
-            if rel_y[p] > 0.8:
-                styles.append(BoneStyle(p, j, 0.05 * s, _SKIN))
-            else:
-                styles.append(BoneStyle(p, j, 0.115 * s, _SHIRT))
-            continue
-        k = int(limb_of[j])
-        frac = dist[p] / max(limb_len[k], 1e-9)
-        side = 1.08 if limb_x[k] > 0 else 0.92
-        is_leg = limb_low[k] < rest[0, 1] - 0.2 * height
-        tiny = length < 0.05 * height
-        if is_leg:
-            radius = 0.074 * s * (1.0 - 0.45 * frac)
-            colour = _SHOES if frac > 0.86 else _TROUSERS
-        else:
-            radius = 0.05 * s * (1.0 - 0.45 * frac)
-            colour = _SKIN if frac > 0.45 else _SHIRT
-        styles.append(BoneStyle(p, j, radius, _tint(colour, side), shadow=not tiny))
-    return styles
 
 
 def _box_coverage(lo: np.ndarray, hi: np.ndarray, width: float) -> np.ndarray:
@@ -285,11 +96,10 @@ class Scene:
         self.fps = motion.fps
         self.n_frames = motion.n_frames
         self.styles = bone_styles(motion.skeleton)
-        self._prepare_bones()
+        self._shadow_styles = [s for s in self.styles if s.shadow]
         sk_height = motion.skeleton.height() or 1.75
         self.sk_height = sk_height
 
-        # -- camera: fixed orientation, follows the root's floor position smoothly.
         pos = forward_kinematics(motion)  # [F, J, 3]
         # The floor is y = 0. A file whose feet are far from it (a BVH in another
         # convention) is shifted so that its usual lowest point touches the floor.
@@ -298,36 +108,19 @@ class Scene:
             pos = pos - np.array([0.0, lowest, 0.0])
         self.floor_shift = lowest if abs(lowest) > 0.1 * sk_height else 0.0
         self.pos = pos
-        root = pos[:, 0]
-        from scipy.ndimage import gaussian_filter1d
 
-        sigma = max(1.0, 0.7 * motion.fps)
-        tx = gaussian_filter1d(root[:, 0], sigma, mode="nearest")
-        tz = gaussian_filter1d(root[:, 2], sigma, mode="nearest")
-        self.f = float((h / 2) / np.tan(np.radians(self.fov_deg) / 2))
-        phi = np.radians(self.pitch_deg)
-        self.sin_phi, self.cos_phi = float(np.sin(phi)), float(np.cos(phi))
-        dist = 1.12 * sk_height / np.tan(np.radians(self.fov_deg) / 2)
-        look_y = 0.52 * sk_height
-        cam = np.stack([tx, np.full_like(tx, look_y + dist * self.sin_phi),
-                        tz + dist * self.cos_phi], axis=1)
-        self.cam = cam  # [F, 3]
-        self.cx, self.cy = (w - 1) / 2, (h - 1) / 2
-
-        # -- project all joints of all frames.
-        rel = pos - cam[:, None, :]
-        xc = rel[..., 0]
-        yc = rel[..., 1] * self.cos_phi - rel[..., 2] * self.sin_phi
-        zc = -rel[..., 1] * self.sin_phi - rel[..., 2] * self.cos_phi
-        zc_safe = np.maximum(zc, 1e-3)
-        self.u = (self.cx + self.f * xc / zc_safe).astype(np.float32)
-        self.v = (self.cy - self.f * yc / zc_safe).astype(np.float32)
-        self.z = zc.astype(np.float32)
+        # -- camera: fixed orientation, follows the root's floor position smoothly.
+        camera = Camera.following(pos, motion.fps, (w, h), sk_height, fov_deg=self.fov_deg,
+                                  pitch_deg=self.pitch_deg)
+        self.camera = camera
+        self.cam = camera.path  # [F, 3]
+        self.f, self.cx, self.cy = camera.f, camera.cx, camera.cy
+        self.sin_phi, self.cos_phi = camera.sin_phi, camera.cos_phi
+        self.u, self.v, self.z = camera.project(pos)  # all joints of all frames
+        self.figure = Figure(self.styles, (w, h), camera.f)
 
         # -- floor geometry per screen row (fixed because the camera does not rotate).
-        rows = np.arange(h, dtype=np.float64)
-        self.horizon = self.cy - self.f * np.tan(phi)
-        self._row_t = self._ray_t(rows)  # distance factor per row (inf above horizon)
+        self.horizon = camera.horizon
         first = int(np.ceil(self.horizon + 1.0))
         self.floor_top = max(0, min(h, first))
         self._build_background()
@@ -347,24 +140,6 @@ class Scene:
         self._build_indicator()
         self._build_timeline()
 
-    # ------------------------------------------------------------------ geometry
-    def _ray_t(self, v: np.ndarray) -> np.ndarray:
-        """Ray parameter at which pixel row ``v`` meets the floor, per unit camera height."""
-        b = -(v - self.cy) / self.f
-        dy = -self.sin_phi + b * self.cos_phi
-        with np.errstate(divide="ignore"):
-            return np.where(dy < -1e-9, -1.0 / np.minimum(dy, -1e-9), np.inf)
-
-    def _row_z(self, v: np.ndarray, cam_y: float) -> np.ndarray:
-        """Floor z (relative to the camera) seen by row ``v``."""
-        b = -(v - self.cy) / self.f
-        t = self._ray_t(v) * cam_y
-        return -t * (self.cos_phi + b * self.sin_phi)
-
-    def _row_dist(self, v: np.ndarray, cam_y: float) -> np.ndarray:
-        """Horizontal distance from the camera of the floor seen by row ``v``."""
-        return -self._row_z(v, cam_y)
-
     # --------------------------------------------------------------- static parts
     def _build_background(self) -> None:
         h, w = self.height, self.width
@@ -376,17 +151,17 @@ class Scene:
         bg[:] = _SKY_TOP * (1 - sky_t) + _SKY_HORIZON * sky_t
         ft = self.floor_top
         if ft < h:
-            d = self._row_dist(rows[ft:], cam_y)
+            d = self.camera.row_dist(rows[ft:], cam_y)
             fog = _clamp((d - 2.0) / (self.fog_far - 2.0), 0, 1)[:, None] ** 0.7
             bg[ft:] = _FLOOR_NEAR * (1 - fog) + _FLOOR_FAR * fog
             # grid visibility per row: full up close, gone at fog_far.
             self._grid_fade = _clamp((self.fog_far - d) / (self.fog_far - self.fog_near),
                                       0, 1).astype(np.float32)
             # z-range of each row (for exact box-filter coverage of z-lines).
-            self._row_zlo = self._row_z(rows[ft:] - 0.5, cam_y)
-            self._row_zhi = self._row_z(rows[ft:] + 0.5, cam_y)
+            self._row_zlo = self.camera.row_z(rows[ft:] - 0.5, cam_y)
+            self._row_zhi = self.camera.row_z(rows[ft:] + 0.5, cam_y)
             # metres per pixel across each row.
-            self._row_scale = self._ray_t(rows[ft:]) * cam_y / self.f
+            self._row_scale = self.camera.ray_t(rows[ft:]) * cam_y / self.f
         # A soft vertical vignette. Every row is one colour, so a row crossed by a grid
         # line is one colour too.
         yy = (rows - self.cy) / h
@@ -466,7 +241,7 @@ class Scene:
         if self.floor_top < self.height:
             self._draw_grid(out, cam)
             self._draw_shadow(out, i, cam)
-        self._draw_figure(out, i)
+        self.figure.draw(out, self.u[i], self.v[i], self.z[i])
         self._draw_indicator(out, i)
         self._draw_timeline(out, i)
         return out
@@ -575,8 +350,8 @@ class Scene:
         nw, nh = (x1 - x0 + step - 1) // step, (y1 - y0 + step - 1) // step
         su = x0 + (np.arange(nw) + 0.5) * step - 0.5
         sv = y0 + (np.arange(nh) + 0.5) * step - 0.5
-        t = self._ray_t(sv) * cam[1]
-        fz = self._row_z(sv, cam[1]) + cam[2]  # [nh]
+        t = self.camera.ray_t(sv) * cam[1]
+        fz = self.camera.row_z(sv, cam[1]) + cam[2]  # [nh]
         fx = cam[0] + (su[None, :] - self.cx) * (t / self.f)[:, None]  # [nh, nw]
         fzz = np.broadcast_to(fz[:, None], fx.shape)
         # Distance from each sample to each bone's floor projection (float32).
@@ -641,176 +416,6 @@ class Scene:
             g_img = Image.fromarray(add, "RGB").resize(full, Image.BILINEAR)
             res += np.asarray(g_img)[:rh, :rw]
         region[:] = res
-
-    def _prepare_bones(self) -> None:
-        """Per-bone constant arrays for the vectorised figure pass."""
-        st = self.styles
-        self._b_par = np.array([s.parent for s in st], np.intp)
-        self._b_chi = np.array([s.child for s in st], np.intp)
-        self._b_rad = np.array([s.radius for s in st], np.float32)
-        self._b_shr = np.array([s.shrink for s in st], np.float32)
-        self._b_col = np.array([s.colour for s in st], np.float32).reshape(-1, 3)
-        light = np.array([-0.45, -0.65, 0.62], np.float32)
-        self._light = light / np.linalg.norm(light)
-        half = self._light + np.array([0, 0, 1], np.float32)
-        self._half = half / np.linalg.norm(half)
-        self._build_lut()
-        self._local = threading.local()  # per-thread scratch z-buffer
-        self._shadow_styles = [s for s in st if s.shadow]
-
-    _lut_n = 64  # normal quantisation per axis for the shading table
-
-    def _build_lut(self) -> None:
-        """Shaded colour of every bone for a grid of screen-space normals.
-
-        Lambert + Blinn specular + rim darkening, light from the upper left front.
-        Stored as packed 3-byte RGB items, ``[bone * n * n + iy * n + ix]``.
-        """
-        q = self._lut_n
-        c = (np.arange(q, dtype=np.float32) + 0.5) / (q / 2) - 1.0
-        nx, ny = np.meshgrid(c, c)  # [iy, ix]
-        r = np.sqrt(nx * nx + ny * ny)
-        scale = np.where(r > 1, 1 / np.maximum(r, 1e-6), 1.0)
-        nx, ny = nx * scale, ny * scale
-        nz = np.sqrt(np.clip(1 - nx * nx - ny * ny, 0, 1))
-        L, H = self._light, self._half
-        lam = np.clip(nx * L[0] + ny * L[1] + nz * L[2], 0, 1)
-        spec = np.clip(nx * H[0] + ny * H[1] + nz * H[2], 0, 1) ** 16
-        shade = (0.30 + 0.78 * lam) * (0.55 + 0.45 * nz)
-        col = shade[None, ..., None] * self._b_col[:, None, None, :] + (110.0 * spec)[
-            None, ..., None]
-        lut = (np.clip(col, 0, 255) + 0.5).astype(np.uint8).reshape(-1, 3)
-        self._lut = np.ascontiguousarray(lut).view(_RGB).ravel()
-
-    def _draw_figure(self, out: np.ndarray, i: int) -> None:
-        """All capsules in one vectorised pass over the union of their bounding boxes.
-
-        Opaque interiors are z-buffered per pixel (np.minimum.at); anti-aliased
-        fringes are then blended over whatever is in front of them, bones sorted
-        back to front so that the nearest fringe wins where fringes overlap.
-        """
-        if not len(self.styles):
-            return
-        h, w = self.height, self.width
-        near = 0.05
-        pa, pc = self._b_par, self._b_chi
-        ax, ay, za = self.u[i, pa], self.v[i, pa], self.z[i, pa]
-        bx, by, zb = self.u[i, pc], self.v[i, pc], self.z[i, pc]
-        shr = self._b_shr
-        if shr.any():
-            keep = 1.0 - shr
-            mx, my, mz = (ax + bx) / 2, (ay + by) / 2, (za + zb) / 2
-            ax, bx = mx + (ax - mx) * keep, mx + (bx - mx) * keep
-            ay, by = my + (ay - my) * keep, my + (by - my) * keep
-            za, zb = mz + (za - mz) * keep, mz + (zb - mz) * keep
-        ok = (za > near) & (zb > near)
-        rw = self._b_rad
-        ra = self.f * rw / np.maximum(za, near)
-        rb = self.f * rw / np.maximum(zb, near)
-        rmax = np.maximum(ra, rb) + 1.0
-        x0 = _clamp(np.floor(np.minimum(ax, bx) - rmax), 0, w).astype(np.intp)
-        x1 = _clamp(np.ceil(np.maximum(ax, bx) + rmax) + 1, 0, w).astype(np.intp)
-        y0 = _clamp(np.floor(np.minimum(ay, by) - rmax), 0, h).astype(np.intp)
-        y1 = _clamp(np.ceil(np.maximum(ay, by) + rmax) + 1, 0, h).astype(np.intp)
-        bw, bh = x1 - x0, y1 - y0
-        ok &= (bw > 0) & (bh > 0)
-        order = np.argsort(-(za + zb), kind="stable")  # back to front
-        order = order[ok[order]]
-        if not len(order):
-            return
-        ux, uy = bx - ax, by - ay
-        # Rows of every bone's bounding box, then per row the x-span that the capsule
-        # can touch (the centre points within rmax of the row, widened by rmax).
-        rcount = bh[order]
-        rtot = int(rcount.sum())
-        rb_id = np.repeat(order, rcount)
-        rstart = np.repeat(np.cumsum(rcount) - rcount, rcount)
-        ry = y0[rb_id] + (np.arange(rtot) - rstart)
-        yf = ry.astype(np.float32)
-        uyr = uy[rb_id]
-        ayr = ay[rb_id]
-        rr = rmax[rb_id]
-        flat_row = np.abs(uyr) < 1e-4
-        inv_uy = 1.0 / np.where(flat_row, 1.0, uyr)
-        ta = (yf - rr - ayr) * inv_uy
-        tb = (yf + rr - ayr) * inv_uy
-        t_lo = np.where(flat_row, 0.0, _clamp(np.minimum(ta, tb), 0, 1))
-        t_hi = np.where(flat_row, 1.0, _clamp(np.maximum(ta, tb), 0, 1))
-        axr, uxr = ax[rb_id], ux[rb_id]
-        xa = axr + t_lo * uxr
-        xb = axr + t_hi * uxr
-        xlo = _clamp(np.floor(np.minimum(xa, xb) - rr), 0, w).astype(np.intp)
-        xhi = _clamp(np.ceil(np.maximum(xa, xb) + rr) + 1, 0, w).astype(np.intp)
-        span = np.maximum(xhi - xlo, 0)
-        total = int(span.sum())
-        if not total:
-            return
-        # Samples are grouped by row and rows by bone, so per-row and per-bone values
-        # are spread with np.repeat (a copy) rather than gathered.
-        px = np.repeat(xlo - (np.cumsum(span) - span), span) + np.arange(total)
-        py = np.repeat(ry, span)
-        bid = np.repeat(rb_id, span)
-        per_bone = np.add.reduceat(span, np.cumsum(rcount) - rcount)
-        inv = 1.0 / np.maximum(ux * ux + uy * uy, 1e-6)
-        params = np.stack([ax, ay, ux, uy, inv, ra, rb - ra, za, zb - za, rw]).astype(
-            np.float32)[:, order]
-        g_ax, g_ay, uxs, uys, g_inv, g_ra, g_dr, g_za, g_dz, g_rw = np.repeat(
-            params, per_bone, axis=1)
-        # Distance field to the projected segment.
-        dx = px.astype(np.float32) - g_ax
-        dy = py.astype(np.float32) - g_ay
-        t = (dx * uxs + dy * uys) * g_inv
-        _clamp(t, 0, 1, out=t)
-        ex = dx - t * uxs
-        ey = dy - t * uys
-        r = g_ra + t * g_dr
-        inv_r = 1.0 / r
-        nx = ex * inv_r
-        ny = ey * inv_r
-        rho2 = nx * nx + ny * ny
-        cov = r * (1.0 - np.sqrt(rho2)) + 0.5
-        _clamp(cov, 0, 1, out=cov)
-        sel = np.flatnonzero(cov > 0)
-        if not len(sel):
-            return
-        nx, ny, rho2, cov, t = nx[sel], ny[sel], rho2[sel], cov[sel], t[sel]
-        bsel = bid[sel]
-        pix = py[sel] * w + px[sel]
-        nz = np.sqrt(_clamp(1.0 - rho2, 0, 1))
-        zpix = g_za[sel] + t * g_dz[sel] - g_rw[sel] * nz
-        # Opaque cores: per-pixel z-buffer; fringes: kept where no nearer core hides them.
-        zf = getattr(self._local, "zbuf", None)
-        if zf is None:
-            zf = np.full(self.width * self.height, np.inf, np.float32)
-            self._local.zbuf = zf
-        core = cov >= 0.999
-        cpix = pix[core]
-        np.minimum.at(zf, cpix, zpix[core])
-        keep = zpix <= zf[pix]
-        keep &= core | (zpix < zf[pix])
-        idx = np.flatnonzero(keep)
-        nx, ny, cov, bsel, pix = nx[idx], ny[idx], cov[idx], bsel[idx], pix[idx]
-        core = core[idx]
-        # Lighting from the per-bone table, indexed by the quantised normal.
-        q = self._lut_n
-        ix = nx * (q / 2) + (q / 2)
-        iy = ny * (q / 2) + (q / 2)
-        _clamp(ix, 0, q - 1, out=ix)
-        _clamp(iy, 0, q - 1, out=iy)
-        lut_idx = bsel * (q * q) + iy.astype(np.intp) * q + ix.astype(np.intp)
-        col8 = self._lut[lut_idx]  # packed RGB items
-        # Pixels as 3-byte items: one fancy index moves a whole RGB triple.
-        flat = out.reshape(-1).view(_RGB)
-        flat[pix[core]] = col8[core]
-        # Fringes are blended after the cores, over whatever is now behind them.
-        fr = ~core
-        a = cov[fr][:, None]
-        fpix = pix[fr]
-        behind = flat[fpix].view(np.uint8).reshape(-1, 3)
-        front = col8[fr].view(np.uint8).reshape(-1, 3)
-        mixed = (behind * (1 - a) + front * a + 0.5).astype(np.uint8)
-        flat[fpix] = mixed.view(_RGB).ravel()
-        zf[cpix] = np.inf
 
     def _indicator_layer(self, level: int, down: bool) -> tuple[np.ndarray, np.ndarray]:
         """(1 - alpha, colour * alpha) of the indicator at pulse ``level / 64``, cached."""

@@ -21,9 +21,12 @@ from typing import Any
 import numpy as np
 
 from .._util import atomic_path, check_writable, progress
+from ..audio.beats import detect_beats
+from ..audio.io import load_audio
 from ..errors import DanceGraphError, InputError, ToolMissingError
 from ..motion.kinematics import resample
 from ..motion.skeleton import Motion
+from .raster import Scene
 
 __all__ = ["render", "find_ffmpeg", "render_frames", "ffmpeg_command"]
 
@@ -86,9 +89,6 @@ def _beat_arrays(beats: Any) -> tuple[np.ndarray, np.ndarray | None, np.ndarray 
 
 
 def _track_beats(audio_path: Path) -> Any:
-    from ..audio.beats import detect_beats
-    from ..audio.io import load_audio
-
     samples, sr = load_audio(audio_path)
     return detect_beats(samples, sr)
 
@@ -122,8 +122,6 @@ def render_frames(motion: Motion, *, beats: Any = (), size: tuple[int, int] = (1
     Useful for previews and tests; :func:`render` uses the same scene. The array
     yielded is overwritten by the next frame: copy it to keep it.
     """
-    from .raster import Scene
-
     motion = resample(motion, fps)
     times, down, strength = _beat_arrays(beats)
     scene = Scene(motion, size, times, downbeats=down, strength=strength)
@@ -211,8 +209,6 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
         else:
             beats = ()
     report(0.0, "preparing scene")
-    from .raster import Scene
-
     motion = resample(motion, float(fps))
     times, down, strength = _beat_arrays(beats)
     scene = Scene(motion, (w, h), times, downbeats=down, strength=strength)
