@@ -7,16 +7,16 @@ import pytest
 
 from dancegraph.metrics.motion import foot_skate
 from dancegraph.motion import quat
-from dancegraph.motion.kinematics import forward_kinematics, global_rotations
-from dancegraph.motion.skeleton import Motion, Skeleton
-from dancegraph.synth.footlock import (
+from dancegraph.motion.contacts import (
     Leg,
     contact_runs,
     find_legs,
     foot_contacts,
-    foot_lock,
-    two_bone_ik,
+    horizontal_speed,
 )
+from dancegraph.motion.kinematics import forward_kinematics, global_rotations
+from dancegraph.motion.skeleton import Motion, Skeleton
+from dancegraph.synth.footlock import foot_lock, two_bone_ik
 
 NAMES = ("Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "LeftToe_end",
          "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "RightToe_end")
@@ -113,6 +113,21 @@ def test_contacts_need_floor_and_slowness():
 def test_contact_runs():
     assert contact_runs(np.array([0, 1, 1, 0, 1], bool)) == [(1, 3), (4, 5)]
     assert contact_runs(np.zeros(3, bool)) == []
+
+
+def test_horizontal_speed_ignores_height_and_footlock_reexports_the_contacts():
+    from dancegraph.motion import contacts
+    from dancegraph.synth import footlock
+
+    fps = 20.0
+    p = np.zeros((5, 1, 3))
+    p[:, 0, 0] = np.arange(5) * 0.03                   # 0.6 m/s along x
+    p[:, 0, 1] = [0.0, 0.5, 0.0, 0.5, 0.0]              # bobbing up and down
+    np.testing.assert_allclose(horizontal_speed(p, fps)[:, 0], 0.6, rtol=1e-12)
+    assert horizontal_speed(p[:1], fps).tolist() == [[0.0]]
+    for name in ("Leg", "find_legs", "foot_contacts", "contact_runs", "HEIGHT_TOL",
+                 "SPEED_TOL"):
+        assert getattr(footlock, name) is getattr(contacts, name)
 
 
 def test_foot_lock_removes_sliding_and_blends_out():

@@ -106,3 +106,129 @@ def test_resample_real_clip_to_30_fps_keeps_duration(clip, fps):
                                atol=1e-12)
     np.testing.assert_allclose(forward_kinematics(r), forward_kinematics(m)[::step][:r.n_frames],
                                atol=1e-9)
+
+
+# --------------------------------------------------------------------- kinematic features
+
+
+def _accelerating(fps: float, n: int = 12) -> np.ndarray:
+    """Joint 0 still, joint 1 at x = t² (speed 2t), joint 2 at constant speed 3 m/s in z."""
+    t = np.arange(n) / fps
+    p = np.zeros((n, 3, 3))
+    p[:, 1, 0] = t ** 2
+    p[:, 2, 2] = 3.0 * t
+    return p
+
+
+def test_joint_speed_central_and_forward_differences():
+    from dancegraph.motion.features import joint_speed
+
+    fps = 10.0
+    p = _accelerating(fps)
+    t = np.arange(len(p)) / fps
+    central = joint_speed(p, fps, scheme="central")
+    forward = joint_speed(p, fps, scheme="forward")
+    assert central.shape == forward.shape == (len(p), 3)
+    # Central differences are exact for a parabola inside; one-sided at the ends.
+    np.testing.assert_allclose(central[1:-1, 1], 2 * t[1:-1], atol=1e-12)
+    # Forward: frame i has |p[i] - p[i-1]| * fps, the speed half a frame earlier.
+    np.testing.assert_allclose(forward[1:, 1], 2 * t[1:] - 1 / fps, atol=1e-12)
+    assert forward[0, 1] == forward[1, 1]
+    for s in (central, forward):
+        np.testing.assert_allclose(s[:, 0], 0.0)
+        np.testing.assert_allclose(s[:, 2], 3.0, rtol=1e-12)
+    assert joint_speed(p[:1], fps, scheme="central").tolist() == [[0.0, 0.0, 0.0]]
+    with pytest.raises(ValueError, match="scheme must be one of 'central', 'forward'"):
+        joint_speed(p, fps, scheme="backward")
+
+
+def test_mean_and_body_speed_select_joints_and_smooth():
+    from dancegraph.motion.features import body_speed, mean_joint_speed
+
+    fps = 10.0
+    p = _accelerating(fps)
+    both = mean_joint_speed(p, fps, scheme="central", joints=np.array([False, False, True]))
+    np.testing.assert_allclose(both, 3.0, rtol=1e-12)
+    np.testing.assert_allclose(mean_joint_speed(p, fps, scheme="forward", joints=[0, 2]), 1.5,
+                               rtol=1e-12)
+    assert mean_joint_speed(p[:, :0], fps, scheme="forward").tolist() == [0.0] * len(p)
+    raw = body_speed(p, fps, scheme="central", smooth_seconds=0.0)
+    np.testing.assert_array_equal(raw, mean_joint_speed(p, fps, scheme="central"))
+    step = np.zeros((40, 1, 3))
+    step[20:, 0, 0] = 0.1                              # one jump: a one-frame speed spike
+    spike = body_speed(step, fps, scheme="forward", smooth_seconds=0.0)
+    smooth = body_speed(step, fps, scheme="forward", smooth_seconds=0.3)
+    assert spike.max() == pytest.approx(1.0) and smooth.max() < 0.2
+    assert smooth.sum() == pytest.approx(spike.sum(), rel=1e-6)  # smoothing keeps the area
+
+
+def test_local_minima_rule_and_kinematic_beats():
+    from dancegraph.motion.features import kinematic_beats, local_minima
+
+    # a two-sample plateau counts once, at its first sample; the ends never count
+    assert local_minima(np.array([1.0, 0.0, 2.0, 1.0, 1.0, 3.0, 0.5])).tolist() == [1, 3]
+    assert local_minima(np.array([2.0, 1.0])).tolist() == []
+    # a pendulum pausing every 0.5 s: beats at the pauses, for both schemes
+    fps = 60.0
+    t = np.arange(int(4 * fps)) / fps
+    p = np.zeros((len(t), 1, 3))
+    p[:, 0, 0] = 0.2 * np.cos(2 * np.pi * t)          # speed zero at t = 0, 0.5, 1, ...
+    for scheme, lag in (("central", 0.0), ("forward", 0.5 / fps)):
+        beats = kinematic_beats(p, fps, scheme=scheme, smooth_seconds=5 / 60)
+        np.testing.assert_allclose(beats, np.arange(1, 8) * 0.5 + lag, atol=1.01 / fps)
+    assert kinematic_beats(p[:2], fps, scheme="forward", smooth_seconds=0.1).size == 0
+
+
+def test_jerk_forms_agree_and_measure_the_third_derivative():
+    from dancegraph.motion.features import joint_jerk
+
+    fps = 30.0
+    t = np.arange(20) / fps
+    p = np.zeros((20, 2, 3))
+    p[:, 1, 1] = t ** 3                                # jerk 6 m/s³
+    for scheme in ("iterated", "stencil"):
+        j = joint_jerk(p, fps, scheme=scheme)
+        assert j.shape == (17, 2)
+        np.testing.assert_allclose(j[:, 1], 6.0, rtol=1e-6)
+        np.testing.assert_allclose(j[:, 0], 0.0)
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=(50, 4, 3))
+    np.testing.assert_allclose(joint_jerk(q, fps, scheme="iterated"),
+                               joint_jerk(q, fps, scheme="stencil"), rtol=1e-9)
+    assert joint_jerk(q[:3], fps, scheme="stencil").shape == (0, 4)
+    with pytest.raises(ValueError, match="scheme"):
+        joint_jerk(q, fps, scheme="central")
+
+
+def test_each_layer_keeps_its_convention_bit_for_bit():
+    """The graph's and the metrics' names give exactly the bytes of the formulas they had
+    before the features moved to motion.features (so no dance, report or graph changes)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    from dancegraph.graph import segment
+    from dancegraph.metrics import motion as mm
+
+    rng = np.random.default_rng(7)
+    p = np.cumsum(rng.normal(scale=0.01, size=(400, 9, 3)), axis=0)
+    fps = 30.0
+    body = np.array([True] * 6 + [False] * 3)
+    # the graph: central differences, stencil jerk
+    old_speed = np.linalg.norm(np.gradient(p, axis=0) * fps, axis=-1)
+    np.testing.assert_array_equal(segment.joint_speed(p, fps), old_speed)
+    old_body = gaussian_filter1d(old_speed[:, body].mean(axis=1), 0.1 * fps, mode="nearest")
+    np.testing.assert_array_equal(segment.body_speed(p, fps, joints=body), old_body)
+    d3 = p[3:] - 3.0 * p[2:-1] + 3.0 * p[1:-2] - p[:-3]
+    np.testing.assert_array_equal(segment.joint_jerk(p, fps),
+                                  np.linalg.norm(d3, axis=-1) * fps ** 3)
+    # the metrics: forward differences averaged before scaling, iterated jerk
+    v = np.linalg.norm(np.diff(p, axis=0), axis=-1).mean(axis=1) * fps
+    old_mean = np.concatenate([v[:1], v])
+    np.testing.assert_array_equal(mm.mean_joint_speed(p, fps), old_mean)
+    s = gaussian_filter1d(old_mean, sigma=5.0 / 60.0 * fps, mode="nearest")
+    idx = np.flatnonzero((s[1:-1] < s[:-2]) & (s[1:-1] <= s[2:])) + 1
+    np.testing.assert_array_equal(mm.motion_beats(p, fps), idx / fps)
+    np.testing.assert_array_equal(mm.motion_beats(p, fps, smooth=0.0),
+                                  (np.flatnonzero((old_mean[1:-1] < old_mean[:-2])
+                                                  & (old_mean[1:-1] <= old_mean[2:])) + 1) / fps)
+    np.testing.assert_array_equal(mm.joint_jerk(p, fps),
+                                  np.linalg.norm(np.diff(p, n=3, axis=0) * fps ** 3, axis=-1))

@@ -314,6 +314,32 @@ def test_camera_follows_the_root():
     assert np.all(np.abs(np.array(shirt_x) - SIZE[0] / 2) < SIZE[0] * 0.25)
 
 
+def test_camera_projection_and_floor_rows():
+    from dancegraph.render.camera import Camera
+
+    w, h = 320, 240
+    pos = np.zeros((3, 2, 3))
+    pos[:, 0, 0] = [0.0, 1.0, 2.0]                    # the root walks along x
+    pos[:, 1] = pos[:, 0] + [0.0, 1.0, 0.0]           # a joint 1 m above it
+    cam = Camera.following(pos, 30.0, (w, h), 1.75)
+    assert cam.path.shape == (3, 3) and (cam.cx, cam.cy) == ((w - 1) / 2, (h - 1) / 2)
+    assert np.all(cam.path[:, 1] > 1.75) and np.all(cam.path[:, 2] > 3.0)  # above, behind
+    u, v, z = cam.project(pos)
+    assert u.dtype == np.float32 and u.shape == (3, 2)
+    # the smoothed camera stays near the middle of the walk: the root is left of the
+    # centre column, then on it, then right of it; the joint above it is higher on screen
+    np.testing.assert_allclose(cam.path[:, 0], 1.0, atol=0.05)
+    assert u[0, 0] < cam.cx - 10 and u[1, 0] == pytest.approx(cam.cx) and u[2, 0] > cam.cx + 10
+    assert np.all(v[:, 1] < v[:, 0]) and np.all(z > 0)
+    # a floor point projected to row v is seen by that row at the distance row_dist says
+    rows = np.array([h - 1.0, cam.horizon + 20.0])
+    d = cam.row_dist(rows, float(cam.path[0, 1]))
+    assert d[0] < d[1]                                # lower rows see nearer floor
+    floor = np.array([[[cam.path[0, 0], 0.0, cam.path[0, 2] - d[0]]]]).repeat(3, axis=0)
+    assert cam.project(floor)[1][0, 0] == pytest.approx(rows[0], abs=1e-3)
+    assert np.isinf(cam.ray_t(np.array([cam.horizon - 1.0]))).all()  # the sky
+
+
 def test_floor_grid_moves_with_the_camera():
     motion = swinging_motion(seconds=4.0, fps=30, walk=1.0)
     frames = [f.copy() for f in render_frames(motion, beats=[], size=SIZE, fps=30)]
