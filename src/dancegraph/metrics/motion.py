@@ -56,7 +56,6 @@ __all__ = [
 BAS_SIGMA = 0.05
 """The Beat Align Score kernel width in seconds (3 frames at 60 fps)."""
 
-
 MOTION_BEAT_SMOOTH = 5.0 / 60.0
 """Gaussian smoothing (s) of the speed before its minima are taken (Bailando's 5 frames
 at 60 fps)."""
