@@ -6,9 +6,12 @@ Our reading of each published step, with the parameter that controls it:
    ``analysis_sr`` (22050 Hz), so the frame size, the hop and the filter mean the same
    thing for every input file.
 2. **Butterworth low-pass** (eq. 1): ``scipy.signal.butter(order, cutoff_hz)`` in
-   second-order sections, applied forwards and backwards (``sosfiltfilt``: zero phase,
-   so the volume peaks are not delayed). The paper chose order and cutoff per song;
-   the defaults (order 4, 150 Hz) keep kick drum and bass for most genres.
+   second-order sections. The paper's filter is the causal one (``zero_phase=False``,
+   ``sosfilt``), which delays the volume peaks by the filter's group delay; with
+   ``zero_phase=True`` (the default of :func:`paper_beats` outside the paper preset) it
+   runs forwards and backwards (``sosfiltfilt``: no delay, but the magnitude response is
+   squared, so order 4 acts as order 8). The paper chose order and cutoff per song; the
+   defaults (order 4, 150 Hz) keep kick drum and bass for most genres.
 3. **Frame volume in dB** (eq. 2): ``10 * log10(Y)`` with ``Y`` the energy (sum of
    squares) of each frame of ``frame_size`` = 1024 samples; consecutive frames overlap
    by ``overlap`` = 128 samples, i.e. the hop is 896 samples (about 41 ms at 22050 Hz).
@@ -23,10 +26,12 @@ Our reading of each published step, with the parameter that controls it:
    threshold energy", section 6.1). We read "period" as the beat period, estimated from
    the autocorrelation of the volume curve (between ``min_bpm`` and ``max_bpm``), and
    apply the correction to every cluster of maxima whose neighbours are closer than
-   ``period_fraction`` of that period: the acceptance threshold is shifted up to the
-   cluster's strongest energy minus ``shift_db``, and the cluster's single beat is
-   shifted to its first maximum above that threshold (the attack, rather than a later
-   louder sustain or echo).
+   ``period_fraction`` of that period, a cluster spanning less than one period from its
+   first maximum (so a long run of close maxima, such as sixteenth-note bass under
+   quarter-note kicks, gives one beat per period, not one beat in all): the acceptance
+   threshold is shifted up to the cluster's strongest energy minus ``shift_db``, and the
+   cluster's single beat is shifted to its first maximum above that threshold (the
+   attack, rather than a later louder sustain or echo).
 
 The tempo curve is the inverse of the local inter-beat interval; the method gives no
 downbeats.
@@ -41,7 +46,8 @@ __all__ = ["paper_beats", "paper_volume"]
 
 def paper_volume(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0,
                  order: int = 4, frame_size: int = 1024, overlap: int = 128,
-                 analysis_sr: int = 22050) -> tuple[np.ndarray, np.ndarray]:
+                 analysis_sr: int = 22050,
+                 zero_phase: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Low-pass frame volume in dB (steps 1–3).
 
     Parameters
@@ -58,6 +64,9 @@ def paper_volume(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0,
         Frame length and overlap in samples at ``analysis_sr``.
     analysis_sr : int
         Rate (Hz) at which filtering and framing happen.
+    zero_phase : bool
+        Filter forwards and backwards (no delay, squared magnitude response) instead of
+        the paper's causal filter.
 
     Returns
     -------
@@ -72,7 +81,7 @@ def paper_volume(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0,
     >>> len(t) == len(v)
     True
     """
-    from scipy.signal import butter, sosfiltfilt
+    from scipy.signal import butter, sosfilt, sosfiltfilt
 
     from .io import resample_audio
 
@@ -88,8 +97,13 @@ def paper_volume(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0,
         raise ValueError(f"cutoff_hz must be in (0, {analysis_sr / 2}) Hz")
     sos = butter(int(order), float(cutoff_hz), btype="low", fs=float(analysis_sr),
                  output="sos")
-    padlen = min(len(y) - 1, 3 * (2 * len(sos) + 1))
-    yl = sosfiltfilt(sos, y.astype(np.float64), padlen=max(padlen, 0)) if len(y) > 1 else y
+    if not zero_phase:
+        yl = sosfilt(sos, y.astype(np.float64))
+    elif len(y) > 1:
+        padlen = min(len(y) - 1, 3 * (2 * len(sos) + 1))
+        yl = sosfiltfilt(sos, y.astype(np.float64), padlen=max(padlen, 0))
+    else:
+        yl = y
     n = 1 + max(0, (len(yl) - frame_size)) // hop if len(yl) >= frame_size else 0
     if n == 0:
         return np.zeros(0), np.zeros(0)
@@ -114,12 +128,34 @@ def _period(vol: np.ndarray, dt: float, min_bpm: float, max_bpm: float) -> float
     return lag * dt
 
 
+def _correct(cand: np.ndarray, tq: np.ndarray, vol: np.ndarray, win: float, period: float,
+             shift_db: float) -> np.ndarray:
+    """The correction step: one beat per cluster of maxima (step 6).
+
+    Maxima closer than ``win`` to the previous one join its cluster (several maxima in one
+    period), but a cluster spans less than one ``period`` from its first maximum: a run of
+    close maxima longer than a period starts a new cluster, so it gives one beat per period.
+    Each cluster's beat is its first maximum whose volume is within ``shift_db`` of the
+    cluster's strongest (the shifted threshold).
+    """
+    keep: list[int] = []
+    start = 0
+    for k in range(1, len(cand) + 1):
+        if (k == len(cand) or tq[cand[k]] - tq[cand[k - 1]] >= win
+                or tq[cand[k]] - tq[cand[start]] >= period):
+            cl = cand[start:k]
+            ok = cl[vol[cl] >= vol[cl].max() - shift_db]
+            keep.append(int(ok[0]))
+            start = k
+    return np.asarray(keep, dtype=int)
+
+
 def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order: int = 4,
                 frame_size: int = 1024, overlap: int = 128, analysis_sr: int = 22050,
                 volume_step_db: float = 0.5, time_step: float = 0.01,
                 threshold_db: float = 2.0, shift_db: float = 1.0,
                 period_fraction: float = 0.4, min_bpm: float = 60.0,
-                max_bpm: float = 200.0):
+                max_bpm: float = 200.0, zero_phase: bool = True):
     """The paper's beat tracker (steps 1–6 of the module docstring).
 
     Parameters
@@ -143,6 +179,8 @@ def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order
         Window of the correction, as a fraction of the estimated beat period.
     min_bpm, max_bpm : float
         Range of the beat period estimate (bpm).
+    zero_phase : bool
+        See :func:`paper_volume`; the paper's filter is causal (``False``).
 
     Returns
     -------
@@ -162,7 +200,7 @@ def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order
 
     times, vol = paper_volume(samples, sr, cutoff_hz=cutoff_hz, order=order,
                               frame_size=frame_size, overlap=overlap,
-                              analysis_sr=analysis_sr)
+                              analysis_sr=analysis_sr, zero_phase=zero_phase)
     empty = Beats(times=np.zeros(0), bpm=0.0, tempo_curve=np.zeros(0),
                   downbeats=np.zeros(0), strength=np.zeros(0), method="paper")
     if len(vol) < 3:
@@ -178,18 +216,7 @@ def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order
     dt = (frame_size - overlap) / analysis_sr
     period = _period(vol, dt, min_bpm, max_bpm)
     win = period_fraction * period
-    # correction: maxima closer than one window form a cluster (several maxima in one
-    # period); the cluster's beat is shifted to its first maximum whose energy is above
-    # the shifted threshold (the cluster's strongest volume minus shift_db).
-    keep: list[int] = []
-    start = 0
-    for k in range(1, len(cand) + 1):
-        if k == len(cand) or tq[cand[k]] - tq[cand[k - 1]] >= win:
-            cl = cand[start:k]
-            ok = cl[vol[cl] >= vol[cl].max() - shift_db]
-            keep.append(int(ok[0]))
-            start = k
-    keep_arr = np.asarray(keep, dtype=int)
+    keep_arr = _correct(cand, tq, vol, win, period, shift_db)
     bt = tq[keep_arr]
     if len(bt) > 1:
         ibi = np.diff(bt)
