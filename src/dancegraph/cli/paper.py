@@ -1,0 +1,71 @@
+"""Subcommands of the ``paper`` part of dancegraph: ``reproduce-paper``."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from ._common import add_force
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add this module's subcommands to the top-level parser."""
+    p = sub.add_parser(
+        "reproduce-paper", help="re-run the paper's section 6 (Tables 2-4)",
+        description="Re-run the experiments of the paper's section 6 on stand-ins for its "
+        "three songs (chosen by the rule in the README) and write Tables 2, 3 and 4 as "
+        "Markdown and CSV beside the paper's figures, with histograms of the rescaling "
+        "ratios. Without the shared music folder the songs are synthesised in code, and "
+        "the tables say so.")
+    p.add_argument("output", metavar="OUTDIR", help="output folder")
+    p.add_argument("--sequences", type=int, default=30, metavar="N",
+                   help="dances per song and preset for Table 4, seeds 0..N-1 (default 30)")
+    p.add_argument("--music", metavar="DIR",
+                   help="the shared music folder (default: DANCEGRAPH_MUSIC, else "
+                   "../shared/data/music when it exists, else synthesised songs)")
+    p.add_argument("--library", metavar="DIR|GRAPH", help="library folder or graph file")
+    add_force(p)
+    p.set_defaults(func=cmd_reproduce)
+
+
+def _music_dir(arg: str | None) -> Path | None:
+    if arg:
+        return Path(arg)
+    env = os.environ.get("DANCEGRAPH_MUSIC")
+    if env:
+        return Path(env)
+    guess = Path("..") / "shared" / "data" / "music"
+    return guess if guess.is_dir() else None
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """``dancegraph reproduce-paper OUTDIR``."""
+    from ..errors import InputError
+    from ..pipeline import load_graph
+    from ..reproduce import reproduce_paper
+
+    if args.sequences < 1:
+        raise InputError(f"--sequences must be at least 1, got {args.sequences}")
+
+    def show(fraction: float, message: str) -> None:
+        if sys.stderr.isatty():
+            print(f"\r[{100 * fraction:3.0f}%] {message:<50}", end="", file=sys.stderr,
+                  flush=True)
+
+    graph = load_graph(args.library)
+    res = reproduce_paper(args.output, graph, music_dir=_music_dir(args.music),
+                          sequences=args.sequences, force=args.force, progress=show)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    for s in res["songs"]:
+        print(f"song {s.key}: {s.name} ({s.duration:.2f} s)")
+    for r in res["table4"]:
+        print(f"table 4, song {r['song']}, {r['preset']}: transition {r['transition']:.2f}, "
+              f"other {r['other']:.2f}, average {r['average']:.2f} (paper "
+              f"{r['paper_transition']:.2f} / {r['paper_other']:.2f} / "
+              f"{r['paper_average']:.2f})")
+    for f in res["files"]:
+        print(f"wrote {f}")
+    return 0
