@@ -502,8 +502,10 @@ def format_bvh(motion: Motion) -> str:
     for j in range(1, sk.n_joints):
         kids[sk.parents[j]].append(j)
     out = ["HIERARCHY"]
+    order: list[int] = []     # joints as the hierarchy lists them: the data columns' order
 
     def emit(j: int, depth: int) -> None:
+        order.append(j)
         ind = "\t" * depth
         if not chans[j] and not kids[j]:
             out.append(f"{ind}End Site")
@@ -522,7 +524,8 @@ def format_bvh(motion: Motion) -> str:
     emit(0, 0)
     n = motion.n_frames
     cols = []
-    for j, ch in enumerate(chans):
+    for j in order:
+        ch = chans[j]
         if not ch:
             continue
         rch = [c for c in ch if c.endswith("rotation")]
