@@ -2,7 +2,8 @@
 
 The library is the built-in procedural dancer with one extra leaf joint, ``oracle``, whose
 local rotation about Z (the first of its ZXY Euler channels, so no gimbal lock) encodes
-where each frame comes from: ``angle = −170° + 60° · clip + 0.1° · native frame``. It has weight 0 in the frame distance and a 1 mm bone, so it changes
+where each frame comes from: ``angle = −170° + 60° · clip + 0.1° · native frame``. It has
+weight 0 in the frame distance and a 1 mm bone, so it changes
 neither the graph nor the search. After choreographing to a known, irregular beat list
 and writing ``dance.bvh``, the file is read back with the small BVH parser below (not
 ``dancegraph.motion.bvh``); decoding the ramp gives the source frame of every output frame,
@@ -60,8 +61,8 @@ def _with_oracle(clips: list[Motion]) -> list[Motion]:
 def oracle_graph():
     clips = _with_oracle(example_library())
     sk = clips[0].skeleton
-    weights = {n: (0.0 if n == "oracle" else 1.0) for n, e in zip(sk.names, sk.end_sites)
-               if not e}
+    weights = {n: (0.0 if n == "oracle" else 1.0)
+               for n, e in zip(sk.names, sk.end_sites, strict=True) if not e}
     return build_graph(clips, fps=FPS, cache=False, weights=weights)
 
 
