@@ -118,8 +118,13 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, force: bool
 
     Examples
     --------
-    >>> atomic_write_bytes("out.bin", b"\\x00\\x01", force=False)   # doctest: +SKIP
+    >>> atomic_write_bytes("out.bin", b"\\x00\\x01", force=False)
     PosixPath('out.bin')
+    >>> atomic_write_bytes("out.bin", b"\\x02", force=False)
+    Traceback (most recent call last):
+    dancegraph.errors.OutputExistsError: out.bin: already exists (use --force to overwrite)
+    >>> Path("out.bin").read_bytes()
+    b'\\x00\\x01'
     """
     with atomic_path(path, force=force) as tmp:
         tmp.write_bytes(data)
@@ -138,8 +143,10 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, force: bool = 
 
     Examples
     --------
-    >>> atomic_write_text("report.json", "{}\\n", force=True)   # doctest: +SKIP
+    >>> atomic_write_text("report.json", "{}\\n", force=True)
     PosixPath('report.json')
+    >>> Path("report.json").read_text()
+    '{}\\n'
     """
     return atomic_write_bytes(path, text.encode("utf-8"), force=force)
 
@@ -183,8 +190,9 @@ def cache_dir(*parts: str) -> Path:
 
     Examples
     --------
-    >>> cache_dir("graphs")   # doctest: +SKIP
-    PosixPath('/home/me/.cache/dancegraph/graphs')
+    >>> folder = cache_dir("graphs")      # e.g. ~/.cache/dancegraph/graphs
+    >>> folder.name, folder.is_dir(), is_tagged_cache(folder.parent)
+    ('graphs', True, True)
     """
     root = os.environ.get("DANCEGRAPH_CACHE")
     if root:

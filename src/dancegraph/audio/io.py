@@ -73,7 +73,14 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
 
     Examples
     --------
-    >>> y, sr = load_audio("song.flac", sr=22050)   # doctest: +SKIP
+    >>> from dancegraph.examples import example_song
+    >>> path = save_audio("song.flac", *example_song(44100))
+    >>> y, sr = load_audio(path, sr=22050)
+    >>> y.dtype, sr, round(len(y) / sr, 2)
+    (dtype('float32'), 22050, 9.0)
+    >>> load_audio("missing.wav")
+    Traceback (most recent call last):
+    dancegraph.errors.InputError: missing.wav: no such audio file
     """
     import soundfile as sf
 
@@ -97,7 +104,7 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
 
 
 def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
-               force: bool = True) -> Path:
+               force: bool = False) -> Path:
     """Write ``samples`` (``[N]`` or ``[N, C]``, float) atomically.
 
     The format follows the extension (wav: 16-bit PCM, flac: 16-bit, ogg: vorbis,
@@ -112,16 +119,13 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
     sr : int
         Sample rate, Hz.
     force : bool
-        Overwrite an existing file (written to a temporary name, then renamed).
+        Overwrite an existing file (the file is always written to a temporary name,
+        then renamed).
 
     Returns
     -------
     Path
         ``path``.
-
-    Examples
-    --------
-    >>> save_audio("out.flac", y, 44100, force=False)   # doctest: +SKIP
 
     Raises
     ------
@@ -129,6 +133,18 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
         ``path`` exists and ``force`` is false.
     InputError
         Unknown extension.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_song
+    >>> y, sr = example_song()
+    >>> save_audio("out.wav", y, sr).name
+    'out.wav'
+    >>> save_audio("out.wav", y[:sr], sr, force=True).stat().st_size   # 1 s, 16-bit
+    44144
+    >>> save_audio("out.wav", y, sr)
+    Traceback (most recent call last):
+    dancegraph.errors.OutputExistsError: out.wav: already exists (use --force to overwrite)
     """
     import soundfile as sf
 

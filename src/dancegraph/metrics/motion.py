@@ -65,8 +65,11 @@ def motion_beats(positions: np.ndarray, fps: float, *, smooth: float = 5.0 / 60.
 
     Examples
     --------
-    >>> motion_beats(forward_kinematics(m), m.fps)   # doctest: +SKIP
-    array([0.4 , 0.93, 1.47, ...])
+    >>> from dancegraph.examples import example_motion
+    >>> from dancegraph.motion.kinematics import forward_kinematics
+    >>> m = example_motion("warmup")              # a step every 0.5 s
+    >>> np.round(motion_beats(forward_kinematics(m), m.fps)[:4], 2)
+    array([0.27, 0.77, 1.27, 1.77])
     """
     speed = mean_joint_speed(positions, fps)
     if len(speed) < 3:
@@ -139,8 +142,13 @@ def foot_skate(positions: np.ndarray, fps: float, legs, contacts: np.ndarray) ->
 
     Examples
     --------
-    >>> foot_skate(pos, 30.0, legs, contacts)   # doctest: +SKIP
-    0.042
+    >>> from dancegraph.examples import example_motion
+    >>> from dancegraph.motion.kinematics import forward_kinematics
+    >>> from dancegraph.synth.footlock import find_legs, foot_contacts
+    >>> m = example_motion("warmup")
+    >>> pos, legs = forward_kinematics(m), find_legs(m.skeleton)
+    >>> round(foot_skate(pos, m.fps, legs, foot_contacts(pos, m.fps, legs)), 3)
+    0.026
     """
     total, count = 0.0, 0
     for li, leg in enumerate(legs):

@@ -134,9 +134,33 @@ def read_asf(path: str | os.PathLike[str]) -> Asf:
 
     Examples
     --------
-    >>> asf = read_asf("05.asf")             # doctest: +SKIP
-    >>> asf.skeleton.names[:3]               # doctest: +SKIP
-    ('root', 'lhipjoint', 'lfemur')
+    A one-bone skeleton (CMU's ``05.asf`` reads the same way, ``('root', 'lhipjoint',
+    'lfemur', ...)``); ``length 0.45`` is CMU's unit, so the 7-unit thigh is 0.395 m:
+
+    >>> from pathlib import Path
+    >>> _ = Path("leg.asf").write_text('''
+    ... :units
+    ...   length 0.45
+    ... :root
+    ...   order TX TY TZ RX RY RZ
+    ... :bonedata
+    ...   begin
+    ...     name lfemur
+    ...     direction 0 -1 0
+    ...     length 7.0
+    ...     axis 0 0 0 XYZ
+    ...     dof rx
+    ...   end
+    ... :hierarchy
+    ...   begin
+    ...     root lfemur
+    ...   end
+    ... ''')
+    >>> asf = read_asf("leg.asf")
+    >>> asf.skeleton.names
+    ('root', 'lfemur', 'lfemur_end')
+    >>> asf.skeleton.offsets[2].round(3).tolist()
+    [0.0, -0.395, 0.0]
     """
     spath = os.fspath(path)
     text = _read_text(path)
@@ -509,9 +533,24 @@ def load_amc(path: str | os.PathLike[str], asf: str | os.PathLike[str] | Asf, *,
 
     Examples
     --------
-    >>> m = load_amc("05_02.amc", "05.asf")          # doctest: +SKIP
-    >>> m.n_frames, m.fps                              # doctest: +SKIP
-    (1123, 120.0)
+    CMU's ``load_amc("05_02.amc", "05.asf")`` gives 1123 frames at 120 fps; here two
+    frames on a one-bone skeleton (the ASF of :func:`read_asf`'s example), the thigh
+    swung forward by 90 degrees on the second:
+
+    >>> from pathlib import Path
+    >>> _ = Path("leg.asf").write_text(
+    ...     ":units\\n length 0.45\\n:root\\n order TX TY TZ RX RY RZ\\n:bonedata\\n begin\\n"
+    ...     " name lfemur\\n direction 0 -1 0\\n length 7.0\\n axis 0 0 0 XYZ\\n dof rx\\n end\\n"
+    ...     ":hierarchy\\n begin\\n root lfemur\\n end\\n")
+    >>> _ = Path("swing.amc").write_text(
+    ...     ":FULLY-SPECIFIED\\n:DEGREES\\n1\\nroot 0 17 0 0 0 0\\nlfemur 0\\n"
+    ...     "2\\nroot 0 17 0 0 0 0\\nlfemur -90\\n")
+    >>> m = load_amc("swing.amc", "leg.asf", fps=60)
+    >>> m.name, m.n_frames, m.fps
+    ('swing', 2, 60.0)
+    >>> from dancegraph.motion.kinematics import forward_kinematics
+    >>> forward_kinematics(m)[:, 2].round(3).tolist()      # the knee, Y up, metres
+    [[0.0, 0.564, 0.0], [0.0, 0.96, 0.395]]
     """
     a = asf if isinstance(asf, Asf) else read_asf(asf)
     rate = 120.0 if fps is None else float(fps)

@@ -51,9 +51,14 @@ def forward_kinematics(motion: Motion, *, return_rotations: bool = False
 
     Examples
     --------
-    >>> pos = forward_kinematics(motion)   # doctest: +SKIP
-    >>> pos.shape                           # doctest: +SKIP
-    (1123, 38, 3)
+    >>> from dancegraph.examples import example_motion
+    >>> m = example_motion()
+    >>> pos = forward_kinematics(m)
+    >>> pos.shape
+    (241, 20, 3)
+    >>> toe = m.skeleton.index("left_toe")
+    >>> round(float(pos[:, toe, 1].min()), 6)            # on the floor
+    0.0
     """
     sk = motion.skeleton
     f, j_count = motion.n_frames, sk.n_joints
@@ -94,7 +99,13 @@ def sample(motion: Motion, frames: np.ndarray) -> np.ndarray | Motion:
 
     Examples
     --------
-    >>> half = sample(motion, np.arange(0, motion.n_frames - 1, 0.5))   # doctest: +SKIP
+    >>> from dancegraph.examples import example_motion
+    >>> m = example_motion()
+    >>> half = sample(m, np.arange(0, m.n_frames - 1, 0.5))    # twice the frames
+    >>> half.n_frames, half.fps
+    (480, 30.0)
+    >>> bool(np.allclose(half.root_positions[::2], m.root_positions[:-1]))
+    True
     """
     t = np.clip(np.asarray(frames, dtype=np.float64), 0, motion.n_frames - 1)
     i0 = np.floor(t).astype(np.int64)
@@ -124,9 +135,12 @@ def resample(motion: Motion, fps: float) -> Motion:
 
     Examples
     --------
-    >>> m = load_motion("05_02.amc")         # 1123 frames at 120 fps  # doctest: +SKIP
-    >>> resample(m, 30).n_frames             # doctest: +SKIP
-    281
+    >>> from dancegraph.examples import example_motion
+    >>> m = example_motion()                 # 241 frames at 30 fps
+    >>> resample(m, 60).n_frames, resample(m, 15).n_frames
+    (482, 120)
+    >>> resample(m, 30) is m
+    True
     """
     if fps <= 0:
         raise ValueError("fps must be positive")
@@ -178,7 +192,13 @@ def transform_floor(motion: Motion, theta: float, x0: float, z0: float) -> Motio
 
     Examples
     --------
-    >>> turned = transform_floor(motion, np.pi / 2, 1.0, 0.0)   # doctest: +SKIP
+    >>> from dancegraph.examples import example_motion
+    >>> m = example_motion()
+    >>> turned = transform_floor(m, np.pi / 2, 1.0, 0.0)
+    >>> float(np.degrees(root_yaw(turned)[0]).round(1))     # was facing +Z (0 degrees)
+    90.0
+    >>> turned.root_positions[0].round(3).tolist()
+    [1.0, 0.885, 0.002]
     """
     q = quat.yaw_quat(np.float64(theta))
     rp = quat.qrot(q, motion.root_positions) + np.array([x0, 0.0, z0])

@@ -47,7 +47,15 @@ def qnormalize(q: np.ndarray) -> np.ndarray:
 
 
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a * b`` (rotation ``b`` then ``a``), broadcast over leading axes."""
+    """Hamilton product ``a * b`` (rotation ``b`` then ``a``), broadcast over leading axes.
+
+    Examples
+    --------
+    >>> quarter = from_axis_angle(np.array([0.0, 1.0, 0.0]), np.pi / 2)   # about +Y
+    >>> half = qmul(quarter, quarter)
+    >>> qrot(half, np.array([0.0, 0.0, 1.0])).round(6) + 0.0             # +Z to -Z
+    array([ 0.,  0., -1.])
+    """
     aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
     bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
     return np.stack(
@@ -69,7 +77,15 @@ def qconj(q: np.ndarray) -> np.ndarray:
 
 
 def qrot(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vectors ``v[..., 3]`` by unit quaternions ``q[..., 4]`` (broadcast)."""
+    """Rotate vectors ``v[..., 3]`` by unit quaternions ``q[..., 4]`` (broadcast).
+
+    Examples
+    --------
+    >>> q = yaw_quat(np.array([0.0, np.pi / 2]))       # two headings
+    >>> qrot(q, np.array([0.0, 0.0, 1.0])).round(6) + 0.0   # +Z, then +Z turned to +X
+    array([[0., 0., 1.],
+           [1., 0., 0.]])
+    """
     q = np.asarray(q, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
     w = q[..., :1]
@@ -107,7 +123,14 @@ def from_euler(angles: np.ndarray, order: str, degrees: bool = False) -> np.ndar
 
 
 def to_euler(q: np.ndarray, order: str, degrees: bool = False) -> np.ndarray:
-    """Euler angles ``[..., 3]`` in channel order ``order`` from quaternions."""
+    """Euler angles ``[..., 3]`` in channel order ``order`` from quaternions.
+
+    Examples
+    --------
+    >>> q = from_euler(np.array([30.0, 20.0, 10.0]), "ZXY", degrees=True)
+    >>> to_euler(q, "ZXY", degrees=True).round(6)
+    array([30., 20., 10.])
+    """
     f, shape = _flat(q)
     if f.shape[0] == 0:
         return np.zeros((*shape, 3))

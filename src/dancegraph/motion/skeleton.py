@@ -41,6 +41,17 @@ class Skeleton:
         Metres per unit of the file this skeleton came from (1.0 for metres).
     up : str
         The up axis of the source file (``"y"`` or ``"z"``); the library itself is Y up.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_skeleton
+    >>> sk = example_skeleton()
+    >>> sk.index("left_knee"), [sk.names[c] for c in sk.children(sk.index("chest"))]
+    (13, ['neck', 'left_shoulder', 'right_shoulder'])
+    >>> round(sk.chain_length("left_ankle"), 3)           # hips to ankle, metres
+    0.943
+    >>> [sk.names[j] for j in np.flatnonzero(sk.end_sites)]
+    ['head_end']
     """
 
     names: tuple[str, ...]
@@ -128,7 +139,13 @@ class Motion:
 
     Examples
     --------
-    >>> m[10:20]            # frames 10..19, same skeleton and fps  # doctest: +SKIP
+    >>> from dancegraph.examples import example_motion
+    >>> m = example_motion()
+    >>> m.n_frames, m.skeleton.n_joints, m.rotations.shape
+    (241, 20, (241, 20, 4))
+    >>> clip = m[10:20]         # frames 10..19, same skeleton and fps
+    >>> clip.n_frames, clip.fps, clip.skeleton is m.skeleton
+    (10, 30.0, True)
     """
 
     skeleton: Skeleton
