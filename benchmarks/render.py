@@ -61,7 +61,7 @@ def run_ours(motion, out: Path, size, beats) -> tuple[float, np.ndarray]:
     from dancegraph.render.video import render
 
     c0, t0 = cpu(), time.perf_counter()
-    render(motion, SONG, out, beats=beats, size=size, fps=30)
+    render(motion, SONG, out, beats=beats, size=size, fps=30, force=True)
     return time.perf_counter() - t0, cpu() - c0
 
 

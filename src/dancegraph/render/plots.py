@@ -71,7 +71,10 @@ def plot_beats(samples: np.ndarray, sr: int, beats: Beats, path: str | os.PathLi
 
     Examples
     --------
-    >>> plot_beats(y, sr, detect_beats(y, sr), "beats.png")   # doctest: +SKIP
+    >>> from dancegraph.examples import example_beats, example_song
+    >>> y, sr = example_song()
+    >>> plot_beats(y, sr, example_beats(), "beats.png").stat().st_size > 10_000
+    True
     """
     from ..audio.paper import paper_volume
 
@@ -148,7 +151,12 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
 
     Examples
     --------
-    >>> plot_graph(MotionGraph.load("lib.graph"), "graph.png")   # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> plot_graph(example_graph(), "graph.png").name
+    'graph.png'
+    >>> plot_graph(example_graph(), "graph.png")
+    Traceback (most recent call last):
+    dancegraph.errors.OutputExistsError: graph.png: already exists (use --force to overwrite)
     """
     from .._util import check_writable
     from ..graph.build import graph_windows

@@ -265,8 +265,11 @@ class Scene:
 
     Examples
     --------
-    >>> scene = Scene(motion, (640, 480), beats)          # doctest: +SKIP
-    >>> rgb = scene.frame(0)                                # (480, 640, 3) uint8  # doctest: +SKIP
+    >>> from dancegraph.examples import example_beats, example_motion
+    >>> scene = Scene(example_motion(), (160, 120), example_beats().times)
+    >>> rgb = scene.frame(0)
+    >>> rgb.shape, rgb.dtype
+    ((120, 160, 3), dtype('uint8'))
     """
 
     fov_deg = 40.0

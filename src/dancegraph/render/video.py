@@ -43,8 +43,8 @@ def find_ffmpeg() -> str:
 
     Examples
     --------
-    >>> find_ffmpeg()                       # doctest: +SKIP
-    '/usr/bin/ffmpeg'
+    >>> Path(find_ffmpeg()).is_file()       # e.g. /usr/bin/ffmpeg
+    True
     """
     env = os.environ.get("DANCEGRAPH_FFMPEG")
     if env:
@@ -139,7 +139,7 @@ def _set_pipe_size(pipe: Any, nbytes: int) -> None:
 
 def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
            out_path: str | os.PathLike[str], *, beats: Any = None,
-           size: tuple[int, int] = (1280, 720), fps: float = 30, force: bool = True,
+           size: tuple[int, int] = (1280, 720), fps: float = 30, force: bool = False,
            on_progress: Callable[[float, str], None] | None = None) -> Path:
     """Render ``motion`` as an MP4 video with ``audio_path`` as its soundtrack.
 
@@ -178,8 +178,13 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
 
     Examples
     --------
-    >>> render(dance.motion, "song.wav", "dance.mp4", size=(640, 480))  # doctest: +SKIP
-    PosixPath('dance.mp4')
+    >>> from dancegraph.audio.io import save_audio
+    >>> from dancegraph.examples import example_beats, example_motion, example_song
+    >>> song = save_audio("song.wav", *example_song())
+    >>> out = render(example_motion()[:60], song, "dance.mp4", beats=example_beats(),
+    ...              size=(128, 96))
+    >>> out.name, out.stat().st_size > 1000
+    ('dance.mp4', True)
     """
     out = Path(out_path)
     check_writable(out, force)
