@@ -58,9 +58,10 @@ def find_joints(skeleton: Skeleton) -> dict[str, int]:
 
     Examples
     --------
-    >>> roles = find_joints(motion.skeleton)        # doctest: +SKIP
-    >>> motion.skeleton.names[roles["left_ankle"]]  # doctest: +SKIP
-    'lfoot'
+    >>> from dancegraph.examples import example_skeleton
+    >>> roles = find_joints(example_skeleton())     # on CMU's skeleton: 'lfoot'
+    >>> example_skeleton().names[roles["left_ankle"]], len(roles)
+    ('left_ankle', 12)
     """
     index: dict[str, int] = {}
     for j, n in enumerate(skeleton.names):
