@@ -11,11 +11,11 @@ from conftest import CMU, MUSIC, require_path
 from dancegraph.errors import InputError, SearchError
 from dancegraph.graph.build import Edges, MotionGraph, Segment
 from dancegraph.motion import quat
+from dancegraph.synth.beam import Uniforms, rank_biased
 from dancegraph.synth.search import (
-    DEFAULTS,
     BeatSet,
-    _rank_biased,
-    _Uniforms,
+    SearchedPath,
+    SearchParams,
     choreograph,
     plan_beat_sets,
     search_path,
@@ -114,14 +114,14 @@ def test_set_intensity_ranks_loudness():
 
 
 def test_rank_biased_draws_fall_with_rank():
-    u = _Uniforms(np.random.default_rng(0))
+    u = Uniforms(np.random.default_rng(0))
     counts = np.zeros(6)
     for _ in range(4000):
-        counts[_rank_biased(list(range(6)), 1, 0.5, u)[0]] += 1
+        counts[rank_biased(list(range(6)), 1, 0.5, u)[0]] += 1
     p = counts / counts.sum()
     expected = 0.5 ** np.arange(6) / np.sum(0.5 ** np.arange(6))
     np.testing.assert_allclose(p, expected, atol=0.03)
-    picked = _rank_biased(list(range(6)), 3, 0.5, u)
+    picked = rank_biased(list(range(6)), 3, 0.5, u)
     assert len(set(picked)) == 3                        # without replacement
 
 
@@ -146,10 +146,16 @@ def test_search_on_handmade_graph_fills_every_set():
     times = np.cumsum(np.r_[0.3, np.full(24, 0.55)])
     sets = [BeatSet(a, b, times[a], times[b], 0.5) for a, b in
             plan_beat_sets(times, set_seconds=1.1)]
-    chains, lead, settle = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3)
-    _check_chains(g, sets, chains, DEFAULTS["sigma_min"], DEFAULTS["sigma_max"])
+    found = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3)
+    assert isinstance(found, list) and len(found) == 1
+    assert isinstance(found[0], SearchedPath)
+    p = SearchParams()
+    _check_chains(g, sets, found[0].chains, p.sigma_min, p.sigma_max)
     again = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3)
-    assert again == (chains, lead, settle)
+    assert again == found
+    several = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3, n_paths=4)
+    assert 1 <= len(several) <= 4
+    assert [f.cost for f in several] == sorted(f.cost for f in several)
 
 
 def test_search_names_the_sets_it_cannot_fill():

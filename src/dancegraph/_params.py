@@ -216,3 +216,21 @@ class Params:
             self.check(name, v > lo if lo_open else v >= lo, f"{'>' if lo_open else '>='} {lo}")
         if hi is not None:
             self.check(name, v < hi if hi_open else v <= hi, f"{'<' if hi_open else '<='} {hi}")
+
+    def flag(self, name: str) -> None:
+        """Check that field ``name`` is a bool (``0``/``1`` are not accepted)."""
+        self.check(name, isinstance(getattr(self, name), bool), "true or false")
+
+    def integers(self, name: str, lo: int | None = None, *, distinct: bool = False,
+                 nonempty: bool = True) -> None:
+        """Check that field ``name`` is a sequence of integers ``>= lo`` (stored as a tuple)."""
+        v = getattr(self, name)
+        ok = isinstance(v, (tuple, list)) and all(
+            isinstance(k, int) and not isinstance(k, bool) for k in v)
+        self.check(name, ok, "a sequence of integers")
+        object.__setattr__(self, name, tuple(v))
+        self.check(name, bool(v) or not nonempty, "non-empty")
+        if lo is not None:
+            self.check(name, all(k >= lo for k in v), f"integers >= {lo}")
+        if distinct:
+            self.check(name, len(set(v)) == len(v), "distinct")

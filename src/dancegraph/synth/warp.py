@@ -1,4 +1,10 @@
-"""Time warping and assembly of a path of graph segments.
+"""Time warping and assembly of a path of graph segments: a searched path becomes motion.
+
+* :func:`realise`: a :class:`~dancegraph.synth.beam.SearchedPath` played on its beats,
+  the whole stage (boundary times, anchors, warp) returning a :class:`Realisation`.
+* :func:`snap_boundaries`: a set's segment boundaries, inner ones moved onto beats.
+* :func:`assemble_source`, :func:`time_warp`, :func:`beat_anchors`,
+  :func:`kinematic_beat_frames`: the steps.
 
 :func:`assemble_source` places every played segment in the world with the graph's
 edge transforms, composed along the path (so each segment's first frame continues
@@ -9,22 +15,39 @@ graph built them), and joins the frames into one source motion at the graph's fp
 piecewise-linear time map that sends segment boundary k to time ``bounds[k]``
 (seconds): each segment is resampled (slerp of rotations, linear root) to fill
 exactly its slot, so segment boundaries land on the beats. Before ``bounds[0]``
-and after ``bounds[-1]`` the pose is held.
+and after ``bounds[-1]`` the pose is held. :func:`beat_anchors` adds anchors that pin
+the motion's own kinematic beats (speed minima, after Kim et al. 2003) onto the music's
+beats, and ``smooth=True`` interpolates the map with a monotone cubic (PCHIP).
+
+References
+----------
+.. [1] T. Kim, S. I. Park, S. Y. Shin, "Rhythmic-motion synthesis based on motion-beat
+   analysis", ACM Trans. Graphics (SIGGRAPH) 22(3), 2003.
+.. [2] F. N. Fritsch, R. E. Carlson, "Monotone piecewise cubic interpolation",
+   SIAM J. Numer. Anal. 17(2), 1980.
 """
 
 from __future__ import annotations
 
 import math
 import weakref
+from dataclasses import dataclass
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
 from ..graph.walk import compose, place
+from ..metrics.motion import motion_beats
 from ..motion import quat
-from ..motion.kinematics import root_yaw, sample
+from ..motion.kinematics import forward_kinematics, root_yaw, sample
 from ..motion.skeleton import Motion
+from .beam import SearchedPath
+from .params import SearchParams
+from .plan import BeatSet
+from .tables import GraphTables, graph_tables
 
-__all__ = ["assemble_source", "time_warp", "beat_anchors", "kinematic_beat_frames"]
+__all__ = ["PlayedSegment", "Realisation", "realise", "snap_boundaries", "assemble_source",
+           "time_warp", "beat_anchors", "kinematic_beat_frames"]
 
 
 _BLENDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -121,8 +144,6 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
     xb = np.asarray(bounds, dtype=np.float64)
     yf = np.asarray(offsets, dtype=np.float64)
     if smooth and len(xb) > 2:
-        from scipy.interpolate import PchipInterpolator
-
         inside = (t >= xb[0]) & (t <= xb[-1])
         frames = np.interp(t, xb, yf)
         frames[inside] = PchipInterpolator(xb, yf)(t[inside])
@@ -134,9 +155,6 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
 
 def kinematic_beat_frames(source: Motion, *, smooth: float = 5.0 / 60.0) -> np.ndarray:
     """Frames of ``source`` at its kinematic beats (see ``metrics.motion.motion_beats``)."""
-    from ..metrics.motion import motion_beats
-    from ..motion.kinematics import forward_kinematics
-
     keep = ~source.skeleton.end_sites
     return motion_beats(forward_kinematics(source)[:, keep], source.fps, smooth=smooth) * source.fps
 
@@ -202,3 +220,176 @@ def beat_anchors(source: Motion, offsets: np.ndarray, bounds: np.ndarray, fixed:
         frames_out.append(fb)
         times_out.append(tb)
     return np.asarray(frames_out), np.asarray(times_out)
+
+
+# --------------------------------------------------------------------------- realisation
+
+
+@dataclass(frozen=True)
+class PlayedSegment:
+    """One segment as the dance plays it.
+
+    Attributes
+    ----------
+    segment : int
+        Index into ``graph.segments``.
+    set : int
+        The beat set it fills (-1: the calm start or the settle).
+    beat_start, beat_end : int
+        The set's beat indices.
+    t_start, t_end : float
+        When it plays (s).
+    """
+
+    segment: int
+    set: int
+    beat_start: int
+    beat_end: int
+    t_start: float
+    t_end: float
+
+
+@dataclass(frozen=True)
+class Realisation:
+    """A searched path played on its beats.
+
+    Attributes
+    ----------
+    path : list of int
+        Segment indices played, in order (lead-in and settle included).
+    segments : list of PlayedSegment
+        The same, with their sets and times.
+    bounds : list of float
+        Segment boundary times (s): ``len(path) + 1`` of them.
+    motion : Motion
+        The warped motion at the output fps (before foot locking).
+    """
+
+    path: list[int]
+    segments: list[PlayedSegment]
+    bounds: list[float]
+    motion: Motion
+
+
+def snap_boundaries(tab: GraphTables, chain: tuple, times: np.ndarray, s: BeatSet,
+                    smin: float, smax: float) -> np.ndarray:
+    """Boundary times of a set's segments: σ-uniform, inner ones moved onto inner beats.
+
+    An inner boundary moves to the nearest inner beat within a third of the beat
+    interval when the two segments it separates stay within ``[smin, smax]``.
+
+    Parameters
+    ----------
+    tab : GraphTables
+    chain : tuple of (int, int)
+        The set's segments.
+    times : ndarray
+        All beat times (s).
+    s : BeatSet
+    smin, smax : float
+        The σ window.
+
+    Returns
+    -------
+    ndarray, shape (len(chain) + 1,)
+    """
+    nat = np.array([tab.frames[d] for d, _ in chain], dtype=np.float64)
+    cum = np.concatenate([[0.0], np.cumsum(nat)])
+    bounds = s.t0 + s.length * cum / cum[-1]
+    inner = times[s.start + 1:s.stop]
+    if len(chain) < 2 or len(inner) == 0:
+        return bounds
+    ibi = s.length / (s.stop - s.start)
+    taken: set[int] = set()
+    for m in range(1, len(chain)):
+        j = int(np.argmin(np.abs(inner - bounds[m])))
+        if j in taken or abs(inner[j] - bounds[m]) > ibi / 3:
+            continue
+        cand = inner[j]
+        if not bounds[m - 1] < cand < bounds[m + 1]:
+            continue
+        s_left = (cand - bounds[m - 1]) * tab.fps / nat[m - 1]
+        s_right = (bounds[m + 1] - cand) * tab.fps / nat[m]
+        if smin <= s_left <= smax and smin <= s_right <= smax:
+            bounds[m] = cand
+            taken.add(j)
+    return bounds
+
+
+def _uniform(tab: GraphTables, chain: tuple, t0: float, length: float) -> np.ndarray:
+    """Boundary times spreading ``chain`` over ``length`` s from ``t0`` at one σ."""
+    nat = np.cumsum([0] + [tab.frames[d] for d, _ in chain]).astype(float)
+    return t0 + length * nat / nat[-1]
+
+
+def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, tail: float,
+            n_frames: int, fps: float, params: SearchParams) -> Realisation:
+    """Play a searched path on its beats: boundary times, anchors and the warped motion.
+
+    Every set's segments fill the set at one σ (inner boundaries snapped onto inner
+    beats when ``params.snap``); the calm start fills the lead-in and the settle the
+    tail. The segments are assembled (:func:`assemble_source`); with
+    ``params.anchor_beats`` the motion's kinematic beats are pinned onto the beats
+    (:func:`beat_anchors`); then :func:`time_warp` plays it at ``fps``.
+
+    Parameters
+    ----------
+    graph : MotionGraph
+    found : SearchedPath
+    sets : list of BeatSet
+        The sets ``found.chains`` fill.
+    times : ndarray
+        Beat times (s).
+    tail : float
+        Seconds after the last beat.
+    n_frames : int
+        Output length.
+    fps : float
+        Output frame rate.
+    params : SearchParams
+
+    Returns
+    -------
+    Realisation
+    """
+    tab = graph_tables(graph)
+    played: list[int] = []
+    bounds: list[float] = []
+    rows: list[list] = []              # [segment, set, beat_start, beat_end, t_start, t_end]
+    fixed: list[int] = [0]
+
+    def add(chain: tuple, b: np.ndarray, set_index: int, beat_a: int, beat_b: int) -> None:
+        for k, (d, _e) in enumerate(chain):
+            played.append(d)
+            if not bounds:
+                bounds.append(float(b[0]))
+            bounds.append(float(b[k + 1]))
+            rows.append([d, set_index, beat_a, beat_b, float(b[k]), float(b[k + 1])])
+        fixed.append(len(bounds) - 1)
+
+    if found.lead:
+        add(found.lead, _uniform(tab, found.lead, 0.0, float(times[0])), -1, 0, 0)
+    for i, (s, chain) in enumerate(zip(sets, found.chains, strict=True)):
+        if params.snap:
+            b = snap_boundaries(tab, chain, times, s, params.sigma_min, params.sigma_max)
+        else:
+            b = _uniform(tab, chain, s.t0, s.length)
+        add(chain, b, i, s.start, s.stop)
+    if found.settle:
+        last = len(times) - 1
+        add(found.settle, _uniform(tab, found.settle, float(times[-1]), tail), -1, last, last)
+
+    source, offsets = assemble_source(graph, played)
+    if params.anchor_beats:
+        a_frames, a_times = beat_anchors(source, offsets, np.asarray(bounds), np.asarray(fixed),
+                                         times, sigma_min=params.anchor_sigma_min,
+                                         sigma_max=params.anchor_sigma_max,
+                                         tolerance=params.anchor_tolerance)
+        bounds = [float(v) for v in np.interp(offsets, a_frames, a_times)]
+        for k, r in enumerate(rows):
+            r[4], r[5] = bounds[k], bounds[k + 1]
+    else:
+        a_frames, a_times = offsets, np.asarray(bounds)
+    motion = time_warp(source, a_frames, a_times, n_frames, fps, smooth=params.smooth_warp)
+    return Realisation(path=played, segments=[PlayedSegment(*r) for r in rows], bounds=bounds,
+                       motion=motion)

@@ -1,0 +1,52 @@
+"""The limits shared by the API, the command line and the web app.
+
+One source for every bound a user can meet in more than one place, so the CLI's
+``--help``, the web app's 400 messages and the API's :class:`~dancegraph.errors.InputError`
+all say the same numbers.
+
+* :data:`BPM_RANGE`: a steady beat grid (``--bpm``) and a tempo edit's target bpm.
+* :data:`RATE_RANGE`: a tempo edit's rate (``START-END:RATE``, ``stretch --rate``).
+* :data:`MIN_EDIT_SECONDS`: the shortest region a tempo edit may cover (web app).
+* :data:`SIGMA_WINDOW`: the default rescaling window of a beat set, σ = played / natural
+  length (:class:`dancegraph.synth.params.SearchParams` ``sigma_min``/``sigma_max``).
+
+This module imports nothing from dancegraph: it sits at the bottom of the layers,
+beside :mod:`dancegraph.errors`.
+
+Examples
+--------
+>>> in_range(120.0, BPM_RANGE)
+True
+>>> describe(RATE_RANGE)
+'0.25-4'
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["BPM_RANGE", "RATE_RANGE", "MIN_EDIT_SECONDS", "SIGMA_WINDOW", "in_range",
+           "describe"]
+
+#: Beats per minute of a beat grid or a tempo edit's target, inclusive.
+BPM_RANGE: tuple[float, float] = (20.0, 400.0)
+
+#: Tempo rate of a WSOLA edit (1 keeps the tempo, 2 plays twice as fast), inclusive.
+RATE_RANGE: tuple[float, float] = (0.25, 4.0)
+
+#: Seconds: the shortest region a tempo edit may cover.
+MIN_EDIT_SECONDS: float = 0.25
+
+#: The default σ window (fastest, slowest playback of a beat set relative to the capture).
+SIGMA_WINDOW: tuple[float, float] = (0.8, 1.25)
+
+
+def in_range(value: float, bounds: tuple[float, float]) -> bool:
+    """Whether ``value`` is a finite number within ``bounds`` (inclusive)."""
+    v = float(value)
+    return math.isfinite(v) and bounds[0] <= v <= bounds[1]
+
+
+def describe(bounds: tuple[float, float]) -> str:
+    """``bounds`` as text for messages and ``--help``: ``'20-400'``."""
+    return f"{bounds[0]:g}-{bounds[1]:g}"
