@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import functools
+import gc
+import weakref
 
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ from conftest import CMU, MUSIC, require_path
 from dancegraph.errors import InputError, SearchError
 from dancegraph.graph.build import Edges, MotionGraph, Segment
 from dancegraph.motion import quat
+from dancegraph.synth import tables
 from dancegraph.synth.beam import Uniforms, rank_biased
 from dancegraph.synth.search import (
     BeatSet,
@@ -250,3 +253,61 @@ def test_intensity_puts_big_actions_on_loud_sets(graph):
     loud = [b for is_loud, b in has_big.values() if is_loud]
     quiet = [b for is_loud, b in has_big.values() if not is_loud]
     assert np.mean(loud) > np.mean(quiet) + 0.25
+
+
+def test_rank_bias_one_is_a_uniform_draw():
+    u = Uniforms(np.random.default_rng(2))
+    counts = np.zeros(5)
+    for _ in range(5000):
+        counts[rank_biased(list(range(5)), 1, 1.0, u)[0]] += 1
+    np.testing.assert_allclose(counts / counts.sum(), 0.2, atol=0.025)
+    assert sorted(rank_biased(list(range(5)), 5, 1.0, u)) == list(range(5))
+    assert len(set(rank_biased(list(range(9)), 4, 1.0, u))) == 4
+
+
+def _small_case():
+    g = handmade_graph([12, 18, 24, 15, 21, 30, 9, 27],
+                       ["big", "tiny", "big", "tiny", "tiny", "big", "tiny", "tiny"],
+                       extra_edges=[(0, 3), (2, 6), (5, 1), (7, 4)])
+    return g, FakeBeats(0.5 + 0.6 * np.arange(15))
+
+
+def test_unknown_and_invalid_parameters_are_refused_everywhere():
+    g, beats = _small_case()
+    sets = [BeatSet(0, 2, 0.5, 1.7, 0.5)]
+    with pytest.raises(InputError, match=r"unknown search parameter 'w_beats' "
+                                         r"\(did you mean 'w_beat'\?\)"):
+        choreograph(beats, g, rng=np.random.default_rng(0), w_beats=2)
+    with pytest.raises(InputError, match="did you mean 'beam'"):
+        search_path(g, sets, rng=np.random.default_rng(0), **{"beams": 3})
+    with pytest.raises(InputError, match="beam=0: must be >= 1"):
+        search_path(g, sets, rng=np.random.default_rng(0), beam=0)
+    with pytest.raises(InputError, match=r"set_sizes=\(0, 1\)"):
+        choreograph(beats, g, rng=np.random.default_rng(0), set_sizes=(0, 1))
+
+
+def test_params_object_and_keywords_give_the_same_dance():
+    g, beats = _small_case()
+    kw = {"beam": 8, "w_beat": 0.5}
+    a = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False, **kw)
+    b = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False,
+                    params=SearchParams(**kw))
+    c = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False,
+                    params=SearchParams(beam=8), w_beat=0.5)
+    assert a.path == b.path == c.path and a.report == b.report == c.report
+    d = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False,
+                    rank_bias=1.0)
+    assert d.report["metrics"]["beat_sets_filled"] == 1.0
+
+
+def test_graph_tables_are_cached_per_graph_object_and_released_with_it():
+    g, _ = _small_case()
+    t = tables.graph_tables(g)
+    assert tables.graph_tables(g) is t and t.n == len(g.segments)
+    other, _ = _small_case()
+    assert tables.graph_tables(other) is not t
+    ref = weakref.ref(g)
+    del g, t
+    gc.collect()
+    assert ref() is None
+    assert other in tables._TABLES                      # the cache holds no strong key

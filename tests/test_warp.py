@@ -5,12 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from test_footlock import legs_skeleton
-from test_search import shared_graph
+from test_search import handmade_graph, shared_graph
 
 from dancegraph.motion import quat
 from dancegraph.motion.kinematics import root_yaw
 from dancegraph.motion.skeleton import Motion
-from dancegraph.synth.warp import assemble_source, beat_anchors, time_warp
+from dancegraph.synth.beam import SearchedPath
+from dancegraph.synth.params import SearchParams
+from dancegraph.synth.plan import BeatSet
+from dancegraph.synth.warp import (
+    PlayedSegment,
+    Realisation,
+    assemble_source,
+    beat_anchors,
+    realise,
+    time_warp,
+)
 
 
 def ramp_source(f: int = 60, fps: float = 30.0) -> Motion:
@@ -82,3 +92,30 @@ def random_walk_path(graph):
     from dancegraph.graph.walk import random_walk
 
     return random_walk(graph, 450, np.random.default_rng(11))
+
+
+def test_realise_plays_each_set_on_its_beats():
+    g = handmade_graph([30, 30, 30, 30], ["tiny"] * 4)
+    times = np.array([0.5, 1.5, 2.6, 3.6])
+    sets = [BeatSet(0, 1, 0.5, 1.5), BeatSet(1, 3, 1.5, 3.6)]
+    found = SearchedPath(chains=[((1, 0),), ((2, 1), (3, 2))], lead=((0, -1),),
+                         settle=None)
+    for p in (SearchParams(), SearchParams(snap=False, anchor_beats=False, smooth_warp=False)):
+        real = realise(g, found, sets, times, 0.4, 120, 30.0, p)
+        assert isinstance(real, Realisation)
+        assert real.path == [0, 1, 2, 3]
+        assert real.motion.n_frames == 120 and real.motion.fps == 30.0
+        assert len(real.bounds) == 5
+        assert all(isinstance(r, PlayedSegment) for r in real.segments)
+        assert [r.set for r in real.segments] == [-1, 0, 1, 1]
+        # The set ends stay on their beats; the lead-in starts at 0.
+        assert real.bounds[0] == pytest.approx(0.0)
+        assert real.bounds[1] == pytest.approx(0.5) and real.bounds[2] == pytest.approx(1.5)
+        assert real.bounds[4] == pytest.approx(3.6)
+        for r, (a, b) in zip(real.segments, zip(real.bounds[:-1], real.bounds[1:],
+                                                strict=True), strict=True):
+            assert r.t_start == pytest.approx(a) and r.t_end == pytest.approx(b)
+    # Without snapping, set 1's two equal segments split it evenly (at 2.55 s, not 2.6).
+    assert real.bounds[3] == pytest.approx(2.55)
+    snapped = realise(g, found, sets, times, 0.4, 120, 30.0, SearchParams(anchor_beats=False))
+    assert snapped.bounds[3] == pytest.approx(2.6)
