@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from conftest import MUSIC, require_path, require_tool
 from test_search import shared_graph
 
 from dancegraph.audio.io import save_audio
-from dancegraph.cli import main
+from dancegraph.cli import build_parser, main
+from dancegraph.synth.params import SearchParams
 
 SONG = MUSIC / "midi" / "openmsx_city_blues_redfarn_0s-30s.wav"
 BEATS = MUSIC / "midi" / "openmsx_city_blues_redfarn_0s-30s.beats"
@@ -77,9 +83,6 @@ def _click_song(path, seconds: float = 6.0, period: float = 0.5, sr: int = 22050
 
 def test_dance_video_renders_the_dance_with_its_music(tmp_path, graph_file, capsys):
     """``dance --video`` writes OUTDIR/dance.mp4: the dance's frames, the song's sound."""
-    import json
-    import subprocess
-
     ffprobe = require_tool("ffprobe")
     require_tool("ffmpeg")
     song = _click_song(tmp_path / "clicks.wav")
@@ -100,10 +103,6 @@ def test_dance_video_renders_the_dance_with_its_music(tmp_path, graph_file, caps
 
 def test_same_seed_same_bvh_across_processes(tmp_path, graph_file):
     """Two separate processes (different hash seeds) write byte-identical dances."""
-    import os
-    import subprocess
-    import sys
-
     require_path(SONG)
     outs = []
     for hash_seed in ("1", "2"):
@@ -118,3 +117,42 @@ def test_same_seed_same_bvh_across_processes(tmp_path, graph_file):
     a, b = ((o / "dance.bvh").read_bytes() for o in outs)
     assert a == b and len(a) > 10_000
     assert (outs[0] / "report.json").read_bytes() == (outs[1] / "report.json").read_bytes()
+
+
+@pytest.mark.parametrize("command", ["dance", "demo"])
+def test_bad_param_exits_2_with_one_line(tmp_path, command, capsys):
+    # Refused before any work: no library, song or output is touched.
+    head = ["dance", str(tmp_path / "missing.wav")] if command == "dance" else ["demo"]
+    for bad, message in (("w_beats=2", "unknown search parameter 'w_beats' (did you mean "
+                                       "'w_beat'?)"),
+                         ("beam=0", "search parameter beam=0: must be >= 1"),
+                         ("rank_bias", "expected NAME=VALUE"),
+                         ("set_sizes=0,1", "must be integers >= 1")):
+        assert main([*head, "-o", str(tmp_path / "o"), "--param", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_param_help_shows_every_default():
+    sub = build_parser()._subparsers._group_actions[0].choices
+    for command in ("dance", "demo"):
+        text = " ".join(sub[command].format_help().split())
+        for name, value in SearchParams().as_dict().items():
+            shown = ",".join(map(str, value)) if isinstance(value, tuple) else (
+                str(value).lower() if value is None or isinstance(value, bool) else str(value))
+            assert f"{name}={shown}" in text, name
+
+
+def test_dance_params_reach_the_search(tmp_path, graph_file):
+    require_path(SONG)
+    base = ["dance", str(SONG), "--library", str(graph_file), "--beats", str(BEATS),
+            "--seed", "2"]
+    assert main([*base, "-o", str(tmp_path / "a")]) == 0
+    assert main([*base, "-o", str(tmp_path / "b"), "--param", "beam=16",
+                 "--param", "set_sizes=1,2,4"]) == 0          # the defaults, spelled out
+    assert main([*base, "-o", str(tmp_path / "c"), "--param", "set_sizes=1"]) == 0
+    bvh = {k: (tmp_path / k / "dance.bvh").read_bytes() for k in "abc"}
+    assert bvh["a"] == bvh["b"] and bvh["a"] != bvh["c"]
+    report = json.loads((tmp_path / "c" / "report.json").read_text())
+    assert {s["beat_end"] - s["beat_start"] for s in report["segments"] if s["set"] >= 0} == {1}

@@ -450,7 +450,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
 def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLike | None = None,
              out_dir: str | os.PathLike = "dancegraph-demo", force: bool = False,
              video: bool | None = None, seed: int = 0, on_progress: Progress = None,
-             notify: Callable[[str], None] | None = None) -> dict[str, Any]:
+             notify: Callable[[str], None] | None = None, **params: Any) -> dict[str, Any]:
     """The README's main job: a dance to the demo song (or ``music``).
 
     Without ``music`` the synthesised :func:`demo_song` is written to
@@ -459,6 +459,7 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
     the fetched copy, or else a download of the CMU clips into the cache (``notify``
     hears of it). ``video=None`` renders ``dance.mp4`` when
     ffmpeg is available and skips it otherwise (``result["video_skipped"]`` says why).
+    ``params`` are search parameters, as for :func:`run_dance`.
 
     Returns
     -------
@@ -495,7 +496,7 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
         save_audio(song, y, sr, force=force)
         music = song
     result = run_dance(music, out, graph=graph, seed=seed, video=bool(video), force=force,
-                       on_progress=on_progress)
+                       on_progress=on_progress, **params)
     result["music"] = Path(music)
     if skipped:
         result["video_skipped"] = skipped

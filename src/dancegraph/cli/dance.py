@@ -6,7 +6,32 @@ import argparse
 import sys
 from typing import Any
 
+from ..limits import BPM_RANGE, describe
+from ..synth.params import SearchParams
 from ._common import add_force
+
+
+def _param_help() -> str:
+    """``--param``'s help: every search parameter with its default (from SearchParams)."""
+    def text(v: Any) -> str:
+        if isinstance(v, tuple):
+            return ",".join(str(k) for k in v)
+        return str(v).lower() if isinstance(v, bool) or v is None else str(v)
+
+    pairs = ", ".join(f"{n}={text(v)}" for n, v in SearchParams().as_dict().items())
+    return ("set a search parameter (repeatable), e.g. --param beam=32 --param "
+            f"set_sizes=1,2; defaults: {pairs}")
+
+
+def add_param(parser: argparse.ArgumentParser) -> None:
+    """Add the repeatable ``--param NAME=VALUE`` (validated by :class:`SearchParams`)."""
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help=_param_help())
+
+
+def search_params(args: argparse.Namespace) -> SearchParams:
+    """The :class:`SearchParams` of ``--param`` (an InputError names a bad one)."""
+    return SearchParams.from_strings(args.param)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,11 +51,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     src.add_argument("--beats", metavar="FILE", help="beat times file (one time per line)")
     src.add_argument("--bpm", type=float, metavar="B",
                      help="skip beat detection: a steady grid at B bpm from the first strong "
-                     "onset")
+                     f"onset ({describe(BPM_RANGE)})")
     p.add_argument("--edit", action="append", default=[], metavar="START-END:RATE|START-END@BPM",
                    help="stretch a part of the song first (repeatable); the dance follows "
                    "the edited song, written beside the dance")
     p.add_argument("--video", action="store_true", help="also render OUTDIR/dance.mp4")
+    add_param(p)
     add_force(p)
     p.set_defaults(func=cmd_dance)
 
@@ -44,6 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", default="dancegraph-demo", metavar="DIR",
                    help="output folder (default ./dancegraph-demo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_param(p)
     add_force(p)
     p.set_defaults(func=cmd_demo)
 
@@ -95,21 +122,24 @@ def summary(result: dict[str, Any]) -> str:
 
 def cmd_dance(args: argparse.Namespace) -> int:
     """``dancegraph dance AUDIO -o OUTDIR``."""
+    params = search_params(args)
     from ..pipeline import run_dance
 
     result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
                        beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
-                       video=args.video, force=args.force, on_progress=_progress(args))
+                       video=args.video, force=args.force, on_progress=_progress(args),
+                       params=params)
     print(summary(result))
     return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """``dancegraph demo [--music AUDIO] [--library DIR] [-o DIR]``."""
+    params = search_params(args)
     from ..pipeline import run_demo
 
     result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
-                      seed=args.seed, on_progress=_progress(args), notify=_say)
+                      seed=args.seed, on_progress=_progress(args), notify=_say, params=params)
     print(summary(result))
     print(f"music: {result['music']}")
     if "video_skipped" in result:
