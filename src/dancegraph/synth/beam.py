@@ -74,6 +74,15 @@ def rank_biased(items: list, k: int, bias: float, u: Uniforms) -> list:
     -------
     list
         ``items`` itself when it holds at most ``k`` items, else the draws in order.
+
+    Examples
+    --------
+    >>> u = Uniforms(np.random.default_rng(0))
+    >>> draws = [rank_biased(list("abcd"), 1, 0.5, u)[0] for _ in range(1000)]
+    >>> draws.count("a") > draws.count("b") > draws.count("c") > draws.count("d")
+    True
+    >>> sorted(rank_biased(list("abcd"), 4, 1.0, u))     # without replacement
+    ['a', 'b', 'c', 'd']
     """
     if len(items) <= k:
         return items

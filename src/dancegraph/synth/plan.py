@@ -127,6 +127,12 @@ def set_intensity(sets: list[tuple[int, int]], times: np.ndarray, *,
     With ``envelope`` (onset envelope, frames per second) the mean is taken over
     the set's time span; otherwise over ``strength`` at the set's beats
     (``start .. stop - 1``). Ties share their mean rank; one set gives 0.5.
+
+    Examples
+    --------
+    >>> set_intensity([(0, 1), (1, 2), (2, 3)], np.arange(4.0),
+    ...               strength=np.array([0.2, 0.9, 0.2, 0.5]))
+    array([0.25, 1.  , 0.25])
     """
     vals = np.zeros(len(sets))
     for i, (a, b) in enumerate(sets):

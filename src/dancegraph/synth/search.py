@@ -220,9 +220,15 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
 
     Examples
     --------
-    >>> rng = np.random.default_rng(0)
-    >>> best = search_path(graph, sets, rng=rng)[0]   # doctest: +SKIP
-    >>> len(best.chains) == len(sets)                 # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> times = 0.5 + 0.5 * np.arange(9)
+    >>> sets = [BeatSet(a, b, times[a], times[b])
+    ...         for a, b in plan_beat_sets(times, set_seconds=1.0)]
+    >>> found = search_path(example_graph(), sets, rng=np.random.default_rng(0),
+    ...                     beat_times=times, n_paths=3)
+    >>> len(found), len(found[0].chains) == len(sets)
+    (3, True)
+    >>> found[0].cost <= found[1].cost <= found[2].cost
     True
     """
     p = SearchParams.from_kwargs(params, **overrides)
@@ -349,9 +355,17 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
 
     Examples
     --------
-    >>> dance = choreograph(beats, graph, rng=np.random.default_rng(0))  # doctest: +SKIP
-    >>> dance.report["metrics"]["beat_sets_filled"]                      # doctest: +SKIP
-    1.0
+    >>> from dancegraph.examples import example_beats, example_graph
+    >>> beats, graph = example_beats(), example_graph()
+    >>> dance = choreograph(beats, graph, rng=np.random.default_rng(0))
+    >>> dance.report["metrics"]["beat_sets_filled"], dance.motion.n_frames
+    (1.0, 255)
+    >>> all(0.8 <= s["sigma"] <= 1.25 for s in dance.report["segments"] if s["set"] >= 0)
+    True
+    >>> choreograph(beats, graph, rng=np.random.default_rng(0), w_beats=2)
+    Traceback (most recent call last):
+        ...
+    dancegraph.errors.InputError: unknown search parameter 'w_beats' (did you mean 'w_beat'?)
     """
     p = SearchParams.from_kwargs(params, **overrides)
     times, strength, duration = _song_beats(beats, duration)

@@ -94,6 +94,13 @@ def graph_tables(graph) -> GraphTables:
     GraphTables
         The same object for as long as ``graph`` lives; a graph that cannot be weakly
         referenced gets fresh tables on each call.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_graph
+    >>> tab = graph_tables(example_graph())
+    >>> tab is graph_tables(example_graph()), tab.n == len(example_graph().segments)
+    (True, True)
     """
     try:
         hit = _TABLES.get(graph)

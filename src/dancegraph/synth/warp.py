@@ -84,7 +84,12 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
 
     Examples
     --------
-    >>> src, offsets = assemble_source(graph, [3, 4, 9])   # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> path = [0, int(graph.edges.dst[graph.successors(0)[0]])]
+    >>> src, offsets = assemble_source(graph, path)
+    >>> offsets[-1] == src.n_frames == sum(graph.segments[i].n_frames for i in path)
+    True
     """
     if not path:
         raise ValueError("empty path")
@@ -138,7 +143,12 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
 
     Examples
     --------
-    >>> dance = time_warp(src, offsets, np.array([0.0, 0.5, 1.0, 1.5]), 45, 30.0)  # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> src, offsets = assemble_source(graph, [0, int(graph.edges.dst[graph.successors(0)[0]])])
+    >>> out = time_warp(src, offsets, np.array([0.0, 0.5, 1.0]), 45, 30.0)
+    >>> out.n_frames, out.fps
+    (45, 30.0)
     """
     t = np.arange(int(n_frames)) / float(fps)
     xb = np.asarray(bounds, dtype=np.float64)
@@ -351,6 +361,17 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
     Returns
     -------
     Realisation
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_graph
+    >>> from dancegraph.synth.search import search_path
+    >>> graph, times = example_graph(), 0.5 + 0.5 * np.arange(5)
+    >>> sets = [BeatSet(0, 2, 0.5, 1.5), BeatSet(2, 4, 1.5, 2.5)]
+    >>> found = search_path(graph, sets, rng=np.random.default_rng(0), beat_times=times)
+    >>> real = realise(graph, found[0], sets, times, 0.0, 90, 30.0, SearchParams())
+    >>> real.motion.n_frames, [round(real.bounds[i], 6) for i in (0, -1)]
+    (90, [0.5, 2.5])
     """
     tab = graph_tables(graph)
     played: list[int] = []
