@@ -9,10 +9,13 @@ import weakref
 import numpy as np
 import pytest
 from conftest import CMU, MUSIC, require_path
+from test_footlock import bent_pose, legs_skeleton
 
+from dancegraph.audio.beats import read_beats_file
 from dancegraph.errors import InputError, SearchError
-from dancegraph.graph.build import Edges, MotionGraph, Segment
+from dancegraph.graph.build import Edges, MotionGraph, Segment, build_graph
 from dancegraph.motion import quat
+from dancegraph.motion.library import load_library
 from dancegraph.synth import tables
 from dancegraph.synth.beam import Uniforms, rank_biased
 from dancegraph.synth.search import (
@@ -35,9 +38,6 @@ SCHEMA_METRICS = {"rescale", "mean_abs_sigma_minus_1", "share_sigma_within_10pct
 @functools.cache
 def shared_graph() -> MotionGraph:
     """The shared CMU library's graph at 30 fps, built once per test session."""
-    from dancegraph.graph.build import build_graph
-    from dancegraph.motion.library import load_library
-
     return build_graph(load_library(require_path(CMU)), fps=30.0, cache=False)
 
 
@@ -57,8 +57,6 @@ class FakeBeats:
 
 def handmade_graph(lengths: list[int], kinds: list[str], extra_edges=()) -> MotionGraph:
     """One clip cut into segments of ``lengths`` frames (30 fps), joined in a cycle."""
-    from test_footlock import bent_pose, legs_skeleton
-
     sk = legs_skeleton()
     f = int(sum(lengths))
     rot = bent_pose(f)
@@ -191,8 +189,6 @@ def test_choreograph_rejects_too_few_beats(graph):
 
 
 def test_real_library_dance_matches_its_beats(graph):
-    from dancegraph.audio.beats import read_beats_file
-
     beats_file = require_path(MUSIC / "midi" / "openmsx_chemistry_lab_0s-30s.beats")
     times = read_beats_file(beats_file)
     down = read_beats_file(beats_file.with_suffix(".downbeats"))

@@ -7,6 +7,7 @@ import pytest
 from test_footlock import legs_skeleton
 from test_search import handmade_graph, shared_graph
 
+from dancegraph.graph.walk import assemble, random_walk
 from dancegraph.motion import quat
 from dancegraph.motion.kinematics import root_yaw
 from dancegraph.motion.skeleton import Motion
@@ -46,8 +47,6 @@ def test_time_warp_puts_boundaries_on_their_times():
 
 
 def test_assembled_path_is_continuous_and_starts_at_the_origin():
-    from dancegraph.graph.walk import assemble, random_walk
-
     graph = shared_graph()
     path = random_walk(graph, 600, np.random.default_rng(5))
     src, offsets = assemble_source(graph, path)
@@ -89,8 +88,6 @@ def test_beat_anchors_keep_fixed_boundaries_and_respect_sigma():
 
 
 def random_walk_path(graph):
-    from dancegraph.graph.walk import random_walk
-
     return random_walk(graph, 450, np.random.default_rng(11))
 
 
