@@ -118,9 +118,20 @@ def _fill_set(tab: GraphTables, beams: list[Beam], prev: tuple | None, i: int, s
               q: FillQuery, p: SearchParams, u: Uniforms) -> tuple[list, list[Beam]]:
     """Candidates filling set ``i``: the beam's draw, else exhaustive, else a backtrack.
 
-    The backtrack re-chooses the previous set's chains among those from whose end this
-    set can be filled. Returns the candidates and the beam they extend; raises a
-    :class:`SearchError` naming the set when nothing fills it.
+    The backtrack re-chooses the previous set's chains (``prev``: the candidates and
+    the beam of set ``i - 1``) among those from whose end this set can be filled.
+
+    Returns
+    -------
+    cands : list
+        :func:`~dancegraph.synth.beam.fill`'s candidates.
+    beams : list of Beam
+        The beam they extend (``beams``, or the backtrack's).
+
+    Raises
+    ------
+    SearchError
+        Nothing fills the set; the message names it and the σ window.
     """
     cands = fill(tab, beams, q, p, u)
     full = dataclasses.replace(q, exhaustive=True)
@@ -152,7 +163,14 @@ def _fill_set(tab: GraphTables, beams: list[Beam], prev: tuple | None, i: int, s
 
 def _unwind(tab: GraphTables, beam: Beam, lead_seconds: float, settled: bool,
             p: SearchParams, u: Uniforms) -> SearchedPath:
-    """A complete beam path as its chains, with the calm start drawn before them."""
+    """A complete beam path as its chains, with the calm start drawn before them.
+
+    Returns
+    -------
+    SearchedPath
+        With ``lead`` when ``lead_seconds >= lead_min`` and a calm start fits, and the
+        last chain as ``settle`` when ``settled``.
+    """
     chains: list[tuple] = []
     node = beam.node
     while node is not None:
@@ -264,8 +282,17 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
 def _song_beats(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, float]:
     """The beats inside ``[0, duration]``, their strengths, and the duration (s).
 
-    The duration defaults to the last beat plus one beat interval. Raises an
-    :class:`InputError` for fewer than two beats or beats out of order.
+    Returns
+    -------
+    times, strength : ndarray
+        ``strength`` is empty when ``beats`` has none per beat.
+    duration : float
+        As given, or the last beat plus one beat interval.
+
+    Raises
+    ------
+    InputError
+        Fewer than two beats, or beats out of order.
     """
     times = np.asarray(beats.times, dtype=np.float64)
     if duration is None:
@@ -285,7 +312,14 @@ def _song_beats(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, 
 
 def _beat_sets(tab: GraphTables, times: np.ndarray, strength: np.ndarray,
                downbeats: np.ndarray, envelope, p: SearchParams) -> list[BeatSet]:
-    """The song's beat sets with their intensities (:mod:`dancegraph.synth.plan`)."""
+    """The song's beat sets with their intensities (:mod:`dancegraph.synth.plan`).
+
+    Returns
+    -------
+    list of BeatSet
+        Covering every beat interval; set lengths near ``p.set_seconds`` (default 1.5 x
+        the graph's median regular segment).
+    """
     spans = plan_beat_sets(times, set_seconds=p.set_seconds or 1.5 * tab.median_regular,
                            downbeats=downbeats, sizes=tuple(p.set_sizes),
                            switch_penalty=p.switch_penalty,
@@ -301,7 +335,11 @@ def _rerank(graph, found: list[SearchedPath], sets: list[BeatSet], times: np.nda
             p: SearchParams) -> Realisation:
     """Warp every found path and keep the best Beat Align Score (FACT [4]_ + Bailando [5]_).
 
-    With one path, that path (no scoring); ties keep the cheaper path.
+    Returns
+    -------
+    Realisation
+        Of the best-scoring path (ties keep the cheaper one); with one path, that path
+        unscored.
     """
     best: tuple[float, Realisation] | None = None
     for cand in found:
@@ -316,6 +354,18 @@ def _rerank(graph, found: list[SearchedPath], sets: list[BeatSet], times: np.nda
     return best[1]
 
 
+class _Laps:
+    """Seconds between calls: ``lap("search")`` records the time since the last lap."""
+
+    def __init__(self) -> None:
+        self.timings: dict[str, float] = {}
+        self.clock = time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[name], self.clock = now - self.clock, now
+
+
 def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | None = None,
                 fps: float = 30.0, music: str = "",
                 envelope: tuple[np.ndarray, float] | None = None, lock_feet: bool = True,
@@ -325,14 +375,12 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     Parameters
     ----------
     beats : Beats
-        ``times`` (s), ``bpm``, ``downbeats`` (s, may be empty), ``strength`` ([0, 1]
-        per beat, may be empty when ``envelope`` is given).
+        ``times`` (s), ``bpm``, ``downbeats`` and ``strength`` (both may be empty).
     graph : MotionGraph
     rng : numpy.random.Generator
         The only source of randomness (the search's draws and the baseline walk).
-    duration : float, optional
-        Seconds of music (default: last beat plus one beat interval); the dance lasts
-        ``round(duration * fps)`` frames at ``fps``.
+    duration, fps : float
+        Seconds of music (default: last beat plus one interval); output frame rate.
     music : str
         Name of the music, for the report.
     envelope : (ndarray, float), optional
@@ -345,6 +393,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     Returns
     -------
     Dance
+        ``round(duration * fps)`` frames at ``fps``.
 
     Raises
     ------
@@ -369,16 +418,10 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     """
     p = SearchParams.from_kwargs(params, **overrides)
     times, strength, duration = _song_beats(beats, duration)
-    tab = graph_tables(graph)
     downbeats = np.asarray(getattr(beats, "downbeats", ()), dtype=np.float64)
-    sets = _beat_sets(tab, times, strength, downbeats, envelope, p)
+    sets = _beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
     baseline_seed = int(rng.integers(2 ** 63 - 1))
-    timings: dict[str, float] = {}
-    clock = [time.perf_counter()]
-
-    def lap(name: str) -> None:
-        now = time.perf_counter()
-        timings[name], clock[0] = now - clock[0], now
+    lap = _Laps()
     n_paths = max(1, int(p.rerank)) if duration <= p.rerank_max_seconds else 1
     tail = float(duration - times[-1])
     found = search_path(graph, sets, rng=rng, lead_in=float(times[0]), tail=tail,
@@ -399,4 +442,4 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
             graph, n_out, fps, times, sets, legs, lock_feet, np.random.default_rng(baseline_seed))
     lap("baseline")
     return Dance(motion=motion, report=report, path=real.path, unlocked=real.motion,
-                 timings=timings)
+                 timings=lap.timings)

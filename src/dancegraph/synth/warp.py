@@ -164,7 +164,19 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
 
 
 def kinematic_beat_frames(source: Motion, *, smooth: float = 5.0 / 60.0) -> np.ndarray:
-    """Frames of ``source`` at its kinematic beats (see ``metrics.motion.motion_beats``)."""
+    """Frames of ``source`` at its kinematic beats (see ``metrics.motion.motion_beats``).
+
+    Parameters
+    ----------
+    source : Motion
+    smooth : float
+        Seconds, the Gaussian smoothing of the mean joint speed.
+
+    Returns
+    -------
+    ndarray of float
+        Source frames (fractional) of the speed minima, increasing.
+    """
     keep = ~source.skeleton.end_sites
     return motion_beats(forward_kinematics(source)[:, keep], source.fps, smooth=smooth) * source.fps
 
