@@ -103,6 +103,8 @@ def test_sets_of_four_start_on_downbeats():
 def test_plan_needs_two_beats():
     with pytest.raises(InputError):
         plan_beat_sets(np.array([1.0]), set_seconds=1.0)
+    with pytest.raises(InputError, match=r"cannot group 7 beat interval\(s\) into sets of 4 "):
+        plan_beat_sets(np.arange(8) * 0.5, set_seconds=1.0, sizes=(4,))
 
 
 def test_set_intensity_ranks_loudness():

@@ -109,7 +109,8 @@ def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarr
                     back[j + k][ki] = (j, pi if j > 0 else -1)
     ki = int(np.argmin(cost[n]))
     if cost[n][ki] == inf:
-        raise InputError("cannot group the beats into sets")  # pragma: no cover
+        raise InputError(f"cannot group {n} beat interval(s) into sets of "
+                         f"{', '.join(map(str, sizes))} beats (set_sizes)")
     out = []
     j = n
     while j > 0:
