@@ -88,10 +88,11 @@ def motion_beats(positions: np.ndarray, fps: float, *,
 
     Examples
     --------
-    >>> t = np.arange(90) / 30.0
-    >>> p = np.zeros((90, 1, 3)); p[:, 0, 0] = np.sin(2 * np.pi * t)   # still twice a second
-    >>> motion_beats(p, 30.0).round(2).tolist()
-    [0.27, 0.77, 1.27, 1.77, 2.27, 2.77]
+    >>> from dancegraph.examples import example_motion
+    >>> from dancegraph.motion.kinematics import forward_kinematics
+    >>> m = example_motion("warmup")              # a step every 0.5 s
+    >>> np.round(motion_beats(forward_kinematics(m), m.fps)[:4], 2)
+    array([0.27, 0.77, 1.27, 1.77])
     """
     return features.kinematic_beats(positions, fps, scheme="forward", smooth_seconds=smooth)
 
@@ -158,8 +159,13 @@ def foot_skate(positions: np.ndarray, fps: float, legs: list[Leg],
 
     Examples
     --------
-    >>> foot_skate(pos, 30.0, legs, contacts)   # doctest: +SKIP
-    0.042
+    >>> from dancegraph.examples import example_motion
+    >>> from dancegraph.motion.kinematics import forward_kinematics
+    >>> from dancegraph.motion.contacts import find_legs, foot_contacts
+    >>> m = example_motion("warmup")
+    >>> pos, legs = forward_kinematics(m), find_legs(m.skeleton)
+    >>> round(foot_skate(pos, m.fps, legs, foot_contacts(pos, m.fps, legs)), 3)
+    0.026
     """
     total, count = 0.0, 0
     for li, leg in enumerate(legs):
