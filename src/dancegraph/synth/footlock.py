@@ -69,7 +69,13 @@ def two_bone_ik(motion: Motion, leg: Leg, targets: np.ndarray, frames: np.ndarra
 
     Examples
     --------
-    >>> m2 = two_bone_ik(m, leg, np.array([[0.1, 0.08, 0.3]]), np.array([0]))  # doctest: +SKIP
+    >>> from dancegraph.examples import example_motion
+    >>> m = example_motion()
+    >>> leg = find_legs(m.skeleton)[0]
+    >>> target = forward_kinematics(m)[0, leg.ankle] + [0.0, 0.05, 0.05]   # 5 cm up and on
+    >>> m2 = two_bone_ik(m, leg, target[None], np.array([0]))
+    >>> bool(np.abs(forward_kinematics(m2)[0, leg.ankle] - target).max() < 1e-9)
+    True
     """
     frames = np.asarray(frames, dtype=np.int64)
     if len(frames) == 0:
@@ -164,7 +170,15 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
 
     Examples
     --------
-    >>> locked, contacts = foot_lock(dance)   # doctest: +SKIP
+    >>> from dancegraph.examples import example_motion
+    >>> from dancegraph.metrics.motion import foot_skate
+    >>> m = example_motion()
+    >>> locked, contacts = foot_lock(m)
+    >>> legs = find_legs(m.skeleton)
+    >>> before = foot_skate(forward_kinematics(m), m.fps, legs, contacts)
+    >>> after = foot_skate(forward_kinematics(locked), m.fps, legs, contacts)
+    >>> bool(after < 0.5 * before)
+    True
     """
     if legs is None:
         legs = find_legs(motion.skeleton)
