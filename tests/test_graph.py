@@ -12,8 +12,15 @@ from scipy.sparse.csgraph import connected_components
 from test_distance import oracle_distance
 
 from dancegraph.errors import InputError, LibraryError
-from dancegraph.graph import build as build_mod
-from dancegraph.graph.build import MotionGraph, blend_weights, build_graph, graph_windows
+from dancegraph.graph import stages
+from dancegraph.graph.blend import _smooth_blends
+from dancegraph.graph.build import (
+    FORMAT_VERSION,
+    MotionGraph,
+    blend_weights,
+    build_graph,
+    graph_windows,
+)
 from dancegraph.graph.distance import node_windows, pairwise_distances
 from dancegraph.graph.walk import assemble, compose, place, random_walk
 from dancegraph.motion import quat
@@ -138,9 +145,9 @@ def test_transition_blend_and_alignment(graph: MotionGraph):
         wb = node_windows(pb, np.array([b.start]), k, "before")[0]
         w = np.broadcast_to((~graph.skeleton.end_sites).astype(float), (k, 12))
         od, *_ = oracle_distance(wa, wb, w)
-        r = graph._blend_row[t.index]
-        assert abs(graph.blend["distance"][r] - od) <= 1e-6 * od + 1e-9
-        assert graph.blend["distance"][r] <= graph.stats["distance_threshold"] + 1e-12
+        r = graph.blend.row(t.index)
+        assert abs(graph.blend.distance[r] - od) <= 1e-6 * od + 1e-9
+        assert graph.blend.distance[r] <= graph.stats["distance_threshold"] + 1e-12
 
 
 def test_walk_is_continuous_and_deterministic(graph: MotionGraph):
@@ -220,7 +227,7 @@ def test_load_refuses_other_files_with_input_error(graph: MotionGraph, tmp_path)
         "meta_list": (wrong_meta.getvalue(), "no metadata"),
         "missing_array": (missing.getvalue(), "damaged motion graph.*rotations"),
     }
-    assert meta["format_version"] == build_mod.FORMAT_VERSION
+    assert meta["format_version"] == FORMAT_VERSION
     for name, (blob, pattern) in cases.items():
         bad = tmp_path / f"{name}.graph"
         bad.write_bytes(blob)
@@ -234,7 +241,7 @@ def test_cache_second_build_is_a_lookup(clips, monkeypatch):
     def rebuilt(*args, **kwargs):
         raise RuntimeError("rebuilt")
 
-    monkeypatch.setattr(build_mod, "_build", rebuilt)
+    monkeypatch.setattr(stages, "build_stages", rebuilt)
     g2 = build_graph(clips[:2], threshold_percentile=10.0)     # no rebuild: from the cache
     assert g2.segments == g1.segments
     assert g2.stats["build_seconds"] == g1.stats["build_seconds"]
@@ -243,8 +250,9 @@ def test_cache_second_build_is_a_lookup(clips, monkeypatch):
         build_graph(clips[:2], threshold_percentile=11.0)
     with pytest.raises(RuntimeError, match="rebuilt"):
         build_graph(clips[1:3], threshold_percentile=10.0)
-    with pytest.raises(TypeError):
-        build_graph(clips[:2], no_such_param=1)
+    with pytest.raises(InputError, match="unknown build parameter 'max_outs' "
+                       r"\(did you mean 'max_out'\?\)"):
+        build_graph(clips[:2], max_outs=1)
 
 
 def test_cache_key_sees_clip_rates(clips, monkeypatch):
@@ -263,7 +271,7 @@ def test_cache_key_sees_clip_rates(clips, monkeypatch):
     def rebuilt(*args, **kwargs):
         raise RuntimeError("rebuilt")
 
-    monkeypatch.setattr(build_mod, "_build", rebuilt)
+    monkeypatch.setattr(stages, "build_stages", rebuilt)
     assert build_graph(library(60.0), threshold_percentile=10.0).segments == g60.segments
     with pytest.raises(RuntimeError, match="rebuilt"):
         build_graph(library(120.0), threshold_percentile=10.0)
@@ -347,16 +355,16 @@ def test_refinement_moves_transitions_off_nodes(clips):
     k = g.blend_frames
     trans = [s for s in g.segments if s.transition]
     bl = g.blend
-    assert np.any(bl["pre"] > 0) and np.any(bl["post"] > 0)
-    assert bl["pre"].max() <= 3 and bl["post"].max() <= 3
+    assert np.any(bl.pre > 0) and np.any(bl.post > 0)
+    assert bl.pre.max() <= 3 and bl.post.max() <= 3
     # refined distances never exceed the node distance of the same pair
     node_d = {(g0.segments[t.source].clip, g0.segments[t.source].stop,
-               g0.segments[t.target].start): g0.blend["distance"][g0._blend_row[t.index]]
+               g0.segments[t.target].start): g0.blend.distance[g0.blend.row(t.index)]
               for t in g0.segments if t.transition}
     for t in trans:
-        r = g._blend_row[t.index]
+        r = bl.row(t.index)
         a, b = g.segments[t.source], g.segments[t.target]
-        pre, post = int(bl["pre"][r]), int(bl["post"][r])
+        pre, post = int(bl.pre[r]), int(bl.post[r])
         assert t.n_frames == k + pre + post and t.stop - t.start == k + pre
         m = g.segment_motion(t.index)
         assert m.n_frames == t.n_frames
@@ -369,7 +377,7 @@ def test_refinement_moves_transitions_off_nodes(clips):
                                    atol=1e-9)
         key = (a.clip, a.stop, b.start)
         if key in node_d:
-            assert bl["distance"][r] <= node_d[key] + 1e-12
+            assert bl.distance[r] <= node_d[key] + 1e-12
     m = assemble(g, random_walk(g, 600, np.random.default_rng(2)))
     assert np.linalg.norm(np.diff(m.root_positions[:, [0, 2]], axis=0), axis=1).max() < 0.05
     with pytest.raises(InputError):
@@ -387,5 +395,5 @@ def test_jumpy_blends_are_rejected():
     # frame 24, lands where A's frame 14 is)
     bpos = np.repeat(pos[None, 10:14], 2, axis=0).copy()
     bpos[1, 2, 0, 1] += 0.5                      # a limb swinging 50 cm in one frame
-    ok = build_mod._smooth_blends(pos, bpos, a0, b0, zero, zero - 0.10, zero, k)
+    ok = _smooth_blends(pos, bpos, a0, b0, zero, zero - 0.10, zero, k)
     assert ok.tolist() == [True, False]

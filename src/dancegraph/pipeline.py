@@ -14,7 +14,6 @@ Every output is written atomically and none is overwritten without ``force``.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -23,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from ._util import atomic_write_text, cache_dir, check_writable
+from ._util import atomic_write_text, check_writable
 from .errors import InputError, ToolMissingError
+from .graph.store import load_graph
 
 __all__ = [
     "run_dance",
@@ -257,62 +257,6 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
             f"{audio_name}: no beats detected (silent, too short, or no steady pulse); "
             "give the tempo with --bpm B (or beat times with --beats FILE)")
     return beats
-
-
-def _library_key(folder: Path) -> str:
-    """A key of a library folder's contents, the graph build defaults and the version."""
-    from . import __version__
-    from .data import sha256_file
-    from .graph.build import DEFAULT_PARAMS, FORMAT_VERSION
-
-    h = hashlib.sha256()
-    h.update(json.dumps({"format": FORMAT_VERSION, "params": DEFAULT_PARAMS,
-                         "version": __version__}, sort_keys=True, default=str).encode())
-    for f in sorted(p for p in folder.iterdir() if p.is_file()):
-        h.update(f.name.encode() + b"\0" + sha256_file(f).encode() + b"\n")
-    return h.hexdigest()[:24]
-
-
-def load_graph(library: str | os.PathLike | None = None, *, fps: float = 30.0,
-               progress: bool = False, fetch_missing: bool = False,
-               notify: Callable[[str], None] | None = None):
-    """The motion graph of a library folder (cached) or a saved graph file.
-
-    ``library`` is a graph file written by ``dancegraph graph build``, a library
-    folder, or None (then :func:`dancegraph.data.find_library` chooses the folder; with
-    ``fetch_missing`` the CMU library is downloaded into the cache when none is set up,
-    see :func:`dancegraph.data.find_or_fetch_library`, and ``notify`` hears of it).
-    A folder's graph is cached under the sha256 of its files, so a second run reads
-    the graph without parsing the clips again.
-
-    Examples
-    --------
-    >>> graph = load_graph("../shared/data/mocap/cmu")   # doctest: +SKIP
-    """
-    from .data import find_library, find_or_fetch_library
-    from .graph.build import MotionGraph, build_graph
-
-    if library is not None and Path(library).is_file():
-        return MotionGraph.load(library)
-    if fetch_missing:
-        folder = find_or_fetch_library(library, show_progress=progress, notify=notify)
-    else:
-        folder = find_library(library)
-    key = _library_key(folder)
-    cached = cache_dir("dance-graphs") / f"{key}-{fps:g}.graph"
-    if cached.is_file():
-        try:
-            return MotionGraph.load(cached)
-        except InputError:
-            cached.unlink(missing_ok=True)
-    from .motion.library import load_library
-
-    lib = load_library(folder, progress=progress)
-    # This cache (keyed on the folder's files) replaces build_graph's own, which would
-    # keep a second copy of the same graph.
-    graph = build_graph(lib, fps=fps, cache=False, progress=progress)
-    graph.save(cached, force=True)
-    return graph
 
 
 # --------------------------------------------------------------------------- jobs

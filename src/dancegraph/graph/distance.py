@@ -45,6 +45,7 @@ __all__ = [
     "Windows",
     "prepare_windows",
     "node_windows",
+    "block_distance",
     "distance_blocks",
     "pairwise_distances",
     "align_pairs",
@@ -156,6 +157,17 @@ def _block(a: Windows, b: Windows, rows: slice) -> tuple[np.ndarray, np.ndarray,
     d = a.norm2[rows, None] + b.norm2[None, :] - 2.0 * yy - 2.0 * np.hypot(cos_term, sin_term)
     np.maximum(d, 0.0, out=d)
     return d, cos_term, sin_term
+
+
+def block_distance(a: Windows, b: Windows, rows: slice) -> np.ndarray:
+    """``D[rows, :]``: the distance of end windows ``a[rows]`` to every start window, m².
+
+    Both window sets must use the same weights (:func:`prepare_windows` with equal
+    weights).
+    """
+    if a.w.shape != b.w.shape or not np.array_equal(a.w, b.w):
+        raise ValueError("both window sets must use the same weights")
+    return _block(a, b, rows)[0]
 
 
 def distance_blocks(a: Windows, b: Windows, *, block: int = 256

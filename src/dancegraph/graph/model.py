@@ -1,89 +1,39 @@
-"""The motion graph's data model: :class:`Segment`, :class:`Edges`, :class:`MotionGraph`.
+"""The motion graph's data model: :class:`MotionGraph`, over the parts of
+:mod:`dancegraph.graph.elements` (:class:`Segment`, :class:`Edges`, :class:`Blends`).
 
-Graph nodes are segments; edges are ``A → A+1`` (natural successor in the clip, always
-present), ``A → T`` and ``T → B`` for each transition segment T. An edge's ``(θ, x0, z0)``
-places the destination's coordinates into the source's (identity except ``T → B``).
+Structure: the graph holds one CSR adjacency (``scipy.sparse.csr_array``: row = source,
+column = destination, value = edge index, each row in edge order; see
+:func:`~dancegraph.graph.elements.adjacency`); :meth:`MotionGraph.successors`,
+:meth:`~MotionGraph.predecessors`, :meth:`~MotionGraph.edge` and
+:meth:`~MotionGraph.csgraph` (the matrix handed to ``scipy.sparse.csgraph``) all read it.
 
 :func:`dancegraph.graph.build.build_graph` makes a graph, :mod:`dancegraph.graph.blend`
-says what a transition segment plays, and :mod:`dancegraph.graph.store` writes and reads
-the graph file behind :meth:`MotionGraph.save` / :meth:`MotionGraph.load`.
+says what a transition segment plays, and :mod:`dancegraph.graph.fileformat` is the file
+behind :meth:`MotionGraph.save` / :meth:`MotionGraph.load`.
+
+References
+----------
+Kovar, L., Gleicher, M., Pighin, F. (2002). Motion graphs. ACM Transactions on Graphics
+21(3), 473-482 (SIGGRAPH 2002).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.sparse import csr_array
 
 from ..motion.kinematics import transform_floor
 from ..motion.skeleton import Motion, Skeleton
+from . import fileformat
 from .blend import _blend
+from .elements import Blends, Edges, Segment, adjacency, csgraph
 
-__all__ = ["Segment", "Edges", "MotionGraph"]
-
-
-@dataclass(frozen=True)
-class Segment:
-    """One node of the motion graph.
-
-    Attributes
-    ----------
-    index : int
-        Position in ``graph.segments``.
-    clip : int
-        Index into ``graph.clip_names`` (for a transition: the source clip A).
-    start, stop : int
-        Half-open frame range at ``graph.fps`` in the clip's resampled motion; for a
-        transition, the range of A's clip after its end node that the blend covers.
-    src_start, src_stop : int
-        The same range at the clip's native fps.
-    kind : str
-        ``"big"`` or ``"tiny"`` (transitions are tiny).
-    transition : bool
-    label : str
-        Clip name, or ``"A->B"`` for a transition.
-    n_frames : int
-        Frames played at ``graph.fps``.
-    energy : float
-        Mean joint speed over the played frames, m/s (see :mod:`dancegraph.graph.segment`).
-    source, target : int
-        For a transition: the segment it leaves and the segment it enters; else -1.
-    """
-
-    index: int
-    clip: int
-    start: int
-    stop: int
-    src_start: int
-    src_stop: int
-    kind: str
-    transition: bool
-    label: str
-    n_frames: int
-    energy: float = 0.0
-    source: int = -1
-    target: int = -1
-
-    @property
-    def big(self) -> bool:
-        """True for a big action."""
-        return self.kind == "big"
-
-
-@dataclass(frozen=True)
-class Edges:
-    """Edge arrays: ``src[e] → dst[e]`` with the transform ``(theta, x0, z0)``."""
-
-    src: np.ndarray
-    dst: np.ndarray
-    theta: np.ndarray
-    x0: np.ndarray
-    z0: np.ndarray
-
-    def __len__(self) -> int:
-        return int(len(self.src))
+__all__ = ["Segment", "Edges", "Blends", "MotionGraph"]
 
 
 @dataclass(eq=False)
@@ -112,18 +62,16 @@ class MotionGraph:
     rotations: np.ndarray             # [F, J, 4]
     segments: list[Segment]
     edges: Edges
-    blend: dict[str, np.ndarray]      # per transition segment: seg, a0, b0, theta, x0, z0
+    blend: Blends                     # per transition segment (a mapping is converted)
     stats: dict[str, Any] = field(default_factory=dict)
     params: dict[str, Any] = field(default_factory=dict)
     library: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        order = np.argsort(self.edges.src, kind="stable")
-        self._out_order = order
-        self._out_start = np.searchsorted(self.edges.src[order], np.arange(len(self.segments) + 1))
-        self._edge_of = {(int(s), int(d)): i for i, (s, d)
-                         in enumerate(zip(self.edges.src, self.edges.dst, strict=True))}
-        self._blend_row = {int(s): i for i, s in enumerate(self.blend["seg"])}
+        if not isinstance(self.blend, Blends):
+            self.blend = Blends.from_mapping(self.blend)
+        self.adjacency: csr_array = adjacency(self.edges.src, self.edges.dst,
+                                              len(self.segments))
 
     # -- structure ---------------------------------------------------------------------
     @property
@@ -132,12 +80,41 @@ class MotionGraph:
         return int(self.params.get("k", 0))
 
     def successors(self, i: int) -> np.ndarray:
-        """Indices into ``edges`` of the edges leaving segment ``i``."""
-        return self._out_order[self._out_start[i]:self._out_start[i + 1]]
+        """Indices into ``edges`` of the edges leaving segment ``i``, in edge order."""
+        a = self.adjacency
+        return a.data[a.indptr[i]:a.indptr[i + 1]]
+
+    def predecessors(self, i: int) -> np.ndarray:
+        """Indices into ``edges`` of the edges entering segment ``i``, in edge order."""
+        ptr, ids = self._reverse
+        return ids[ptr[i]:ptr[i + 1]]
+
+    @cached_property
+    def _reverse(self) -> tuple[np.ndarray, np.ndarray]:
+        a = self.adjacency
+        order = np.lexsort((a.data, a.indices))      # by destination, then edge index
+        ptr = np.searchsorted(a.indices[order], np.arange(a.shape[0] + 1))
+        return ptr, a.data[order]
 
     def edge(self, src: int, dst: int) -> int:
-        """Index of the edge ``src → dst`` (KeyError if there is none)."""
-        return self._edge_of[(int(src), int(dst))]
+        """Index of the edge ``src → dst``, the first if several (KeyError if none)."""
+        a = self.adjacency
+        lo, hi = a.indptr[int(src)], a.indptr[int(src) + 1]
+        hit = np.flatnonzero(a.indices[lo:hi] == int(dst))
+        if not len(hit):
+            raise KeyError((int(src), int(dst)))
+        return int(a.data[lo + hit[0]])
+
+    def csgraph(self, weights: np.ndarray | None = None, *, reverse: bool = False
+                ) -> csr_array:
+        """The adjacency as ``scipy.sparse.csgraph`` input (see :func:`csgraph`).
+
+        Examples
+        --------
+        >>> from scipy.sparse.csgraph import connected_components
+        >>> n, labels = connected_components(graph.csgraph(), connection="strong")  # doctest: +SKIP
+        """
+        return csgraph(self.adjacency, weights, reverse=reverse)
 
     def edge_transform(self, e: int) -> tuple[float, float, float]:
         """``(θ, x0, z0)`` placing edge ``e``'s destination coordinates into its source's."""
@@ -163,12 +140,12 @@ class MotionGraph:
             a, b = base + s.start, base + s.stop
             return Motion(self.skeleton, self.fps, self.root_positions[a:b],
                           self.rotations[a:b], name=s.label)
-        r = self._blend_row[i]
         bl = self.blend
+        r = bl.row(i)
         k = self.blend_frames
-        a0, b0 = int(bl["a0"][r]), int(bl["b0"][r])
-        pre, post = int(bl["pre"][r]), int(bl["post"][r])
-        th, x0, z0 = float(bl["theta"][r]), float(bl["x0"][r]), float(bl["z0"][r])
+        a0, b0 = int(bl.a0[r]), int(bl.b0[r])
+        pre, post = int(bl.pre[r]), int(bl.post[r])
+        th, x0, z0 = float(bl.theta[r]), float(bl.x0[r]), float(bl.z0[r])
         rp, rot = _blend(self.root_positions, self.rotations, np.array([a0]), np.array([b0]),
                          np.array([th]), np.array([x0]), np.array([z0]), k)
         rp, rot = rp[0], rot[0]
@@ -214,24 +191,20 @@ class MotionGraph:
             "build_seconds": float(self.stats.get("build_seconds", float("nan"))),
         }
 
-    # -- persistence (in dancegraph.graph.store, which imports this module) --------------
+    # -- persistence (dancegraph.graph.fileformat) ---------------------------------------
     def save(self, path: str | Path, *, force: bool = True) -> Path:
         """Write the graph to one file (an npz archive with a JSON metadata member).
 
-        See :func:`dancegraph.graph.store.write_graph`.
+        See :func:`dancegraph.graph.fileformat.write_graph`.
 
         Examples
         --------
         >>> graph.save("lib.graph", force=True)        # doctest: +SKIP
         >>> MotionGraph.load("lib.graph").summary()     # doctest: +SKIP
         """
-        from .store import write_graph
-
-        return write_graph(self, path, force=force)
+        return fileformat.write_graph(self, path, force=force)
 
     @classmethod
     def load(cls, path: str | Path) -> MotionGraph:
         """Read a graph written by :meth:`save` (InputError if it is not one)."""
-        from .store import read_graph
-
-        return read_graph(path, cls)
+        return fileformat.read_graph(path, cls)

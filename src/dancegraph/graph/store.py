@@ -1,193 +1,67 @@
-"""Graph files and cache identity: what a saved motion graph holds and what keys its cache.
+"""The graph cache and loading a library's graph.
 
-A graph file is an npz archive (``np.savez``, no pickles) with a ``meta`` member of UTF-8
-JSON (format name and version, fps, clip names, skeleton names/channels/unit/up, build
-parameters, library identity, scalar stats) beside the arrays: skeleton parents and
-offsets, clip fps and offsets, the concatenated frames, ``seg_*`` (one array per
-:class:`~dancegraph.graph.model.Segment` field), ``edge_*``, ``blend_*`` and ``stat_*``
-(array stats). :data:`FORMAT_VERSION` changes whenever that layout does.
+A map:
 
-The cache key of :func:`dancegraph.graph.build.build_graph` hashes the format version,
-the package version, the build parameters, the library's file names and sha256, each
-clip's frame rate and the reference skeleton (:func:`_library_inputs` gathers that
-identity from a Library or a list of motions).
+- :func:`library_inputs`, :func:`graph_key`, :func:`cache_path`: the one graph cache,
+  ``cache_dir("graphs")``, keyed by the format and package versions, the
+  :class:`~dancegraph.graph.params.BuildParams`, the library's file names and sha256,
+  each clip's frame rate and the reference skeleton.
+- :func:`build_cached`: the graph of a library from that cache, else built by
+  :func:`dancegraph.graph.stages.build_stages` and stored
+  (:func:`dancegraph.graph.build.build_graph` is its public face).
+- :func:`load_graph`: a graph file, or a library folder's graph from that cache (a
+  folder whose files are unchanged is recognised without parsing its clips).
+- :func:`write_graph` / :func:`read_graph` and :data:`FORMAT_VERSION`: the graph file,
+  from :mod:`dancegraph.graph.fileformat`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import zipfile
+import os
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .._util import atomic_path
+from .. import __version__
+from .._util import atomic_write_text, cache_dir
+from ..data import find_library, find_or_fetch_library, sha256_file
 from ..errors import InputError, LibraryError
+from ..motion.library import load_library
 from ..motion.skeleton import Motion, Skeleton
-from .model import Edges, MotionGraph, Segment
+from . import stages
+from .fileformat import FORMAT_VERSION, json_default, write_graph
+from .fileformat import read_graph as _read_graph
+from .model import MotionGraph
+from .params import BuildParams
 
-__all__ = ["FORMAT_VERSION", "write_graph", "read_graph"]
-
-FORMAT_VERSION = 3
-
-
-def write_graph(graph: MotionGraph, path: str | Path, *, force: bool = True) -> Path:
-    """Write ``graph`` to one file (an npz archive with a JSON metadata member).
-
-    Parameters
-    ----------
-    graph : MotionGraph
-    path : str or Path
-        Where to write (atomically).
-    force : bool
-        Overwrite an existing file.
-
-    Returns
-    -------
-    Path
-        ``path``.
-
-    Examples
-    --------
-    >>> write_graph(graph, "lib.graph", force=True)   # doctest: +SKIP
-    """
-    sk = graph.skeleton
-    scalar_stats = {k: v for k, v in graph.stats.items() if not isinstance(v, np.ndarray)}
-    array_stats = {f"stat_{k}": v for k, v in graph.stats.items() if isinstance(v, np.ndarray)}
-    meta = {
-        "format": "dancegraph.motiongraph",
-        "format_version": FORMAT_VERSION,
-        "fps": graph.fps,
-        "clip_names": graph.clip_names,
-        "skeleton": {"names": list(sk.names), "channels": [list(c) for c in sk.channels],
-                     "unit": sk.unit, "up": sk.up},
-        "params": graph.params,
-        "library": graph.library,
-        "stats": scalar_stats,
-    }
-    arrays = {
-        "meta": np.frombuffer(json.dumps(meta, default=_json_default).encode(), np.uint8),
-        "sk_parents": sk.parents, "sk_offsets": sk.offsets,
-        "clip_fps": graph.clip_fps, "clip_offsets": graph.clip_offsets,
-        "root_positions": graph.root_positions, "rotations": graph.rotations,
-        **{f"seg_{k}": v for k, v in _segments_to_arrays(graph.segments).items()},
-        **{f"edge_{k}": getattr(graph.edges, k) for k in ("src", "dst", "theta", "x0", "z0")},
-        **{f"blend_{k}": v for k, v in graph.blend.items()},
-        **array_stats,
-    }
-    with atomic_path(path, force=force) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-    return Path(path)
+__all__ = ["FORMAT_VERSION", "write_graph", "read_graph", "library_inputs", "graph_key",
+           "cache_path", "build_cached", "load_graph"]
 
 
 def read_graph(path: str | Path, cls: type[MotionGraph] = MotionGraph) -> MotionGraph:
-    """Read a graph written by :func:`write_graph` (InputError if it is not one).
+    """Read a graph file (:func:`dancegraph.graph.fileformat.read_graph`)."""
+    return _read_graph(path, cls)
 
-    Parameters
-    ----------
-    path : str or Path
-    cls : type
-        The class to make (:class:`MotionGraph` or a subclass).
 
-    Returns
-    -------
-    MotionGraph
+# -- the graph cache ---------------------------------------------------------------------
 
-    Examples
-    --------
-    >>> read_graph("lib.graph").summary()["segments"]   # doctest: +SKIP
-    2654
+def library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any]]:
+    """Reference skeleton, clips and identity of a Library or a list of motions.
+
+    The identity (stored in the graph file as ``graph.library``) holds the clip files'
+    names and sha256 (a list of motions: a hash of each motion's arrays), the skeleton
+    files' hashes, each clip's frame rate (``library.json`` can change it, which the
+    clip hashes miss) and a hash of the reference skeleton.
+
+    Raises
+    ------
+    LibraryError
+        No clips, or clips whose joint names differ from the reference skeleton's.
     """
-    p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            magic = fh.read(4)
-    except FileNotFoundError:
-        raise InputError("no such file", path=p) from None
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror or exc}", path=p) from None
-    if magic != b"PK\x03\x04":      # an npz archive is a zip file
-        raise InputError("not a dancegraph motion graph (not an npz archive)", path=p)
-    try:
-        with np.load(p, allow_pickle=False) as z:
-            data = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise InputError(f"not a dancegraph motion graph ({exc})", path=p) from None
-    try:
-        meta = json.loads(bytes(data["meta"]).decode())
-        if not isinstance(meta, dict) or meta.get("format") != "dancegraph.motiongraph":
-            raise KeyError("format")
-    except (KeyError, ValueError):
-        raise InputError("not a dancegraph motion graph (no metadata)", path=p) from None
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"motion graph format {meta.get('format_version')} is not "
-                         f"supported (this version reads {FORMAT_VERSION}); rebuild it",
-                         path=p)
-    try:
-        skm = meta["skeleton"]
-        sk = Skeleton(tuple(skm["names"]), data["sk_parents"], data["sk_offsets"],
-                      tuple(tuple(c) for c in skm["channels"]), unit=skm["unit"],
-                      up=skm["up"])
-        names = list(meta["clip_names"])
-        segs = _segments_from_arrays(
-            {k[4:]: v for k, v in data.items() if k.startswith("seg_")},
-            names, data["clip_fps"], float(meta["fps"]))
-        edges = Edges(*(data[f"edge_{k}"] for k in ("src", "dst", "theta", "x0", "z0")))
-        blend = {k[6:]: v for k, v in data.items() if k.startswith("blend_")}
-        stats = dict(meta["stats"])
-        stats.update({k[5:]: v for k, v in data.items() if k.startswith("stat_")})
-        return cls(float(meta["fps"]), sk, names, data["clip_fps"], data["clip_offsets"],
-                   data["root_positions"], data["rotations"], segs, edges, blend, stats,
-                   meta["params"], meta["library"])
-    except (KeyError, IndexError, TypeError, ValueError) as exc:
-        raise InputError(f"damaged motion graph ({type(exc).__name__}: {exc}); rebuild it",
-                         path=p) from None
-
-
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-_SEG_INT = ("index", "clip", "start", "stop", "src_start", "src_stop", "n_frames", "source",
-            "target")
-
-
-def _segments_to_arrays(segments: list[Segment]) -> dict[str, np.ndarray]:
-    out = {k: np.array([getattr(s, k) for s in segments], dtype=np.int64) for k in _SEG_INT}
-    out["big"] = np.array([s.big for s in segments], dtype=bool)
-    out["transition"] = np.array([s.transition for s in segments], dtype=bool)
-    out["energy"] = np.array([s.energy for s in segments], dtype=np.float64)
-    return out
-
-
-def _segments_from_arrays(a: dict[str, np.ndarray], names: list[str], clip_fps: np.ndarray,
-                          fps: float) -> list[Segment]:
-    segs = []
-    for i in range(len(a["index"])):
-        trans = bool(a["transition"][i])
-        label = names[int(a["clip"][i])]
-        if trans:
-            label = f"{label}->{names[int(a['clip'][int(a['target'][i])])]}"
-        segs.append(Segment(
-            index=int(a["index"][i]), clip=int(a["clip"][i]), start=int(a["start"][i]),
-            stop=int(a["stop"][i]), src_start=int(a["src_start"][i]),
-            src_stop=int(a["src_stop"][i]), kind="big" if a["big"][i] else "tiny",
-            transition=trans, label=label, n_frames=int(a["n_frames"][i]),
-            energy=float(a["energy"][i]), source=int(a["source"][i]),
-            target=int(a["target"][i])))
-    return segs
-
-
-# -- cache identity ---------------------------------------------------------------------
-
-def _library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any]]:
-    """Reference skeleton, clips and identity (file hashes) of a Library or motion list."""
     if hasattr(library, "clips"):
         clips = list(library.clips)
         skeleton = getattr(library, "skeleton", None) or (clips[0].skeleton if clips else None)
@@ -195,7 +69,6 @@ def _library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any
                  "files": [Path(f).name for f in getattr(library, "files", [])],
                  "sha256": list(getattr(library, "sha256", [])),
                  "skeleton_files": _as_list(getattr(library, "skeleton_files", [])),
-                 # the rates may come from library.json, which the file hashes miss
                  "fps": [float(m.fps) for m in clips]}
     else:
         clips = list(library)
@@ -212,6 +85,9 @@ def _library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any
         raise LibraryError(
             "clips whose skeleton does not share the reference skeleton's joint names "
             f"({len(skeleton.names)} joints, root {skeleton.names[0]!r}): " + ", ".join(bad))
+    ident["skeleton"] = hashlib.sha256(repr(skeleton.names).encode()
+                                       + np.ascontiguousarray(skeleton.offsets).tobytes()
+                                       ).hexdigest()
     return skeleton, clips, ident
 
 
@@ -229,13 +105,137 @@ def _motion_hash(m: Motion) -> str:
     return h.hexdigest()
 
 
-def _cache_key(ident: dict[str, Any], params: dict[str, Any], skeleton: Skeleton) -> str:
-    from .. import __version__
+_KEYED = ("files", "sha256", "fps", "skeleton_files", "skeleton")
 
-    sk = hashlib.sha256(repr(skeleton.names).encode() + skeleton.offsets.tobytes()).hexdigest()
-    blob = json.dumps({"format": FORMAT_VERSION, "version": __version__, "params": params,
-                       "clips": ident["files"], "sha256": ident["sha256"],
-                       "fps": ident.get("fps"),
-                       "skeleton_files": ident["skeleton_files"], "skeleton": sk},
-                      sort_keys=True, default=_json_default)
+
+def graph_key(ident: Mapping[str, Any], params: BuildParams) -> str:
+    """The cache key of a library's graph: 32 hex digits.
+
+    It hashes :data:`FORMAT_VERSION`, the package version, ``params`` and the keyed
+    parts of the library identity of :func:`library_inputs` (not its folder: a moved
+    library keeps its graph).
+
+    Examples
+    --------
+    >>> ident = {"files": ["a.bvh"], "sha256": ["0" * 64], "fps": [30.0],
+    ...          "skeleton_files": [], "skeleton": "1" * 64}
+    >>> graph_key(ident, BuildParams()) == graph_key(ident, BuildParams(max_out=4))
+    True
+    >>> graph_key(ident, BuildParams()) == graph_key(ident, BuildParams(max_out=5))
+    False
+    """
+    blob = json.dumps({"format": FORMAT_VERSION, "version": __version__,
+                       "params": params.as_dict(),
+                       "library": {k: ident.get(k) for k in _KEYED}},
+                      sort_keys=True, default=json_default)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def cache_path(key: str) -> Path:
+    """Where the graph of cache key ``key`` is kept: ``cache_dir("graphs")/KEY.graph``."""
+    return cache_dir("graphs") / f"{key}.graph"
+
+
+def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
+                 progress: bool = False) -> MotionGraph:
+    """The graph of ``library`` from the cache, else built and stored there.
+
+    Parameters
+    ----------
+    library : Library or sequence of Motion
+    params : BuildParams
+    cache : bool
+        False: build, neither reading nor writing the cache.
+    progress : bool
+        Progress bars while building.
+
+    Returns
+    -------
+    MotionGraph
+    """
+    skeleton, clips, ident = library_inputs(library)
+    path = cache_path(graph_key(ident, params)) if cache else None
+    if path is not None and path.exists():
+        try:
+            return MotionGraph.load(path)
+        except InputError:            # damaged or of another format: build it again
+            path.unlink(missing_ok=True)
+    graph = stages.build_stages(skeleton, clips, ident, params, progress=progress)
+    if path is not None:
+        graph.save(path, force=True)
+    return graph
+
+
+def _folder_index(folder: Path) -> Path:
+    """The cache's note of a library folder's identity, named by its files' contents.
+
+    Hashes the package version and every file of the folder that the loader reads
+    (non-hidden, not recursive) by name and sha256, so a note is found again only
+    while those files are unchanged.
+    """
+    h = hashlib.sha256(f"dancegraph {__version__}\n".encode())
+    for f in sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")),
+                    key=lambda p: p.name):
+        h.update(f.name.encode() + b"\0" + sha256_file(f).encode() + b"\n")
+    return cache_dir("graphs") / f"{h.hexdigest()[:32]}.library.json"
+
+
+def load_graph(library: str | os.PathLike[str] | None = None, *, fps: float | None = None,
+               params: BuildParams | Mapping[str, Any] | None = None, progress: bool = False,
+               fetch_missing: bool = False, notify: Callable[[str], None] | None = None
+               ) -> MotionGraph:
+    """The motion graph of a library folder (cached) or a saved graph file.
+
+    Parameters
+    ----------
+    library : path-like, optional
+        A graph file written by ``dancegraph graph build``, a library folder, or None
+        (then :func:`dancegraph.data.find_library` chooses the folder).
+    fps : float, optional
+        Graph frame rate (overrides ``params.fps``; default 30).
+    params : BuildParams or mapping, optional
+        The build parameters of a folder's graph (default: the defaults).
+    progress : bool
+        Progress bars while a graph is built.
+    fetch_missing : bool
+        Download the CMU library into the cache when none is set up
+        (:func:`dancegraph.data.find_or_fetch_library`); ``notify`` hears of it.
+
+    Returns
+    -------
+    MotionGraph
+
+    Notes
+    -----
+    A folder's graph lives in the one graph cache under :func:`graph_key`, the same
+    entry ``build_graph(load_library(folder))`` uses. Beside it the cache notes the
+    folder's identity under a hash of its files, so while they are unchanged a second
+    call reads the graph without parsing the clips again.
+
+    Examples
+    --------
+    >>> graph = load_graph("../shared/data/mocap/cmu")   # doctest: +SKIP
+    """
+    if library is not None and Path(library).is_file():
+        return MotionGraph.load(library)
+    if fetch_missing:
+        folder = find_or_fetch_library(library, show_progress=progress, notify=notify)
+    else:
+        folder = find_library(library)
+    p = BuildParams.from_kwargs(params, **({} if fps is None else {"fps": fps}))
+    note = _folder_index(folder)
+    if note.is_file():
+        try:
+            cached = cache_path(graph_key(json.loads(note.read_text("utf-8")), p))
+        except (OSError, ValueError, AttributeError):
+            note.unlink(missing_ok=True)
+        else:
+            if cached.is_file():
+                try:
+                    return MotionGraph.load(cached)
+                except InputError:
+                    cached.unlink(missing_ok=True)
+    graph = build_cached(load_library(folder, progress=progress), p, progress=progress)
+    atomic_write_text(note, json.dumps(graph.library, sort_keys=True, default=json_default),
+                      force=True)
+    return graph

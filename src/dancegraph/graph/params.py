@@ -1,0 +1,160 @@
+"""The motion graph's build parameters: :class:`BuildParams`, one validated object.
+
+:func:`~dancegraph.graph.build.build_graph` takes them as keyword arguments or as
+``params=BuildParams(...)``; the graph file and the cache key store
+:meth:`BuildParams.as_dict`. :data:`MAX_FPS` bounds the graph frame rate for the API and
+the command line alike.
+
+Examples
+--------
+>>> p = BuildParams(max_out=6)
+>>> p.max_out, p.k
+(6, 10)
+>>> BuildParams.from_kwargs(max_outs=6)
+Traceback (most recent call last):
+    ...
+dancegraph.errors.InputError: unknown build parameter 'max_outs' (did you mean 'max_out'?)
+>>> BuildParams(min_seconds=3.0)
+Traceback (most recent call last):
+    ...
+dancegraph.errors.InputError: build parameter min_seconds=3.0: must be <= max_seconds (2.0)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._params import Params
+
+__all__ = ["BuildParams", "MAX_FPS"]
+
+MAX_FPS = 480.0
+"""Highest graph frame rate (memory and the distance stage grow with it)."""
+
+
+@dataclass(frozen=True)
+class BuildParams(Params):
+    """Parameters of a motion graph build (frozen; every field checked on creation).
+
+    Attributes
+    ----------
+    fps : float
+        Graph frame rate, ``0 < fps <= MAX_FPS`` (30); every clip is resampled to it.
+    min_seconds, max_seconds : float
+        Segment length range, ``0 < min_seconds <= max_seconds`` (0.25, 2.0 s).
+    smooth_seconds : float
+        Standard deviation of the whole-body speed smoothing, ``>= 0`` (0.1 s).
+    blend_seconds : float
+        Transition window, ``> 0`` (1/3 s): ``k = max(2, round(blend_seconds · fps))``
+        frames.
+    weights : None or tuple
+        Per-joint distance weights: None (1 for every joint except end sites), a tuple
+        of one weight per joint, or ``(name, weight)`` pairs (joints not named weigh 0);
+        finite, ``>= 0``, not all zero. An array or a ``{name: weight}`` dict given here
+        is stored as such a tuple (pairs sorted by name), so equal weights compare equal.
+    threshold : float or None
+        Absolute transition threshold in m², ``>= 0``; None (the default) uses
+        ``threshold_percentile``.
+    threshold_percentile : float
+        Percentile of the library's valid pair distances used as the threshold,
+        in ``[0, 100]`` (5).
+    max_out : int
+        Best targets kept per end node, ``>= 1`` (4).
+    big_percentile : float
+        Percentile of the segment energies separating big from tiny actions, in
+        ``[0, 100]`` (50: the median).
+    block : int
+        At most this many end nodes per distance block, ``>= 1`` (256).
+    refine : int
+        Frames a transition may move off its nodes (Kovar's refinement), ``>= 0`` (0).
+    """
+
+    kind = "build"
+
+    fps: float = 30.0
+    min_seconds: float = 0.25
+    max_seconds: float = 2.0
+    smooth_seconds: float = 0.1
+    blend_seconds: float = 1.0 / 3.0
+    weights: tuple[float, ...] | None = None
+    threshold: float | None = None
+    threshold_percentile: float = 5.0
+    max_out: int = 4
+    big_percentile: float = 50.0
+    block: int = 256
+    refine: int = 0
+
+    def __post_init__(self) -> None:
+        self.number("fps", 0, MAX_FPS, lo_open=True)
+        self.number("min_seconds", 0, lo_open=True)
+        self.number("max_seconds", 0, lo_open=True)
+        self.check("min_seconds", self.min_seconds <= self.max_seconds,
+                   f"<= max_seconds ({self.max_seconds})")
+        self.number("smooth_seconds", 0)
+        self.number("blend_seconds", 0, lo_open=True)
+        self._check_weights()
+        self.number("threshold", 0, optional=True)
+        self.number("threshold_percentile", 0, 100)
+        self.number("max_out", 1, integer=True)
+        self.number("big_percentile", 0, 100)
+        self.number("block", 1, integer=True)
+        self.number("refine", 0, integer=True)
+
+    @property
+    def k(self) -> int:
+        """Frames of a blended transition: ``max(2, round(blend_seconds · fps))``."""
+        return max(2, int(round(self.blend_seconds * self.fps)))
+
+    @property
+    def min_gap(self) -> int:
+        """Frames a same-clip transition must skip: ``max(k, round(min_seconds · fps))``."""
+        return max(self.k, int(round(self.min_seconds * self.fps)))
+
+    def _check_weights(self) -> None:
+        w = self.weights
+        if w is None:
+            return
+        if isinstance(w, Mapping):
+            pairs = sorted((str(n), v) for n, v in w.items())
+        elif isinstance(w, (list, tuple)) and w and all(
+                isinstance(x, (list, tuple)) and len(x) == 2 and isinstance(x[0], str)
+                for x in w):
+            pairs = sorted((str(n), v) for n, v in w)
+        else:
+            pairs = None
+        values = [v for _, v in pairs] if pairs is not None else w
+        try:
+            arr = np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            arr = None
+        self.check("weights", arr is not None and arr.ndim == 1 and arr.size > 0,
+                   "None, one number per joint, or a {joint name: weight} mapping")
+        assert arr is not None
+        self.check("weights", bool(np.isfinite(arr).all() and (arr >= 0).all()
+                                   and arr.sum() > 0),
+                   "finite, non-negative and not all zero")
+        if pairs is not None:
+            names = [n for n, _ in pairs]
+            self.check("weights", len(set(names)) == len(names), "one weight per joint name")
+            norm: tuple[Any, ...] = tuple((n, float(v)) for n, v in zip(names, arr.tolist(),
+                                                                        strict=True))
+        else:
+            norm = tuple(float(v) for v in arr.tolist())
+        object.__setattr__(self, "weights", norm)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-ready dict (weights as lists), as stored in graph files."""
+        d = super().as_dict()
+        if self.weights is not None:
+            d["weights"] = [list(x) if isinstance(x, tuple) else x for x in self.weights]
+        return d
+
+    @classmethod
+    def from_graph(cls, stored: Mapping[str, Any]) -> BuildParams:
+        """The parameters a graph file stored (its ``params``, extra keys such as ``k``
+        ignored)."""
+        return cls(**{n: stored[n] for n in cls.names() if n in stored})

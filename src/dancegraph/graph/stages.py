@@ -1,0 +1,435 @@
+"""The stages of a motion graph build, each a function of arrays and parameters.
+
+A map (:func:`build_stages` runs them in this order)::
+
+    segment_library      clips ─ resample ─ FK ─ key-pose nodes ─ big/tiny energy   → Segmented
+    node_windows_of      end-node continuations, start-node lead-ins                 → Windows ×2
+    candidate_transitions (graph.candidates) all-pairs distance over blocks of clips → Candidates
+    blend_and_reject     alignment, refinement, blends, jumpy blends dropped         → Transitions
+    prune                largest strongly connected part of the graph              → Pruned
+    assemble             segments, edges, blends and stats of the kept part          → MotionGraph
+
+Stages read no global state and draw no random numbers: their inputs are the clips, the
+:class:`~dancegraph.graph.params.BuildParams` and the joint weights.
+
+References
+----------
+Kovar, L., Gleicher, M., Pighin, F. (2002). Motion graphs. ACM Transactions on Graphics
+21(3), 473-482 (SIGGRAPH 2002).
+Tarjan, R. (1972). Depth-first search and linear graph algorithms. SIAM Journal on
+Computing 1(2), 146-160 (strongly connected components, as ``scipy.sparse.csgraph``
+computes them).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from .._util import progress as progress_bar
+from ..errors import InputError, LibraryError
+from ..motion.kinematics import forward_kinematics, resample
+from ..motion.skeleton import Motion, Skeleton
+from . import distance as dist
+from . import segment as seg
+from .blend import _blend, _refine, _smooth_blends
+from .candidates import Candidates, NodeTable, candidate_transitions
+from .elements import Blends, Edges, Segment, adjacency, csgraph
+from .model import MotionGraph
+from .params import BuildParams
+
+__all__ = ["Segmented", "Transitions", "Pruned", "build_stages", "segment_library",
+           "node_windows_of", "blend_and_reject", "prune", "assemble", "joint_weights"]
+
+
+def joint_weights(weights: Any, skeleton: Skeleton) -> np.ndarray:
+    """Per-joint distance weights ``[J]`` from ``BuildParams.weights`` (None, per joint,
+    or ``(name, weight)`` pairs)."""
+    if weights is None:
+        w = (~skeleton.end_sites).astype(np.float64)
+        return w if w.sum() > 0 else np.ones(skeleton.n_joints)
+    if isinstance(weights, Mapping):
+        weights = tuple(weights.items())
+    weights = tuple(weights)
+    if weights and all(isinstance(x, (tuple, list)) for x in weights):
+        named = {str(n): float(v) for n, v in weights}
+        unknown = [n for n in named if n not in skeleton.names]
+        if unknown:
+            raise InputError(f"weights name unknown joints: {', '.join(unknown)}")
+        return np.array([named.get(n, 0.0) for n in skeleton.names])
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (skeleton.n_joints,):
+        raise InputError(f"weights: expected {skeleton.n_joints} values, got {w.shape}")
+    return w
+
+
+def build_stages(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any],
+                 p: BuildParams, *, progress: bool = False) -> MotionGraph:
+    """Run the stages in order, timing them (the ``*_seconds`` stats).
+
+    ``ident`` is the library identity stored in the graph (``graph.library``).
+    """
+    t0 = time.perf_counter()
+    jw = joint_weights(p.weights, skeleton)
+    lib = segment_library(skeleton, clips, p, progress=progress)
+    t1 = time.perf_counter()
+    windows = node_windows_of(lib, p, jw)
+    cand = candidate_transitions(*windows, lib.nodes, p, progress=progress)
+    t2 = time.perf_counter()
+    tr = blend_and_reject(lib, cand, windows, skeleton, p, jw)
+    pruned = prune(lib.nodes, tr, cand.threshold)
+    graph = assemble(skeleton, lib, cand, tr, pruned, p, ident)
+    t3 = time.perf_counter()
+    graph.stats.update(segment_seconds=t1 - t0, distance_seconds=t2 - t1,
+                       graph_seconds=t3 - t2, build_seconds=time.perf_counter() - t0)
+    return graph
+
+
+# -- 1. segment --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Segmented:
+    """The library at graph fps, cut into segments.
+
+    Attributes
+    ----------
+    names, clip_fps : list
+        Per kept clip: its label and native frame rate.
+    offsets : ndarray of int (C+1,)
+        Start of each clip in the concatenated frame arrays.
+    root, rotations, positions : ndarray
+        All kept clips at graph fps, concatenated: ``[F, 3]``, ``[F, J, 4]``, ``[F, J, 3]``.
+    nodes : NodeTable
+        The regular segments (clip, start node, end node).
+    energy : ndarray (n,)
+        Per segment, mean joint speed, m/s.
+    energy_threshold : float
+        The big/tiny cut, m/s.
+    jerk : ndarray
+        Every joint's jerk at graph fps (end sites excluded), m/s³, for the stats.
+    skipped : list of str
+        Clips too short for one segment (``"name (x.xx s)"``).
+    """
+
+    names: list[str]
+    clip_fps: list[float]
+    offsets: np.ndarray
+    root: np.ndarray
+    rotations: np.ndarray
+    positions: np.ndarray
+    nodes: NodeTable
+    energy: np.ndarray
+    energy_threshold: float
+    jerk: np.ndarray
+    skipped: list[str]
+
+    def global_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Start and end node of every segment as indices into the concatenated frames."""
+        base = self.offsets[self.nodes.clip]
+        return base + self.nodes.start, base + self.nodes.stop
+
+
+def body_joints(skeleton: Skeleton) -> np.ndarray:
+    """The joints that count for speed and energy: all but end sites (all if none is)."""
+    body = ~skeleton.end_sites
+    return body if body.any() else np.ones(skeleton.n_joints, bool)
+
+
+def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams, *,
+                    progress: bool = False) -> Segmented:
+    """Resample every clip to the graph fps, place its key-pose nodes, measure energies.
+
+    Clips with NaN or infinite frames are left out with a warning naming the first bad
+    frame; clips too short for one segment with one warning listing them. Nodes keep
+    ``k + refine`` frames free at each end of a clip (the windows and refinement need
+    them). See :mod:`dancegraph.graph.segment` for the node rule and the energy.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+        The reference skeleton (clips sharing its joint names play on it).
+    clips : list of Motion
+    params : BuildParams
+    progress : bool
+        A progress bar over the clips.
+
+    Returns
+    -------
+    Segmented
+
+    Raises
+    ------
+    LibraryError
+        If no clip is long enough for one segment.
+    """
+    fps, k = params.fps, params.k
+    body = body_joints(skeleton)
+    names: list[str] = []
+    cfps: list[float] = []
+    roots, rots, pos_all, jerk_parts = [], [], [], []
+    seg_rows: list[tuple[int, int, int]] = []          # (clip, start, stop)
+    energies: list[float] = []
+    short: list[str] = []
+    for m in progress_bar(clips, total=len(clips), desc="segment",
+                          enable=None if progress else False):
+        label = m.name or f"clip {len(names)}"
+        if not (np.isfinite(m.root_positions).all() and np.isfinite(m.rotations).all()):
+            bad = np.flatnonzero(~(np.isfinite(m.root_positions).all(1)
+                                   & np.isfinite(m.rotations).all((1, 2))))
+            warnings.warn(f"{label}: {len(bad)} frames with NaN or infinite values "
+                          f"(first at frame {bad[0]}); clip left out of the graph",
+                          stacklevel=4)
+            continue
+        r = resample(m, fps)
+        if r.skeleton is not skeleton:     # same joint names: play on the reference skeleton
+            r = r.with_arrays(skeleton=skeleton)
+        pos = forward_kinematics(r)
+        speed = seg.body_speed(pos, fps, smooth_seconds=params.smooth_seconds, joints=body)
+        nodes = seg.find_nodes(speed, fps, min_seconds=params.min_seconds,
+                               max_seconds=params.max_seconds, margin=k + params.refine)
+        if len(nodes) < 2:
+            short.append(f"{label} ({m.duration:.2f} s)")
+            continue
+        c = len(names)
+        names.append(label)
+        cfps.append(m.fps)
+        roots.append(r.root_positions)
+        rots.append(r.rotations)
+        pos_all.append(pos)
+        raw = seg.joint_speed(pos, fps)[:, body].mean(axis=1)
+        energies.extend(seg.segment_energy(raw, nodes[:-1], nodes[1:]).tolist())
+        seg_rows.extend((c, int(a), int(b)) for a, b in zip(nodes[:-1], nodes[1:], strict=True))
+        jerk_parts.append(seg.joint_jerk(pos, fps)[:, body].ravel())
+    if short:
+        warnings.warn("clips too short for one segment, left out: " + ", ".join(short),
+                      stacklevel=4)
+    if not names:
+        raise LibraryError("no clip of the library is long enough for one segment "
+                           f"(need {params.min_seconds} s plus {k} frames at each end)")
+    offsets = np.concatenate([[0], np.cumsum([len(x) for x in roots])]).astype(np.int64)
+    rows = np.array(seg_rows, dtype=np.int64)
+    energy = np.array(energies)
+    return Segmented(names, cfps, offsets, np.concatenate(roots), np.concatenate(rots),
+                     np.concatenate(pos_all), NodeTable(rows[:, 0], rows[:, 1], rows[:, 2]),
+                     energy, seg.energy_threshold(energy, params.big_percentile),
+                     np.concatenate(jerk_parts), short)
+
+
+# -- 2. windows (the candidate stage itself: dancegraph.graph.candidates) ----------------
+
+def node_windows_of(lib: Segmented, params: BuildParams, joint_weights: np.ndarray
+                    ) -> tuple[dist.Windows, dist.Windows]:
+    """Every end node's continuation window and every start node's lead-in window.
+
+    Returns ``(end_windows, start_windows)``, prepared with the joint weights
+    (:func:`dancegraph.graph.distance.prepare_windows`).
+    """
+    glob_start, glob_end = lib.global_frames()
+    k = params.k
+    return (dist.prepare_windows(dist.node_windows(lib.positions, glob_end, k, "after"),
+                                 joint_weights),
+            dist.prepare_windows(dist.node_windows(lib.positions, glob_start, k, "before"),
+                                 joint_weights))
+
+
+# -- 3. blend and reject -----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Transitions:
+    """The transitions that survived blending (one entry each, in candidate order).
+
+    ``src``/``dst`` are regular segments (rows of the node table), ``distance``,
+    ``theta``, ``x0``, ``z0`` the (refined) alignment, ``pre``/``post`` the refinement
+    shifts, ``a0``/``b0`` the first blended frames (global), ``energy`` the blend's mean
+    joint speed (m/s); ``rejected`` counts the jumpy blends dropped.
+    """
+
+    src: np.ndarray
+    dst: np.ndarray
+    distance: np.ndarray
+    theta: np.ndarray
+    x0: np.ndarray
+    z0: np.ndarray
+    pre: np.ndarray
+    post: np.ndarray
+    a0: np.ndarray
+    b0: np.ndarray
+    energy: np.ndarray
+    rejected: int = 0
+
+    def __len__(self) -> int:
+        return int(len(self.src))
+
+    def take(self, keep: np.ndarray, rejected: int) -> Transitions:
+        """The entries where ``keep`` is true, with ``rejected`` recorded."""
+        return Transitions(**{f.name: getattr(self, f.name)[keep] for f in fields(self)
+                              if f.name != "rejected"}, rejected=rejected)
+
+
+def blend_and_reject(lib: Segmented, cand: Candidates, windows: tuple[dist.Windows,
+                     dist.Windows], skeleton: Skeleton, params: BuildParams,
+                     joint_weights: np.ndarray) -> Transitions:
+    """Align each candidate, refine it (``params.refine``), blend it, drop jumpy blends.
+
+    The alignment is the closed form of :func:`dancegraph.graph.distance.align_pairs`;
+    refinement, the blend and the rejection test are those of
+    :mod:`dancegraph.graph.blend`, applied to every candidate at once.
+
+    Returns
+    -------
+    Transitions
+    """
+    end_w, start_w = windows
+    k, fps = params.k, params.fps
+    src, dst = cand.src, cand.dst
+    glob_start, glob_end = lib.global_frames()
+    td, theta, x0, z0 = dist.align_pairs(end_w, start_w, src, dst)
+    n_tr = len(src)
+    pre = np.zeros(n_tr, np.int64)
+    post = np.zeros(n_tr, np.int64)
+    if params.refine and n_tr:
+        pre, post, td, theta, x0, z0 = _refine(lib.positions, glob_end[src], glob_start[dst],
+                                               k, params.refine, joint_weights, td, theta,
+                                               x0, z0)
+    a0 = glob_end[src] + pre               # blend covers A frames e+pre .. e+pre+k-1
+    b0 = glob_start[dst] - post - k        # and B frames s-post-k .. s-post-1
+    tr = Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0, np.zeros(n_tr))
+    if not n_tr:
+        return tr
+    brp, brot = _blend(lib.root, lib.rotations, a0, b0, theta, x0, z0, k)
+    bm = Motion(skeleton, fps, brp.reshape(-1, 3), brot.reshape(-1, *brot.shape[2:]))
+    bpos = forward_kinematics(bm).reshape(n_tr, k, skeleton.n_joints, 3)
+    bsp = np.linalg.norm(np.gradient(bpos, axis=1), axis=-1)[..., body_joints(skeleton)] * fps
+    tr = Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0, bsp.mean(axis=(1, 2)))
+    smooth = _smooth_blends(lib.positions, bpos, a0, b0, theta, x0, z0, k)
+    return tr.take(smooth, int((~smooth).sum())) if not smooth.all() else tr
+
+
+# -- 4. prune ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Pruned:
+    """The graph over ``n`` regular and ``T`` transition nodes, and the part kept.
+
+    Attributes
+    ----------
+    edges : Edges
+        Every edge before pruning: natural successors, then ``A → T``, then ``T → B``
+        (transition node ``t`` is ``n + t``).
+    keep : ndarray of bool (n + T,)
+        Nodes of the largest strongly connected part (by regular frames).
+    new_id : ndarray of int (n + T,)
+        Index of each kept node in the pruned graph (-1 if dropped).
+    """
+
+    edges: Edges
+    keep: np.ndarray
+    new_id: np.ndarray
+
+
+def prune(nodes: NodeTable, tr: Transitions, threshold: float) -> Pruned:
+    """Keep the strongly connected component with the most regular frames.
+
+    Every segment of it can reach every other, so a search or a walk never dead-ends.
+
+    Raises
+    ------
+    LibraryError
+        If that component holds fewer than two regular segments or no transition.
+    """
+    n, n_tr = len(nodes), len(tr)
+    clip, start, stop = nodes.clip, nodes.start, nodes.stop
+    nat = np.flatnonzero((clip[:-1] == clip[1:]) & (stop[:-1] == start[1:]))
+    t_ids = n + np.arange(n_tr)
+    zeros = np.zeros(len(nat) + n_tr)
+    edges = Edges(np.concatenate([nat, tr.src, t_ids]), np.concatenate([nat + 1, t_ids, tr.dst]),
+                  np.concatenate([zeros, tr.theta]), np.concatenate([zeros, tr.x0]),
+                  np.concatenate([zeros, tr.z0]))
+    total = n + n_tr
+    n_comp, lab = connected_components(csgraph(adjacency(edges.src, edges.dst, total)),
+                                       directed=True, connection="strong")
+    sizes = np.bincount(lab[:n], minlength=n_comp)       # regular segments per component
+    frames_per = np.bincount(lab[:n], weights=(stop - start), minlength=n_comp)
+    best = int(np.argmax(frames_per))
+    keep = lab == best
+    if sizes[best] < 2 or not keep[n:].any():
+        raise LibraryError(
+            "the motion graph has no cycle: no transition is close enough "
+            f"(threshold {threshold:.4g} m²); add clips or raise threshold/threshold_percentile")
+    new_id = np.full(total, -1, np.int64)
+    new_id[keep] = np.arange(int(keep.sum()))
+    return Pruned(edges, keep, new_id)
+
+
+# -- 5. assemble -------------------------------------------------------------------------
+
+def assemble(skeleton: Skeleton, lib: Segmented, cand: Candidates, tr: Transitions,
+             pruned: Pruned, params: BuildParams, ident: dict[str, Any]) -> MotionGraph:
+    """The :class:`MotionGraph` of the kept part: segments, edges, blends, stats.
+
+    Regular segments come first (in clip and frame order), then the transitions (in
+    candidate order). The stats hold the build's figures; the caller adds its timings.
+    """
+    fps, k = params.fps, params.k
+    nodes, keep, new_id = lib.nodes, pruned.keep, pruned.new_id
+    n = len(nodes)
+    segments: list[Segment] = []
+    for i in np.flatnonzero(keep[:n]):
+        c, a, b = int(nodes.clip[i]), int(nodes.start[i]), int(nodes.stop[i])
+        r_ = lib.clip_fps[c] / fps
+        segments.append(Segment(
+            index=len(segments), clip=c, start=a, stop=b, src_start=int(round(a * r_)),
+            src_stop=int(round(b * r_)),
+            kind="big" if lib.energy[i] >= lib.energy_threshold else "tiny",
+            transition=False, label=lib.names[c], n_frames=b - a,
+            energy=float(lib.energy[i])))
+    kept_tr = np.flatnonzero(keep[n:])
+    for t in kept_tr:
+        si, di = int(tr.src[t]), int(tr.dst[t])
+        c, a = int(nodes.clip[si]), int(nodes.stop[si])
+        r_ = lib.clip_fps[c] / fps
+        stop = a + int(tr.pre[t]) + k
+        segments.append(Segment(
+            index=len(segments), clip=c, start=a, stop=stop, src_start=int(round(a * r_)),
+            src_stop=int(round(stop * r_)), kind="tiny", transition=True,
+            label=f"{lib.names[c]}->{lib.names[int(nodes.clip[di])]}",
+            n_frames=k + int(tr.pre[t]) + int(tr.post[t]),
+            energy=float(tr.energy[t]), source=int(new_id[si]), target=int(new_id[di])))
+    e = pruned.edges
+    ekeep = keep[e.src] & keep[e.dst]
+    edges = Edges(new_id[e.src[ekeep]], new_id[e.dst[ekeep]], e.theta[ekeep], e.x0[ekeep],
+                  e.z0[ekeep])
+    blends = Blends(new_id[n + kept_tr], tr.a0[kept_tr], tr.b0[kept_tr], tr.theta[kept_tr],
+                    tr.x0[kept_tr], tr.z0[kept_tr], tr.distance[kept_tr], tr.pre[kept_tr],
+                    tr.post[kept_tr])
+    seg_len = nodes.stop - nodes.start
+    seg_frames, kept_frames = float(seg_len.sum()), float(seg_len[keep[:n]].sum())
+    jerk = lib.jerk if lib.jerk.size else np.zeros(1)
+    out: dict[str, Any] = {
+        "jerk_p95": float(np.percentile(jerk, 95)),
+        "jerk_p50": float(np.percentile(jerk, 50)),
+        "energy_threshold": lib.energy_threshold,
+        "distance_threshold": cand.threshold,
+        "scc_fraction": kept_frames / seg_frames,
+        "library_fraction": kept_frames / float(lib.offsets[-1]),
+        "segments_before_pruning": int(n),
+        "transitions_before_pruning": int(len(tr)),
+        "transitions_rejected_jumpy": tr.rejected,
+        "nodes_compared": int(n),
+        "pairs_compared": int(cand.pairs),
+        "distance_block": int(params.block),
+        "skipped_clips": lib.skipped,
+        "segment_energy": np.array([s.energy for s in segments]),
+        "segment_seconds_hist": np.array([s.n_frames / fps for s in segments]),
+    }
+    if cand.peak_mb is not None:
+        out["distance_peak_mb"] = cand.peak_mb
+    return MotionGraph(fps, skeleton, lib.names, np.asarray(lib.clip_fps, dtype=np.float64),
+                       lib.offsets, lib.root, lib.rotations, segments, edges, blends, out,
+                       {**params.as_dict(), "k": k}, ident)
