@@ -164,3 +164,27 @@ def test_build_without_library_argument_uses_dancegraph_library(tmp_path, capsys
     assert capsys.readouterr().out.startswith(f"wrote {out}")
     assert main(["graph", "info", str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["clips"] == 2
+
+
+def test_build_params_on_the_command_line(tmp_path, capsys):
+    from dancegraph.motion.bvh import save_bvh
+
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for s in range(3):
+        save_bvh(dance_clip(dancer(), 8.0, s, f"c{s}", fps=30.0), lib / f"c{s}.bvh")
+    out = tmp_path / "c.graph"
+    assert main(["graph", "build", str(lib), "-o", str(out), "--param", "max_out=2",
+                 "--param", "threshold_percentile=12"]) == 0
+    from dancegraph.graph.model import MotionGraph
+
+    g = MotionGraph.load(out)
+    assert g.params["max_out"] == 2 and g.params["threshold_percentile"] == 12.0
+    capsys.readouterr()
+    for bad, text in ((["--param", "max_outs=2"], "did you mean 'max_out'"),
+                      (["--param", "max_out=0"], "build parameter max_out=0: must be >= 1"),
+                      (["--param", "max_out"], "expected NAME=VALUE"),
+                      (["--param", "max_out=two"], "max_out='two': expected int")):
+        assert main(["graph", "build", str(lib), "-o", str(tmp_path / "x.graph"), *bad]) == 2
+        err = capsys.readouterr().err
+        assert text in err and err.count("\n") == 1, err

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
 import pytest
 from conftest import CMU, require_path
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_array
 from scipy.sparse.csgraph import connected_components
 from test_distance import oracle_distance
 
+from dancegraph._util import cache_dir
 from dancegraph.errors import InputError, LibraryError
-from dancegraph.graph import stages
+from dancegraph.graph import stages, store
 from dancegraph.graph.blend import _smooth_blends
 from dancegraph.graph.build import (
     FORMAT_VERSION,
@@ -21,7 +23,11 @@ from dancegraph.graph.build import (
     build_graph,
     graph_windows,
 )
+from dancegraph.graph.candidates import candidate_transitions, clip_blocks
 from dancegraph.graph.distance import node_windows, pairwise_distances
+from dancegraph.graph.elements import Blends, adjacency, csgraph
+from dancegraph.graph.params import BuildParams
+from dancegraph.graph.store import graph_key, library_inputs, load_graph
 from dancegraph.graph.walk import assemble, compose, place, random_walk
 from dancegraph.motion import quat
 from dancegraph.motion.kinematics import forward_kinematics, transform_floor
@@ -397,3 +403,109 @@ def test_jumpy_blends_are_rejected():
     bpos[1, 2, 0, 1] += 0.5                      # a limb swinging 50 cm in one frame
     ok = _smooth_blends(pos, bpos, a0, b0, zero, zero - 0.10, zero, k)
     assert ok.tolist() == [True, False]
+
+
+# -- the one CSR adjacency ---------------------------------------------------------------
+
+def test_csr_adjacency_is_the_edges(graph: MotionGraph):
+    adj = graph.adjacency
+    n = len(graph.segments)
+    assert isinstance(adj, csr_array) and adj.shape == (n, n) and adj.nnz == len(graph.edges)
+    src, dst = graph.edges.src, graph.edges.dst
+    for i in range(n):
+        out = graph.successors(i)
+        assert out.tolist() == np.flatnonzero(src == i).tolist()      # in edge order
+        assert graph.predecessors(i).tolist() == np.flatnonzero(dst == i).tolist()
+        for e in out:
+            assert graph.edge(i, int(dst[e])) == e
+    with pytest.raises(KeyError):
+        graph.edge(0, 0)
+    # the csgraph form: one strongly connected component; reverse is the transpose
+    assert connected_components(graph.csgraph(), connection="strong")[0] == 1
+    dense = graph.csgraph().toarray()
+    np.testing.assert_array_equal(graph.csgraph(reverse=True).toarray(), dense.T)
+    w = np.arange(len(graph.edges), dtype=float) + 1
+    weighted = graph.csgraph(w).toarray()
+    assert all(weighted[s, d] == w[e] for e, (s, d) in enumerate(zip(src, dst, strict=True)))
+
+
+def test_adjacency_of_constructed_edges():
+    # duplicate edge 0 -> 1 (ids 0 and 3): successors keep both in edge order, edge() the first
+    adj = adjacency(np.array([0, 1, 2, 0]), np.array([1, 2, 0, 1]), 3)
+    assert adj.indptr.tolist() == [0, 2, 3, 4] and adj.data.tolist() == [0, 3, 1, 2]
+    g = csgraph(adj)
+    assert g.toarray().tolist() == [[0, 2, 0], [0, 0, 1], [1, 0, 0]]
+
+
+def test_blends_dataclass(graph: MotionGraph):
+    bl = graph.blend
+    assert isinstance(bl, Blends) and len(bl) == sum(s.transition for s in graph.segments)
+    assert set(bl.as_dict()) == set(Blends.names())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        bl.seg = bl.seg                                       # type: ignore[misc]
+    for i, s in enumerate(bl.seg):
+        assert bl.row(int(s)) == i and graph.segments[int(s)].transition
+    empty = Blends.from_mapping({"seg": np.zeros(0, np.int64)})
+    assert len(empty) == 0 and empty.pre.dtype == np.int64
+
+
+# -- blocks of clips ---------------------------------------------------------------------
+
+def test_clip_blocks_cover_whole_clips():
+    clip = np.repeat(np.arange(6), [5, 1, 7, 2, 2, 12])
+    for block in (1, 3, 4, 7, 8, 100):
+        blocks = clip_blocks(clip, block)
+        assert blocks[0].start == 0 and blocks[-1].stop == len(clip)
+        assert all(a.stop == b.start for a, b in zip(blocks[:-1], blocks[1:], strict=True))
+        assert all(0 < b.stop - b.start <= block for b in blocks)
+        for b in blocks[1:]:   # a boundary inside a clip only splits a clip too long for one
+            if clip[b.start - 1] == clip[b.start]:
+                assert (clip == clip[b.start]).sum() > block
+    assert clip_blocks(clip, 100) == [slice(0, len(clip))]
+
+
+def test_candidates_do_not_depend_on_the_blocks(clips):
+    p = BuildParams(threshold_percentile=10.0)
+    _, cl, _ = library_inputs(clips)
+    lib = stages.segment_library(cl[0].skeleton, cl, p)
+    windows = stages.node_windows_of(lib, p, stages.joint_weights(None, cl[0].skeleton))
+    ref = candidate_transitions(*windows, lib.nodes, p)
+
+    def backwards(fn, blocks):               # another order, as a distributed map may run
+        return list(reversed([fn(b) for b in reversed(blocks)]))
+
+    for q, mapper in ((p.replace(block=1), None), (p.replace(block=13), backwards),
+                      (p.replace(block=10_000), None)):
+        c = candidate_transitions(*windows, lib.nodes, q, map_blocks=mapper)
+        assert c.blocks == len(clip_blocks(lib.nodes.clip, q.block))
+        np.testing.assert_array_equal(c.src, ref.src)
+        np.testing.assert_array_equal(c.dst, ref.dst)
+        assert c.threshold == pytest.approx(ref.threshold, rel=1e-12)
+
+
+# -- one graph cache ---------------------------------------------------------------------
+
+def test_one_cache_for_build_graph_and_load_graph(tmp_path, monkeypatch):
+    from dancegraph.motion.bvh import save_bvh
+    from dancegraph.motion.library import load_library
+
+    folder = tmp_path / "lib"
+    folder.mkdir()
+    for s in range(3):
+        save_bvh(dance_clip(dancer(), 8.0, s, f"c{s}", fps=30.0), folder / f"c{s}.bvh")
+    g1 = load_graph(folder, params={"threshold_percentile": 10.0})
+    graphs = sorted(cache_dir("graphs").glob("*.graph"))
+    assert len(graphs) == 1
+    # build_graph of the loaded library finds the same entry (no second copy, no build)
+    monkeypatch.setattr(stages, "build_stages", lambda *a, **k: pytest.fail("rebuilt"))
+    g2 = build_graph(load_library(folder), threshold_percentile=10.0)
+    assert g2.segments == g1.segments and sorted(cache_dir("graphs").glob("*.graph")) == graphs
+    # unchanged files: found without parsing the clips
+    monkeypatch.setattr(store, "load_library", lambda *a, **k: pytest.fail("parsed"))
+    assert load_graph(folder, params={"threshold_percentile": 10.0}).segments == g1.segments
+    # other parameters: another key
+    ident = g1.library
+    assert graph_key(ident, BuildParams(threshold_percentile=10.0)) != graph_key(
+        ident, BuildParams(threshold_percentile=10.0, max_out=3))
+    assert graph_key(ident, BuildParams()) != graph_key({**ident, "sha256": ["0" * 64] * 3},
+                                                        BuildParams())

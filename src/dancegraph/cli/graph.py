@@ -1,14 +1,22 @@
-"""Subcommands of the ``graph`` part of dancegraph: ``graph build|info|plot|walk``."""
+"""Subcommands of the ``graph`` part of dancegraph: ``graph build|info|plot|walk``.
+
+``graph build`` takes the build parameters as ``--fps`` and a repeatable
+``--param NAME=VALUE``, both validated by :class:`~dancegraph.graph.params.BuildParams`.
+Heavy modules are imported inside the commands, for start-up time.
+"""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
+from .._util import check_writable
+from ..errors import InputError
+from ..graph.params import MAX_FPS, BuildParams
 from ._common import add_force, print_json, warn
 
-MAX_FPS = 480.0
-"""Highest graph frame rate ``graph build --fps`` accepts (memory grows with it)."""
+__all__ = ["register", "MAX_FPS", "MAX_WALK_SECONDS"]
+
 MAX_WALK_SECONDS = 3600.0
 """Longest ``graph walk --seconds`` (an hour)."""
 
@@ -27,8 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="library folder (default: DANCEGRAPH_LIBRARY, else the copy fetched "
                    "by `dancegraph fetch`)")
     p.add_argument("-o", "--output", required=True, help="output graph file (e.g. lib.graph)")
-    p.add_argument("--fps", type=float, default=30.0,
-                   help="graph frame rate, at most 480 (default 30)")
+    p.add_argument("--fps", type=float, default=BuildParams.fps,
+                   help=f"graph frame rate, at most {MAX_FPS:g} (default {BuildParams.fps:g})")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a build parameter (repeatable), e.g. --param max_out=6; names: "
+                   + ", ".join(n for n in BuildParams.names() if n not in ("fps", "weights")))
     p.add_argument("--skeleton", metavar="NAME",
                    help="reference skeleton every clip is retargeted onto (e.g. 05.asf or "
                    "a BVH file name; default: the skeleton with the most frames)")
@@ -68,21 +79,20 @@ def cmd_build(args: argparse.Namespace) -> int:
     """``dancegraph graph build [LIBRARY] -o lib.graph``."""
     import warnings
 
-    from .._util import check_writable
     from ..data import find_library
-    from ..errors import InputError
     from ..graph.build import build_graph
     from ..motion.library import load_library
 
     if not 0 < args.fps <= MAX_FPS:
         raise InputError(f"--fps must be a frame rate in (0, {MAX_FPS:g}], got {args.fps}")
+    params = BuildParams.from_strings(args.param, BuildParams(fps=args.fps))
     check_writable(args.output, args.force)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             lib = load_library(find_library(args.library), skeleton=args.skeleton,
                                progress=True)
-            graph = build_graph(lib, fps=args.fps, cache=not args.no_cache, progress=True)
+            graph = build_graph(lib, params=params, cache=not args.no_cache, progress=True)
         finally:   # the warnings (guessed rates, short clips) matter most when it fails
             for w in caught:
                 warn(str(w.message))
@@ -111,7 +121,6 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     """``dancegraph graph plot lib.graph -o graph.png``."""
-    from .._util import check_writable
     from ..graph.build import MotionGraph
     from ..render.plots import plot_graph
 
@@ -125,8 +134,6 @@ def cmd_walk(args: argparse.Namespace) -> int:
     """``dancegraph graph walk lib.graph --seconds 30 -o walk.bvh [--seed N]``."""
     import numpy as np
 
-    from .._util import check_writable
-    from ..errors import InputError
     from ..graph.build import MotionGraph
     from ..graph.walk import assemble, random_walk
     from ..motion.bvh import save_bvh

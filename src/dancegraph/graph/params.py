@@ -22,11 +22,10 @@ dancegraph.errors.InputError: build parameter min_seconds=3.0: must be <= max_se
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
-
-import numpy as np
 
 from .._params import Params
 
@@ -118,32 +117,29 @@ class BuildParams(Params):
         w = self.weights
         if w is None:
             return
+        pairs: list[tuple[str, Any]] | None = None
         if isinstance(w, Mapping):
             pairs = sorted((str(n), v) for n, v in w.items())
         elif isinstance(w, (list, tuple)) and w and all(
                 isinstance(x, (list, tuple)) and len(x) == 2 and isinstance(x[0], str)
                 for x in w):
             pairs = sorted((str(n), v) for n, v in w)
-        else:
-            pairs = None
-        values = [v for _, v in pairs] if pairs is not None else w
         try:
-            arr = np.asarray(values, dtype=np.float64)
+            values = [v for _, v in pairs] if pairs is not None else list(w)
+            floats = [float(v) for v in values if not isinstance(v, (str, bool))]
+            ok = len(floats) == len(values) > 0
         except (TypeError, ValueError):
-            arr = None
-        self.check("weights", arr is not None and arr.ndim == 1 and arr.size > 0,
-                   "None, one number per joint, or a {joint name: weight} mapping")
-        assert arr is not None
-        self.check("weights", bool(np.isfinite(arr).all() and (arr >= 0).all()
-                                   and arr.sum() > 0),
-                   "finite, non-negative and not all zero")
+            ok, floats = False, []
+        self.check("weights", ok, "None, one number per joint, or a {joint name: weight} "
+                   "mapping")
+        self.check("weights", all(math.isfinite(v) and v >= 0 for v in floats)
+                   and sum(floats) > 0, "finite, non-negative and not all zero")
         if pairs is not None:
             names = [n for n, _ in pairs]
             self.check("weights", len(set(names)) == len(names), "one weight per joint name")
-            norm: tuple[Any, ...] = tuple((n, float(v)) for n, v in zip(names, arr.tolist(),
-                                                                        strict=True))
+            norm: tuple[Any, ...] = tuple(zip(names, floats, strict=True))
         else:
-            norm = tuple(float(v) for v in arr.tolist())
+            norm = tuple(floats)
         object.__setattr__(self, "weights", norm)
 
     def as_dict(self) -> dict[str, Any]:
