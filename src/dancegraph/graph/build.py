@@ -81,10 +81,18 @@ def build_graph(library: Any, *, params: BuildParams | Mapping[str, Any] | None 
 
     Examples
     --------
-    >>> from dancegraph.motion.library import load_library     # doctest: +SKIP
-    >>> g = build_graph(load_library("shared/data/mocap/cmu"))   # doctest: +SKIP
-    >>> g.summary()["segments"]                                   # doctest: +SKIP
-    1876
+    >>> from dancegraph.examples import example_library
+    >>> g = build_graph(example_library(), cache=False, max_out=4)
+    >>> g.summary()["segments"], g.summary()["transitions"]
+    (151, 105)
+    >>> build_graph(example_library(), max_outs=4)
+    Traceback (most recent call last):
+        ...
+    dancegraph.errors.InputError: unknown build parameter 'max_outs' (did you mean 'max_out'?)
+
+    A library folder's graph: ``build_graph(load_library("shared/data/mocap/cmu"))``
+    (:func:`dancegraph.motion.library.load_library`), or
+    :func:`dancegraph.graph.store.load_graph` with the folder.
     """
     return build_cached(library, BuildParams.from_kwargs(params, **kwargs), cache=cache,
                         progress=progress)

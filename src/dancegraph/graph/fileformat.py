@@ -50,7 +50,12 @@ def write_graph(graph: MotionGraph, path: str | Path, *, force: bool = True) -> 
 
     Examples
     --------
-    >>> write_graph(graph, "lib.graph", force=True)   # doctest: +SKIP
+    >>> import os, tempfile
+    >>> from dancegraph.examples import example_graph
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> write_graph(example_graph(), os.path.join(tmp.name, "lib.graph")).suffix
+    '.graph'
+    >>> tmp.cleanup()
     """
     sk = graph.skeleton
     scalar_stats = {k: v for k, v in graph.stats.items() if not isinstance(v, np.ndarray)}
@@ -97,8 +102,14 @@ def read_graph(path: str | Path, cls: type[MotionGraph]) -> MotionGraph:
 
     Examples
     --------
-    >>> read_graph("lib.graph", MotionGraph).summary()["segments"]   # doctest: +SKIP
-    2654
+    >>> import os, tempfile
+    >>> from dancegraph.examples import example_graph
+    >>> from dancegraph.graph.model import MotionGraph
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = example_graph().save(os.path.join(tmp.name, "lib.graph"))
+    >>> read_graph(path, MotionGraph).summary()["segments"]
+    151
+    >>> tmp.cleanup()
     """
     p = Path(path)
     try:

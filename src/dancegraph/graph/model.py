@@ -112,7 +112,9 @@ class MotionGraph:
         Examples
         --------
         >>> from scipy.sparse.csgraph import connected_components
-        >>> n, labels = connected_components(graph.csgraph(), connection="strong")  # doctest: +SKIP
+        >>> from dancegraph.examples import example_graph
+        >>> connected_components(example_graph().csgraph(), connection="strong")[0]
+        1
         """
         return csgraph(self.adjacency, weights, reverse=reverse)
 
@@ -199,12 +201,30 @@ class MotionGraph:
 
         Examples
         --------
-        >>> graph.save("lib.graph", force=True)        # doctest: +SKIP
-        >>> MotionGraph.load("lib.graph").summary()     # doctest: +SKIP
+        >>> import os, tempfile
+        >>> from dancegraph.examples import example_graph
+        >>> tmp = tempfile.TemporaryDirectory()
+        >>> path = os.path.join(tmp.name, "lib.graph")
+        >>> example_graph().save(path).name
+        'lib.graph'
+        >>> g = MotionGraph.load(path)
+        >>> g.summary()["segments"] == example_graph().summary()["segments"]
+        True
+        >>> bool((g.edges.dst == example_graph().edges.dst).all())
+        True
+        >>> tmp.cleanup()
         """
         return fileformat.write_graph(self, path, force=force)
 
     @classmethod
     def load(cls, path: str | Path) -> MotionGraph:
-        """Read a graph written by :meth:`save` (InputError if it is not one)."""
+        """Read a graph written by :meth:`save` (InputError if it is not one).
+
+        Examples
+        --------
+        >>> MotionGraph.load("no/such.graph")
+        Traceback (most recent call last):
+            ...
+        dancegraph.errors.InputError: no/such.graph: no such file
+        """
         return fileformat.read_graph(path, cls)

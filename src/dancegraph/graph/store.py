@@ -214,7 +214,15 @@ def load_graph(library: str | os.PathLike[str] | None = None, *, fps: float | No
 
     Examples
     --------
-    >>> graph = load_graph("../shared/data/mocap/cmu")   # doctest: +SKIP
+    A saved graph file is read as it is (a folder: ``load_graph("shared/data/mocap/cmu")``):
+
+    >>> import os, tempfile
+    >>> from dancegraph.examples import example_graph
+    >>> tmp = tempfile.TemporaryDirectory()
+    >>> path = example_graph().save(os.path.join(tmp.name, "lib.graph"))
+    >>> load_graph(path).summary()["segments"]
+    151
+    >>> tmp.cleanup()
     """
     if library is not None and Path(library).is_file():
         return MotionGraph.load(library)

@@ -69,7 +69,11 @@ def random_walk(graph: MotionGraph, n_frames: int, rng: np.random.Generator, *,
 
     Examples
     --------
-    >>> path = random_walk(graph, 30 * 30, np.random.default_rng(0))   # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> path = random_walk(graph, 30 * 30, np.random.default_rng(0))
+    >>> sum(graph.segments[s].n_frames for s in path) >= 900
+    True
     """
     if not graph.segments:
         raise InputError("the motion graph has no segments")
@@ -114,7 +118,11 @@ def place(graph: MotionGraph, path: Sequence[int]) -> list[tuple[float, float, f
 
     Examples
     --------
-    >>> place(graph, random_walk(graph, 300, np.random.default_rng(0)))  # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> path = random_walk(graph, 300, np.random.default_rng(0))
+    >>> len(place(graph, path)) == len(path) and place(graph, path)[0] == (0.0, 0.0, 0.0)
+    True
     """
     out: list[tuple[float, float, float]] = []
     world = (0.0, 0.0, 0.0)
@@ -153,7 +161,11 @@ def assemble(graph: MotionGraph, path: Sequence[int], *, name: str = "walk") -> 
 
     Examples
     --------
-    >>> walk = assemble(graph, random_walk(graph, 900, np.random.default_rng(0)))  # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> walk = assemble(graph, random_walk(graph, 900, np.random.default_rng(0)))
+    >>> walk.n_frames >= 900, walk.fps
+    (True, 30.0)
     """
     if not path:
         raise InputError("empty path")
