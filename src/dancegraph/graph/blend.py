@@ -21,6 +21,12 @@ limb through the body in one frame although the joint positions matched).
 
 :func:`dancegraph.graph.build.build_graph` uses these on every candidate transition at
 once; :meth:`dancegraph.graph.model.MotionGraph.segment_motion` replays one blend.
+
+References
+----------
+.. [1] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002
+   (transitions, blending, local minima).
 """
 
 from __future__ import annotations

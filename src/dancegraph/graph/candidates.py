@@ -22,6 +22,15 @@ whose lead-in window begins less than ``min_gap`` frames from the end node's con
 distances, estimated from at most :data:`SAMPLE_PAIRS` evenly strided pairs of the whole
 matrix (each block draws its share from its global position, so the sample does not
 depend on the blocks).
+
+References
+----------
+.. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
+   construct 3D animations and visualizations", Digital Creativity 19(2), 2008
+   (eq. 3).
+.. [2] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002
+   (transition points below a threshold).
 """
 
 from __future__ import annotations

@@ -32,6 +32,15 @@ one of the second, so for ``N`` end windows and ``M`` start windows, flattened t
 ``n = k·J`` weighted points, ``a``, ``b`` and ``Σ w y y'`` are three matrix products
 of ``(N, n)`` by ``(n, M)`` arrays. :func:`distance_blocks` evaluates them in row blocks
 (float64), so memory is ``O(block · M + (N + M) · n)`` whatever the size of the library.
+
+References
+----------
+.. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
+   construct 3D animations and visualizations", Digital Creativity 19(2), 2008
+   (eq. 3, the node distance).
+.. [2] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002
+   (the closed form of the alignment).
 """
 
 from __future__ import annotations

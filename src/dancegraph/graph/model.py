@@ -13,8 +13,10 @@ behind :meth:`MotionGraph.save` / :meth:`MotionGraph.load`.
 
 References
 ----------
-Kovar, L., Gleicher, M., Pighin, F. (2002). Motion graphs. ACM Transactions on Graphics
-21(3), 473-482 (SIGGRAPH 2002).
+.. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
+   construct 3D animations and visualizations", Digital Creativity 19(2), 2008.
+.. [2] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002.
 """
 
 from __future__ import annotations

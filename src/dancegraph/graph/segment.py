@@ -14,6 +14,12 @@ excluded, root travel included). A segment is a **big action** when its energy i
 above ``energy_threshold``, the ``big_percentile``-th percentile (default 50: the median)
 of the energies of all the library's segments; otherwise it is a **tiny action**.
 Blended transitions are always tiny.
+
+References
+----------
+.. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
+   construct 3D animations and visualizations", Digital Creativity 19(2), 2008
+   (5.2: nodes at key poses; big and tiny actions).
 """
 
 from __future__ import annotations

@@ -14,11 +14,12 @@ Stages read no global state and draw no random numbers: their inputs are the cli
 
 References
 ----------
-Kovar, L., Gleicher, M., Pighin, F. (2002). Motion graphs. ACM Transactions on Graphics
-21(3), 473-482 (SIGGRAPH 2002).
-Tarjan, R. (1972). Depth-first search and linear graph algorithms. SIAM Journal on
-Computing 1(2), 146-160 (strongly connected components, as ``scipy.sparse.csgraph``
-computes them).
+.. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
+   construct 3D animations and visualizations", Digital Creativity 19(2), 2008.
+.. [2] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002.
+.. [3] R. Tarjan, "Depth-first search and linear graph algorithms", SIAM J. Computing
+   1(2), 1972 (strongly connected components, as ``scipy.sparse.csgraph`` finds them).
 """
 
 from __future__ import annotations

@@ -4,6 +4,12 @@ A path is a list of segment indices, each consecutive pair joined by an edge. Ea
 segment's frames are in its own coordinates (a clip's, or for a transition its source
 clip's); :func:`place` composes the edges' floor transforms ``T(θ, x0, z0)`` along the
 path so that every segment continues where the previous one ended.
+
+References
+----------
+.. [1] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002
+   (graph walks, the placement of each piece).
 """
 
 from __future__ import annotations
