@@ -8,6 +8,7 @@ from scipy.optimize import minimize_scalar
 
 from dancegraph.graph.distance import (
     align_pairs,
+    block_distance,
     distance_blocks,
     node_windows,
     pairwise_distances,
@@ -158,3 +159,17 @@ def test_bad_weights_refused():
         prepare_windows(rng.normal(size=(2, 3, 4, 3)), np.array([1.0, -1.0, 1.0, 1.0]))
     with pytest.raises(ValueError):
         prepare_windows(rng.normal(size=(2, 3, 4, 3)), np.ones(5))
+
+
+def test_block_distance_is_rows_of_the_matrix():
+    rng = np.random.default_rng(3)
+    a = prepare_windows(rng.normal(size=(9, 3, 4, 3)))
+    b = prepare_windows(rng.normal(size=(7, 3, 4, 3)))
+    full = pairwise_distances(a, b)
+    for rows in (slice(0, 9), slice(2, 5), slice(8, 9)):
+        # (a one-row block may round differently: BLAS takes another kernel for it)
+        np.testing.assert_allclose(block_distance(a, b, rows), full[rows], rtol=1e-12,
+                                   atol=1e-14)
+    other = prepare_windows(rng.normal(size=(7, 3, 4, 3)), np.arange(1.0, 5.0))
+    with pytest.raises(ValueError, match="same weights"):
+        block_distance(a, other, slice(0, 2))

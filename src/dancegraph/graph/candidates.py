@@ -10,7 +10,9 @@ A map::
 
 Each block is a pure function of the windows and the node table, so the blocks can run
 in any order or place (one after the other here; on Dask workers in a distributed build)
-and give the same arrays. A block covers the end nodes of consecutive clips, at most
+and give the same arrays. The blocks themselves are part of the recipe: BLAS may round a
+row of a matrix product differently in a block of another shape (a one-row block takes
+another kernel), so a build computes the same blocks wherever it runs them. A block covers the end nodes of consecutive clips, at most
 ``block`` of them (a clip with more end nodes than that is split), against every start
 node of the library.
 
