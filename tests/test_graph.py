@@ -422,6 +422,7 @@ def test_csr_adjacency_is_the_edges(graph: MotionGraph):
         graph.edge(0, 0)
     # the csgraph form: one strongly connected component; reverse is the transpose
     assert connected_components(graph.csgraph(), connection="strong")[0] == 1
+    assert graph.build_params == BuildParams(threshold_percentile=10.0)
     dense = graph.csgraph().toarray()
     np.testing.assert_array_equal(graph.csgraph(reverse=True).toarray(), dense.T)
     w = np.arange(len(graph.edges), dtype=float) + 1

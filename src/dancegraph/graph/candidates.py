@@ -12,9 +12,9 @@ Each block is a pure function of the windows and the node table, so the blocks c
 in any order or place (one after the other here; on Dask workers in a distributed build)
 and give the same arrays. The blocks themselves are part of the recipe: BLAS may round a
 row of a matrix product differently in a block of another shape (a one-row block takes
-another kernel), so a build computes the same blocks wherever it runs them. A block covers the end nodes of consecutive clips, at most
-``block`` of them (a clip with more end nodes than that is split), against every start
-node of the library.
+another kernel), so a build computes the same blocks wherever it runs them. A block
+covers the end nodes of consecutive clips, at most ``block`` of them (a clip with more
+end nodes than that is split), against every start node of the library.
 
 Which pairs are candidates: for each end node, its ``max_out`` nearest start nodes by
 ``(distance, index)``, excluding its natural successor and start nodes of the same clip

@@ -34,6 +34,7 @@ from ..motion.skeleton import Motion, Skeleton
 from . import fileformat
 from .blend import _blend
 from .elements import Blends, Edges, Segment, adjacency, csgraph
+from .params import BuildParams
 
 __all__ = ["Segment", "Edges", "Blends", "MotionGraph"]
 
@@ -76,6 +77,11 @@ class MotionGraph:
                                               len(self.segments))
 
     # -- structure ---------------------------------------------------------------------
+    @property
+    def build_params(self) -> BuildParams:
+        """The :class:`BuildParams` the graph was built with (from ``params``)."""
+        return BuildParams.from_graph(self.params)
+
     @property
     def blend_frames(self) -> int:
         """``k``: frames of a blended transition."""
