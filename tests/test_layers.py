@@ -79,7 +79,6 @@ FUNCTION_LEVEL_ALLOWED_FOR_NOW: set[str] = {
     "dancegraph/audio/tsm.py",       # audio
     "dancegraph/pipeline.py",        # audio
     "dancegraph/data.py",            # firstfive
-    "dancegraph/graph/model.py",     # graph (model <-> store)
     "dancegraph/motion/bvh.py",      # library
     "dancegraph/motion/library.py",  # library
     "dancegraph/web/app.py",         # web
