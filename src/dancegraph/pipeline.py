@@ -29,6 +29,8 @@ from .graph.store import load_graph
 __all__ = [
     "run_dance",
     "run_demo",
+    "run_plan",
+    "run_edit",
     "demo_song",
     "demo_song_beats",
     "load_graph",
@@ -320,8 +322,10 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     """
     from .audio.beats import onset_envelope
     from .audio.io import load_audio, save_audio
+    from .data import sha256_file
     from .motion.bvh import save_bvh
-    from .synth.search import choreograph
+    from .synth.choreography import save_plan
+    from .synth.edit import make_plan
 
     def step(f: float, msg: str) -> None:
         if on_progress is not None:
@@ -333,7 +337,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     report_path = out / "report.json"
     edited_path = out / f"{audio_path.stem}-edited.wav"
     video_path = out / "dance.mp4"
-    targets = [bvh_path, report_path] + ([edited_path] if edits else []) + (
+    plan_path = out / "plan.json"
+    targets = [bvh_path, report_path, plan_path] + ([edited_path] if edits else []) + (
         [video_path] if video else [])
     for t in targets:
         check_writable(t, force)
@@ -368,15 +373,21 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     if graph is None:
         graph = load_graph(library, fps=fps)
     step(0.5, "choreographing")
-    dance = choreograph(beats, graph, rng=np.random.default_rng(int(seed)), duration=duration,
-                        fps=fps, music=name, envelope=envelope, **params)
+    song = {"path": str(Path(music_path).resolve()), "sha256": sha256_file(music_path),
+            "duration": duration}
+    plan, dance = make_plan(beats, graph, seed=int(seed), duration=duration, fps=fps,
+                            music=name, envelope=envelope, song=song,
+                            beats_source=str(getattr(beats, "method", "")),
+                            tempo_edits=tuple(edits), **params)
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
     save_bvh(dance.motion, bvh_path, force=force)
     atomic_write_text(report_path, json.dumps(dance.report, indent=1, allow_nan=False) + "\n",
                       force=force)
+    save_plan(plan, graph, plan_path, force=force)
     result: dict[str, Any] = {"out_dir": out, "bvh": bvh_path, "report_json": report_path,
-                              "report": dance.report, "path": list(dance.path)}
+                              "plan_json": plan_path, "report": dance.report,
+                              "path": list(dance.path)}
     if edits:
         result["audio"] = edited_path
     if video:
@@ -445,3 +456,163 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
     if skipped:
         result["video_skipped"] = skipped
     return result
+
+
+# --------------------------------------------------------------------------- plans
+
+
+def _write_plan_outputs(real, graph, out: Path, *, force: bool, video: bool,
+                        music_path: Path, step) -> dict[str, Any]:
+    """dance.bvh, report.json and plan.json of a realised plan (+ dance.mp4)."""
+    from .motion.bvh import save_bvh
+    from .synth.choreography import plan_report, save_plan
+
+    report = plan_report(real, graph)
+    out.mkdir(parents=True, exist_ok=True)
+    save_bvh(real.motion, out / "dance.bvh", force=force)
+    atomic_write_text(out / "report.json", json.dumps(report, indent=1, allow_nan=False) + "\n",
+                      force=force)
+    save_plan(real.plan, graph, out / "plan.json", force=force)
+    result: dict[str, Any] = {"out_dir": out, "bvh": out / "dance.bvh",
+                              "report_json": out / "report.json", "plan_json": out / "plan.json",
+                              "report": report, "plan": real.plan}
+    if video:
+        from .render.video import render
+
+        step(0.85, "rendering the video")
+        render(real.motion, music_path, out / "dance.mp4", beats=np.asarray(real.plan.beats),
+               fps=real.plan.fps, force=force)
+        result["video"] = out / "dance.mp4"
+    return result
+
+
+def run_plan(plan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
+             library: str | os.PathLike | None = None, graph: Any = None, video: bool = False,
+             force: bool = False, on_progress: Progress = None) -> dict[str, Any]:
+    """Realise a ``plan.json`` without searching: ``dance --plan PLAN -o OUT``.
+
+    The song comes from the plan (a changed song file is an InputError); the graph
+    must be the plan's (another is refused). Writes ``dance.bvh``, ``report.json`` and
+    ``plan.json`` (with its anchors filled in) to ``out_dir``; a plan ``dance`` wrote
+    gives the same ``dance.bvh`` bytes.
+
+    Returns
+    -------
+    dict
+        As :func:`run_dance` (plus ``plan``).
+    """
+    from .synth.choreography import check_song, load_plan, realise_plan
+
+    def step(f: float, msg: str) -> None:
+        if on_progress is not None:
+            on_progress(float(f), msg)
+
+    out = Path(out_dir)
+    for name in ("dance.bvh", "report.json", "plan.json") + (("dance.mp4",) if video else ()):
+        check_writable(out / name, force)
+    if graph is None:
+        graph = load_graph(library, fps=load_plan(plan_path).fps)
+    plan = load_plan(plan_path, graph)
+    music = check_song(plan)
+    step(0.3, "playing the plan")
+    real = realise_plan(plan, graph)
+    result = _write_plan_outputs(real, graph, out, force=force, video=video, music_path=music,
+                                 step=step)
+    step(1.0, "done")
+    return result
+
+
+def run_edit(plan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
+             library: str | os.PathLike | None = None, graph: Any = None,
+             regenerate: Sequence[tuple[float, float]] = (), pin: Sequence[int] = (),
+             unpin: Sequence[int] = (), replace: Sequence[tuple[int, int]] = (),
+             style: str | None = None, seed: int | None = None,
+             beats_file: str | os.PathLike | None = None, edits: Sequence[str] = (),
+             video: bool = False, force: bool = False,
+             on_progress: Progress = None) -> dict[str, Any]:
+    """Edit a plan and write the new plan, dance and report: ``dancegraph edit``.
+
+    Order: the new beats or tempo edits (retime), then pin/unpin (indices of the input
+    plan), then each regenerate (seconds of the resulting song), then each replace.
+    Nothing is written unless every edit succeeds.
+
+    Raises
+    ------
+    InputError, SearchError
+        A bad argument, or an edit that cannot be satisfied (the message names the two
+        segments of the join); nothing is written.
+    """
+    from .audio.io import load_audio, save_audio
+    from .synth import edit as ed
+    from .synth.choreography import check_song, load_plan, realise_plan
+
+    def step(f: float, msg: str) -> None:
+        if on_progress is not None:
+            on_progress(float(f), msg)
+
+    out = Path(out_dir)
+    names = ["dance.bvh", "report.json", "plan.json"] + (["dance.mp4"] if video else [])
+    if beats_file is not None and edits:
+        raise InputError("give --beats or --edit, not both")
+    if graph is None:
+        graph = load_graph(library, fps=load_plan(plan_path).fps)
+    plan = load_plan(plan_path, graph)
+    music = check_song(plan)
+    edited = None
+    if edits:
+        edited = out / f"{music.stem}-edited.wav"
+        names.append(edited.name)
+    for name in names:
+        check_writable(out / name, force)
+    new_seed = int(plan.seed + 1 if seed is None else seed)
+    step(0.1, "editing the plan")
+    if beats_file is not None:
+        from .audio.beats import read_beats_file
+
+        times = read_beats_file(beats_file)
+        plan = ed.retime(plan, times, graph=graph, seed=new_seed)
+    elif edits:
+        from .audio.tsm import edit_tempo
+
+        samples, sr = load_audio(music)
+        samples, tmap = edit_tempo(samples, sr, list(edits))
+        times = np.atleast_1d(np.asarray(tmap.to_edited(np.asarray(plan.beats)), dtype=np.float64))
+        down = np.atleast_1d(np.asarray(tmap.to_edited(np.asarray(plan.downbeats)))) \
+            if plan.downbeats else np.zeros(0)
+        edited_samples = (samples, sr)
+        plan = ed.retime(plan, times, graph=graph, seed=new_seed, downbeats=down,
+                         duration=len(samples) / float(sr),
+                         song={"path": str(edited.resolve()), "sha256": "", "duration": 0.0},
+                         tempo_edits=tuple(plan.tempo_edits) + tuple(edits))
+    if pin:
+        plan = ed.pin(plan, *pin)
+    if unpin:
+        plan = ed.unpin(plan, *unpin)
+    for k, (t0, t1) in enumerate(regenerate):
+        plan = ed.regenerate(plan, float(t0), float(t1), seed=new_seed + k, graph=graph,
+                             style=style)
+    for i, seg in replace:
+        plan = ed.replace(plan, int(i), int(seg), graph=graph)
+    step(0.5, "playing the plan")
+    real = realise_plan(plan, graph)
+    out.mkdir(parents=True, exist_ok=True)
+    if edited is not None:
+        save_audio(edited, *edited_samples, force=force)
+        from .data import sha256_file
+
+        song = dict(real.plan.song, sha256=sha256_file(edited))
+        real = dataclasses_replace(real, plan=real.plan.replace(song=song))
+        music = edited
+    result = _write_plan_outputs(real, graph, out, force=force, video=video, music_path=music,
+                                 step=step)
+    if edited is not None:
+        result["audio"] = edited
+    step(1.0, "done")
+    return result
+
+
+def dataclasses_replace(obj: Any, **changes: Any) -> Any:
+    """``dataclasses.replace`` (a mutable dataclass copied with ``changes``)."""
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)

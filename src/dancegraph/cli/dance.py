@@ -6,6 +6,7 @@ import argparse
 import sys
 from typing import Any
 
+from ..errors import InputError
 from ..limits import BPM_RANGE, describe
 from ..synth.params import SearchParams
 from ._common import add_force
@@ -41,7 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Find the beats of AUDIO, search the motion graph for segments that "
         "fill the beats, warp them onto the beats, lock the feet, and write "
         "OUTDIR/dance.bvh and OUTDIR/report.json.")
-    p.add_argument("audio", help="the song (wav, flac, ogg, mp3)")
+    p.add_argument("audio", nargs="?", help="the song (wav, flac, ogg, mp3)")
+    p.add_argument("--plan", metavar="PLAN.json",
+                   help="play this plan (written by dance or edit) without searching; the "
+                   "song comes from the plan")
     p.add_argument("--library", metavar="DIR|GRAPH",
                    help="library folder or graph file (default: DANCEGRAPH_LIBRARY or the "
                    "fetched library)")
@@ -113,7 +117,8 @@ def summary(result: dict[str, Any]) -> str:
         f"foot skating {_fmt(m['foot_skate'], '.3f')} m/s (before locking "
         f"{_fmt(m['foot_skate_before'], '.3f')})",
     ]
-    for key, label in (("bvh", "dance"), ("report_json", "report"), ("audio", "edited song"),
+    for key, label in (("bvh", "dance"), ("report_json", "report"), ("plan_json", "plan"),
+                       ("audio", "edited song"),
                        ("video", "video")):
         if key in result:
             lines.append(f"wrote {label}: {result[key]}")
@@ -123,6 +128,16 @@ def summary(result: dict[str, Any]) -> str:
 def cmd_dance(args: argparse.Namespace) -> int:
     """``dancegraph dance AUDIO -o OUTDIR``."""
     params = search_params(args)
+    if args.plan is not None:
+        from ..pipeline import run_plan
+
+        if args.audio is not None:
+            raise InputError("give AUDIO or --plan, not both (the plan names its song)")
+        print(summary(run_plan(args.plan, args.output, library=args.library, video=args.video,
+                               force=args.force)))
+        return 0
+    if args.audio is None:
+        raise InputError("give the song AUDIO (or --plan PLAN.json)")
     from ..pipeline import run_dance
 
     result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,

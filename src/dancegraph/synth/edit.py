@@ -62,7 +62,7 @@ __all__ = ["make_plan", "regenerate", "pin", "unpin", "candidates", "replace", "
 def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps: float = 30.0,
               music: str = "", envelope=None, song: dict | None = None, beats_source: str = "",
               tempo_edits: Sequence[str] = (), params=None, lock_feet: bool = True,
-              baseline: bool = True):
+              baseline: bool = True, **overrides):
     """Choreograph a dance and return ``(plan, dance)``.
 
     The arguments are those of :func:`~dancegraph.synth.search.choreograph` (with the
@@ -75,7 +75,7 @@ def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps
     >>> len(plan.entries) == len(dance.report["segments"])
     True
     """
-    p = SearchParams.from_kwargs(params)
+    p = SearchParams.from_kwargs(params, **overrides)
     times, strength, dur = _song_beats(beats, duration)
     downbeats = np.asarray(getattr(beats, "downbeats", ()), dtype=np.float64)
     sets = _beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
@@ -330,7 +330,7 @@ def _seg_of(e: Entry) -> int:
 
 def _search_run(graph, plan: Choreography, sets: list[BeatSet], first_set: int,
                 prev: Entry | None, nxt: Entry | None, *, seed: int, style: str | None,
-                lead: bool, settle: bool) -> list[Entry]:
+                lead: bool, settle: bool, avoid: tuple[int, ...] = ()) -> list[list[Entry]]:
     """Chains for consecutive sets ``first_set ..``, from ``prev`` and into ``nxt``."""
     p = plan.search_params
     tab = _style_tables(graph_tables(graph), graph, style)
@@ -339,11 +339,13 @@ def _search_run(graph, plan: Choreography, sets: list[BeatSet], first_set: int,
     times = np.asarray(plan.beats, dtype=np.float64)
     start_last = -1 if prev is None else (prev.blend.target if prev.blend is not None
                                           else prev.segment)
+    # The segments the range played count as recently used: a re-roll dances anew.
+    recent = (tuple(avoid),) if avoid else ()
     if prev is not None and prev.blend is not None:
-        beams = [Beam(0.0, -1, None, ())]
+        beams = [Beam(0.0, -1, None, recent)]
         starts = [(prev.blend.target, -1)]
     else:
-        beams = [Beam(0.0, start_last, None, ())]
+        beams = [Beam(0.0, start_last, None, recent)]
         starts = tab.all_starts if start_last < 0 else None
     target = None if nxt is None else (nxt.blend.source if nxt.blend is not None else nxt.segment)
     for k, s in enumerate(sets):
@@ -429,6 +431,14 @@ def _search_run(graph, plan: Choreography, sets: list[BeatSet], first_set: int,
     return [o[1] for o in options]
 
 
+def _overlap(option: list[Entry], old: tuple[int, ...]) -> int:
+    """How many of an option's regular segments the range played before (rounded to
+    halves of the range, so that a small placement offset can still win)."""
+    olds = set(old)
+    n = sum(1 for e in option if e.segment in olds)
+    return int(2 * n / max(1, len(option)))
+
+
 def _joins(graph, tab: GraphTables, a: int, b: int) -> bool:
     return (a, b) in tab.edge_of
 
@@ -512,6 +522,18 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
     for r, run in enumerate(runs):
         lo = min(i for i, e in enumerate(plan.entries) if e.set == run[0])
         hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
+        # A kept part cannot start with a blended transition (only its source leads into
+        # it): the set it opens is searched again too.
+        while hi < len(plan.entries) and plan.entries[hi].set >= 0 and (
+                plan.entries[hi].blend is not None
+                or graph.segments[plan.entries[hi].segment].transition):
+            if plan.entries[hi].pinned:
+                raise SearchError(
+                    f"cannot regenerate up to the pinned {_describe(graph, _seg_of(plan.entries[hi]))}"
+                    f" at {hi}: it is a blended transition, joined only from "
+                    f"{_describe(graph, _seg_of(plan.entries[hi - 1]))}; unpin it")
+            run = run + [plan.entries[hi].set]
+            hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
         lead = lo > 0 and all(e.set < 0 for e in plan.entries[:lo]) and run[0] == 0
         if lead:
             lo = 0
@@ -520,12 +542,15 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
             hi = len(plan.entries)
         prev = plan.entries[lo - 1] if lo > 0 else None
         nxt = plan.entries[hi] if hi < len(plan.entries) else None
+        old = tuple(e.segment for e in plan.entries[lo:hi])
         options = _search_run(graph, plan, [all_sets[i] for i in run], run[0], prev, nxt,
                               seed=int(seed) * 1000003 + r, style=style, lead=lead or lo == 0,
-                              settle=settle)
+                              settle=settle, avoid=old)
         if style is not None:
             options = [[dataclasses.replace(e, style=style) for e in o] for o in options]
-        best = min(options, key=lambda o: _drift_size(plan, graph, lo, hi, o))
+        fresh = [o for o in options if tuple(e.segment for e in o) != old]
+        best = min(fresh or options, key=lambda o: (_overlap(o, old),
+                                                    _drift_size(plan, graph, lo, hi, o)))
         plan = _splice(plan, graph, lo, hi, best)
     return plan
 
