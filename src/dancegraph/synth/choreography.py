@@ -337,7 +337,8 @@ def path_places(graph, path: list[int]) -> list[tuple[float, float, float]]:
 
 def plan_from_dance(dance, graph, *, beats, sets: list[BeatSet], seed: int, params: SearchParams,
                     fps: float, duration: float, song: dict, beats_source: str = "",
-                    tempo_edits: tuple[str, ...] = (), music: str = "") -> Choreography:
+                    tempo_edits: tuple[str, ...] = (), music: str = "",
+                    times: np.ndarray | None = None) -> Choreography:
     """The plan of a dance :func:`~dancegraph.synth.search.choreograph` made.
 
     Parameters
@@ -356,6 +357,9 @@ def plan_from_dance(dance, graph, *, beats, sets: list[BeatSet], seed: int, para
         ``path``, ``sha256``, ``duration``.
     beats_source, tempo_edits, music
         As recorded in the plan.
+    times : ndarray, optional
+        The beat times danced to, unrounded (default: the report's, rounded to 1 µs;
+        give them to play the plan exactly as the dance).
 
     Returns
     -------
@@ -376,7 +380,8 @@ def plan_from_dance(dance, graph, *, beats, sets: list[BeatSet], seed: int, para
                              t_start=float(row["t_start"]), t_end=float(row["t_end"]),
                              sigma=float(row["sigma"])))
         origin += int(graph.segments[seg].n_frames)
-    times = np.asarray(dance.report["beats"], dtype=np.float64)
+    if times is None:
+        times = np.asarray(dance.report["beats"], dtype=np.float64)
     return Choreography(
         song=dict(song), beats=tuple(float(t) for t in times), beats_source=beats_source,
         downbeats=tuple(float(t) for t in getattr(beats, "downbeats", ()) if 0 <= t <= duration),

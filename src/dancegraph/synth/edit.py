@@ -86,7 +86,7 @@ def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps
     song["duration"] = float(dur)
     plan = plan_from_dance(dance, graph, beats=beats, sets=sets, seed=int(seed), params=p,
                            fps=fps, duration=dur, song=song, beats_source=beats_source,
-                           tempo_edits=tuple(tempo_edits), music=music)
+                           tempo_edits=tuple(tempo_edits), music=music, times=times)
     return plan, dance
 
 
@@ -159,6 +159,11 @@ def _style_tables(tab: GraphTables, graph, style: str | None) -> GraphTables:
 
 
 # --------------------------------------------------------------------------- fresh blends
+
+#: A candidate's fresh blend may be this many times the graph's transition threshold
+#: (the graph keeps at most ``max_out`` blends per node, so the best joins below the
+#: threshold are mostly edges already).
+FRESH_SLACK = 2.0
 
 
 def fresh_blend(graph, source: int, target: int, *, slack: float = 1.0
@@ -529,7 +534,8 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
                 or graph.segments[plan.entries[hi].segment].transition):
             if plan.entries[hi].pinned:
                 raise SearchError(
-                    f"cannot regenerate up to the pinned {_describe(graph, _seg_of(plan.entries[hi]))}"
+                    f"cannot regenerate up to the pinned "
+                    f"{_describe(graph, _seg_of(plan.entries[hi]))}"
                     f" at {hi}: it is a blended transition, joined only from "
                     f"{_describe(graph, _seg_of(plan.entries[hi - 1]))}; unpin it")
             run = run + [plan.entries[hi].set]
@@ -542,10 +548,45 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
             hi = len(plan.entries)
         prev = plan.entries[lo - 1] if lo > 0 else None
         nxt = plan.entries[hi] if hi < len(plan.entries) else None
-        old = tuple(e.segment for e in plan.entries[lo:hi])
-        options = _search_run(graph, plan, [all_sets[i] for i in run], run[0], prev, nxt,
-                              seed=int(seed) * 1000003 + r, style=style, lead=lead or lo == 0,
-                              settle=settle, avoid=old)
+        pinned_sets = {e.set for e in plan.entries if e.pinned}
+        for attempt in range(5):
+            old = tuple(e.segment for e in plan.entries[lo:hi])
+            try:
+                options = _search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
+                                      nxt, seed=int(seed) * 1000003 + r + 7919 * attempt,
+                                      style=style, lead=lead or lo == 0, settle=settle,
+                                      avoid=old)
+                break
+            except SearchError:
+                # No chain reaches a predecessor of the next kept segment: take the set
+                # after it too (while it is not pinned), then try again.
+                if attempt == 4:
+                    raise
+                nxt_set, before = run[-1] + 1, run[0] - 1
+                grow_fwd = nxt_set < len(plan.sets) and nxt_set not in pinned_sets
+                grow_back = before >= 0 and before not in pinned_sets
+                if not (grow_fwd or grow_back):
+                    raise
+                if grow_back:
+                    run = [before] + run
+                    lo = 0 if before == 0 else min(
+                        i for i, e in enumerate(plan.entries) if e.set == before)
+                    prev = plan.entries[lo - 1] if lo > 0 else None
+                    lead = lo == 0
+                if not grow_fwd:
+                    continue
+                run = run + [nxt_set]
+                settle = run[-1] == len(plan.sets) - 1
+                hi = len(plan.entries) if settle else max(
+                    i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
+                while hi < len(plan.entries) and plan.entries[hi].set >= 0 and (
+                        plan.entries[hi].blend is not None
+                        or graph.segments[plan.entries[hi].segment].transition):
+                    if plan.entries[hi].set in pinned_sets:
+                        raise
+                    run = run + [plan.entries[hi].set]
+                    hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
+                nxt = plan.entries[hi] if hi < len(plan.entries) else None
         if style is not None:
             options = [[dataclasses.replace(e, style=style) for e in o] for o in options]
         fresh = [o for o in options if tuple(e.segment for e in o) != old]
@@ -606,7 +647,7 @@ def candidates(plan: Choreography, i: int, *, graph) -> list[dict]:
             if d != nxt.blend.source:
                 continue
         elif target is not None and (d, target) not in tab.edge_of:
-            fb = fresh_blend(graph, d, target)
+            fb = fresh_blend(graph, d, target, slack=FRESH_SLACK)
             if fb is None:
                 continue
             join, blend, extra = "fresh blend", fb[0], fb[0].k
@@ -704,18 +745,24 @@ def retime(plan: Choreography, beats: np.ndarray, *, graph, seed: int | None = N
     mapped[0], mapped[-1] = 0, len(new_t) - 1
     new_sets: list[tuple[int, int, float]] = []
     origin_of: list[list[int]] = []          # new set -> old sets
+    pending: list[int] = []
     for k in range(len(plan.sets)):
         a, b = mapped[k], mapped[k + 1]
         if new_sets and a < new_sets[-1][1]:
             a = new_sets[-1][1]
-        if b <= a:                           # collapsed: merge into the previous set
+        if b <= a:                           # collapsed: merge into a neighbour set
             if new_sets:
                 pa, _pb, pz = new_sets[-1]
                 new_sets[-1] = (pa, max(_pb, b, a), pz)
                 origin_of[-1].append(k)
+            else:
+                pending.append(k)
             continue
         new_sets.append((a, b, plan.sets[k][2]))
-        origin_of.append([k])
+        origin_of.append(pending + [k])
+        pending = []
+    if not new_sets:
+        raise InputError("retime: the new beats leave no beat set")
     if new_sets[-1][1] != len(new_t) - 1:
         a, _b, z = new_sets[-1]
         new_sets[-1] = (a, len(new_t) - 1, z)
