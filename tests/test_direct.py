@@ -183,7 +183,8 @@ def test_incremental_realisation_is_the_same_bytes_as_from_scratch():
 def test_pins_survive_regenerates():
     graph, plan, dance, real = _shared()
     inside = [i for i, e in enumerate(real.plan.entries)
-              if e.set >= 0 and 16.0 < e.t_start < 20.0 and not graph.segments[e.segment].transition]
+              if e.set >= 0 and 16.0 < e.t_start < 20.0
+              and not graph.segments[e.segment].transition]
     k = inside[0]
     pinned = pin(real.plan, k)
     kept_set = pinned.entries[k].set
