@@ -15,7 +15,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..audio.beats import Beats
     from ..graph.build import MotionGraph
 
-__all__ = ["plot_graph", "plot_beats"]
+__all__ = ["plot_graph", "plot_beats", "plot_structure"]
 
 
 def _pyplot():
@@ -219,3 +219,74 @@ def _save(fig, path: Path, *, force: bool, dpi: int) -> None:
     fig.tight_layout()
     with atomic_path(path, force=force) as tmp:
         fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")
+
+
+def plot_structure(samples: np.ndarray, sr: int, structure, path: str | os.PathLike[str], *,
+                   title: str | None = None, force: bool = False,
+                   size: tuple[float, float] = (12.0, 8.0), dpi: int = 110) -> Path:
+    """Waveform with beats, downbeats and section bands; the bars' self-similarity matrix.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Audio ``[N]`` or ``[N, C]``.
+    sr : int
+        Sample rate (Hz).
+    structure : Structure
+        :func:`dancegraph.audio.structure.analyze_structure`'s result.
+    path : path-like
+        Output image.
+    title : str, optional
+    force : bool
+        Overwrite an existing file.
+    size, dpi
+        Figure size (inches) and resolution.
+
+    Returns
+    -------
+    Path
+    """
+    y = np.asarray(samples, dtype=np.float32)
+    if y.ndim == 2:
+        y = y.mean(axis=1)
+    p = Path(path)
+    plt = _pyplot()
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=size,
+                                   gridspec_kw={"height_ratios": [1, 2.2]})
+    try:
+        step = max(1, len(y) // 20000)
+        n = (len(y) // step) * step
+        if n:
+            blocks = y[:n].reshape(-1, step)
+            tb = np.arange(len(blocks)) * step / float(sr)
+            ax1.fill_between(tb, blocks.min(axis=1), blocks.max(axis=1), color="0.55", lw=0)
+        colours = plt.get_cmap("tab10")
+        labels = sorted({s.label for s in structure.sections})
+        for s in structure.sections:
+            c = colours(labels.index(s.label) % 10)
+            ax1.axvspan(s.start, s.end, color=c, alpha=0.25, lw=0)
+            ax1.text(s.start, 0.95, f" {s.label}", transform=ax1.get_xaxis_transform(),
+                     va="top", fontsize=11, weight="bold")
+        for x in structure.beats:
+            ax1.axvline(x, color="tab:red", lw=0.4, alpha=0.6)
+        for x in structure.downbeats:
+            ax1.axvline(x, color="darkred", lw=1.4, alpha=0.9)
+        for a, _ in structure.phrases:
+            ax1.axvline(a, color="k", lw=1.0, ls="--", alpha=0.7)
+        ax1.set_xlim(0, max(len(y) / float(sr), structure.end, 1e-3))
+        ax1.set_xlabel("time (s)  (red: beats, dark red: downbeats, dashed: phrases)")
+        ax1.set_title(title or f"{structure.bpm:.1f} bpm, {structure.meter} beats per bar, "
+                      f"{len(structure.sections)} sections "
+                      f"({' '.join(s.label for s in structure.sections)})")
+        edges = np.append(structure.bars, structure.end)
+        ax2.pcolormesh(edges, edges, structure.ssm, cmap="magma", shading="flat")
+        for s in structure.sections[1:]:
+            ax2.axvline(s.start, color="cyan", lw=1.0)
+            ax2.axhline(s.start, color="cyan", lw=1.0)
+        ax2.set_aspect("equal")
+        ax2.invert_yaxis()
+        ax2.set_xlabel("time (s): bar by bar self-similarity (section boundaries in cyan)")
+        _save(fig, p, force=force, dpi=dpi)
+    finally:
+        plt.close(fig)
+    return p

@@ -1,0 +1,527 @@
+"""Music structure: bars, phrases and labelled sections, from beats and the audio.
+
+Map of the module:
+
+- :func:`bar_grid` — bars from the downbeats (or every ``meter`` beats);
+- :func:`bar_features` — beat-synchronous chroma and timbre (cepstral coefficients of the
+  log-frequency spectrum), gathered per bar beat by beat, z-scored; per-bar loudness and
+  onset density (the music's energy);
+- :func:`self_similarity` — the bars' cosine self-similarity matrix, over a two-bar
+  time-delay embedding, chroma and timbre averaged;
+- :func:`novelty` — Foote's checkerboard-kernel novelty along its diagonal;
+- :func:`section_boundaries` — novelty peaks at least ``min_section_bars`` apart, nudged onto
+  the four-bar grid of the section they end;
+- :func:`label_sections` — A, B, A, C …: a section takes the label of the most similar
+  earlier one (mean similarity along the aligned diagonal, best of small lags) when that
+  similarity stands out from the song's own similarity distribution;
+- :func:`phrase_grid` — phrases of 4 (or 8) bars, restarting at every section boundary;
+- :func:`analyze_structure` — all of it: ``Structure``.
+
+Everything runs at bar level on numpy and scipy (a 3-minute song has ~90 bars), so the
+analysis costs far less than decoding and beat tracking.
+
+References
+----------
+Foote, J. (2000). Automatic audio segmentation using a measure of audio novelty. ICME.
+Serrà, J., Müller, M., Grosche, P., Arcos, J. L. (2012). Unsupervised detection of music
+boundaries by time series structure features. AAAI.
+McFee, B., Ellis, D. P. W. (2014). Analyzing song structure with spectral clustering.
+ISMIR.
+"""
+
+from __future__ import annotations
+
+import string
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.fft import dct
+from scipy.signal import find_peaks
+
+from ..errors import InputError
+from .onset import chromagram, log_spectrogram, onset_envelope
+
+__all__ = ["Section", "Structure", "analyze_structure", "bar_grid", "bar_features",
+           "self_similarity", "novelty", "section_boundaries", "label_sections",
+           "phrase_grid", "MIN_BARS"]
+
+#: Songs with fewer bars get one section and a note.
+MIN_BARS = 8
+
+
+@dataclass(frozen=True)
+class Section:
+    """One section of a song: ``[start, end)`` seconds and its label (``"A"``, ``"B"``…)."""
+
+    start: float
+    end: float
+    label: str
+
+
+@dataclass(frozen=True, eq=False)
+class Structure:
+    """The structure of a song.
+
+    Attributes
+    ----------
+    bpm : float
+        The beats' tempo.
+    meter : int
+        Beats per bar.
+    beats, downbeats : ndarray
+        Beat and downbeat times (s).
+    bars : ndarray
+        Bar start times (s); bar ``i`` ends where bar ``i + 1`` starts, the last at
+        ``end``.
+    end : float
+        End of the last bar (s).
+    phrases : list of (float, float)
+        Phrase spans (s).
+    sections : list of Section
+    phrase_bars : int
+        Bars per phrase.
+    bar_energy : ndarray
+        Music intensity per bar (z-scored loudness plus z-scored onset density).
+    ssm : ndarray
+        The bars' self-similarity matrix (for plots).
+    notes : list of str
+        What the analysis could not do as usual (a short song, no downbeats).
+    """
+
+    bpm: float
+    meter: int
+    beats: np.ndarray
+    downbeats: np.ndarray
+    bars: np.ndarray
+    end: float
+    phrases: list[tuple[float, float]]
+    sections: list[Section]
+    phrase_bars: int
+    bar_energy: np.ndarray = field(repr=False)
+    ssm: np.ndarray = field(repr=False)
+    notes: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        """The JSON of ``dancegraph structure --json`` (seconds)."""
+        return {
+            "bpm": round(float(self.bpm), 3),
+            "meter": int(self.meter),
+            "beats": [round(float(t), 4) for t in self.beats],
+            "downbeats": [round(float(t), 4) for t in self.downbeats],
+            "phrases": [{"start": round(a, 4), "end": round(b, 4)} for a, b in self.phrases],
+            "sections": [{"start": round(s.start, 4), "end": round(s.end, 4), "label": s.label}
+                         for s in self.sections],
+            "notes": list(self.notes),
+        }
+
+    def section_at(self, t: float) -> int:
+        """Index of the section that holds time ``t`` (s)."""
+        starts = np.array([s.start for s in self.sections])
+        return int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0,
+                           len(self.sections) - 1))
+
+
+# --------------------------------------------------------------------------- bars
+
+def bar_grid(beats: np.ndarray, downbeats: np.ndarray, meter: int
+             ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Bars of a song: the beat index of each bar's first beat, its time, and the end.
+
+    Bars start at the downbeats; beats before the first downbeat form a pickup that joins
+    the first bar. Without downbeats a bar is every ``meter`` (default 4) beats from the
+    first beat.
+
+    Parameters
+    ----------
+    beats : ndarray
+        Beat times (s), increasing.
+    downbeats : ndarray
+        Downbeat times (s), a subset of ``beats`` (may be empty).
+    meter : int
+        Beats per bar (0: unknown, taken as 4).
+
+    Returns
+    -------
+    first_beat : ndarray of int
+        Index into ``beats`` of each bar's first beat.
+    starts : ndarray
+        Bar start times (s).
+    end : float
+        End of the last bar: its last beat plus one beat interval.
+
+    Examples
+    --------
+    >>> b = np.arange(10) * 0.5
+    >>> idx, starts, end = bar_grid(b, b[1::4], 4)
+    >>> idx.tolist(), end
+    ([0, 5], 5.0)
+    """
+    beats = np.asarray(beats, dtype=float)
+    n = len(beats)
+    if n == 0:
+        return np.zeros(0, int), np.zeros(0), 0.0
+    ibi = float(np.median(np.diff(beats))) if n > 1 else 0.5
+    end = float(beats[-1] + ibi)
+    down = np.asarray(downbeats, dtype=float)
+    m = int(meter) if meter and meter > 0 else 4
+    if len(down):
+        idx = np.unique(np.clip(np.searchsorted(beats, down - 1e-6), 0, n - 1))
+        if idx[0] != 0:
+            idx[0] = 0 if idx[0] < m else idx[0]
+            if idx[0] != 0:
+                idx = np.concatenate([[0], idx])
+    else:
+        idx = np.arange(0, n, m)
+    return idx.astype(int), beats[idx], end
+
+
+# --------------------------------------------------------------------------- features
+
+def _frame_means(x: np.ndarray, fps: float, edges_s: np.ndarray) -> np.ndarray:
+    fr = np.clip(np.round(edges_s * fps).astype(int), 0, len(x))
+    fr = np.maximum.accumulate(fr)
+    cs = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
+    cnt = np.maximum(fr[1:] - fr[:-1], 1)
+    out = (cs[fr[1:]] - cs[fr[:-1]]) / cnt[:, None]
+    empty = fr[1:] <= fr[:-1]
+    if np.any(empty):       # an interval shorter than a frame: the frame it falls in
+        j = np.clip(fr[:-1][empty], 0, len(x) - 1)
+        out[empty] = x[j]
+    return out
+
+
+def _z(x: np.ndarray) -> np.ndarray:
+    mu = x.mean(axis=0, keepdims=True)
+    sd = x.std(axis=0, keepdims=True)
+    return (x - mu) / np.where(sd > 1e-9, sd, 1.0)
+
+
+def bar_features(samples: np.ndarray, sr: int, beats: np.ndarray, bar_first: np.ndarray,
+                 end: float, meter: int) -> dict[str, np.ndarray]:
+    """Per-bar features: chroma and timbre beat by beat, loudness and onset density.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Audio.
+    sr : int
+        Sample rate (Hz).
+    beats : ndarray
+        Beat times (s).
+    bar_first : ndarray of int
+        Each bar's first beat (:func:`bar_grid`).
+    end : float
+        End of the last bar (s).
+    meter : int
+        Beats per bar: each bar's features are its first ``meter`` beats' features in
+        order (shorter bars repeat their last beat).
+
+    Returns
+    -------
+    dict
+        ``chroma`` ``[bars, meter*12]``, ``timbre`` ``[bars, meter*12]`` (z-scored per
+        dimension over the song), ``loudness`` (dB per bar), ``onsets`` (onset density,
+        envelope mean per bar).
+    """
+    beats = np.asarray(beats, dtype=float)
+    edges = np.append(beats, end)
+    spec, _, sfps = log_spectrogram(samples, sr)
+    ceps = dct(spec, type=2, norm="ortho", axis=1)[:, 1:13]
+    chroma, cfps = chromagram(samples, sr)
+    ch = _frame_means(chroma, cfps, edges)
+    ch = ch / (np.linalg.norm(ch, axis=1, keepdims=True) + 1e-9)
+    tb = _frame_means(ceps, sfps, edges)
+    ch, tb = _z(ch), _z(tb)
+    m = max(1, int(meter) if meter else 4)
+    nb = len(bar_first)
+    bar_last = np.append(bar_first[1:], len(beats))
+    cols = np.minimum(bar_first[:, None] + np.arange(m)[None, :], bar_last[:, None] - 1)
+    cols = np.clip(cols, 0, len(beats) - 1)
+    chroma_bar = ch[cols].reshape(nb, -1)
+    timbre_bar = tb[cols].reshape(nb, -1)
+    bar_edges = np.append(beats[bar_first], end)
+    y = np.asarray(samples, dtype=np.float64)
+    if y.ndim == 2:
+        y = y.mean(axis=1)
+    idx = np.clip(np.round(bar_edges * sr).astype(int), 0, len(y))
+    c2 = np.concatenate([[0.0], np.cumsum(y * y)])
+    n = np.maximum(idx[1:] - idx[:-1], 1)
+    loud = 10 * np.log10(np.maximum((c2[idx[1:]] - c2[idx[:-1]]) / n, 1e-12))
+    env, efps = onset_envelope(samples, sr)
+    ons = _frame_means(env[:, None], efps, bar_edges)[:, 0]
+    return {"chroma": chroma_bar, "timbre": timbre_bar, "loudness": loud, "onsets": ons}
+
+
+def _cosine(x: np.ndarray) -> np.ndarray:
+    xn = x / (np.linalg.norm(x, axis=1, keepdims=True) + 1e-9)
+    return xn @ xn.T
+
+
+def self_similarity(chroma: np.ndarray, timbre: np.ndarray, *, embed: int = 2,
+                    chroma_weight: float = 0.5) -> np.ndarray:
+    """The bars' self-similarity: cosine similarity over a time-delay embedding.
+
+    Parameters
+    ----------
+    chroma, timbre : ndarray ``[bars, d]``
+        Per-bar features (:func:`bar_features`).
+    embed : int
+        Bars stacked per row (bar ``i`` with bars ``i+1 … i+embed-1``; the last rows
+        repeat the final bar), so a match needs a run of similar bars.
+    chroma_weight : float
+        Weight of the chroma similarity; timbre gets the rest.
+
+    Returns
+    -------
+    ndarray ``[bars, bars]``
+        Similarities in [-1, 1], 1 on the diagonal.
+
+    Examples
+    --------
+    >>> x = np.tile(np.eye(3), (2, 1))            # bars 0-2 repeat as bars 3-5
+    >>> S = self_similarity(x, x, embed=1)
+    >>> round(float(S[0, 3]), 6), round(float(S[0, 1]), 6)
+    (1.0, 0.0)
+    """
+    nb = chroma.shape[0]
+
+    def emb(x: np.ndarray) -> np.ndarray:
+        idx = np.minimum(np.arange(nb)[:, None] + np.arange(max(1, embed))[None, :], nb - 1)
+        return x[idx].reshape(nb, -1)
+
+    return chroma_weight * _cosine(emb(chroma)) + (1 - chroma_weight) * _cosine(emb(timbre))
+
+
+def novelty(S: np.ndarray, half: int = 4) -> np.ndarray:
+    """Foote's novelty: a Gaussian-tapered checkerboard kernel slid along the diagonal.
+
+    Parameters
+    ----------
+    S : ndarray ``[n, n]``
+        Self-similarity.
+    half : int
+        Half the kernel's width (bars).
+
+    Returns
+    -------
+    ndarray ``[n]``
+        Novelty at the start of each bar, >= 0 (0 at the first bar).
+
+    Examples
+    --------
+    >>> S = np.kron(np.eye(2), np.ones((8, 8)))      # two blocks of 8 bars
+    >>> int(np.argmax(novelty(S, 4)))
+    8
+    """
+    n = S.shape[0]
+    h = max(1, int(half))
+    r = np.arange(-h, h) + 0.5
+    g = np.exp(-0.5 * (r / (0.5 * h)) ** 2)
+    sign = np.sign(r)
+    kern = np.outer(g, g) * np.outer(sign, sign)
+    pad = np.pad(S, h, mode="constant", constant_values=0.0)
+    nov = np.zeros(n)
+    for i in range(n):
+        win = pad[i:i + 2 * h, i:i + 2 * h]
+        nov[i] = np.sum(win * kern)
+    nov = np.maximum(nov, 0.0)
+    nov[0] = 0.0
+    return nov
+
+
+def section_boundaries(nov: np.ndarray, *, min_section_bars: int = 4, grid: int = 4,
+                       threshold: float = 0.35) -> np.ndarray:
+    """Section starts (bar indices, beginning with 0) from a novelty curve.
+
+    Peaks at least ``min_section_bars`` apart whose height is at least ``threshold`` of
+    the curve's maximum (and above its median) are boundaries. A boundary one bar off the
+    ``grid``-bar grid counted from the previous boundary moves onto it when the novelty
+    there is at least 0.8 of the peak's (sections are usually whole phrases).
+
+    Returns
+    -------
+    ndarray of int
+    """
+    n = len(nov)
+    if n == 0:
+        return np.zeros(0, int)
+    top = float(nov.max())
+    if top <= 0:
+        return np.zeros(1, int)
+    height = max(threshold * top, float(np.median(nov)))
+    peaks, _ = find_peaks(np.concatenate([nov, [0.0]]), height=height,
+                          distance=max(1, min_section_bars))
+    peaks = peaks[(peaks >= min_section_bars) & (peaks <= n - min_section_bars)]
+    out = [0]
+    for p in peaks:
+        q = int(p)
+        off = (q - out[-1]) % grid
+        for cand in ((q - off) if off == 1 else None, (q + grid - off) if off == grid - 1
+                     else None):
+            if cand is not None and 0 < cand < n and nov[cand] >= 0.8 * nov[q]:
+                q = cand
+                break
+        if q - out[-1] >= min_section_bars and n - q >= min_section_bars:
+            out.append(q)
+    return np.asarray(out, dtype=int)
+
+
+def _pair_similarity(S: np.ndarray, a0: int, a1: int, b0: int, b1: int, lags: int = 1
+                     ) -> float:
+    la, lb = a1 - a0, b1 - b0
+    best = -np.inf
+    for lag in range(-lags, lags + 1):
+        t = np.arange(min(la, lb))
+        i, j = a0 + t, b0 + t + lag
+        ok = (j >= b0) & (j < b1)
+        if ok.sum() >= max(2, min(la, lb) // 2):
+            best = max(best, float(S[i[ok], j[ok]].mean()))
+    return best
+
+
+def label_sections(S: np.ndarray, bounds: np.ndarray, *, z_threshold: float = 1.0
+                   ) -> list[str]:
+    """Labels A, B, A, C … for the sections starting at ``bounds`` (bar indices).
+
+    A section takes the label of the earlier section it resembles most when the mean
+    similarity along their aligned diagonal (best of lags -1, 0, 1) is at least
+    ``z_threshold`` standard deviations above the mean similarity of all pairs of bars
+    more than two bars apart; otherwise it gets a new letter.
+
+    Returns
+    -------
+    list of str
+    """
+    n = S.shape[0]
+    ends = np.append(bounds[1:], n)
+    iu = np.triu_indices(n, k=3)
+    vals = S[iu] if len(iu[0]) else S.ravel()
+    mu, sd = float(vals.mean()), float(vals.std()) or 1.0
+    labels: list[str] = []
+    letters = iter(string.ascii_uppercase + string.ascii_lowercase)
+    for k, (a0, a1) in enumerate(zip(bounds, ends, strict=True)):
+        best, who = -np.inf, -1
+        for j in range(k):
+            s = _pair_similarity(S, int(bounds[j]), int(ends[j]), int(a0), int(a1))
+            if s > best:
+                best, who = s, j
+        if who >= 0 and (best - mu) / sd >= z_threshold:
+            labels.append(labels[who])
+        else:
+            labels.append(next(letters))
+    return labels
+
+
+def phrase_grid(bounds: np.ndarray, n_bars: int, phrase_bars: int) -> list[tuple[int, int]]:
+    """Phrases as (first bar, end bar): every ``phrase_bars`` bars from each section start.
+
+    A remainder shorter than half a phrase joins the phrase before it.
+
+    Examples
+    --------
+    >>> phrase_grid(np.array([0, 8]), 18, 4)
+    [(0, 4), (4, 8), (8, 12), (12, 18)]
+    """
+    ends = np.append(bounds[1:], n_bars)
+    out: list[tuple[int, int]] = []
+    for a, b in zip(bounds, ends, strict=True):
+        starts = list(range(int(a), int(b), phrase_bars))
+        if len(starts) > 1 and b - starts[-1] < phrase_bars / 2:
+            starts.pop()
+        for i, s in enumerate(starts):
+            out.append((s, starts[i + 1] if i + 1 < len(starts) else int(b)))
+    return out
+
+
+def _choose_phrase_bars(nov: np.ndarray, bounds: np.ndarray, n_bars: int) -> int:
+    """4 bars per phrase, or 8 when the novelty at 8-bar phrase starts clearly beats the
+    novelty at the 4-bar starts between them."""
+    ends = np.append(bounds[1:], n_bars)
+    on8, mid = [], []
+    for a, b in zip(bounds, ends, strict=True):
+        for s in range(int(a) + 4, int(b), 4):
+            (on8 if (s - a) % 8 == 0 else mid).append(nov[s])
+    if len(on8) >= 2 and len(mid) >= 2 and np.mean(on8) > 1.5 * np.mean(mid) + 1e-9:
+        return 8
+    return 4
+
+
+# --------------------------------------------------------------------------- entry
+
+def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
+                      phrase_bars: int | None = None, min_section_bars: int = 4,
+                      kernel_bars: int = 4) -> Structure:
+    """Bars, phrases and labelled sections of a song, from its beats.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Audio ``[N]`` or ``[N, C]``.
+    sr : int
+        Sample rate (Hz).
+    beats : Beats
+        The song's beats (``times``, ``downbeats``, ``meter``, ``bpm``), used as they are:
+        the tempo octave is chosen before (:mod:`dancegraph.audio.beats`).
+    phrase_bars : int, optional
+        Bars per phrase (default: 4, or 8 when the song's novelty says so).
+    min_section_bars : int
+        Shortest section (bars).
+    kernel_bars : int
+        Half-width of the novelty kernel (bars).
+
+    Returns
+    -------
+    Structure
+
+    Raises
+    ------
+    InputError
+        Fewer than two beats.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_beats, example_song
+    >>> y, sr = example_song()
+    >>> st = analyze_structure(y, sr, example_beats())
+    >>> st.meter, len(st.sections), st.sections[0].label
+    (4, 1, 'A')
+    """
+    times = np.asarray(beats.times, dtype=float)
+    if len(times) < 2:
+        raise InputError(f"structure needs at least two beats, got {len(times)}")
+    if phrase_bars is not None and phrase_bars < 1:
+        raise InputError(f"phrase_bars must be at least 1, got {phrase_bars}")
+    meter = int(getattr(beats, "meter", 0) or 0)
+    down = np.asarray(getattr(beats, "downbeats", ()), dtype=float)
+    notes: list[str] = []
+    if len(down) == 0:
+        notes.append("no downbeats: bars of 4 beats from the first beat")
+    meter = meter or 4
+    first, starts, end = bar_grid(times, down, meter)
+    nb = len(first)
+    bpm = float(getattr(beats, "bpm", 0.0) or 60.0 / float(np.median(np.diff(times))))
+    feats = bar_features(samples, sr, times, first, end, meter)
+    energy = _z(feats["loudness"][:, None])[:, 0] + _z(feats["onsets"][:, None])[:, 0]
+    S = self_similarity(feats["chroma"], feats["timbre"])
+    if nb < MIN_BARS:
+        notes.append(f"the song has {nb} bars (fewer than {MIN_BARS}): one section, "
+                     "phrases of its whole length")
+        bounds = np.zeros(1, int)
+        nov = np.zeros(nb)
+        labels = ["A"]
+        pb = phrase_bars or max(1, nb)
+    else:
+        nov = novelty(S, kernel_bars)
+        bounds = section_boundaries(nov, min_section_bars=min_section_bars)
+        labels = label_sections(S, bounds)
+        pb = phrase_bars or _choose_phrase_bars(nov, bounds, nb)
+    bar_t = np.append(starts, end)
+    sec_ends = np.append(bounds[1:], nb)
+    sections = [Section(float(bar_t[a]), float(bar_t[b]), lab)
+                for a, b, lab in zip(bounds, sec_ends, labels, strict=True)]
+    phrases = [(float(bar_t[a]), float(bar_t[b])) for a, b in phrase_grid(bounds, nb, pb)]
+    return Structure(bpm=bpm, meter=meter, beats=times,
+                     downbeats=down.copy() if len(down) else starts.copy(),
+                     bars=starts, end=end, phrases=phrases, sections=sections,
+                     phrase_bars=int(pb), bar_energy=energy, ssm=S, notes=notes)

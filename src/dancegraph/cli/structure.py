@@ -1,0 +1,65 @@
+"""Subcommands of the ``structure`` part of dancegraph: ``structure``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ._common import add_force, print_json, warn
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add this module's subcommands to the top-level parser."""
+    p = sub.add_parser(
+        "structure", help="bars, phrases and sections of a song",
+        description="Find the beats (or read --beats), then the bars, phrases and labelled "
+        "sections (A, B, A, C ...) of a song. Prints a table, or JSON with --json.")
+    p.add_argument("audio", metavar="AUDIO", help="wav, flac, ogg or mp3 file")
+    p.add_argument("--beats", metavar="FILE", help="beat times file instead of detection")
+    p.add_argument("--json", action="store_true", help="print the structure as JSON (seconds)")
+    p.add_argument("--plot", metavar="PNG",
+                   help="save waveform, beats, downbeats, self-similarity and sections")
+    add_force(p)
+    p.set_defaults(func=cmd_structure)
+
+
+def cmd_structure(args: argparse.Namespace) -> int:
+    """``dancegraph structure AUDIO [--json] [--plot PNG] [--beats FILE]``."""
+    import warnings
+
+    from .._util import check_writable
+    from ..audio.beats import detect_beats
+    from ..audio.io import load_audio
+    from ..audio.structure import analyze_structure
+    from ..errors import InputError
+    from ..pipeline import song_beats
+
+    if args.plot:
+        check_writable(Path(args.plot), args.force)
+    y, sr = load_audio(args.audio)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if args.beats:
+            beats = song_beats(y, sr, beats_file=args.beats, audio_name=str(args.audio))
+        else:
+            beats = detect_beats(y, sr)
+    for w in caught:
+        warn(f"{args.audio}: {w.message}")
+    if len(beats.times) < 2:
+        raise InputError("no beats found (give --beats FILE)", path=args.audio)
+    st = analyze_structure(y, sr, beats)
+    for note in st.notes:
+        warn(f"{args.audio}: {note}")
+    if args.json:
+        print_json(st.to_json())
+    else:
+        print(f"bpm {st.bpm:.1f}  meter {st.meter}  bars {len(st.bars)}  "
+              f"phrases of {st.phrase_bars} bars: {len(st.phrases)}")
+        for s in st.sections:
+            n = sum(1 for a, _ in st.phrases if s.start <= a < s.end)
+            print(f"{s.start:8.2f} - {s.end:8.2f} s  section {s.label}  ({n} phrases)")
+    if args.plot:
+        from ..render.plots import plot_structure
+
+        plot_structure(y, sr, st, args.plot, force=args.force, title=Path(args.audio).name)
+    return 0

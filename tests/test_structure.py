@@ -1,0 +1,109 @@
+"""Music structure (audio/structure.py): bars, phrases, sections and labels."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import MUSIC, require_path
+from structgen import SR, GridBeats, song
+
+from dancegraph.audio.structure import (
+    analyze_structure,
+    bar_grid,
+    label_sections,
+    novelty,
+    phrase_grid,
+    section_boundaries,
+)
+
+
+def _same_pattern(a: list[str], b: list[str]) -> bool:
+    """Labels agree up to renaming (A B A C == X Y X Z)."""
+    return len(a) == len(b) and all((a[i] == a[j]) == (b[i] == b[j])
+                                    for i in range(len(a)) for j in range(len(a)))
+
+
+@pytest.mark.parametrize("plan", [
+    [("A", 8), ("B", 8), ("A", 8), ("C", 8)],
+    [("A", 8), ("B", 8), ("C", 4), ("A", 8), ("B", 8), ("D", 8)],
+])
+def test_sections_and_labels_of_a_constructed_song(plan):
+    y, beats, bounds, labels = song(plan)
+    st = analyze_structure(y, SR, GridBeats(beats))
+    starts = np.array([s.start for s in st.sections])
+    assert len(starts) == len(bounds)
+    assert np.all(np.abs(starts - bounds) <= 2.0 + 1e-6)      # within one bar (2 s)
+    assert _same_pattern([s.label for s in st.sections], labels)
+    assert st.sections[0].start == pytest.approx(0.0) and st.meter == 4
+
+
+def test_phrases_restart_at_every_section_and_never_cross_one():
+    y, beats, bounds, _ = song([("A", 8), ("B", 6), ("A", 8)])
+    st = analyze_structure(y, SR, GridBeats(beats), phrase_bars=4)
+    sec_starts = {round(s.start, 6) for s in st.sections}
+    phrase_starts = {round(a, 6) for a, _ in st.phrases}
+    assert sec_starts <= phrase_starts
+    for a, b in st.phrases:
+        k = st.section_at(a)
+        assert b <= st.sections[k].end + 1e-9
+
+
+def test_a_short_song_is_one_section_with_a_note():
+    y, beats, _, _ = song([("A", 4)])
+    st = analyze_structure(y, SR, GridBeats(beats))
+    assert len(st.sections) == 1 and st.sections[0].label == "A"
+    assert any("one section" in n for n in st.notes)
+
+
+def test_bar_grid_keeps_a_pickup_in_the_first_bar():
+    b = np.arange(12) * 0.5
+    idx, starts, end = bar_grid(b, b[2::4], 4)
+    assert idx.tolist() == [0, 6, 10] and end == pytest.approx(6.0)
+    idx, _, _ = bar_grid(b, np.zeros(0), 3)
+    assert idx.tolist() == [0, 3, 6, 9]
+
+
+def test_novelty_boundaries_and_labels_on_a_block_matrix():
+    blocks = [0, 1, 0, 2]
+    lab = np.repeat(blocks, 8)
+    S = (lab[:, None] == lab[None, :]).astype(float)
+    nov = novelty(S, 4)
+    bounds = section_boundaries(nov)
+    assert bounds.tolist() == [0, 8, 16, 24]
+    assert label_sections(S, bounds) == ["A", "B", "A", "C"]
+    assert phrase_grid(bounds, 32, 8) == [(0, 8), (8, 16), (16, 24), (24, 32)]
+
+
+def test_structure_json_and_beats_agree_on_a_shared_song(tmp_path):
+    song_path = require_path(MUSIC / "midi" / "openmsx_chemistry_lab_0s-30s.wav")
+    run = [sys.executable, "-m", "dancegraph"]
+    st = json.loads(subprocess.run(run + ["structure", str(song_path), "--json"],
+                                   capture_output=True, text=True, check=True).stdout)
+    bt = json.loads(subprocess.run(run + ["beats", str(song_path), "--json"],
+                                   capture_output=True, text=True, check=True).stdout)
+    assert set(st) >= {"bpm", "meter", "beats", "downbeats", "phrases", "sections"}
+    assert np.allclose(st["beats"], bt["beats"], atol=1e-3)
+    assert np.allclose(st["downbeats"], bt["downbeats"], atol=1e-3)
+    png = tmp_path / "s.png"
+    subprocess.run(run + ["structure", str(song_path), "--plot", str(png)], check=True,
+                   capture_output=True)
+    assert png.stat().st_size > 10_000
+    again = subprocess.run(run + ["structure", str(song_path), "--plot", str(png)],
+                           capture_output=True, text=True)
+    assert again.returncode == 2 and "--force" in again.stderr
+    assert "Traceback" not in again.stderr
+
+
+def test_structure_cli_says_when_there_are_no_beats(tmp_path):
+    from dancegraph.audio.io import save_audio
+
+    quiet = tmp_path / "quiet.wav"
+    save_audio(quiet, np.zeros(SR * 3, np.float32), SR)
+    r = subprocess.run([sys.executable, "-m", "dancegraph", "structure", str(quiet)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no beats" in r.stderr
+    assert len(r.stderr.strip().splitlines()) <= 2 and "Traceback" not in r.stderr
