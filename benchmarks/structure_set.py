@@ -60,8 +60,11 @@ N_RECORDINGS = 8
 
 # ------------------------------------------------------------------ MIDI scores
 
-def midi_notes(path: Path) -> dict:
-    """Notes (start/end in beats, channel, pitch, velocity), programs and meter of a MIDI."""
+def midi_notes(path: Path, shift: float = 0.0) -> dict:
+    """Notes (start/end in beats, channel, pitch, velocity), programs and meter of a MIDI.
+
+    ``shift`` is where the first bar line falls (beats): a score with a pickup starts
+    before its first bar."""
     import mido
 
     mf = mido.MidiFile(str(path))
@@ -88,11 +91,14 @@ def midi_notes(path: Path) -> dict:
     arr = np.array(notes, dtype=float) if notes else np.zeros((0, 5))
     bar = num * 4.0 / den
     return {"notes": arr, "programs": programs, "meter": num, "bar_beats": bar,
-            "n_bars": int(arr[:, 1].max() // bar) if len(arr) else 0, "name": path.stem}
+            "shift": float(shift),
+            "n_bars": int((arr[:, 1].max() - shift) // bar) if len(arr) else 0,
+            "name": path.stem}
 
 
-def chorale_midis(tmp: Path, meter: int, count: int) -> list[Path]:
-    """The first ``count`` Bach chorales of music21's corpus in ``meter``/4 (path order)."""
+def chorale_midis(tmp: Path, meter: int, count: int) -> list[tuple[Path, float]]:
+    """The first ``count`` Bach chorales of music21's corpus in ``meter``/4 (path order),
+    as MIDI files with the offset (beats) of their first full bar (after any pickup)."""
     from music21 import corpus
     from music21 import meter as m21meter
 
@@ -109,7 +115,9 @@ def chorale_midis(tmp: Path, meter: int, count: int) -> list[Path]:
             continue
         f = tmp / f"{p.stem}.mid"
         s.write("midi", fp=str(f))
-        out.append(f)
+        full = [m for m in s.parts[0].getElementsByClass("Measure")
+                if m.number >= 1 and not m.paddingLeft]
+        out.append((f, float(full[0].offset) % (ts[0].numerator * 4.0 / ts[0].denominator)))
         if len(out) == count:
             break
     return out
@@ -118,7 +126,7 @@ def chorale_midis(tmp: Path, meter: int, count: int) -> list[Path]:
 def excerpt(score: dict, bar0: int, n_bars: int) -> np.ndarray:
     """Notes of bars ``bar0 … bar0+n_bars-1``, shifted to start at beat 0 (clipped)."""
     b = score["bar_beats"]
-    lo, hi = bar0 * b, (bar0 + n_bars) * b
+    lo, hi = score["shift"] + bar0 * b, score["shift"] + (bar0 + n_bars) * b
     n = score["notes"]
     sel = n[(n[:, 0] >= lo) & (n[:, 0] < hi)].copy()
     sel[:, 0] -= lo
@@ -321,7 +329,8 @@ def build(out: Path, data: Path) -> list[dict]:
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         scores = [midi_notes(p) for p in sorted((data / "music" / "midi").glob("*.mid"))]
-        scores += [midi_notes(p) for p in chorale_midis(tmp, 4, 6) + chorale_midis(tmp, 3, 6)]
+        scores += [midi_notes(p, shift) for p, shift in
+                   chorale_midis(tmp, 4, 6) + chorale_midis(tmp, 3, 6)]
         names = [f"midi{k:02d}" for k in range(N_MIDI)] + [f"rec{k:02d}"
                                                             for k in range(N_RECORDINGS)]
         which = split(names)

@@ -43,7 +43,7 @@ from ..errors import InputError
 from .onset import chromagram, log_spectrogram, onset_envelope
 
 __all__ = ["Section", "Structure", "analyze_structure", "bar_grid", "bar_features",
-           "self_similarity", "novelty", "section_boundaries", "label_sections",
+           "self_similarity", "novelty", "structure_novelty", "section_boundaries", "label_sections",
            "phrase_grid", "MIN_BARS"]
 
 #: Songs with fewer bars get one section and a note.
@@ -330,6 +330,46 @@ def novelty(S: np.ndarray, half: int = 4) -> np.ndarray:
     return nov
 
 
+def structure_novelty(S: np.ndarray, *, neighbours: float = 0.15, smooth: float = 1.0
+                      ) -> np.ndarray:
+    """Serrà et al.'s structure-feature novelty: where the pattern of repetitions changes.
+
+    The similarity is turned into a recurrence plot (each bar keeps its
+    ``neighbours`` share of most similar bars, mutually), read as a circular time-lag matrix
+    (row ``i``: which lags repeat bar ``i``), smoothed with a Gaussian of ``smooth`` bars
+    along time; the novelty is the squared change of consecutive rows. It finds the start
+    of a repeated section even where the music continues smoothly (A | A).
+
+    Returns
+    -------
+    ndarray ``[n]``
+        Novelty at the start of each bar (0 at the first bar).
+
+    Examples
+    --------
+    >>> lab = np.repeat([0, 0, 1, 0], 8)
+    >>> S = (lab[:, None] == lab[None, :]).astype(float) + 0.01 * np.eye(32)
+    >>> int(np.argmax(structure_novelty(S)[4:12])) + 4
+    8
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    n = S.shape[0]
+    if n < 4:
+        return np.zeros(n)
+    k = max(2, int(round(neighbours * n)))
+    order = np.argsort(-S, axis=1, kind="stable")[:, :k]
+    R = np.zeros_like(S, dtype=bool)
+    R[np.repeat(np.arange(n), k), order.ravel()] = True
+    R &= R.T
+    lag = np.arange(n)
+    L = R[np.arange(n)[:, None], (np.arange(n)[:, None] + lag[None, :]) % n].astype(float)
+    P = gaussian_filter1d(L, sigma=max(smooth, 1e-3), axis=0, mode="nearest")
+    c = np.zeros(n)
+    c[1:] = np.sum((P[1:] - P[:-1]) ** 2, axis=1)
+    return c
+
+
 def section_boundaries(nov: np.ndarray, *, min_section_bars: int = 4, grid: int = 4,
                        threshold: float = 0.35) -> np.ndarray:
     """Section starts (bar indices, beginning with 0) from a novelty curve.
@@ -451,7 +491,8 @@ def _choose_phrase_bars(nov: np.ndarray, bounds: np.ndarray, n_bars: int) -> int
 
 def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
                       phrase_bars: int | None = None, min_section_bars: int = 4,
-                      kernel_bars: int = 4) -> Structure:
+                      kernel_bars: int = 4, sf_weight: float = 0.25,
+                      threshold: float = 0.3) -> Structure:
     """Bars, phrases and labelled sections of a song, from its beats.
 
     Parameters
@@ -512,8 +553,11 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
         labels = ["A"]
         pb = phrase_bars or max(1, nb)
     else:
-        nov = novelty(S, kernel_bars)
-        bounds = section_boundaries(nov, min_section_bars=min_section_bars)
+        foote = novelty(S, kernel_bars)
+        sf = structure_novelty(S)
+        nov = foote / (foote.max() or 1.0) + sf_weight * sf / (sf.max() or 1.0)
+        bounds = section_boundaries(nov, min_section_bars=min_section_bars,
+                                    threshold=threshold)
         labels = label_sections(S, bounds)
         pb = phrase_bars or _choose_phrase_bars(nov, bounds, nb)
     bar_t = np.append(starts, end)
