@@ -19,17 +19,22 @@ with a SuperFlux-style maximum filter across frequency (Böck & Widmer 2013):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-__all__ = ["onset_envelope", "onset_bands", "log_spectrogram", "spectral_flux",
-           "envelope_from_flux", "log_filterbank", "chromagram", "FPS"]
+__all__ = ["OnsetFeatures", "onset_features", "onset_envelope", "onset_bands",
+           "log_spectrogram", "spectral_flux", "envelope_from_flux", "log_filterbank",
+           "chromagram", "FPS", "LOW_SPLIT_HZ", "HIGH_SPLIT_HZ"]
 
 ANALYSIS_SR = 22050
 #: Frames per second of the onset envelope.
 FPS = 50.0
 WINDOW_S = 0.046
-_LOW_SPLIT_HZ = 200.0
-_HIGH_SPLIT_HZ = 2000.0
+#: Upper edge (Hz) of the low band group (kick and bass).
+LOW_SPLIT_HZ = 200.0
+#: Lower edge (Hz) of the high band group.
+HIGH_SPLIT_HZ = 2000.0
 
 
 def log_filterbank(sr: int, n_fft: int, *, bands_per_octave: int = 12,
@@ -216,9 +221,9 @@ def envelope_from_flux(flux: np.ndarray, centres: np.ndarray, fps: float, *,
     """Combine per-band flux into one onset curve (steps 5–6 of the module docstring)."""
     if flux.shape[0] == 0:
         return np.zeros(0, dtype=np.float32)
-    groups = [centres < _LOW_SPLIT_HZ,
-              (centres >= _LOW_SPLIT_HZ) & (centres < _HIGH_SPLIT_HZ),
-              centres >= _HIGH_SPLIT_HZ]
+    groups = [centres < LOW_SPLIT_HZ,
+              (centres >= LOW_SPLIT_HZ) & (centres < HIGH_SPLIT_HZ),
+              centres >= HIGH_SPLIT_HZ]
     weights = [low_weight, 1.0, 1.0]
     env = np.zeros(flux.shape[0], dtype=np.float64)
     for g, w in zip(groups, weights, strict=True):
@@ -276,6 +281,92 @@ def onset_envelope(samples: np.ndarray, sr: int, *, low_weight: float = 1.5,
     flux, centres, fps = onset_bands(samples, sr, fps=fps, mul=mul)
     env = envelope_from_flux(flux, centres, fps, low_weight=low_weight, detrend_s=detrend_s)
     return env, float(fps)
+
+
+@dataclass(frozen=True, eq=False)
+class OnsetFeatures:
+    """The onset analysis of one song, computed once and shared.
+
+    The default beat tracker, its downbeat estimate and the motion search all read
+    these; :func:`onset_features` computes them from one STFT, and
+    :func:`~dancegraph.audio.beats.detect_beats` accepts them (``features=``) instead of
+    analysing the audio again.
+
+    Attributes
+    ----------
+    spec : ndarray, shape ``[frames, bands]``
+        Log-compressed, log-frequency magnitudes (:func:`log_spectrogram`).
+    centres : ndarray, shape ``[bands]``
+        Band centre frequencies (Hz).
+    fps : float
+        The exact frame rate of ``spec``, ``flux`` and ``envelope``.
+    flux : ndarray, shape ``[frames, bands]``
+        Per-band spectral flux (:func:`spectral_flux`).
+    envelope : ndarray of float32, shape ``[frames]``
+        The onset strength curve (:func:`envelope_from_flux`), as
+        :func:`onset_envelope` returns it.
+    low_weight : float
+        The low-band weight the envelope was built with.
+    requested_fps : float
+        The frame rate asked for (``fps`` is the nearest whole-sample hop's rate).
+    n_samples, sr : int
+        Length (samples) and sample rate of the audio analysed, so a mismatch with
+        the audio given beside the features is caught.
+
+    Instances compare by identity (the fields are arrays).
+    """
+
+    spec: np.ndarray
+    centres: np.ndarray
+    fps: float
+    flux: np.ndarray
+    envelope: np.ndarray
+    low_weight: float
+    requested_fps: float
+    n_samples: int
+    sr: int
+
+    @property
+    def onset(self) -> tuple[np.ndarray, float]:
+        """``(envelope, fps)``, the pair :func:`onset_envelope` returns."""
+        return self.envelope, float(self.fps)
+
+
+def onset_features(samples: np.ndarray, sr: int, *, fps: float = FPS,
+                   low_weight: float = 1.5) -> OnsetFeatures:
+    """Spectrogram, flux and onset envelope of ``samples`` from one STFT.
+
+    Parameters
+    ----------
+    samples : ndarray
+        Mono ``[N]`` or ``[N, C]`` audio, full scale ±1.
+    sr : int
+        Sample rate (Hz).
+    fps : float
+        Requested frame rate (the default tracker's ``fps``).
+    low_weight : float
+        Low-band weight of the envelope (the default tracker's ``low_weight``).
+
+    Returns
+    -------
+    OnsetFeatures
+        ``features.onset`` equals ``onset_envelope(samples, sr, fps=fps,
+        low_weight=low_weight)``.
+
+    Examples
+    --------
+    >>> sr = 22050
+    >>> y = np.zeros(sr * 2, dtype=np.float32); y[::sr // 2] = 1.0
+    >>> f = onset_features(y, sr)
+    >>> f.spec.shape == f.flux.shape, len(f.envelope) == len(f.spec), round(f.fps)
+    (True, True, 50)
+    """
+    spec, centres, fps_out = log_spectrogram(samples, sr, fps=fps)
+    flux = spectral_flux(spec)
+    env = envelope_from_flux(flux, centres, fps_out, low_weight=low_weight)
+    return OnsetFeatures(spec=spec, centres=centres, fps=fps_out, flux=flux, envelope=env,
+                         low_weight=float(low_weight), requested_fps=float(fps),
+                         n_samples=int(np.shape(samples)[0]), sr=int(sr))
 
 
 def _robust_scale(x: np.ndarray) -> float:

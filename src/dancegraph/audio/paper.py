@@ -119,7 +119,7 @@ def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order
                 volume_step_db: float = 0.5, time_step: float = 0.01,
                 threshold_db: float = 2.0, shift_db: float = 1.0,
                 period_fraction: float = 0.4, min_bpm: float = 60.0,
-                max_bpm: float = 200.0):
+                max_bpm: float = 200.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The paper's beat tracker (steps 1–6 of the module docstring).
 
     Parameters
@@ -146,8 +146,10 @@ def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order
 
     Returns
     -------
-    Beats
-        ``method="paper"``, no downbeats.
+    times, tempo_curve, strength : ndarray
+        Beat times (s), local tempo (bpm) and volume strength in [0, 1] at each beat
+        (:func:`~dancegraph.audio.beats.detect_beats` builds the ``Beats``; the
+        method gives no downbeats).
 
     Examples
     --------
@@ -155,16 +157,13 @@ def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order
     >>> y = np.zeros(sr * 6, dtype=np.float32)
     >>> for k in range(12):
     ...     i = int(k * 0.5 * sr); y[i:i + 2000] = np.sin(np.arange(2000) * 0.02)
-    >>> len(paper_beats(y, sr).times) >= 10
+    >>> len(paper_beats(y, sr)[0]) >= 10
     True
     """
-    from .beats import Beats
-
     times, vol = paper_volume(samples, sr, cutoff_hz=cutoff_hz, order=order,
                               frame_size=frame_size, overlap=overlap,
                               analysis_sr=analysis_sr)
-    empty = Beats(times=np.zeros(0), bpm=0.0, tempo_curve=np.zeros(0),
-                  downbeats=np.zeros(0), strength=np.zeros(0), method="paper")
+    empty = np.zeros(0), np.zeros(0), np.zeros(0)
     if len(vol) < 3:
         return empty
     q = np.round(vol / volume_step_db) * volume_step_db if volume_step_db > 0 else vol
@@ -194,12 +193,9 @@ def paper_beats(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0, order
     if len(bt) > 1:
         ibi = np.diff(bt)
         curve = 60.0 / np.concatenate([ibi[:1], ibi])
-        bpm = float(60.0 / np.median(ibi))
     else:
         curve = np.full(len(bt), 60.0 / period)
-        bpm = float(60.0 / period)
     vk = vol[keep_arr]
     lo, hi = float(vol.min()), float(vol.max())
     strength = (vk - lo) / (hi - lo) if hi > lo else np.ones(len(vk))
-    return Beats(times=bt.astype(float), bpm=bpm, tempo_curve=curve, downbeats=np.zeros(0),
-                 strength=strength, method="paper")
+    return bt.astype(float), curve, strength

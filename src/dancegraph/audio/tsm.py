@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .beats import detect_beats
 from .timemap import TimeMap
 
 __all__ = [
@@ -463,8 +464,6 @@ def _segment_rate(edit: TempoEdit, x2: np.ndarray, mono: bool, sr: int) -> float
             return _check_rate(edit.rate)
         except InputError as exc:
             raise InputError(f"tempo edit {edit}: {exc}") from None
-    from .beats import detect_beats
-
     a, b = int(round(edit.start * sr)), int(round(edit.end * sr))
     seg = x2[a:b, 0] if mono else x2[a:b].mean(axis=1)
     detected = float(detect_beats(np.ascontiguousarray(seg, dtype=np.float32), sr).bpm)
