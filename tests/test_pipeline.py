@@ -1,4 +1,5 @@
-"""End-to-end jobs: run_dance, run_demo, the demo song, bad input."""
+"""End-to-end jobs: run_dance, run_demo, bad input (the demo song and the beat sources
+are tested in test_sources.py)."""
 
 from __future__ import annotations
 
@@ -9,9 +10,13 @@ import pytest
 from conftest import MUSIC, require_path
 from test_search import SCHEMA_METRICS, SCHEMA_SEGMENT, shared_graph
 
-from dancegraph.audio.io import save_audio
+from dancegraph import pipeline
+from dancegraph.audio import demo, onset, sources
+from dancegraph.audio.beats import read_beats_file
+from dancegraph.audio.io import load_audio, save_audio
 from dancegraph.errors import InputError, OutputExistsError
-from dancegraph.pipeline import demo_song, demo_song_beats, run_dance, run_demo, song_beats
+from dancegraph.motion.io import load_motion
+from dancegraph.pipeline import run_dance, run_demo
 
 SONG = MUSIC / "annotated" / "gtzan_blues.00001.wav"
 BEATS = MUSIC / "annotated" / "gtzan_blues.00001.beats"
@@ -24,35 +29,8 @@ def graph_file(tmp_path_factory):
     return path
 
 
-def test_demo_song_is_deterministic_with_a_tempo_change():
-    y, sr = demo_song()
-    y2, _ = demo_song()
-    assert sr == 22050 and y.dtype == np.float32
-    assert len(y) / sr == pytest.approx(30.5, abs=0.01)
-    assert np.array_equal(y, y2) and np.abs(y).max() == pytest.approx(0.8, rel=1e-5)
-    beats, down = demo_song_beats()
-    ibi = np.diff(beats)
-    assert ibi[0] == pytest.approx(0.6) and ibi[-1] == pytest.approx(60 / 128)
-    assert np.all(np.isin(down, beats)) and len(down) * 4 == len(beats)
-
-
-def test_demo_song_beats_are_trackable():
-    import mir_eval
-
-    from dancegraph.audio.beats import detect_beats
-
-    y, sr = demo_song()
-    det = detect_beats(y, sr)
-    ref, _ = demo_song_beats()
-    f = mir_eval.beat.f_measure(mir_eval.beat.trim_beats(ref, 0), mir_eval.beat.trim_beats(
-        det.times, 0))
-    assert f > 0.9
-
-
 def test_run_dance_writes_bvh_and_report(tmp_path, graph_file):
     require_path(SONG)
-    from dancegraph.motion.io import load_motion
-
     progress = []
     out = run_dance(SONG, tmp_path / "out", library=graph_file, seed=2, beats_file=BEATS,
                     on_progress=lambda f, m: progress.append(f))
@@ -64,8 +42,6 @@ def test_run_dance_writes_bvh_and_report(tmp_path, graph_file):
     assert rep["metrics"]["beat_sets_filled"] == 1.0
     assert progress == sorted(progress) and progress[-1] == 1.0
     m = load_motion(out["bvh"])
-    from dancegraph.audio.io import load_audio
-
     y, sr = load_audio(SONG)
     assert m.n_frames == round(len(y) / sr * 30) and m.fps == pytest.approx(30.0)
     assert m.skeleton.names == shared_graph().skeleton.names
@@ -84,19 +60,6 @@ def test_same_seed_gives_byte_identical_bvh(tmp_path, graph_file):
     b = run_dance(SONG, tmp_path / "b", library=graph_file, seed=5, beats_file=BEATS)
     assert a["bvh"].read_bytes() == b["bvh"].read_bytes()
     assert a["report_json"].read_bytes() == b["report_json"].read_bytes()
-
-
-def test_bpm_grid_starts_at_the_first_strong_onset(tmp_path):
-    sr = 22050
-    y = np.zeros(6 * sr, np.float32)
-    for t in 0.7 + 0.5 * np.arange(10):
-        y[int(t * sr):int(t * sr) + 200] = 0.8
-    b = song_beats(y, sr, bpm=120)
-    assert b.times[0] == pytest.approx(0.7, abs=0.03)
-    np.testing.assert_allclose(np.diff(b.times), 0.5)
-    assert b.bpm == pytest.approx(120) and len(b.downbeats) == (len(b.times) + 3) // 4
-    with pytest.raises(InputError, match="--bpm must be"):
-        song_beats(y, sr, bpm=5)
 
 
 def test_no_beats_suggests_bpm(tmp_path, graph_file):
@@ -120,9 +83,6 @@ def test_song_shorter_than_two_beats(tmp_path, graph_file):
 
 def test_tempo_edit_stretches_song_and_moves_beats(tmp_path, graph_file):
     require_path(SONG)
-    from dancegraph.audio.beats import read_beats_file
-    from dancegraph.audio.io import load_audio
-
     out = run_dance(SONG, tmp_path / "e", library=graph_file, beats_file=BEATS,
                     edits=["4-8:0.8"])
     edited = out["audio"]
@@ -147,3 +107,27 @@ def test_run_demo_writes_song_dance_and_report(tmp_path, graph_file, monkeypatch
     assert 95 < rep["bpm"] < 135 and rep["metrics"]["beat_sets_filled"] == 1.0
     with pytest.raises(OutputExistsError):
         run_demo(library=graph_file, out_dir=tmp_path / "demo")
+
+
+def test_run_dance_computes_the_onset_stft_once(tmp_path, graph_file, monkeypatch):
+    """One short-window STFT serves the tracker, the downbeats and the search; the
+    downbeats' chromagram (a long window) is the only other (there were three)."""
+    song = require_path(MUSIC / "midi" / "openmsx_chemistry_lab_0s-30s.wav")
+    sizes = []
+    stft = onset._stft_mag
+
+    def counted(y, n_fft, hop):
+        sizes.append(n_fft)
+        return stft(y, n_fft, hop)
+
+    monkeypatch.setattr(onset, "_stft_mag", counted)
+    run_dance(song, tmp_path / "o", library=graph_file)
+    assert len(sizes) == 2 and len(set(sizes)) == 2, sizes
+
+
+def test_pipeline_re_exports_the_audio_helpers():
+    """The web app and older callers import these from the pipeline."""
+    assert pipeline.demo_song is demo.demo_song
+    assert pipeline.demo_song_beats is demo.demo_song_beats
+    assert pipeline.song_beats is sources.song_beats
+    assert pipeline.DEMO_SECTIONS == demo.DEMO_SECTIONS

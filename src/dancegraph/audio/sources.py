@@ -1,0 +1,172 @@
+"""Where a dance's beats come from: a beats file, a steady grid, or the tracker.
+
+* :func:`song_beats` — the one choice the CLI, the web app and the pipeline make:
+  ``--beats FILE`` (:func:`beats_from_file`), ``--bpm B`` (:func:`grid_beats`), or
+  :func:`~dancegraph.audio.beats.detect_beats`.
+* :func:`beats_from_times` — a :class:`~dancegraph.audio.beats.Beats` from given times
+  (tempo curve and bpm from the intervals).
+* :func:`strength_at` — the onset strength at given times.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .beats import Beats, detect_beats, make_beats, read_beats_file
+from .onset import OnsetFeatures, onset_features
+
+__all__ = ["song_beats", "beats_from_file", "grid_beats", "beats_from_times", "strength_at"]
+
+Envelope = tuple[np.ndarray, float]
+
+
+def beats_from_times(times: np.ndarray, downbeats: np.ndarray, strength: np.ndarray,
+                     method: str) -> Beats:
+    """A :class:`Beats` of given times; the tempo at a beat is 60 over the next interval.
+
+    The last beat takes the last interval's tempo; one beat or none gives bpm 0.
+
+    Examples
+    --------
+    >>> b = beats_from_times([1.0, 1.5, 2.0], [1.0], [1.0, 0.5, 0.5], "file")
+    >>> b.bpm, b.tempo_curve.tolist()
+    (120.0, [120.0, 120.0, 120.0])
+    """
+    times = np.asarray(times, dtype=np.float64)
+    ibi = np.diff(times)
+    curve = 60.0 / np.concatenate([ibi, ibi[-1:]]) if len(ibi) else np.zeros(len(times))
+    return make_beats(times, curve, strength, method=method, downbeats=downbeats)
+
+
+def strength_at(times: np.ndarray, envelope: Envelope) -> np.ndarray:
+    """Onset strength at each time (the envelope's maximum within ±50 ms), scaled to [0, 1].
+
+    Parameters
+    ----------
+    times : array-like
+        Times (s).
+    envelope : (ndarray, float)
+        An onset envelope and its frame rate
+        (:func:`~dancegraph.audio.onset.onset_envelope`).
+
+    Returns
+    -------
+    ndarray
+        One value per time; all zero when the envelope is.
+    """
+    env, efps = envelope
+    env = np.asarray(env, dtype=np.float64)
+    if not len(times) or not len(env):
+        return np.zeros(len(times))
+    w = max(1, int(round(0.05 * efps)))
+    idx = np.clip(np.round(np.asarray(times) * efps).astype(int), 0, len(env) - 1)
+    vals = np.array([env[max(0, i - w):i + w + 1].max() for i in idx])
+    top = vals.max()
+    return vals / top if top > 0 else vals
+
+
+def beats_from_file(path: str | os.PathLike[str], envelope: Envelope) -> Beats:
+    """Beats read from a beats file (:func:`~dancegraph.audio.beats.read_beats_file`).
+
+    A sibling file with the suffix ``.downbeats`` (``song.beats`` → ``song.downbeats``)
+    supplies downbeats when present; strength comes from ``envelope``
+    (:func:`strength_at`). ``method`` is ``"file"``.
+    """
+    times = read_beats_file(path)
+    p = Path(path)
+    sib = p.with_suffix(".downbeats")
+    down = read_beats_file(sib) if (sib != p and sib.is_file()) else np.zeros(0)
+    return beats_from_times(times, down, strength_at(times, envelope), "file")
+
+
+def grid_beats(bpm: float, duration: float, envelope: Envelope, *,
+               audio_name: str = "the song") -> Beats:
+    """A steady grid at ``bpm`` from the first strong onset to ``duration`` (s).
+
+    The grid starts at the first onset-envelope peak reaching half the envelope's
+    maximum; downbeats fall every four beats. ``method`` is ``"grid"``.
+
+    Raises
+    ------
+    InputError
+        ``bpm`` outside 20–400, or an envelope without onsets.
+    """
+    if not (np.isfinite(bpm) and 20.0 <= float(bpm) <= 400.0):
+        raise InputError(f"--bpm must be between 20 and 400, got {bpm}")
+    env, efps = envelope
+    env = np.asarray(env, dtype=np.float64)
+    if not len(env) or env.max() <= 0:
+        raise InputError(f"{audio_name}: no onsets to start a --bpm grid from (silent?)")
+    peaks = np.flatnonzero((env[1:-1] >= env[:-2]) & (env[1:-1] >= env[2:])) + 1
+    strong = peaks[env[peaks] >= 0.5 * env.max()] if len(peaks) else np.zeros(0, int)
+    t0 = float(strong[0] / efps) if len(strong) else float(np.argmax(env) / efps)
+    period = 60.0 / float(bpm)
+    times = t0 + period * np.arange(int(np.floor((duration - t0) / period)) + 1)
+    times = times[times <= duration]
+    return beats_from_times(times, times[::4], strength_at(times, envelope), "grid")
+
+
+def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | None = None,
+               bpm: float | None = None, audio_name: str = "the song",
+               envelope: Envelope | None = None,
+               features: OnsetFeatures | None = None) -> Beats:
+    """The beats of a song: from ``beats_file``, a steady ``bpm`` grid, or detection.
+
+    Parameters
+    ----------
+    samples : ndarray
+        The song, ``[N]`` or ``[N, C]``.
+    sr : int
+        Its sample rate (Hz).
+    beats_file : path, optional
+        Beat times, one per line (:func:`beats_from_file`).
+    bpm : float, optional
+        A steady grid at this tempo (:func:`grid_beats`).
+    audio_name : str
+        The song's name in messages.
+    envelope : (ndarray, float), optional
+        The onset envelope for the strength of file and grid beats (default: that of
+        ``features``).
+    features : OnsetFeatures, optional
+        The song's onset analysis (:func:`~dancegraph.audio.onset.onset_features`),
+        shared with the tracker; computed when not given.
+
+    Returns
+    -------
+    Beats
+        Strength at each beat is the onset envelope's maximum within ±50 ms, scaled to
+        [0, 1], when the beats do not come from the tracker.
+
+    Raises
+    ------
+    InputError
+        No beats (the message suggests ``--bpm``), or a bad ``bpm``.
+
+    Examples
+    --------
+    >>> from dancegraph.audio.demo import demo_song
+    >>> y, sr = demo_song()
+    >>> song_beats(y, sr, bpm=100).method, round(song_beats(y, sr).bpm)
+    ('grid', 125)
+    """
+    if features is None and (envelope is None or (beats_file is None and bpm is None)):
+        features = onset_features(samples, sr)
+    if envelope is None:
+        envelope = features.onset  # type: ignore[union-attr]
+    if beats_file is not None:
+        return beats_from_file(beats_file, envelope)
+    if bpm is not None:
+        return grid_beats(bpm, len(samples) / float(sr), envelope, audio_name=audio_name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        beats = detect_beats(samples, sr, features=features)
+    if len(beats.times) < 2:
+        raise InputError(
+            f"{audio_name}: no beats detected (silent, too short, or no steady pulse); "
+            "give the tempo with --bpm B (or beat times with --beats FILE)")
+    return beats
