@@ -51,7 +51,8 @@ class TrackerParams(Params):
     Attributes
     ----------
     min_bpm, max_bpm : float
-        Overall tempo range (bpm).
+        Overall tempo range (bpm): ``10 <= min_bpm < max_bpm <= 15 * fps`` (a beat at
+        least 4 frames long).
     prior_bpm, prior_octaves : float
         Log-normal tempo prior of the global tempo estimate.
     tempo_band : float
@@ -66,7 +67,7 @@ class TrackerParams(Params):
     low_weight : float
         Low-band weight of the onset envelope.
     fps : float
-        Frame rate of the analysis (frames per second).
+        Frame rate of the analysis (frames per second), 10 to 400.
     tempo_harmonics : int
         Number of lag multiples in the tempo comb.
     coarse_pass : bool
@@ -119,7 +120,7 @@ class TrackerParams(Params):
 
     def __post_init__(self) -> None:
         self.number("fps", 10.0, 400.0)
-        self.number("min_bpm", 0.0, lo_open=True)
+        self.number("min_bpm", 10.0)
         self.number("max_bpm", self.min_bpm, 15.0 * self.fps, lo_open=True)
         self.number("prior_bpm", 0.0, lo_open=True)
         self.number("prior_octaves", 0.0, lo_open=True)
