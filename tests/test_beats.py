@@ -16,6 +16,8 @@ from dancegraph.audio.beats import (
     read_beats_file,
     write_beats_file,
 )
+from dancegraph.audio.io import load_audio, resample_audio
+from dancegraph.audio.paper import paper_volume
 from dancegraph.errors import InputError, OutputExistsError
 
 SR = 22050
@@ -298,8 +300,6 @@ def test_shared_set_scores():
     across platforms. The shuffle blues must stay on the beat (F 0 before the swing
     check, which put its beats on the swung note).
     """
-    from dancegraph.audio.io import load_audio
-
     files = _shared_files()
     assert len(files) == 16
     fs, amls, fp = [], [], []
@@ -332,16 +332,12 @@ def test_paper_method_on_kicks(bpm):
 
 
 def test_paper_volume_and_parameters():
-    from dancegraph.audio.paper import paper_volume
-
     y, _ = click_track(120, 6.0)
     t, v = paper_volume(y, SR)
     # frames of 1024 samples, hop 896 at the 22.05 kHz analysis rate
     assert len(t) == 1 + (len(y) - 1024) // 896
     assert t[1] - t[0] == pytest.approx(896 / 22050)
     # the same signal at 44.1 kHz gives the same frames (fixed analysis rate)
-    from dancegraph.audio.io import resample_audio
-
     t2, v2 = paper_volume(resample_audio(y, SR, 44100), 44100)
     assert len(t2) == len(t) and np.corrcoef(v, v2)[0, 1] > 0.99
     # a lower cutoff removes the kick's upper partials: less energy

@@ -1,4 +1,5 @@
-"""Beat metrics: one-to-one matching, the paper's rates, mir_eval scores with the 5 s trim."""
+"""Beat metrics: one-to-one matching, the paper's rates, mir_eval scores with the 5 s trim,
+and the dataset evaluation."""
 
 from __future__ import annotations
 
@@ -8,10 +9,16 @@ import mir_eval
 import numpy as np
 import pytest
 
+from dancegraph.audio.beats import write_beats_file
+from dancegraph.audio.demo import demo_song, demo_song_beats
+from dancegraph.audio.io import save_audio
+from dancegraph.errors import InputError
 from dancegraph.metrics.beats import (
     TRIM_NOTE,
+    annotated_files,
     beat_scores,
     downbeat_f_measure,
+    evaluate_beats,
     match_beats,
     paper_rates,
 )
@@ -81,3 +88,32 @@ def test_empty_inputs():
     assert s["cmlt"] == 0.0 and s["amlt"] == 0.0
     assert math.isnan(downbeat_f_measure([1.0, 3.0], [1.0]))
     assert downbeat_f_measure(np.arange(0, 20, 2.0), np.arange(0, 20, 2.0)) == 1.0
+
+
+def test_evaluate_beats_rows_mean_and_warnings(tmp_path):
+    y, sr = demo_song()
+    ref, down = demo_song_beats()
+    save_audio(tmp_path / "demo.wav", y, sr)
+    write_beats_file(tmp_path / "demo.beats", ref)
+    write_beats_file(tmp_path / "demo.downbeats", down)
+    save_audio(tmp_path / "quiet.flac", np.zeros(sr * 8, np.float32), sr)
+    write_beats_file(tmp_path / "quiet.beats", ref[ref < 8])
+    save_audio(tmp_path / "short.wav", y[: sr * 4], sr)     # no reference beat after 5 s
+    write_beats_file(tmp_path / "short.beats", ref[ref < 4])
+    save_audio(tmp_path / "alone.wav", y[: sr * 2], sr)     # no .beats: not listed
+    files = annotated_files([tmp_path])
+    assert [f.name for f in files] == ["demo.wav", "quiet.flac", "short.wav"]
+    with pytest.warns(UserWarning, match=r"quiet\.flac: audio is silent"):
+        rows, mean = evaluate_beats(files)
+    demo, quiet, short = rows
+    assert demo["f_measure"] > 0.9 and demo["downbeat_f_measure"] > 0.9
+    assert demo["skipped"] is None and demo["n_reference"] == int(np.sum(ref >= 5))
+    assert quiet["f_measure"] == 0.0 and quiet["n_estimated"] == 0
+    assert short["skipped"] and math.isnan(short["f_measure"])
+    assert mean["n_files"] == 2
+    assert mean["f_measure"] == pytest.approx((demo["f_measure"] + 0.0) / 2)
+    assert mean["downbeat_f_measure"] == demo["downbeat_f_measure"]
+    with pytest.raises(InputError, match="not a folder"):
+        annotated_files([tmp_path / "nowhere"])
+    rows, mean = evaluate_beats([])
+    assert rows == [] and mean["n_files"] == 0 and math.isnan(mean["f_measure"])

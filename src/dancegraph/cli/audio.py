@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from ._common import add_force, print_json, warn
@@ -141,74 +142,30 @@ def _score_line(s: dict) -> str:
             f"missing {s['missing_rate']:.3f}")
 
 
-def find_annotated(dirs: list[str]) -> list[Path]:
-    """Audio files with a ``.beats`` file beside them, sorted by folder and name."""
-    from ..audio.io import AUDIO_EXTENSIONS
-    from ..errors import InputError
-
-    found: list[Path] = []
-    for d in dirs:
-        p = Path(d)
-        if not p.is_dir():
-            raise InputError("not a folder", path=p)
-        for f in sorted(p.iterdir()):
-            if f.suffix.lower() in AUDIO_EXTENSIONS and f.with_suffix(".beats").is_file():
-                found.append(f)
-    return found
-
-
-_KEYS = ("f_measure", "cmlt", "amlt", "p_score", "redundant_rate", "missing_rate")
-
-
 def cmd_eval_beats(args: argparse.Namespace) -> int:
-    """``dancegraph eval-beats``."""
-    import math
-
-    import numpy as np
+    """``dancegraph eval-beats``: :func:`~dancegraph.metrics.beats.evaluate_beats`."""
+    import warnings
 
     from .._util import atomic_path, check_writable
-    from ..audio.beats import read_beats_file
     from ..errors import InputError
-    from ..metrics.beats import TRIM_NOTE, beat_scores, downbeat_f_measure
+    from ..metrics.beats import SCORE_KEYS, TRIM_NOTE, annotated_files, evaluate_beats
 
     if args.csv:
         check_writable(args.csv, force=args.force)
-    files = find_annotated(args.dirs)
+    files = annotated_files(args.dirs)
     if not files:
         raise InputError("no audio file with a NAME.beats file beside it in "
                          + ", ".join(args.dirs))
-    rows: list[dict] = []
-    for f in files:
-        ref = read_beats_file(f.with_suffix(".beats"))
-        row: dict = {"file": str(f)}
-        _y, _sr, beats, seconds = _track(f, args.method)
-        s = beat_scores(ref, beats.times)
-        row.update({k: s[k] for k in _KEYS})
-        row["n_reference"] = s["n_reference"]
-        row["n_estimated"] = s["n_estimated"]
-        row["bpm"] = round(beats.bpm, 2)
-        row["seconds"] = round(seconds, 4)
-        dbf = f.with_suffix(".downbeats")
-        if dbf.is_file():
-            row["downbeat_f_measure"] = downbeat_f_measure(read_beats_file(dbf),
-                                                           beats.downbeats)
-        row["skipped"] = (None if s["n_reference"] else
-                          "no reference beat after the 5 s trim")
-        rows.append(row)
-    scored = [r for r in rows if not r["skipped"]]
-    mean: dict = {k: (float(np.mean([r[k] for r in scored])) if scored else float("nan"))
-                  for k in _KEYS}
-    mean["seconds_per_file"] = float(np.median([r["seconds"] for r in rows]))
-    dvals = [r["downbeat_f_measure"] for r in scored if "downbeat_f_measure" in r
-             and not math.isnan(r["downbeat_f_measure"])]
-    if dvals:
-        mean["downbeat_f_measure"] = float(np.mean(dvals))
-    mean["n_files"] = len(scored)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rows, mean = evaluate_beats(files, args.method)
+    for w in caught:
+        warn(str(w.message))
     skipped = [r["file"] for r in rows if r["skipped"]]
     if args.csv:
         import csv
 
-        cols = ["file", *_KEYS, "downbeat_f_measure", "bpm", "n_reference", "n_estimated",
+        cols = ["file", *SCORE_KEYS, "downbeat_f_measure", "bpm", "n_reference", "n_estimated",
                 "seconds", "skipped"]
         with atomic_path(args.csv, force=args.force) as tmp:
             with open(tmp, "w", newline="", encoding="utf-8") as fh:
@@ -216,7 +173,7 @@ def cmd_eval_beats(args: argparse.Namespace) -> int:
                 w.writeheader()
                 for r in rows:
                     w.writerow({c: ("" if r.get(c) is None else r.get(c, "")) for c in cols})
-                w.writerow({"file": "MEAN", **{k: mean.get(k, "") for k in _KEYS},
+                w.writerow({"file": "MEAN", **{k: mean.get(k, "") for k in SCORE_KEYS},
                             "downbeat_f_measure": mean.get("downbeat_f_measure", ""),
                             "seconds": mean["seconds_per_file"]})
     if args.json:
@@ -234,12 +191,12 @@ def cmd_eval_beats(args: argparse.Namespace) -> int:
             continue
         d = r.get("downbeat_f_measure")
         ds = f"{d:6.3f}" if d is not None and not math.isnan(d) else f"{'-':>6}"
-        print(f"{name:<{name_w}}  " + " ".join(f"{r[k]:6.3f}" for k in _KEYS)
+        print(f"{name:<{name_w}}  " + " ".join(f"{r[k]:6.3f}" for k in SCORE_KEYS)
               + f" {ds} {r['bpm']:7.1f} {r['seconds']:6.3f}")
     d = mean.get("downbeat_f_measure")
     ds = f"{d:6.3f}" if d is not None else f"{'-':>6}"
-    print(f"{'MEAN':<{name_w}}  " + " ".join(f"{mean[k]:6.3f}" for k in _KEYS)
+    print(f"{'MEAN':<{name_w}}  " + " ".join(f"{mean[k]:6.3f}" for k in SCORE_KEYS)
           + f" {ds} {'':>7} {mean['seconds_per_file']:6.3f}")
-    print(f"method {args.method}; {len(scored)} files scored, {len(skipped)} skipped; "
+    print(f"method {args.method}; {mean['n_files']} files scored, {len(skipped)} skipped; "
           f"{TRIM_NOTE}; sec = median seconds to load and track one file (MEAN row)")
     return 0

@@ -1,30 +1,59 @@
-"""Beat-tracking metrics: the paper's redundant and missing rates, and mir_eval's scores.
+"""Beat-tracking metrics and the dataset evaluation.
+
+* :func:`match_beats`, :func:`paper_rates` — the paper's one-to-one matching and its
+  redundant and missing rates (Chen & Shen, section 6.1).
+* :func:`beat_scores`, :func:`downbeat_f_measure` — every score of one file.
+* :func:`annotated_files`, :func:`evaluate_beats` — track and score a folder of
+  annotated songs (as madmom's ``evaluation/beats.py``); ``dancegraph eval-beats``
+  prints and writes the result.
 
 Every figure here is computed after mir_eval's standard trimming: beats (reference and
 estimate alike) before 5 s are dropped (``mir_eval.beat.trim_beats``), as in the MIREX
 beat-tracking evaluation. Outputs say so (``TRIM_NOTE``).
 
-* Paper (Chen & Shen, section 6.1): estimated and reference beats are matched one to
-  one within ±70 ms (greedy by distance, each beat used at most once). A *redundant*
-  beat is an estimated beat with no reference partner; a *missing* beat is a reference
-  beat with no estimated partner. ``redundant_rate = redundant / estimated`` and
+* Paper: estimated and reference beats are matched one to one within ±70 ms (greedy by
+  distance, each beat used at most once). A *redundant* beat is an estimated beat with
+  no reference partner; a *missing* beat is a reference beat with no estimated
+  partner. ``redundant_rate = redundant / estimated`` and
   ``missing_rate = missed / reference``.
 * mir_eval (``mir_eval.beat``): F-measure (±70 ms), CMLt and AMLt (continuity, allowing
-  double/half tempo and off-beat at AMLt), P-score (McKinney et al. 2007).
+  double/half tempo and off-beat at AMLt), P-score.
+
+References
+----------
+.. [1] M. E. P. Davies, N. Degara, M. D. Plumbley, "Evaluation methods for musical audio
+   beat tracking algorithms", Queen Mary University of London, C4DM-TR-09-06, 2009.
+.. [2] M. F. McKinney, D. Moelants, M. E. P. Davies, A. Klapuri, "Evaluation of audio
+   beat tracking and music tempo extraction algorithms", JNMR 36(1), 2007 (P-score).
+.. [3] C. Raffel et al., "mir_eval: a transparent implementation of common MIR
+   metrics", ISMIR 2014.
 """
 
 from __future__ import annotations
 
+import math
+import os
+import time
 import warnings
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-__all__ = ["match_beats", "paper_rates", "beat_scores", "downbeat_f_measure", "TRIM_NOTE",
-           "TRIM_S", "WINDOW_S"]
+from ..audio.beats import detect_beats, read_beats_file
+from ..audio.io import AUDIO_EXTENSIONS, load_audio
+from ..errors import InputError
+
+__all__ = ["match_beats", "paper_rates", "beat_scores", "downbeat_f_measure",
+           "annotated_files", "evaluate_beats", "SCORE_KEYS", "TRIM_NOTE", "TRIM_S",
+           "WINDOW_S"]
 
 TRIM_S = 5.0
 WINDOW_S = 0.07
 TRIM_NOTE = "beats before 5 s trimmed (mir_eval standard) on both reference and estimate"
+#: The per-file scores averaged by :func:`evaluate_beats`.
+SCORE_KEYS = ("f_measure", "cmlt", "amlt", "p_score", "redundant_rate", "missing_rate")
 
 
 def _trim(beats: np.ndarray) -> np.ndarray:
@@ -175,3 +204,86 @@ def downbeat_f_measure(reference: np.ndarray, estimated: np.ndarray) -> float:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         return float(mir_eval.beat.f_measure(r, e, f_measure_threshold=WINDOW_S))
+
+
+def annotated_files(folders: Iterable[str | os.PathLike[str]]) -> list[Path]:
+    """Audio files with a ``NAME.beats`` file beside them, sorted by folder and name.
+
+    Raises
+    ------
+    InputError
+        A folder that does not exist.
+    """
+    found: list[Path] = []
+    for d in folders:
+        p = Path(d)
+        if not p.is_dir():
+            raise InputError("not a folder", path=p)
+        for f in sorted(p.iterdir()):
+            if f.suffix.lower() in AUDIO_EXTENSIONS and f.with_suffix(".beats").is_file():
+                found.append(f)
+    return found
+
+
+def evaluate_beats(files: Iterable[str | os.PathLike[str]], method: str = "default"
+                   ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Track and score each annotated file, and the mean over the files.
+
+    Parameters
+    ----------
+    files : iterable of path
+        Audio files, each with ``NAME.beats`` beside it (and optionally
+        ``NAME.downbeats``); see :func:`annotated_files`.
+    method : str
+        The tracker (:func:`~dancegraph.audio.beats.detect_beats`).
+
+    Returns
+    -------
+    rows : list of dict
+        Per file: ``file``, the :data:`SCORE_KEYS` scores, ``n_reference``,
+        ``n_estimated``, ``bpm``, ``seconds`` (to load and track it),
+        ``downbeat_f_measure`` (with a ``.downbeats`` file), and ``skipped`` (why the
+        file was not scored: no reference beat after the trim, else None).
+    mean : dict
+        The mean of each score over the scored files, ``seconds_per_file`` (median
+        over all files), ``downbeat_f_measure`` (mean where available) and
+        ``n_files`` (scored).
+
+    Warnings
+    --------
+    A tracker's warning for a file is re-issued as a ``UserWarning`` naming the file.
+    """
+    rows: list[dict[str, Any]] = []
+    for f in map(Path, files):
+        ref = read_beats_file(f.with_suffix(".beats"))
+        t0 = time.perf_counter()
+        y, sr = load_audio(f)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            beats = detect_beats(y, sr, method=method)
+        seconds = time.perf_counter() - t0
+        for w in caught:
+            warnings.warn(f"{f}: {w.message}", UserWarning, stacklevel=2)
+        s = beat_scores(ref, beats.times)
+        row: dict[str, Any] = {"file": str(f), **{k: s[k] for k in SCORE_KEYS},
+                               "n_reference": s["n_reference"],
+                               "n_estimated": s["n_estimated"],
+                               "bpm": round(beats.bpm, 2), "seconds": round(seconds, 4)}
+        dbf = f.with_suffix(".downbeats")
+        if dbf.is_file():
+            row["downbeat_f_measure"] = downbeat_f_measure(read_beats_file(dbf),
+                                                           beats.downbeats)
+        row["skipped"] = (None if s["n_reference"] else
+                          "no reference beat after the 5 s trim")
+        rows.append(row)
+    scored = [r for r in rows if not r["skipped"]]
+    mean: dict[str, Any] = {k: (float(np.mean([r[k] for r in scored])) if scored
+                                else float("nan")) for k in SCORE_KEYS}
+    mean["seconds_per_file"] = (float(np.median([r["seconds"] for r in rows])) if rows
+                                else float("nan"))
+    dvals = [r["downbeat_f_measure"] for r in scored if "downbeat_f_measure" in r
+             and not math.isnan(r["downbeat_f_measure"])]
+    if dvals:
+        mean["downbeat_f_measure"] = float(np.mean(dvals))
+    mean["n_files"] = len(scored)
+    return rows, mean
