@@ -1,7 +1,14 @@
 """Onset strength: a multi-band, log-compressed spectral flux (the default tracker's input).
 
-The envelope follows the classic "LogFiltSpecFlux" recipe (Böck, Krebs & Schedl 2012)
-with a SuperFlux-style maximum filter across frequency (Böck & Widmer 2013):
+* :func:`onset_features` → :class:`OnsetFeatures` — spectrogram, flux and envelope from
+  one STFT, shared by the tracker, the downbeats and the motion search.
+* :func:`onset_envelope` — the envelope alone (``(envelope, fps)``).
+* :func:`log_spectrogram`, :func:`spectral_flux`, :func:`envelope_from_flux`,
+  :func:`onset_bands`, :func:`log_filterbank` — the stages.
+* :func:`chromagram` — a long-window pitch-class profile (for the downbeats).
+
+The envelope follows the "LogFiltSpecFlux" recipe [1]_ with a SuperFlux-style maximum
+filter across frequency [2]_:
 
 1. mono audio (rates of 44.1 kHz and above decimated by an integer factor to about
    22 kHz), Hann-windowed STFT of about 46 ms (1024 samples at 22.05 kHz), 50 frames
@@ -15,6 +22,13 @@ with a SuperFlux-style maximum filter across frequency (Böck & Widmer 2013):
    (``low_weight``), which keeps the low-frequency emphasis of the paper's method while
    still hearing music without drums;
 6. a moving average (``detrend_s``) is subtracted and the result half-wave rectified.
+
+References
+----------
+.. [1] S. Böck, F. Krebs, M. Schedl, "Evaluating the online capabilities of onset
+   detection methods", ISMIR 2012.
+.. [2] S. Böck, G. Widmer, "Maximum filter vibrato suppression for onset detection",
+   DAFx 2013.
 """
 
 from __future__ import annotations

@@ -1,18 +1,24 @@
 """Tempo estimation and globally optimal beat decoding (an HMM over beat phase and tempo).
 
-* :func:`estimate_tempo` — autocorrelation of the onset envelope, a comb over the first
-  multiples of each lag (so a lag is supported by its own harmonics), weighted by a
-  log-normal prior on tempo (centre 120 bpm, one octave standard deviation, as in
-  Ellis 2007 / librosa).
-* :func:`viterbi_beats` — the beat-tracking state space of Krebs, Böck & Widmer (2015,
-  "An efficient state-space model for joint tempo and meter tracking", used by madmom's
-  DBNBeatTrackingProcessor): a state is (tempo ``i``, position ``p``) with
-  ``p = 0 .. L_i - 1`` frames inside the beat, ``L_i`` the beat interval in frames. Inside
-  a beat the position advances by one frame; at the end of a beat the tempo may change
-  with probability ``exp(-lambda * |L_j / L_i - 1|)`` (normalised). The observation
-  model rewards onsets in the first ``1 / observation_lambda`` of the beat. Decoding is
-  an exact Viterbi pass, vectorised over states (numpy), with back-pointers stored only
-  for beat-start states (the others have a unique predecessor).
+* :func:`tempo_strengths`, :func:`estimate_tempo` — autocorrelation of the onset
+  envelope, a comb over the first multiples of each lag (so a lag is supported by its
+  own harmonics), weighted by a log-normal prior on tempo (centre 120 bpm, one octave
+  standard deviation by default, as in [2]_ and librosa).
+* :func:`viterbi_beats` — the beat-tracking state space of [1]_ (as in madmom's
+  ``DBNBeatTrackingProcessor``): a state is (tempo ``i``, position ``p``) with
+  ``p = 0 .. L_i - 1`` frames inside the beat, ``L_i`` the beat interval in frames.
+  Inside a beat the position advances by one frame; at the end of a beat the tempo may
+  change with probability ``exp(-lambda * |L_j / L_i - 1|)`` (normalised). The
+  observation model rewards onsets in the first ``1 / observation_lambda`` of the beat.
+  Decoding is an exact Viterbi pass, vectorised over states, with back-pointers stored
+  only for beat-start states (the others have a unique predecessor).
+
+References
+----------
+.. [1] F. Krebs, S. Böck, G. Widmer, "An efficient state-space model for joint tempo
+   and meter tracking", ISMIR 2015.
+.. [2] D. P. W. Ellis, "Beat tracking by dynamic programming", Journal of New Music
+   Research 36(1), 2007.
 """
 
 from __future__ import annotations

@@ -1,44 +1,38 @@
 """Tempo editing: WSOLA time-scale modification of whole songs and of segments.
 
-WSOLA (waveform-similarity overlap-add, Verhelst & Roelands 1993) changes the
-tempo of a recording without changing its pitch. The output is built from
-Hann-windowed frames of ``frame_length`` samples laid down every ``hop`` samples
-(``hop = frame_length * (1 - overlap)``). Synthesis frame ``k`` (centred at output
-sample ``k * hop``) is cut from the input near the original position of that
-instant, ``to_original(k * hop)``, but shifted by up to ``tolerance`` samples to
-the offset whose waveform best matches the *natural continuation* of the previous
-frame, i.e. the input that followed the previous chosen frame by one hop. The
-match is the normalised cross-correlation (summed over channels), searched in
-two whole-array steps: ``np.correlate`` over every offset of the tolerance window
-on a low-passed copy decimated to about 11 kHz, then at full rate over the few
-offsets around the coarse winner. Ties (the periods of a steady tone) go to the
-offset nearest the time map (a small quadratic preference, ``NEAR_BIAS``). While
-the natural continuation itself lies within half the tolerance of the nominal
-position (``KEEP``) it is taken without a search: it is the exact maximiser of
-the normalised correlation. Frames are
-overlap-added (vectorised, block by block) and divided by the window sum.
+* :func:`stretch` — a whole song at one rate.
+* :func:`edit_tempo`, :func:`parse_edit`, :class:`TempoEdit` — segment edits
+  (``START-END:RATE`` or ``START-END@BPM``), rendered in one pass along a
+  :class:`~dancegraph.audio.timemap.TimeMap`.
+* :func:`wsola` — the core loop shared by both.
+* ``MIN_RATE``/``MAX_RATE`` (the accepted rates), ``OVERLAP``, ``NEAR_BIAS``, ``KEEP``,
+  ``COARSE_SR`` — the method's constants.
 
-Each frame's search depends on the previous choice, so the loop runs over frames,
-never over samples. All channels share one offset per frame (their
-cross-correlations are summed), so the stereo image is kept.
+WSOLA (waveform-similarity overlap-add [1]_) changes the tempo of a recording without
+changing its pitch. Hann-windowed frames of ``frame_length`` samples are laid down every
+``hop = frame_length * (1 - overlap)`` output samples; frame ``k`` is cut from the input
+near the time map's position ``to_original(k * hop)``, shifted by up to ``tolerance``
+samples to the offset whose waveform best matches the *natural continuation* of the
+previous frame (normalised cross-correlation summed over channels: a coarse search on a
+copy decimated to about 11 kHz, then a fine one around its winner; ties go to the
+offset nearest the time map, ``NEAR_BIAS``; while the natural continuation lies within
+``KEEP`` of the tolerance it is taken without a search). Frames are overlap-added and
+divided by the window sum. All channels share one offset per frame, so the stereo image
+is kept. Segment edits move the analysis positions along a time map whose local rate
+jumps at the edit boundaries, so there is no splice and boundaries cannot click.
+Known WSOLA limit: when speeding up, a short transient that falls in a skipped stretch
+can be attenuated or lost.
 
-Segment edits (:func:`edit_tempo`) are rendered in the same single pass: the
-analysis positions follow the :class:`~dancegraph.audio.timemap.TimeMap`, whose
-local rate jumps at the edit boundaries. There is therefore no splice anywhere:
-at a boundary the rate changes from one hop (23 ms at 44.1 kHz) to the next and
-every frame is cross-faded with its neighbours by the window, so boundaries
-cannot click.
+The defaults (frame 2048 and tolerance 512 samples at 44.1 kHz, scaled with the sample
+rate; overlap 0.5) were chosen by measurement: the study and the comparison with
+audiotsm, librosa and rubberband are in BENCHMARKS.md (``## tsm``).
 
-Defaults (chosen by measurement, see ``benchmarks/tsm.py``): ``frame_length``
-2048 samples at 44.1 kHz (46 ms; scaled with the sample rate), ``overlap`` 0.5,
-``tolerance`` 512 samples at 44.1 kHz (11.6 ms; scaled with the sample rate),
-``NEAR_BIAS`` 0.2, ``KEEP`` 0.5 (the study is in BENCHMARKS.md: 2048-sample frames
-gave the best spectral convergence and f0 among 1024/1536/2048, 1536 a slightly
-lower LSD; tolerance 256 and 768 both had clearly worse spectral convergence;
-without the nominal preference a steady tone drifted 0.2 % in pitch). Sound is
-placed within the tolerance of where the time map says (a click typically within
-2-4 ms). Known WSOLA limit: when speeding up, a short transient
-that falls in a skipped stretch can be attenuated or lost.
+References
+----------
+.. [1] W. Verhelst, M. Roelands, "An overlap-add technique based on waveform similarity
+   (WSOLA) for high quality time-scale modification of speech", ICASSP 1993.
+.. [2] J. Driedger, M. Müller, "A review of time-scale modification of music signals",
+   Applied Sciences 6(2), 2016.
 """
 
 from __future__ import annotations
