@@ -165,8 +165,17 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
 
     Examples
     --------
-    >>> out = run_dance("song.wav", "out", seed=1)        # doctest: +SKIP
-    >>> out["report"]["metrics"]["bas_fact"]              # doctest: +SKIP
+    The demo song danced by the built-in example dancer:
+
+    >>> from dancegraph.audio.demo import demo_song
+    >>> from dancegraph.examples import example_graph
+    >>> y, sr = demo_song()
+    >>> _ = save_audio("song.wav", y, sr)
+    >>> out = run_dance("song.wav", "out", graph=example_graph(), seed=1)
+    >>> sorted(p.name for p in out["out_dir"].iterdir())
+    ['dance.bvh', 'report.json']
+    >>> out["report"]["metrics"]["beat_sets_filled"]
+    1.0
     """
     def step(f: float, msg: str) -> None:
         if on_progress is not None:
@@ -251,7 +260,11 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
 
     Examples
     --------
-    >>> out = run_demo(out_dir="demo")   # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> _ = example_graph().save("example.graph")
+    >>> out = run_demo(library="example.graph", out_dir="demo", video=False)
+    >>> out["music"].name, out["bvh"].name
+    ('demo-song.wav', 'dance.bvh')
     """
     out = Path(out_dir)
     skipped = None

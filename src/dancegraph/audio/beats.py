@@ -275,8 +275,9 @@ def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
 
     Examples
     --------
-    >>> read_beats_file("song.beats")   # doctest: +SKIP
-    array([0.52, 1.04, ...])
+    >>> _ = write_beats_file("song.beats", [0.52, 1.04, 1.56])
+    >>> read_beats_file("song.beats")
+    array([0.52, 1.04, 1.56])
     """
     p = Path(path)
     if not p.is_file():
@@ -315,10 +316,20 @@ def write_beats_file(path: str | os.PathLike[str], times: np.ndarray, *,
     force : bool
         Overwrite an existing file.
 
+    Returns
+    -------
+    Path
+        ``path``.
+
     Raises
     ------
     OutputExistsError
         ``path`` exists and ``force`` is false.
+
+    Examples
+    --------
+    >>> write_beats_file("song.beats", [0.5, 1.0]).read_text().split()
+    ['0.500000', '1.000000']
     """
     text = "".join(f"{float(t):.6f}\n" for t in np.asarray(times, dtype=float).ravel())
     return atomic_write_text(path, text, force=force)
