@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .io import resample_audio
+
 __all__ = ["paper_beats", "paper_volume"]
 
 
@@ -73,8 +75,6 @@ def paper_volume(samples: np.ndarray, sr: int, *, cutoff_hz: float = 150.0,
     True
     """
     from scipy.signal import butter, sosfiltfilt
-
-    from .io import resample_audio
 
     y = np.asarray(samples, dtype=np.float32)
     if y.ndim == 2:
