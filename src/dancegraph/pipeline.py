@@ -27,7 +27,7 @@ from ._util import atomic_write_text, cache_dir, check_writable
 from .audio.demo import DEMO_SECTIONS, demo_song, demo_song_beats
 from .audio.io import load_audio, save_audio
 from .audio.onset import onset_envelope, onset_features
-from .audio.sources import beats_from_times, song_beats
+from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.tsm import edit_tempo
 from .errors import InputError, ToolMissingError
 from .motion.bvh import save_bvh
@@ -205,11 +205,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     if edits:
         step(0.2, "stretching the song")
         samples, tmap = edit_tempo(samples, sr, list(edits))
-        times = np.atleast_1d(np.asarray(tmap.to_edited(beats.times), dtype=np.float64))
-        down = np.atleast_1d(np.asarray(tmap.to_edited(beats.downbeats), dtype=np.float64)) \
-            if len(beats.downbeats) else np.zeros(0)
+        beats = map_beats(beats, tmap)
         envelope = onset_envelope(samples, sr)
-        beats = beats_from_times(times, down, np.asarray(beats.strength), beats.method)
         out.mkdir(parents=True, exist_ok=True)
         save_audio(edited_path, samples, sr, force=force)
         music_path = edited_path

@@ -6,6 +6,7 @@
 * :func:`beats_from_times` — a :class:`~dancegraph.audio.beats.Beats` from given times
   (tempo curve and bpm from the intervals).
 * :func:`strength_at` — the onset strength at given times.
+* :func:`map_beats` — beats moved through a tempo edit's time map.
 """
 
 from __future__ import annotations
@@ -19,8 +20,10 @@ import numpy as np
 from ..errors import InputError
 from .beats import Beats, detect_beats, make_beats, read_beats_file
 from .onset import OnsetFeatures, onset_features
+from .timemap import TimeMap
 
-__all__ = ["song_beats", "beats_from_file", "grid_beats", "beats_from_times", "strength_at"]
+__all__ = ["song_beats", "beats_from_file", "grid_beats", "beats_from_times", "strength_at",
+           "map_beats"]
 
 Envelope = tuple[np.ndarray, float]
 
@@ -41,6 +44,28 @@ def beats_from_times(times: np.ndarray, downbeats: np.ndarray, strength: np.ndar
     ibi = np.diff(times)
     curve = 60.0 / np.concatenate([ibi, ibi[-1:]]) if len(ibi) else np.zeros(len(times))
     return make_beats(times, curve, strength, method=method, downbeats=downbeats)
+
+
+def map_beats(beats: Beats, timemap: TimeMap) -> Beats:
+    """``beats`` (found on the original song) at their times in the edited song.
+
+    Times and downbeats go through :meth:`~dancegraph.audio.timemap.TimeMap.to_edited`;
+    the strength is kept, tempo curve and bpm follow the new intervals
+    (:func:`beats_from_times`), ``method`` is kept.
+
+    Examples
+    --------
+    >>> from dancegraph.audio.timemap import TimeMap
+    >>> slow = TimeMap(np.array([0.0, 10.0]), np.array([0.0, 20.0]))   # half speed
+    >>> b = beats_from_times([1.0, 1.5, 2.0], [1.0], [1, 1, 1], "file")
+    >>> m = map_beats(b, slow)
+    >>> m.times.tolist(), m.downbeats.tolist(), m.bpm
+    ([2.0, 3.0, 4.0], [2.0], 60.0)
+    """
+    times = np.atleast_1d(np.asarray(timemap.to_edited(beats.times), dtype=np.float64))
+    down = np.atleast_1d(np.asarray(timemap.to_edited(beats.downbeats), dtype=np.float64)) \
+        if len(beats.downbeats) else np.zeros(0)
+    return beats_from_times(times, down, np.asarray(beats.strength), beats.method)
 
 
 def strength_at(times: np.ndarray, envelope: Envelope) -> np.ndarray:
