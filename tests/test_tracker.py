@@ -31,7 +31,7 @@ PAPER_BAD = {
     "cutoff_hz": 11025.0, "order": 0, "frame_size": 1, "overlap": 1024,
     "analysis_sr": 999, "volume_step_db": -0.5, "time_step": -0.01,
     "threshold_db": float("inf"), "shift_db": -1.0, "period_fraction": 0.0,
-    "min_bpm": 0.0, "max_bpm": 60.0,
+    "min_bpm": 0.0, "max_bpm": 60.0, "zero_phase": "no",
 }
 
 

@@ -123,6 +123,7 @@ class PaperParams(Params):
     period_fraction: float = 0.4
     min_bpm: float = 60.0
     max_bpm: float = 200.0
+    zero_phase: bool = True
 
     def __post_init__(self) -> None:
         self.number("analysis_sr", 1000, integer=True)
@@ -137,6 +138,8 @@ class PaperParams(Params):
         self.number("period_fraction", 0.0, lo_open=True)
         self.number("min_bpm", 0.0, lo_open=True)
         self.number("max_bpm", self.min_bpm, lo_open=True)
+        self.check("zero_phase", isinstance(self.zero_phase, (bool, np.bool_)),
+                   "true or false")
 
 
 def _check_samples(samples: np.ndarray, sr: int) -> np.ndarray:
