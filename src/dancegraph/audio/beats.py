@@ -222,6 +222,18 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     >>> b = detect_beats(y, sr)
     >>> round(b.bpm)
     120
+
+    The demo song, with its onset analysis computed once and passed in:
+
+    >>> from dancegraph.audio.demo import demo_song
+    >>> song, sr = demo_song()
+    >>> f = onset_features(song, sr)
+    >>> b = detect_beats(song, sr, features=f)
+    >>> b.meter, b.times[:3].round(2).tolist()
+    (4, [0.5, 1.1, 1.7])
+
+    Parameters are checked by name and value:
+
     >>> detect_beats(y, sr, min_bmp=60)
     Traceback (most recent call last):
         ...
