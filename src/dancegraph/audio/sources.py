@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..limits import BPM_RANGE, in_range
 from .beats import Beats, detect_beats, make_beats, read_beats_file
 from .onset import OnsetFeatures, onset_features
 from .timemap import TimeMap
@@ -119,10 +120,12 @@ def grid_beats(bpm: float, duration: float, envelope: Envelope, *,
     Raises
     ------
     InputError
-        ``bpm`` outside 20–400, or an envelope without onsets.
+        ``bpm`` outside :data:`~dancegraph.limits.BPM_RANGE` (20–400), or an envelope
+        without onsets.
     """
-    if not (np.isfinite(bpm) and 20.0 <= float(bpm) <= 400.0):
-        raise InputError(f"--bpm must be between 20 and 400, got {bpm}")
+    if not in_range(bpm, BPM_RANGE):
+        raise InputError(f"--bpm must be between {BPM_RANGE[0]:g} and {BPM_RANGE[1]:g}, "
+                         f"got {bpm}")
     env, efps = envelope
     env = np.asarray(env, dtype=np.float64)
     if not len(env) or env.max() <= 0:

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..limits import RATE_RANGE
 from .beats import detect_beats
 from .timemap import TimeMap
 
@@ -58,8 +59,8 @@ __all__ = [
     "wsola",
 ]
 
-MIN_RATE = 0.25
-MAX_RATE = 4.0
+#: The accepted tempo rates (:data:`dancegraph.limits.RATE_RANGE`).
+MIN_RATE, MAX_RATE = RATE_RANGE
 
 #: Default frame length and tolerance at 44.1 kHz (scaled with the sample rate).
 FRAME_LENGTH_44K = 2048
