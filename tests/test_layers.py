@@ -74,10 +74,6 @@ FUNCTION_LEVEL_ALLOWED_FOR_NOW: set[str] = {
     # Files that still import first-party modules inside functions, being moved to
     # module level by other work in progress (issue 10, section 2); the lead empties this
     # set after merging. Nothing may be added to it.
-    "dancegraph/audio/beats.py",     # audio
-    "dancegraph/audio/paper.py",     # audio
-    "dancegraph/audio/tsm.py",       # audio
-    "dancegraph/pipeline.py",        # audio
     "dancegraph/data.py",            # firstfive
     "dancegraph/motion/bvh.py",      # library
     "dancegraph/motion/library.py",  # library

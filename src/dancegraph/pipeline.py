@@ -28,7 +28,7 @@ from .audio.io import load_audio, save_audio
 from .audio.onset import onset_envelope, onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.tsm import edit_tempo
-from .errors import InputError, ToolMissingError
+from .errors import ToolMissingError
 from .graph.store import load_graph
 from .motion.bvh import save_bvh
 from .render.video import find_ffmpeg, render
