@@ -48,9 +48,10 @@ def check_writable(path: str | os.PathLike[str], force: bool = False) -> Path:
     """
     p = Path(path)
     if p.is_dir():
-        raise InputError("is a folder; the output must be a file name", path=p)
+        raise InputError("is a folder; the output must be a file name", path=p,
+                         remedy="output_path")
     if p.exists() and not force:
-        raise OutputExistsError(f"{p}: already exists (use --force to overwrite)")
+        raise OutputExistsError("already exists (use --force to overwrite)", path=p)
     return p
 
 
@@ -74,7 +75,8 @@ def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator
         fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", suffix=".part" + final.suffix,
                                    dir=final.parent)
     except OSError as exc:
-        raise InputError(f"cannot write here: {exc.strerror or exc}", path=final) from None
+        raise InputError(f"cannot write here: {exc.strerror or exc}", path=final,
+                         remedy="output_path") from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -87,7 +89,8 @@ def atomic_path(path: str | os.PathLike[str], *, force: bool = True) -> Iterator
         try:
             os.replace(tmp_path, final)
         except OSError as exc:
-            raise InputError(f"cannot write: {exc.strerror or exc}", path=final) from None
+            raise InputError(f"cannot write: {exc.strerror or exc}", path=final,
+                             remedy="output_path") from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
@@ -118,8 +121,13 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, force: bool
 
     Examples
     --------
-    >>> atomic_write_bytes("out.bin", b"\\x00\\x01", force=False)   # doctest: +SKIP
+    >>> atomic_write_bytes("out.bin", b"\\x00\\x01", force=False)
     PosixPath('out.bin')
+    >>> atomic_write_bytes("out.bin", b"\\x02", force=False)
+    Traceback (most recent call last):
+    dancegraph.errors.OutputExistsError: out.bin: already exists (use --force to overwrite)
+    >>> Path("out.bin").read_bytes()
+    b'\\x00\\x01'
     """
     with atomic_path(path, force=force) as tmp:
         tmp.write_bytes(data)
@@ -138,8 +146,10 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, *, force: bool = 
 
     Examples
     --------
-    >>> atomic_write_text("report.json", "{}\\n", force=True)   # doctest: +SKIP
+    >>> atomic_write_text("report.json", "{}\\n", force=True)
     PosixPath('report.json')
+    >>> Path("report.json").read_text()
+    '{}\\n'
     """
     return atomic_write_bytes(path, text.encode("utf-8"), force=force)
 
@@ -183,8 +193,9 @@ def cache_dir(*parts: str) -> Path:
 
     Examples
     --------
-    >>> cache_dir("graphs")   # doctest: +SKIP
-    PosixPath('/home/me/.cache/dancegraph/graphs')
+    >>> folder = cache_dir("graphs")      # e.g. ~/.cache/dancegraph/graphs
+    >>> folder.name, folder.is_dir(), is_tagged_cache(folder.parent)
+    ('graphs', True, True)
     """
     root = os.environ.get("DANCEGRAPH_CACHE")
     if root:
@@ -205,7 +216,7 @@ def cache_dir(*parts: str) -> Path:
     except OSError as exc:
         hint = " (set by DANCEGRAPH_CACHE)" if root else ""
         raise InputError(f"cannot create the cache folder{hint}: {exc.strerror or exc}",
-                         path=d) from None
+                         path=d, remedy="output_path") from None
     return d
 
 

@@ -23,7 +23,11 @@ from ..errors import DanceGraphError
 
 __all__ = ["main", "build_parser"]
 
+<<<<<<< HEAD
 _MODULES = ("motion", "data", "audio", "structure", "tempo", "graph", "dance", "render", "web")
+=======
+_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web", "paper")
+>>>>>>> main
 
 
 def build_parser() -> argparse.ArgumentParser:

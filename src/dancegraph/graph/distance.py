@@ -32,6 +32,15 @@ one of the second, so for ``N`` end windows and ``M`` start windows, flattened t
 ``n = k·J`` weighted points, ``a``, ``b`` and ``Σ w y y'`` are three matrix products
 of ``(N, n)`` by ``(n, M)`` arrays. :func:`distance_blocks` evaluates them in row blocks
 (float64), so memory is ``O(block · M + (N + M) · n)`` whatever the size of the library.
+
+References
+----------
+.. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
+   construct 3D animations and visualizations", Digital Creativity 19(2), 2008
+   (eq. 3, the node distance).
+.. [2] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002
+   (the closed form of the alignment).
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ __all__ = [
     "Windows",
     "prepare_windows",
     "node_windows",
+    "block_distance",
     "distance_blocks",
     "pairwise_distances",
     "align_pairs",
@@ -156,6 +166,17 @@ def _block(a: Windows, b: Windows, rows: slice) -> tuple[np.ndarray, np.ndarray,
     d = a.norm2[rows, None] + b.norm2[None, :] - 2.0 * yy - 2.0 * np.hypot(cos_term, sin_term)
     np.maximum(d, 0.0, out=d)
     return d, cos_term, sin_term
+
+
+def block_distance(a: Windows, b: Windows, rows: slice) -> np.ndarray:
+    """``D[rows, :]``: the distance of end windows ``a[rows]`` to every start window, m².
+
+    Both window sets must use the same weights (:func:`prepare_windows` with equal
+    weights).
+    """
+    if a.w.shape != b.w.shape or not np.array_equal(a.w, b.w):
+        raise ValueError("both window sets must use the same weights")
+    return _block(a, b, rows)[0]
 
 
 def distance_blocks(a: Windows, b: Windows, *, block: int = 256

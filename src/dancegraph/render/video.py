@@ -21,9 +21,12 @@ from typing import Any
 import numpy as np
 
 from .._util import atomic_path, check_writable, progress
+from ..audio.beats import detect_beats
+from ..audio.io import load_audio
 from ..errors import DanceGraphError, InputError, ToolMissingError
 from ..motion.kinematics import resample
 from ..motion.skeleton import Motion
+from .raster import Scene
 
 __all__ = ["render", "find_ffmpeg", "render_frames", "ffmpeg_command"]
 
@@ -43,14 +46,15 @@ def find_ffmpeg() -> str:
 
     Examples
     --------
-    >>> find_ffmpeg()                       # doctest: +SKIP
-    '/usr/bin/ffmpeg'
+    >>> Path(find_ffmpeg()).is_file()       # e.g. /usr/bin/ffmpeg
+    True
     """
     env = os.environ.get("DANCEGRAPH_FFMPEG")
     if env:
         if Path(env).is_file() and os.access(env, os.X_OK):
             return env
-        raise ToolMissingError(f"DANCEGRAPH_FFMPEG={env} is not an executable file")
+        raise ToolMissingError(f"DANCEGRAPH_FFMPEG={env} is not an executable file",
+                               remedy="install_ffmpeg")
     found = shutil.which("ffmpeg")
     if found:
         return found
@@ -64,7 +68,8 @@ def find_ffmpeg() -> str:
         pass
     raise ToolMissingError(
         "ffmpeg not found: install it (Debian/Ubuntu: apt-get install ffmpeg; macOS: brew "
-        "install ffmpeg) or install the optional wheel with pip install 'dancegraph[video]'"
+        "install ffmpeg) or install the optional wheel with pip install 'dancegraph[video]'",
+        remedy="install_ffmpeg",
     )
 
 
@@ -84,9 +89,6 @@ def _beat_arrays(beats: Any) -> tuple[np.ndarray, np.ndarray | None, np.ndarray 
 
 
 def _track_beats(audio_path: Path) -> Any:
-    from ..audio.beats import detect_beats
-    from ..audio.io import load_audio
-
     samples, sr = load_audio(audio_path)
     return detect_beats(samples, sr)
 
@@ -120,8 +122,6 @@ def render_frames(motion: Motion, *, beats: Any = (), size: tuple[int, int] = (1
     Useful for previews and tests; :func:`render` uses the same scene. The array
     yielded is overwritten by the next frame: copy it to keep it.
     """
-    from .raster import Scene
-
     motion = resample(motion, fps)
     times, down, strength = _beat_arrays(beats)
     scene = Scene(motion, size, times, downbeats=down, strength=strength)
@@ -139,7 +139,7 @@ def _set_pipe_size(pipe: Any, nbytes: int) -> None:
 
 def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
            out_path: str | os.PathLike[str], *, beats: Any = None,
-           size: tuple[int, int] = (1280, 720), fps: float = 30, force: bool = True,
+           size: tuple[int, int] = (1280, 720), fps: float = 30, force: bool = False,
            on_progress: Callable[[float, str], None] | None = None) -> Path:
     """Render ``motion`` as an MP4 video with ``audio_path`` as its soundtrack.
 
@@ -178,8 +178,13 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
 
     Examples
     --------
-    >>> render(dance.motion, "song.wav", "dance.mp4", size=(640, 480))  # doctest: +SKIP
-    PosixPath('dance.mp4')
+    >>> from dancegraph.audio.io import save_audio
+    >>> from dancegraph.examples import example_beats, example_motion, example_song
+    >>> song = save_audio("song.wav", *example_song())
+    >>> out = render(example_motion()[:60], song, "dance.mp4", beats=example_beats(),
+    ...              size=(128, 96))
+    >>> out.name, out.stat().st_size > 1000
+    ('dance.mp4', True)
     """
     out = Path(out_path)
     check_writable(out, force)
@@ -195,7 +200,7 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
         raise InputError("the motion has no frames")
     audio = None if audio_path is None else Path(audio_path)
     if audio is not None and not audio.is_file():
-        raise InputError("audio file not found", path=audio)
+        raise InputError("audio file not found", path=audio, remedy="audio_file")
     ffmpeg = find_ffmpeg()
 
     def report(frac: float, msg: str) -> None:
@@ -209,8 +214,6 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
         else:
             beats = ()
     report(0.0, "preparing scene")
-    from .raster import Scene
-
     motion = resample(motion, float(fps))
     times, down, strength = _beat_arrays(beats)
     scene = Scene(motion, (w, h), times, downbeats=down, strength=strength)
@@ -223,7 +226,8 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
                                     stderr=err)
         except OSError as exc:
-            raise ToolMissingError(f"cannot run ffmpeg ({ffmpeg}): {exc}") from exc
+            raise ToolMissingError(f"cannot run ffmpeg ({ffmpeg}): {exc}",
+                                   remedy="install_ffmpeg") from exc
         assert proc.stdin is not None
         _set_pipe_size(proc.stdin, 1 << 20)
         buf = np.empty((h, w, 3), np.uint8)
@@ -252,7 +256,8 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
             message = err.read().decode("utf-8", "replace").strip().splitlines()
             tail = "; ".join(message[-3:]) or f"exit status {code}"
             if audio is not None and any(str(audio) in line for line in message):
-                raise InputError(f"ffmpeg cannot use the audio: {tail}", path=audio)
+                raise InputError(f"ffmpeg cannot use the audio: {tail}", path=audio,
+                                 remedy="audio_file")
             raise DanceGraphError(f"ffmpeg failed writing {out}: {tail}")
     report(1.0, "done")
     return out
