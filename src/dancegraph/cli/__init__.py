@@ -23,7 +23,7 @@ from ..errors import DanceGraphError
 
 __all__ = ["main", "build_parser"]
 
-_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web")
+_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web", "batch")
 
 
 def build_parser() -> argparse.ArgumentParser:
