@@ -1,0 +1,258 @@
+"""Scaling benchmark (issue 15): graph builds of 1x..64x the CMU library, and a batch of
+songs on one and two Dask workers.
+
+Run (all figures of BENCHMARKS.md ## scale)::
+
+    /work/venv/bin/python benchmarks/scale.py builds --sizes 1 4 16 64 --exact-up-to 4
+    /work/venv/bin/python benchmarks/scale.py batch --songs 40
+
+``builds``: each (size, path) runs in a fresh child process under ``/usr/bin/time -v``
+with an empty cache folder: the child loads the shared CMU library, makes ``size``
+distinct copies of every clip with :func:`dancegraph.motion.augment.augment` (mirrored,
+0.9x / 1.1x speed, per-joint rotation noise; each clip resampled to 30 fps first, so the
+native-rate clips are released), and builds the graph (no cache). Reported: the build's
+CPU time (process time) and wall time, the child's peak RSS (``Maximum resident set
+size``), the peak size of the build's scratch folder (``cache_dir("scratch")``, polled),
+and the graph's nodes, pairs compared, candidates (transitions before pruning) and
+transitions kept. ``--exact-up-to N`` also runs the exact all-pairs path (``exact=True``,
+when the build has that parameter) for sizes up to N.
+
+``batch``: ``--songs`` songs (the shared annotated and MIDI songs, repeated with seeds 0,
+1, ...) danced by :func:`dancegraph.batch.run_batch` with the CMU graph, once on a
+``LocalCluster`` of one worker and once on two (both clusters, BLAS single-threaded).
+CPU time is the workers' own (``getrusage`` in each worker, before and after); parallel
+efficiency = CPU(1 worker) / CPU(2 workers); the wall-clock speed-up is shown with the
+load average beside it (the machine is shared).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+DEFAULT_LIBRARY = SHARED / "mocap" / "cmu"
+
+
+# --------------------------------------------------------------------------- builds
+
+
+def _folder_size(folder: Path) -> int:
+    total = 0
+    for dirpath, _, files in os.walk(folder):
+        for f in files:
+            try:
+                total += os.path.getsize(os.path.join(dirpath, f))
+            except OSError:
+                pass
+    return total
+
+
+class _Poll(threading.Thread):
+    """The largest size a folder reaches while the build runs (polled every 0.2 s)."""
+
+    def __init__(self, folder: Path) -> None:
+        super().__init__(daemon=True)
+        self.folder, self.peak, self.stop = folder, 0, threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            self.peak = max(self.peak, _folder_size(self.folder))
+            self.stop.wait(0.2)
+
+
+def child_build(library: str, size: int, exact: bool, out: str) -> None:
+    """One build in this (fresh) process; writes its figures as JSON to ``out``."""
+    import dataclasses
+
+    from dancegraph._util import cache_dir
+    from dancegraph.graph.build import build_graph
+    from dancegraph.motion.augment import augment
+    from dancegraph.motion.library import load_library
+
+    lib = load_library(library)
+    clips = list(augment(lib.clips, size, fps=30.0))
+    native_frames = int(sum(c.n_frames for c in lib.clips))
+    del lib
+    params: dict = {}
+    has_exact = False
+    try:
+        from dancegraph.graph.params import BuildParams
+
+        has_exact = "exact" in {f.name for f in dataclasses.fields(BuildParams)}
+    except ImportError:
+        pass
+    if has_exact:
+        params["exact"] = bool(exact)
+    scratch = cache_dir("scratch")
+    poll = _Poll(scratch)
+    poll.start()
+    c0, t0 = time.process_time(), time.perf_counter()
+    graph = build_graph(clips, fps=30.0, cache=False, **params)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    poll.stop.set()
+    poll.join()
+    s, st = graph.summary(), graph.stats
+    res = {"size": size, "path": "exact" if (exact or not has_exact) else "default",
+           "exact_parameter": has_exact, "clips": len(clips),
+           "frames_30fps": int(sum(c.n_frames for c in clips)),
+           "native_frames_x1": native_frames, "build_cpu_s": cpu, "build_wall_s": wall,
+           "nodes": int(st.get("nodes_compared", 0)),
+           "pairs_compared": int(st.get("pairs_compared", 0)),
+           "candidates": int(st.get("transitions_before_pruning", 0)),
+           "transitions": int(s["transitions"]), "segments": int(s["segments"]),
+           "scratch_peak_mb": poll.peak / 2**20,
+           "scratch_left_mb": _folder_size(scratch) / 2**20,
+           "distance_s": float(st.get("distance_seconds", float("nan"))),
+           "segment_s": float(st.get("segment_seconds", float("nan")))}
+    Path(out).write_text(json.dumps(res))
+
+
+_TIME_FIELDS = {"Maximum resident set size (kbytes)": "peak_rss_mb",
+                "User time (seconds)": "user_s", "System time (seconds)": "sys_s",
+                "Elapsed (wall clock) time (h:mm:ss or m:ss)": "elapsed"}
+
+
+def _parse_time_v(text: str) -> dict:
+    out: dict = {}
+    for line in text.splitlines():
+        key, _, value = line.strip().rpartition(": ")
+        if key in _TIME_FIELDS:
+            name = _TIME_FIELDS[key]
+            if name == "peak_rss_mb":
+                out[name] = int(value) / 1024.0
+            elif name == "elapsed":
+                parts = [float(p) for p in value.split(":")]
+                out["process_wall_s"] = sum(p * 60 ** i for i, p in enumerate(reversed(parts)))
+            else:
+                out[name] = float(value)
+    return out
+
+
+def run_build(library: str, size: int, exact: bool, timeout: float) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "res.json"
+        env = dict(os.environ, DANCEGRAPH_CACHE=str(Path(tmp) / "cache"),
+                   DANCEGRAPH_NO_PROGRESS="1",
+                   PYTHONPATH=str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        cmd = ["/usr/bin/time", "-v", sys.executable, __file__, "_child", library, str(size),
+               "1" if exact else "0", str(out)]
+        try:
+            proc = subprocess.run(cmd, env=env, capture_output=True, text=True,
+                                  timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return {"size": size, "path": "exact" if exact else "default",
+                    "error": f"timeout after {timeout:g} s"}
+        if proc.returncode != 0 or not out.is_file():
+            tail = (proc.stderr or "").strip().splitlines()[-25:]
+            return {"size": size, "path": "exact" if exact else "default",
+                    "error": f"exit {proc.returncode}: " + " | ".join(
+                        t for t in tail if not re.match(r"^\s", t))[-600:]}
+        res = json.loads(out.read_text())
+        res.update(_parse_time_v(proc.stderr))
+        return res
+
+
+def cmd_builds(args: argparse.Namespace) -> list[dict]:
+    rows = []
+    for size in args.sizes:
+        r = run_build(args.library, size, False, args.timeout)
+        rows.append(r)
+        print(json.dumps(r), flush=True)
+        # without an ``exact`` build parameter the default build is the exact one
+        if size <= args.exact_up_to and r.get("exact_parameter"):
+            r = run_build(args.library, size, True, args.timeout)
+            rows.append(r)
+            print(json.dumps(r), flush=True)
+    return rows
+
+
+# --------------------------------------------------------------------------- batch
+
+
+def _rusage() -> float:
+    import resource
+
+    u = resource.getrusage(resource.RUSAGE_SELF)
+    return u.ru_utime + u.ru_stime
+
+
+def _songs(n: int):
+    import dataclasses
+
+    from dancegraph.batch import find_songs
+
+    base = find_songs([SHARED / "music" / "annotated", SHARED / "music" / "midi"])
+    return [dataclasses.replace(base[k % len(base)], seed=k // len(base),
+                                name=f"{base[k % len(base)].name}-s{k // len(base)}")
+            for k in range(n)]
+
+
+def cmd_batch(args: argparse.Namespace) -> list[dict]:
+    from dancegraph.batch import run_batch
+    from dancegraph.distributed import open_backend
+    from dancegraph.pipeline import load_graph
+
+    graph = load_graph(args.library)
+    songs = _songs(args.songs)
+    rows = []
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp, open_backend(workers, cluster=True) as b:
+            before = b.client.run(_rusage)
+            load0 = os.getloadavg()
+            t0 = time.perf_counter()
+            res = run_batch(songs, Path(tmp) / "out", graph=graph, backend=b)
+            wall = time.perf_counter() - t0
+            after = b.client.run(_rusage)
+            load1 = os.getloadavg()
+            cpu = sum(after[w] - before[w] for w in after)
+            share = {w: res.task_workers.count(w) for w in set(res.task_workers)}
+            row = {"workers": workers, "songs": len(songs), "done": res.count("done"),
+                   "failed": res.count("failed"), "wall_s": wall, "worker_cpu_s": cpu,
+                   "tasks_per_worker": share, "loadavg_1min_before_after": [load0[0],
+                                                                           load1[0]]}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    one, two = rows
+    summary = {"parallel_efficiency_cpu": one["worker_cpu_s"] / two["worker_cpu_s"],
+               "wall_speedup": one["wall_s"] / two["wall_s"]}
+    print(json.dumps(summary), flush=True)
+    return rows + [summary]
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "_child":
+        _, library, size, exact, out = argv
+        child_build(library, int(size), exact == "1", out)
+        return 0
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    b = sub.add_parser("builds", help="graph builds of augmented libraries")
+    b.add_argument("--library", default=str(DEFAULT_LIBRARY))
+    b.add_argument("--sizes", type=int, nargs="+", default=[1, 4, 16, 64])
+    b.add_argument("--exact-up-to", type=int, default=4)
+    b.add_argument("--timeout", type=float, default=3600.0, help="per build, seconds")
+    b.add_argument("--json", help="also write the rows here")
+    c = sub.add_parser("batch", help="a batch of songs on 1 and 2 Dask workers")
+    c.add_argument("--library", default=str(DEFAULT_LIBRARY))
+    c.add_argument("--songs", type=int, default=40)
+    c.add_argument("--json", help="also write the rows here")
+    args = ap.parse_args(argv)
+    rows = cmd_builds(args) if args.what == "builds" else cmd_batch(args)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
