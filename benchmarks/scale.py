@@ -218,8 +218,9 @@ def cmd_batch(args: argparse.Namespace) -> list[dict]:
             share = {w: res.task_workers.count(w) for w in set(res.task_workers)}
             row = {"workers": workers, "songs": len(songs), "done": res.count("done"),
                    "failed": res.count("failed"), "wall_s": wall, "worker_cpu_s": cpu,
-                   "tasks_per_worker": share, "loadavg_1min_before_after": [load0[0],
-                                                                           load1[0]]}
+                   "tasks_per_worker": share,
+                   "loadavg_1min_before_after": [load0[0], load1[0]],
+                   "errors": sorted({r["error"] for r in res.rows if r["error"]})[:3]}
             rows.append(row)
             print(json.dumps(row), flush=True)
     one, two = rows

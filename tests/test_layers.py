@@ -51,8 +51,12 @@ LAYERS: dict[str, frozenset[str]] = {
                            "render", "pipeline", "examples"},
     "web": BOTTOM | {"audio", "data", "cache", "motion", "metrics", "graph", "synth", "render",
                      "pipeline", "examples"},
+    # where tasks run (in process, or Dask workers): used by the batch and the graph build
+    "distributed": BOTTOM,
+    # a catalogue of songs, one run_dance task per song
+    "batch": BOTTOM | {"audio", "pipeline", "distributed"},
     "cli": BOTTOM | {"audio", "data", "cache", "motion", "metrics", "graph", "synth", "render",
-                     "pipeline", "reproduce", "examples", "web"},
+                     "pipeline", "reproduce", "examples", "web", "batch", "distributed"},
     # pytest configuration of the docstring examples: may set up any part
     "conftest": BOTTOM | {"audio", "data", "cache", "motion", "metrics", "graph", "synth",
                           "render", "pipeline", "reproduce", "examples", "web"},
@@ -228,14 +232,15 @@ def test_a_forbidden_edge_is_reported_with_its_file_and_line():
         ("dancegraph/metrics/motion.py", 12, "metrics", "dancegraph.synth.footlock", True),
         ("dancegraph/metrics/motion.py", 13, "metrics", "dancegraph.motion.contacts", False),
         ("dancegraph/graph/build.py", 7, "graph", "dancegraph:choreograph", False),
-        ("dancegraph/batch/run.py", 3, "batch", "dancegraph.pipeline", False),
+        ("dancegraph/catalogue/run.py", 3, "catalogue", "dancegraph.pipeline", False),
     ])
     assert bad == [
         "dancegraph/metrics/motion.py:12: metrics -> synth (import of "
         "dancegraph.synth.footlock) is not an allowed edge",
         "dancegraph/graph/build.py:7: graph imports 'choreograph' from the package root; "
         "import it from its module",
-        "dancegraph/batch/run.py:3: batch -> pipeline: part 'batch' is not in the import table",
+        "dancegraph/catalogue/run.py:3: catalogue -> pipeline: part 'catalogue' is not in the "
+        "import table",
     ]
 
 

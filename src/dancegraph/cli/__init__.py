@@ -23,7 +23,8 @@ from ..errors import DanceGraphError
 
 __all__ = ["main", "build_parser"]
 
-_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web", "paper", "batch")
+_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web", "paper",
+            "batch")
 
 
 def build_parser() -> argparse.ArgumentParser:
