@@ -20,7 +20,8 @@ when the build has that parameter) for sizes up to N.
 ``batch``: ``--songs`` songs (the shared annotated and MIDI songs, repeated with seeds 0,
 1, ...) danced by :func:`dancegraph.batch.run_batch` with the CMU graph, once on a
 ``LocalCluster`` of one worker and once on two (both clusters, BLAS single-threaded).
-CPU time is the workers' own (``getrusage`` in each worker, before and after); parallel
+CPU time is the workers' own (``getrusage`` in each worker, before and after, once the
+workers have imported dancegraph); parallel
 efficiency = CPU(1 worker) / CPU(2 workers); the wall-clock speed-up is shown with the
 load average beside it (the machine is shared).
 """
@@ -186,6 +187,15 @@ def _rusage() -> float:
     return u.ru_utime + u.ru_stime
 
 
+def _warm() -> None:
+    """Import what a dance needs, so the workers' CPU counts dances, not imports."""
+    import importlib
+
+    for name in ("dancegraph.batch", "dancegraph.audio.beats", "dancegraph.audio.io",
+                 "dancegraph.synth.search", "dancegraph.motion.bvh"):
+        importlib.import_module(name)
+
+
 def _songs(n: int):
     import dataclasses
 
@@ -207,6 +217,7 @@ def cmd_batch(args: argparse.Namespace) -> list[dict]:
     rows = []
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as tmp, open_backend(workers, cluster=True) as b:
+            b.client.run(_warm)
             before = b.client.run(_rusage)
             load0 = os.getloadavg()
             t0 = time.perf_counter()
