@@ -24,7 +24,7 @@ from ..errors import DanceGraphError
 __all__ = ["main", "build_parser"]
 
 _MODULES = ("motion", "data", "audio", "structure", "tempo", "graph", "dance", "render", "web",
-            "paper")
+            "paper", "batch")
 
 
 def build_parser() -> argparse.ArgumentParser:
