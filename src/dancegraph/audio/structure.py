@@ -155,7 +155,7 @@ def bar_grid(beats: np.ndarray, downbeats: np.ndarray, meter: int
     >>> b = np.arange(10) * 0.5
     >>> idx, starts, end = bar_grid(b, b[1::4], 4)
     >>> idx.tolist(), end
-    ([0, 5], 5.0)
+    ([0, 5, 9], 5.0)
     """
     beats = np.asarray(beats, dtype=float)
     n = len(beats)
