@@ -460,8 +460,8 @@ def phrase_grid(bounds: np.ndarray, n_bars: int, phrase_bars: int) -> list[tuple
 
     Examples
     --------
-    >>> phrase_grid(np.array([0, 8]), 18, 4)
-    [(0, 4), (4, 8), (8, 12), (12, 18)]
+    >>> phrase_grid(np.array([0, 8]), 17, 4)
+    [(0, 4), (4, 8), (8, 12), (12, 17)]
     """
     ends = np.append(bounds[1:], n_bars)
     out: list[tuple[int, int]] = []
