@@ -347,10 +347,12 @@ def structure_novelty(S: np.ndarray, *, neighbours: float = 0.15, smooth: float 
 
     Examples
     --------
-    >>> lab = np.repeat([0, 0, 1, 0], 8)
-    >>> S = (lab[:, None] == lab[None, :]).astype(float) + 0.01 * np.eye(32)
-    >>> int(np.argmax(structure_novelty(S)[4:12])) + 4
-    8
+    >>> lab, pos = np.repeat([0, 0, 1, 0], 8), np.tile(np.arange(8), 4)   # A A B A
+    >>> key = 8 * lab + pos                     # bar i of A repeats bar i of the first A
+    >>> S = (key[:, None] == key[None, :]).astype(float)
+    >>> c = structure_novelty(S)
+    >>> int(np.argmax(c[4:12])) + 4, int(np.argmax(c[12:20])) + 12
+    (8, 16)
     """
     from scipy.ndimage import gaussian_filter1d
 
