@@ -16,7 +16,7 @@ import pytest
 from dancegraph import limits
 from dancegraph._params import Params
 from dancegraph.errors import InputError
-from dancegraph.synth.params import SearchParams
+from dancegraph.synth.params import SearchParams, preset
 
 #: Per field of SearchParams, values that must be refused (each just past a bound,
 #: or of the wrong type).
@@ -48,6 +48,10 @@ SEARCH_BAD: dict[str, list] = {
     "smooth_warp": [1.0],
     "rerank": [0],
     "rerank_max_seconds": [-1.0],
+    "distortion": ["linear", None, 2],
+    "tolerance": [-0.01, 1.0],
+    "retry": [1],
+    "calm_ends": ["no"],
 }
 
 #: One line per parameter object: (class, refused values per field).
@@ -124,10 +128,28 @@ def test_search_params_defaults_are_the_dance_defaults():
         "sigma_min": 0.8, "sigma_max": 1.25, "beam": 16, "branch": 3, "frontier": 6,
         "rank_bias": 0.5, "repeat_window": 8, "w_sigma": 2.0, "w_repeat": 1.0,
         "w_intensity": 2.0, "w_transition": 0.4, "w_beat": 1.0, "beat_width": 0.08,
-        "set_seconds": None, "set_sizes": (1, 2, 4), "switch_penalty": 0.5, "max_chain": 16,
+        "set_seconds": None, "set_sizes": (1, 2, 3, 4), "switch_penalty": 0.5, "max_chain": 16,
         "lead_min": 0.2, "lead_sigma_max": 6.0, "snap": True, "anchor_beats": True,
         "anchor_sigma_min": 0.85, "anchor_sigma_max": 1.18, "anchor_tolerance": 0.35,
-        "smooth_warp": True, "rerank": 8, "rerank_max_seconds": 90.0}
+        "smooth_warp": True, "rerank": 8, "rerank_max_seconds": 90.0, "distortion": "log",
+        "tolerance": 0.02, "retry": True, "calm_ends": True}
+
+
+def test_the_paper_preset_is_the_papers_search_and_leaves_the_default_alone():
+    p = SearchParams.paper()
+    assert p.set_sizes == (1,) and p.distortion == "eq5" and (p.sigma_min, p.sigma_max) == (0.5, 2)
+    for off in ("w_intensity", "w_repeat", "w_beat", "w_transition"):
+        assert getattr(p, off) == 0.0
+    assert p.rerank == 1 and not (p.retry or p.snap or p.anchor_beats or p.smooth_warp
+                                  or p.calm_ends)
+    assert SearchParams.paper(beam=4).beam == 4 and SearchParams.paper(beam=4).set_sizes == (1,)
+    assert SearchParams().distortion == "log" and SearchParams().set_sizes == (1, 2, 3, 4)
+    with pytest.raises(InputError, match="did you mean"):
+        SearchParams.paper(tolerence=0.1)
+    assert preset("paper").tracker_params == {"zero_phase": False}
+    assert not preset("paper").foot_lock and preset("default").foot_lock
+    with pytest.raises(InputError, match="unknown preset 'papr'"):
+        preset("papr")
 
 
 def test_limits_are_consistent():

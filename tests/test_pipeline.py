@@ -58,7 +58,7 @@ def test_run_dance_writes_bvh_and_report(tmp_path, graph_file):
                     on_progress=lambda f, m: progress.append(f))
     rep = json.loads(out["report_json"].read_text())
     assert rep == out["report"]
-    assert rep["schema"] == 1 and rep["music"] == SONG.name
+    assert rep["schema"] == 2 and rep["music"] == SONG.name
     assert all(set(s) == SCHEMA_SEGMENT for s in rep["segments"])
     assert set(rep["metrics"]) == SCHEMA_METRICS | {"baseline_random_walk"}
     assert rep["metrics"]["beat_sets_filled"] == 1.0

@@ -198,7 +198,7 @@ def test_real_library_dance_matches_its_beats(graph):
     d = choreograph(beats, graph, rng=np.random.default_rng(3), duration=20.0)
     r = d.report
     assert set(r) == {"schema", "music", "bpm", "beats", "downbeats", "segments", "metrics"}
-    assert r["schema"] == 1
+    assert r["schema"] == 2
     assert all(set(s) == SCHEMA_SEGMENT for s in r["segments"])
     m = r["metrics"]
     assert set(m) == SCHEMA_METRICS | {"baseline_random_walk"}

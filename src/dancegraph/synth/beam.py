@@ -25,7 +25,8 @@ import numpy as np
 from .params import SearchParams
 from .tables import GraphTables
 
-__all__ = ["Beam", "FillQuery", "SearchedPath", "Uniforms", "expand", "fill", "lead_in",
+__all__ = ["Beam", "FillQuery", "SearchedPath", "Uniforms", "eq5_distortion", "expand", "fill",
+           "lead_in",
            "make_beam", "misalignment", "rank_biased", "rank_completions", "select"]
 
 #: A candidate chain: (total cost, beam index, chain of (segment, edge), frames).
@@ -156,6 +157,10 @@ class FillQuery:
         First segments to draw from when a beam path has not started yet.
     exhaustive : bool
         Keep every candidate (the retry after a set nothing filled).
+    eq5 : bool
+        The paper's distortion and loop (:attr:`SearchParams.distortion` ``"eq5"``).
+    tolerance : float
+        Its τ.
     """
 
     length: float
@@ -167,6 +172,8 @@ class FillQuery:
     tiny_only: bool = False
     starts: list | None = None
     exhaustive: bool = False
+    eq5: bool = False
+    tolerance: float = 0.0
 
 
 class _Limits(NamedTuple):
@@ -185,7 +192,10 @@ class _Limits(NamedTuple):
 def _limits(tab: GraphTables, q: FillQuery, p: SearchParams) -> _Limits:
     target = q.length * tab.fps
     branch = 10 ** 6 if q.exhaustive else p.branch
-    return _Limits(target=target, lo=target / q.sigma_hi, hi=target / q.sigma_lo,
+    # eq5: under the threshold iff sigma_max·Σs >= (1 − τ)·L and sigma_min·Σs <= (1 + τ)·L
+    lo = target * (1.0 - q.tolerance) / q.sigma_hi if q.eq5 else target / q.sigma_hi
+    hi = target * (1.0 + q.tolerance) / q.sigma_lo if q.eq5 else target / q.sigma_lo
+    return _Limits(target=target, lo=lo, hi=hi,
                    branch=branch, cap=64 if q.exhaustive else p.frontier,
                    shortlist=10 ** 6 if q.exhaustive else 2 * branch,
                    w_beat=p.w_beat if q.rel_beats else 0.0,
@@ -217,6 +227,7 @@ def fill(tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
     lim = _limits(tab, q, p)
     bias = p.rank_bias
     out: list[Candidate] = []
+    spare: list[Candidate] | None = [] if q.eq5 else None
     for bi, beam in enumerate(beams):
         recent: set[int] = set()
         for ch in beam.recent:
@@ -225,7 +236,7 @@ def fill(tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
         for _depth in range(p.max_chain):
             nxt = []
             for entry in frontier:
-                comp, cont, k = expand(tab, beam, entry, recent, q, p, lim, u)
+                comp, cont, k = expand(tab, beam, entry, recent, q, p, lim, u, spare, bi)
                 if comp:
                     for total, n, link in rank_biased(rank_completions(tab, comp, q, lim), k,
                                                       bias, u):
@@ -237,7 +248,39 @@ def fill(tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
                 break
             nxt.sort(key=lambda x: x[0])
             frontier = nxt[:lim.cap]
+    if not out and spare:
+        # eq5: no chain under the threshold; each beam path keeps its least distortion.
+        best: dict[int, Candidate] = {}
+        for c in spare:
+            if c[1] not in best or c[0] < best[c[1]][0]:
+                best[c[1]] = c
+        out = list(best.values())
     return out
+
+
+def eq5_distortion(natural: float, length: float, sigma_lo: float, sigma_hi: float) -> float:
+    """Equation 5 of the paper: ``(σ*·Σs − L)²`` in seconds², σ* = L/Σs clamped to the window.
+
+    Parameters
+    ----------
+    natural : float
+        Σs, the chain's natural length (s).
+    length : float
+        L, the set's length (s).
+    sigma_lo, sigma_hi : float
+        The σ window.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> eq5_distortion(1.0, 1.5, 0.5, 2.0), eq5_distortion(0.5, 1.5, 0.5, 2.0)
+    (0.0, 0.25)
+    """
+    sig = min(max(length / natural, sigma_lo), sigma_hi)
+    return (sig * natural - length) ** 2
 
 
 def _first_options(pool: list, n_draws: int, u: Uniforms) -> list:
@@ -248,7 +291,8 @@ def _first_options(pool: list, n_draws: int, u: Uniforms) -> list:
 
 
 def expand(tab: GraphTables, beam: Beam, entry: tuple, recent: set[int], q: FillQuery,
-           p: SearchParams, lim: _Limits, u: Uniforms) -> tuple[list, list, int]:
+           p: SearchParams, lim: _Limits, u: Uniforms, spare: list | None = None,
+           bi: int = 0) -> tuple[list, list, int]:
     """Grow one partial chain by each of its possible next segments.
 
     Parameters
@@ -263,11 +307,18 @@ def expand(tab: GraphTables, beam: Beam, entry: tuple, recent: set[int], q: Fill
     q, p, lim
         The query, the parameters and their per-query constants.
     u : Uniforms
+    spare : list, optional
+        With ``q.eq5``: receives ``(cost, bi, chain, frames)`` of the chains that end
+        over the threshold (too long, or too short at ``max_chain`` segments), for
+        :func:`fill`'s least-distortion fallback.
+    bi : int
+        The beam path's index, for ``spare``.
 
     Returns
     -------
     comp : list of (float, int, tuple)
-        Chains that complete the set: (cost, frames, chain).
+        Chains that complete the set: (cost, frames, chain). With ``q.eq5`` these are
+        the chains under the threshold, and they do not continue.
     cont : list of (float, int, bool, tuple)
         Chains that may continue, ranked by their cost so far plus the intensity term
         they head for (a loud set wants a big action within reach, a quiet one none)
@@ -289,6 +340,8 @@ def expand(tab: GraphTables, beam: Beam, entry: tuple, recent: set[int], q: Fill
     used = {c[0] for c in chain}
     comp = []
     cont = []
+    if q.eq5:
+        return _expand_eq5(tab, beam, entry, options, q, p, lim, u, spare, bi)
     for d, e in options:
         n = cons + frames[d]
         if n > hi:
@@ -314,6 +367,35 @@ def expand(tab: GraphTables, beam: Beam, entry: tuple, recent: set[int], q: Fill
                 h = w_int * (z * min(1.0, hops[d] / 3.0) + (1.0 - z) * 0.0)
             cont.append((c + h + 1e-3 * u(), n, nb, link))
     # From the virtual start every segment is a first option: draw more.
+    k = lim.branch if (chain or beam.last >= 0) else max(lim.branch, 4 * p.beam)
+    return comp, cont, k
+
+
+def _expand_eq5(tab: GraphTables, beam: Beam, entry: tuple, options: list, q: FillQuery,
+                p: SearchParams, lim: _Limits, u: Uniforms, spare: list | None,
+                bi: int) -> tuple[list, list, int]:
+    """:func:`expand` with the paper's distortion (equation 5) and loop.
+
+    A chain under the threshold completes the set and stops; one still too short grows
+    (ranked by its distortion, the paper's "keep the one with smallest distortion");
+    one too long, or too short at ``max_chain`` segments, goes to ``spare``.
+    """
+    _rank, cons, hb, chain = entry      # a partial chain costs nothing: its rank is its distortion
+    frames, big, fps = tab.frames, tab.big, tab.fps
+    w_sigma, length, lo, hi = q.w_sigma, q.length, q.sigma_lo, q.sigma_hi
+    comp, cont = [], []
+    for d, e in options:
+        if big[d] and (hb or q.tiny_only):
+            continue
+        n = cons + frames[d]
+        link = chain + ((d, e),)
+        dist = w_sigma * eq5_distortion(n / fps, length, lo, hi)
+        if lim.lo <= n <= lim.hi:
+            comp.append((dist, n, link))
+        elif n < lim.lo and len(link) < p.max_chain:
+            cont.append((dist + 1e-9 * u(), n, hb or big[d], link))
+        elif spare is not None:
+            spare.append((beam.cost + dist, bi, link, n))
     k = lim.branch if (chain or beam.last >= 0) else max(lim.branch, 4 * p.beam)
     return comp, cont, k
 

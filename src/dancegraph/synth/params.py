@@ -22,12 +22,27 @@ dancegraph.errors.InputError: unknown search parameter 'w_beats' (did you mean '
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from .._params import Params
+from ..errors import InputError
 from ..limits import SIGMA_WINDOW
 
-__all__ = ["SearchParams"]
+__all__ = ["SearchParams", "Preset", "PRESETS", "PAPER_SEARCH", "DISTORTIONS", "preset"]
+
+#: The distortion terms of :attr:`SearchParams.distortion`.
+DISTORTIONS = ("log", "eq5")
+
+#: The paper preset's search parameters that differ from :class:`SearchParams`' defaults.
+PAPER_SEARCH: dict[str, Any] = {
+    "sigma_min": 0.5, "sigma_max": 2.0,
+    "set_sizes": (1,), "switch_penalty": 0.0,
+    "distortion": "eq5", "tolerance": 0.02, "w_sigma": 1.0,
+    "w_repeat": 0.0, "repeat_window": 0, "w_intensity": 0.0, "w_transition": 0.0,
+    "w_beat": 0.0, "rerank": 1, "retry": False, "snap": False, "anchor_beats": False,
+    "smooth_warp": False, "calm_ends": False,
+}
 
 
 @dataclass(frozen=True)
@@ -68,7 +83,8 @@ class SearchParams(Params):
     lead_sigma_max : float
         How slow a calm start or settle may play (>= 1).
     snap : bool
-        Move inner segment boundaries onto inner beats.
+        Move inner segment boundaries onto inner beats (within a third of a beat
+        interval, σ kept in the window); a snapped boundary is pinned in the time map.
     anchor_beats : bool
         Pin the motion's kinematic beats inside sets onto the music beats.
     anchor_sigma_min, anchor_sigma_max : float
@@ -82,6 +98,24 @@ class SearchParams(Params):
         Warp the ``rerank`` cheapest paths and keep the best BAS (>= 1).
     rerank_max_seconds : float
         ... for songs up to this long (>= 0); longer songs keep the cheapest path.
+    distortion : {"log", "eq5"}
+        The distortion term of a chain filling a set of length L with natural length
+        Σs. ``"log"``: ``w_sigma · (log σ / 0.1)²`` with σ = L / Σs in the window, and
+        chains may grow past the first that fits. ``"eq5"``: the paper's equation 5,
+        ``w_sigma · (σ*·Σs − L)²`` in seconds², σ* the ratio in the window nearest
+        L / Σs, with its loop: a chain grows while the distortion is over the threshold
+        ``(tolerance · L)²`` and stops at the first chain under it; when no chain is
+        under it within ``max_chain`` segments, the one of least distortion is kept.
+    tolerance : float
+        τ, the threshold of ``"eq5"`` as a relative tolerance, ``|σ*·Σs − L| <= τ·L``
+        (``0 <= tolerance < 1``). A set is then played at σ = L / Σs in
+        ``[sigma_min / (1 + τ), sigma_max / (1 − τ)]``.
+    retry : bool
+        When no beam path fills a set, retry exhaustively, then backtrack one set.
+    calm_ends : bool
+        A calm start of tiny actions before the first beat and a settle after the
+        last (each when at least ``lead_min`` s long); False holds the first pose
+        until the first beat and the last pose after the last beat.
     """
 
     kind = "search"
@@ -100,7 +134,7 @@ class SearchParams(Params):
     w_beat: float = 1.0
     beat_width: float = 0.08
     set_seconds: float | None = None
-    set_sizes: tuple[int, ...] = (1, 2, 4)
+    set_sizes: tuple[int, ...] = (1, 2, 3, 4)
     switch_penalty: float = 0.5
     max_chain: int = 16
     lead_min: float = 0.2
@@ -113,6 +147,10 @@ class SearchParams(Params):
     smooth_warp: bool = True
     rerank: int = 8
     rerank_max_seconds: float = 90.0
+    distortion: str = "log"
+    tolerance: float = 0.02
+    retry: bool = True
+    calm_ends: bool = True
 
     def __post_init__(self) -> None:
         for lo_name, hi_name in (("sigma_min", "sigma_max"),
@@ -130,5 +168,83 @@ class SearchParams(Params):
         self.number("set_seconds", 0, lo_open=True, optional=True)
         self.integers("set_sizes", 1, distinct=True)
         self.number("lead_sigma_max", 1)
-        for name in ("snap", "anchor_beats", "smooth_warp"):
+        for name in ("snap", "anchor_beats", "smooth_warp", "retry", "calm_ends"):
             self.flag(name)
+        self.check("distortion", self.distortion in DISTORTIONS,
+                   " or ".join(repr(d) for d in DISTORTIONS))
+        self.number("tolerance", 0, 1, hi_open=True)
+
+    @classmethod
+    def paper(cls, **overrides: Any) -> SearchParams:
+        """The paper's search (section 5.4 and equation 5), none of our additions.
+
+        One beat interval per beat set (every beat a segment boundary); the distortion
+        of equation 5 in seconds² with its loop (:attr:`distortion` ``"eq5"``, threshold
+        τ = :attr:`tolerance`); σ over the paper's observed span 0.5-2.0; at most one big
+        action per set; the ``beam`` best paths with rank-biased randomisation. No
+        intensity matching, BAS reranking, repetition penalty, transition cost,
+        kinematic-beat term or anchors, backtracking retry, snapping, smooth (PCHIP)
+        warp (the warp is linear) or calm start and settle (the first pose holds until
+        the first beat). The preset's tracker and foot locking are in :data:`PRESETS`.
+
+        Parameters
+        ----------
+        **overrides
+            Fields to change (an unknown name is an InputError).
+
+        Returns
+        -------
+        SearchParams
+
+        Examples
+        --------
+        >>> p = SearchParams.paper()
+        >>> p.set_sizes, p.distortion, (p.sigma_min, p.sigma_max), p.rerank
+        ((1,), 'eq5', (0.5, 2.0), 1)
+        """
+        return cls.from_kwargs(cls(**PAPER_SEARCH), **overrides)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A whole configuration: the beat tracker, the search and foot locking.
+
+    Attributes
+    ----------
+    name : str
+        ``"default"`` or ``"paper"``.
+    tracker : str
+        :func:`dancegraph.audio.beats.detect_beats` ``method``.
+    tracker_params : dict
+        Its parameters (the paper preset: the causal filter, ``zero_phase=False``).
+    search : SearchParams
+    foot_lock : bool
+    """
+
+    name: str
+    tracker: str
+    tracker_params: dict = field(default_factory=dict)
+    search: SearchParams = field(default_factory=SearchParams)
+    foot_lock: bool = True
+
+
+#: The presets by name.
+PRESETS: dict[str, Preset] = {
+    "default": Preset("default", "default", {}, SearchParams(), True),
+    "paper": Preset("paper", "paper", {"zero_phase": False}, SearchParams.paper(), False),
+}
+
+
+def preset(name: str) -> Preset:
+    """The :class:`Preset` called ``name`` (an InputError names the valid ones).
+
+    Examples
+    --------
+    >>> preset("paper").tracker, preset("paper").foot_lock
+    ('paper', False)
+    """
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise InputError(f"unknown preset {name!r} (use {' or '.join(map(repr, PRESETS))})"
+                         ) from None

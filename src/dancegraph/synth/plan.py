@@ -1,4 +1,4 @@
-"""Beat sets: the song's beat intervals grouped into runs of 1, 2 or 4 beats.
+"""Beat sets: the song's beat intervals grouped into runs of 1, 2, 3 or 4 beats.
 
 :func:`plan_beat_sets` chooses the set sizes by dynamic programming so that each
 set lasts about ``set_seconds`` (so slow songs get sets of one beat and fast songs
@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, SearchError
 
-__all__ = ["BeatSet", "plan_beat_sets", "set_intensity"]
+__all__ = ["BeatSet", "RARE_COST", "plan_beat_sets", "set_intensity"]
 
 
 @dataclass(frozen=True)
@@ -41,16 +41,25 @@ class BeatSet:
         return self.t1 - self.t0
 
 
+#: Cost of one 3-beat set: so large that a plan holds a 3-beat set only where no plan
+#: with fewer of them fills every set (with sizes {1, 2, 4} an odd number of intervals
+#: needs a 1-beat set, which a fast song cannot fill).
+RARE_COST = 1.0e6
+
+
 def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarray | None = None,
-                   sizes: tuple[int, ...] = (1, 2, 4), switch_penalty: float = 0.5,
+                   sizes: tuple[int, ...] = (1, 2, 3, 4), switch_penalty: float = 0.5,
                    min_seconds: float = 0.0) -> list[tuple[int, int]]:
     """Group the beat intervals into sets of ``sizes`` beats.
 
     Dynamic programming over (beat, last size) minimising, per set,
-    ``log(L / set_seconds)²`` plus ``switch_penalty`` when the size changes.
-    A set shorter than ``min_seconds`` is allowed only if no size avoids it. When
-    ``downbeats`` are given, the largest size starts only on a downbeat beat
-    (within a quarter of the local beat interval) inside the span they cover.
+    ``log(L / set_seconds)²`` plus ``switch_penalty`` when the size changes. Every
+    interval from the first beat to the last lies in exactly one set. Feasibility is
+    hard: no set is shorter than ``min_seconds`` (the shortest fill). A 3-beat set
+    (when 3 is one of several sizes) costs :data:`RARE_COST`, so it appears only where
+    it is needed to stay feasible. When ``downbeats`` are given, the largest size
+    starts only on a downbeat beat (within a quarter of the local beat interval) inside
+    the span they cover, unless no feasible plan keeps that rule.
 
     Parameters
     ----------
@@ -58,6 +67,12 @@ def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarr
         Beat times in seconds, increasing, at least two.
     set_seconds : float
         Target set length in seconds.
+    downbeats : ndarray, optional
+    sizes : tuple of int
+        Beats per set allowed.
+    switch_penalty : float
+    min_seconds : float
+        The shortest set that can be filled (s).
 
     Returns
     -------
@@ -65,10 +80,20 @@ def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarr
         Beat indices; consecutive sets share their boundary beat; they cover
         ``0 .. len(times) - 1``.
 
+    Raises
+    ------
+    SearchError
+        No plan fills every set: the message names the set that cannot be filled, its
+        length and the shortest fill.
+    InputError
+        Fewer than two beats, or sizes that cannot cover the intervals.
+
     Examples
     --------
     >>> plan_beat_sets(np.arange(9) * 0.5, set_seconds=1.0, sizes=(1, 2, 4))
     [(0, 2), (2, 4), (4, 6), (6, 8)]
+    >>> plan_beat_sets(np.arange(8) * 0.2, set_seconds=0.4, min_seconds=0.25)
+    [(0, 3), (3, 5), (5, 7)]
     """
     t = np.asarray(times, dtype=np.float64)
     n = len(t) - 1
@@ -84,22 +109,53 @@ def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarr
         near = np.abs(t[:, None] - db[None, :]).min(axis=1) <= 0.25 * local
         inside = (t >= db.min() - 0.25 * local) & (t <= db.max() + local * big)
         allowed_big = near | ~inside
+    found = _plan(t, set_seconds, sizes, allowed_big, switch_penalty, min_seconds)
+    if not isinstance(found, list) and not allowed_big.all():
+        found = _plan(t, set_seconds, sizes, np.ones(n + 1, dtype=bool), switch_penalty,
+                      min_seconds)
+    if isinstance(found, list):
+        return found
+    reach = int(found)
+    fits = [k for k in sizes if reach + k <= n]
+    if not fits:
+        raise InputError(f"cannot group {n} beat interval(s) into sets of "
+                         f"{', '.join(map(str, sizes))} beats (set_sizes)")
+    k = max(fits)
+    length = float(t[reach + k] - t[reach])
+    raise SearchError(
+        f"beat set at beats {reach}-{reach + k} ({t[reach]:.3f}-{t[reach + k]:.3f} s) cannot "
+        f"be filled: it lasts {length:.3f} s, the longest set of {k} beat(s) that the set "
+        f"sizes {', '.join(map(str, sizes))} allow there, and the shortest fill is "
+        f"{min_seconds:.3f} s (sigma_min x the shortest segment)")
+
+
+def _plan(t: np.ndarray, set_seconds: float, sizes: tuple[int, ...], allowed_big: np.ndarray,
+          switch_penalty: float, min_seconds: float) -> list[tuple[int, int]] | int:
+    """The DP of :func:`plan_beat_sets`: the plan, or the furthest beat a feasible
+    prefix reaches when none covers every interval."""
+    n = len(t) - 1
+    big = max(sizes)
+    rare = 3 if (3 in sizes and len(sizes) > 1) else None
     inf = math.inf
     # cost[j][ki]: best cost covering intervals 0..j-1 with the last set of size sizes[ki]
     cost = [[inf] * len(sizes) for _ in range(n + 1)]
     back: list[list[tuple[int, int] | None]] = [[None] * len(sizes) for _ in range(n + 1)]
     start_cost = [0.0] * len(sizes)
+    reach = 0
     for j in range(n):
         prev = start_cost if j == 0 else cost[j]
         if all(c == inf for c in prev):
             continue
+        reach = j
         for ki, k in enumerate(sizes):
             if j + k > n or (k == big and big > 1 and not allowed_big[j]):
                 continue
             length = t[j + k] - t[j]
+            if length < min_seconds - 1e-9:
+                continue
             c = math.log(max(length, 1e-9) / set_seconds) ** 2
-            if length < min_seconds:
-                c += 100.0
+            if k == rare:
+                c += RARE_COST
             for pi, pc in enumerate(prev):
                 if pc == inf:
                     continue
@@ -109,8 +165,7 @@ def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarr
                     back[j + k][ki] = (j, pi if j > 0 else -1)
     ki = int(np.argmin(cost[n]))
     if cost[n][ki] == inf:
-        raise InputError(f"cannot group {n} beat interval(s) into sets of "
-                         f"{', '.join(map(str, sizes))} beats (set_sizes)")
+        return reach
     out = []
     j = n
     while j > 0:

@@ -24,7 +24,12 @@ from .plan import BeatSet
 from .tables import graph_tables
 from .warp import PlayedSegment, Realisation, assemble_source, time_warp
 
-__all__ = ["locked_motion", "segment_rows", "sets_filled", "dance_report", "baseline_walk"]
+#: ``report.json``'s schema. 2: ``t_start``/``t_end``, ``sigma`` and ``beat_sets_filled``
+#: come from the time map the motion is sampled with (the smooth one included), not from
+#: the plan's straight lines.
+REPORT_SCHEMA = 2
+
+__all__ = ["REPORT_SCHEMA", "locked_motion", "segment_rows", "sets_filled", "dance_report", "baseline_walk"]
 
 
 def locked_motion(unlocked: Motion, legs, enabled: bool = True):
@@ -85,6 +90,10 @@ def segment_rows(graph, played: list[PlayedSegment]) -> list[dict]:
 def sets_filled(sets: list[BeatSet], played: list[PlayedSegment], segments: list[dict],
                 smin: float, smax: float) -> float:
     """Share of beat sets whose segments start and end on the set's beats, σ in bounds.
+
+    ``played`` holds the times of the time map the motion is sampled with
+    (:func:`dancegraph.synth.warp.realise`), so a set counts only when the motion
+    itself plays its first segment's start and its last segment's end on the beats.
 
     Parameters
     ----------
@@ -159,7 +168,7 @@ def dance_report(graph, real: Realisation, motion: Motion, legs, contacts,
         sets_filled=sets_filled(sets, rows, segments, *sigma_window),
         positions_before=positions_before)
     return {
-        "schema": 1,
+        "schema": REPORT_SCHEMA,
         "music": music,
         "bpm": float(beats.bpm),
         "beats": [round(float(t), 6) for t in times],

@@ -102,16 +102,21 @@ def _default_beat_times(sets: list[BeatSet]) -> np.ndarray:
 
 
 def _check_lengths(tab: GraphTables, sets: list[BeatSet], smin: float) -> None:
-    """Refuse sets that no chain of any segments could fill, whatever the graph's edges."""
-    short = [i for i, s in enumerate(sets) if s.length * tab.fps / smin < tab.min_frames]
+    """Refuse sets that no chain of any segments could fill, whatever the graph's edges.
+
+    The shortest fill is the shortest segment played at the fastest rate,
+    ``sigma_min · min_frames / fps`` seconds.
+    """
+    shortest = smin * tab.min_frames / tab.fps
+    short = [i for i, s in enumerate(sets) if s.length < shortest - 1e-9]
     if short:
-        shown = ", ".join(f"{i} (beats {sets[i].start}-{sets[i].stop}, {sets[i].length:.2f} s)"
+        shown = ", ".join(f"{i} (beats {sets[i].start}-{sets[i].stop}, {sets[i].length:.3f} s)"
                           for i in short[:8])
         more = f" and {len(short) - 8} more" if len(short) > 8 else ""
         raise SearchError(
-            f"beat sets {shown}{more} are too short for the library: even played at "
-            f"sigma_min={smin} they need {min(s.length for s in sets) / smin:.2f} s of motion, "
-            f"but the shortest segment lasts {tab.min_frames / tab.fps:.2f} s")
+            f"beat sets {shown}{more} are too short for the library: the shortest fill is "
+            f"{shortest:.3f} s (the shortest segment, {tab.min_frames / tab.fps:.3f} s, played "
+            f"at sigma_min={smin})")
 
 
 def _fill_set(tab: GraphTables, beams: list[Beam], prev: tuple | None, i: int, s: BeatSet,
@@ -135,9 +140,9 @@ def _fill_set(tab: GraphTables, beams: list[Beam], prev: tuple | None, i: int, s
     """
     cands = fill(tab, beams, q, p, u)
     full = dataclasses.replace(q, exhaustive=True)
-    if not cands:
+    if not cands and p.retry:
         cands = fill(tab, beams, full, p, u)
-    if not cands and prev is not None:
+    if not cands and prev is not None and p.retry:
         prev_cands, prev_beams = prev
         alive: list[Beam] = []
         back = dataclasses.replace(full, starts=None)
@@ -178,7 +183,7 @@ def _unwind(tab: GraphTables, beam: Beam, lead_seconds: float, settled: bool,
         chains.append(chain)
     chains.reverse()
     lead = None
-    if lead_seconds >= p.lead_min and chains:
+    if p.calm_ends and lead_seconds >= p.lead_min and chains:
         first = chains[0][0][0]
         lead = lead_in(tab, first, lead_seconds, p.lead_sigma_max, p.rank_bias, u)
         if lead:
@@ -255,18 +260,21 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
     if beat_times is None:
         beat_times = _default_beat_times(sets)
     smin, smax = p.sigma_min, p.sigma_max
-    _check_lengths(tab, sets, smin)
+    eq5 = p.distortion == "eq5"
+    if not eq5:     # eq5 keeps the chain of least distortion where none fits
+        _check_lengths(tab, sets, smin)
     beams = [Beam(0.0, -1, None, ())]
     prev: tuple[list, list[Beam]] | None = None
     for i, s in enumerate(sets):
         rel = tuple(float(t) - s.t0 for t in beat_times[s.start:s.stop + 1])
         q = FillQuery(s.length, smin, smax, s.intensity, p.w_sigma, rel_beats=rel,
-                      starts=tab.all_starts if beams[0].last < 0 else None)
+                      starts=tab.all_starts if beams[0].last < 0 else None,
+                      eq5=eq5, tolerance=p.tolerance)
         cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u)
         prev = (cands, beams)
         beams = select(cands, beams, p.beam, p.repeat_window)
     settled = False
-    if tail >= p.lead_min:
+    if p.calm_ends and tail >= p.lead_min:
         cands = fill(tab, beams, FillQuery(tail, 1.0, p.lead_sigma_max, 0.0, 0.02,
                                            tiny_only=True), p, u)
         if cands:
@@ -320,10 +328,10 @@ def _beat_sets(tab: GraphTables, times: np.ndarray, strength: np.ndarray,
         Covering every beat interval; set lengths near ``p.set_seconds`` (default 1.5 x
         the graph's median regular segment).
     """
+    shortest = 0.0 if p.distortion == "eq5" else p.sigma_min * tab.min_frames / tab.fps
     spans = plan_beat_sets(times, set_seconds=p.set_seconds or 1.5 * tab.median_regular,
                            downbeats=downbeats, sizes=tuple(p.set_sizes),
-                           switch_penalty=p.switch_penalty,
-                           min_seconds=tab.min_frames / tab.fps / p.sigma_min)
+                           switch_penalty=p.switch_penalty, min_seconds=shortest)
     z = set_intensity(spans, times, strength=strength if len(strength) == len(times) else None,
                       envelope=envelope)
     return [BeatSet(a, b, float(times[a]), float(times[b]), float(z[i]))

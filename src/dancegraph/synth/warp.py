@@ -47,7 +47,7 @@ from .plan import BeatSet
 from .tables import GraphTables, graph_tables
 
 __all__ = ["PlayedSegment", "Realisation", "realise", "snap_boundaries", "assemble_source",
-           "time_warp", "beat_anchors", "kinematic_beat_frames"]
+           "time_warp", "played_times", "beat_anchors", "kinematic_beat_frames"]
 
 
 _BLENDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -114,6 +114,62 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
     return first.with_arrays(rp, rot, fps=float(graph.fps), name="dance"), offsets
 
 
+def _smooth_map(xb: np.ndarray, yf: np.ndarray) -> PchipInterpolator:
+    return PchipInterpolator(xb, yf)
+
+
+def played_times(frames: np.ndarray, anchor_frames: np.ndarray, anchor_times: np.ndarray, *,
+                 smooth: bool = False) -> np.ndarray:
+    """Output times (s) at which the time map of :func:`time_warp` plays source ``frames``.
+
+    The inverse of the map that :func:`time_warp` samples: piecewise linear through
+    the anchors, or with ``smooth`` the monotone cubic (PCHIP) through them, whose
+    inverse is solved per frame. Frames outside the anchors take the first or last
+    anchor's time.
+
+    Parameters
+    ----------
+    frames : ndarray
+        Source frames (fractional).
+    anchor_frames, anchor_times : ndarray
+        The map's anchors (increasing).
+    smooth : bool
+        As for :func:`time_warp`.
+
+    Returns
+    -------
+    ndarray of float
+
+    Examples
+    --------
+    >>> f, t = np.array([0.0, 10.0, 40.0]), np.array([0.0, 0.5, 1.0])
+    >>> played_times(np.array([5.0, 10.0]), f, t).round(6).tolist()
+    [0.25, 0.5]
+    >>> played_times(np.array([10.0]), f, t, smooth=True).round(6).tolist()
+    [0.5]
+    """
+    xb = np.asarray(anchor_times, dtype=np.float64)
+    yf = np.asarray(anchor_frames, dtype=np.float64)
+    frames = np.asarray(frames, dtype=np.float64)
+    lin = np.interp(frames, yf, xb)
+    if not smooth or len(xb) <= 2:
+        return lin
+    pp = _smooth_map(xb, yf)
+    out = lin.copy()
+    for i, y in enumerate(frames):
+        k = int(np.searchsorted(yf, y))
+        if k < len(yf) and abs(yf[k] - y) < 1e-9:
+            out[i] = xb[k]          # an anchor: the map passes through it exactly
+            continue
+        if k == 0 or k >= len(yf):
+            continue
+        roots = pp.solve(y, extrapolate=False)
+        roots = roots[(roots >= xb[k - 1] - 1e-9) & (roots <= xb[k] + 1e-9)]
+        if len(roots):
+            out[i] = float(roots[0])
+    return out
+
+
 def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames: int,
               fps: float, *, smooth: bool = False) -> Motion:
     """Play ``source`` so that source frame ``offsets[k]`` is shown at ``bounds[k]`` s.
@@ -156,7 +212,7 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
     if smooth and len(xb) > 2:
         inside = (t >= xb[0]) & (t <= xb[-1])
         frames = np.interp(t, xb, yf)
-        frames[inside] = PchipInterpolator(xb, yf)(t[inside])
+        frames[inside] = _smooth_map(xb, yf)(t[inside])
     else:
         frames = np.interp(t, xb, yf)
     out = sample(source, frames)
@@ -260,7 +316,7 @@ class PlayedSegment:
     beat_start, beat_end : int
         The set's beat indices.
     t_start, t_end : float
-        When it plays (s).
+        When it plays (s), on the time map the motion is sampled with.
     """
 
     segment: int
@@ -282,15 +338,22 @@ class Realisation:
     segments : list of PlayedSegment
         The same, with their sets and times.
     bounds : list of float
-        Segment boundary times (s): ``len(path) + 1`` of them.
+        Segment boundary times (s): ``len(path) + 1`` of them, on the played time map.
     motion : Motion
         The warped motion at the output fps (before foot locking).
+    anchor_frames, anchor_times : ndarray
+        The time map's anchors (source frames, output seconds).
+    smooth : bool
+        Whether the map is the PCHIP one through the anchors (else linear).
     """
 
     path: list[int]
     segments: list[PlayedSegment]
     bounds: list[float]
     motion: Motion
+    anchor_frames: np.ndarray | None = None
+    anchor_times: np.ndarray | None = None
+    smooth: bool = False
 
 
 def snap_boundaries(tab: GraphTables, chain: tuple, times: np.ndarray, s: BeatSet,
@@ -349,8 +412,9 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
     """Play a searched path on its beats: boundary times, anchors and the warped motion.
 
     Every set's segments fill the set at one σ (inner boundaries snapped onto inner
-    beats when ``params.snap``); the calm start fills the lead-in and the settle the
-    tail. The segments are assembled (:func:`assemble_source`); with
+    beats and pinned there when ``params.snap``); the calm start fills the lead-in and
+    the settle the tail. The boundary times returned are those of the time map the
+    motion is sampled with (:func:`played_times`), the smooth one included. The segments are assembled (:func:`assemble_source`); with
     ``params.anchor_beats`` the motion's kinematic beats are pinned onto the beats
     (:func:`beat_anchors`); then :func:`time_warp` plays it at ``fps``.
 
@@ -391,13 +455,16 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
     rows: list[list] = []              # [segment, set, beat_start, beat_end, t_start, t_end]
     fixed: list[int] = [0]
 
-    def add(chain: tuple, b: np.ndarray, set_index: int, beat_a: int, beat_b: int) -> None:
+    def add(chain: tuple, b: np.ndarray, set_index: int, beat_a: int, beat_b: int,
+            pinned: np.ndarray | None = None) -> None:
         for k, (d, _e) in enumerate(chain):
             played.append(d)
             if not bounds:
                 bounds.append(float(b[0]))
             bounds.append(float(b[k + 1]))
             rows.append([d, set_index, beat_a, beat_b, float(b[k]), float(b[k + 1])])
+            if pinned is not None and k + 1 < len(chain) and pinned[k + 1]:
+                fixed.append(len(bounds) - 1)
         fixed.append(len(bounds) - 1)
 
     if found.lead:
@@ -405,9 +472,13 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
     for i, (s, chain) in enumerate(zip(sets, found.chains, strict=True)):
         if params.snap:
             b = snap_boundaries(tab, chain, times, s, params.sigma_min, params.sigma_max)
+            # a boundary moved onto a beat is pinned there in the time map
+            inner = times[s.start + 1:s.stop]
+            pinned = np.array([len(inner) > 0 and bool(np.any(np.abs(inner - v) < 1e-12))
+                               for v in b])
         else:
-            b = _uniform(tab, chain, s.t0, s.length)
-        add(chain, b, i, s.start, s.stop)
+            b, pinned = _uniform(tab, chain, s.t0, s.length), None
+        add(chain, b, i, s.start, s.stop, pinned)
     if found.settle:
         last = len(times) - 1
         add(found.settle, _uniform(tab, found.settle, float(times[-1]), tail), -1, last, last)
@@ -418,11 +489,14 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
                                          times, sigma_min=params.anchor_sigma_min,
                                          sigma_max=params.anchor_sigma_max,
                                          tolerance=params.anchor_tolerance)
-        bounds = [float(v) for v in np.interp(offsets, a_frames, a_times)]
-        for k, r in enumerate(rows):
-            r[4], r[5] = bounds[k], bounds[k + 1]
     else:
         a_frames, a_times = offsets, np.asarray(bounds)
-    motion = time_warp(source, a_frames, a_times, n_frames, fps, smooth=params.smooth_warp)
+    smooth = bool(params.smooth_warp) and len(a_times) > 2
+    motion = time_warp(source, a_frames, a_times, n_frames, fps, smooth=smooth)
+    # The report's times: where the map the motion was sampled with plays each boundary.
+    bounds = [float(v) for v in played_times(offsets, a_frames, a_times, smooth=smooth)]
+    for k, r in enumerate(rows):
+        r[4], r[5] = bounds[k], bounds[k + 1]
     return Realisation(path=played, segments=[PlayedSegment(*r) for r in rows], bounds=bounds,
-                       motion=motion)
+                       motion=motion, anchor_frames=np.asarray(a_frames, dtype=np.float64),
+                       anchor_times=np.asarray(a_times, dtype=np.float64), smooth=smooth)
