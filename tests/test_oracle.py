@@ -24,6 +24,7 @@ from dancegraph.graph.build import build_graph
 from dancegraph.motion import quat
 from dancegraph.motion.bvh import format_bvh, save_bvh
 from dancegraph.motion.skeleton import Motion, Skeleton
+from dancegraph.synth.params import SearchParams
 from dancegraph.synth.search import choreograph
 
 BASE_DEG = -170.0     # the first clip's first frame
@@ -115,6 +116,16 @@ def decode(text: str, n_clips: int) -> tuple[np.ndarray, np.ndarray, float]:
     return clip, frame, dt
 
 
+def _moving(run: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """The frames of ``run`` that play the source on, not a held pose (a frame equal to
+    a neighbour is held: before the first beat, after the last)."""
+    prev = np.concatenate([[np.nan], frame[:-1]])
+    nxt = np.concatenate([frame[1:], [np.nan]])
+    held = (np.abs(frame - prev) < 1e-6) | (np.abs(frame - nxt) < 1e-6)
+    kept = run[~held[run]]
+    return kept if len(kept) >= 2 else run
+
+
 def _crossing(frames_t: np.ndarray, src: np.ndarray, target: float) -> float:
     """Output time at which the played source frame reaches ``target`` (linear fit)."""
     a, b = np.polyfit(src, frames_t, 1) if len(src) > 1 else (0.0, frames_t[0])
@@ -145,7 +156,7 @@ def set_start_times(text: str, report: dict, clip_names: list[str]) -> dict[int,
         # keep the run of frames nearest the segment's nominal output span
         centre = 0.5 * (use["t_start"] + use["t_end"]) / dt
         runs = np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1)
-        run = min(runs, key=lambda r: abs(r.mean() - centre) if len(r) else 1e9)
+        run = _moving(min(runs, key=lambda r: abs(r.mean() - centre) if len(r) else 1e9), frame)
         out[s["set"]] = _crossing(t[run], frame[run], use[edge])
     return out
 
@@ -200,3 +211,73 @@ def test_the_oracle_catches_a_dance_played_one_frame_late(oracle_graph, tmp_path
     late = "\n".join(lines[:k] + [frames[0]] + frames[:-1]) + "\n"
     err = boundary_errors(late, report, list(oracle_graph.clip_names))
     assert not on_beats(err), f"a one-frame delay went unnoticed: {np.round(err, 2)}"
+
+
+# ------------------------------------------------------------------ every beat a boundary?
+
+def boundary_times(text: str, report: dict, clip_names: list[str]) -> list[float]:
+    """Output times of the dance's segment boundaries, measured from the decoded motion.
+
+    A boundary is where a plain segment starts (the crossing of its first frame, fitted
+    over its own output frames) or, before a transition, where the plain segment before
+    it ends; the last segment's end counts too. Boundaries between two transitions are
+    not measurable and are left out.
+    """
+    clip, frame, dt = decode(text, len(clip_names))
+    t = np.arange(len(frame)) * dt
+    segs = report["segments"]
+
+    def crossing(s: dict, edge: str) -> float:
+        c = clip_names.index(s["clip"])
+        idx = np.nonzero((clip == c) & (frame >= s["frame_start"] - 0.5)
+                         & (frame <= s["frame_end"] + 0.5))[0]
+        centre = 0.5 * (s["t_start"] + s["t_end"]) / dt
+        runs = np.split(idx, np.nonzero(np.diff(idx) > 1)[0] + 1)
+        run = _moving(min(runs, key=lambda r: abs(r.mean() - centre) if len(r) else 1e9), frame)
+        return _crossing(t[run], frame[run], s[edge])
+
+    out = []
+    for i, s in enumerate(segs):
+        if not s["transition"]:
+            out.append(crossing(s, "frame_start"))
+        elif i > 0 and not segs[i - 1]["transition"]:
+            out.append(crossing(segs[i - 1], "frame_end"))
+    if segs and not segs[-1]["transition"]:
+        out.append(crossing(segs[-1], "frame_end"))
+    return sorted(out)
+
+
+def beats_on_boundaries(text: str, report: dict, clip_names: list[str]) -> float:
+    """Share of the beats (from the first on) with a measured segment boundary within
+    ±1 output frame."""
+    beats = np.asarray(report["beats"])
+    bt = np.asarray(boundary_times(text, report, clip_names))
+    near = np.abs(beats[:, None] - bt[None, :]).min(axis=1) <= 1.0 / FPS + 1e-9
+    return float(near.mean())
+
+
+def test_the_paper_preset_puts_every_beat_on_a_segment_boundary(oracle_graph, tmp_path):
+    text, report = _dance(oracle_graph, tmp_path, params=SearchParams.paper(),
+                          lock_feet=False)
+    names = list(oracle_graph.clip_names)
+    assert {s["beat_end"] - s["beat_start"] for s in report["segments"]} == {1}
+    assert beats_on_boundaries(text, report, names) == 1.0
+    err = boundary_errors(text, report, names)
+    assert len(err) == len(report["beats"]) - 1 and on_beats(err)
+
+
+def test_the_boundary_share_catches_a_late_paper_dance(oracle_graph, tmp_path):
+    text, report = _dance(oracle_graph, tmp_path, params=SearchParams.paper(),
+                          lock_feet=False)
+    lines = text.splitlines()
+    k = lines.index("MOTION") + 3
+    late = "\n".join(lines[:k] + [lines[k]] * 2 + lines[k:-2]) + "\n"     # two frames late
+    assert beats_on_boundaries(late, report, list(oracle_graph.clip_names)) < 0.5
+
+
+def test_the_default_preset_puts_some_beats_off_boundaries(oracle_graph, tmp_path):
+    # Measured the same way; the share is in BENCHMARKS.md (benchmarks/dance.py).
+    text, report = _dance(oracle_graph, tmp_path)
+    share = beats_on_boundaries(text, report, list(oracle_graph.clip_names))
+    sets = {s["set"] for s in report["segments"] if s["set"] >= 0}
+    assert (len(sets) + 1) / len(report["beats"]) - 0.01 <= share <= 1.0

@@ -17,7 +17,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +25,8 @@ import numpy as np
 
 from ._util import atomic_write_text, cache_dir, check_writable
 from .errors import InputError, ToolMissingError
+from .synth.params import SearchParams
+from .synth.params import preset as preset_named
 
 __all__ = [
     "run_dance",
@@ -203,7 +205,8 @@ def _strength_at(times: np.ndarray, envelope: tuple[np.ndarray, float]) -> np.nd
 
 def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | None = None,
                bpm: float | None = None, audio_name: str = "the song",
-               envelope: tuple[np.ndarray, float] | None = None):
+               envelope: tuple[np.ndarray, float] | None = None, tracker: str = "default",
+               tracker_params: Mapping[str, Any] | None = None):
     """The beats of a song: from ``beats_file``, a steady ``bpm`` grid, or detection.
 
     * ``beats_file``: one time per line (:func:`~dancegraph.audio.beats.read_beats_file`);
@@ -212,7 +215,8 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     * ``bpm``: a steady grid from the first strong onset (the first onset-envelope
       peak reaching half the song's maximum) to the end of the song, downbeats every
       four beats.
-    * otherwise :func:`~dancegraph.audio.beats.detect_beats`.
+    * otherwise :func:`~dancegraph.audio.beats.detect_beats` with ``method=tracker``
+      and ``tracker_params``.
 
     Strength at each beat is the onset envelope's maximum within ±50 ms, scaled to
     [0, 1], when the beats do not come from the tracker.
@@ -251,7 +255,7 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        beats = detect_beats(samples, sr)
+        beats = detect_beats(samples, sr, method=tracker, **dict(tracker_params or {}))
     if len(beats.times) < 2:
         raise InputError(
             f"{audio_name}: no beats detected (silent, too short, or no steady pulse); "
@@ -322,7 +326,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
               library: str | os.PathLike | None = None, graph: Any = None, seed: int = 0,
               beats_file: str | os.PathLike | None = None, bpm: float | None = None,
               edits: Sequence[str] = (), video: bool = False, force: bool = False,
-              on_progress: Progress = None, fps: float = 30.0, **params: Any) -> dict[str, Any]:
+              on_progress: Progress = None, fps: float = 30.0, preset: str = "default",
+              tracker: str | None = None, tracker_params: Mapping[str, Any] | None = None,
+              foot_lock: bool | None = None, **params: Any) -> dict[str, Any]:
     """Choreograph a dance to a song and write it.
 
     Parameters
@@ -356,8 +362,19 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         Called as stages complete.
     fps : float
         Output frame rate (and the graph's, when building one).
+    preset : {"default", "paper"}
+        The configuration (:data:`dancegraph.synth.params.PRESETS`): its tracker, search
+        parameters and foot locking, each overridden by the arguments below.
+    tracker : {"default", "paper"}, optional
+        The beat tracker (default: the preset's).
+    tracker_params : mapping, optional
+        Parameters of the paper tracker (``order``, ``cutoff_hz``, ``zero_phase``; default:
+        the preset's when it uses that tracker); an InputError with the default tracker.
+    foot_lock : bool, optional
+        Lock the feet (default: the preset's: on, off in the paper preset).
     **params
-        Search parameters for :func:`dancegraph.synth.search.choreograph`.
+        Search parameters for :func:`dancegraph.synth.search.choreograph`: ``params`` (a
+        SearchParams, or a mapping applied over the preset's) and single overrides.
 
     Returns
     -------
@@ -383,6 +400,19 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         if on_progress is not None:
             on_progress(float(f), msg)
 
+    conf = preset_named(preset)
+    tracker = conf.tracker if tracker is None else tracker
+    if tracker not in ("default", "paper"):
+        raise InputError(f"unknown beat tracker {tracker!r} (use 'default' or 'paper')")
+    if tracker_params and tracker != "paper":
+        raise InputError("--order, --cutoff and --zero-phase are options of the paper tracker "
+                         "(--tracker paper)")
+    if tracker_params is None:
+        tracker_params = conf.tracker_params if tracker == conf.tracker else {}
+    base = params.get("params")
+    if base is None or isinstance(base, Mapping):
+        params["params"] = SearchParams.from_kwargs(conf.search, **dict(base or {}))
+    lock_feet = conf.foot_lock if foot_lock is None else bool(foot_lock)
     audio_path = Path(audio_path)
     out = Path(out_dir)
     bvh_path = out / "dance.bvh"
@@ -403,7 +433,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     envelope = onset_envelope(samples, sr)
     step(0.1, "finding the beats")
     beats = song_beats(samples, sr, beats_file=beats_file, bpm=bpm, audio_name=str(audio_path),
-                       envelope=envelope)
+                       envelope=envelope, tracker=tracker, tracker_params=tracker_params)
     music_path = audio_path
     if edits:
         from .audio.tsm import edit_tempo
@@ -425,7 +455,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         graph = load_graph(library, fps=fps)
     step(0.5, "choreographing")
     dance = choreograph(beats, graph, rng=np.random.default_rng(int(seed)), duration=duration,
-                        fps=fps, music=name, envelope=envelope, **params)
+                        fps=fps, music=name, envelope=envelope, lock_feet=lock_feet, **params)
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
     save_bvh(dance.motion, bvh_path, force=force)
@@ -459,7 +489,8 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
     the fetched copy, or else a download of the CMU clips into the cache (``notify``
     hears of it). ``video=None`` renders ``dance.mp4`` when
     ffmpeg is available and skips it otherwise (``result["video_skipped"]`` says why).
-    ``params`` are search parameters, as for :func:`run_dance`.
+    ``params`` are passed to :func:`run_dance`: ``preset``, ``tracker``,
+    ``tracker_params``, ``foot_lock`` and the search parameters.
 
     Returns
     -------

@@ -7,6 +7,11 @@ import json
 import sys
 from typing import Any
 
+from ..errors import InputError
+
+#: The beat trackers of ``--tracker``.
+TRACKERS = ("default", "paper")
+
 
 def add_force(parser: argparse.ArgumentParser) -> None:
     """Add the standard ``--force`` flag (overwrite existing outputs)."""
@@ -33,3 +38,45 @@ def _default(o: Any) -> Any:
 def warn(message: str) -> None:
     """Print a one-line warning on stderr."""
     print(f"dancegraph: warning: {message}", file=sys.stderr)
+
+
+def add_tracker(parser: argparse.ArgumentParser, *, preset_default: bool = True) -> None:
+    """Add ``--tracker`` and the paper tracker's ``--order``, ``--cutoff``, ``--zero-phase``."""
+    parser.add_argument("--tracker", choices=TRACKERS, default=None,
+                        help="beat tracker: 'default' (spectral flux, tempo prior, HMM) or "
+                        "'paper' (the paper's low-pass volume peaks; section 4.1) (default: "
+                        + ("the preset's" if preset_default else "default") + ")")
+    g = parser.add_argument_group("paper tracker (--tracker paper)")
+    g.add_argument("--order", type=int, metavar="N",
+                   help="Butterworth low-pass order (default 4)")
+    g.add_argument("--cutoff", type=float, metavar="HZ",
+                   help="Butterworth low-pass cutoff in Hz (default 150)")
+    g.add_argument("--zero-phase", action=argparse.BooleanOptionalAction, default=None,
+                   help="filter forwards and backwards (no delay; order N acts as 2N) "
+                   "instead of the paper's causal filter (default: causal in the paper "
+                   "preset, zero-phase otherwise)")
+
+
+def tracker_choice(args: argparse.Namespace, default: str = "default"
+                   ) -> tuple[str | None, dict | None]:
+    """``(tracker, tracker_params)`` of the parsed options; paper options with the other
+    tracker are an InputError. ``tracker_params`` is None when none was given."""
+    tracker = args.tracker
+    kw: dict = {}
+    if args.order is not None:
+        kw["order"] = args.order
+    if args.cutoff is not None:
+        kw["cutoff_hz"] = args.cutoff
+    if args.zero_phase is not None:
+        kw["zero_phase"] = args.zero_phase
+    effective = tracker or default
+    if kw and effective != "paper":
+        given = [o for o, k in (("--order", "order"), ("--cutoff", "cutoff_hz"),
+                                ("--zero-phase", "zero_phase")) if k in kw]
+        raise InputError(f"{', '.join(given)}: an option of the paper tracker, not of the "
+                         f"{effective!r} one (add --tracker paper)")
+    if kw and args.order is not None and args.order < 1:
+        raise InputError(f"--order must be at least 1, got {args.order}")
+    if kw and args.cutoff is not None and not args.cutoff > 0:
+        raise InputError(f"--cutoff must be > 0 Hz, got {args.cutoff}")
+    return tracker, (kw or None)

@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._common import add_force, print_json, warn
-
-_METHODS = ("default", "paper")
+from ._common import add_force, add_tracker, print_json, tracker_choice, warn
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -16,8 +14,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Detect beats (and downbeats) of an audio file. Without "
                        "-o or --json the beat times are printed, one per line.")
     p.add_argument("audio", metavar="AUDIO", help="wav, flac, ogg or mp3 file")
-    p.add_argument("--method", choices=_METHODS, default="default",
-                   help="beat tracker (default: %(default)s)")
+    add_tracker(p, preset_default=False)
+    p.add_argument("--method", dest="tracker", choices=("default", "paper"),
+                   help=argparse.SUPPRESS)         # the old name of --tracker
     p.add_argument("-o", "--output", metavar="BEATS_TXT",
                    help="write beat times to this text file, one per line (seconds)")
     p.add_argument("--json", action="store_true",
@@ -35,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "NAME.beats beside it (and NAME.downbeats, if present). Beats "
                        "before 5 s are trimmed (mir_eval standard).")
     e.add_argument("dirs", metavar="DIR", nargs="+", help="folders to scan")
-    e.add_argument("--method", choices=_METHODS, default="default",
+    e.add_argument("--method", choices=("default", "paper"), default="default",
                    help="beat tracker (default: %(default)s)")
     e.add_argument("--json", action="store_true", help="print the results as JSON")
     e.add_argument("--csv", metavar="FILE", help="also write one row per file as CSV")
@@ -43,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=cmd_eval_beats)
 
 
-def _track(path: Path, method: str):
+def _track(path: Path, method: str, params: dict | None = None):
     """Load and track one file, relaying warnings; returns (samples, sr, beats, seconds)."""
     import time
     import warnings
@@ -55,7 +54,7 @@ def _track(path: Path, method: str):
     y, sr = load_audio(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        beats = detect_beats(y, sr, method=method)
+        beats = detect_beats(y, sr, method=method, **(params or {}))
     seconds = time.perf_counter() - t0
     for w in caught:
         warn(f"{path}: {w.message}")
@@ -96,8 +95,9 @@ def cmd_beats(args: argparse.Namespace) -> int:
     for out in (args.output, args.plot, args.click):
         if out:
             check_writable(out, force=args.force)
+    tracker, tracker_params = tracker_choice(args)
     ref = read_beats_file(args.ref) if args.ref else None
-    y, sr, beats, seconds = _track(path, args.method)
+    y, sr, beats, seconds = _track(path, tracker or "default", tracker_params)
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:
         write_beats_file(args.output, beats.times, force=args.force)

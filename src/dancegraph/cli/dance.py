@@ -7,8 +7,8 @@ import sys
 from typing import Any
 
 from ..limits import BPM_RANGE, describe
-from ..synth.params import SearchParams
-from ._common import add_force
+from ..synth.params import PRESETS, SearchParams, preset
+from ._common import add_force, add_tracker, tracker_choice
 
 
 def _param_help() -> str:
@@ -30,8 +30,31 @@ def add_param(parser: argparse.ArgumentParser) -> None:
 
 
 def search_params(args: argparse.Namespace) -> SearchParams:
-    """The :class:`SearchParams` of ``--param`` (an InputError names a bad one)."""
-    return SearchParams.from_strings(args.param)
+    """The :class:`SearchParams` of ``--preset`` and ``--param`` over it (an InputError
+    names a bad one)."""
+    return SearchParams.from_strings(args.param, base=preset(args.preset).search)
+
+
+def _dance_options(args: argparse.Namespace) -> dict:
+    """run_dance's preset, tracker and foot-lock keywords of the parsed options."""
+    conf = preset(args.preset)
+    tracker, kw = tracker_choice(args, conf.tracker)
+    if kw is not None and (tracker or conf.tracker) == conf.tracker:
+        kw = {**conf.tracker_params, **kw}
+    return {"preset": args.preset, "tracker": tracker, "tracker_params": kw,
+            "foot_lock": args.foot_lock}
+
+
+def add_preset(parser: argparse.ArgumentParser) -> None:
+    """Add ``--preset``, ``--foot-lock/--no-foot-lock`` and the tracker options."""
+    parser.add_argument("--preset", choices=tuple(PRESETS), default="default",
+                        help="'paper': the paper's system as published (its tracker, causal "
+                        "filter, one beat per set, equation 5, linear warp, no foot "
+                        "locking; README table); 'default': ours (default: %(default)s)")
+    parser.add_argument("--foot-lock", action=argparse.BooleanOptionalAction, default=None,
+                        help="lock the feet in place during contacts (default: on; off in "
+                        "the paper preset)")
+    add_tracker(parser)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -56,6 +79,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stretch a part of the song first (repeatable); the dance follows "
                    "the edited song, written beside the dance")
     p.add_argument("--video", action="store_true", help="also render OUTDIR/dance.mp4")
+    add_preset(p)
     add_param(p)
     add_force(p)
     p.set_defaults(func=cmd_dance)
@@ -70,6 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", default="dancegraph-demo", metavar="DIR",
                    help="output folder (default ./dancegraph-demo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_preset(p)
     add_param(p)
     add_force(p)
     p.set_defaults(func=cmd_demo)
@@ -123,12 +148,13 @@ def summary(result: dict[str, Any]) -> str:
 def cmd_dance(args: argparse.Namespace) -> int:
     """``dancegraph dance AUDIO -o OUTDIR``."""
     params = search_params(args)
+    options = _dance_options(args)
     from ..pipeline import run_dance
 
     result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
                        beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
                        video=args.video, force=args.force, on_progress=_progress(args),
-                       params=params)
+                       params=params, **options)
     print(summary(result))
     return 0
 
@@ -136,10 +162,12 @@ def cmd_dance(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     """``dancegraph demo [--music AUDIO] [--library DIR] [-o DIR]``."""
     params = search_params(args)
+    options = _dance_options(args)
     from ..pipeline import run_demo
 
     result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
-                      seed=args.seed, on_progress=_progress(args), notify=_say, params=params)
+                      seed=args.seed, on_progress=_progress(args), notify=_say, params=params,
+                      **options)
     print(summary(result))
     print(f"music: {result['music']}")
     if "video_skipped" in result:

@@ -29,7 +29,8 @@ from .warp import PlayedSegment, Realisation, assemble_source, time_warp
 #: the plan's straight lines.
 REPORT_SCHEMA = 2
 
-__all__ = ["REPORT_SCHEMA", "locked_motion", "segment_rows", "sets_filled", "dance_report", "baseline_walk"]
+__all__ = ["REPORT_SCHEMA", "locked_motion", "segment_rows", "sets_filled", "dance_report",
+           "baseline_walk"]
 
 
 def locked_motion(unlocked: Motion, legs, enabled: bool = True):

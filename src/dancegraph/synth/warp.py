@@ -414,7 +414,8 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
     Every set's segments fill the set at one σ (inner boundaries snapped onto inner
     beats and pinned there when ``params.snap``); the calm start fills the lead-in and
     the settle the tail. The boundary times returned are those of the time map the
-    motion is sampled with (:func:`played_times`), the smooth one included. The segments are assembled (:func:`assemble_source`); with
+    motion is sampled with (:func:`played_times`), the smooth one included. The
+    segments are assembled (:func:`assemble_source`); with
     ``params.anchor_beats`` the motion's kinematic beats are pinned onto the beats
     (:func:`beat_anchors`); then :func:`time_warp` plays it at ``fps``.
 
