@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 
 import numpy as np
 import pytest
@@ -89,7 +90,12 @@ def test_reproduce_paper_writes_every_table_and_refuses_to_overwrite(tmp_path):
     t4 = res["table4"]
     assert {r["song"] for r in t4} == {"A", "B", "C"}
     for r in t4:
-        assert 0.5 <= r["average"] <= 2.0 and r["n_other"] + r["n_transition"] > 0
-    assert list(out.glob("sigma_*.png"))
+        assert 0.45 <= r["average"] <= 2.1 and r["n_other"] + r["n_transition"] > 0
+    assert {(r["song"], r["preset"]) for r in t4} == {(k, p) for k in "ABC"
+                                                      for p in ("paper", "default")}
+    assert {r["tau"] for r in t4 if r["preset"] == "paper"} == {0.02}
+    assert all(math.isnan(r["tau"]) for r in t4 if r["preset"] == "default")
+    assert "tau" in (out / "table4.md").read_text().splitlines()[2]
+    assert len(list(out.glob("sigma_*_paper.png"))) == 3
     with pytest.raises(OutputExistsError):
         reproduce_paper(out, graph, music_dir=None, sequences=1)

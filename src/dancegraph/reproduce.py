@@ -35,6 +35,9 @@ from .audio.io import load_audio
 from .audio.onset import onset_envelope
 from .errors import InputError
 from .metrics.beats import paper_rates
+from .synth.params import SearchParams
+from .synth.params import preset as preset_named
+from .synth.search import choreograph
 
 __all__ = ["PaperSong", "choose_songs", "synthetic_songs", "onset_density", "table2",
            "table3", "table4", "reproduce_paper", "PAPER_LENGTHS"]
@@ -322,19 +325,20 @@ def sigma_stats(reports: Sequence[dict]) -> dict[str, Any]:
             "n_other": n_o, "sigmas_transition": tr, "sigmas_other": ot}
 
 
-#: Presets of Table 4: name -> (detect_beats keywords, choreograph keywords).
-PresetFn = Callable[[], tuple[dict[str, Any], dict[str, Any]]]
-
-
 def _presets() -> dict[str, tuple[dict[str, Any], dict[str, Any]]]:
-    from .synth import search
-
+    """Table 4's presets: name -> (detect_beats keywords, choreograph keywords)."""
     out: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
-    paper = getattr(search, "paper_preset", None)
-    if paper is not None:
-        out["paper"] = paper()
-    out["default"] = ({"method": "default"}, {})
+    for name in ("paper", "default"):
+        conf = preset_named(name)
+        out[name] = ({"method": conf.tracker, **conf.tracker_params},
+                     {"params": conf.search, "lock_feet": conf.foot_lock})
     return out
+
+
+def _tolerance(search_kw: dict[str, Any]) -> float:
+    """τ of a preset's search: the eq5 threshold, NaN for the default's log distortion."""
+    p = search_kw.get("params") or SearchParams()
+    return float(p.tolerance) if p.distortion == "eq5" else math.nan
 
 
 def table4(songs: Sequence[PaperSong], graph: Any, *, sequences: int = 30,
@@ -351,8 +355,6 @@ def table4(songs: Sequence[PaperSong], graph: Any, *, sequences: int = 30,
     stats : dict
         ``(song, preset) -> sigma_stats(...)`` with the σ values, for the histograms.
     """
-    from .synth.search import choreograph
-
     rows, stats = [], {}
     presets = _presets()
     total = len(songs) * len(presets) * sequences
@@ -373,7 +375,10 @@ def table4(songs: Sequence[PaperSong], graph: Any, *, sequences: int = 30,
             st = sigma_stats(reports)
             stats[(s.key, pname)] = st
             pt, po, pa = PAPER_TABLE4[s.key]
+            sp = search_kw.get("params") or SearchParams()
             rows.append({"song": s.key, "preset": pname, "sequences": sequences,
+                         "tau": _tolerance(search_kw), "sigma_window":
+                         f"{sp.sigma_min:g}-{sp.sigma_max:g}",
                          "transition": st["transition"], "other": st["other"],
                          "average": st["average"], "n_transition": st["n_transition"],
                          "n_other": st["n_other"], "paper_transition": pt, "paper_other": po,
@@ -496,7 +501,11 @@ def reproduce_paper(out_dir: str | os.PathLike[str], graph: Any, *,
             f"{sequences} dances per song and preset (seeds 0…{sequences - 1}); each preset "
             "detects the beats with its own tracker",
             "average = (σ̄_transition·n_transition + σ̄_other·n_other) / (n_transition + "
-            "n_other), the paper's formula"]),
+            "n_other), the paper's formula",
+            "paper preset: the paper's tracker (causal filter), one beat per set, equation 5 "
+            "with threshold |σ*·Σs − L| <= τ·L (tau column; σ* in the sigma_window), linear "
+            "warp, no foot locking; default preset: ours (tau —: its distortion is "
+            "(log σ / 0.1)² inside the window, no threshold)"]),
     }
     out.mkdir(parents=True, exist_ok=True)
     files = []
