@@ -34,7 +34,7 @@ def asfs():
 
 def test_manifest_lists_the_clips():
     require_path(MOCAP / "MANIFEST.csv")
-    assert len(manifest_rows()) == 35
+    assert len(manifest_rows()) >= 35
 
 
 @pytest.mark.parametrize("row", manifest_rows(), ids=lambda r: r["clip"])

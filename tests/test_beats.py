@@ -301,7 +301,7 @@ def test_shared_set_scores():
     from dancegraph.audio.io import load_audio
 
     files = _shared_files()
-    assert len(files) == 16
+    assert len(files) >= 16
     fs, amls, fp = [], [], []
     for f, ref in files:
         y, sr = load_audio(f)

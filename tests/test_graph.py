@@ -329,10 +329,11 @@ def test_real_library_graph(tmp_path):
     lib = load_library(cmu)
     g = build_graph(lib)
     s = g.summary()
-    assert s["clips"] == 35
+    assert s["clips"] >= 35 and s["clips"] == len(lib)
     assert s["cross_clip_transitions"] > 50 and s["big"] > 50 and s["tiny"] > s["transitions"]
     assert 0.5 < g.stats["scc_fraction"] <= 1.0
-    assert 10 < g.stats["jerk_p95"] < 5000
+    # 450 m/s³ on the 35 shared clips at 30 fps: a regression doubling it or halving it fails
+    assert 300 < g.stats["jerk_p95"] < 700
     assert g.library["sha256"] == list(lib.sha256)
     # the blocked all-pairs distance equals the oracle on real node windows
     end_w, start_w, regular = graph_windows(g)

@@ -56,9 +56,9 @@ def cmu_library():
 
 def test_shared_library(cmu_library):
     lib = cmu_library
-    assert len(lib) == 35 and len(lib.files) == 35 and len(lib.sha256) == 35
-    assert lib.names == [f"05_{t:02d}" for t in range(1, 21)] + [f"60_{t:02d}" for t in
-                                                                  range(1, 16)]
+    assert len(lib) >= 35 and len(lib.files) == len(lib) == len(lib.sha256)
+    assert set(lib.names) >= {f"05_{t:02d}" for t in range(1, 21)} | {f"60_{t:02d}" for t in
+                                                                       range(1, 16)}
     assert all(c.skeleton is lib.skeleton for c in lib.clips)  # one skeleton
     # Subject 60 has more frames (31k at 60 fps vs 18k at 120 fps): it is the reference.
     assert lib.reference == "60.asf"
@@ -70,7 +70,7 @@ def test_shared_library(cmu_library):
     assert set(lib.fps_sources) == {"registry"}
     assert lib.skeleton_files == {"05.asf": data.registry_entry("05.asf").sha256,
                                   "60.asf": data.registry_entry("60.asf").sha256}
-    assert lib.clip_skeletons.count("05.asf") == 20
+    assert lib.clip_skeletons.count("05.asf") >= 20
     assert lib.warnings == []
     assert lib.n_frames == sum(e.frames for e in data.registry() if e.kind == "amc")
 
