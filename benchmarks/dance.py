@@ -1,13 +1,19 @@
 """Benchmark of the choreography on every shared annotated and MIDI song.
 
-Run: /work/venv/bin/python benchmarks/dance.py [--songs N] [--seed S]
+Run: /work/venv/bin/python benchmarks/dance.py [--songs N] [--seed S] [--preset paper|default]
+         [--oracle-only]
 
 For each song of ../shared/data/music/annotated and ../shared/data/music/midi, with
 the reference beats (``NAME.beats``; MIDI songs also give ``.downbeats``) and with
 the beats detected by dancegraph, it choreographs a dance from the shared CMU
 library's graph (30 fps) and reports mean |σ-1|, the share of beat sets filled, the
 Beat Align Score (FACT and Bailando) against a beat-blind random walk of the same
-length, and foot skating before and after locking. Then it times search + warp
+length, foot skating before and after locking, and *on-boundary*: the share of the beats
+(from the first on) within one output frame of a segment boundary of the time map the
+motion is sampled with (report.json schema 2). Then the oracle (tests/test_oracle.py: a
+constructed library whose weight-0 leaf joint encodes the source frame, the written BVH
+parsed by the test's own reader) measures the same share on the output itself, for both
+presets and five seeds. Then it times search + warp
 (+ foot locking and metrics, without the baseline) of a 3-minute song: the longest
 shared song's reference beats repeated to 180 s, with the graph already loaded.
 Prints a markdown table.
@@ -43,17 +49,75 @@ def songs() -> list[tuple[Path, Path]]:
     return out
 
 
+def on_boundary_share(report: dict, fps: float = 30.0) -> float:
+    """Share of the beats (from the first on) within one output frame of a segment
+    boundary of the played time map (report.json schema 2)."""
+    beats = np.asarray(report["beats"])
+    bounds = np.array([s["t_start"] for s in report["segments"]]
+                      + [report["segments"][-1]["t_end"]])
+    near = np.abs(beats[:, None] - bounds[None, :]).min(axis=1) <= 1.0 / fps + 1e-9
+    return float(near.mean())
+
+
+def oracle_shares(seeds: range = range(5)) -> None:
+    """The share of beats on segment boundaries measured on the written BVH by the oracle
+    of tests/test_oracle.py, per preset (irregular beats, 24 of them, seeds 0-4)."""
+    import tempfile
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    import test_oracle as o
+
+    from dancegraph.examples import example_library
+    from dancegraph.graph.build import build_graph
+    from dancegraph.motion.bvh import save_bvh
+    from dancegraph.synth.params import preset
+    from dancegraph.synth.search import choreograph
+
+    clips = o._with_oracle(example_library())
+    sk = clips[0].skeleton
+    weights = {n: (0.0 if n == "oracle" else 1.0)
+               for n, e in zip(sk.names, sk.end_sites, strict=True) if not e}
+    graph = build_graph(clips, fps=o.FPS, cache=False, weights=weights)
+    names = list(graph.clip_names)
+    print("| preset | seed | beats | on-boundary (oracle, from the BVH) | "
+          "on-boundary (report) |")
+    print("|---|---:|---:|---:|---:|")
+    for name in ("paper", "default"):
+        conf = preset(name)
+        shares = []
+        for seed in seeds:
+            beats = o.Beats(o.irregular_beats(seed=seed + 3))
+            d = choreograph(beats, graph, rng=np.random.default_rng(seed),
+                            duration=float(beats.times[-1] + 0.6), fps=o.FPS,
+                            params=conf.search, lock_feet=conf.foot_lock)
+            with tempfile.TemporaryDirectory() as tmp:
+                text = save_bvh(d.motion, Path(tmp) / "dance.bvh").read_text()
+            share = o.beats_on_boundaries(text, d.report, names)
+            shares.append(share)
+            print(f"| {name} | {seed} | {len(beats.times)} | {share:.3f} | "
+                  f"{on_boundary_share(d.report, o.FPS):.3f} |")
+        print(f"| {name} | mean | | **{np.mean(shares):.3f}** | |")
+    print()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--songs", type=int, default=0, help="only the first N songs")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--preset", choices=("default", "paper"), default="default")
+    ap.add_argument("--oracle-only", action="store_true", help="only the oracle's shares")
     args = ap.parse_args()
+    oracle_shares()
+    if args.oracle_only:
+        return 0
 
     from dancegraph.audio.beats import onset_envelope
     from dancegraph.audio.io import load_audio
     from dancegraph.pipeline import _beats_obj, load_graph, song_beats
+    from dancegraph.synth.params import preset
     from dancegraph.synth.search import choreograph
 
+    conf = preset(args.preset)
     t0 = time.perf_counter()
     graph = load_graph(CMU)
     print(f"graph: {len(graph.segments)} segments, loaded in {time.perf_counter() - t0:.1f} s",
@@ -73,14 +137,16 @@ def main() -> int:
                 warnings.simplefilter("ignore")
                 try:
                     beats = song_beats(y, sr, beats_file=beats_file if source == "reference"
-                                       else None, envelope=env, audio_name=audio.name)
+                                       else None, envelope=env, audio_name=audio.name,
+                                       tracker=conf.tracker, tracker_params=conf.tracker_params)
                 except Exception as exc:  # noqa: BLE001 - report and go on
                     failures.append((audio.stem, source, str(exc)))
                     continue
             t1 = time.perf_counter()
             try:
                 dance = choreograph(beats, graph, rng=np.random.default_rng(args.seed),
-                                    duration=dur, envelope=env, music=audio.name)
+                                    duration=dur, envelope=env, music=audio.name,
+                                    params=conf.search, lock_feet=conf.foot_lock)
             except Exception as exc:  # noqa: BLE001
                 failures.append((audio.stem, source, str(exc)))
                 continue
@@ -88,13 +154,15 @@ def main() -> int:
             m = dance.report["metrics"]
             b = m["baseline_random_walk"]
             sets = len({s["set"] for s in dance.report["segments"] if s["set"] >= 0})
+            m = dict(m, on_boundary=on_boundary_share(dance.report))
             rows.append((audio.stem, source, dance.report["bpm"], sets, m, b, sec))
             print(f"{audio.stem} {source}: |σ-1| {m['mean_abs_sigma_minus_1']:.3f} "
                   f"BAS {m['bas_fact']:.3f}/{b['bas_fact']:.3f}", file=sys.stderr)
 
-    print("| song | beats | bpm | sets | mean abs(σ-1) | filled | BAS FACT (walk) | "
+    print(f"\npreset {args.preset}, seed {args.seed}\n")
+    print("| song | beats | bpm | sets | mean abs(σ-1) | filled | on-boundary | BAS FACT (walk) | "
           "BAS Bailando (walk) | skate before → after (m/s) | distinct | time (s) |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     ok = {"sigma": True, "filled": True, "bas": True, "skate": True}
     for stem, source, bpm, sets, m, b, sec in rows:
         ok["sigma"] &= m["mean_abs_sigma_minus_1"] <= 0.10
@@ -102,7 +170,8 @@ def main() -> int:
         ok["bas"] &= m["bas_fact"] > b["bas_fact"] and m["bas_bailando"] > b["bas_bailando"]
         ok["skate"] &= m["foot_skate"] <= 0.5 * m["foot_skate_before"]
         print(f"| {stem} | {source} | {bpm:.1f} | {sets} | {m['mean_abs_sigma_minus_1']:.3f} | "
-              f"{m['beat_sets_filled']:.2f} | {m['bas_fact']:.3f} ({b['bas_fact']:.3f}) | "
+              f"{m['beat_sets_filled']:.2f} | {m['on_boundary']:.2f} | "
+              f"{m['bas_fact']:.3f} ({b['bas_fact']:.3f}) | "
               f"{m['bas_bailando']:.3f} ({b['bas_bailando']:.3f}) | "
               f"{m['foot_skate_before']:.3f} → {m['foot_skate']:.3f} | "
               f"{m['distinct_segments']:.2f} | {sec:.2f} |")
@@ -112,14 +181,16 @@ def main() -> int:
         fw = np.mean([r[5]["bas_fact"] for r in rows])
         ba = np.mean([r[4]["bas_bailando"] for r in rows])
         bw = np.mean([r[5]["bas_bailando"] for r in rows])
-        print(f"\n{len(rows)} dances: mean abs(σ-1) worst {max(sig):.3f}; mean BAS FACT "
+        onb = np.mean([r[4]["on_boundary"] for r in rows])
+        print(f"\n{len(rows)} dances: mean on-boundary share {onb:.3f}; "
+              f"mean abs(σ-1) worst {max(sig):.3f}; mean BAS FACT "
               f"{fa:.3f} vs random walk {fw:.3f} (x{fa / fw:.2f}), Bailando {ba:.3f} vs "
               f"{bw:.3f} (x{ba / bw:.2f})")
         print("targets: " + ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in ok.items()))
     for stem, source, msg in failures:
         print(f"\nFAILED {stem} ({source}): {msg}")
 
-    if longest is not None:
+    if longest is not None and args.preset == "default":
         from dancegraph.audio.beats import read_beats_file
 
         ref = read_beats_file(longest[0])

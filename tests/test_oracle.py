@@ -123,7 +123,19 @@ def _moving(run: np.ndarray, frame: np.ndarray) -> np.ndarray:
     nxt = np.concatenate([frame[1:], [np.nan]])
     held = (np.abs(frame - prev) < 1e-6) | (np.abs(frame - nxt) < 1e-6)
     kept = run[~held[run]]
-    return kept if len(kept) >= 2 else run
+    kept = kept if len(kept) >= 2 else run
+    if len(kept) < 4:
+        return kept
+    # Blended frames next to the segment decode to a mix: their steps are off the
+    # segment's own steady step, so only frames whose steps both sides are steady stay.
+    d = np.diff(frame[kept])
+    med = float(np.median(d))
+    if med <= 0:
+        return kept
+    ok = (d > 0.75 * med) & (d < 1.0 / 0.75 * med)
+    good = np.concatenate([[ok[0]], ok[:-1] & ok[1:], [ok[-1]]])
+    steady = kept[good]
+    return steady if len(steady) >= 2 else kept
 
 
 def _crossing(frames_t: np.ndarray, src: np.ndarray, target: float) -> float:
@@ -176,9 +188,9 @@ def on_beats(err: np.ndarray) -> bool:
     return bool(np.all(np.abs(err) <= 1.0) and abs(float(np.mean(err))) < 0.5)
 
 
-def _dance(graph, tmp_path, **params):
-    beats = Beats(irregular_beats())
-    d = choreograph(beats, graph, rng=np.random.default_rng(5), duration=float(
+def _dance(graph, tmp_path, seed: int = 5, beat_seed: int = 3, **params):
+    beats = Beats(irregular_beats(seed=beat_seed))
+    d = choreograph(beats, graph, rng=np.random.default_rng(seed), duration=float(
         beats.times[-1] + 0.6), fps=FPS, **params)
     path = save_bvh(d.motion, tmp_path / "dance.bvh", force=True)
     return path.read_text(), d.report
@@ -244,6 +256,16 @@ def boundary_times(text: str, report: dict, clip_names: list[str]) -> list[float
             out.append(crossing(segs[i - 1], "frame_end"))
     if segs and not segs[-1]["transition"]:
         out.append(crossing(segs[-1], "frame_end"))
+    elif len(segs) > 1 and not segs[-2]["transition"]:
+        # A blend ends the dance: its end is one natural frame after the first frame of
+        # the pose held after it (the map reaches the last frame one frame early), at the
+        # rate measured from the blend's own start to that hold.
+        moving = np.abs(np.diff(frame)) > 1e-6
+        if len(moving) and not moving[-1] and moving.any():
+            hold = float(t[np.nonzero(moving)[0][-1] + 1]) - 0.5 * dt    # frame-quantised
+            start = crossing(segs[-2], "frame_end")
+            n = segs[-1]["frame_end"] - segs[-1]["frame_start"]
+            out.append(start + (hold - start) * n / (n - 1))
     return sorted(out)
 
 
@@ -256,9 +278,10 @@ def beats_on_boundaries(text: str, report: dict, clip_names: list[str]) -> float
     return float(near.mean())
 
 
-def test_the_paper_preset_puts_every_beat_on_a_segment_boundary(oracle_graph, tmp_path):
-    text, report = _dance(oracle_graph, tmp_path, params=SearchParams.paper(),
-                          lock_feet=False)
+@pytest.mark.parametrize("seed", range(5))
+def test_the_paper_preset_puts_every_beat_on_a_segment_boundary(oracle_graph, tmp_path, seed):
+    text, report = _dance(oracle_graph, tmp_path, seed=seed, beat_seed=seed + 3,
+                          params=SearchParams.paper(), lock_feet=False)
     names = list(oracle_graph.clip_names)
     assert {s["beat_end"] - s["beat_start"] for s in report["segments"]} == {1}
     assert beats_on_boundaries(text, report, names) == 1.0
