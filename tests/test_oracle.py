@@ -294,8 +294,11 @@ def test_the_boundary_share_catches_a_late_paper_dance(oracle_graph, tmp_path):
                           lock_feet=False)
     lines = text.splitlines()
     k = lines.index("MOTION") + 3
+    names = list(oracle_graph.clip_names)
     late = "\n".join(lines[:k] + [lines[k]] * 2 + lines[k:-2]) + "\n"     # two frames late
-    assert beats_on_boundaries(late, report, list(oracle_graph.clip_names)) < 0.5
+    assert beats_on_boundaries(late, report, names) < 0.5
+    late1 = "\n".join(lines[:k] + [lines[k]] + lines[k:-1]) + "\n"        # one frame late
+    assert not on_beats(boundary_errors(late1, report, names))
 
 
 def test_the_default_preset_puts_some_beats_off_boundaries(oracle_graph, tmp_path):
