@@ -139,8 +139,14 @@ def test_report_times_are_those_of_the_smooth_map_the_motion_plays():
     assert np.allclose(pp(np.asarray(real.bounds)), offsets, atol=1e-6)
     for s in sets:              # set ends lie on their beats in the played map
         assert min(abs(b - s.t0) for b in real.bounds) < 1e-9
-    linear = np.interp(offsets, real.anchor_frames, real.anchor_times)
-    assert np.max(np.abs(linear - np.asarray(real.bounds))) > 1e-4   # the map is not linear
+    # every boundary is a knot, so each segment keeps its window's σ ...
+    assert np.all(np.isin(offsets, real.anchor_frames))
+    rows = [r for r in real.segments if r.set >= 0]
+    sig = [(r.t_end - r.t_start) * 30.0 / graph.segments[r.segment].n_frames for r in rows]
+    assert min(sig) >= p.sigma_min - 1e-9 and max(sig) <= p.sigma_max + 1e-9
+    # ... and the map between the knots is the smooth one, not straight lines
+    t = np.linspace(real.anchor_times[0], real.anchor_times[-1], 400)
+    assert np.max(np.abs(pp(t) - np.interp(t, real.anchor_times, real.anchor_frames))) > 1e-3
 
 
 def test_snap_is_a_real_choice():

@@ -17,7 +17,8 @@ piecewise-linear time map that sends segment boundary k to time ``bounds[k]``
 exactly its slot, so segment boundaries land on the beats. Before ``bounds[0]``
 and after ``bounds[-1]`` the pose is held. :func:`beat_anchors` adds anchors that pin
 the motion's own kinematic beats (speed minima, after Kim et al. 2003) onto the music's
-beats, and ``smooth=True`` interpolates the map with a monotone cubic (PCHIP).
+beats, and ``smooth=True`` interpolates the map with a monotone cubic (PCHIP) (:func:`realise`
+makes every segment boundary one of its knots, so the smoothing stays inside segments).
 
 References
 ----------
@@ -493,6 +494,13 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
     else:
         a_frames, a_times = offsets, np.asarray(bounds)
     smooth = bool(params.smooth_warp) and len(a_times) > 2
+    if smooth:
+        # Every segment boundary is a knot of the smooth map too, at its time on the
+        # straight lines through the anchors: the PCHIP only smooths the rate inside
+        # segments, so each segment keeps the σ it was chosen with.
+        lin = np.interp(offsets, a_frames, a_times)
+        a_frames, idx = np.unique(np.concatenate([a_frames, offsets]), return_index=True)
+        a_times = np.concatenate([a_times, lin])[idx]
     motion = time_warp(source, a_frames, a_times, n_frames, fps, smooth=smooth)
     # The report's times: where the map the motion was sampled with plays each boundary.
     bounds = [float(v) for v in played_times(offsets, a_frames, a_times, smooth=smooth)]
