@@ -129,7 +129,7 @@ def test_search_params_defaults_are_the_dance_defaults():
         "rank_bias": 0.5, "repeat_window": 8, "w_sigma": 2.0, "w_repeat": 1.0,
         "w_intensity": 2.0, "w_transition": 0.4, "w_beat": 1.0, "beat_width": 0.08,
         "set_seconds": None, "set_sizes": (1, 2, 3, 4), "switch_penalty": 0.5, "max_chain": 16,
-        "lead_min": 0.2, "lead_sigma_max": 6.0, "snap": True, "anchor_beats": True,
+        "lead_min": 0.2, "lead_sigma_max": 6.0, "snap": False, "anchor_beats": True,
         "anchor_sigma_min": 0.85, "anchor_sigma_max": 1.18, "anchor_tolerance": 0.35,
         "smooth_warp": True, "rerank": 8, "rerank_max_seconds": 90.0, "distortion": "log",
         "tolerance": 0.02, "retry": True, "calm_ends": True}

@@ -151,7 +151,8 @@ def test_report_times_are_those_of_the_smooth_map_the_motion_plays():
 
 def test_snap_is_a_real_choice():
     beats, graph = example_beats(), example_graph()
-    on = choreograph(beats, graph, rng=np.random.default_rng(3), baseline=False, anchor_beats=False)
+    on = choreograph(beats, graph, rng=np.random.default_rng(3), baseline=False,
+                     anchor_beats=False, snap=True)
     off = choreograph(beats, graph, rng=np.random.default_rng(3), baseline=False,
                       anchor_beats=False, snap=False)
     b = np.asarray(on.report["beats"])

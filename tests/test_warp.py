@@ -114,5 +114,6 @@ def test_realise_plays_each_set_on_its_beats():
             assert r.t_start == pytest.approx(a) and r.t_end == pytest.approx(b)
     # Without snapping, set 1's two equal segments split it evenly (at 2.55 s, not 2.6).
     assert real.bounds[3] == pytest.approx(2.55)
-    snapped = realise(g, found, sets, times, 0.4, 120, 30.0, SearchParams(anchor_beats=False))
+    snapped = realise(g, found, sets, times, 0.4, 120, 30.0, SearchParams(anchor_beats=False,
+                                                                          snap=True))
     assert snapped.bounds[3] == pytest.approx(2.6)

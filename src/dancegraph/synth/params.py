@@ -85,6 +85,8 @@ class SearchParams(Params):
     snap : bool
         Move inner segment boundaries onto inner beats (within a third of a beat
         interval, σ kept in the window); a snapped boundary is pinned in the time map.
+        Off by default: on the shared songs it puts more beats on boundaries but
+        raises |σ − 1| and lowers BAS (BENCHMARKS.md, dance).
     anchor_beats : bool
         Pin the motion's kinematic beats inside sets onto the music beats.
     anchor_sigma_min, anchor_sigma_max : float
@@ -139,7 +141,7 @@ class SearchParams(Params):
     max_chain: int = 16
     lead_min: float = 0.2
     lead_sigma_max: float = 6.0
-    snap: bool = True
+    snap: bool = False
     anchor_beats: bool = True
     anchor_sigma_min: float = 0.85
     anchor_sigma_max: float = 1.18

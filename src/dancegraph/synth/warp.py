@@ -408,6 +408,26 @@ def _uniform(tab: GraphTables, chain: tuple, t0: float, length: float) -> np.nda
     return t0 + length * nat / nat[-1]
 
 
+def _with_knots(frames: np.ndarray, times: np.ndarray, knots: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The anchors ``(frames, times)`` plus ``knots`` (source frames) at their times on the
+    straight lines through the anchors; an anchor within 1e-6 frame or 1e-9 s of a knot
+    gives way to it, so the map stays strictly increasing."""
+    kt = np.interp(knots, frames, times)
+    pts = sorted([(float(f), float(t), 1) for f, t in zip(knots, kt, strict=True)]
+                 + [(float(f), float(t), 0) for f, t in zip(frames, times, strict=True)],
+                 key=lambda r: (r[0], -r[2]))
+    out: list[tuple[float, float, int]] = []
+    for f, t, is_knot in pts:
+        if out and (f - out[-1][0] <= 1e-6 or t - out[-1][1] <= 1e-9):
+            if is_knot and not out[-1][2]:
+                out[-1] = (f, t, 1)          # the knot replaces a nearby anchor
+            continue
+        out.append((f, t, is_knot))
+    arr = np.asarray(out, dtype=np.float64)
+    return arr[:, 0], arr[:, 1]
+
+
 def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, tail: float,
             n_frames: int, fps: float, params: SearchParams) -> Realisation:
     """Play a searched path on its beats: boundary times, anchors and the warped motion.
@@ -498,9 +518,7 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
         # Every segment boundary is a knot of the smooth map too, at its time on the
         # straight lines through the anchors: the PCHIP only smooths the rate inside
         # segments, so each segment keeps the σ it was chosen with.
-        lin = np.interp(offsets, a_frames, a_times)
-        a_frames, idx = np.unique(np.concatenate([a_frames, offsets]), return_index=True)
-        a_times = np.concatenate([a_times, lin])[idx]
+        a_frames, a_times = _with_knots(a_frames, a_times, np.asarray(offsets, dtype=np.float64))
     motion = time_warp(source, a_frames, a_times, n_frames, fps, smooth=smooth)
     # The report's times: where the map the motion was sampled with plays each boundary.
     bounds = [float(v) for v in played_times(offsets, a_frames, a_times, smooth=smooth)]
