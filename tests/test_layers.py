@@ -86,7 +86,6 @@ FUNCTION_LEVEL_ALLOWED_FOR_NOW: set[str] = {
     # listed ahead of their merge (files of other branches, not on this one yet)
     "dancegraph/motion/units.py",    # library
     "dancegraph/conftest.py",        # examples (doctest configuration)
-    "dancegraph/reproduce.py",       # paper
 }
 
 
