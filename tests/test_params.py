@@ -161,3 +161,25 @@ def test_limits_are_consistent():
         assert not limits.in_range(bounds[1] * 1.01, bounds)
         assert not limits.in_range(np.nan, bounds)
     assert limits.describe(limits.BPM_RANGE) == "20-400"
+
+
+def test_readme_lists_every_search_parameter_of_both_presets():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    found = {m[0]: (m[1].strip(), m[2].strip()) for m in re.findall(
+        r"^\| `(\w+)`[^|]*\| ([^|]+) \| ([^|]+) \|", text, re.M)}
+    assert set(SearchParams.names()) <= set(found)
+
+    def text_of(v):
+        if isinstance(v, tuple):
+            return ",".join(map(str, v))
+        if isinstance(v, bool) or v is None:
+            return str(v).lower()
+        return f"{v:g}" if isinstance(v, float) else str(v)
+
+    for name in SearchParams.names():
+        paper, default = found[name]
+        assert paper.split(" ")[0] == text_of(getattr(SearchParams.paper(), name)), name
+        assert default == text_of(getattr(SearchParams(), name)), name
