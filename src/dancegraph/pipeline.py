@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,10 +28,12 @@ from .audio.io import load_audio, save_audio
 from .audio.onset import onset_envelope, onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.tsm import edit_tempo
-from .errors import ToolMissingError
+from .errors import InputError, ToolMissingError
 from .graph.store import load_graph
 from .motion.bvh import save_bvh
 from .render.video import find_ffmpeg, render
+from .synth.params import SearchParams
+from .synth.params import preset as preset_named
 from .synth.search import choreograph
 
 __all__ = [
@@ -60,7 +62,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
               library: str | os.PathLike | None = None, graph: Any = None, seed: int = 0,
               beats_file: str | os.PathLike | None = None, bpm: float | None = None,
               edits: Sequence[str] = (), video: bool = False, force: bool = False,
-              on_progress: Progress = None, fps: float = 30.0, **params: Any) -> dict[str, Any]:
+              on_progress: Progress = None, fps: float = 30.0, preset: str = "default",
+              tracker: str | None = None, tracker_params: Mapping[str, Any] | None = None,
+              foot_lock: bool | None = None, **params: Any) -> dict[str, Any]:
     """Choreograph a dance to a song and write it.
 
     Parameters
@@ -94,8 +98,19 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         Called as stages complete.
     fps : float
         Output frame rate (and the graph's, when building one).
+    preset : {"default", "paper"}
+        The configuration (:data:`dancegraph.synth.params.PRESETS`): its tracker, search
+        parameters and foot locking, each overridden by the arguments below.
+    tracker : {"default", "paper"}, optional
+        The beat tracker (default: the preset's).
+    tracker_params : mapping, optional
+        Parameters of the paper tracker (``order``, ``cutoff_hz``, ``zero_phase``; default:
+        the preset's when it uses that tracker); an InputError with the default tracker.
+    foot_lock : bool, optional
+        Lock the feet (default: the preset's: on, off in the paper preset).
     **params
-        Search parameters for :func:`dancegraph.synth.search.choreograph`.
+        Search parameters for :func:`dancegraph.synth.search.choreograph`: ``params`` (a
+        SearchParams, or a mapping applied over the preset's) and single overrides.
 
     Returns
     -------
@@ -125,6 +140,19 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         if on_progress is not None:
             on_progress(float(f), msg)
 
+    conf = preset_named(preset)
+    tracker = conf.tracker if tracker is None else tracker
+    if tracker not in ("default", "paper"):
+        raise InputError(f"unknown beat tracker {tracker!r} (use 'default' or 'paper')")
+    if tracker_params and tracker != "paper":
+        raise InputError("--order, --cutoff and --zero-phase are options of the paper tracker "
+                         "(--tracker paper)")
+    if tracker_params is None:
+        tracker_params = conf.tracker_params if tracker == conf.tracker else {}
+    base = params.get("params")
+    if base is None or isinstance(base, Mapping):
+        params["params"] = SearchParams.from_kwargs(conf.search, **dict(base or {}))
+    lock_feet = conf.foot_lock if foot_lock is None else bool(foot_lock)
     audio_path = Path(audio_path)
     out = Path(out_dir)
     bvh_path = out / "dance.bvh"
@@ -144,7 +172,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     envelope = features.onset
     step(0.1, "finding the beats")
     beats = song_beats(samples, sr, beats_file=beats_file, bpm=bpm, audio_name=str(audio_path),
-                       features=features)
+                       features=features, tracker=tracker, tracker_params=tracker_params)
     music_path = audio_path
     if edits:
         step(0.2, "stretching the song")
@@ -161,7 +189,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         graph = load_graph(library, fps=fps)
     step(0.5, "choreographing")
     dance = choreograph(beats, graph, rng=np.random.default_rng(int(seed)), duration=duration,
-                        fps=fps, music=name, envelope=envelope, **params)
+                        fps=fps, music=name, envelope=envelope, lock_feet=lock_feet, **params)
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
     save_bvh(dance.motion, bvh_path, force=force)
@@ -193,7 +221,8 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
     the fetched copy, or else a download of the CMU clips into the cache (``notify``
     hears of it). ``video=None`` renders ``dance.mp4`` when
     ffmpeg is available and skips it otherwise (``result["video_skipped"]`` says why).
-    ``params`` are search parameters, as for :func:`run_dance`.
+    ``params`` are passed to :func:`run_dance`: ``preset``, ``tracker``,
+    ``tracker_params``, ``foot_lock`` and the search parameters.
 
     Returns
     -------
