@@ -43,8 +43,8 @@ from ..errors import InputError
 from .onset import chromagram, log_spectrogram, onset_envelope
 
 __all__ = ["Section", "Structure", "analyze_structure", "bar_grid", "bar_features",
-           "self_similarity", "novelty", "structure_novelty", "section_boundaries", "label_sections",
-           "phrase_grid", "MIN_BARS"]
+           "self_similarity", "novelty", "structure_novelty", "section_boundaries",
+           "label_sections", "phrase_grid", "MIN_BARS"]
 
 #: Songs with fewer bars get one section and a note.
 MIN_BARS = 8
