@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dancegraph.pipeline import _beats_obj, load_graph
+from dancegraph.audio.sources import beats_from_times as _beats_obj
+from dancegraph.pipeline import load_graph
 from dancegraph.synth.choreography import fill_anchors, plan_report, realise_plan
 from dancegraph.synth.edit import make_plan, regenerate, retime
 

@@ -11,11 +11,12 @@ import pytest
 from conftest import CMU, require_path
 
 from dancegraph.audio.io import save_audio
+from dancegraph.audio.sources import beats_from_times as _beats_obj
 from dancegraph.cli import main
 from dancegraph.errors import InputError, SearchError
 from dancegraph.examples import example_beats, example_graph, example_song
 from dancegraph.motion.contacts import contact_runs
-from dancegraph.pipeline import _beats_obj, load_graph, run_dance
+from dancegraph.pipeline import load_graph, run_dance
 from dancegraph.synth.choreography import (
     FLOOR_WINDOW,
     LOCK_BLEND,
