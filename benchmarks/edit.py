@@ -51,7 +51,7 @@ def main() -> None:
         dm, _ = cpu(lambda rn=rn: plan_report(rn, graph, baseline=False))
         rows["regen_metrics"].append(dm)
         slower = np.asarray(base.beats) * 1.01
-        dt, rt = cpu(lambda: retime(base, slower, graph=graph, duration=180.0 * 1.01))
+        dt, rt = cpu(lambda slower=slower: retime(base, slower, graph=graph, duration=180.0 * 1.01))
         rows["retime_plan"].append(dt)
         dr, _ = cpu(lambda rt=rt: realise_plan(rt, graph))
         rows["retime_realised"].append(dt + dr)

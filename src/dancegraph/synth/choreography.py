@@ -62,6 +62,7 @@ from .warp import (
     Realisation,
     _segment_motion,
     _uniform,
+    _with_knots,
     beat_anchors,
     snap_boundaries,
 )
@@ -478,6 +479,7 @@ def _compute_anchors(graph, plan: Choreography, idx: list[int], times: np.ndarra
         chain = tuple((plan.entries[i].segment if plan.entries[i].blend is None else -1, -1)
                       for i in span)
         e0 = plan.entries[span[0]]
+        snapped = None
         if any(d < 0 for d, _ in chain):
             nat = [entry_frames(graph, plan.entries[i]) for i in span]
             cum = np.concatenate([[0.0], np.cumsum(nat)]).astype(float)
@@ -493,11 +495,17 @@ def _compute_anchors(graph, plan: Choreography, idx: list[int], times: np.ndarra
                 b = s.t0 + s.length * cum / cum[-1]
             elif p.snap:
                 b = snap_boundaries(tab, chain, times, s, p.sigma_min, p.sigma_max)
+                inner = times[s.start + 1:s.stop]
+                snapped = [len(inner) > 0 and bool(np.any(np.abs(inner - v) < 1e-12))
+                           for v in b]
             else:
                 b = _uniform(tab, chain, s.t0, s.length)
         if not bounds:
             bounds.append(float(b[0]) if first_time is None else first_time)
-        bounds.extend(float(v) for v in b[1:])
+        for k in range(1, len(b)):
+            bounds.append(float(b[k]))
+            if snapped is not None and k < len(b) - 1 and snapped[k]:
+                fixed.append(len(bounds) - 1)      # a boundary snapped onto a beat is fixed
         fixed.append(len(bounds) - 1)
     rp, rot, first = _world(graph, plan, idx)
     source = first.with_arrays(rp, rot, fps=float(graph.fps), name="dance")
@@ -510,6 +518,9 @@ def _compute_anchors(graph, plan: Choreography, idx: list[int], times: np.ndarra
                                          tolerance=p.anchor_tolerance)
     else:
         a_frames, a_times = offsets, np.asarray(bounds)
+    if p.smooth_warp and len(a_times) > 2:
+        # As realise: every segment boundary is a knot of the smooth map.
+        a_frames, a_times = _with_knots(a_frames, a_times, offsets)
     origin = plan.entries[idx[0]].origin
     if origin:
         a_frames = a_frames + origin
