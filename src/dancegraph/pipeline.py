@@ -358,7 +358,7 @@ def run_edit(plan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         A bad argument, or an edit that cannot be satisfied (the message names the two
         segments of the join); nothing is written.
     """
-    from .audio.io import load_audio, save_audio
+
     def step(f: float, msg: str) -> None:
         if on_progress is not None:
             on_progress(float(f), msg)

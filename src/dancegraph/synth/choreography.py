@@ -42,7 +42,6 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from .._util import atomic_write_text
-from ..data import sha256_file
 from ..errors import InputError
 from ..graph.blend import _blend
 from ..graph.fileformat import FORMAT_VERSION
@@ -290,12 +289,20 @@ def check_graph(plan: Choreography, graph) -> None:
             f"{have['format']}): use the library the plan was made with")
 
 
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def check_song(plan: Choreography, path: str | Path | None = None) -> Path:
     """The plan's song file, refusing one whose content changed (one-line InputError)."""
     p = Path(path if path is not None else plan.song["path"])
     if not p.is_file():
         raise InputError("the plan's song is missing", path=p)
-    if sha256_file(p) != plan.song.get("sha256"):
+    if _sha256(p) != plan.song.get("sha256"):
         raise InputError("the song changed since the plan was made (sha256 differs); "
                          "make a new dance", path=p)
     return p
