@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .dance import add_param, search_params
+from .dance import dance_options, add_param, add_preset, search_params
 
 #: Options of ``dancegraph batch`` passed through to every song's ``run_dance``:
 #: (flags, run_dance keyword, argparse keywords). An option left unset is not passed, so
@@ -44,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video", action="store_true", help="also render each dance.mp4")
     for flags, dest, kwargs in PASS_THROUGH:
         p.add_argument(*flags, dest=dest, **kwargs)
+    add_preset(p)
     add_param(p)
     add_backend(p)
     p.add_argument("--force", action="store_true",
@@ -57,7 +58,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from ..distributed import check_backend
 
     check_backend(args.workers, args.scheduler)
-    options: dict[str, Any] = {"params": search_params(args)}
+    options: dict[str, Any] = {"params": search_params(args), **dance_options(args)}
     for _, dest, _ in PASS_THROUGH:
         value = getattr(args, dest)
         if value is not None:

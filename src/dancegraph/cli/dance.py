@@ -36,7 +36,7 @@ def search_params(args: argparse.Namespace) -> SearchParams:
     return SearchParams.from_strings(args.param, base=preset(args.preset).search)
 
 
-def _dance_options(args: argparse.Namespace) -> dict:
+def dance_options(args: argparse.Namespace) -> dict:
     """run_dance's preset, tracker and foot-lock keywords of the parsed options."""
     conf = preset(args.preset)
     tracker, kw = tracker_choice(args, conf.tracker)
@@ -163,7 +163,7 @@ def cmd_dance(args: argparse.Namespace) -> int:
         return 0
     if args.audio is None:
         raise InputError("give the song AUDIO (or --plan PLAN.json)")
-    options = _dance_options(args)
+    options = dance_options(args)
     from ..pipeline import run_dance
 
     result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
@@ -177,7 +177,7 @@ def cmd_dance(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     """``dancegraph demo [--music AUDIO] [--library DIR] [-o DIR]``."""
     params = search_params(args)
-    options = _dance_options(args)
+    options = dance_options(args)
     from ..pipeline import run_demo
 
     result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
