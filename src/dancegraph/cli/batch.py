@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .dance import dance_options, add_param, add_preset, search_params
+from .dance import add_param, add_preset, dance_options, search_params
 
 #: Options of ``dancegraph batch`` passed through to every song's ``run_dance``:
 #: (flags, run_dance keyword, argparse keywords). An option left unset is not passed, so
