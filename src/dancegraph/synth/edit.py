@@ -32,31 +32,16 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InputError, SearchError
-from ..graph.distance import align_pairs, node_windows, prepare_windows
-from ..graph.stages import joint_weights
-from ..graph.walk import compose
-from ..motion.kinematics import forward_kinematics
-from ..motion.skeleton import Motion
-from .beam import Beam, FillQuery, Uniforms, fill, lead_in, select
-from .choreography import (
-    Blend,
-    Choreography,
-    Entry,
-    entry_frames,
-    fill_anchors,
-    plan_from_dance,
-    start_transform,
-)
+from .anchors import fill_anchors
 from .params import SearchParams
-from .plan import BeatSet
-from .search import _beat_sets, _song_beats, choreograph
-from .tables import GraphTables, graph_tables
+from .plandata import Choreography, Entry, entry_frames, plan_from_dance
+from .research import _drift_size, _overlap, search_run, segment_styles, set_runs
+from .search import beats_in_song, choose_beat_sets, choreograph
+from .splice import FRESH_SLACK, describe, first_segment, fresh_blend, fresh_blends, splice
+from .tables import graph_tables
 
 __all__ = ["make_plan", "regenerate", "pin", "unpin", "candidates", "replace", "retime",
            "fresh_blend", "segment_styles"]
-
-
-# --------------------------------------------------------------------------- making
 
 
 def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps: float = 30.0,
@@ -76,9 +61,9 @@ def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps
     True
     """
     p = SearchParams.from_kwargs(params, **overrides)
-    times, strength, dur = _song_beats(beats, duration)
+    times, strength, dur = beats_in_song(beats, duration)
     downbeats = np.asarray(getattr(beats, "downbeats", ()), dtype=np.float64)
-    sets = _beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
+    sets = choose_beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
     dance = choreograph(beats, graph, rng=np.random.default_rng(int(seed)), duration=dur,
                         fps=fps, music=music, envelope=envelope, lock_feet=lock_feet,
                         baseline=baseline, params=p)
@@ -88,9 +73,6 @@ def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps
                            fps=fps, duration=dur, song=song, beats_source=beats_source,
                            tempo_edits=tuple(tempo_edits), music=music, times=times)
     return plan, dance
-
-
-# --------------------------------------------------------------------------- pins
 
 
 def _check_index(plan: Choreography, i: int) -> int:
@@ -124,354 +106,6 @@ def _set_pins(plan: Choreography, indices, value: bool) -> Choreography:
         k = _check_index(plan, i)
         entries[k] = dataclasses.replace(entries[k], pinned=value)
     return plan.replace(entries=tuple(entries))
-
-
-# --------------------------------------------------------------------------- styles
-
-
-def segment_styles(graph) -> list[str | None]:
-    """Per segment its clip's style tag (``graph.library["styles"]``, per clip), or None."""
-    styles = graph.library.get("styles") if isinstance(graph.library, dict) else None
-    if not styles:
-        return [None] * len(graph.segments)
-    return [styles[s.clip] if s.clip < len(styles) else None for s in graph.segments]
-
-
-def _style_tables(tab: GraphTables, graph, style: str | None) -> GraphTables:
-    """``tab`` restricted to segments of ``style`` (transitions between them kept)."""
-    if style is None:
-        return tab
-    tags = segment_styles(graph)
-    known = sorted({t for t in tags if t})
-    if not known:
-        raise InputError(f"style {style!r}: the library's clips carry no style tags")
-    if style not in known:
-        raise InputError(f"unknown style {style!r}; the library has {', '.join(known)}")
-    ok = [t == style or (graph.segments[i].transition
-                         and tags[graph.segments[i].source] == style
-                         and tags[graph.segments[i].target] == style)
-          for i, t in enumerate(tags)]
-    new = object.__new__(GraphTables)
-    new.__dict__.update(tab.__dict__)
-    new.succ = [[(d, e) for d, e in tab.succ[i] if ok[d]] for i in range(tab.n)]
-    new.all_starts = [(i, -1) for i, _ in tab.all_starts if ok[i]]
-    return new
-
-
-# --------------------------------------------------------------------------- fresh blends
-
-#: A candidate's fresh blend may be this many times the graph's transition threshold
-#: (the graph keeps at most ``max_out`` blends per node, so the best joins below the
-#: threshold are mostly edges already).
-FRESH_SLACK = 2.0
-
-
-def fresh_blend(graph, source: int, target: int, *, slack: float = 1.0
-                ) -> tuple[Blend, float] | None:
-    """A blended join from the end of ``source`` to the start of ``target`` that the
-    graph does not hold, when the library allows one.
-
-    It is built as the graph builds its transitions (``k`` frames of the source clip
-    after its end node, blended with the ``k`` frames before the target's start node,
-    aligned on the floor), and accepted when its distance is within ``slack`` times the
-    graph's transition threshold.
-
-    Returns
-    -------
-    (Blend, float) or None
-        The blend and its distance (m²); None when the clips have no room for the
-        blend window, either side is a transition, or the poses are too far apart.
-    """
-    segs = graph.segments
-    a, b = segs[source], segs[target]
-    if a.transition or b.transition:
-        return None
-    k = graph.blend_frames
-    if k <= 0:
-        return None
-    base_a, end_a = int(graph.clip_offsets[a.clip]), int(graph.clip_offsets[a.clip + 1])
-    base_b = int(graph.clip_offsets[b.clip])
-    a0 = base_a + a.stop
-    b0 = base_b + b.start - k
-    if a0 + k > end_a or b0 < base_b:
-        return None
-    jw = joint_weights(graph.build_params.weights, graph.skeleton)
-    pos = []
-    for lo in (a0, b0):
-        m = Motion(graph.skeleton, graph.fps, graph.root_positions[lo:lo + k],
-                   graph.rotations[lo:lo + k])
-        pos.append(forward_kinematics(m))
-    wa = prepare_windows(node_windows(pos[0], np.array([0]), k, "after"), jw)
-    wb = prepare_windows(node_windows(pos[1], np.array([k]), k, "before"), jw)
-    d, th, x0, z0 = align_pairs(wa, wb, np.array([0]), np.array([0]))
-    limit = float(graph.stats.get("distance_threshold", math.inf)) * slack
-    if not float(d[0]) <= limit:
-        return None
-    return Blend(source, target, float(th[0]), float(x0[0]), float(z0[0]), k, a0, b0 - 0), \
-        float(d[0])
-
-
-# --------------------------------------------------------------------------- splicing
-
-
-def _inverse(t: tuple[float, float, float]) -> tuple[float, float, float]:
-    th, x, z = t
-    c, s = math.cos(-th), math.sin(-th)
-    return (-th, -(c * x + s * z), -(-s * x + c * z))
-
-
-def _apply(t: tuple[float, float, float], x: float, z: float) -> tuple[float, float]:
-    th, tx, tz = t
-    c, s = math.cos(th), math.sin(th)
-    return (c * x + s * z + tx, -s * x + c * z + tz)
-
-
-def _join_transform(graph, prev: Entry, seg: int) -> tuple[float, float, float] | None:
-    """How ``seg``'s coordinates go into ``prev``'s (an edge, or a fresh blend's target)."""
-    if prev.blend is not None:
-        b = prev.blend
-        return (b.theta, b.x0, b.z0) if b.target == seg else None
-    try:
-        return graph.edge_transform(graph.edge(prev.segment, seg))
-    except KeyError:
-        return None
-
-
-def _describe(graph, seg: int) -> str:
-    s = graph.segments[seg]
-    name = s.label if s.transition else graph.clip_names[s.clip]
-    return f"segment {seg} ({name} frames {s.src_start}-{s.src_stop})"
-
-
-def _splice(plan: Choreography, graph, lo: int, hi: int, new: list[Entry]) -> Choreography:
-    """Replace entries ``lo:hi`` by ``new`` (their ``segment``/``blend``/``set`` chosen).
-
-    The new entries continue the numbering and placement of entry ``lo - 1`` (or start
-    the dance); the placement offset they leave at entry ``hi`` (kept) is absorbed inside
-    them as an eased floor correction, so the kept entries keep every byte of their
-    placement. Their anchors are computed when the plan is realised.
-    """
-    entries = list(plan.entries)
-    prev = entries[lo - 1] if lo > 0 else None
-    nxt = entries[hi] if hi < len(entries) else None
-    origin = prev.origin + entry_frames(graph, prev) if prev is not None else 0
-    places = []
-    for k, e in enumerate(new):
-        first = e.segment if e.blend is None else e.blend.source
-        if k == 0:
-            if prev is None:
-                t = start_transform(graph, first)
-            else:
-                j = _join_transform(graph, prev, first)
-                if j is None:
-                    raise SearchError(f"cannot join {_describe(graph, _seg_of(prev))} to "
-                                      f"{_describe(graph, first)}: no edge or fresh blend")
-                t = compose(prev.place, j)
-        else:
-            pe = dataclasses.replace(new[k - 1], place=places[-1])
-            j = (0.0, 0.0, 0.0) if e.blend is not None and pe.blend is None \
-                and e.blend.source == pe.segment else _join_transform(graph, pe, first)
-            if j is None:
-                raise SearchError(f"cannot join {_describe(graph, _seg_of(new[k - 1]))} to "
-                                  f"{_describe(graph, first)}: no edge or fresh blend")
-            t = compose(places[-1], j)
-        places.append(t)
-    drift = None
-    if nxt is not None:
-        last = dataclasses.replace(new[-1], place=places[-1])
-        j = _join_transform(graph, last, _seg_of(nxt) if nxt.blend is None else nxt.blend.source)
-        if nxt.blend is not None and last.blend is None and nxt.blend.source == last.segment:
-            j = (0.0, 0.0, 0.0)
-        if j is None:
-            raise SearchError(f"cannot join {_describe(graph, _seg_of(new[-1]))} to the kept "
-                              f"{_describe(graph, _seg_of(nxt))}: no edge or fresh blend")
-        natural = compose(places[-1], j)
-        delta = compose(nxt.place, _inverse(natural))
-        m0 = graph.segment_motion(_seg_of(nxt)) if nxt.blend is None else None
-        cx, cz = (float(m0.root_positions[0, 0]), float(m0.root_positions[0, 2])) \
-            if m0 is not None else (0.0, 0.0)
-        px, pz = _apply(natural, cx, cz)
-        qx, qz = _apply(nxt.place, cx, cz)
-        dth = float(np.angle(np.exp(1j * delta[0])))
-        if abs(dth) > 1e-12 or abs(qx - px) > 1e-12 or abs(qz - pz) > 1e-12:
-            drift = (dth, qx - px, qz - pz, px, pz)
-    total = sum(entry_frames(graph, e) for e in new)
-    out = []
-    done = 0
-    for e, t in zip(new, places, strict=True):
-        n = entry_frames(graph, e)
-        d = None if drift is None else drift + (done / total, (done + n) / total)
-        out.append(dataclasses.replace(e, place=tuple(float(v) for v in t), origin=origin,
-                                       anchors=None, drift=d))
-        origin += n
-        done += n
-    if nxt is not None:
-        if nxt.origin != origin and nxt.anchors is not None:
-            # The kept entry now starts a chunk: it takes the start anchor it shared.
-            start = prev_anchor_time(plan, hi)
-            if start is not None and (not nxt.anchors or nxt.anchors[0][0] != nxt.origin):
-                nxt = dataclasses.replace(nxt, anchors=((float(nxt.origin), start),)
-                                          + nxt.anchors)
-        elif nxt.anchors and nxt.anchors[0][0] == nxt.origin and lo > 0:
-            nxt = dataclasses.replace(nxt, anchors=nxt.anchors[1:])
-        entries[hi] = nxt
-    return plan.replace(entries=tuple(entries[:lo] + out + entries[hi:]))
-
-
-def prev_anchor_time(plan: Choreography, i: int) -> float | None:
-    """The time of the last anchor before entry ``i`` (the start anchor it shares)."""
-    for e in reversed(plan.entries[:i]):
-        if e.anchors:
-            return float(e.anchors[-1][1])
-    return None
-
-
-def _seg_of(e: Entry) -> int:
-    return e.segment if e.blend is None else e.blend.source
-
-
-# --------------------------------------------------------------------------- searching
-
-
-def _search_run(graph, plan: Choreography, sets: list[BeatSet], first_set: int,
-                prev: Entry | None, nxt: Entry | None, *, seed: int, style: str | None,
-                lead: bool, settle: bool, avoid: tuple[int, ...] = ()) -> list[list[Entry]]:
-    """Chains for consecutive sets ``first_set ..``, from ``prev`` and into ``nxt``."""
-    p = plan.search_params
-    tab = _style_tables(graph_tables(graph), graph, style)
-    rng = np.random.default_rng(int(seed))
-    u = Uniforms(rng)
-    times = np.asarray(plan.beats, dtype=np.float64)
-    start_last = -1 if prev is None else (prev.blend.target if prev.blend is not None
-                                          else prev.segment)
-    # The segments the range played count as recently used: a re-roll dances anew.
-    recent = (tuple(avoid),) if avoid else ()
-    if prev is not None and prev.blend is not None:
-        beams = [Beam(0.0, -1, None, recent)]
-        starts = [(prev.blend.target, -1)]
-    else:
-        beams = [Beam(0.0, start_last, None, recent)]
-        starts = tab.all_starts if start_last < 0 else None
-    target = None if nxt is None else (nxt.blend.source if nxt.blend is not None else nxt.segment)
-    for k, s in enumerate(sets):
-        rel = tuple(float(t) - s.t0 for t in times[s.start:s.stop + 1])
-        q = FillQuery(s.length, p.sigma_min, p.sigma_max, s.intensity, p.w_sigma, rel_beats=rel,
-                      starts=starts if beams[0].last < 0 else None)
-        cands = fill(tab, beams, q, p, u)
-        if not cands:
-            cands = fill(tab, beams, dataclasses.replace(q, exhaustive=True), p, u)
-        if not cands:
-            what = _describe(graph, start_last) if start_last >= 0 else "the start"
-            raise SearchError(f"beat set {first_set + k} ({s.length:.2f} s) cannot be filled "
-                              f"after {what}: no chain of segments within sigma "
-                              f"[{p.sigma_min}, {p.sigma_max}]")
-        last_set = k == len(sets) - 1
-        if last_set and target is not None and not settle:
-            joined = [c for c in cands if _joins(graph, tab, c[2][-1][0], target)]
-            if not joined:
-                full = fill(tab, beams, dataclasses.replace(q, exhaustive=True), p, u)
-                joined = [c for c in full if _joins(graph, tab, c[2][-1][0], target)]
-            if not joined:
-                blended = []
-                for c in sorted(cands, key=lambda c: c[0])[:32]:
-                    fb = fresh_blend(graph, c[2][-1][0], target)
-                    if fb is not None:
-                        blended.append((c[0] + p.w_transition + fb[1], c[1], c[2], c[3]))
-                joined = blended
-            if not joined:
-                before = _describe(graph, start_last) if start_last >= 0 else "the start"
-                raise SearchError(
-                    f"cannot join the new beat set {first_set + k} to the kept "
-                    f"{_describe(graph, target)}: no chain from {before} ends on a segment "
-                    "with an edge or a fresh blend into it")
-            cands = joined
-        beams = select(cands, beams, p.beam, p.repeat_window)
-    settle_chain = None
-    if settle:
-        tail = plan.duration - float(times[-1])
-        if tail >= p.lead_min:
-            cands = fill(tab, beams, FillQuery(tail, 1.0, p.lead_sigma_max, 0.0, 0.02,
-                                               tiny_only=True), p, u)
-            if cands:
-                beams = select(cands, beams, p.beam, p.repeat_window)
-                settle_chain = True
-    # The cheapest few complete paths; keep the one leaving the smallest placement offset.
-    best = sorted(beams, key=lambda b: b.cost)[:8]
-    options = []
-    for b in best:
-        chains = []
-        node = b.node
-        while node is not None:
-            node, chain = node
-            chains.append(chain)
-        chains.reverse()
-        entries = []
-        sc = chains.pop() if settle_chain else None
-        lead_chain = None
-        if lead and float(times[0]) >= p.lead_min and chains:
-            lead_chain = lead_in(tab, chains[0][0][0], float(times[0]), p.lead_sigma_max,
-                                 p.rank_bias, u)
-        if lead_chain:
-            for d, _e in lead_chain:
-                entries.append(Entry(d, -1, 0, 0, (0.0, 0.0, 0.0), 0))
-        for k, ch in enumerate(chains):
-            s = sets[k]
-            for d, _e in ch:
-                entries.append(Entry(d, first_set + k, s.start, s.stop, (0.0, 0.0, 0.0), 0))
-        if target is not None and not settle and not _joins(graph, tab, entries[-1].segment,
-                                                            target):
-            fb = fresh_blend(graph, entries[-1].segment, target)
-            if fb is None:
-                continue
-            last = entries[-1]
-            entries.append(Entry(-1, last.set, last.beat_start, last.beat_end, (0.0, 0.0, 0.0),
-                                 0, blend=fb[0]))
-        if sc:
-            n = len(times) - 1
-            for d, _e in sc:
-                entries.append(Entry(d, -1, n, n, (0.0, 0.0, 0.0), 0))
-        options.append((b.cost, entries))
-    if not options:
-        raise SearchError(f"cannot join the new beat sets to the kept {_describe(graph, target)}")
-    return [o[1] for o in options]
-
-
-def _overlap(option: list[Entry], old: tuple[int, ...]) -> int:
-    """How many of an option's regular segments the range played before (rounded to
-    halves of the range, so that a small placement offset can still win)."""
-    olds = set(old)
-    n = sum(1 for e in option if e.segment in olds)
-    return int(2 * n / max(1, len(option)))
-
-
-def _joins(graph, tab: GraphTables, a: int, b: int) -> bool:
-    return (a, b) in tab.edge_of
-
-
-def _drift_size(plan: Choreography, graph, lo: int, hi: int, new: list[Entry]) -> float:
-    try:
-        out = _splice(plan, graph, lo, hi, new)
-    except SearchError:
-        return math.inf
-    d = out.entries[lo].drift
-    if d is None:
-        return 0.0
-    return abs(d[0]) + math.hypot(d[1], d[2])
-
-
-def _set_runs(plan: Choreography, t0: float, t1: float) -> list[list[int]]:
-    """Runs of consecutive, unpinned beat sets overlapping ``[t0, t1]``."""
-    times = plan.beats
-    pinned = {e.set for e in plan.entries if e.pinned and e.set >= 0}
-    hit = [i for i, (a, b, _z) in enumerate(plan.sets)
-           if times[b] > t0 and times[a] < t1 and i not in pinned]
-    runs: list[list[int]] = []
-    for i in hit:
-        if runs and runs[-1][-1] == i - 1:
-            runs[-1].append(i)
-        else:
-            runs.append([i])
-    return runs
 
 
 def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
@@ -519,7 +153,7 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
     if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
         raise InputError(f"regenerate: the range {t0}-{t1} must be START-END with START < END")
     plan = fill_anchors(plan, graph)
-    runs = _set_runs(plan, t0, t1)
+    runs = set_runs(plan, t0, t1)
     if not runs:
         raise InputError(f"regenerate {t0:g}-{t1:g}: no unpinned beat set overlaps the range "
                          f"(the sets span {plan.beats[0]:.2f}-{plan.beats[-1]:.2f} s)")
@@ -535,9 +169,9 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
             if plan.entries[hi].pinned:
                 raise SearchError(
                     f"cannot regenerate up to the pinned "
-                    f"{_describe(graph, _seg_of(plan.entries[hi]))}"
+                    f"{describe(graph, first_segment(plan.entries[hi]))}"
                     f" at {hi}: it is a blended transition, joined only from "
-                    f"{_describe(graph, _seg_of(plan.entries[hi - 1]))}; unpin it")
+                    f"{describe(graph, first_segment(plan.entries[hi - 1]))}; unpin it")
             run = run + [plan.entries[hi].set]
             hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
         lead = lo > 0 and all(e.set < 0 for e in plan.entries[:lo]) and run[0] == 0
@@ -552,7 +186,7 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
         for attempt in range(5):
             old = tuple(e.segment for e in plan.entries[lo:hi])
             try:
-                options = _search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
+                options = search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
                                       nxt, seed=int(seed) * 1000003 + r + 7919 * attempt,
                                       style=style, lead=lead or lo == 0, settle=settle,
                                       avoid=old)
@@ -592,11 +226,8 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
         fresh = [o for o in options if tuple(e.segment for e in o) != old]
         best = min(fresh or options, key=lambda o: (_overlap(o, old),
                                                     _drift_size(plan, graph, lo, hi, o)))
-        plan = _splice(plan, graph, lo, hi, best)
+        plan = splice(plan, graph, lo, hi, best)
     return plan
-
-
-# --------------------------------------------------------------------------- replace
 
 
 def candidates(plan: Choreography, i: int, *, graph) -> list[dict]:
@@ -636,8 +267,12 @@ def candidates(plan: Choreography, i: int, *, graph) -> list[dict]:
     else:
         length = plan.entries[mine[-1]].t_end - plan.entries[mine[0]].t_start
     out = []
-    target = None if nxt is None else (nxt.blend.source if nxt.blend is not None else nxt.segment)
-    for d in dict.fromkeys(options):
+    target = None if nxt is None else first_segment(nxt)
+    options = [d for d in dict.fromkeys(options) if d != e.segment]
+    need = [] if target is None or nxt.blend is not None else \
+        [d for d in options if (d, target) not in tab.edge_of]
+    fresh = dict(zip(need, fresh_blends(graph, need, target, slack=FRESH_SLACK), strict=True))
+    for d in options:
         if d == e.segment:
             continue
         join = "edge"
@@ -647,7 +282,7 @@ def candidates(plan: Choreography, i: int, *, graph) -> list[dict]:
             if d != nxt.blend.source:
                 continue
         elif target is not None and (d, target) not in tab.edge_of:
-            fb = fresh_blend(graph, d, target, slack=FRESH_SLACK)
+            fb = fresh[d]
             if fb is None:
                 continue
             join, blend, extra = "fresh blend", fb[0], fb[0].k
@@ -684,11 +319,11 @@ def replace(plan: Choreography, i: int, segment: int, *, graph) -> Choreography:
         tab = graph_tables(graph)
         if prev is not None and prev.blend is None and \
                 (prev.segment, int(segment)) not in tab.edge_of:
-            a, b = _describe(graph, prev.segment), _describe(graph, int(segment))
+            a, b = describe(graph, prev.segment), describe(graph, int(segment))
         elif nxt is not None:
-            a, b = _describe(graph, int(segment)), _describe(graph, _seg_of(nxt))
+            a, b = describe(graph, int(segment)), describe(graph, first_segment(nxt))
         else:
-            a, b = _describe(graph, _seg_of(e)), _describe(graph, int(segment))
+            a, b = describe(graph, first_segment(e)), describe(graph, int(segment))
         raise SearchError(f"cannot put segment {segment} at {k}: the join from {a} to {b} "
                           "has no edge, no fresh blend, or sigma leaves its window "
                           f"(see `dancegraph plan PLAN --candidates {k}`)")
@@ -704,10 +339,7 @@ def replace(plan: Choreography, i: int, segment: int, *, graph) -> Choreography:
     lo, hi = mine[0], mine[-1] + 1
     chain = [plan.entries[j] for j in range(lo, k)] + new + [plan.entries[j]
                                                              for j in range(k + 1, hi)]
-    return _splice(plan, graph, lo, hi, chain)
-
-
-# --------------------------------------------------------------------------- retime
+    return splice(plan, graph, lo, hi, chain)
 
 
 def retime(plan: Choreography, beats: np.ndarray, *, graph, seed: int | None = None,

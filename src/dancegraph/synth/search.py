@@ -287,7 +287,7 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
 # --------------------------------------------------------------------------- the dance
 
 
-def _song_beats(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, float]:
+def beats_in_song(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, float]:
     """The beats inside ``[0, duration]``, their strengths, and the duration (s).
 
     Returns
@@ -318,7 +318,7 @@ def _song_beats(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, 
     return times, strength, duration
 
 
-def _beat_sets(tab: GraphTables, times: np.ndarray, strength: np.ndarray,
+def choose_beat_sets(tab: GraphTables, times: np.ndarray, strength: np.ndarray,
                downbeats: np.ndarray, envelope, p: SearchParams) -> list[BeatSet]:
     """The song's beat sets with their intensities (:mod:`dancegraph.synth.plan`).
 
@@ -425,9 +425,9 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     dancegraph.errors.InputError: unknown search parameter 'w_beats' (did you mean 'w_beat'?)
     """
     p = SearchParams.from_kwargs(params, **overrides)
-    times, strength, duration = _song_beats(beats, duration)
+    times, strength, duration = beats_in_song(beats, duration)
     downbeats = np.asarray(getattr(beats, "downbeats", ()), dtype=np.float64)
-    sets = _beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
+    sets = choose_beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
     baseline_seed = int(rng.integers(2 ** 63 - 1))
     lap = _Laps()
     n_paths = max(1, int(p.rerank)) if duration <= p.rerank_max_seconds else 1

@@ -54,7 +54,7 @@ __all__ = ["PlayedSegment", "Realisation", "realise", "snap_boundaries", "assemb
 _BLENDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def _segment_motion(graph, i: int) -> Motion:
+def segment_motion(graph, i: int) -> Motion:
     """``graph.segment_motion(i)``, with blended transitions memoised per graph."""
     seg = graph.segments[i]
     if not seg.transition:
@@ -94,7 +94,7 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
     """
     if not path:
         raise ValueError("empty path")
-    motions = [_segment_motion(graph, int(i)) for i in path]
+    motions = [segment_motion(graph, int(i)) for i in path]
     first = motions[0]
     yaw0 = float(root_yaw(first[0:1])[0])
     theta0 = -yaw0
@@ -402,13 +402,13 @@ def snap_boundaries(tab: GraphTables, chain: tuple, times: np.ndarray, s: BeatSe
     return bounds
 
 
-def _uniform(tab: GraphTables, chain: tuple, t0: float, length: float) -> np.ndarray:
+def uniform_bounds(tab: GraphTables, chain: tuple, t0: float, length: float) -> np.ndarray:
     """Boundary times spreading ``chain`` over ``length`` s from ``t0`` at one σ."""
     nat = np.cumsum([0] + [tab.frames[d] for d, _ in chain]).astype(float)
     return t0 + length * nat / nat[-1]
 
 
-def _with_knots(frames: np.ndarray, times: np.ndarray, knots: np.ndarray
+def with_knots(frames: np.ndarray, times: np.ndarray, knots: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray]:
     """The anchors ``(frames, times)`` plus ``knots`` (source frames) at their times on the
     straight lines through the anchors; an anchor within 1e-6 frame or 1e-9 s of a knot
@@ -490,7 +490,7 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
         fixed.append(len(bounds) - 1)
 
     if found.lead:
-        add(found.lead, _uniform(tab, found.lead, 0.0, float(times[0])), -1, 0, 0)
+        add(found.lead, uniform_bounds(tab, found.lead, 0.0, float(times[0])), -1, 0, 0)
     for i, (s, chain) in enumerate(zip(sets, found.chains, strict=True)):
         if params.snap:
             b = snap_boundaries(tab, chain, times, s, params.sigma_min, params.sigma_max)
@@ -499,11 +499,11 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
             pinned = np.array([len(inner) > 0 and bool(np.any(np.abs(inner - v) < 1e-12))
                                for v in b])
         else:
-            b, pinned = _uniform(tab, chain, s.t0, s.length), None
+            b, pinned = uniform_bounds(tab, chain, s.t0, s.length), None
         add(chain, b, i, s.start, s.stop, pinned)
     if found.settle:
         last = len(times) - 1
-        add(found.settle, _uniform(tab, found.settle, float(times[-1]), tail), -1, last, last)
+        add(found.settle, uniform_bounds(tab, found.settle, float(times[-1]), tail), -1, last, last)
 
     source, offsets = assemble_source(graph, played)
     if params.anchor_beats:
@@ -518,7 +518,7 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
         # Every segment boundary is a knot of the smooth map too, at its time on the
         # straight lines through the anchors: the PCHIP only smooths the rate inside
         # segments, so each segment keeps the σ it was chosen with.
-        a_frames, a_times = _with_knots(a_frames, a_times, np.asarray(offsets, dtype=np.float64))
+        a_frames, a_times = with_knots(a_frames, a_times, np.asarray(offsets, dtype=np.float64))
     motion = time_warp(source, a_frames, a_times, n_frames, fps, smooth=smooth)
     # The report's times: where the map the motion was sampled with plays each boundary.
     bounds = [float(v) for v in played_times(offsets, a_frames, a_times, smooth=smooth)]

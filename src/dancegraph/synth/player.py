@@ -1,0 +1,428 @@
+"""Playing a plan: :func:`realise_plan` (placed, warped, foot-locked motion) and its report.
+
+Entries whose ``origin`` continues the previous entry's (``origin + n_frames``) form one
+*chunk*, numbered in one source-frame coordinate. Each chunk is played by a monotone
+cubic (PCHIP) or linear time map through its anchors, extended by one anchor of each
+neighbouring chunk (so its slopes are those of one map over the whole dance), and only
+its own time span is taken from it. A plan with one chunk is played exactly as
+:func:`dancegraph.synth.warp.realise` plays the path. Every step is per frame or per
+anchor interval, so an output frame depends only on the entries and anchors around it;
+``realise_plan(previous=...)`` recomputes only the frames an edit changed (assembly,
+warp, FK and foot locking) and gives the same bytes as from scratch.
+
+* :func:`realise_plan` -> :class:`Realised`; :func:`plan_report`: ``report.json``.
+* :func:`chunk_maps`, :func:`entry_bounds`, :func:`with_derived`: the time maps, the
+  entries' times and their derived fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from ..motion import quat
+from ..motion.contacts import contact_runs, find_legs, foot_contacts
+from ..motion.kinematics import forward_kinematics
+from ..motion.skeleton import Motion
+from .anchors import fill_anchors, world_frames
+from .footlock import two_bone_ik
+from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, entry_labels
+from .report import baseline_walk, dance_report
+from .warp import PlayedSegment, Realisation
+
+__all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "plan_report",
+           "chunk_maps", "entry_bounds", "with_derived"]
+
+
+#: Foot locking's reach (frames at 30 fps scale with fps): the contact detector's floor
+#: window (1 s each side) plus the speed's central difference, and the easing (0.2 s).
+FLOOR_WINDOW = 1.0
+
+
+LOCK_BLEND = 0.2
+
+
+@dataclass(frozen=True)
+class ChunkMap:
+    idx: list[int]
+    origin: int
+    n_source: int
+    xb: np.ndarray          # anchor times, extended by one neighbour anchor each side
+    yf: np.ndarray          # anchor frames
+    t_lo: float             # the chunk's own time span [t_lo, t_hi)
+    t_hi: float
+    own: tuple[int, int]    # xb[own[0]:own[1]] are the chunk's own anchors
+
+
+def chunk_maps(plan: Choreography, graph) -> list[ChunkMap]:
+    ch = chunks(plan, graph)
+    own = []
+    for idx in ch:
+        a = [x for i in idx for x in plan.entries[i].anchors]
+        own.append((np.array([x[1] for x in a]), np.array([x[0] for x in a])))
+    maps = []
+    for c, idx in enumerate(ch):
+        xt, yf = own[c]
+        xl, yl, xr, yr = [], [], [], []
+        if c > 0:
+            pt, pf = own[c - 1]
+            if len(pt) >= 2:
+                xl, yl = [pt[-2]], [yf[0] - (pf[-1] - pf[-2])]
+        if c + 1 < len(ch):
+            nt, nf = own[c + 1]
+            if len(nt) >= 2:
+                xr, yr = [nt[1]], [yf[-1] + (nf[1] - nf[0])]
+        xb = np.concatenate([xl, xt, xr]).astype(np.float64)
+        yb = np.concatenate([yl, yf, yr]).astype(np.float64)
+        n_src = sum(entry_frames(graph, plan.entries[i]) for i in idx)
+        t_lo = -math.inf if c == 0 else float(xt[0])
+        t_hi = math.inf if c + 1 == len(ch) else float(own[c + 1][0][0])
+        maps.append(ChunkMap(idx, plan.entries[idx[0]].origin, n_src, xb, yb, t_lo, t_hi,
+                              (len(xl), len(xl) + len(xt))))
+    return maps
+
+
+def _frame_map(cm: ChunkMap, t: np.ndarray, smooth: bool) -> np.ndarray:
+    """Source frames (chunk numbering) of output times ``t``, as ``time_warp`` maps them."""
+    xb, yf = cm.xb, cm.yf
+    if smooth and len(xb) > 2:
+        inside = (t >= xb[0]) & (t <= xb[-1])
+        frames = np.interp(t, xb, yf)
+        frames[inside] = PchipInterpolator(xb, yf)(t[inside])
+        return frames
+    return np.interp(t, xb, yf)
+
+
+def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, last: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~dancegraph.motion.kinematics.sample` of a chunk's source numbered from
+    ``origin`` (``rp``/``rot`` may hold one more frame: the next chunk's first), clamped
+    to source frames ``[origin, last]`` -- the same arithmetic, so the same bytes."""
+    t = np.clip(np.asarray(frames, dtype=np.float64), origin, last)
+    i0 = np.floor(t).astype(np.int64)
+    i1 = np.minimum(i0 + 1, origin + len(rp) - 1)
+    a = t - i0
+    j0, j1 = i0 - origin, i1 - origin
+    out_rp = rp[j0] * (1 - a)[:, None] + rp[j1] * a[:, None]
+    out_rot = quat.qslerp(rot[j0], rot[j1], a[:, None])
+    return out_rp, out_rot
+
+
+@dataclass
+class Realised:
+    """A plan played: the motion and the arrays an incremental realisation reuses.
+
+    Attributes
+    ----------
+    plan : Choreography
+        The plan with its anchors and derived fields (times, σ) filled in.
+    unlocked, motion : Motion
+        Before and after foot locking.
+    positions, grotations : ndarray
+        ``forward_kinematics(unlocked, return_rotations=True)``.
+    contacts : ndarray or None
+        The foot contacts locked (None without locking).
+    bounds : list of float
+        Entry boundary times (s).
+    changed : (int, int)
+        Output frames recomputed (everything for a realisation from scratch).
+    timings : dict
+        Seconds per stage.
+    """
+
+    plan: Choreography
+    unlocked: Motion
+    motion: Motion
+    positions: np.ndarray
+    grotations: np.ndarray
+    contacts: np.ndarray | None
+    bounds: list[float]
+    changed: tuple[int, int] = (0, 0)
+    timings: dict = field(default_factory=dict)
+
+
+def entry_bounds(plan: Choreography, graph, maps: list[ChunkMap]) -> list[float]:
+    """Entry boundary times: the anchors' piecewise-linear map at each entry start."""
+    out: list[float] = []
+    for cm in maps:
+        xt = cm.xb[cm.own[0]:cm.own[1]]
+        yf = cm.yf[cm.own[0]:cm.own[1]]
+        off = [plan.entries[i].origin for i in cm.idx]
+        off.append(cm.origin + cm.n_source)
+        vals = np.interp(np.asarray(off, dtype=np.float64), yf, xt)
+        if out:
+            out.pop()
+        out.extend(float(v) for v in vals)
+    return out
+
+
+def with_derived(plan: Choreography, graph, bounds: list[float]) -> Choreography:
+    entries = []
+    for k, e in enumerate(plan.entries):
+        nat = entry_frames(graph, e) / graph.fps
+        t0, t1 = bounds[k], bounds[k + 1]
+        entries.append(dataclasses.replace(e, t_start=t0, t_end=t1,
+                                           sigma=round((t1 - t0) / nat, 6)))
+    return plan.replace(entries=tuple(entries))
+
+
+def changed_range(old: Choreography, new: Choreography, graph, maps: list[ChunkMap],
+                   n_out: int, fps: float) -> tuple[int, int] | None:
+    """Output frames an edit from ``old`` to ``new`` may change (None: all of them)."""
+    if (old.beats != new.beats or old.fps != new.fps or old.song != new.song
+            or old.params != new.params or old.sets != new.sets
+            or len(new.entries) == 0):
+        return None
+    a = 0
+    oe, ne = old.entries, new.entries
+    while a < min(len(oe), len(ne)) and oe[a] == ne[a]:
+        a += 1
+    b = 0
+    while b < min(len(oe), len(ne)) - a and _same_tail(oe[-1 - b], ne[-1 - b]):
+        b += 1
+    if a == len(oe) == len(ne):
+        return (0, 0)
+    first, last = a, len(ne) - 1 - b          # changed entries of ``new`` (may be empty)
+    # Anchor times around the change: two anchors before and after, in ``new``.
+    ts = [x[1] for e in ne for x in e.anchors]
+    starts = np.cumsum([0] + [len(e.anchors) for e in ne])
+    lo_k = max(0, int(starts[max(first, 0)]) - 3)
+    hi_k = min(len(ts) - 1, int(starts[min(last + 1, len(ne))]) + 2)
+    t_lo = ts[lo_k] if first > 0 else -math.inf
+    t_hi = ts[hi_k] if last < len(ne) - 1 else math.inf
+    i0 = 0 if t_lo == -math.inf else max(0, int(math.floor(t_lo * fps)) - 1)
+    i1 = n_out if t_hi == math.inf else min(n_out, int(math.ceil(t_hi * fps)) + 2)
+    return (i0, max(i0, i1))
+
+
+def _same_tail(a: Entry, b: Entry) -> bool:
+    return a == b
+
+
+def realise_plan(plan: Choreography, graph, *, lock_feet: bool = True,
+                 previous: Realised | None = None) -> Realised:
+    """Play a plan: placed, warped and foot-locked motion.
+
+    Parameters
+    ----------
+    plan : Choreography
+    graph : MotionGraph
+        The plan's graph (:func:`check_graph` refuses another).
+    lock_feet : bool
+    previous : Realised, optional
+        The realisation of the plan this one was edited from: only the output frames
+        the edit can change are computed (assembly, warp, FK, foot locking) and spliced
+        into ``previous``'s arrays; the result is the same bytes as without it.
+
+    Returns
+    -------
+    Realised
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_beats, example_graph
+    >>> from dancegraph.synth.edit import make_plan
+    >>> graph = example_graph()
+    >>> plan, dance = make_plan(example_beats(), graph, seed=0)
+    >>> real = realise_plan(plan, graph)
+    >>> real.motion.n_frames == plan.n_frames, real.motion == dance.motion
+    (True, True)
+    """
+
+    t_start = time.process_time()
+    timings: dict[str, float] = {}
+    check_graph(plan, graph)
+    plan = fill_anchors(plan, graph)
+    p = plan.search_params
+    fps = plan.fps
+    n_out = plan.n_frames
+    maps = chunk_maps(plan, graph)
+    smooth = bool(p.smooth_warp)
+    rng_out: tuple[int, int] | None = None
+    if previous is not None and previous.unlocked.n_frames == n_out:
+        rng_out = changed_range(previous.plan, plan, graph, maps, n_out, fps)
+    if rng_out is None:
+        rng_out = (0, n_out)
+    i0, i1 = rng_out
+    t = np.arange(i0, i1) / float(fps)
+    J = len(graph.skeleton.names)
+    if previous is not None and rng_out != (0, n_out):
+        rp_out = previous.unlocked.root_positions.copy()
+        rot_out = previous.unlocked.rotations.copy()
+    else:
+        rp_out = np.zeros((n_out, 3))
+        rot_out = np.zeros((n_out, J, 4))
+    first_motion = None
+    for c, cm in enumerate(maps):
+        sel = np.flatnonzero((t >= cm.t_lo) & (t < cm.t_hi))
+        if not len(sel):
+            continue
+        frames = _frame_map(cm, t[sel], smooth)
+        idx = list(cm.idx)
+        # Only the entries the frames fall in (and the next frame after them).
+        lo_f = math.floor(float(np.clip(frames.min(), cm.origin, None)))
+        hi_f = math.floor(float(frames.max())) + 1
+        ends = np.cumsum([entry_frames(graph, plan.entries[i]) for i in idx]) + cm.origin
+        k0 = int(np.searchsorted(ends, lo_f, side="right"))
+        k1 = int(np.searchsorted(ends, hi_f, side="left"))
+        use = idx[min(k0, len(idx) - 1):min(k1, len(idx) - 1) + 1]
+        extra = c + 1 < len(maps) and k1 >= len(idx) - 1
+        rp, rot, fm = world_frames(graph, plan, use + ([maps[c + 1].idx[0]] if extra else []))
+        if extra:
+            nxt = entry_frames(graph, plan.entries[maps[c + 1].idx[0]])
+            rp, rot = rp[:len(rp) - nxt + 1], rot[:len(rot) - nxt + 1]
+        first_motion = first_motion or fm
+        origin = plan.entries[use[0]].origin
+        last = cm.origin + cm.n_source - 1 if c + 1 == len(maps) else cm.origin + cm.n_source
+        lo_clamp = cm.origin
+        frames = np.clip(frames, lo_clamp, last)
+        srp, srot = _sample(rp, rot, frames, origin, last)
+        rp_out[i0 + sel] = srp
+        rot_out[i0 + sel] = srot
+    timings["warp"] = time.process_time() - t_start
+    base = graph.segment_motion(0)
+    unlocked = base.with_arrays(rp_out, rot_out, fps=float(fps), name="dance")
+    t1 = time.process_time()
+    # FK of the changed frames only.
+    if previous is not None and rng_out != (0, n_out):
+        pos = previous.positions.copy()
+        grot = previous.grotations.copy()
+        if i1 > i0:
+            sub = unlocked.with_arrays(rp_out[i0:i1], rot_out[i0:i1])
+            pos[i0:i1], grot[i0:i1] = forward_kinematics(sub, return_rotations=True)
+    else:
+        pos, grot = forward_kinematics(unlocked, return_rotations=True)
+    timings["fk"] = time.process_time() - t1
+    t2 = time.process_time()
+    legs = find_legs(graph.skeleton)
+    contacts = None
+    motion = unlocked
+    if lock_feet and legs:
+        contacts = foot_contacts(pos, fps, legs)
+        if previous is not None and previous.contacts is not None and rng_out != (0, n_out):
+            motion = lock_range(unlocked, previous.motion, legs, contacts, previous.contacts,
+                                 pos, grot, rng_out, fps)
+        else:
+            motion = lock_range(unlocked, None, legs, contacts, None, pos, grot, (0, n_out), fps)
+    timings["foot_lock"] = time.process_time() - t2
+    bounds = entry_bounds(plan, graph, maps)
+    plan = with_derived(plan, graph, bounds)
+    timings["total"] = time.process_time() - t_start
+    return Realised(plan=plan, unlocked=unlocked, motion=motion, positions=pos, grotations=grot,
+                    contacts=contacts, bounds=bounds, changed=rng_out, timings=timings)
+
+
+def lock_range(unlocked: Motion, prev_locked: Motion | None, legs, contacts: np.ndarray,
+                prev_contacts: np.ndarray | None, pos: np.ndarray, grot: np.ndarray,
+                changed: tuple[int, int], fps: float, blend: float = LOCK_BLEND) -> Motion:
+    """:func:`~dancegraph.synth.footlock.foot_lock`, computed only where it can change.
+
+    With ``prev_locked`` only the frames whose contact runs (old or new) reach the
+    changed frames (widened by the contact detector's reach) are solved again; the
+    others are copied. Same runs, same order, same per-frame IK: the same bytes as
+    locking the whole motion.
+    """
+    f = unlocked.n_frames
+    ramp = max(1, int(round(blend * fps)))
+    reach = int(round(2 * FLOOR_WINDOW * fps)) + 2
+    c0, c1 = changed
+    if prev_locked is None:
+        lo, hi = 0, f
+        rot = unlocked.rotations.copy()
+    else:
+        lo, hi = max(0, c0 - reach), min(f, c1 + reach)
+        rot = prev_locked.rotations.copy()
+        rot[c0:c1] = unlocked.rotations[c0:c1]
+    if hi <= lo and prev_locked is not None:
+        return prev_locked.with_arrays(unlocked.root_positions.copy(), rot)
+    # Frames to solve: every run touching [lo, hi) (old or new), with its easing.
+    solve_lo, solve_hi = lo, hi
+    for li in range(len(legs)):
+        for cts in (contacts, prev_contacts):
+            if cts is None:
+                continue
+            for s, e in contact_runs(cts[:, li, :].any(axis=1)):
+                if e + ramp > lo and s - ramp < hi:
+                    solve_lo, solve_hi = min(solve_lo, s - ramp), max(solve_hi, e + ramp)
+    solve_lo, solve_hi = max(0, solve_lo), min(f, solve_hi)
+    # Unlocked rotations over the solved frames, then the IK as foot_lock does it.
+    rot[solve_lo:solve_hi] = unlocked.rotations[solve_lo:solve_hi]
+    out = unlocked.with_arrays(rotations=rot)
+    frames_all = np.arange(f)
+    for li, leg in enumerate(legs):
+        foot = contacts[:, li, :].any(axis=1)
+        runs = [r for r in contact_runs(foot) if r[1] + ramp > solve_lo and r[0] - ramp < solve_hi]
+        if not runs:
+            continue
+        ankle = pos[:, leg.ankle]
+        toe = pos[:, leg.toe] if leg.toe >= 0 else ankle
+        delta = np.zeros((f, 2))
+        weight = np.zeros(f)
+        for s, e in runs:
+            toe_down = int(contacts[s:e, li, 1].sum()) if leg.toe >= 0 else -1
+            point = toe if toe_down > int(contacts[s:e, li, 0].sum()) else ankle
+            lock = point[s:e][:, [0, 2]].mean(axis=0)
+            a, b = max(0, s - ramp), min(f, e + ramp)
+            idx = frames_all[a:b]
+            edge = np.clip(idx, s, e - 1)
+            w = np.ones(len(idx))
+            before = idx < s
+            after = idx >= e
+            w[before] = _smoothstep((idx[before] - (s - ramp - 1)) / (ramp + 1))
+            w[after] = _smoothstep(((e - 1 + ramp + 1) - idx[after]) / (ramp + 1))
+            d = lock[None, :] - point[edge][:, [0, 2]]
+            delta[idx] += w[:, None] * d
+            weight[idx] += w
+        over = weight > 1
+        delta[over] /= weight[over][:, None]
+        frames = np.flatnonzero(weight > 0)
+        frames = frames[(frames >= solve_lo) & (frames < solve_hi)]
+        target = ankle[frames].copy()
+        target[:, [0, 2]] += delta[frames]
+        out = two_bone_ik(out, leg, target, frames, pos, grot)
+    return out
+
+
+def _smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def plan_report(real: Realised, graph, *, baseline: bool = True) -> dict:
+    """``report.json``'s content for a realised plan (as ``dance`` writes it)."""
+    plan = real.plan
+    played = []
+    path = []
+    for e in plan.entries:
+        seg = e.segment if e.blend is None else e.blend.source
+        path.append(seg)
+        played.append(PlayedSegment(seg, e.set, e.beat_start, e.beat_end, e.t_start, e.t_end))
+    realisation = Realisation(path=path, segments=played, bounds=real.bounds,
+                              motion=real.unlocked)
+    times = np.asarray(plan.beats, dtype=np.float64)
+    p = plan.search_params
+    legs = find_legs(graph.skeleton)
+
+    class _B:
+        bpm = plan.bpm
+    sets = plan.beat_sets()
+    report = dance_report(graph, realisation, real.motion, legs, real.contacts, real.positions,
+                          sets, beats=_B, times=times,
+                          downbeats=np.asarray(plan.downbeats, dtype=np.float64),
+                          duration=plan.duration, music=plan.music,
+                          sigma_window=(p.sigma_min, p.sigma_max))
+    for row, e in zip(report["segments"], plan.entries, strict=True):
+        if e.blend is not None:
+            row.update(entry_labels(graph, e))
+            row["sigma"] = round((e.t_end - e.t_start) / (e.blend.k / graph.fps), 6)
+    if baseline:
+        bseed = int(np.random.default_rng(plan.seed).integers(2 ** 63 - 1))
+        report["metrics"]["baseline_random_walk"] = baseline_walk(
+            graph, plan.n_frames, plan.fps, times, sets, legs, real.contacts is not None,
+            np.random.default_rng(bseed))
+    return report
