@@ -146,9 +146,10 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
     >>> from dancegraph.examples import example_beats, example_graph
     >>> graph = example_graph()
     >>> plan, _ = make_plan(example_beats(), graph, seed=0)
-    >>> new = regenerate(plan, 3.0, 5.0, seed=7, graph=graph)
-    >>> new.entries[0] == fill_anchors(plan, graph).entries[0]
-    True
+    >>> new = regenerate(plan, 3.6, 4.4, seed=7, graph=graph)
+    >>> kept = fill_anchors(plan, graph).entries
+    >>> new.entries[:3] == kept[:3], new.entries[-1] == kept[-1]
+    (True, True)
     """
     if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
         raise InputError(f"regenerate: the range {t0}-{t1} must be START-END with START < END")
@@ -157,77 +158,111 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
     if not runs:
         raise InputError(f"regenerate {t0:g}-{t1:g}: no unpinned beat set overlaps the range "
                          f"(the sets span {plan.beats[0]:.2f}-{plan.beats[-1]:.2f} s)")
+    return regenerate_runs(plan, runs, seed=seed, graph=graph, style=style)
+
+
+#: How many times a run that cannot join its kept neighbours takes one more set.
+GROW_LIMIT = 6
+
+
+def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, graph,
+                    style: str | None = None, avoid_old: bool = True) -> Choreography:
+    """Search runs of consecutive beat sets again (the body of :func:`regenerate`).
+
+    Each run is widened to whole entries (:func:`_run_span`), searched from the last
+    kept entry and into the next kept one; when no chain joins, the run takes the set
+    after it, then the one before it, alternately (never a pinned one), up to
+    :data:`GROW_LIMIT` times. Among the complete paths found, one that plays other
+    segments than the range did and leaves the smallest placement offset is spliced in.
+    With ``avoid_old`` (a re-roll) the search first avoids the segments the range
+    played. The kept entries' anchors are kept when present (:func:`regenerate` fills them
+    first, for a byte-exact locality); a plan without anchors (:func:`retime`) works too.
+    """
     all_sets = plan.beat_sets()
+    pinned_sets = {e.set for e in plan.entries if e.pinned}
     for r, run in enumerate(runs):
-        lo = min(i for i, e in enumerate(plan.entries) if e.set == run[0])
-        hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
-        # A kept part cannot start with a blended transition (only its source leads into
-        # it): the set it opens is searched again too.
-        while hi < len(plan.entries) and plan.entries[hi].set >= 0 and (
-                plan.entries[hi].blend is not None
-                or graph.segments[plan.entries[hi].segment].transition):
-            if plan.entries[hi].pinned:
-                raise SearchError(
-                    f"cannot regenerate up to the pinned "
-                    f"{describe(graph, first_segment(plan.entries[hi]))}"
-                    f" at {hi}: it is a blended transition, joined only from "
-                    f"{describe(graph, first_segment(plan.entries[hi - 1]))}; unpin it")
-            run = run + [plan.entries[hi].set]
-            hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
-        lead = lo > 0 and all(e.set < 0 for e in plan.entries[:lo]) and run[0] == 0
-        if lead:
-            lo = 0
-        settle = run[-1] == len(plan.sets) - 1
-        if settle:
-            hi = len(plan.entries)
-        prev = plan.entries[lo - 1] if lo > 0 else None
-        nxt = plan.entries[hi] if hi < len(plan.entries) else None
-        pinned_sets = {e.set for e in plan.entries if e.pinned}
-        for attempt in range(5):
+        run = _covering_run(plan, graph, list(run), pinned_sets)
+        for attempt in range(GROW_LIMIT + 1):
+            lo, hi, lead, settle = _run_span(plan, run)
+            prev = plan.entries[lo - 1] if lo > 0 else None
+            nxt = plan.entries[hi] if hi < len(plan.entries) else None
             old = tuple(e.segment for e in plan.entries[lo:hi])
-            try:
-                options = search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
-                                      nxt, seed=int(seed) * 1000003 + r + 7919 * attempt,
-                                      style=style, lead=lead or lo == 0, settle=settle,
-                                      avoid=old)
-                break
-            except SearchError:
-                # No chain reaches a predecessor of the next kept segment: take the set
-                # after it too (while it is not pinned), then try again.
-                if attempt == 4:
-                    raise
-                nxt_set, before = run[-1] + 1, run[0] - 1
-                grow_fwd = nxt_set < len(plan.sets) and nxt_set not in pinned_sets
-                grow_back = before >= 0 and before not in pinned_sets
-                if not (grow_fwd or grow_back):
-                    raise
-                if grow_back:
-                    run = [before] + run
-                    lo = 0 if before == 0 else min(
-                        i for i, e in enumerate(plan.entries) if e.set == before)
-                    prev = plan.entries[lo - 1] if lo > 0 else None
-                    lead = lo == 0
-                if not grow_fwd:
-                    continue
-                run = run + [nxt_set]
-                settle = run[-1] == len(plan.sets) - 1
-                hi = len(plan.entries) if settle else max(
-                    i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
-                while hi < len(plan.entries) and plan.entries[hi].set >= 0 and (
-                        plan.entries[hi].blend is not None
-                        or graph.segments[plan.entries[hi].segment].transition):
-                    if plan.entries[hi].set in pinned_sets:
-                        raise
-                    run = run + [plan.entries[hi].set]
-                    hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
-                nxt = plan.entries[hi] if hi < len(plan.entries) else None
+            error = None
+            # A re-roll first avoids the segments the range played, then allows them.
+            for avoid in ((old, ()) if avoid_old else ((),)):
+                try:
+                    options = search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
+                                         nxt, seed=int(seed) * 1000003 + r + 7919 * attempt,
+                                         style=style, lead=lead, settle=settle, avoid=avoid)
+                    break
+                except SearchError as exc:
+                    error = exc
+            else:
+                grown = None if attempt == GROW_LIMIT else _grow(plan, graph, run, pinned_sets,
+                                                                 forward=attempt % 2 == 0)
+                if grown is None:
+                    raise error
+                run = grown
+                continue
+            break
         if style is not None:
             options = [[dataclasses.replace(e, style=style) for e in o] for o in options]
-        fresh = [o for o in options if tuple(e.segment for e in o) != old]
-        best = min(fresh or options, key=lambda o: (_overlap(o, old),
+        fresh = [o for o in options if tuple(e.segment for e in o) != old] if avoid_old else []
+        best = min(fresh or options, key=lambda o: (_overlap(o, old) if avoid_old else 0,
                                                     _drift_size(plan, graph, lo, hi, o)))
         plan = splice(plan, graph, lo, hi, best)
     return plan
+
+
+def _opens_with_transition(plan: Choreography, graph, i: int) -> bool:
+    """Entry ``i`` is a blended transition inside a set (only its source leads into it)."""
+    e = plan.entries[i]
+    return e.set >= 0 and (e.blend is not None or graph.segments[e.segment].transition)
+
+
+def _covering_run(plan: Choreography, graph, run: list[int], pinned_sets: set[int]
+                  ) -> list[int]:
+    """``run`` extended over the sets whose first entry is a blended transition right
+    after it: a kept part cannot start with one (only its source leads into it)."""
+    while True:
+        hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
+        if hi >= len(plan.entries) or not _opens_with_transition(plan, graph, hi):
+            return run
+        if plan.entries[hi].set in pinned_sets:
+            there = describe(graph, first_segment(plan.entries[hi]))
+            raise SearchError(
+                f"cannot regenerate up to the pinned {there} at {hi}: it is a blended "
+                f"transition, joined only from "
+                f"{describe(graph, first_segment(plan.entries[hi - 1]))}; unpin it")
+        run = run + [plan.entries[hi].set]
+
+
+def _run_span(plan: Choreography, run: list[int]) -> tuple[int, int, bool, bool]:
+    """Entries ``lo:hi`` a run of sets replaces, whether it starts the dance (the calm
+    start is redrawn when the run opens it) and whether it redraws the settle."""
+    lo = min(i for i, e in enumerate(plan.entries) if e.set == run[0])
+    hi = max(i for i, e in enumerate(plan.entries) if e.set == run[-1]) + 1
+    if run[0] == 0 and all(e.set < 0 for e in plan.entries[:lo]):
+        lo = 0
+    settle = run[-1] == len(plan.sets) - 1
+    if settle:
+        hi = len(plan.entries)
+    return lo, hi, lo == 0, settle
+
+
+def _grow(plan: Choreography, graph, run: list[int], pinned_sets: set[int], *,
+          forward: bool) -> list[int] | None:
+    """``run`` with one more set after it (``forward``) or before it -- the other way
+    when that one is pinned or missing; None when neither can be taken."""
+    after, before = run[-1] + 1, run[0] - 1
+    can_fwd = after < len(plan.sets) and after not in pinned_sets
+    can_back = before >= 0 and before not in pinned_sets
+    if can_fwd and (forward or not can_back):
+        try:
+            return _covering_run(plan, graph, run + [after], pinned_sets)
+        except SearchError:
+            pass
+    return [before] + run if can_back else None
 
 
 def candidates(plan: Choreography, i: int, *, graph) -> list[dict]:
@@ -439,11 +474,14 @@ def retime(plan: Choreography, beats: np.ndarray, *, graph, seed: int | None = N
             if e.set in redo and e.pinned:
                 unpinned[i] = dataclasses.replace(e, pinned=False)
         out = out.replace(entries=tuple(unpinned))
-        out = fill_anchors(out, graph)
-        s = int(plan.seed if seed is None else seed)
+        runs: list[list[int]] = []
         for n in redo:
-            a, b, _z = out.sets[n]
-            t0, t1 = out.beats[a], out.beats[b]
-            mid = 0.5 * (t0 + t1)
-            out = regenerate(out, mid - 1e-6, mid + 1e-6, seed=s + n, graph=graph)
+            if runs and runs[-1][-1] == n - 1:
+                runs[-1].append(n)
+            else:
+                runs.append([n])
+        # No anchors to keep (the whole plan is re-warped): the runs are searched on the
+        # plan as it is, and its anchors are computed when it is realised.
+        out = regenerate_runs(out, runs, seed=int(plan.seed if seed is None else seed),
+                              graph=graph, avoid_old=False)
     return out

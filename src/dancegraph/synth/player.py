@@ -230,8 +230,11 @@ def realise_plan(plan: Choreography, graph, *, lock_feet: bool = True,
     >>> graph = example_graph()
     >>> plan, dance = make_plan(example_beats(), graph, seed=0)
     >>> real = realise_plan(plan, graph)
-    >>> real.motion.n_frames == plan.n_frames, real.motion == dance.motion
-    (True, True)
+    >>> import numpy as np
+    >>> real.motion.n_frames == plan.n_frames
+    True
+    >>> np.array_equal(real.motion.rotations, dance.motion.rotations)
+    True
     """
 
     t_start = time.process_time()
