@@ -187,24 +187,25 @@ def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, gra
             prev = plan.entries[lo - 1] if lo > 0 else None
             nxt = plan.entries[hi] if hi < len(plan.entries) else None
             old = tuple(e.segment for e in plan.entries[lo:hi])
-            error = None
-            # A re-roll first avoids the segments the range played, then allows them.
-            for avoid in ((old, ()) if avoid_old else ((),)):
+            grown = None if attempt == GROW_LIMIT else _grow(plan, graph, run, pinned_sets,
+                                                             forward=attempt % 2 == 0)
+            # A re-roll avoids the segments the range played while the run can still
+            # grow; the last try allows them.
+            avoids = (old,) if avoid_old and grown is not None else \
+                ((old, ()) if avoid_old else ((),))
+            options = None
+            for avoid in avoids:
                 try:
                     options = search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
                                          nxt, seed=int(seed) * 1000003 + r + 7919 * attempt,
                                          style=style, lead=lead, settle=settle, avoid=avoid)
                     break
                 except SearchError as exc:
-                    error = exc
-            else:
-                grown = None if attempt == GROW_LIMIT else _grow(plan, graph, run, pinned_sets,
-                                                                 forward=attempt % 2 == 0)
-                if grown is None:
-                    raise error
-                run = grown
-                continue
-            break
+                    if grown is None and avoid is avoids[-1]:
+                        raise exc from None
+            if options is not None:
+                break
+            run = grown
         if style is not None:
             options = [[dataclasses.replace(e, style=style) for e in o] for o in options]
         fresh = [o for o in options if tuple(e.segment for e in o) != old] if avoid_old else []
