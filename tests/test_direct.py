@@ -16,6 +16,7 @@ from dancegraph.cli import main
 from dancegraph.errors import InputError, SearchError
 from dancegraph.examples import example_beats, example_graph, example_song
 from dancegraph.motion.contacts import contact_runs
+from dancegraph.motion.kinematics import forward_kinematics
 from dancegraph.pipeline import load_graph, run_dance
 from dancegraph.synth.choreography import (
     FLOOR_WINDOW,
@@ -29,6 +30,7 @@ from dancegraph.synth.choreography import (
     save_plan,
 )
 from dancegraph.synth.edit import candidates, make_plan, pin, regenerate, replace, retime
+from dancegraph.synth.footlock import LOCK_RUN, find_legs, foot_contacts, foot_lock
 
 
 @functools.cache
@@ -155,20 +157,46 @@ def test_regenerate_is_local_on_the_shared_library():
         assert np.array_equal(m_old.root_positions[:lo], m_new.root_positions[:lo])
         assert np.array_equal(m_old.rotations[hi:], m_new.rotations[hi:])
         assert np.array_equal(m_old.root_positions[hi:], m_new.root_positions[hi:])
-    # Foot locking: beyond its reach (floor window + easing) and the contact runs that
-    # cross the change (a planted foot's lock point is its run's mean), also identical.
-    reach = FLOOR_WINDOW + LOCK_BLEND + 2.0 / fps
+    # Foot locking: beyond its reach -- the contacts' floor window (and the speed's and
+    # the short-run filter's few frames), the longest lock piece (a long contact run is
+    # locked piece by piece, so a run crossing the change moves no far lock point) and
+    # the easing -- every byte is kept too, even where a contact run crosses the change.
+    reach = FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND + 4.0 / fps
     lo2, hi2 = int((t0 - margin - reach) * fps), int(np.ceil((t1 + margin + reach) * fps))
-    keep = np.ones(new.n_frames, dtype=bool)
-    keep[max(0, lo2):hi2] = False
-    ramp = int(round(LOCK_BLEND * fps))
-    for cts in (real.contacts, r.contacts):
-        for li in range(cts.shape[1]):
-            for s, e in contact_runs(cts[:, li, :].any(axis=1)):
-                if e + ramp > lo2 and s - ramp < hi2:
-                    keep[max(0, s - ramp):e + ramp] = False
-    assert np.array_equal(r.motion.rotations[keep], real.motion.rotations[keep])
+    assert lo2 > 0 and hi2 < new.n_frames
+    assert np.array_equal(r.motion.rotations[:lo2], real.motion.rotations[:lo2])
+    assert np.array_equal(r.motion.rotations[hi2:], real.motion.rotations[hi2:])
     assert np.array_equal(r.motion.root_positions, r.unlocked.root_positions)
+
+
+def test_a_long_contact_run_is_locked_locally():
+    """An edit inside a long contact run moves no lock point far from it (a run's mean
+    over the whole run would move the whole run)."""
+    graph, plan, dance, real = _shared()
+    fps = real.unlocked.fps
+    legs = find_legs(graph.skeleton)
+    # A dancer standing for 12 s on a planted foot, drifting 1 cm/s (the mocap's slide).
+    k = int(np.flatnonzero(real.contacts[:, 0, :].all(axis=1))[0])
+    n = int(12 * fps)
+    rot = np.repeat(real.unlocked.rotations[k:k + 1], n, axis=0)
+    rp = np.repeat(real.unlocked.root_positions[k:k + 1], n, axis=0)
+    rp[:, 0] += 0.01 * np.arange(n) / fps
+    m = real.unlocked.with_arrays(rp, rot)
+    cts = foot_contacts(forward_kinematics(m), fps, legs)
+    (s, e), = contact_runs(cts[:, 0, :].any(axis=1))
+    assert (s, e) == (0, n)
+    # Change a few frames in the middle of the run: the foot slides 2 cm more there.
+    mid = (s + e) // 2
+    rp = m.root_positions.copy()
+    rp[mid:mid + 4, 0] += 0.02
+    edited = m.with_arrays(root_positions=rp)
+    a, _ = foot_lock(m, legs=legs)
+    b, _ = foot_lock(edited, legs=legs)
+    reach = int(np.ceil((FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND) * fps)) + 4
+    assert not np.array_equal(a.rotations[mid - 10:mid + 10], b.rotations[mid - 10:mid + 10])
+    assert np.array_equal(a.rotations[:mid - reach], b.rotations[:mid - reach])
+    assert np.array_equal(a.rotations[mid + 4 + reach:], b.rotations[mid + 4 + reach:])
+    assert e - s > 2 * reach + 4       # the run reaches beyond the margin on both sides
 
 
 def test_incremental_realisation_is_the_same_bytes_as_from_scratch():

@@ -1,12 +1,16 @@
 """Foot locking with analytic two-bone IK.
 
 * :func:`two_bone_ik` -- move an ankle to a target by hip and knee rotations;
-* :func:`foot_lock` -- pin each foot contact run to the floor.
+* :func:`foot_lock` -- pin each foot contact run to the floor;
+* :func:`foot_lock_range` -- the same, solved again only around an edit;
+* :func:`lock_pieces`, :func:`lock_targets` -- the pieces pinned and their ankle targets.
 
 Contacts and legs come from :mod:`dancegraph.motion.contacts` (re-exported here).
 Foot locking pins the contact point of each contact run (the ball or the ankle,
 whichever is down for more of the run) to one floor position (the mean of its
-horizontal positions over the run, so the correction stays small), eases that
+horizontal positions over the run, so the correction stays small; a run longer than
+:data:`LOCK_RUN` is cut into pieces on a fixed grid, :func:`lock_pieces`, so that a
+lock point depends only on the frames near it), eases that
 correction in and out over ``blend`` seconds (default 0.2 s, smoothstep) beside the
 run, and solves the legs by two-bone IK (hip and knee rotations; the foot keeps its
 world orientation), so the toes follow the ankle rigidly.
@@ -35,6 +39,11 @@ __all__ = [
     "contact_runs",
     "two_bone_ik",
     "foot_lock",
+    "foot_lock_range",
+    "lock_pieces",
+    "lock_targets",
+    "LOCK_RUN",
+    "LOCK_PIECE",
     "HEIGHT_TOL",
     "SPEED_TOL",
 ]
@@ -136,9 +145,100 @@ def two_bone_ik(motion: Motion, leg: Leg, targets: np.ndarray, frames: np.ndarra
     return motion.with_arrays(rotations=rot)
 
 
+#: Contact runs up to this long (s) are locked to one point, the mean over the run.
+LOCK_RUN = 3.0
+#: Longer runs are locked piece by piece: cut on a grid of this many seconds (frame
+#: ``k * piece * fps`` of the motion), an end piece shorter than half of it merged into
+#: its neighbour, so no piece is longer than 1.5 times this (= :data:`LOCK_RUN`). Shorter
+#: pieces cost foot skating (the foot moves from one lock point to the next; 1 s pieces
+#: raised the shared songs' mean skating by 12 %, 2 s pieces by 2 %, see BENCHMARKS.md).
+LOCK_PIECE = 2.0
+
+
 def _smoothstep(x: np.ndarray) -> np.ndarray:
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3 - 2 * x)
+
+
+def lock_pieces(mask: np.ndarray, fps: float, *, max_run: float = LOCK_RUN,
+                piece: float = LOCK_PIECE) -> list[tuple[int, int]]:
+    """The frame ranges foot locking pins to one point each: the contact runs of
+    ``mask``, a run longer than ``max_run`` seconds cut into pieces.
+
+    The cuts lie on a grid of ``piece`` seconds counted from the motion's first frame,
+    so a piece depends only on the frames near it: an edit far from a frame cannot move
+    its lock point, even when one long contact run spans both (a whole run's mean
+    would). An end piece shorter than half a piece joins its neighbour.
+
+    Returns
+    -------
+    list of (int, int)
+        Half-open ``(start, stop)`` ranges, in order.
+
+    Examples
+    --------
+    >>> mask = np.zeros(400, bool); mask[10:20] = True; mask[40:300] = True
+    >>> lock_pieces(mask, 30.0)
+    [(10, 20), (40, 120), (120, 180), (180, 240), (240, 300)]
+    """
+    cell = max(1, int(round(piece * fps)))
+    longest = int(round(max_run * fps))
+    out: list[tuple[int, int]] = []
+    for s, e in contact_runs(mask):
+        if e - s <= longest:
+            out.append((s, e))
+            continue
+        bounds = [s] + list(range((s // cell + 1) * cell, e, cell)) + [e]
+        if len(bounds) > 2 and 2 * (bounds[1] - bounds[0]) < cell:
+            del bounds[1]
+        if len(bounds) > 2 and 2 * (bounds[-1] - bounds[-2]) < cell:
+            del bounds[-2]
+        out.extend(zip(bounds[:-1], bounds[1:], strict=True))
+    return out
+
+
+def lock_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
+                 pieces: list[tuple[int, int]], ramp: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ankle targets that pin ``pieces`` of leg ``li``'s contacts to the floor.
+
+    Each piece locks the foot point down for more of it (the ball or the ankle) at its
+    mean floor position; the correction is eased in over ``ramp`` frames before the
+    piece and out after it (smoothstep), and where pieces' easings overlap their
+    corrections are averaged by weight.
+
+    Returns
+    -------
+    frames : ndarray of int
+    targets : ndarray, shape (len(frames), 3)
+        World ankle positions for :func:`two_bone_ik`.
+    """
+    f = len(positions)
+    ankle = positions[:, leg.ankle]
+    toe = positions[:, leg.toe] if leg.toe >= 0 else ankle
+    delta = np.zeros((f, 2))
+    weight = np.zeros(f)
+    frames_all = np.arange(f)
+    for s, e in pieces:
+        toe_down = int(contacts[s:e, li, 1].sum()) if leg.toe >= 0 else -1
+        point = toe if toe_down > int(contacts[s:e, li, 0].sum()) else ankle
+        lock = point[s:e][:, [0, 2]].mean(axis=0)
+        lo, hi = max(0, s - ramp), min(f, e + ramp)
+        idx = frames_all[lo:hi]
+        edge = np.clip(idx, s, e - 1)
+        w = np.ones(len(idx))
+        before = idx < s
+        after = idx >= e
+        w[before] = _smoothstep((idx[before] - (s - ramp - 1)) / (ramp + 1))
+        w[after] = _smoothstep(((e - 1 + ramp + 1) - idx[after]) / (ramp + 1))
+        d = lock[None, :] - point[edge][:, [0, 2]]
+        delta[idx] += w[:, None] * d
+        weight[idx] += w
+    over = weight > 1
+    delta[over] /= weight[over][:, None]
+    frames = np.flatnonzero(weight > 0)
+    target = ankle[frames].copy()
+    target[:, [0, 2]] += delta[frames]
+    return frames, target
 
 
 def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
@@ -182,47 +282,65 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
     """
     if legs is None:
         legs = find_legs(motion.skeleton)
-    f = motion.n_frames
     if positions is None or grotations is None:
         positions, grotations = forward_kinematics(motion, return_rotations=True)
-    grot = grotations
     if contacts is None:
         contacts = foot_contacts(positions, motion.fps, legs, **contact_params)
-    if f == 0 or not legs:
+    if motion.n_frames == 0 or not legs:
         return motion, contacts
     ramp = max(1, int(round(blend * motion.fps)))
     out = motion
     for li, leg in enumerate(legs):
-        foot = contacts[:, li, :].any(axis=1)
-        runs = contact_runs(foot)
-        if not runs:
+        pieces = lock_pieces(contacts[:, li, :].any(axis=1), motion.fps)
+        if not pieces:
             continue
-        ankle = positions[:, leg.ankle]
-        toe = positions[:, leg.toe] if leg.toe >= 0 else ankle
-        delta = np.zeros((f, 2))
-        weight = np.zeros(f)
-        frames_all = np.arange(f)
-        for s, e in runs:
-            # Lock the foot point that is down for more of the run (ball or ankle).
-            toe_down = int(contacts[s:e, li, 1].sum()) if leg.toe >= 0 else -1
-            point = toe if toe_down > int(contacts[s:e, li, 0].sum()) else ankle
-            lock = point[s:e][:, [0, 2]].mean(axis=0)
-            lo, hi = max(0, s - ramp), min(f, e + ramp)
-            idx = frames_all[lo:hi]
-            edge = np.clip(idx, s, e - 1)
-            w = np.ones(len(idx))
-            before = idx < s
-            after = idx >= e
-            w[before] = _smoothstep((idx[before] - (s - ramp - 1)) / (ramp + 1))
-            w[after] = _smoothstep(((e - 1 + ramp + 1) - idx[after]) / (ramp + 1))
-            d = lock[None, :] - point[edge][:, [0, 2]]
-            delta[idx] += w[:, None] * d
-            weight[idx] += w
-        over = weight > 1
-        delta[over] /= weight[over][:, None]
-        frames = np.flatnonzero(weight > 0)
-        target = ankle[frames].copy()
-        target[:, [0, 2]] += delta[frames]
-        out = two_bone_ik(out, leg, target, frames, positions, grot)
+        frames, target = lock_targets(positions, contacts, li, leg, pieces, ramp)
+        out = two_bone_ik(out, leg, target, frames, positions, grotations)
         # Later legs use the same FK; legs do not share joints, so this stays exact.
     return out, contacts
+
+
+def foot_lock_range(unlocked: Motion, prev_locked: Motion | None, legs: list[Leg],
+                    contacts: np.ndarray, prev_contacts: np.ndarray | None,
+                    positions: np.ndarray, grotations: np.ndarray, changed: tuple[int, int],
+                    *, reach: int, blend: float = 0.2) -> Motion:
+    """:func:`foot_lock` of ``unlocked``, solved again only where an edit can change it.
+
+    ``prev_locked`` is the locked motion before the edit, which changed the unlocked
+    frames ``changed`` (and so the contacts up to ``reach`` frames around them). Only
+    the frames of the lock pieces (old or new) touching that window, with their easing,
+    are solved again; the others are copied. Same pieces, same order, same per-frame
+    IK: the same bytes as :func:`foot_lock` of the whole motion with ``contacts``.
+    Without ``prev_locked`` the whole motion is locked.
+    """
+    f = unlocked.n_frames
+    fps = unlocked.fps
+    ramp = max(1, int(round(blend * fps)))
+    c0, c1 = changed
+    if prev_locked is None:
+        lo, hi = 0, f
+        rot = unlocked.rotations.copy()
+    else:
+        lo, hi = max(0, c0 - reach), min(f, c1 + reach)
+        rot = prev_locked.rotations.copy()
+        rot[c0:c1] = unlocked.rotations[c0:c1]
+    if hi <= lo and prev_locked is not None:
+        return prev_locked.with_arrays(unlocked.root_positions.copy(), rot)
+    pieces = [lock_pieces(contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]
+    old = [] if prev_contacts is None else \
+        [lock_pieces(prev_contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]
+    solve_lo, solve_hi = lo, hi
+    for s, e in (r for runs in pieces + old for r in runs):
+        if e + ramp > lo and s - ramp < hi:
+            solve_lo, solve_hi = min(solve_lo, s - ramp), max(solve_hi, e + ramp)
+    solve_lo, solve_hi = max(0, solve_lo), min(f, solve_hi)
+    rot[solve_lo:solve_hi] = unlocked.rotations[solve_lo:solve_hi]
+    out = unlocked.with_arrays(rotations=rot)
+    for li, leg in enumerate(legs):
+        near = [r for r in pieces[li] if r[1] + ramp > solve_lo and r[0] - ramp < solve_hi]
+        if not near:
+            continue
+        frames, target = lock_targets(positions, contacts, li, leg, near, ramp)
+        keep = (frames >= solve_lo) & (frames < solve_hi)
+        out = two_bone_ik(out, leg, target[keep], frames[keep], positions, grotations)
+    return out

@@ -26,11 +26,11 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from ..motion import quat
-from ..motion.contacts import contact_runs, find_legs, foot_contacts
+from ..motion.contacts import find_legs, foot_contacts
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .anchors import fill_anchors, world_frames
-from .footlock import two_bone_ik
+from .footlock import foot_lock_range
 from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, entry_labels
 from .report import baseline_walk, dance_report
 from .warp import PlayedSegment, Realisation
@@ -307,93 +307,20 @@ def realise_plan(plan: Choreography, graph, *, lock_feet: bool = True,
     motion = unlocked
     if lock_feet and legs:
         contacts = foot_contacts(pos, fps, legs)
+        reach = int(round(2 * FLOOR_WINDOW * fps)) + 2     # the contacts' reach (frames)
         if previous is not None and previous.contacts is not None and rng_out != (0, n_out):
-            motion = lock_range(unlocked, previous.motion, legs, contacts, previous.contacts,
-                                 pos, grot, rng_out, fps)
+            motion = foot_lock_range(unlocked, previous.motion, legs, contacts,
+                                     previous.contacts, pos, grot, rng_out, reach=reach,
+                                     blend=LOCK_BLEND)
         else:
-            motion = lock_range(unlocked, None, legs, contacts, None, pos, grot, (0, n_out), fps)
+            motion = foot_lock_range(unlocked, None, legs, contacts, None, pos, grot,
+                                     (0, n_out), reach=reach, blend=LOCK_BLEND)
     timings["foot_lock"] = time.process_time() - t2
     bounds = entry_bounds(plan, graph, maps)
     plan = with_derived(plan, graph, bounds)
     timings["total"] = time.process_time() - t_start
     return Realised(plan=plan, unlocked=unlocked, motion=motion, positions=pos, grotations=grot,
                     contacts=contacts, bounds=bounds, changed=rng_out, timings=timings)
-
-
-def lock_range(unlocked: Motion, prev_locked: Motion | None, legs, contacts: np.ndarray,
-                prev_contacts: np.ndarray | None, pos: np.ndarray, grot: np.ndarray,
-                changed: tuple[int, int], fps: float, blend: float = LOCK_BLEND) -> Motion:
-    """:func:`~dancegraph.synth.footlock.foot_lock`, computed only where it can change.
-
-    With ``prev_locked`` only the frames whose contact runs (old or new) reach the
-    changed frames (widened by the contact detector's reach) are solved again; the
-    others are copied. Same runs, same order, same per-frame IK: the same bytes as
-    locking the whole motion.
-    """
-    f = unlocked.n_frames
-    ramp = max(1, int(round(blend * fps)))
-    reach = int(round(2 * FLOOR_WINDOW * fps)) + 2
-    c0, c1 = changed
-    if prev_locked is None:
-        lo, hi = 0, f
-        rot = unlocked.rotations.copy()
-    else:
-        lo, hi = max(0, c0 - reach), min(f, c1 + reach)
-        rot = prev_locked.rotations.copy()
-        rot[c0:c1] = unlocked.rotations[c0:c1]
-    if hi <= lo and prev_locked is not None:
-        return prev_locked.with_arrays(unlocked.root_positions.copy(), rot)
-    # Frames to solve: every run touching [lo, hi) (old or new), with its easing.
-    solve_lo, solve_hi = lo, hi
-    for li in range(len(legs)):
-        for cts in (contacts, prev_contacts):
-            if cts is None:
-                continue
-            for s, e in contact_runs(cts[:, li, :].any(axis=1)):
-                if e + ramp > lo and s - ramp < hi:
-                    solve_lo, solve_hi = min(solve_lo, s - ramp), max(solve_hi, e + ramp)
-    solve_lo, solve_hi = max(0, solve_lo), min(f, solve_hi)
-    # Unlocked rotations over the solved frames, then the IK as foot_lock does it.
-    rot[solve_lo:solve_hi] = unlocked.rotations[solve_lo:solve_hi]
-    out = unlocked.with_arrays(rotations=rot)
-    frames_all = np.arange(f)
-    for li, leg in enumerate(legs):
-        foot = contacts[:, li, :].any(axis=1)
-        runs = [r for r in contact_runs(foot) if r[1] + ramp > solve_lo and r[0] - ramp < solve_hi]
-        if not runs:
-            continue
-        ankle = pos[:, leg.ankle]
-        toe = pos[:, leg.toe] if leg.toe >= 0 else ankle
-        delta = np.zeros((f, 2))
-        weight = np.zeros(f)
-        for s, e in runs:
-            toe_down = int(contacts[s:e, li, 1].sum()) if leg.toe >= 0 else -1
-            point = toe if toe_down > int(contacts[s:e, li, 0].sum()) else ankle
-            lock = point[s:e][:, [0, 2]].mean(axis=0)
-            a, b = max(0, s - ramp), min(f, e + ramp)
-            idx = frames_all[a:b]
-            edge = np.clip(idx, s, e - 1)
-            w = np.ones(len(idx))
-            before = idx < s
-            after = idx >= e
-            w[before] = _smoothstep((idx[before] - (s - ramp - 1)) / (ramp + 1))
-            w[after] = _smoothstep(((e - 1 + ramp + 1) - idx[after]) / (ramp + 1))
-            d = lock[None, :] - point[edge][:, [0, 2]]
-            delta[idx] += w[:, None] * d
-            weight[idx] += w
-        over = weight > 1
-        delta[over] /= weight[over][:, None]
-        frames = np.flatnonzero(weight > 0)
-        frames = frames[(frames >= solve_lo) & (frames < solve_hi)]
-        target = ankle[frames].copy()
-        target[:, [0, 2]] += delta[frames]
-        out = two_bone_ik(out, leg, target, frames, pos, grot)
-    return out
-
-
-def _smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
-    return x * x * (3 - 2 * x)
 
 
 def plan_report(real: Realised, graph, *, baseline: bool = True) -> dict:
