@@ -31,6 +31,7 @@ from dancegraph.synth.choreography import (
 )
 from dancegraph.synth.edit import candidates, make_plan, pin, regenerate, replace, retime
 from dancegraph.synth.footlock import LOCK_RUN, find_legs, foot_contacts, foot_lock
+from dancegraph.synth.tables import graph_tables
 
 
 @functools.cache
@@ -262,27 +263,39 @@ def test_retime_to_half_tempo_searches_the_merged_sets_again():
     assert merged or len(new.sets) < len(real.plan.sets)
 
 
-@pytest.mark.xfail(strict=True, reason="no slot of this 40 s dance has a fresh-blend candidate "
-                   "within 2x the transition threshold yet (issue 13: open)")
-def test_a_candidate_needing_a_fresh_blend():
-    graph, plan, dance, real = _shared()
+def test_a_candidate_needing_a_fresh_blend(tmp_path):
+    """A slot whose only other fitting segment joins the next one through a fresh blend.
+
+    Not a bug that the shared 40 s dance offers none: a fresh blend plays its k frames
+    too, so the set's sigma drops by about k / (set frames) -- a third for the example
+    graph's 10-frame blends in 1 s sets -- and the joins within 2x the threshold that
+    the graph did not keep fall below sigma_min = 0.8 (the example graph's best one has
+    sigma 0.79). With sigma_min = 0.75 the example dance has two such slots.
+    """
+    graph = example_graph()
+    plan, _ = make_plan(example_beats(), graph, seed=0, sigma_min=0.75)
+    real = realise_plan(plan, graph)
     found = None
     for i in range(1, len(real.plan.entries) - 1):
-        if real.plan.entries[i].set < 0:
-            continue
         c = [x for x in candidates(real.plan, i, graph=graph) if x["join"] == "fresh blend"]
         if c:
             found = (i, c[0])
             break
     assert found is not None, "no slot of the dance takes a fresh blend"
     i, cand = found
+    assert 0.75 <= cand["sigma"] < 0.8
+    nxt = real.plan.entries[i + 1].segment
+    assert (cand["segment"], nxt) not in graph_tables(graph).edge_of    # not a graph edge
     new = replace(real.plan, i, cand["segment"], graph=graph)
     blends = [e for e in new.entries if e.blend is not None]
     assert len(blends) == 1 and blends[0].blend.source == cand["segment"]
+    assert blends[0].blend.target == nxt and new.entries[i + 2].segment == nxt
     r = realise_plan(new, graph, previous=real)
     assert _same(r.motion, realise_plan(new, graph).motion)
-    back = plan_from_json(plan_json(r.plan, graph))
+    assert not _same(r.motion, real.motion)
+    back = load_plan(save_plan(r.plan, graph, tmp_path / "plan.json"), graph)
     assert back.entries == r.plan.entries
+    assert _same(realise_plan(back, graph).motion, r.motion)
 
 
 def test_an_infeasible_edit_leaves_the_plan_unchanged():
