@@ -17,7 +17,7 @@ from .params import SearchParams
 from .plan import BeatSet
 from .plandata import Choreography, entry_frames, entry_motion, entry_spans
 from .tables import graph_tables
-from .warp import beat_anchors, snap_boundaries, uniform_bounds, with_knots
+from .warp import join_bounds, map_anchors, set_bounds, uniform_bounds
 
 __all__ = ["world_frames", "apply_drift", "fill_anchors"]
 
@@ -74,55 +74,32 @@ def _compute_anchors(graph, plan: Choreography, idx: list[int], times: np.ndarra
     also holds the start anchor.
     """
     tab = graph_tables(graph)
-    bounds: list[float] = []
-    fixed = [0]
+    spans: list[tuple[np.ndarray, np.ndarray | None]] = []
     tail = plan.duration - float(times[-1])
     for span in entry_spans(plan, idx):
-        chain = tuple((plan.entries[i].segment if plan.entries[i].blend is None else -1, -1)
-                      for i in span)
         e0 = plan.entries[span[0]]
-        snapped = None
-        if any(d < 0 for d, _ in chain):
-            nat = [entry_frames(graph, plan.entries[i]) for i in span]
-            cum = np.concatenate([[0.0], np.cumsum(nat)]).astype(float)
         if e0.set < 0:
             lead = e0.beat_start == 0 and span[0] == 0
             t0, length = (0.0, float(times[0])) if lead else (float(times[-1]), tail)
-            b = uniform_bounds(tab, chain, t0, length) if all(d >= 0 for d, _ in chain) \
-                else t0 + length * cum / cum[-1]
         else:
             a, s_b, z = plan.sets[e0.set]
             s = BeatSet(a, s_b, float(times[a]), float(times[s_b]), z)
-            if any(d < 0 for d, _ in chain):
-                b = s.t0 + s.length * cum / cum[-1]
-            elif p.snap:
-                b = snap_boundaries(tab, chain, times, s, p.sigma_min, p.sigma_max)
-                inner = times[s.start + 1:s.stop]
-                snapped = [len(inner) > 0 and bool(np.any(np.abs(inner - v) < 1e-12))
-                           for v in b]
-            else:
-                b = uniform_bounds(tab, chain, s.t0, s.length)
-        if not bounds:
-            bounds.append(float(b[0]) if first_time is None else first_time)
-        for k in range(1, len(b)):
-            bounds.append(float(b[k]))
-            if snapped is not None and k < len(b) - 1 and snapped[k]:
-                fixed.append(len(bounds) - 1)      # a boundary snapped onto a beat is fixed
-        fixed.append(len(bounds) - 1)
+            t0, length = s.t0, s.length
+        if any(plan.entries[i].blend is not None for i in span):
+            # A fresh blend is no graph segment: the span is filled at one sigma.
+            nat = [entry_frames(graph, plan.entries[i]) for i in span]
+            cum = np.concatenate([[0.0], np.cumsum(nat)]).astype(float)
+            spans.append((t0 + length * cum / cum[-1], None))
+            continue
+        chain = tuple((plan.entries[i].segment, -1) for i in span)
+        spans.append(set_bounds(tab, chain, times, s, p) if e0.set >= 0
+                     else (uniform_bounds(tab, chain, t0, length), None))
+    bounds, fixed = join_bounds(spans, first_time)
     rp, rot, first = world_frames(graph, plan, idx)
     source = first.with_arrays(rp, rot, fps=float(graph.fps), name="dance")
     n = [entry_frames(graph, plan.entries[i]) for i in idx]
     offsets = np.concatenate([[0], np.cumsum(n)]).astype(np.float64)
-    if p.anchor_beats:
-        a_frames, a_times = beat_anchors(source, offsets, np.asarray(bounds), np.asarray(fixed),
-                                         times, sigma_min=p.anchor_sigma_min,
-                                         sigma_max=p.anchor_sigma_max,
-                                         tolerance=p.anchor_tolerance)
-    else:
-        a_frames, a_times = offsets, np.asarray(bounds)
-    if p.smooth_warp and len(a_times) > 2:
-        # As realise: every segment boundary is a knot of the smooth map.
-        a_frames, a_times = with_knots(a_frames, a_times, offsets)
+    a_frames, a_times, _smooth = map_anchors(source, offsets, bounds, fixed, times, p)
     origin = plan.entries[idx[0]].origin
     if origin:
         a_frames = a_frames + origin

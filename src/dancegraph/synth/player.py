@@ -23,7 +23,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 from ..motion import quat
 from ..motion.contacts import find_legs, foot_contacts
@@ -33,7 +32,7 @@ from .anchors import fill_anchors, world_frames
 from .footlock import foot_lock_range
 from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, entry_labels
 from .report import baseline_walk, dance_report
-from .warp import PlayedSegment, Realisation
+from .warp import PlayedSegment, Realisation, warp_frames
 
 __all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "plan_report",
            "chunk_maps", "entry_bounds", "with_derived"]
@@ -89,13 +88,7 @@ def chunk_maps(plan: Choreography, graph) -> list[ChunkMap]:
 
 def _frame_map(cm: ChunkMap, t: np.ndarray, smooth: bool) -> np.ndarray:
     """Source frames (chunk numbering) of output times ``t``, as ``time_warp`` maps them."""
-    xb, yf = cm.xb, cm.yf
-    if smooth and len(xb) > 2:
-        inside = (t >= xb[0]) & (t <= xb[-1])
-        frames = np.interp(t, xb, yf)
-        frames[inside] = PchipInterpolator(xb, yf)(t[inside])
-        return frames
-    return np.interp(t, xb, yf)
+    return warp_frames(t, cm.xb, cm.yf, smooth=smooth)
 
 
 def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, last: int

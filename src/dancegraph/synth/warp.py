@@ -48,7 +48,9 @@ from .plan import BeatSet
 from .tables import GraphTables, graph_tables
 
 __all__ = ["PlayedSegment", "Realisation", "realise", "snap_boundaries", "assemble_source",
-           "time_warp", "played_times", "beat_anchors", "kinematic_beat_frames"]
+           "time_warp", "played_times", "beat_anchors", "kinematic_beat_frames",
+           "segment_motion", "uniform_bounds", "with_knots", "set_bounds", "join_bounds",
+           "map_anchors", "warp_frames"]
 
 
 _BLENDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -171,6 +173,27 @@ def played_times(frames: np.ndarray, anchor_frames: np.ndarray, anchor_times: np
     return out
 
 
+def warp_frames(t: np.ndarray, anchor_times: np.ndarray, anchor_frames: np.ndarray, *,
+                smooth: bool = False) -> np.ndarray:
+    """Source frames the time map plays at output times ``t`` (the inverse of
+    :func:`played_times`): piecewise linear through the anchors, or with ``smooth`` the
+    monotone cubic (PCHIP) through them (more than two anchors); held outside them.
+
+    Examples
+    --------
+    >>> warp_frames(np.array([0.25, 2.0]), np.array([0.0, 0.5, 1.0]), np.array([0, 10, 40]))
+    array([ 5., 40.])
+    """
+    t = np.asarray(t, dtype=np.float64)
+    xb = np.asarray(anchor_times, dtype=np.float64)
+    yf = np.asarray(anchor_frames, dtype=np.float64)
+    frames = np.interp(t, xb, yf)
+    if smooth and len(xb) > 2:
+        inside = (t >= xb[0]) & (t <= xb[-1])
+        frames[inside] = _smooth_map(xb, yf)(t[inside])
+    return frames
+
+
 def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames: int,
               fps: float, *, smooth: bool = False) -> Motion:
     """Play ``source`` so that source frame ``offsets[k]`` is shown at ``bounds[k]`` s.
@@ -208,15 +231,7 @@ def time_warp(source: Motion, offsets: np.ndarray, bounds: np.ndarray, n_frames:
     (45, 30.0)
     """
     t = np.arange(int(n_frames)) / float(fps)
-    xb = np.asarray(bounds, dtype=np.float64)
-    yf = np.asarray(offsets, dtype=np.float64)
-    if smooth and len(xb) > 2:
-        inside = (t >= xb[0]) & (t <= xb[-1])
-        frames = np.interp(t, xb, yf)
-        frames[inside] = _smooth_map(xb, yf)(t[inside])
-    else:
-        frames = np.interp(t, xb, yf)
-    out = sample(source, frames)
+    out = sample(source, warp_frames(t, bounds, offsets, smooth=smooth))
     return out.with_arrays(fps=float(fps))
 
 
@@ -428,6 +443,74 @@ def with_knots(frames: np.ndarray, times: np.ndarray, knots: np.ndarray
     return arr[:, 0], arr[:, 1]
 
 
+def set_bounds(tab: GraphTables, chain: tuple, times: np.ndarray, s: BeatSet,
+               params: SearchParams) -> tuple[np.ndarray, np.ndarray | None]:
+    """Boundary times of the chain filling set ``s``, and which are fixed on a beat.
+
+    With ``params.snap`` the inner boundaries are snapped onto inner beats
+    (:func:`snap_boundaries`) and the flags say which landed on one (those are fixed in
+    the time map); else the chain fills the set at one σ and the flags are None.
+    """
+    if params.snap:
+        b = snap_boundaries(tab, chain, times, s, params.sigma_min, params.sigma_max)
+        inner = times[s.start + 1:s.stop]
+        return b, np.array([len(inner) > 0 and bool(np.any(np.abs(inner - v) < 1e-12))
+                            for v in b])
+    return uniform_bounds(tab, chain, s.t0, s.length), None
+
+
+def join_bounds(spans: list[tuple[np.ndarray, np.ndarray | None]],
+                first_time: float | None = None) -> tuple[list[float], list[int]]:
+    """Consecutive spans' boundary times as one list, with the indices fixed in the map.
+
+    Each span is ``(bounds, on_beat)`` of one set (or the calm start, or the settle):
+    its ends are fixed, and so are its inner boundaries flagged ``on_beat``. The first
+    boundary is ``first_time`` when given (a run continuing an earlier one).
+    """
+    bounds: list[float] = []
+    fixed = [0]
+    for b, on_beat in spans:
+        if not bounds:
+            bounds.append(float(b[0]) if first_time is None else float(first_time))
+        for k in range(1, len(b)):
+            bounds.append(float(b[k]))
+            if on_beat is not None and k < len(b) - 1 and on_beat[k]:
+                fixed.append(len(bounds) - 1)
+        fixed.append(len(bounds) - 1)
+    return bounds, fixed
+
+
+def map_anchors(source: Motion, offsets: np.ndarray, bounds: list[float], fixed: list[int],
+                times: np.ndarray, params: SearchParams) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The time map's anchors of an assembled source, and whether the map is smooth.
+
+    With ``params.anchor_beats`` the motion's kinematic beats are pinned onto the music's
+    (:func:`beat_anchors`), else the segment boundaries are the anchors. With
+    ``params.smooth_warp`` every segment boundary is also a knot (:func:`with_knots`), at
+    its time on the straight lines through the anchors: the PCHIP then only smooths the
+    rate inside segments, so each segment keeps the σ it was chosen with.
+
+    Returns
+    -------
+    frames, times : ndarray
+        Anchor source frames and output times (s), increasing.
+    smooth : bool
+        Whether the map through them is the PCHIP one.
+    """
+    offsets = np.asarray(offsets, dtype=np.float64)
+    if params.anchor_beats:
+        a_frames, a_times = beat_anchors(source, offsets, np.asarray(bounds), np.asarray(fixed),
+                                         times, sigma_min=params.anchor_sigma_min,
+                                         sigma_max=params.anchor_sigma_max,
+                                         tolerance=params.anchor_tolerance)
+    else:
+        a_frames, a_times = offsets, np.asarray(bounds)
+    smooth = bool(params.smooth_warp) and len(a_times) > 2
+    if smooth:
+        a_frames, a_times = with_knots(a_frames, a_times, offsets)
+    return a_frames, a_times, smooth
+
+
 def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, tail: float,
             n_frames: int, fps: float, params: SearchParams) -> Realisation:
     """Play a searched path on its beats: boundary times, anchors and the warped motion.
@@ -473,57 +556,31 @@ def realise(graph, found: SearchedPath, sets: list[BeatSet], times: np.ndarray, 
     """
     tab = graph_tables(graph)
     played: list[int] = []
-    bounds: list[float] = []
-    rows: list[list] = []              # [segment, set, beat_start, beat_end, t_start, t_end]
-    fixed: list[int] = [0]
+    rows: list[list] = []              # [segment, set, beat_start, beat_end]
+    spans: list[tuple[np.ndarray, np.ndarray | None]] = []
 
-    def add(chain: tuple, b: np.ndarray, set_index: int, beat_a: int, beat_b: int,
-            pinned: np.ndarray | None = None) -> None:
-        for k, (d, _e) in enumerate(chain):
-            played.append(d)
-            if not bounds:
-                bounds.append(float(b[0]))
-            bounds.append(float(b[k + 1]))
-            rows.append([d, set_index, beat_a, beat_b, float(b[k]), float(b[k + 1])])
-            if pinned is not None and k + 1 < len(chain) and pinned[k + 1]:
-                fixed.append(len(bounds) - 1)
-        fixed.append(len(bounds) - 1)
+    def add(chain: tuple, b: np.ndarray, on_beat: np.ndarray | None, set_index: int,
+            beat_a: int, beat_b: int) -> None:
+        played.extend(d for d, _e in chain)
+        rows.extend([d, set_index, beat_a, beat_b] for d, _e in chain)
+        spans.append((b, on_beat))
 
     if found.lead:
-        add(found.lead, uniform_bounds(tab, found.lead, 0.0, float(times[0])), -1, 0, 0)
+        add(found.lead, uniform_bounds(tab, found.lead, 0.0, float(times[0])), None, -1, 0, 0)
     for i, (s, chain) in enumerate(zip(sets, found.chains, strict=True)):
-        if params.snap:
-            b = snap_boundaries(tab, chain, times, s, params.sigma_min, params.sigma_max)
-            # a boundary moved onto a beat is pinned there in the time map
-            inner = times[s.start + 1:s.stop]
-            pinned = np.array([len(inner) > 0 and bool(np.any(np.abs(inner - v) < 1e-12))
-                               for v in b])
-        else:
-            b, pinned = uniform_bounds(tab, chain, s.t0, s.length), None
-        add(chain, b, i, s.start, s.stop, pinned)
+        add(chain, *set_bounds(tab, chain, times, s, params), i, s.start, s.stop)
     if found.settle:
         last = len(times) - 1
-        add(found.settle, uniform_bounds(tab, found.settle, float(times[-1]), tail), -1, last, last)
-
+        add(found.settle, uniform_bounds(tab, found.settle, float(times[-1]), tail), None,
+            -1, last, last)
+    bounds, fixed = join_bounds(spans)
     source, offsets = assemble_source(graph, played)
-    if params.anchor_beats:
-        a_frames, a_times = beat_anchors(source, offsets, np.asarray(bounds), np.asarray(fixed),
-                                         times, sigma_min=params.anchor_sigma_min,
-                                         sigma_max=params.anchor_sigma_max,
-                                         tolerance=params.anchor_tolerance)
-    else:
-        a_frames, a_times = offsets, np.asarray(bounds)
-    smooth = bool(params.smooth_warp) and len(a_times) > 2
-    if smooth:
-        # Every segment boundary is a knot of the smooth map too, at its time on the
-        # straight lines through the anchors: the PCHIP only smooths the rate inside
-        # segments, so each segment keeps the σ it was chosen with.
-        a_frames, a_times = with_knots(a_frames, a_times, np.asarray(offsets, dtype=np.float64))
+    a_frames, a_times, smooth = map_anchors(source, offsets, bounds, fixed, times, params)
     motion = time_warp(source, a_frames, a_times, n_frames, fps, smooth=smooth)
     # The report's times: where the map the motion was sampled with plays each boundary.
     bounds = [float(v) for v in played_times(offsets, a_frames, a_times, smooth=smooth)]
     for k, r in enumerate(rows):
-        r[4], r[5] = bounds[k], bounds[k + 1]
+        r.extend((bounds[k], bounds[k + 1]))
     return Realisation(path=played, segments=[PlayedSegment(*r) for r in rows], bounds=bounds,
                        motion=motion, anchor_frames=np.asarray(a_frames, dtype=np.float64),
                        anchor_times=np.asarray(a_times, dtype=np.float64), smooth=smooth)
