@@ -365,3 +365,22 @@ def test_cli_dance_plan_edit(tmp_path, capsys):
     assert main(["dance", "--plan", str(d / "plan.json"), "--library", str(gfile),
                  "-o", str(tmp_path / "x")]) == 2
     assert "song changed" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- shape
+
+
+def test_synth_modules_are_short_and_choreograph_is_one_screen():
+    """Issue 10's shape for synth/: no module over 600 lines; ``choreograph`` under 60."""
+    import ast
+    from pathlib import Path
+
+    import dancegraph.synth as synth
+
+    root = Path(synth.__file__).parent
+    long = {p.name: n for p in root.glob("*.py")
+            if (n := len(p.read_text("utf-8").splitlines())) > 600}
+    assert not long
+    tree = ast.parse((root / "search.py").read_text("utf-8"))
+    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "choreograph")
+    assert fn.end_lineno - fn.lineno + 1 < 60

@@ -13,6 +13,23 @@
 Re-exported here: :class:`BeatSet`, :func:`plan_beat_sets`, :func:`set_intensity`,
 :class:`SearchedPath`.
 
+Examples
+--------
+A dance of the built-in example graph (every set filled, σ within its window); an
+unknown search parameter is refused by name:
+
+>>> from dancegraph.examples import example_beats, example_graph
+>>> beats, graph = example_beats(), example_graph()
+>>> dance = choreograph(beats, graph, rng=np.random.default_rng(0))
+>>> dance.report["metrics"]["beat_sets_filled"], dance.motion.n_frames
+(1.0, 255)
+>>> all(0.8 <= s["sigma"] <= 1.25 for s in dance.report["segments"] if s["set"] >= 0)
+True
+>>> choreograph(beats, graph, rng=np.random.default_rng(0), w_beats=2)
+Traceback (most recent call last):
+    ...
+dancegraph.errors.InputError: unknown search parameter 'w_beats' (did you mean 'w_beat'?)
+
 References
 ----------
 .. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
@@ -378,7 +395,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
                 fps: float = 30.0, music: str = "",
                 envelope: tuple[np.ndarray, float] | None = None, lock_feet: bool = True,
                 baseline: bool = True, params: ParamsArg = None, **overrides: Any) -> Dance:
-    """Choreograph a dance to ``beats`` from the motion ``graph``.
+    """Choreograph a dance to ``beats`` from the motion ``graph`` (see the module's examples).
 
     Parameters
     ----------
@@ -389,10 +406,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         The only source of randomness (the search's draws and the baseline walk).
     duration, fps : float
         Seconds of music (default: last beat plus one interval); output frame rate.
-    music : str
-        Name of the music, for the report.
-    envelope : (ndarray, float), optional
-        Onset envelope and its frames per second, to measure set intensity.
+    music, envelope : str, (ndarray, float) optional
+        The music's name (for the report); its onset envelope and frame rate (set intensity).
     lock_feet, baseline : bool
         Apply foot locking; also score a beat-blind random walk.
     params : SearchParams or mapping, optional; **overrides
@@ -405,24 +420,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
 
     Raises
     ------
-    InputError
-        Fewer than two beats, or an invalid or unknown parameter.
-    SearchError
-        Beat sets the library cannot fill.
-
-    Examples
-    --------
-    >>> from dancegraph.examples import example_beats, example_graph
-    >>> beats, graph = example_beats(), example_graph()
-    >>> dance = choreograph(beats, graph, rng=np.random.default_rng(0))
-    >>> dance.report["metrics"]["beat_sets_filled"], dance.motion.n_frames
-    (1.0, 255)
-    >>> all(0.8 <= s["sigma"] <= 1.25 for s in dance.report["segments"] if s["set"] >= 0)
-    True
-    >>> choreograph(beats, graph, rng=np.random.default_rng(0), w_beats=2)
-    Traceback (most recent call last):
-        ...
-    dancegraph.errors.InputError: unknown search parameter 'w_beats' (did you mean 'w_beat'?)
+    InputError, SearchError
+        Fewer than two beats, a bad or unknown parameter; beat sets the graph cannot fill.
     """
     p = SearchParams.from_kwargs(params, **overrides)
     times, strength, duration = beats_in_song(beats, duration)
