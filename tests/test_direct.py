@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import functools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import CMU, require_path
 
+import dancegraph.synth as synth
 from dancegraph.audio.io import save_audio
 from dancegraph.audio.sources import beats_from_times as _beats_obj
 from dancegraph.cli import main
@@ -372,11 +375,6 @@ def test_cli_dance_plan_edit(tmp_path, capsys):
 
 def test_synth_modules_are_short_and_choreograph_is_one_screen():
     """Issue 10's shape for synth/: no module over 600 lines; ``choreograph`` under 60."""
-    import ast
-    from pathlib import Path
-
-    import dancegraph.synth as synth
-
     root = Path(synth.__file__).parent
     long = {p.name: n for p in root.glob("*.py")
             if (n := len(p.read_text("utf-8").splitlines())) > 600}

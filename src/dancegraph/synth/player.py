@@ -34,7 +34,7 @@ from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, en
 from .report import baseline_walk, dance_report
 from .warp import PlayedSegment, Realisation, warp_frames
 
-__all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "plan_report",
+__all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "warp_plan", "plan_report",
            "chunk_maps", "entry_bounds", "with_derived"]
 
 
@@ -234,26 +234,56 @@ def realise_plan(plan: Choreography, graph, *, lock_feet: bool = True,
     timings: dict[str, float] = {}
     check_graph(plan, graph)
     plan = fill_anchors(plan, graph)
-    p = plan.search_params
-    fps = plan.fps
-    n_out = plan.n_frames
+    fps, n_out = plan.fps, plan.n_frames
     maps = chunk_maps(plan, graph)
-    smooth = bool(p.smooth_warp)
     rng_out: tuple[int, int] | None = None
     if previous is not None and previous.unlocked.n_frames == n_out:
         rng_out = changed_range(previous.plan, plan, graph, maps, n_out, fps)
-    if rng_out is None:
-        rng_out = (0, n_out)
-    i0, i1 = rng_out
-    t = np.arange(i0, i1) / float(fps)
-    J = len(graph.skeleton.names)
-    if previous is not None and rng_out != (0, n_out):
+    if rng_out is None or rng_out == (0, n_out):
+        rng_out, previous = (0, n_out), None
+    unlocked = warp_plan(plan, graph, maps, rng_out, previous)
+    timings["warp"] = time.process_time() - t_start
+    t1 = time.process_time()
+    pos, grot = _fk_changed(unlocked, rng_out, previous)
+    timings["fk"] = time.process_time() - t1
+    t2 = time.process_time()
+    legs = find_legs(graph.skeleton)
+    contacts = None
+    motion = unlocked
+    if lock_feet and legs:
+        contacts = foot_contacts(pos, fps, legs)
+        reach = int(round(2 * FLOOR_WINDOW * fps)) + 2     # the contacts' reach (frames)
+        old = previous if previous is not None and previous.contacts is not None else None
+        motion = foot_lock_range(unlocked, None if old is None else old.motion, legs, contacts,
+                                 None if old is None else old.contacts, pos, grot,
+                                 rng_out if old is not None else (0, n_out), reach=reach,
+                                 blend=LOCK_BLEND)
+    timings["foot_lock"] = time.process_time() - t2
+    bounds = entry_bounds(plan, graph, maps)
+    plan = with_derived(plan, graph, bounds)
+    timings["total"] = time.process_time() - t_start
+    return Realised(plan=plan, unlocked=unlocked, motion=motion, positions=pos, grotations=grot,
+                    contacts=contacts, bounds=bounds, changed=rng_out, timings=timings)
+
+
+def warp_plan(plan: Choreography, graph, maps: list[ChunkMap], changed: tuple[int, int],
+              previous: Realised | None = None) -> Motion:
+    """The unlocked motion of a plan: output frames ``changed`` placed and warped, the
+    others copied from ``previous`` (all frames without it).
+
+    Each chunk's frames come from its own time map; only the entries those frames fall
+    in (and the next frame after them) are placed (:func:`world_frames`) and sampled.
+    """
+    i0, i1 = changed
+    n_out = plan.n_frames
+    smooth = bool(plan.search_params.smooth_warp)
+    t = np.arange(i0, i1) / float(plan.fps)
+    if previous is not None:
         rp_out = previous.unlocked.root_positions.copy()
         rot_out = previous.unlocked.rotations.copy()
     else:
         rp_out = np.zeros((n_out, 3))
-        rot_out = np.zeros((n_out, J, 4))
-    first_motion = None
+        rot_out = np.zeros((n_out, len(graph.skeleton.names), 4))
     for c, cm in enumerate(maps):
         sel = np.flatnonzero((t >= cm.t_lo) & (t < cm.t_hi))
         if not len(sel):
@@ -268,52 +298,29 @@ def realise_plan(plan: Choreography, graph, *, lock_feet: bool = True,
         k1 = int(np.searchsorted(ends, hi_f, side="left"))
         use = idx[min(k0, len(idx) - 1):min(k1, len(idx) - 1) + 1]
         extra = c + 1 < len(maps) and k1 >= len(idx) - 1
-        rp, rot, fm = world_frames(graph, plan, use + ([maps[c + 1].idx[0]] if extra else []))
+        rp, rot, _fm = world_frames(graph, plan, use + ([maps[c + 1].idx[0]] if extra else []))
         if extra:
             nxt = entry_frames(graph, plan.entries[maps[c + 1].idx[0]])
             rp, rot = rp[:len(rp) - nxt + 1], rot[:len(rot) - nxt + 1]
-        first_motion = first_motion or fm
-        origin = plan.entries[use[0]].origin
         last = cm.origin + cm.n_source - 1 if c + 1 == len(maps) else cm.origin + cm.n_source
-        lo_clamp = cm.origin
-        frames = np.clip(frames, lo_clamp, last)
-        srp, srot = _sample(rp, rot, frames, origin, last)
-        rp_out[i0 + sel] = srp
-        rot_out[i0 + sel] = srot
-    timings["warp"] = time.process_time() - t_start
+        frames = np.clip(frames, cm.origin, last)
+        rp_out[i0 + sel], rot_out[i0 + sel] = _sample(rp, rot, frames,
+                                                      plan.entries[use[0]].origin, last)
     base = graph.segment_motion(0)
-    unlocked = base.with_arrays(rp_out, rot_out, fps=float(fps), name="dance")
-    t1 = time.process_time()
-    # FK of the changed frames only.
-    if previous is not None and rng_out != (0, n_out):
-        pos = previous.positions.copy()
-        grot = previous.grotations.copy()
-        if i1 > i0:
-            sub = unlocked.with_arrays(rp_out[i0:i1], rot_out[i0:i1])
-            pos[i0:i1], grot[i0:i1] = forward_kinematics(sub, return_rotations=True)
-    else:
-        pos, grot = forward_kinematics(unlocked, return_rotations=True)
-    timings["fk"] = time.process_time() - t1
-    t2 = time.process_time()
-    legs = find_legs(graph.skeleton)
-    contacts = None
-    motion = unlocked
-    if lock_feet and legs:
-        contacts = foot_contacts(pos, fps, legs)
-        reach = int(round(2 * FLOOR_WINDOW * fps)) + 2     # the contacts' reach (frames)
-        if previous is not None and previous.contacts is not None and rng_out != (0, n_out):
-            motion = foot_lock_range(unlocked, previous.motion, legs, contacts,
-                                     previous.contacts, pos, grot, rng_out, reach=reach,
-                                     blend=LOCK_BLEND)
-        else:
-            motion = foot_lock_range(unlocked, None, legs, contacts, None, pos, grot,
-                                     (0, n_out), reach=reach, blend=LOCK_BLEND)
-    timings["foot_lock"] = time.process_time() - t2
-    bounds = entry_bounds(plan, graph, maps)
-    plan = with_derived(plan, graph, bounds)
-    timings["total"] = time.process_time() - t_start
-    return Realised(plan=plan, unlocked=unlocked, motion=motion, positions=pos, grotations=grot,
-                    contacts=contacts, bounds=bounds, changed=rng_out, timings=timings)
+    return base.with_arrays(rp_out, rot_out, fps=float(plan.fps), name="dance")
+
+
+def _fk_changed(unlocked: Motion, changed: tuple[int, int], previous: Realised | None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Forward kinematics of the changed frames, the others copied from ``previous``."""
+    if previous is None:
+        return forward_kinematics(unlocked, return_rotations=True)
+    i0, i1 = changed
+    pos, grot = previous.positions.copy(), previous.grotations.copy()
+    if i1 > i0:
+        sub = unlocked.with_arrays(unlocked.root_positions[i0:i1], unlocked.rotations[i0:i1])
+        pos[i0:i1], grot[i0:i1] = forward_kinematics(sub, return_rotations=True)
+    return pos, grot
 
 
 def plan_report(real: Realised, graph, *, baseline: bool = True) -> dict:
