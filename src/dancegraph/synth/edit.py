@@ -407,56 +407,13 @@ def retime(plan: Choreography, beats: np.ndarray, *, graph, seed: int | None = N
     new_t = np.asarray(beats, dtype=np.float64)
     if len(new_t) < 2 or np.any(np.diff(new_t) <= 0):
         raise InputError("retime: the new beats must be at least two increasing times")
-    old_t = np.asarray(plan.beats, dtype=np.float64)
-    bounds = [a for a, _b, _z in plan.sets] + [plan.sets[-1][1]]
-    mapped = [int(np.argmin(np.abs(new_t - old_t[b]))) for b in bounds]
-    mapped[0], mapped[-1] = 0, len(new_t) - 1
-    new_sets: list[tuple[int, int, float]] = []
-    origin_of: list[list[int]] = []          # new set -> old sets
-    pending: list[int] = []
-    for k in range(len(plan.sets)):
-        a, b = mapped[k], mapped[k + 1]
-        if new_sets and a < new_sets[-1][1]:
-            a = new_sets[-1][1]
-        if b <= a:                           # collapsed: merge into a neighbour set
-            if new_sets:
-                pa, _pb, pz = new_sets[-1]
-                new_sets[-1] = (pa, max(_pb, b, a), pz)
-                origin_of[-1].append(k)
-            else:
-                pending.append(k)
-            continue
-        new_sets.append((a, b, plan.sets[k][2]))
-        origin_of.append(pending + [k])
-        pending = []
-    if not new_sets:
-        raise InputError("retime: the new beats leave no beat set")
-    if new_sets[-1][1] != len(new_t) - 1:
-        a, _b, z = new_sets[-1]
-        new_sets[-1] = (a, len(new_t) - 1, z)
-    if new_sets[0][0] != 0:
-        raise InputError("retime: cannot map the first beat set onto the new beats")
+    new_sets, origin_of = _map_sets(plan, new_t)
     p = plan.search_params
     dur = float(duration if duration is not None else plan.duration)
     new_song = dict(song or plan.song)
     new_song["duration"] = dur
-    index_of = {old: n for n, olds in enumerate(origin_of) for old in olds}
-    entries = []
-    origin = 0
+    entries = _retimed_entries(plan, graph, new_sets, origin_of, len(new_t))
     redo: list[int] = []
-    for e in plan.entries:
-        if e.set >= 0:
-            n = index_of[e.set]
-            a, b, _z = new_sets[n]
-            e2 = dataclasses.replace(e, set=n, beat_start=a, beat_end=b)
-        elif e.beat_start > 0:
-            last = len(new_t) - 1
-            e2 = dataclasses.replace(e, beat_start=last, beat_end=last)
-        else:
-            e2 = e
-        e2 = dataclasses.replace(e2, origin=origin, anchors=None)
-        origin += entry_frames(graph, e2)
-        entries.append(e2)
     for n, olds in enumerate(origin_of):
         a, b, _z = new_sets[n]
         frames = sum(entry_frames(graph, e) for e in entries if e.set == n)
@@ -486,3 +443,68 @@ def retime(plan: Choreography, beats: np.ndarray, *, graph, seed: int | None = N
         out = regenerate_runs(out, runs, seed=int(plan.seed if seed is None else seed),
                               graph=graph, avoid_old=False)
     return out
+
+
+def _map_sets(plan: Choreography, new_t: np.ndarray
+              ) -> tuple[list[tuple[int, int, float]], list[list[int]]]:
+    """The plan's beat sets on new beats: each set's ends go to the nearest new beats
+    (the first set starts on the first, the last ends on the last); a set whose ends
+    meet is merged into its neighbour.
+
+    Returns
+    -------
+    sets : list of (int, int, float)
+        The new sets (start beat, stop beat, intensity).
+    origin_of : list of list of int
+        Per new set, the old sets it holds (more than one: merged).
+    """
+    old_t = np.asarray(plan.beats, dtype=np.float64)
+    bounds = [a for a, _b, _z in plan.sets] + [plan.sets[-1][1]]
+    mapped = [int(np.argmin(np.abs(new_t - old_t[b]))) for b in bounds]
+    mapped[0], mapped[-1] = 0, len(new_t) - 1
+    new_sets: list[tuple[int, int, float]] = []
+    origin_of: list[list[int]] = []
+    pending: list[int] = []
+    for k in range(len(plan.sets)):
+        a, b = mapped[k], mapped[k + 1]
+        if new_sets and a < new_sets[-1][1]:
+            a = new_sets[-1][1]
+        if b <= a:                           # collapsed: merge into a neighbour set
+            if new_sets:
+                pa, pb, pz = new_sets[-1]
+                new_sets[-1] = (pa, max(pb, b, a), pz)
+                origin_of[-1].append(k)
+            else:
+                pending.append(k)
+            continue
+        new_sets.append((a, b, plan.sets[k][2]))
+        origin_of.append(pending + [k])
+        pending = []
+    if not new_sets:
+        raise InputError("retime: the new beats leave no beat set")
+    if new_sets[-1][1] != len(new_t) - 1:
+        a, _b, z = new_sets[-1]
+        new_sets[-1] = (a, len(new_t) - 1, z)
+    if new_sets[0][0] != 0:
+        raise InputError("retime: cannot map the first beat set onto the new beats")
+    return new_sets, origin_of
+
+
+def _retimed_entries(plan: Choreography, graph, new_sets: list[tuple[int, int, float]],
+                     origin_of: list[list[int]], n_beats: int) -> list[Entry]:
+    """The plan's entries on the new sets, renumbered as one chunk, anchors cleared
+    (the whole plan is warped again when realised)."""
+    index_of = {old: n for n, olds in enumerate(origin_of) for old in olds}
+    entries = []
+    origin = 0
+    for e in plan.entries:
+        if e.set >= 0:
+            n = index_of[e.set]
+            a, b, _z = new_sets[n]
+            e = dataclasses.replace(e, set=n, beat_start=a, beat_end=b)
+        elif e.beat_start > 0:
+            e = dataclasses.replace(e, beat_start=n_beats - 1, beat_end=n_beats - 1)
+        e = dataclasses.replace(e, origin=origin, anchors=None)
+        origin += entry_frames(graph, e)
+        entries.append(e)
+    return entries
