@@ -112,7 +112,19 @@ def search_run(graph, plan: Choreography, sets: list[BeatSet], first_set: int,
             if cands:
                 beams = select(cands, beams, p.beam, p.repeat_window)
                 settle_chain = True
-    # The cheapest few complete paths; keep the one leaving the smallest placement offset.
+    return _complete_paths(graph, tab, plan, beams, sets, first_set, u, lead=lead,
+                           settle=settle, settle_chain=settle_chain, target=target)
+
+
+def _complete_paths(graph, tab: GraphTables, plan: Choreography, beams: list[Beam],
+                    sets: list[BeatSet], first_set: int, u: Uniforms, *, lead: bool,
+                    settle: bool, settle_chain: bool | None, target: int | None
+                    ) -> list[list[Entry]]:
+    """The cheapest few beam paths as entries: the calm start drawn before them when the
+    run opens the dance, a fresh blend into ``target`` when the last segment has no edge
+    to it, the settle after them (placements are left to :func:`splice`)."""
+    p = plan.search_params
+    times = np.asarray(plan.beats, dtype=np.float64)
     best = sorted(beams, key=lambda b: b.cost)[:8]
     options = []
     for b in best:
