@@ -66,13 +66,20 @@ def excerpts(tmp_path_factory) -> list[Path]:
 class Client:
     """A tiny HTTP client for the server under test."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, token: str | None = None) -> None:
         self.url = url
+        self.token = token
+        if token is None:  # what the page does: read the request token from /api/config
+            with urllib.request.urlopen(url + "/api/config", timeout=60) as r:
+                self.token = json.loads(r.read())["token"]
 
     def request(self, method: str, path: str, body: bytes | None = None,
                 headers: dict[str, str] | None = None) -> tuple[int, dict[str, str], bytes]:
+        headers = dict(headers or {})
+        if method not in ("GET", "HEAD") and self.token:
+            headers.setdefault("X-DanceGraph-Token", self.token)
         req = urllib.request.Request(self.url + path, data=body, method=method,
-                                     headers=headers or {})
+                                     headers=headers)
         try:
             with urllib.request.urlopen(req, timeout=120) as r:
                 return r.status, dict(r.headers), r.read()
@@ -234,7 +241,7 @@ def test_upload_is_decoded_and_stored_under_a_generated_name(client, server, exc
     song = body["song"]
     assert song["name"] == "passwd.wav" and song["kind"] == "upload"
     assert song["duration"] == pytest.approx(4.0, abs=0.01)
-    stored = server.app.song(song["id"]).path
+    stored = server.app.songs.get(song["id"]).path
     assert stored.name == "audio.wav"
     assert stored.resolve().is_relative_to(server.app.work.resolve())
     status, headers, audio = client.request("GET", f"/api/songs/{song['id']}/audio")
@@ -250,6 +257,7 @@ def test_upload_too_large_is_refused_before_reading(server):
 
     conn = http.client.HTTPConnection("127.0.0.1", server.server_address[1], timeout=10)
     conn.putrequest("POST", "/api/upload")
+    conn.putheader("X-DanceGraph-Token", server.app.csrf_token)
     conn.putheader("Content-Length", str(100 * 1024 * 1024))  # declared 100 MiB, cap 4
     conn.endheaders()
     conn.send(b"RIFF" + b"\0" * 1000)  # the server answers without waiting for the rest
@@ -278,6 +286,7 @@ def test_upload_needs_content_length(server):
 
     conn = http.client.HTTPConnection("127.0.0.1", server.server_address[1], timeout=10)
     conn.putrequest("POST", "/api/upload")
+    conn.putheader("X-DanceGraph-Token", server.app.csrf_token)
     conn.endheaders()
     r = conn.getresponse()
     assert r.status == 411

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 import tempfile
@@ -21,6 +22,7 @@ __all__ = [
     "cache_dir",
     "check_writable",
     "progress",
+    "to_jsonable",
 ]
 
 
@@ -245,3 +247,40 @@ def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "",
     from tqdm import tqdm
 
     return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
+
+
+def to_jsonable(obj: object) -> object:
+    """``obj`` with numpy values, tuples and paths turned into plain JSON types.
+
+    numpy arrays become (nested) lists, numpy scalars Python numbers, tuples lists,
+    dictionary keys strings, a :class:`~pathlib.Path` its file name only (a server never
+    shows its own folders), and a non-finite float ``None`` (JSON has no NaN).
+
+    Parameters
+    ----------
+    obj : object
+        A dict / list / tuple / scalar tree, possibly holding numpy values.
+
+    Returns
+    -------
+    object
+        The same tree, ready for ``json.dumps(..., allow_nan=False)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> to_jsonable({"beats": np.array([0.5, 1.0]), "bpm": np.float64(120), 3: float("nan")})
+    {'beats': [0.5, 1.0], 'bpm': 120.0, '3': None}
+    """
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    tolist = getattr(obj, "tolist", None)
+    if tolist is not None and type(obj).__module__ == "numpy":
+        return to_jsonable(tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, Path):
+        return obj.name
+    return obj

@@ -5,6 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+_HOST_HELP = (
+    "address to listen on (default 127.0.0.1: this machine only). Listening beyond "
+    "loopback (e.g. 0.0.0.0) lets anyone who can reach the port upload audio and run "
+    "dances on this machine's CPU and disk; the server then requires an access token "
+    "(printed in its URL) from every client and accepts only IP addresses and the "
+    "--allow-host names in the Host header")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
@@ -12,10 +19,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         "serve",
         help="run the local web app (pick a song, edit its tempo, dance in 3D)",
         description="Serve the dancegraph web app on this machine. The three.js files must "
-                    "be in place first: `python -m dancegraph.web.assets` or --install-assets.",
+                    "be in place first: `python -m dancegraph.web.assets` or --install-assets. "
+                    "Memory is bounded: decoded audio is kept in an LRU cache of "
+                    "--audio-cache-mb, heavy work (analysis, tempo edits, dances, videos) "
+                    "runs --workers at a time, and at most --max-pending tasks wait.",
     )
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--host", default="127.0.0.1", help=_HOST_HELP)
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="a host name clients may use to reach the server (repeatable; "
+                        "needed with --host 0.0.0.0 to use a name rather than an IP)")
     p.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks one)")
     p.add_argument("--library", type=Path, default=None,
                    help="motion library folder (default: DANCEGRAPH_LIBRARY or the fetched copy)")
@@ -26,10 +38,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-upload-mb", type=float, default=50.0,
                    help="largest upload accepted, MiB (default 50)")
     p.add_argument("--max-duration", type=float, default=600.0,
-                   help="longest song accepted, seconds (default 600)")
-    p.add_argument("--workers", type=int, default=2, help="dance jobs run at once (default 2)")
+                   help="longest song accepted or made by a tempo edit, seconds (default 600)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="heavy tasks (analyses, tempo edits, dances, videos) run at once "
+                        "(default 2)")
+    p.add_argument("--max-pending", type=int, default=32,
+                   help="heavy tasks waiting or running at once; more get HTTP 503 (default 32)")
+    p.add_argument("--audio-cache-mb", type=float, default=256.0,
+                   help="decoded audio kept in memory at most, MiB; least recently used "
+                        "songs are dropped first (default 256)")
+    p.add_argument("--max-connections", type=int, default=64,
+                   help="connections served at once; more get HTTP 503 (default 64)")
     p.add_argument("--job-ttl", type=float, default=3600.0,
-                   help="seconds finished jobs and uploads are kept (default 3600)")
+                   help="seconds finished jobs and unused uploads are kept (default 3600)")
     p.add_argument("--no-video", action="store_true", help="do not offer MP4 export")
     p.add_argument("--install-assets", action="store_true",
                    help="fetch the pinned three.js files with npm first (if missing)")
@@ -43,8 +64,13 @@ def _serve(args: argparse.Namespace) -> int:
 
     if args.workers < 1:
         raise InputError(f"--workers must be at least 1, got {args.workers}")
-    if args.max_upload_mb <= 0 or args.max_duration <= 0:
-        raise InputError("--max-upload-mb and --max-duration must be positive")
+    if args.max_pending < 1 or args.max_connections < 1:
+        raise InputError("--max-pending and --max-connections must be at least 1")
+    if args.max_upload_mb <= 0 or args.max_duration <= 0 or args.audio_cache_mb < 0:
+        raise InputError("--max-upload-mb and --max-duration must be positive, "
+                         "--audio-cache-mb not negative")
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port must be in 0-65535, got {args.port}")
     if args.install_assets and assets.missing_assets():
         try:
             out = assets.install_assets()
@@ -53,8 +79,11 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"dancegraph: installed three {assets.three_version()} into {out}", flush=True)
     config = ServerConfig(host=args.host, port=args.port, library=args.library,
                           graph=args.graph, songs_dir=args.songs,
+                          allow_hosts=tuple(args.allow_host),
                           max_upload_mb=args.max_upload_mb, max_duration=args.max_duration,
-                          workers=args.workers, job_ttl=args.job_ttl,
+                          workers=args.workers, max_pending=args.max_pending,
+                          audio_cache_mb=args.audio_cache_mb,
+                          max_connections=args.max_connections, job_ttl=args.job_ttl,
                           video=False if args.no_video else None)
     serve(config)
     return 0

@@ -1,19 +1,25 @@
-"""The web app's state: its settings, the motion graph, songs and dance / video jobs.
+"""The web app's state: its settings, work folder, the motion graph, songs and jobs.
 
 :class:`ServerConfig` holds every setting and limit; :class:`DanceApp` is what the HTTP
-handler talks to: it owns the work folder, the motion graph (loaded or built once), the
-songs (:class:`~dancegraph.web.songs.SongsMixin`) and the job pool
-(:class:`~dancegraph.web.jobs.JobManager`) that runs :func:`dancegraph.pipeline.run_dance`
-and MP4 renders.
+handler talks to. It owns the work folder (in the dancegraph cache, locked while the
+server runs; folders of servers that died are removed at the next start), the one
+bounded :class:`~dancegraph.web.jobs.WorkPool` every heavy task runs on, the
+:class:`~dancegraph.web.songs.SongStore`, the motion graph (loaded or built once), the
+:class:`~dancegraph.web.jobs.JobManager` of dance and MP4 jobs, and the server's tokens
+(see :mod:`dancegraph.web.handler`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
+import fcntl
 import json
 import os
 import re
+import secrets
 import shutil
-import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -21,22 +27,33 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .._util import CACHEDIR_SIGNATURE, CACHEDIR_TAG, cache_dir, to_jsonable
 from ..errors import DanceGraphError, ToolMissingError
-from .handler import HTTPError, _jsonable
-from .jobs import JobManager
-from .songs import Song, SongsMixin
+from ..motion.io import load_motion
+from ..pipeline import load_graph, run_dance
+from ..render.video import find_ffmpeg, render
+from .handler import LOOPBACK_NAMES, HTTPError
+from .jobs import Job, JobManager, WorkPool
+from .songs import Song, SongStore
 
-__all__ = ["ServerConfig", "DanceApp"]
+__all__ = ["ServerConfig", "DanceApp", "work_root", "remove_stale_work"]
+
+#: Keys a dance request may hold (besides these, the page sends nothing).
+DANCE_FIELDS = ("song", "seed")
 
 
 @dataclass
 class ServerConfig:
-    """Settings of :func:`serve` (every limit is per request or per server).
+    """Settings of :func:`~dancegraph.web.server.serve` (every limit is per request or
+    per server).
 
     Parameters
     ----------
     host, port : str, int
         Where to listen (127.0.0.1 by default: this machine only). Port 0 picks one.
+    allow_hosts : tuple of str
+        Extra names the ``Host`` header may carry (a server reachable from the network
+        is asked for by its name; IP literals are always accepted there).
     library : Path, optional
         Motion library folder (else ``DANCEGRAPH_LIBRARY`` / the fetched copy).
     graph : MotionGraph or Path, optional
@@ -46,17 +63,25 @@ class ServerConfig:
     max_upload_mb : float
         Largest upload accepted, in MiB.
     max_duration : float
-        Longest song accepted, in seconds (checked by decoding).
+        Longest song accepted or made (uploads and tempo edits), in seconds.
     workers : int
-        Dance jobs running at once.
+        Heavy tasks (analyses, tempo edits, dances, videos) running at once.
     max_pending : int
-        Jobs waiting or running at once; more get HTTP 503.
+        Heavy tasks waiting or running at once; more get HTTP 503.
     job_ttl : float
-        Seconds a finished job or an uploaded song is kept.
+        Seconds a finished job, or an upload not used, is kept.
     max_songs : int
-        Uploaded or edited songs kept at most (the oldest go first).
+        Uploaded or edited songs kept at most (the least recently used go first).
+    audio_cache_mb : float
+        Decoded audio kept in memory at most, MiB (least recently used dropped first).
+    max_connections : int
+        Connections served at once; more are answered 503 at once.
+    access_token : str, optional
+        Required of every request (query ``?token=`` once, then a cookie). Default:
+        none on loopback, a random one when listening beyond it.
     work_dir : Path, optional
-        Where job and upload folders go (default: a new temporary folder, removed on exit).
+        Where job and song folders go (default: a new folder in the cache, removed on
+        exit; left-overs of a killed server are removed at the next start).
     video : bool, optional
         Offer MP4 export (default: when ffmpeg is found).
     demo : bool
@@ -67,6 +92,7 @@ class ServerConfig:
 
     host: str = "127.0.0.1"
     port: int = 8000
+    allow_hosts: tuple[str, ...] = ()
     library: Path | None = None
     graph: Any = None
     songs_dir: Path | None = None
@@ -76,40 +102,120 @@ class ServerConfig:
     max_pending: int = 32
     job_ttl: float = 3600.0
     max_songs: int = 100
+    audio_cache_mb: float = 256.0
+    max_connections: int = 64
+    access_token: str | None = None
     work_dir: Path | None = None
     video: bool | None = None
     demo: bool = True
     dance_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
-class DanceApp(SongsMixin):
-    """The state behind the HTTP handler: songs, jobs, the motion graph.
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a listen address) reaches this machine only."""
+    return host.lower() in LOOPBACK_NAMES or host.startswith("127.")
 
-    The song methods (``songs``, ``song``, ``add_upload``, ``analysis``, ``tempo``) are
-    in :class:`~dancegraph.web.songs.SongsMixin`.
+
+# -- the work folder -----------------------------------------------------------------------
+def work_root() -> Path:
+    """The cache folder holding one work folder per running server (tagged as a cache)."""
+    root = cache_dir("web")
+    tag = root / CACHEDIR_TAG
+    if not tag.exists():
+        with contextlib.suppress(OSError):
+            tag.write_text(CACHEDIR_SIGNATURE + "\n# dancegraph web work folders\n")
+    return root
+
+
+def remove_stale_work(root: Path) -> list[Path]:
+    """Delete work folders under ``root`` whose server is gone (its lock is free)."""
+    removed = []
+    for d in sorted(root.glob("run-*")):
+        lock = d / ".lock"
+        try:
+            fd = os.open(lock, os.O_RDWR)
+        except FileNotFoundError:
+            # a folder whose server died before taking its lock (or a foreign one):
+            # only remove it once it is old enough not to be starting right now
+            with contextlib.suppress(OSError):
+                if time.time() - d.stat().st_mtime > 60:
+                    shutil.rmtree(d, ignore_errors=True)
+                    removed.append(d)
+            continue
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue  # a running server holds it
+        try:
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
+        finally:
+            os.close(fd)
+    return removed
+
+
+def _trim_memory() -> None:
+    """Hand freed heap back to the system (glibc keeps it otherwise)."""
+    with contextlib.suppress(Exception):
+        name = ctypes.util.find_library("c")
+        if name:
+            ctypes.CDLL(name).malloc_trim(0)
+
+
+class DanceApp:
+    """The state behind the HTTP handler: songs, jobs, the motion graph.
 
     Parameters
     ----------
     config : ServerConfig
     dance_fn : callable, optional
         Replaces :func:`dancegraph.pipeline.run_dance` (same signature).
+
+    Attributes
+    ----------
+    songs : SongStore
+    jobs : JobManager
+    pool : WorkPool
+        The one pool of heavy work (shared by ``songs`` and ``jobs``).
+    csrf_token : str
+        What every state-changing request must send (``X-DanceGraph-Token``).
+    access_token : str or None
+        What every request must bring when listening beyond loopback.
     """
 
     def __init__(self, config: ServerConfig, *, dance_fn: Callable[..., dict] | None = None):
         self.config = config
+        self.loopback_only = is_loopback(config.host)
+        self.csrf_token = secrets.token_urlsafe(24)
+        self.access_token = config.access_token or (
+            None if self.loopback_only else secrets.token_urlsafe(24))
         self._own_work = config.work_dir is None
-        self.work = Path(config.work_dir or tempfile.mkdtemp(prefix="dancegraph-web-"))
-        self.work.mkdir(parents=True, exist_ok=True)
-        (self.work / "songs").mkdir(exist_ok=True)
-        self.jobs = JobManager(self.work / "jobs", workers=config.workers,
-                               max_pending=config.max_pending, ttl=config.job_ttl)
-        self._dance_fn = dance_fn
-        self._songs: dict[str, Song] = {}
-        self._lock = threading.Lock()
+        self._lock_fd: int | None = None
+        if self._own_work:
+            root = work_root()
+            remove_stale_work(root)
+            self.work = root / f"run-{os.getpid()}-{secrets.token_hex(4)}"
+            self.work.mkdir()
+            self._lock_fd = os.open(self.work / ".lock", os.O_RDWR | os.O_CREAT, 0o600)
+            fcntl.flock(self._lock_fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        else:
+            self.work = Path(config.work_dir)
+            self.work.mkdir(parents=True, exist_ok=True)
+        self.pool = WorkPool(config.workers, config.max_pending)
+        try:
+            self.songs = SongStore(config, self.work / "songs", self.pool)
+        except BaseException:
+            self.close()
+            raise
+        self.jobs = JobManager(self.work / "jobs", pool=self.pool, ttl=config.job_ttl)
+        self._dance_fn = dance_fn or run_dance
         self._graph_lock = threading.Lock()
         self._graph: Any = None
         self._last_housekeeping = time.monotonic()
-        self._scan_songs_dir()
+        self._closed = False
 
     # -- resources ----------------------------------------------------------------------
     def graph(self) -> Any:
@@ -118,8 +224,6 @@ class DanceApp(SongsMixin):
             if self._graph is None:
                 g = self.config.graph
                 if g is None or isinstance(g, (str, os.PathLike)):
-                    from ..pipeline import load_graph  # a graph file, a folder, or the default
-
                     g = load_graph(g if g is not None else self.config.library)
                 self._graph = g
             return self._graph
@@ -130,10 +234,8 @@ class DanceApp(SongsMixin):
         A failure (no library, say) is not raised here: the first dance job reports it.
         """
         def run() -> None:
-            try:
+            with contextlib.suppress(Exception):
                 self.graph()
-            except Exception:  # noqa: BLE001 - reported by the job that needs the graph
-                pass
 
         t = threading.Thread(target=run, name="dancegraph-graph", daemon=True)
         t.start()
@@ -144,18 +246,26 @@ class DanceApp(SongsMixin):
         if self.config.video is not None:
             return bool(self.config.video)
         try:
-            from ..render.video import find_ffmpeg
-
             find_ffmpeg()
-        except (ImportError, ToolMissingError):
+        except ToolMissingError:
             return False
         return True
 
-    def close(self) -> None:
-        """Wait for running jobs; delete the work folder if this app created it."""
-        self.jobs.shutdown(remove=self._own_work)
+    def close(self, *, wait: bool = True) -> None:
+        """Stop the jobs (waiting for running ones if ``wait``); delete the work folder
+        if this app made it."""
+        if getattr(self, "_closed", False):
+            return
+        if hasattr(self, "jobs"):
+            self.jobs.shutdown(remove=self._own_work, wait=wait)
+        if hasattr(self, "pool"):
+            self.pool.shutdown(wait=wait)
         if self._own_work:
             shutil.rmtree(self.work, ignore_errors=True)
+            if self._lock_fd is not None:
+                os.close(self._lock_fd)
+                self._lock_fd = None
+        self._closed = True
 
     def housekeep(self, *, every: float = 30.0) -> None:
         """Expire old jobs and songs (at most once per ``every`` seconds)."""
@@ -164,35 +274,45 @@ class DanceApp(SongsMixin):
             return
         self._last_housekeeping = now
         self.jobs.cleanup()
-        self._expire_songs()
+        self.songs.expire()
+        if self.pool.pending == 0:
+            _trim_memory()
 
     # -- jobs ---------------------------------------------------------------------------
-    def start_dance(self, song_id: str, *, seed: int = 0) -> Any:
+    def start_dance(self, song_id: str, *, seed: int = 0) -> Job:
         """Queue a dance for the song; returns the job."""
-        song = self.song(song_id)
-        dance_fn = self._dance_fn
-        if dance_fn is None:
-            from ..pipeline import run_dance as dance_fn
+        song = self.songs.get(song_id)
         extra = dict(self.config.dance_kwargs)
+        dance_fn = self._dance_fn
 
         def work(folder: Path, progress: Callable[[float, str], None]) -> dict[str, Any]:
-            progress(0.01, "loading the motion graph")
+            job = self.jobs.get(folder.name)
+            stages: list[dict[str, Any]] = job.meta.setdefault("stages", []) if job else []
+
+            def report(fraction: float, message: str = "") -> None:
+                if message and (not stages or stages[-1]["name"] != message):
+                    stages.append({"name": message, "start": round(float(fraction), 4)})
+                    if job is not None:
+                        job.stage = message
+                progress(fraction, message)
+
+            report(0.01, "loading the motion graph")
             graph = self.graph()
-            progress(0.05, "choreographing")
             kwargs = dict(graph=graph, seed=int(seed), video=False, force=True,
-                          on_progress=lambda f, m="": progress(0.05 + 0.95 * float(f), m),
+                          on_progress=lambda f, m="": report(0.05 + 0.95 * float(f), m),
                           **extra)
-            if song.kind == "edit":
+            if song.kind == "edit" and song.source is not None:
                 # run_dance stretches the original itself and moves its beats through the
                 # time map; the page then plays the edited audio run_dance wrote
-                out = dance_fn(song.source, folder / "out", edits=list(song.edits), **kwargs)
+                out = dance_fn(song.source.path, folder / "out", edits=list(song.edits),
+                               **kwargs)
             else:
                 out = dance_fn(song.path, folder / "out", **kwargs)
             return _job_result(out, folder)
 
         return self.jobs.submit("dance", work, meta={"song": song.id, "seed": int(seed)})
 
-    def start_video(self, job_id: str) -> Any:
+    def start_video(self, job_id: str) -> Job:
         """Queue an MP4 render of a finished dance job; returns the new job."""
         parent = self.jobs.get(job_id)
         if parent is None or parent.status != "done" or parent.kind != "dance":
@@ -200,15 +320,12 @@ class DanceApp(SongsMixin):
         if not self.video_available():
             raise HTTPError(501, "MP4 export needs ffmpeg (install ffmpeg or imageio-ffmpeg)")
         files = parent.result["files"]
-        song = self.song(parent.meta["song"])
+        song = self.songs.get(parent.meta["song"])
         audio = files.get("audio") or song.path
         bvh = files["bvh"]
         report = files.get("report")
 
         def work(folder: Path, progress: Callable[[float, str], None]) -> dict[str, Any]:
-            from ..motion.io import load_motion
-            from ..render.video import render
-
             motion = load_motion(bvh)
             beats = None  # the report's beats when it has them, else render tracks them
             if report:
@@ -219,7 +336,14 @@ class DanceApp(SongsMixin):
                          on_progress=progress)
             return {"files": {"mp4": Path(out)}}
 
-        return self.jobs.submit("video", work, meta={"parent": job_id})
+        return self.jobs.submit("video", work, meta={"parent": job_id, "song": song.id})
+
+    def cancel_job(self, job_id: str) -> dict[str, Any]:
+        """Cancel a queued or running job (its files are deleted); its status."""
+        job = self.jobs.cancel(job_id)
+        if job is None:
+            raise HTTPError(404, f"no such job: {job_id}")
+        return self.job_status(job_id)
 
     def job_status(self, job_id: str) -> dict[str, Any]:
         """The status snapshot the page polls."""
@@ -227,6 +351,12 @@ class DanceApp(SongsMixin):
         if job is None:
             raise HTTPError(404, f"no such job: {job_id}")
         st = job.status_dict()
+        err = job.meta.get("_error")
+        if err is not None:
+            for key in ("reason", "remedy"):
+                value = getattr(err, key, None)
+                if isinstance(value, str) and value:
+                    st[key] = value
         if job.status == "done":
             st["files"] = {k: f"/api/jobs/{job.id}/files/{k}"
                            for k in job.result.get("files", {})}
@@ -272,7 +402,7 @@ def _job_result(out: dict[str, Any], folder: Path) -> dict[str, Any]:
     report = out.get("report") if isinstance(out, dict) else None
     if not isinstance(report, dict) and "report" in files:
         report = json.loads(files["report"].read_text(encoding="utf-8"))
-    return {"files": files, "report": _jsonable(report) if isinstance(report, dict) else None}
+    return {"files": files, "report": to_jsonable(report) if isinstance(report, dict) else None}
 
 
 def _file_key(key: str, path: Path) -> str:
@@ -286,3 +416,6 @@ def _file_key(key: str, path: Path) -> str:
     if ext == ".json" and "report" in key:
         return "report"
     return re.sub(r"[^A-Za-z0-9_]", "_", key)[:40] or "file"
+
+
+__all__ += ["Song", "DANCE_FIELDS", "is_loopback"]

@@ -1,54 +1,66 @@
 """The local web app: pick or upload a song, edit its tempo, press Dance, watch in 3D.
 
-A :class:`http.server.ThreadingHTTPServer` (standard library only) serves the page
-(``static/``), the vendored three.js files (``static/vendor``, see
-:mod:`dancegraph.web.assets`) and a small JSON API. Choreography runs through
-:func:`dancegraph.pipeline.run_dance` in a bounded worker pool
-(:class:`~dancegraph.web.jobs.JobManager`); the page polls a status endpoint.
+A :class:`http.server.ThreadingHTTPServer` (standard library only; its measured load
+figures are in BENCHMARKS.md) serves the page (``static/``, ES modules), the vendored
+three.js files (``static/vendor``, see :mod:`dancegraph.web.assets`) and a small JSON
+API. Every heavy task runs on the app's one bounded pool; the page polls job status.
 
-API (all JSON unless noted)::
+API (all JSON unless noted; every POST and DELETE needs the ``X-DanceGraph-Token``
+header, see :mod:`dancegraph.web.handler`)::
 
-    GET  /api/config                    limits, versions, whether MP4 export works
-    GET  /api/songs                     [{id, name, duration, sr, kind, edits}]
-    POST /api/upload                    raw audio bytes as the body (X-Filename: display name)
-    GET  /api/songs/<id>/audio          the song as 16-bit WAV (Range requests supported)
-    GET  /api/songs/<id>/analysis       waveform peaks, beats, downbeats, bpm
-    POST /api/songs/<id>/tempo          {"start": s, "end": s, "rate": r | "bpm": b} -> new song
-    POST /api/dance                     {"song": id, "seed": n} -> job
-    GET  /api/jobs/<id>                 {status, progress, message, files, report, error}
-    GET  /api/jobs/<id>/files/<key>     a file the job wrote (dance.bvh, report, audio, mp4)
-    POST /api/jobs/<id>/video           render the dance as MP4 -> job
+    GET    /api/config                  limits, versions, the request token, MP4 export
+    GET    /api/songs                   [{id, name, duration, sr, kind, edits, source}]
+    POST   /api/upload                  raw audio bytes as the body (X-Filename: name)
+    GET    /api/songs/<id>/audio        the song as 16-bit WAV (Range requests supported)
+    GET    /api/songs/<id>/analysis     waveform peaks, beats, downbeats, bpm
+    POST   /api/songs/<id>/tempo        {"start": s, "end": s, "rate": r | "bpm": b} -> song
+    POST   /api/dance                   {"song": id, "seed": n} -> job
+    GET    /api/jobs/<id>               {status, progress, stage, stages, files, report, error}
+    DELETE /api/jobs/<id>               cancel the job (its files are deleted)
+    GET    /api/jobs/<id>/files/<key>   a file the job wrote (dance.bvh, report, audio, mp4)
+    POST   /api/jobs/<id>/video         render the dance as MP4 -> job
 
-Safety: uploads are capped in bytes (``max_upload_mb``) and seconds
-(``max_duration``) and must decode (:func:`~dancegraph.audio.io.load_audio`);
-they are stored under generated names in per-song / per-job temporary folders
-(nothing the client sends is ever used as a path); finished jobs and old uploads
-expire; the server binds 127.0.0.1 by default and rejects requests whose ``Host``
-header is not the address it serves (DNS-rebinding guard).
+Safety: uploads are capped in bytes (``max_upload_mb``, streamed to disk) and seconds
+(``max_duration``, also for tempo edits) and must decode; files get generated names in
+per-song / per-job folders (nothing the client sends is used as a path); jobs and songs
+expire; caches are bounded by bytes; connections beyond ``max_connections`` get 503 and
+silent clients are dropped after :attr:`~dancegraph.web.handler.RequestHandler.timeout`.
 
-The parts: :mod:`~dancegraph.web.app` (settings, :class:`DanceApp`, jobs),
-:mod:`~dancegraph.web.songs` (songs, uploads, tempo edits), :mod:`~dancegraph.web.handler`
-(HTTP plumbing); this module holds the routes, the server and :func:`serve`, and
-re-exports ``ServerConfig``, ``DanceApp``, ``Song`` and ``HTTPError``.
+The parts: :mod:`~dancegraph.web.app` (settings, :class:`DanceApp`),
+:mod:`~dancegraph.web.songs` (:class:`~dancegraph.web.songs.SongStore`),
+:mod:`~dancegraph.web.jobs` (the pool and jobs), :mod:`~dancegraph.web.handler` (HTTP
+plumbing, checks, the error table); this module holds the routes, the server and
+:func:`serve`, and re-exports ``ServerConfig``, ``DanceApp``, ``Song`` and ``HTTPError``.
 """
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
+import signal
+import socket
+import sys
+import threading
 from http.server import ThreadingHTTPServer
 from pathlib import Path
+from typing import Any
 
-from ..errors import DanceGraphError
+from .. import __version__
+from ..errors import DanceGraphError, InputError
 from . import assets
-from .app import DanceApp, ServerConfig
+from .app import DANCE_FIELDS, DanceApp, ServerConfig
 from .handler import CONTENT_TYPES as CONTENT_TYPES
-from .handler import HTTPError, RequestHandler
+from .handler import TOKEN_HEADER, HTTPError, RequestHandler
 from .songs import Song as Song
 
-__all__ = ["ServerConfig", "DanceApp", "make_server", "serve", "AssetsMissingError"]
+__all__ = ["ServerConfig", "DanceApp", "DanceServer", "make_server", "serve",
+           "AssetsMissingError", "HTTPError", "Song"]
 
 STATIC = Path(__file__).resolve().parent / "static"
-STATIC_FILES = ("index.html", "app.js", "style.css")
+#: the page's files: the HTML, the style sheet and the ES modules of the page
+STATIC_FILES = ("index.html", "style.css", "app.js", "api.js", "songs.js", "waveform.js",
+                "viewer.js", "jobs.js")
 _ID = r"[A-Za-z0-9-]{1,40}"
 _KEY = r"[A-Za-z0-9_]{1,40}"
 
@@ -57,26 +69,51 @@ class AssetsMissingError(DanceGraphError):
     """The vendored three.js files are not installed."""
 
 
+def _number(body: dict[str, Any], key: str) -> float | None:
+    value = body.get(key)
+    if value is None or value == "":
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise HTTPError(400, f"field {key!r} must be a number")
+    try:
+        return float(value)
+    except ValueError:
+        raise HTTPError(400, f"field {key!r} must be a number, got {value!r}") from None
+
+
+def _seed(value: Any) -> int:
+    if isinstance(value, bool):
+        raise HTTPError(400, "field 'seed' must be an integer")
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, str) and re.fullmatch(r"\d{1,10}", value.strip()):
+        value = int(value)
+    if not isinstance(value, int):
+        raise HTTPError(400, f"field 'seed' must be an integer, got {value!r}")
+    if not 0 <= value < 2**32:
+        raise HTTPError(400, "field 'seed' must be in [0, 2**32)")
+    return value
+
+
 # -- routes -----------------------------------------------------------------------------
 class Handler(RequestHandler):
     """Routes requests to the :class:`DanceApp` held by the server."""
 
-    routes_get = (
-        (re.compile(r"/"), "page"),
-        (re.compile(r"/static/([A-Za-z0-9_.-]+)"), "static"),
-        (re.compile(r"/static/vendor/([A-Za-z0-9_.-]+)"), "vendor"),
-        (re.compile(r"/api/config"), "config"),
-        (re.compile(r"/api/songs"), "songs"),
-        (re.compile(rf"/api/songs/({_ID})/audio"), "song_audio"),
-        (re.compile(rf"/api/songs/({_ID})/analysis"), "song_analysis"),
-        (re.compile(rf"/api/jobs/({_ID})"), "job"),
-        (re.compile(rf"/api/jobs/({_ID})/files/({_KEY})"), "job_file"),
-    )
-    routes_post = (
-        (re.compile(r"/api/upload"), "upload"),
-        (re.compile(rf"/api/songs/({_ID})/tempo"), "tempo"),
-        (re.compile(r"/api/dance"), "dance"),
-        (re.compile(rf"/api/jobs/({_ID})/video"), "video"),
+    routes = (
+        ("get", re.compile(r"/"), "page"),
+        ("get", re.compile(r"/static/([A-Za-z0-9_.-]+)"), "static"),
+        ("get", re.compile(r"/static/vendor/([A-Za-z0-9_.-]+)"), "vendor"),
+        ("get", re.compile(r"/api/config"), "config"),
+        ("get", re.compile(r"/api/songs"), "songs"),
+        ("get", re.compile(rf"/api/songs/({_ID})/audio"), "song_audio"),
+        ("get", re.compile(rf"/api/songs/({_ID})/analysis"), "song_analysis"),
+        ("get", re.compile(rf"/api/jobs/({_ID})"), "job"),
+        ("get", re.compile(rf"/api/jobs/({_ID})/files/({_KEY})"), "job_file"),
+        ("post", re.compile(r"/api/upload"), "upload"),
+        ("post", re.compile(rf"/api/songs/({_ID})/tempo"), "tempo"),
+        ("post", re.compile(r"/api/dance"), "dance"),
+        ("post", re.compile(rf"/api/jobs/({_ID})/video"), "video"),
+        ("delete", re.compile(rf"/api/jobs/({_ID})"), "job"),
     )
 
     # -- GET ----------------------------------------------------------------------------
@@ -97,23 +134,23 @@ class Handler(RequestHandler):
         self._send_file(path)
 
     def get_config(self) -> None:
-        from .. import __version__
-
         cfg = self.app.config
         self._send_json({"version": __version__, "three": assets.three_version(),
                          "assets_missing": assets.missing_assets(),
                          "max_upload_mb": cfg.max_upload_mb, "max_duration": cfg.max_duration,
-                         "workers": cfg.workers, "video": self.app.video_available()})
+                         "workers": cfg.workers, "video": self.app.video_available(),
+                         "token": self.app.csrf_token, "token_header": TOKEN_HEADER,
+                         "limits": {"tempo_rate": [0.25, 4.0], "bpm": [20.0, 400.0],
+                                    "seed": [0, 2**32 - 1]}})
 
     def get_songs(self) -> None:
-        self._send_json({"songs": [s.info() for s in self.app.songs()]})
+        self._send_json({"songs": [s.info() for s in self.app.songs.list()]})
 
     def get_song_audio(self, song_id: str) -> None:
-        song = self.app.song(song_id)
-        self._send_file(song.path)
+        self._send_file(self.app.songs.get(song_id).path)
 
     def get_song_analysis(self, song_id: str) -> None:
-        self._send_json(self.app.analysis(song_id))
+        self._send_json(self.app.songs.analysis(song_id))
 
     def get_job(self, job_id: str) -> None:
         self._send_json(self.app.job_status(job_id))
@@ -127,63 +164,117 @@ class Handler(RequestHandler):
     # -- POST ---------------------------------------------------------------------------
     def post_upload(self) -> None:
         limit = int(self.app.config.max_upload_mb * 1024 * 1024)
-        data = self._read_body(limit)
-        song = self.app.add_upload(data, self.headers.get("X-Filename", ""))
+        size = self._body_size(limit)
+        sid, raw = self.app.songs.new_upload_file()
+        try:
+            self._read_body_to(raw, size)
+        except BaseException:
+            shutil.rmtree(raw.parent, ignore_errors=True)
+            raise
+        song = self.app.songs.add_upload(sid, raw, self.headers.get("X-Filename", ""))
         self._send_json({"song": song.info()}, 201)
 
     def post_tempo(self, song_id: str) -> None:
-        body = self._json_body()
-        try:
-            start, end = float(body["start"]), float(body["end"])
-            rate = None if body.get("rate") in (None, "") else float(body["rate"])
-            bpm = None if body.get("bpm") in (None, "") else float(body["bpm"])
-        except (KeyError, TypeError, ValueError):
-            raise HTTPError(400, "give numbers start, end and rate (or bpm)") from None
+        body = self._json_body(("start", "end", "rate", "bpm"), "tempo edit")
+        start, end = _number(body, "start"), _number(body, "end")
+        if start is None or end is None:
+            raise HTTPError(400, "give numbers start, end and rate (or bpm)")
+        rate, bpm = _number(body, "rate"), _number(body, "bpm")
         if (rate is None) == (bpm is None):
             raise HTTPError(400, "give exactly one of rate and bpm")
-        song = self.app.tempo(song_id, start, end, rate=rate, bpm=bpm)
+        song = self.app.songs.tempo(song_id, start, end, rate=rate, bpm=bpm)
         self._send_json({"song": song.info()}, 201)
 
     def post_dance(self) -> None:
-        body = self._json_body()
-        song_id = str(body.get("song", ""))
-        if not re.fullmatch(_ID, song_id):
-            raise HTTPError(400, "give the id of a song")
-        try:
-            seed = int(body.get("seed", 0))
-        except (TypeError, ValueError):
-            raise HTTPError(400, "seed must be an integer") from None
-        if not 0 <= seed < 2**32:
-            raise HTTPError(400, "seed must be in [0, 2**32)")
-        job = self.app.start_dance(song_id, seed=seed)
+        body = self._json_body(DANCE_FIELDS, "dance request")
+        song_id = body.get("song")
+        if not isinstance(song_id, str) or not re.fullmatch(_ID, song_id):
+            raise HTTPError(400, "field 'song' must be the id of a song")
+        job = self.app.start_dance(song_id, seed=_seed(body.get("seed", 0)))
         self._send_json({"job": job.id, "status": f"/api/jobs/{job.id}"}, 202)
 
     def post_video(self, job_id: str) -> None:
-        self._read_body(64 * 1024)
+        self._json_body((), "video request")
         job = self.app.start_video(job_id)
         self._send_json({"job": job.id, "status": f"/api/jobs/{job.id}"}, 202)
 
+    # -- DELETE -------------------------------------------------------------------------
+    def delete_job(self, job_id: str) -> None:
+        self._send_json(self.app.cancel_job(job_id))
+
+
+_BUSY = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\n"
+         b"Content-Length: 48\r\nRetry-After: 1\r\nConnection: close\r\n\r\n"
+         b'{"error": "too many connections; retry shortly"}')
+
 
 class DanceServer(ThreadingHTTPServer):
-    """ThreadingHTTPServer that owns a :class:`DanceApp` (closed with the server)."""
+    """ThreadingHTTPServer that owns a :class:`DanceApp` (closed with the server).
+
+    It keeps a listen backlog of ``request_queue_size`` and serves at most
+    ``app.config.max_connections`` connections at once; one more is answered 503 at
+    once (never reset).
+    """
 
     daemon_threads = True
     allow_reuse_address = True
-    app: DanceApp
+    request_queue_size = 256
+    app: DanceApp | None = None
+
+    def __init__(self, *args: Any, **kw: Any) -> None:
+        self._active = 0
+        self._active_lock = threading.Lock()
+        super().__init__(*args, **kw)
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        limit = self.app.config.max_connections if self.app is not None else 64
+        with self._active_lock:
+            busy = self._active >= limit
+            if not busy:
+                self._active += 1
+        if busy:
+            try:
+                request.settimeout(2.0)
+                request.sendall(_BUSY)
+            except OSError:
+                pass
+            self.shutdown_request(request)
+            return
+        super().process_request(request, client_address)
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            with self._active_lock:
+                self._active -= 1
 
     def server_close(self) -> None:
         super().server_close()
-        self.app.close()
+        if self.app is not None:
+            self.app.close()
 
     @property
     def url(self) -> str:
+        """The address to open (with the access token when one is needed)."""
         host, port = self.server_address[:2]
-        return f"http://{'localhost' if host in ('127.0.0.1', '::1') else host}:{port}"
+        if host in ("127.0.0.1", "::1"):
+            name = "localhost"
+        elif host in ("0.0.0.0", "::", ""):
+            name = socket.gethostname()
+        else:
+            name = host
+        url = f"http://{name}:{port}/"
+        token = self.app.access_token if self.app is not None else None
+        return url + (f"?token={token}" if token else "")
 
 
 def make_server(config: ServerConfig | None = None, *, app: DanceApp | None = None,
                 require_assets: bool = True) -> DanceServer:
     """Create (but do not start) the HTTP server.
+
+    The port is bound before the app (and its work folder) is made, so a port in use
+    costs nothing and leaves nothing behind.
 
     Parameters
     ----------
@@ -193,38 +284,79 @@ def make_server(config: ServerConfig | None = None, *, app: DanceApp | None = No
     require_assets : bool
         Raise :class:`AssetsMissingError` if the three.js files are missing.
 
+    Raises
+    ------
+    InputError
+        The port is not in 0-65535, or the address cannot be listened on.
+    AssetsMissingError
+
     Examples
     --------
     >>> srv = make_server(ServerConfig(port=0))       # doctest: +SKIP
     >>> threading.Thread(target=srv.serve_forever, daemon=True).start()  # doctest: +SKIP
     >>> srv.url                                       # doctest: +SKIP
-    'http://localhost:43127'
+    'http://localhost:43127/'
     """
+    config = app.config if app is not None else (config or ServerConfig())
     if require_assets:
         missing = assets.missing_assets()
         if missing:
             raise AssetsMissingError(f"three.js assets missing from {assets.vendor_dir()} "
                                      f"({', '.join(missing)}): {assets.INSTALL_HINT}")
-    app = app or DanceApp(config or ServerConfig())
-    handler = type("BoundHandler", (Handler,), {"app": app})
+    port = int(config.port)
+    if not 0 <= port <= 65535:
+        raise InputError(f"--port must be in 0-65535, got {port}")
+    handler = type("BoundHandler", (Handler,), {})
     try:
-        srv = DanceServer((app.config.host, int(app.config.port)), handler)
-    except OSError as exc:
-        app.close()
-        raise DanceGraphError(f"cannot listen on {app.config.host}:{app.config.port}: "
-                              f"{exc.strerror or exc}") from None
+        srv = DanceServer((config.host, port), handler)
+    except (OSError, OverflowError) as exc:
+        if app is not None:
+            app.close()
+        reason = getattr(exc, "strerror", None) or exc
+        raise InputError(f"cannot listen on {config.host}:{port}: {reason}") from None
+    try:
+        app = app or DanceApp(config)
+    except BaseException:
+        srv.server_close()
+        raise
+    handler.app = app
     srv.app = app
     return srv
 
 
 def serve(config: ServerConfig | None = None) -> None:
-    """Run the web app until interrupted (Ctrl-C)."""
+    """Run the web app until Ctrl-C or SIGTERM.
+
+    The first Ctrl-C stops taking requests and waits for the running jobs (it says how
+    many); a second one stops at once. Either way the work folder is removed.
+    """
     srv = make_server(config)
-    srv.app.warm_up()
+    app = srv.app
+    assert app is not None
+    app.warm_up()
+
+    def on_term(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, on_term)
     print(f"dancegraph: serving on {srv.url}  (Ctrl-C to stop)", flush=True)
     try:
         srv.serve_forever()
     except KeyboardInterrupt:
         pass
+    try:
+        running = [j for j in app.jobs.active() if j.status == "running"]
+        if running:
+            print(f"dancegraph: waiting for {len(running)} running job"
+                  f"{'s' if len(running) != 1 else ''} (Ctrl-C again to stop at once)",
+                  file=sys.stderr, flush=True)
+        srv.socket.close()
+        app.close(wait=True)
+    except KeyboardInterrupt:
+        print("dancegraph: stopping now", file=sys.stderr, flush=True)
+        app.close(wait=False)
+        srv.server_close()
+        os._exit(130)  # running jobs are told to stop; do not wait for their threads
     finally:
         srv.server_close()
+        signal.signal(signal.SIGTERM, old)

@@ -1,9 +1,15 @@
 """The songs the web app offers: sample and demo songs, uploads, tempo edits, analysis.
 
-:class:`Song` is one song the page can pick; :class:`SongsMixin` is the song half of
-:class:`~dancegraph.web.app.DanceApp` (listing, looking up, uploading with its size,
-length and decoding checks, beat analysis, tempo edits, expiry). Every file it writes has
-a name the server chose, in a per-song folder under the app's work folder.
+:class:`Song` is one song the page can pick; :class:`SongStore` holds them (the
+:class:`~dancegraph.web.app.DanceApp` owns one): listing and looking up, uploading with
+its size, length and decoding checks, beat analysis, tempo edits and expiry. Every file
+it writes has a name the server chose, in a per-song folder under its root.
+
+The heavy parts (decoding an upload, analysis, a tempo edit) run on the app's one
+:class:`~dancegraph.web.jobs.WorkPool`, identical work in flight shared. A song's
+decoded audio is held once (mono float32) in a byte-bounded LRU cache,
+:class:`BytesLRU`. An edited song keeps the song it was made from: the two expire
+together (an edit's dance re-runs the edit on its source).
 """
 
 from __future__ import annotations
@@ -15,23 +21,97 @@ import shutil
 import threading
 import time
 import urllib.parse
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import numpy as np
+import soundfile as sf
 
+from ..audio.beats import detect_beats
+from ..audio.io import AUDIO_EXTENSIONS, load_audio, save_audio
+from ..audio.tsm import TempoEdit, edit_tempo, parse_edit
 from ..errors import InputError
+from ..pipeline import demo_song
 from .handler import HTTPError
+from .jobs import WorkPool
 
 if TYPE_CHECKING:
     from .app import ServerConfig
 
-__all__ = ["Song", "SongsMixin"]
+__all__ = ["Song", "SongStore", "BytesLRU"]
+
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
 
 #: magic bytes -> extension, so a decoder sees a file name of our choosing
 _MAGIC = ((b"RIFF", ".wav"), (b"fLaC", ".flac"), (b"OggS", ".ogg"), (b"ID3", ".mp3"),
           (b"\xff\xfb", ".mp3"), (b"\xff\xf3", ".mp3"), (b"\xff\xf2", ".mp3"))
+_FORMATS = "WAV, FLAC, Ogg or MP3"
+
+
+class BytesLRU(Generic[K, V]):
+    """A least-recently-used cache bounded by the bytes of its values.
+
+    Parameters
+    ----------
+    max_bytes : int
+        The total size kept; the least recently used entries go first. A single value
+        larger than this is not kept at all.
+    size : callable
+        ``size(value) -> bytes``.
+
+    Examples
+    --------
+    >>> c = BytesLRU(10, size=len)
+    >>> c.put("a", b"12345"); c.put("b", b"123456"); c.get("a") is None
+    True
+    >>> c.nbytes
+    6
+    """
+
+    def __init__(self, max_bytes: int, size: Callable[[V], int]) -> None:
+        self.max_bytes = int(max_bytes)
+        self._size = size
+        self._data: OrderedDict[K, tuple[V, int]] = OrderedDict()
+        self._lock = threading.Lock()
+        self.nbytes = 0
+
+    def get(self, key: K) -> V | None:
+        """The value for ``key`` (now the most recent), or None."""
+        with self._lock:
+            item = self._data.get(key)
+            if item is None:
+                return None
+            self._data.move_to_end(key)
+            return item[0]
+
+    def put(self, key: K, value: V) -> None:
+        """Keep ``value`` under ``key``, dropping the least recent beyond the bound."""
+        n = int(self._size(value))
+        with self._lock:
+            self._pop(key)
+            if n > self.max_bytes:
+                return
+            self._data[key] = (value, n)
+            self.nbytes += n
+            while self.nbytes > self.max_bytes:
+                self._pop(next(iter(self._data)))
+
+    def pop(self, key: K) -> None:
+        """Forget ``key``."""
+        with self._lock:
+            self._pop(key)
+
+    def _pop(self, key: K) -> None:
+        item = self._data.pop(key, None)
+        if item is not None:
+            self.nbytes -= item[1]
+
+    def __len__(self) -> int:
+        return len(self._data)
 
 
 @dataclass
@@ -44,16 +124,23 @@ class Song:
     path: Path                     # the audio as served (16-bit WAV, or a library file)
     duration: float = 0.0
     sr: int = 0
-    source: Path | None = None     # original audio when this is a tempo edit
+    source: Song | None = None     # the song this tempo edit was made from (its root)
     edits: tuple[str, ...] = ()    # tempo edits of ``source`` (parse_edit text, its seconds)
     timemap: Any = None            # source time <-> this song's time, for an edit
     created: float = field(default_factory=time.time)
+    used: float = field(default_factory=time.time)
     analysis: dict[str, Any] | None = None
+
+    @property
+    def removable(self) -> bool:
+        """An upload or an edit (the server made its folder)."""
+        return self.kind in ("upload", "edit")
 
     def info(self) -> dict[str, Any]:
         """JSON-ready description (no server paths)."""
         return {"id": self.id, "name": self.name, "kind": self.kind,
-                "duration": round(self.duration, 3), "sr": self.sr, "edits": list(self.edits)}
+                "duration": round(self.duration, 3), "sr": self.sr, "edits": list(self.edits),
+                "source": self.source.id if self.source is not None else None}
 
 
 def _safe_name(text: str, default: str = "song") -> str:
@@ -71,27 +158,53 @@ def _peaks(samples: np.ndarray, n: int = 1200) -> list[list[float]]:
     edges = np.linspace(0, samples.size, n + 1).astype(np.int64)
     mins = np.minimum.reduceat(samples, edges[:-1])
     maxs = np.maximum.reduceat(samples, edges[:-1])
-    return np.round(np.stack([mins, maxs], axis=1), 4).tolist()
+    return np.round(np.stack([mins, maxs], axis=1).astype(np.float64), 4).tolist()
 
 
-class SongsMixin:
-    """Song management of :class:`~dancegraph.web.app.DanceApp` (which sets the attributes).
+def _edited_length(duration: float, edits: list[TempoEdit]) -> float | None:
+    """The length after rate ``edits`` (None when a bpm edit makes it unknown yet)."""
+    total = duration
+    for e in edits:
+        if e.rate is None:
+            return None
+        span = max(0.0, min(e.end, duration) - e.start)
+        total += span / e.rate - span
+    return total
 
-    Attributes
+
+class SongStore:
+    """The songs of one web app: samples, the demo song, uploads and tempo edits.
+
+    Parameters
     ----------
     config : ServerConfig
-    work : Path
-        The app's work folder (songs go to ``work/songs/<id>/``).
+        Limits (``max_upload_mb``, ``max_duration``, ``max_songs``, ``job_ttl``,
+        ``audio_cache_mb``), the songs folder, whether to offer the demo.
+    root : Path
+        Folder for song files (one sub-folder per song, created here).
+    pool : WorkPool
+        Where decoding, analysis and tempo edits run.
+
+    Examples
+    --------
+    >>> store = SongStore(ServerConfig(), Path("songs"), WorkPool())   # doctest: +SKIP
+    >>> store.list()[0].id                                              # doctest: +SKIP
+    'demo'
     """
 
-    config: ServerConfig
-    work: Path
-    _songs: dict[str, Song]
-    _lock: threading.Lock
+    def __init__(self, config: ServerConfig, root: Path, pool: WorkPool) -> None:
+        self.config = config
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        self.pool = pool
+        self._songs: dict[str, Song] = {}
+        self._lock = threading.Lock()
+        self.audio_cache: BytesLRU[str, tuple[np.ndarray, int]] = BytesLRU(
+            int(config.audio_cache_mb * 1024 * 1024), size=lambda v: v[0].nbytes)
+        self._scan_songs_dir()
 
+    # -- listing ------------------------------------------------------------------------
     def _scan_songs_dir(self) -> None:
-        from ..audio.io import AUDIO_EXTENSIONS
-
         d = self.config.songs_dir
         if d is None:
             return
@@ -108,11 +221,8 @@ class SongsMixin:
             song = self._songs.get("demo")
         if song is not None:
             return song
-        from ..audio.io import save_audio
-        from ..pipeline import demo_song
-
         y, sr = demo_song()
-        folder = self.work / "songs" / "demo"
+        folder = self.root / "demo"
         folder.mkdir(exist_ok=True)
         path = save_audio(folder / "audio.wav", y, sr, force=True)
         song = Song(id="demo", name="demo song (synthesised)", kind="demo", path=path,
@@ -120,30 +230,31 @@ class SongsMixin:
         with self._lock:
             return self._songs.setdefault("demo", song)
 
-    def songs(self) -> list[Song]:
+    def list(self) -> list[Song]:
         """Every song offered, demo first."""
-        out = []
-        if self.config.demo:
-            try:
-                out.append(self._demo())
-            except ImportError:
-                pass
+        out = [self._demo()] if self.config.demo else []
         with self._lock:
             out += sorted((s for s in self._songs.values() if s.id != "demo"),
                           key=lambda s: (s.kind != "library", s.created))
+        for s in out:
+            self._describe(s)
         return out
 
-    def song(self, song_id: str) -> Song:
-        """The song ``song_id`` (HTTP 404 if unknown or expired)."""
+    def get(self, song_id: str) -> Song:
+        """The song ``song_id`` (HTTP 404 if unknown or expired); marks it used."""
         if song_id == "demo" and self.config.demo:
             return self._demo()
         with self._lock:
             song = self._songs.get(song_id)
         if song is None:
             raise HTTPError(404, f"no such song: {song_id}")
-        if not song.sr:
-            import soundfile as sf
+        song.used = time.time()
+        if song.source is not None:
+            song.source.used = song.used
+        return self._describe(song)
 
+    def _describe(self, song: Song) -> Song:
+        if song.kind == "library" and not song.sr:
             try:
                 info = sf.info(str(song.path))
             except Exception:
@@ -151,103 +262,137 @@ class SongsMixin:
             song.duration, song.sr = float(info.duration), int(info.samplerate)
         return song
 
+    def audio(self, song: Song) -> tuple[np.ndarray, int]:
+        """The song's samples (mono float32, held once in the byte-bounded cache)."""
+        hit = self.audio_cache.get(song.id)
+        if hit is not None:
+            return hit
+        y, sr = load_audio(song.path)
+        self.audio_cache.put(song.id, (y, sr))
+        return y, sr
+
+    # -- folders and expiry -------------------------------------------------------------
     def _new_song_folder(self, prefix: str) -> tuple[str, Path]:
         sid = f"{prefix}-{secrets.token_hex(8)}"
-        folder = self.work / "songs" / sid
+        folder = self.root / sid
         folder.mkdir()
         return sid, folder
 
     def _register(self, song: Song) -> Song:
         with self._lock:
             self._songs[song.id] = song
-        self._expire_songs()
+        self.expire()
         return song
 
-    def _expire_songs(self) -> None:
-        """Delete uploaded/edited songs older than ``job_ttl`` or beyond ``max_songs``."""
-        with self._lock:
-            mine = sorted((s for s in self._songs.values() if s.kind in ("upload", "edit")),
-                          key=lambda s: s.created)
-            now = time.time()
-            drop = [s for s in mine if now - s.created > self.config.job_ttl]
-            extra = len(mine) - len(drop) - self.config.max_songs
-            if extra > 0:
-                drop += [s for s in mine if s not in drop][:extra]
-            for s in drop:
-                del self._songs[s.id]
-        for s in drop:
-            shutil.rmtree(s.path.parent, ignore_errors=True)
+    def expire(self, now: float | None = None) -> list[str]:
+        """Delete uploads and edits unused for ``job_ttl`` s or beyond ``max_songs``.
 
-    def add_upload(self, data: bytes, name: str = "") -> Song:
-        """Store an uploaded song after checking it decodes and is short enough.
+        An upload and the edits made from it go together (an edit needs its source), as
+        a group whose last use is its most recent member's. Returns the removed ids.
+        """
+        now = time.time() if now is None else now
+        with self._lock:
+            groups: dict[str, list[Song]] = {}
+            for s in self._songs.values():
+                if s.removable:
+                    root = s.source if s.source is not None else s
+                    groups.setdefault(root.id, []).append(s)
+            order = sorted(groups.values(), key=lambda g: max(s.used for s in g))
+            count = sum(len(g) for g in order)
+            drop: list[Song] = []
+            for g in order:
+                if now - max(s.used for s in g) > self.config.job_ttl or \
+                        count > self.config.max_songs:
+                    drop += g
+                    count -= len(g)
+            for s in drop:
+                self._songs.pop(s.id, None)
+        for s in drop:
+            self.audio_cache.pop(s.id)
+            if s.removable:
+                shutil.rmtree(s.path.parent, ignore_errors=True)
+        return [s.id for s in drop]
+
+    # -- uploads ------------------------------------------------------------------------
+    def new_upload_file(self) -> tuple[str, Path]:
+        """A fresh song folder and the file an upload's bytes are streamed into."""
+        sid, folder = self._new_song_folder("up")
+        return sid, folder / "upload.bin"
+
+    def add_upload(self, sid: str, raw: Path, name: str = "") -> Song:
+        """Check and store an upload already streamed to ``raw`` (see
+        :meth:`new_upload_file`); on any failure its folder is removed.
 
         Raises
         ------
         HTTPError
-            413 if too large or too long, 415 if not a known audio container,
-            422 if it does not decode.
+            413 if too long, 415 if not a known audio container (empty, or e.g. M4A),
+            422 if it does not decode or is shorter than 1 s.
         """
-        import soundfile as sf
-
-        from ..audio.io import load_audio, save_audio
-
-        limit = int(self.config.max_upload_mb * 1024 * 1024)
-        if len(data) > limit:
-            raise HTTPError(413, f"upload larger than {self.config.max_upload_mb:g} MiB")
-        ext = next((e for magic, e in _MAGIC if data.startswith(magic)), None)
-        if ext is None:
-            raise HTTPError(415, "not an audio file (expected WAV, FLAC, Ogg or MP3)")
-        sid, folder = self._new_song_folder("up")
+        folder = raw.parent
+        display = _safe_name(name, "upload")
         try:
-            raw = folder / f"upload{ext}"
-            raw.write_bytes(data)
-            try:
-                declared = float(sf.info(str(raw)).duration)
-            except Exception:
-                raise HTTPError(422, "cannot decode the uploaded audio") from None
-            if declared > self.config.max_duration:
-                raise HTTPError(413, f"song longer than {self.config.max_duration:g} s "
-                                     f"({declared:.1f} s)")
-            try:
-                y, sr = load_audio(raw)
-            except InputError as exc:
-                raise HTTPError(422, f"cannot decode the uploaded audio ({exc.reason})") from None
+            with open(raw, "rb") as f:
+                head = f.read(16)
+            if not head:
+                raise HTTPError(415, f"{display} is empty: choose an audio file "
+                                     f"({_FORMATS})")
+            ext = next((e for magic, e in _MAGIC if head.startswith(magic)), None)
+            if ext is None:
+                kind = " (an MP4/M4A/AAC file)" if head[4:8] == b"ftyp" else ""
+                raise HTTPError(415, f"{display} is not a format this server reads{kind}: "
+                                     f"convert it to {_FORMATS}")
+            typed = raw.rename(folder / f"upload{ext}")
+
+            def decode() -> tuple[np.ndarray, int]:
+                try:
+                    declared = float(sf.info(str(typed)).duration)
+                except Exception:
+                    raise HTTPError(422, f"cannot decode {display}") from None
+                if declared > self.config.max_duration:
+                    raise HTTPError(413, f"song longer than {self.config.max_duration:g} s "
+                                         f"({declared:.1f} s)")
+                try:
+                    return load_audio(typed)
+                except InputError as exc:
+                    raise HTTPError(422, f"cannot decode {display} ({exc.reason})") from None
+
+            y, sr = self.pool.run(None, decode)
             duration = len(y) / sr
             if duration > self.config.max_duration:
                 raise HTTPError(413, f"song longer than {self.config.max_duration:g} s")
             if duration < 1.0:
                 raise HTTPError(422, f"song too short ({duration:.2f} s; need at least 1 s)")
             path = save_audio(folder / "audio.wav", y, sr, force=True)
-            raw.unlink()
+            typed.unlink()
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise
-        return self._register(Song(id=sid, name=_safe_name(name, "upload"), kind="upload",
-                                   path=path, duration=duration, sr=sr))
+        self.audio_cache.put(sid, (y, sr))
+        return self._register(Song(id=sid, name=display, kind="upload", path=path,
+                                   duration=duration, sr=sr))
 
+    # -- analysis -----------------------------------------------------------------------
     def analysis(self, song_id: str) -> dict[str, Any]:
-        """Waveform peaks and the beat track of a song (computed once)."""
-        song = self.song(song_id)
+        """Waveform peaks and the beat track of a song (computed once, on the pool)."""
+        song = self.get(song_id)
         if song.analysis is not None:
             return song.analysis
-        from ..audio.io import load_audio
 
-        y, sr = load_audio(song.path)
-        result: dict[str, Any] = {"id": song.id, "duration": len(y) / sr, "sr": sr,
-                                  "peaks": _peaks(y), "beats": [], "downbeats": [],
-                                  "bpm": None, "beat_method": None}
-        try:
-            from ..audio.beats import detect_beats
-        except ImportError as exc:
-            result["beat_error"] = f"beat tracker unavailable ({exc})"
-        else:
+        def compute() -> dict[str, Any]:
+            if song.analysis is not None:
+                return song.analysis
+            y, sr = self.audio(song)
             b = detect_beats(y, sr)
-            result.update(beats=np.round(b.times, 4).tolist(),
-                          downbeats=np.round(b.downbeats, 4).tolist(),
-                          bpm=float(b.bpm), beat_method=b.method)
-        song.analysis = result
-        return result
+            song.analysis = {"id": song.id, "duration": len(y) / sr, "sr": sr,
+                             "peaks": _peaks(y), "beats": np.round(b.times, 4).tolist(),
+                             "downbeats": np.round(b.downbeats, 4).tolist(),
+                             "bpm": float(b.bpm), "beat_method": b.method}
+            return song.analysis
 
+        return self.pool.run(("analysis", song.id), compute)
+
+    # -- tempo edits --------------------------------------------------------------------
     def tempo(self, song_id: str, start: float, end: float, *, rate: float | None = None,
               bpm: float | None = None) -> Song:
         """A new song: ``song_id`` with ``[start, end)`` (seconds) played at a new tempo.
@@ -258,11 +403,9 @@ class SongsMixin:
         are kept in the original song's seconds (``START-END:RATE``), so editing an
         edited song adds an edit to the original (not overlapping the earlier ones),
         and a dance of it runs :func:`~dancegraph.pipeline.run_dance` with ``edits``.
+        The result may not be longer than ``max_duration`` (HTTP 413).
         """
-        from ..audio.io import load_audio, save_audio
-        from ..audio.tsm import edit_tempo, parse_edit
-
-        song = self.song(song_id)
+        song = self.get(song_id)
         if not (math.isfinite(start) and math.isfinite(end)) or not 0 <= start < end:
             raise HTTPError(400, "the region needs 0 <= start < end (seconds)")
         end = min(end, song.duration)
@@ -270,7 +413,7 @@ class SongsMixin:
             raise HTTPError(400, "select a region of at least 0.25 s")
         # an edit of an edited song: its region goes back to the original's seconds, and
         # the new song is the original with every edit applied (as run_dance does it)
-        source = song.source or song.path
+        source = song.source or song
         o_start, o_end = start, end
         if song.timemap is not None:
             o_start = float(song.timemap.to_original(start))
@@ -293,15 +436,29 @@ class SongsMixin:
             if e.start < o_end and o_start < e.end:
                 raise HTTPError(400, f"the region overlaps the earlier edit {e.text}; "
                                      "pick another region or start from the original song")
-        y, sr = load_audio(source)
-        try:
-            y2, timemap = edit_tempo(y, sr, parsed)
-        except InputError as exc:
-            raise HTTPError(400, str(exc)) from None
+        cap = self.config.max_duration
+        predicted = _edited_length(source.duration, parsed)
+        if predicted is not None and predicted > cap + 1e-6:
+            raise HTTPError(413, f"the edited song would last {predicted:.1f} s, longer "
+                                 f"than this server's {cap:g} s")
+
+        def stretch() -> tuple[np.ndarray, int, Any]:
+            y, sr = self.audio(source)
+            try:
+                y2, timemap = edit_tempo(y, sr, parsed)
+            except InputError as exc:
+                raise HTTPError(400, str(exc)) from None
+            return np.asarray(y2, dtype=np.float32), sr, timemap
+
+        y2, sr, timemap = self.pool.run(("tempo", source.id, edits), stretch)
+        duration = len(y2) / sr
+        if duration > cap + 1e-6:
+            raise HTTPError(413, f"the edited song would last {duration:.1f} s, longer "
+                                 f"than this server's {cap:g} s")
         sid, folder = self._new_song_folder("ed")
         path = save_audio(folder / "audio.wav", y2, sr, force=True)
         change = f"x{rate:.2f}" if bpm is None else f"{bpm:.0f} bpm"
         name = f"{song.name} [{start:.1f}-{end:.1f} s {change}]"
         return self._register(Song(id=sid, name=name[:120], kind="edit", path=path,
-                                   duration=len(y2) / sr, sr=sr, source=source, edits=edits,
+                                   duration=duration, sr=sr, source=source, edits=edits,
                                    timemap=timemap))
