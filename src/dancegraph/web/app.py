@@ -76,6 +76,9 @@ class ServerConfig:
         Decoded audio kept in memory at most, MiB (least recently used dropped first).
     max_connections : int
         Connections served at once; more are answered 503 at once.
+    client_timeout : float
+        Seconds a connection may stay silent mid-request (or idle between requests)
+        before the server drops it.
     access_token : str, optional
         Required of every request (query ``?token=`` once, then a cookie). Default:
         none on loopback, a random one when listening beyond it.
@@ -104,6 +107,7 @@ class ServerConfig:
     max_songs: int = 100
     audio_cache_mb: float = 256.0
     max_connections: int = 64
+    client_timeout: float = 20.0
     access_token: str | None = None
     work_dir: Path | None = None
     video: bool | None = None

@@ -306,7 +306,7 @@ def make_server(config: ServerConfig | None = None, *, app: DanceApp | None = No
     port = int(config.port)
     if not 0 <= port <= 65535:
         raise InputError(f"--port must be in 0-65535, got {port}")
-    handler = type("BoundHandler", (Handler,), {})
+    handler = type("BoundHandler", (Handler,), {"timeout": float(config.client_timeout)})
     try:
         srv = DanceServer((config.host, port), handler)
     except (OSError, OverflowError) as exc:
