@@ -12,8 +12,6 @@ bounded :class:`~dancegraph.web.jobs.WorkPool` every heavy task runs on, the
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import fcntl
 import json
 import os
@@ -161,14 +159,6 @@ def remove_stale_work(root: Path) -> list[Path]:
     return removed
 
 
-def _trim_memory() -> None:
-    """Hand freed heap back to the system (glibc keeps it otherwise)."""
-    with contextlib.suppress(Exception):
-        name = ctypes.util.find_library("c")
-        if name:
-            ctypes.CDLL(name).malloc_trim(0)
-
-
 class DanceApp:
     """The state behind the HTTP handler: songs, jobs, the motion graph.
 
@@ -279,8 +269,6 @@ class DanceApp:
         self._last_housekeeping = now
         self.jobs.cleanup()
         self.songs.expire()
-        if self.pool.pending == 0:
-            _trim_memory()
 
     # -- jobs ---------------------------------------------------------------------------
     def start_dance(self, song_id: str, *, seed: int = 0) -> Job:

@@ -15,6 +15,10 @@ after it finished.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
+import functools
 import secrets
 import shutil
 import threading
@@ -41,6 +45,25 @@ class QueueFullError(DanceGraphError):
 
 class JobCancelled(Exception):  # noqa: N818 - a control-flow signal, not an error
     """Raised inside a job's progress callback once the job was cancelled."""
+
+
+def trim_memory() -> None:
+    """Hand freed heap back to the system (glibc's allocator keeps it otherwise), so the
+    server's memory returns near its idle level once the heavy work is done."""
+    libc = _libc()
+    if libc is not None:
+        with contextlib.suppress(Exception):
+            libc.malloc_trim(0)
+
+
+@functools.cache
+def _libc() -> ctypes.CDLL | None:
+    try:
+        name = ctypes.util.find_library("c")
+        lib = ctypes.CDLL(name) if name else None
+        return lib if lib is not None and hasattr(lib, "malloc_trim") else None
+    except OSError:
+        return None
 
 
 class WorkPool:
@@ -119,6 +142,9 @@ class WorkPool:
             self._pending -= 1
             if key is not None and self._inflight.get(key) is fut:
                 del self._inflight[key]
+            idle = self._pending == 0
+        if idle:
+            trim_memory()
 
     def run(self, key: Hashable | None, fn: Callable[[], T]) -> T:
         """Run ``fn()`` on the pool (shared with identical work in flight); its result.

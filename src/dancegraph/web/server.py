@@ -138,7 +138,8 @@ class Handler(RequestHandler):
         self._send_json({"version": __version__, "three": assets.three_version(),
                          "assets_missing": assets.missing_assets(),
                          "max_upload_mb": cfg.max_upload_mb, "max_duration": cfg.max_duration,
-                         "workers": cfg.workers, "video": self.app.video_available(),
+                         "workers": cfg.workers, "pending": self.app.pool.pending,
+                         "video": self.app.video_available(),
                          "token": self.app.csrf_token, "token_header": TOKEN_HEADER,
                          "limits": {"tempo_rate": [0.25, 4.0], "bpm": [20.0, 400.0],
                                     "seed": [0, 2**32 - 1]}})

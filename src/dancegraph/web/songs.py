@@ -344,7 +344,9 @@ class SongStore:
                                      f"convert it to {_FORMATS}")
             typed = raw.rename(folder / f"upload{ext}")
 
-            def decode() -> tuple[np.ndarray, int]:
+            def decode() -> tuple[Path, float, int]:
+                # decoding and re-encoding run on the pool: at most ``workers`` decoded
+                # copies exist at once, however many uploads arrive together
                 try:
                     declared = float(sf.info(str(typed)).duration)
                 except Exception:
@@ -353,22 +355,25 @@ class SongStore:
                     raise HTTPError(413, f"song longer than {self.config.max_duration:g} s "
                                          f"({declared:.1f} s)")
                 try:
-                    return load_audio(typed)
+                    y, sr = load_audio(typed)
                 except InputError as exc:
                     raise HTTPError(422, f"cannot decode {display} ({exc.reason})") from None
+                duration = len(y) / sr
+                if duration > self.config.max_duration:
+                    raise HTTPError(413, f"song longer than {self.config.max_duration:g} s")
+                if duration < 1.0:
+                    raise HTTPError(422, f"song too short ({duration:.2f} s; need at least "
+                                         "1 s)")
+                path = save_audio(folder / "audio.wav", y, sr, force=True)
+                typed.unlink()
+                self.audio_cache.put(sid, (y, sr))
+                return path, duration, sr
 
-            y, sr = self.pool.run(None, decode)
-            duration = len(y) / sr
-            if duration > self.config.max_duration:
-                raise HTTPError(413, f"song longer than {self.config.max_duration:g} s")
-            if duration < 1.0:
-                raise HTTPError(422, f"song too short ({duration:.2f} s; need at least 1 s)")
-            path = save_audio(folder / "audio.wav", y, sr, force=True)
-            typed.unlink()
+            path, duration, sr = self.pool.run(None, decode)
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
+            self.audio_cache.pop(sid)
             raise
-        self.audio_cache.put(sid, (y, sr))
         return self._register(Song(id=sid, name=display, kind="upload", path=path,
                                    duration=duration, sr=sr))
 
@@ -442,23 +447,29 @@ class SongStore:
             raise HTTPError(413, f"the edited song would last {predicted:.1f} s, longer "
                                  f"than this server's {cap:g} s")
 
-        def stretch() -> tuple[np.ndarray, int, Any]:
+        def stretch() -> Song:
+            # the stretch, the length check and the WAV all happen on the pool, so at
+            # most ``workers`` stretched copies exist at once
             y, sr = self.audio(source)
             try:
                 y2, timemap = edit_tempo(y, sr, parsed)
             except InputError as exc:
                 raise HTTPError(400, str(exc)) from None
-            return np.asarray(y2, dtype=np.float32), sr, timemap
+            duration = len(y2) / sr
+            if duration > cap + 1e-6:
+                raise HTTPError(413, f"the edited song would last {duration:.1f} s, longer "
+                                     f"than this server's {cap:g} s")
+            sid, folder = self._new_song_folder("ed")
+            try:
+                path = save_audio(folder / "audio.wav", y2, sr, force=True)
+            except BaseException:
+                shutil.rmtree(folder, ignore_errors=True)
+                raise
+            change = f"x{rate:.2f}" if bpm is None else f"{bpm:.0f} bpm"
+            name = f"{song.name} [{start:.1f}-{end:.1f} s {change}]"
+            return self._register(Song(id=sid, name=name[:120], kind="edit", path=path,
+                                       duration=duration, sr=sr, source=source,
+                                       edits=edits, timemap=timemap))
 
-        y2, sr, timemap = self.pool.run(("tempo", source.id, edits), stretch)
-        duration = len(y2) / sr
-        if duration > cap + 1e-6:
-            raise HTTPError(413, f"the edited song would last {duration:.1f} s, longer "
-                                 f"than this server's {cap:g} s")
-        sid, folder = self._new_song_folder("ed")
-        path = save_audio(folder / "audio.wav", y2, sr, force=True)
-        change = f"x{rate:.2f}" if bpm is None else f"{bpm:.0f} bpm"
-        name = f"{song.name} [{start:.1f}-{end:.1f} s {change}]"
-        return self._register(Song(id=sid, name=name[:120], kind="edit", path=path,
-                                   duration=duration, sr=sr, source=source, edits=edits,
-                                   timemap=timemap))
+        # identical edits in flight are one job and one new song
+        return self.pool.run(("tempo", source.id, edits), stretch)
