@@ -3,19 +3,25 @@
 from __future__ import annotations
 
 import functools
+import gc
+import weakref
 
 import numpy as np
 import pytest
 from conftest import CMU, MUSIC, require_path
+from test_footlock import bent_pose, legs_skeleton
 
+from dancegraph.audio.beats import read_beats_file
 from dancegraph.errors import InputError, SearchError
-from dancegraph.graph.build import Edges, MotionGraph, Segment
+from dancegraph.graph.build import Edges, MotionGraph, Segment, build_graph
 from dancegraph.motion import quat
+from dancegraph.motion.library import load_library
+from dancegraph.synth import tables
+from dancegraph.synth.beam import Uniforms, rank_biased
 from dancegraph.synth.search import (
-    DEFAULTS,
     BeatSet,
-    _rank_biased,
-    _Uniforms,
+    SearchedPath,
+    SearchParams,
     choreograph,
     plan_beat_sets,
     search_path,
@@ -32,9 +38,6 @@ SCHEMA_METRICS = {"rescale", "mean_abs_sigma_minus_1", "share_sigma_within_10pct
 @functools.cache
 def shared_graph() -> MotionGraph:
     """The shared CMU library's graph at 30 fps, built once per test session."""
-    from dancegraph.graph.build import build_graph
-    from dancegraph.motion.library import load_library
-
     return build_graph(load_library(require_path(CMU)), fps=30.0, cache=False)
 
 
@@ -54,8 +57,6 @@ class FakeBeats:
 
 def handmade_graph(lengths: list[int], kinds: list[str], extra_edges=()) -> MotionGraph:
     """One clip cut into segments of ``lengths`` frames (30 fps), joined in a cycle."""
-    from test_footlock import bent_pose, legs_skeleton
-
     sk = legs_skeleton()
     f = int(sum(lengths))
     rot = bent_pose(f)
@@ -102,6 +103,8 @@ def test_sets_of_four_start_on_downbeats():
 def test_plan_needs_two_beats():
     with pytest.raises(InputError):
         plan_beat_sets(np.array([1.0]), set_seconds=1.0)
+    with pytest.raises(InputError, match=r"cannot group 7 beat interval\(s\) into sets of 4 "):
+        plan_beat_sets(np.arange(8) * 0.5, set_seconds=1.0, sizes=(4,))
 
 
 def test_set_intensity_ranks_loudness():
@@ -114,14 +117,14 @@ def test_set_intensity_ranks_loudness():
 
 
 def test_rank_biased_draws_fall_with_rank():
-    u = _Uniforms(np.random.default_rng(0))
+    u = Uniforms(np.random.default_rng(0))
     counts = np.zeros(6)
     for _ in range(4000):
-        counts[_rank_biased(list(range(6)), 1, 0.5, u)[0]] += 1
+        counts[rank_biased(list(range(6)), 1, 0.5, u)[0]] += 1
     p = counts / counts.sum()
     expected = 0.5 ** np.arange(6) / np.sum(0.5 ** np.arange(6))
     np.testing.assert_allclose(p, expected, atol=0.03)
-    picked = _rank_biased(list(range(6)), 3, 0.5, u)
+    picked = rank_biased(list(range(6)), 3, 0.5, u)
     assert len(set(picked)) == 3                        # without replacement
 
 
@@ -146,10 +149,16 @@ def test_search_on_handmade_graph_fills_every_set():
     times = np.cumsum(np.r_[0.3, np.full(24, 0.55)])
     sets = [BeatSet(a, b, times[a], times[b], 0.5) for a, b in
             plan_beat_sets(times, set_seconds=1.1)]
-    chains, lead, settle = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3)
-    _check_chains(g, sets, chains, DEFAULTS["sigma_min"], DEFAULTS["sigma_max"])
+    found = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3)
+    assert isinstance(found, list) and len(found) == 1
+    assert isinstance(found[0], SearchedPath)
+    p = SearchParams()
+    _check_chains(g, sets, found[0].chains, p.sigma_min, p.sigma_max)
     again = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3)
-    assert again == (chains, lead, settle)
+    assert again == found
+    several = search_path(g, sets, rng=np.random.default_rng(1), lead_in=0.3, n_paths=4)
+    assert 1 <= len(several) <= 4
+    assert [f.cost for f in several] == sorted(f.cost for f in several)
 
 
 def test_search_names_the_sets_it_cannot_fill():
@@ -182,8 +191,6 @@ def test_choreograph_rejects_too_few_beats(graph):
 
 
 def test_real_library_dance_matches_its_beats(graph):
-    from dancegraph.audio.beats import read_beats_file
-
     beats_file = require_path(MUSIC / "midi" / "openmsx_chemistry_lab_0s-30s.beats")
     times = read_beats_file(beats_file)
     down = read_beats_file(beats_file.with_suffix(".downbeats"))
@@ -244,3 +251,61 @@ def test_intensity_puts_big_actions_on_loud_sets(graph):
     loud = [b for is_loud, b in has_big.values() if is_loud]
     quiet = [b for is_loud, b in has_big.values() if not is_loud]
     assert np.mean(loud) > np.mean(quiet) + 0.25
+
+
+def test_rank_bias_one_is_a_uniform_draw():
+    u = Uniforms(np.random.default_rng(2))
+    counts = np.zeros(5)
+    for _ in range(5000):
+        counts[rank_biased(list(range(5)), 1, 1.0, u)[0]] += 1
+    np.testing.assert_allclose(counts / counts.sum(), 0.2, atol=0.025)
+    assert sorted(rank_biased(list(range(5)), 5, 1.0, u)) == list(range(5))
+    assert len(set(rank_biased(list(range(9)), 4, 1.0, u))) == 4
+
+
+def _small_case():
+    g = handmade_graph([12, 18, 24, 15, 21, 30, 9, 27],
+                       ["big", "tiny", "big", "tiny", "tiny", "big", "tiny", "tiny"],
+                       extra_edges=[(0, 3), (2, 6), (5, 1), (7, 4)])
+    return g, FakeBeats(0.5 + 0.6 * np.arange(15))
+
+
+def test_unknown_and_invalid_parameters_are_refused_everywhere():
+    g, beats = _small_case()
+    sets = [BeatSet(0, 2, 0.5, 1.7, 0.5)]
+    with pytest.raises(InputError, match=r"unknown search parameter 'w_beats' "
+                                         r"\(did you mean 'w_beat'\?\)"):
+        choreograph(beats, g, rng=np.random.default_rng(0), w_beats=2)
+    with pytest.raises(InputError, match="did you mean 'beam'"):
+        search_path(g, sets, rng=np.random.default_rng(0), **{"beams": 3})
+    with pytest.raises(InputError, match="beam=0: must be >= 1"):
+        search_path(g, sets, rng=np.random.default_rng(0), beam=0)
+    with pytest.raises(InputError, match=r"set_sizes=\(0, 1\)"):
+        choreograph(beats, g, rng=np.random.default_rng(0), set_sizes=(0, 1))
+
+
+def test_params_object_and_keywords_give_the_same_dance():
+    g, beats = _small_case()
+    kw = {"beam": 8, "w_beat": 0.5}
+    a = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False, **kw)
+    b = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False,
+                    params=SearchParams(**kw))
+    c = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False,
+                    params=SearchParams(beam=8), w_beat=0.5)
+    assert a.path == b.path == c.path and a.report == b.report == c.report
+    d = choreograph(beats, g, rng=np.random.default_rng(5), duration=10.0, baseline=False,
+                    rank_bias=1.0)
+    assert d.report["metrics"]["beat_sets_filled"] == 1.0
+
+
+def test_graph_tables_are_cached_per_graph_object_and_released_with_it():
+    g, _ = _small_case()
+    t = tables.graph_tables(g)
+    assert tables.graph_tables(g) is t and t.n == len(g.segments)
+    other, _ = _small_case()
+    assert tables.graph_tables(other) is not t
+    ref = weakref.ref(g)
+    del g, t
+    gc.collect()
+    assert ref() is None
+    assert other in tables._TABLES                      # the cache holds no strong key

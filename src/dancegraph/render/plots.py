@@ -7,13 +7,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # pragma: no cover
-    from ..audio.beats import Beats
-    from ..graph.build import MotionGraph
+from .._util import atomic_path, check_writable
+from ..audio.beats import Beats
+from ..audio.paper import paper_volume
+from ..graph.build import graph_windows
+from ..graph.distance import pairwise_distances
+from ..graph.model import MotionGraph
 
 __all__ = ["plot_graph", "plot_beats"]
 
@@ -71,10 +73,11 @@ def plot_beats(samples: np.ndarray, sr: int, beats: Beats, path: str | os.PathLi
 
     Examples
     --------
-    >>> plot_beats(y, sr, detect_beats(y, sr), "beats.png")   # doctest: +SKIP
+    >>> from dancegraph.examples import example_beats, example_song
+    >>> y, sr = example_song()
+    >>> plot_beats(y, sr, example_beats(), "beats.png").stat().st_size > 10_000
+    True
     """
-    from ..audio.paper import paper_volume
-
     y = np.asarray(samples, dtype=np.float32)
     if y.ndim == 2:
         y = y.mean(axis=1)
@@ -148,12 +151,13 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
 
     Examples
     --------
-    >>> plot_graph(MotionGraph.load("lib.graph"), "graph.png")   # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> plot_graph(example_graph(), "graph.png").name
+    'graph.png'
+    >>> plot_graph(example_graph(), "graph.png")
+    Traceback (most recent call last):
+    dancegraph.errors.OutputExistsError: graph.png: already exists (use --force to overwrite)
     """
-    from .._util import check_writable
-    from ..graph.build import graph_windows
-    from ..graph.distance import pairwise_distances
-
     p = check_writable(path, force)
     end_w, start_w, regular = graph_windows(graph)
     step = max(1, -(-len(regular) // max_nodes))
@@ -214,8 +218,6 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
 
 def _save(fig, path: Path, *, force: bool, dpi: int) -> None:
     """Lay out ``fig`` and write it atomically, in the format of the file's extension."""
-    from .._util import atomic_path
-
     fig.tight_layout()
     with atomic_path(path, force=force) as tmp:
         fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")
