@@ -82,8 +82,6 @@ FUNCTION_LEVEL_ALLOWED_FOR_NOW: set[str] = {
     "dancegraph/graph/model.py",     # graph (model <-> store)
     "dancegraph/motion/bvh.py",      # library
     "dancegraph/motion/library.py",  # library
-    "dancegraph/web/app.py",         # web
-    "dancegraph/web/songs.py",       # web
     # listed ahead of their merge (files of other branches, not on this one yet)
     "dancegraph/motion/units.py",    # library
     "dancegraph/conftest.py",        # examples (doctest configuration)

@@ -789,3 +789,25 @@ def test_dance_status_reports_its_stages(client):
     assert "choreographing" in names and "writing the dance" in names
     starts = [s["start"] for s in st["stages"]]
     assert starts == sorted(starts) and 0 < starts[-1] < 1
+
+
+def test_search_parameters_go_through_search_params(client, fake):
+    from dancegraph.synth.params import SearchParams
+
+    status, body = client.json("POST", "/api/dance",
+                               {"song": "demo", "params": {"w_beats": 2}})
+    assert status == 400
+    assert body["error"] == "unknown search parameter 'w_beats' (did you mean 'w_beat'?)"
+    status, body = client.json("POST", "/api/dance", {"song": "demo", "params": {"beam": 0}})
+    assert status == 400 and "beam" in body["error"]
+    try:
+        SearchParams(beam=0)
+    except Exception as exc:  # the very message of the API
+        assert body["error"] == str(exc)
+    assert client.json("POST", "/api/dance", {"song": "demo", "params": [1]})[0] == 400
+    status, body = client.json("POST", "/api/dance", {"song": "demo", "params": {"beam": 4}})
+    assert status == 202
+    client.wait(body["job"])
+    status, cfg = client.json("GET", "/api/config")
+    assert cfg["search_params"]["beam"] == SearchParams().beam
+    assert cfg["limits"]["tempo_rate"] == [0.25, 4.0]

@@ -458,6 +458,19 @@ def test_dance_of_the_demo_song(client, tmp_path):
     assert status == 200 and json.loads(report) == st["report"]
 
 
+def test_dance_with_search_parameters(client):
+    """A dance request's ``params`` reach the search (a narrower beam, another dance)."""
+    bvhs = []
+    for params in ({}, {"beam": 4, "w_beat": 0.0}):
+        status, body = client.json("POST", "/api/dance",
+                                   {"song": "demo", "seed": 4, "params": params})
+        assert status == 202, body
+        st = client.wait(body["job"])
+        assert st["status"] == "done", st
+        bvhs.append(client.request("GET", st["files"]["bvh"])[2])
+    assert bvhs[0].startswith(b"HIERARCHY") and bvhs[0] != bvhs[1]
+
+
 def test_twenty_concurrent_dances(client, excerpts, tmp_path):
     """20 dance requests at once -> 20 complete, correct, independent results."""
     from dancegraph.audio.io import load_audio

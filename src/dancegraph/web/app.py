@@ -30,6 +30,7 @@ from ..errors import DanceGraphError, ToolMissingError
 from ..motion.io import load_motion
 from ..pipeline import load_graph, run_dance
 from ..render.video import find_ffmpeg, render
+from ..synth.params import SearchParams
 from .handler import LOOPBACK_NAMES, HTTPError
 from .jobs import Job, JobManager, WorkPool
 from .songs import Song, SongStore
@@ -37,7 +38,7 @@ from .songs import Song, SongStore
 __all__ = ["ServerConfig", "DanceApp", "work_root", "remove_stale_work"]
 
 #: Keys a dance request may hold (besides these, the page sends nothing).
-DANCE_FIELDS = ("song", "seed")
+DANCE_FIELDS = ("song", "seed", "params")
 
 
 @dataclass
@@ -271,10 +272,13 @@ class DanceApp:
         self.songs.expire()
 
     # -- jobs ---------------------------------------------------------------------------
-    def start_dance(self, song_id: str, *, seed: int = 0) -> Job:
-        """Queue a dance for the song; returns the job."""
+    def start_dance(self, song_id: str, *, seed: int = 0,
+                    params: SearchParams | None = None) -> Job:
+        """Queue a dance for the song (with these search parameters); returns the job."""
         song = self.songs.get(song_id)
         extra = dict(self.config.dance_kwargs)
+        if params is not None and params != SearchParams():
+            extra["params"] = params
         dance_fn = self._dance_fn
 
         def work(folder: Path, progress: Callable[[float, str], None]) -> dict[str, Any]:

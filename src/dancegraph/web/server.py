@@ -48,6 +48,8 @@ from typing import Any
 
 from .. import __version__
 from ..errors import DanceGraphError, InputError
+from ..limits import BPM_RANGE, MIN_EDIT_SECONDS, RATE_RANGE
+from ..synth.params import SearchParams
 from . import assets
 from .app import DANCE_FIELDS, DanceApp, ServerConfig
 from .handler import CONTENT_TYPES as CONTENT_TYPES
@@ -141,8 +143,10 @@ class Handler(RequestHandler):
                          "workers": cfg.workers, "pending": self.app.pool.pending,
                          "video": self.app.video_available(),
                          "token": self.app.csrf_token, "token_header": TOKEN_HEADER,
-                         "limits": {"tempo_rate": [0.25, 4.0], "bpm": [20.0, 400.0],
-                                    "seed": [0, 2**32 - 1]}})
+                         "limits": {"tempo_rate": list(RATE_RANGE), "bpm": list(BPM_RANGE),
+                                    "min_edit_seconds": MIN_EDIT_SECONDS,
+                                    "seed": [0, 2**32 - 1]},
+                         "search_params": SearchParams().as_dict()})
 
     def get_songs(self) -> None:
         self._send_json({"songs": [s.info() for s in self.app.songs.list()]})
@@ -191,7 +195,14 @@ class Handler(RequestHandler):
         song_id = body.get("song")
         if not isinstance(song_id, str) or not re.fullmatch(_ID, song_id):
             raise HTTPError(400, "field 'song' must be the id of a song")
-        job = self.app.start_dance(song_id, seed=_seed(body.get("seed", 0)))
+        raw = body.get("params") or {}
+        if not isinstance(raw, dict):
+            raise HTTPError(400, "field 'params' must be an object of search parameters")
+        try:  # the same object and messages as the API and the CLI's --param
+            params = SearchParams.from_kwargs(raw)
+        except InputError as exc:
+            raise HTTPError(400, str(exc)) from None
+        job = self.app.start_dance(song_id, seed=_seed(body.get("seed", 0)), params=params)
         self._send_json({"job": job.id, "status": f"/api/jobs/{job.id}"}, 202)
 
     def post_video(self, job_id: str) -> None:

@@ -34,6 +34,7 @@ from ..audio.beats import detect_beats
 from ..audio.io import AUDIO_EXTENSIONS, load_audio, save_audio
 from ..audio.tsm import TempoEdit, edit_tempo, parse_edit
 from ..errors import InputError
+from ..limits import BPM_RANGE, MIN_EDIT_SECONDS, RATE_RANGE, describe, in_range
 from ..pipeline import demo_song
 from .handler import HTTPError
 from .jobs import WorkPool
@@ -414,8 +415,8 @@ class SongStore:
         if not (math.isfinite(start) and math.isfinite(end)) or not 0 <= start < end:
             raise HTTPError(400, "the region needs 0 <= start < end (seconds)")
         end = min(end, song.duration)
-        if end - start < 0.25:
-            raise HTTPError(400, "select a region of at least 0.25 s")
+        if end - start < MIN_EDIT_SECONDS:
+            raise HTTPError(400, f"select a region of at least {MIN_EDIT_SECONDS:g} s")
         # an edit of an edited song: its region goes back to the original's seconds, and
         # the new song is the original with every edit applied (as run_dance does it)
         source = song.source or song
@@ -425,12 +426,12 @@ class SongStore:
             o_end = float(song.timemap.to_original(end))
         span = f"{o_start:.3f}-{o_end:.3f}"
         if bpm is not None:
-            if not math.isfinite(bpm) or not 20 <= bpm <= 400:
-                raise HTTPError(400, "bpm must be between 20 and 400")
+            if not in_range(bpm, BPM_RANGE):
+                raise HTTPError(400, f"bpm must be in {describe(BPM_RANGE)}")
             text = f"{span}@{bpm:.2f}"  # edit_tempo tracks the region's own tempo
         else:
-            if rate is None or not math.isfinite(rate) or not 0.25 <= rate <= 4.0:
-                raise HTTPError(400, "tempo rate must be between 0.25 and 4")
+            if rate is None or not in_range(rate, RATE_RANGE):
+                raise HTTPError(400, f"tempo rate must be in {describe(RATE_RANGE)}")
             text = f"{span}:{rate:.4f}"
         edits = (*song.edits, text)
         try:
