@@ -564,7 +564,10 @@ def test_error_table_maps_domain_errors():
     assert error_response(ToolMissingError("no ffmpeg"))[0] == 501
     assert error_response(SearchError("no path"))[0] == 422
     status, body = error_response(InputError("no beats", path="x.wav"))
-    assert status == 422 and body["reason"] == "no beats"
+    assert status == 422 and body["reason"] == "no beats" and body["error"] == "x.wav: no beats"
+    status, body = error_response(SearchError("no path", path="/srv/w/songs/up-1/audio.wav"),
+                                  Path("/srv/w"))
+    assert body == {"error": "no path", "reason": "no path", "remedy": "search"}
     assert error_response(HTTPError(418, "teapot")) == (418, {"error": "teapot"})
     assert error_response(KeyError("bug"))[0] == 500
 

@@ -31,7 +31,7 @@ from ..motion.io import load_motion
 from ..pipeline import load_graph, run_dance
 from ..render.video import find_ffmpeg, render
 from ..synth.params import SearchParams
-from .handler import LOOPBACK_NAMES, HTTPError
+from .handler import LOOPBACK_NAMES, HTTPError, error_fields
 from .jobs import Job, JobManager, WorkPool
 from .songs import Song, SongStore
 
@@ -349,10 +349,7 @@ class DanceApp:
         st = job.status_dict()
         err = job.meta.get("_error")
         if err is not None:
-            for key in ("reason", "remedy"):
-                value = getattr(err, key, None)
-                if isinstance(value, str) and value:
-                    st[key] = value
+            st.update(error_fields(err, self.work))
         if job.status == "done":
             st["files"] = {k: f"/api/jobs/{job.id}/files/{k}"
                            for k in job.result.get("files", {})}

@@ -61,6 +61,7 @@ if TYPE_CHECKING:
     from .app import DanceApp
 
 __all__ = ["HTTPError", "RequestHandler", "CONTENT_TYPES", "ERROR_STATUS", "error_response",
+           "error_fields",
            "TOKEN_HEADER", "ACCESS_COOKIE", "MAX_JSON_DEPTH", "parse_json_object"]
 
 CONTENT_TYPES = {
@@ -100,22 +101,36 @@ ERROR_STATUS: tuple[tuple[type[BaseException], int], ...] = (
 )
 
 
-def error_response(exc: BaseException) -> tuple[int, dict[str, Any]]:
-    """The status and JSON body for an error raised while answering a request.
+def error_fields(exc: BaseException, work: Path | None = None) -> dict[str, Any]:
+    """``{"error": message}`` plus the error's ``reason`` and ``remedy`` key when it has
+    them (:mod:`dancegraph.errors`). A message about a file in the server's own ``work``
+    folder is given without that path (the page knows the song by its name)."""
+    message = str(exc)
+    path = getattr(exc, "path", None)
+    reason = getattr(exc, "reason", None)
+    if work is not None and isinstance(path, str) and isinstance(reason, str) and reason:
+        try:
+            inside = Path(path).resolve().is_relative_to(work.resolve())
+        except OSError:
+            inside = False
+        if inside:
+            message = reason
+    body: dict[str, Any] = {"error": message}
+    for key in ("reason", "remedy"):
+        value = getattr(exc, key, None)
+        if isinstance(value, str) and value:
+            body[key] = value
+    return body
 
-    The body is ``{"error": message}``, plus ``reason`` and ``remedy`` when the error
-    carries those structured fields (:mod:`dancegraph.errors`).
-    """
+
+def error_response(exc: BaseException, work: Path | None = None) -> tuple[int, dict[str, Any]]:
+    """The status (from :data:`ERROR_STATUS`) and JSON body (:func:`error_fields`) for an
+    error raised while answering a request."""
     if isinstance(exc, HTTPError):
         return exc.status, {"error": exc.message}
     for cls, status in ERROR_STATUS:
         if isinstance(exc, cls):
-            body: dict[str, Any] = {"error": str(exc)}
-            for key in ("reason", "remedy"):
-                value = getattr(exc, key, None)
-                if isinstance(value, str) and value:
-                    body[key] = value
-            return status, body
+            return status, error_fields(exc, work)
     return 500, {"error": f"internal error: {type(exc).__name__}"}
 
 
@@ -287,7 +302,7 @@ class RequestHandler(BaseHTTPRequestHandler):
             self.close_connection = True
             return
         except Exception as exc:
-            status, body = error_response(exc)
+            status, body = error_response(exc, self.app.work)
             if status == 500:  # a bug: keep the trace in the log
                 traceback.print_exc()
         if method != "get":
