@@ -51,12 +51,13 @@ CMU = SHARED / "data" / "mocap" / "cmu"
 HOST = "127.0.0.1"  # never any other address
 
 SERVER = textwrap.dedent("""
-    import sys
+    import dataclasses, sys
     from pathlib import Path
     from dancegraph.web.server import ServerConfig, serve
-    serve(ServerConfig(host="127.0.0.1", port=int(sys.argv[1]), graph=Path(sys.argv[2]),
-                       video=False, max_upload_mb=80, max_duration=900,
-                       client_timeout=float(sys.argv[3])))
+    kw = dict(host="127.0.0.1", port=int(sys.argv[1]), graph=Path(sys.argv[2]), video=False,
+              max_upload_mb=80, max_duration=900, client_timeout=float(sys.argv[3]))
+    known = {f.name for f in dataclasses.fields(ServerConfig)}  # (--src of older code)
+    serve(ServerConfig(**{k: v for k, v in kw.items() if k in known}))
 """)
 
 
@@ -91,14 +92,14 @@ def make_graph(path: Path) -> Path:
 class Server:
     """The server process on a free loopback port."""
 
-    def __init__(self, work: Path, graph: Path, client_timeout: float) -> None:
+    def __init__(self, work: Path, graph: Path, client_timeout: float, src: Path) -> None:
         with socket.socket() as s:
             s.bind((HOST, 0))
             self.port = s.getsockname()[1]
         script = work / "serve.py"
         script.write_text(SERVER)
         env = dict(os.environ, DANCEGRAPH_CACHE=str(work / "cache"),
-                   PYTHONPATH=str(ROOT / "src"))
+                   PYTHONPATH=str(src))
         self.proc = subprocess.Popen([sys.executable, str(script), str(self.port), str(graph),
                                       str(client_timeout)], env=env, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True)
@@ -106,7 +107,7 @@ class Server:
         if "serving on" not in line:
             raise RuntimeError(line + self.proc.stderr.read())
         self.base = f"http://{HOST}:{self.port}"
-        self.token = self.get_json("/api/config")["token"]
+        self.token = self.get_json("/api/config").get("token", "")
 
     def status(self, key: str) -> float:
         """A /proc status field of the server process, MiB."""
@@ -219,7 +220,7 @@ def phase_load(srv: Server, rounds: int) -> None:
               flush=True)
     # let the queued dances finish (bounded)
     for _ in range(600):
-        if srv.get_json("/api/config")["pending"] == 0:
+        if srv.get_json("/api/config").get("pending", 0) == 0:
             break
         time.sleep(1)
 
@@ -296,13 +297,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--songs", type=int, default=30)
     ap.add_argument("--seconds", type=float, default=300.0)
     ap.add_argument("--client-timeout", type=float, default=5.0)
+    ap.add_argument("--src", type=Path, default=ROOT / "src",
+                    help="the dancegraph source tree the server runs (default: this one; "
+                         "e.g. an export of an older commit, for before/after figures)")
     args = ap.parse_args(argv)
     phases = set(args.phases.split(","))
     print(f"load average {os.getloadavg()[0]:.1f}; cores {os.cpu_count()}", flush=True)
     with tempfile.TemporaryDirectory(prefix="dancegraph-webbench-") as tmp:
         work = Path(tmp)
         graph = make_graph(work / "g.graph")
-        srv = Server(work, graph, args.client_timeout)
+        srv = Server(work, graph, args.client_timeout, args.src)
         try:
             if "load" in phases:
                 phase_load(srv, args.rounds)
