@@ -306,3 +306,43 @@ def test_a_page_on_another_origin_cannot_start_work(browser, web):
         p.close()
         srv.shutdown()
         srv.server_close()
+
+
+def test_mp4_export_has_its_own_progress_bar(browser, web, tmp_path):
+    """Make MP4: a second bar fills while the dance's own bar stays where it was."""
+    require_tool("ffmpeg")
+    from dancegraph.audio.io import load_audio, save_audio
+    from dancegraph.web.server import ServerConfig, make_server
+
+    y, sr = load_audio(require_path(MUSIC / SONG))
+    short = save_audio(tmp_path / "short.wav", y[sr:5 * sr], sr)
+    cfg = ServerConfig(port=0, graph=web.app.graph(), workers=2, video=True,
+                       work_dir=tmp_path / "work")
+    srv = make_server(cfg)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    p = browser.new_page()
+    try:
+        p.goto(f"http://127.0.0.1:{srv.server_address[1]}/")
+        p.wait_for_function("window.dancegraph && window.dancegraph.loaded()", timeout=60_000)
+        _upload(p, short)
+        p.click("#dance-btn")
+        p.wait_for_function("window.dancegraph.ready() || window.dancegraph.error()",
+                            timeout=180_000)
+        assert p.evaluate("window.dancegraph.error()") is None
+        dance_bar = p.evaluate("document.getElementById('progress').value")
+        p.evaluate("""() => { window.__video = [];
+            new MutationObserver(() => window.__video.push(
+                document.getElementById('video-msg').textContent))
+              .observe(document.getElementById('video-msg'),
+                       {childList: true, characterData: true, subtree: true}); }""")
+        p.click("#downloads button")
+        p.wait_for_selector("#video-progress", state="visible", timeout=30_000)
+        p.wait_for_selector("#downloads a[download='dance.mp4']", timeout=300_000)
+        assert p.evaluate("document.getElementById('video-progress').value") > 0
+        assert p.evaluate("document.getElementById('progress').value") == dance_bar
+        assert any("%" in m for m in p.evaluate("window.__video"))
+        assert p.is_hidden("#video-progress")
+    finally:
+        p.close()
+        srv.shutdown()
+        srv.server_close()

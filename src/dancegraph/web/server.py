@@ -39,7 +39,6 @@ import os
 import re
 import shutil
 import signal
-import socket
 import sys
 import threading
 from http.server import ThreadingHTTPServer
@@ -270,12 +269,14 @@ class DanceServer(ThreadingHTTPServer):
     def url(self) -> str:
         """The address to open (with the access token when one is needed)."""
         host, port = self.server_address[:2]
+        allow = self.app.config.allow_hosts if self.app is not None else ()
         if host in ("127.0.0.1", "::1"):
             name = "localhost"
         elif host in ("0.0.0.0", "::", ""):
-            name = socket.gethostname()
+            # a name the Host check accepts: the first --allow-host, else this machine
+            name = allow[0] if allow else "127.0.0.1"
         else:
-            name = host
+            name = f"[{host}]" if ":" in host else host
         url = f"http://{name}:{port}/"
         token = self.app.access_token if self.app is not None else None
         return url + (f"?token={token}" if token else "")
