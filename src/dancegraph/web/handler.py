@@ -41,6 +41,7 @@ import re
 import traceback
 import urllib.parse
 from collections.abc import Iterable
+from concurrent.futures import CancelledError
 from http.server import BaseHTTPRequestHandler
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -92,6 +93,7 @@ class HTTPError(Exception):
 #: bug (500, traceback in the log).
 ERROR_STATUS: tuple[tuple[type[BaseException], int], ...] = (
     (QueueFullError, 503),      # the pool is full: try again later
+    (CancelledError, 503),      # queued work dropped because the server is stopping
     (LibraryError, 503),        # the server has no usable motion library
     (ToolMissingError, 501),    # e.g. no ffmpeg for MP4 export
     (OutputExistsError, 409),
