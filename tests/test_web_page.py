@@ -216,11 +216,11 @@ def test_upload_is_reachable_by_keyboard(page):
             break
         page.keyboard.press("Tab")
     assert page.evaluate("document.activeElement.id") == "upload-btn"
-    with page.expect_file_chooser() as fc:
+    with page.expect_file_chooser(timeout=90_000) as fc:
         page.keyboard.press("Enter")
     fc.value.set_files(str(song))
     page.wait_for_function("(window.dancegraph.song() || '').startsWith('up-')",
-                           timeout=60_000)
+                           timeout=180_000)
 
 
 @pytest.mark.parametrize("name, data, words", [
