@@ -66,7 +66,7 @@ def main() -> int:
         for fix in ("after", "before"):
             paper._correct = _FIXED if fix == "after" else _before_fix
             for zp in (False, True):
-                est = paper.paper_beats(y, sr, zero_phase=zp).times
+                est = paper.paper_beats(y, sr, zero_phase=zp)[0]
                 r = paper_rates(ref, est)
                 f = beat_scores(ref, est)["f_measure"]
                 rows.setdefault((fix, zp), []).append(

@@ -4,6 +4,12 @@ A path is a list of segment indices, each consecutive pair joined by an edge. Ea
 segment's frames are in its own coordinates (a clip's, or for a transition its source
 clip's); :func:`place` composes the edges' floor transforms ``T(θ, x0, z0)`` along the
 path so that every segment continues where the previous one ended.
+
+References
+----------
+.. [1] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
+   (SIGGRAPH) 21(3), 2002
+   (graph walks, the placement of each piece).
 """
 
 from __future__ import annotations
@@ -69,7 +75,11 @@ def random_walk(graph: MotionGraph, n_frames: int, rng: np.random.Generator, *,
 
     Examples
     --------
-    >>> path = random_walk(graph, 30 * 30, np.random.default_rng(0))   # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> path = random_walk(graph, 30 * 30, np.random.default_rng(0))
+    >>> sum(graph.segments[s].n_frames for s in path) >= 900
+    True
     """
     if not graph.segments:
         raise InputError("the motion graph has no segments")
@@ -114,7 +124,11 @@ def place(graph: MotionGraph, path: Sequence[int]) -> list[tuple[float, float, f
 
     Examples
     --------
-    >>> place(graph, random_walk(graph, 300, np.random.default_rng(0)))  # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> path = random_walk(graph, 300, np.random.default_rng(0))
+    >>> len(place(graph, path)) == len(path) and place(graph, path)[0] == (0.0, 0.0, 0.0)
+    True
     """
     out: list[tuple[float, float, float]] = []
     world = (0.0, 0.0, 0.0)
@@ -153,7 +167,11 @@ def assemble(graph: MotionGraph, path: Sequence[int], *, name: str = "walk") -> 
 
     Examples
     --------
-    >>> walk = assemble(graph, random_walk(graph, 900, np.random.default_rng(0)))  # doctest: +SKIP
+    >>> from dancegraph.examples import example_graph
+    >>> graph = example_graph()
+    >>> walk = assemble(graph, random_walk(graph, 900, np.random.default_rng(0)))
+    >>> walk.n_frames >= 900, walk.fps
+    (True, 30.0)
     """
     if not path:
         raise InputError("empty path")
