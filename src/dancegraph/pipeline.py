@@ -60,7 +60,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
               library: str | os.PathLike | None = None, graph: Any = None, seed: int = 0,
               beats_file: str | os.PathLike | None = None, bpm: float | None = None,
               edits: Sequence[str] = (), video: bool = False, force: bool = False,
-              on_progress: Progress = None, fps: float = 30.0, **params: Any) -> dict[str, Any]:
+              on_progress: Progress = None, fps: float = 30.0,
+              tempo_octave: str | int | None = "auto", **params: Any) -> dict[str, Any]:
     """Choreograph a dance to a song and write it.
 
     Parameters
@@ -94,6 +95,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         Called as stages complete.
     fps : float
         Output frame rate (and the graph's, when building one).
+    tempo_octave : {"auto", "tracked", "half", "double"} or int
+        The dancing tempo octave (:func:`~dancegraph.audio.sources.song_beats`):
+        ``"auto"`` chooses it for detected beats, the others override.
     **params
         Search parameters for :func:`dancegraph.synth.search.choreograph`.
 
@@ -144,7 +148,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     envelope = features.onset
     step(0.1, "finding the beats")
     beats = song_beats(samples, sr, beats_file=beats_file, bpm=bpm, audio_name=str(audio_path),
-                       features=features)
+                       features=features, tempo_octave=tempo_octave)
     music_path = audio_path
     if edits:
         step(0.2, "stretching the song")

@@ -27,7 +27,8 @@ from .._params import Params
 from .._util import atomic_write_text
 from ..errors import InputError
 from .downbeats import estimate_downbeats
-from .onset import OnsetFeatures, chromagram, onset_envelope, onset_features
+from .octave import choose_octave, parse_octave, shift_arrays, shift_octave
+from .onset import LOW_SPLIT_HZ, OnsetFeatures, chromagram, onset_envelope, onset_features
 from .paper import paper_beats
 from .tracker import SILENCE_RMS, TrackerParams, track_beats
 
@@ -61,6 +62,10 @@ class Beats:
         :mod:`dancegraph.audio.sources`).
     meter : int
         Beats per bar used for the downbeats (0 when unknown).
+    octave : int
+        Octaves the beats were moved from the tracker's own level by the tempo octave
+        choice (:mod:`dancegraph.audio.octave`) and the user's override: -1 halved,
+        +1 doubled, 0 as tracked (or not from a tracker).
 
     Instances compare by identity (the fields are arrays).
     """
@@ -72,13 +77,15 @@ class Beats:
     strength: np.ndarray
     method: str
     meter: int = 0
+    octave: int = 0
 
     def __len__(self) -> int:
         return len(self.times)
 
 
 def make_beats(times: np.ndarray, tempo_curve: np.ndarray, strength: np.ndarray, *,
-               method: str, downbeats: np.ndarray | None = None, meter: int = 0) -> Beats:
+               method: str, downbeats: np.ndarray | None = None, meter: int = 0,
+               octave: int = 0) -> Beats:
     """A :class:`Beats` from arrays; ``bpm`` is 60 over the median inter-beat interval.
 
     With one beat ``bpm`` is its ``tempo_curve`` value, with none 0.
@@ -98,7 +105,7 @@ def make_beats(times: np.ndarray, tempo_curve: np.ndarray, strength: np.ndarray,
     down = np.zeros(0) if downbeats is None else np.asarray(downbeats, dtype=np.float64)
     return Beats(times=t, bpm=bpm, tempo_curve=curve, downbeats=down,
                  strength=np.asarray(strength, dtype=np.float64), method=method,
-                 meter=int(meter))
+                 meter=int(meter), octave=int(octave))
 
 
 @dataclass(frozen=True)
@@ -178,7 +185,7 @@ def _check_features(features: OnsetFeatures, y: np.ndarray, sr: int,
 def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
                  features: OnsetFeatures | None = None,
                  params: TrackerParams | PaperParams | None = None,
-                 **kwargs: object) -> Beats:
+                 tempo_octave: str | int | None = "auto", **kwargs: object) -> Beats:
     """Find the beats of a piece of music.
 
     Parameters
@@ -197,6 +204,13 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
         only.
     params : TrackerParams or PaperParams, optional
         The tracker's parameters as an object (default: its defaults).
+    tempo_octave : {"auto", "tracked", "half", "double"} or int
+        The dancing tempo octave (:mod:`dancegraph.audio.octave`): ``"auto"`` chooses
+        among the tracked beats, their half and their double
+        (:func:`~dancegraph.audio.octave.choose_octave`; default tracker only, the paper
+        tracker keeps its beats); ``"tracked"`` keeps the tracker's level; ``"half"``,
+        ``"double"`` or an integer shift (octaves, -1 half) move the automatic choice,
+        the user's override. The downbeats are estimated on the final beats.
     **kwargs
         Parameters of the chosen method, overriding ``params``: the fields of
         :class:`~dancegraph.audio.tracker.TrackerParams` (``"default"``) or
@@ -240,6 +254,7 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     dancegraph.errors.InputError: unknown beat tracker parameter 'min_bmp' (did you mean 'min_bpm'?)
     """
     y = _check_samples(samples, sr)
+    octave = parse_octave(tempo_octave)
     if method not in METHODS:
         raise InputError(f"unknown beat tracking method {method!r} (use 'default' or 'paper')")
     p = _tracker_params(method, params, kwargs)
@@ -256,15 +271,25 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
         return make_beats([], [], [], method=method)
     if isinstance(p, PaperParams):
         times, curve, strength = paper_beats(y, int(sr), **p.as_dict())
-        return make_beats(times, curve, strength, method="paper")
+        beats = make_beats(times, curve, strength, method="paper")
+        user = {"half": -1, "double": 1}.get(octave, octave) if octave not in (
+            "auto", "tracked") else 0
+        return shift_octave(beats, int(user), onset_envelope(y, int(sr))) if user else beats
     if features is None:
         features = onset_features(y, int(sr), fps=p.fps, low_weight=p.low_weight)
     times, curve, strength = track_beats(y, int(sr), features, p)
+    shift = 0 if octave == "tracked" else choose_octave(times, features).shift
+    shift += {"half": -1, "double": 1}.get(octave, 0) if isinstance(octave, str) else octave
+    if shift:
+        low = features.flux[:, features.centres < LOW_SPLIT_HZ].sum(axis=1)
+        times, curve, strength = shift_arrays(times, curve, strength, shift,
+                                              features.onset, low=low)
     meter, down = 0, np.zeros(0)
     if p.downbeats and len(times) >= 4:
         meter, down = estimate_downbeats(features.spec, features.flux, features.centres,
                                          features.fps, times, chroma=chromagram(y, int(sr)))
-    return make_beats(times, curve, strength, method="default", downbeats=down, meter=meter)
+    return make_beats(times, curve, strength, method="default", downbeats=down, meter=meter,
+                      octave=shift)
 
 
 def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:

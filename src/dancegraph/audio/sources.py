@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ import numpy as np
 from ..errors import InputError
 from ..limits import BPM_RANGE, in_range
 from .beats import Beats, detect_beats, make_beats, read_beats_file
+from .octave import parse_octave, shift_octave
 from .onset import OnsetFeatures, onset_features
 from .timemap import TimeMap
 
@@ -66,7 +68,8 @@ def map_beats(beats: Beats, timemap: TimeMap) -> Beats:
     times = np.atleast_1d(np.asarray(timemap.to_edited(beats.times), dtype=np.float64))
     down = np.atleast_1d(np.asarray(timemap.to_edited(beats.downbeats), dtype=np.float64)) \
         if len(beats.downbeats) else np.zeros(0)
-    return beats_from_times(times, down, np.asarray(beats.strength), beats.method)
+    out = beats_from_times(times, down, np.asarray(beats.strength), beats.method)
+    return replace(out, meter=beats.meter, octave=beats.octave)
 
 
 def strength_at(times: np.ndarray, envelope: Envelope) -> np.ndarray:
@@ -142,7 +145,8 @@ def grid_beats(bpm: float, duration: float, envelope: Envelope, *,
 def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | None = None,
                bpm: float | None = None, audio_name: str = "the song",
                envelope: Envelope | None = None,
-               features: OnsetFeatures | None = None) -> Beats:
+               features: OnsetFeatures | None = None,
+               tempo_octave: str | int | None = "auto", require: bool = True) -> Beats:
     """The beats of a song: from ``beats_file``, a steady ``bpm`` grid, or detection.
 
     Parameters
@@ -163,6 +167,15 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     features : OnsetFeatures, optional
         The song's onset analysis (:func:`~dancegraph.audio.onset.onset_features`),
         shared with the tracker; computed when not given.
+    tempo_octave : {"auto", "tracked", "half", "double"} or int
+        The dancing tempo octave (:mod:`dancegraph.audio.octave`). Detected beats: as
+        :func:`~dancegraph.audio.beats.detect_beats` (``"auto"`` chooses, the others
+        override). Beats from a file or a grid are the user's and are not re-chosen:
+        ``"half"``, ``"double"`` or a shift moves them
+        (:func:`~dancegraph.audio.octave.shift_octave`), ``"auto"`` and ``"tracked"``
+        keep them.
+    require : bool
+        Raise when detection finds fewer than two beats (else return them).
 
     Returns
     -------
@@ -182,18 +195,21 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     >>> song_beats(y, sr, bpm=100).method, round(song_beats(y, sr).bpm)
     ('grid', 125)
     """
+    octave = parse_octave(tempo_octave)
     if features is None and (envelope is None or (beats_file is None and bpm is None)):
         features = onset_features(samples, sr)
     if envelope is None:
         envelope = features.onset  # type: ignore[union-attr]
-    if beats_file is not None:
-        return beats_from_file(beats_file, envelope)
-    if bpm is not None:
-        return grid_beats(bpm, len(samples) / float(sr), envelope, audio_name=audio_name)
+    if beats_file is not None or bpm is not None:
+        given = beats_from_file(beats_file, envelope) if beats_file is not None else \
+            grid_beats(bpm, len(samples) / float(sr), envelope, audio_name=audio_name)
+        shift = {"half": -1, "double": 1}.get(octave, 0) if isinstance(octave, str) \
+            else octave
+        return shift_octave(given, shift, envelope)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        beats = detect_beats(samples, sr, features=features)
-    if len(beats.times) < 2:
+        beats = detect_beats(samples, sr, features=features, tempo_octave=octave)
+    if require and len(beats.times) < 2:
         raise InputError(
             f"{audio_name}: no beats detected (silent, too short, or no steady pulse); "
             "give the tempo with --bpm B (or beat times with --beats FILE)")

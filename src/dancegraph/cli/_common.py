@@ -14,6 +14,15 @@ def add_force(parser: argparse.ArgumentParser) -> None:
                         help="overwrite existing output files")
 
 
+def add_tempo_octave(parser: argparse.ArgumentParser) -> None:
+    """Add ``--tempo-octave half|double|tracked`` (the user's override of the automatic
+    dancing tempo octave, :mod:`dancegraph.audio.octave`)."""
+    parser.add_argument("--tempo-octave", choices=("half", "double", "tracked"), default=None,
+                        help="halve the beats (keeping the phase with the stronger onsets) "
+                        "or double them (midpoints) after the automatic tempo octave "
+                        "choice; 'tracked' keeps the tracker's own level")
+
+
 def print_json(obj: Any) -> None:
     """Print ``obj`` as indented JSON on stdout."""
     json.dump(obj, sys.stdout, indent=2, sort_keys=False, default=_default)

@@ -6,7 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
-from ._common import add_force, print_json, warn
+from ._common import add_force, add_tempo_octave, print_json, warn
 
 _METHODS = ("default", "paper")
 
@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="reference beats file: plot it and print scores")
     p.add_argument("--click", metavar="WAV",
                    help="write the music with a click on every beat (higher on downbeats)")
+    add_tempo_octave(p)
     add_force(p)
     p.set_defaults(func=cmd_beats)
 
@@ -44,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=cmd_eval_beats)
 
 
-def _track(path: Path, method: str):
+def _track(path: Path, method: str, tempo_octave: str | None = None):
     """Load and track one file, relaying warnings; returns (samples, sr, beats, seconds)."""
     import time
     import warnings
@@ -56,7 +57,7 @@ def _track(path: Path, method: str):
     y, sr = load_audio(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        beats = detect_beats(y, sr, method=method)
+        beats = detect_beats(y, sr, method=method, tempo_octave=tempo_octave)
     seconds = time.perf_counter() - t0
     for w in caught:
         warn(f"{path}: {w.message}")
@@ -98,7 +99,7 @@ def cmd_beats(args: argparse.Namespace) -> int:
         if out:
             check_writable(out, force=args.force)
     ref = read_beats_file(args.ref) if args.ref else None
-    y, sr, beats, seconds = _track(path, args.method)
+    y, sr, beats, seconds = _track(path, args.method, args.tempo_octave)
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:
         write_beats_file(args.output, beats.times, force=args.force)
@@ -114,7 +115,8 @@ def cmd_beats(args: argparse.Namespace) -> int:
         save_audio(args.click, click_track(y, sr, beats), sr, force=args.force)
     if args.json:
         obj = {"file": str(path), "method": beats.method, "bpm": round(beats.bpm, 3),
-               "meter": beats.meter, "n_beats": len(beats.times),
+               "meter": beats.meter, "tempo_octave": beats.octave,
+               "n_beats": len(beats.times),
                "beats": [round(float(t), 4) for t in beats.times],
                "downbeats": [round(float(t), 4) for t in beats.downbeats],
                "tempo_curve": [round(float(t), 2) for t in beats.tempo_curve],

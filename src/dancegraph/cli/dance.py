@@ -8,7 +8,7 @@ from typing import Any
 
 from ..limits import BPM_RANGE, describe
 from ..synth.params import SearchParams
-from ._common import add_force
+from ._common import add_force, add_tempo_octave
 
 
 def _param_help() -> str:
@@ -56,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stretch a part of the song first (repeatable); the dance follows "
                    "the edited song, written beside the dance")
     p.add_argument("--video", action="store_true", help="also render OUTDIR/dance.mp4")
+    add_tempo_octave(p)
     add_param(p)
     add_force(p)
     p.set_defaults(func=cmd_dance)
@@ -70,6 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", default="dancegraph-demo", metavar="DIR",
                    help="output folder (default ./dancegraph-demo)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_tempo_octave(p)
     add_param(p)
     add_force(p)
     p.set_defaults(func=cmd_demo)
@@ -128,7 +130,7 @@ def cmd_dance(args: argparse.Namespace) -> int:
     result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
                        beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
                        video=args.video, force=args.force, on_progress=_progress(args),
-                       params=params)
+                       tempo_octave=args.tempo_octave, params=params)
     print(summary(result))
     return 0
 
@@ -139,7 +141,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from ..pipeline import run_demo
 
     result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
-                      seed=args.seed, on_progress=_progress(args), notify=_say, params=params)
+                      seed=args.seed, on_progress=_progress(args), notify=_say,
+                      tempo_octave=args.tempo_octave, params=params)
     print(summary(result))
     print(f"music: {result['music']}")
     if "video_skipped" in result:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._common import add_force, print_json, warn
+from ._common import add_force, add_tempo_octave, print_json, warn
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,6 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the structure as JSON (seconds)")
     p.add_argument("--plot", metavar="PNG",
                    help="save waveform, beats, downbeats, self-similarity and sections")
+    add_tempo_octave(p)
     add_force(p)
     p.set_defaults(func=cmd_structure)
 
@@ -28,7 +29,6 @@ def cmd_structure(args: argparse.Namespace) -> int:
     import warnings
 
     from .._util import check_writable
-    from ..audio.beats import detect_beats
     from ..audio.io import load_audio
     from ..audio.structure import analyze_structure
     from ..errors import InputError
@@ -39,10 +39,8 @@ def cmd_structure(args: argparse.Namespace) -> int:
     y, sr = load_audio(args.audio)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        if args.beats:
-            beats = song_beats(y, sr, beats_file=args.beats, audio_name=str(args.audio))
-        else:
-            beats = detect_beats(y, sr)
+        beats = song_beats(y, sr, beats_file=args.beats, audio_name=str(args.audio),
+                           tempo_octave=args.tempo_octave, require=False)
     for w in caught:
         warn(f"{args.audio}: {w.message}")
     if len(beats.times) < 2:
