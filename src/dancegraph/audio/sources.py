@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -145,7 +147,8 @@ def grid_beats(bpm: float, duration: float, envelope: Envelope, *,
 def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | None = None,
                bpm: float | None = None, audio_name: str = "the song",
                envelope: Envelope | None = None,
-               features: OnsetFeatures | None = None,
+               features: OnsetFeatures | None = None, tracker: str = "default",
+               tracker_params: Mapping[str, Any] | None = None,
                tempo_octave: str | int | None = "auto", require: bool = True) -> Beats:
     """The beats of a song: from ``beats_file``, a steady ``bpm`` grid, or detection.
 
@@ -167,13 +170,17 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     features : OnsetFeatures, optional
         The song's onset analysis (:func:`~dancegraph.audio.onset.onset_features`),
         shared with the tracker; computed when not given.
+    tracker : {"default", "paper"}
+        The beat tracker (:func:`~dancegraph.audio.beats.detect_beats` ``method``).
+    tracker_params : mapping, optional
+        Its parameters (e.g. the paper tracker's ``order``, ``cutoff_hz``, ``zero_phase``).
     tempo_octave : {"auto", "tracked", "half", "double"} or int
         The dancing tempo octave (:mod:`dancegraph.audio.octave`). Detected beats: as
         :func:`~dancegraph.audio.beats.detect_beats` (``"auto"`` chooses, the others
-        override). Beats from a file or a grid are the user's and are not re-chosen:
-        ``"half"``, ``"double"`` or a shift moves them
-        (:func:`~dancegraph.audio.octave.shift_octave`), ``"auto"`` and ``"tracked"``
-        keep them.
+        override; the paper tracker's beats are not re-chosen). Beats from a file or a
+        grid are the user's and are not re-chosen either: ``"half"``, ``"double"`` or a
+        shift moves them (:func:`~dancegraph.audio.octave.shift_octave`), ``"auto"`` and
+        ``"tracked"`` keep them.
     require : bool
         Raise when detection finds fewer than two beats (else return them).
 
@@ -208,7 +215,8 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
         return shift_octave(given, shift, envelope)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        beats = detect_beats(samples, sr, features=features, tempo_octave=octave)
+        beats = detect_beats(samples, sr, method=tracker, features=features,
+                             tempo_octave=octave, **dict(tracker_params or {}))
     if require and len(beats.times) < 2:
         raise InputError(
             f"{audio_name}: no beats detected (silent, too short, or no steady pulse); "
