@@ -27,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="reference beats file: plot it and print scores")
     p.add_argument("--click", metavar="WAV",
                    help="write the music with a click on every beat (higher on downbeats)")
+    add_tempo_octave(p)
     add_force(p)
     p.set_defaults(func=cmd_beats)
 
