@@ -71,7 +71,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
               edits: Sequence[str] = (), video: bool = False, force: bool = False,
               on_progress: Progress = None, fps: float = 30.0, preset: str = "default",
               tracker: str | None = None, tracker_params: Mapping[str, Any] | None = None,
-              foot_lock: bool | None = None, **params: Any) -> dict[str, Any]:
+              foot_lock: bool | None = None, tempo_octave: str | int | None = "auto",
+              **params: Any) -> dict[str, Any]:
     """Choreograph a dance to a song and write it.
 
     Parameters
@@ -115,6 +116,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         the preset's when it uses that tracker); an InputError with the default tracker.
     foot_lock : bool, optional
         Lock the feet (default: the preset's: on, off in the paper preset).
+    tempo_octave : {"auto", "tracked", "half", "double"} or int
+        The dancing tempo octave (:func:`~dancegraph.audio.sources.song_beats`):
+        ``"auto"`` chooses it for detected beats, the others override.
     **params
         Search parameters for :func:`dancegraph.synth.search.choreograph`: ``params`` (a
         SearchParams, or a mapping applied over the preset's) and single overrides.
@@ -180,7 +184,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     envelope = features.onset
     step(0.1, "finding the beats")
     beats = song_beats(samples, sr, beats_file=beats_file, bpm=bpm, audio_name=str(audio_path),
-                       features=features, tracker=tracker, tracker_params=tracker_params)
+                       features=features, tracker=tracker, tracker_params=tracker_params,
+                       tempo_octave=tempo_octave)
     music_path = audio_path
     if edits:
         step(0.2, "stretching the song")

@@ -9,7 +9,7 @@ from typing import Any
 from ..errors import InputError
 from ..limits import BPM_RANGE, describe
 from ..synth.params import PRESETS, SearchParams, preset
-from ._common import add_force, add_tracker, tracker_choice
+from ._common import add_force, add_tempo_octave, add_tracker, tracker_choice
 
 
 def _param_help() -> str:
@@ -43,7 +43,7 @@ def dance_options(args: argparse.Namespace) -> dict:
     if kw is not None and (tracker or conf.tracker) == conf.tracker:
         kw = {**conf.tracker_params, **kw}
     return {"preset": args.preset, "tracker": tracker, "tracker_params": kw,
-            "foot_lock": args.foot_lock}
+            "foot_lock": args.foot_lock, "tempo_octave": args.tempo_octave}
 
 
 def add_preset(parser: argparse.ArgumentParser) -> None:
@@ -56,6 +56,7 @@ def add_preset(parser: argparse.ArgumentParser) -> None:
                         help="lock the feet in place during contacts (default: on; off in "
                         "the paper preset)")
     add_tracker(parser)
+    add_tempo_octave(parser)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
