@@ -188,14 +188,18 @@ def test_root_without_position_channels_and_partial_rotations(tmp_path):
     np.testing.assert_allclose(forward_kinematics(b), forward_kinematics(m), atol=1e-8)
 
 
-def test_varying_joint_translation_warns_and_uses_the_mean(tmp_path):
+def test_varying_joint_translation_is_kept_as_a_track(tmp_path):
     data = sample_data(10)
     data[:, 10] = np.linspace(50, 70, 10)  # Head Yposition moves
     path = tmp_path / "moving.bvh"
     path.write_text(bvh_text(data))
-    with pytest.warns(UserWarning, match="Head"):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
         m = read_bvh(path)
-    assert m.skeleton.offsets[2, 1] == pytest.approx(0.60)
+    assert m.translation_joints == (2,)
+    np.testing.assert_allclose(m.translations[:, 0, 1], np.linspace(0.5, 0.7, 10))
+    b = read_bvh(save_bvh(m, tmp_path / "again.bvh"))
+    np.testing.assert_allclose(forward_kinematics(b), forward_kinematics(m), atol=1e-8)
 
 
 def zup_copy(m):

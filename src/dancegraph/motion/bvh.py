@@ -6,20 +6,21 @@ Reading
   R = Rz · Rx · Ry), 1–3 rotation and 0–3 position channels on any joint, End Sites,
   tabs, CRLF, numbers like ``.0083333``, trailing blank lines.
 * Position channels give the joint's *absolute* local position (they replace the
-  OFFSET, as Blender and pybvh read the root). A non-root joint's translation is
-  folded into its offset as its mean over the clip (a ``UserWarning`` says so when
-  it varies by more than 1e-4 of the skeleton height); dancegraph's data model has
-  root translation only.
-* **Up axis** (``up=None``): if the hips and an ankle or toe are found by name
-  (:func:`~dancegraph.motion.joints.find_joints`), the up axis is whichever of Y and
-  Z the rest-pose vector from the ankles to the hips lies along most; otherwise the
-  one of Y and Z along which the rest skeleton is tallest. Z-up data is rotated by
-  -90° about X into dancegraph's Y-up frame (``(x, y, z) → (x, z, -y)``), and the
-  skeleton remembers ``up="z"``.
-* **Unit** (``unit="auto"``, the default): the rest-pose height ``h`` along the up
-  axis, in file units, is compared with a 1.7 m person: the unit is the one of metre,
-  centimetre, millimetre, inch and the CMU Acclaim unit (1/0.45 inch) that brings
-  ``h`` nearest to 1.7 m on a log scale. A number gives metres per file unit.
+  OFFSET, as Blender and pybvh read them), on any joint. Constant ones fold into the
+  offset; varying ones become the joint's translation track
+  (``Motion.translation_joints`` / ``Motion.translations``), so nothing is thrown away.
+* A static root (constant position and rotation over the clip) whose only child carries
+  the travel (the Bandai Namco layout: ``joint_Root`` at the origin, travel in ``Hips``)
+  is re-rooted: the root is dropped and its constant transform folded into the child,
+  exactly, so the root path of the motion is the dancer's travel.
+* **Up axis and unit** from the motion (:mod:`dancegraph.motion.units`): a standing
+  frame (head above the feet) decides the up axis (Y or Z) and the standing height the
+  unit; then limb-bone lengths against a human prior; the rest pose last. The unit
+  snaps to metre, centimetre, millimetre, inch or the CMU Acclaim unit (1/0.45 inch).
+  ``skeleton.unit_rule`` / ``skeleton.up_rule`` say which rule decided and why. Z-up
+  data is rotated by -90° about X into dancegraph's Y-up frame
+  (``(x, y, z) → (x, z, -y)``), and the skeleton remembers ``up="z"``. ``unit`` may be a
+  number (metres per file unit) or a name (``"cm"``, ``"inch"``, ``"cmu"``, ...).
 * ``fps`` overrides ``Frame Time``; a frame time within 0.01 % of a whole frame rate
   is snapped to it (``0.0083333`` → 120 fps).
 
@@ -34,14 +35,13 @@ from __future__ import annotations
 import math
 import os
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .._util import atomic_path
 from ..errors import InputError
-from . import quat
+from . import quat, units
 from .asfamc import _read_text
 from .skeleton import Motion, Skeleton
 
@@ -344,9 +344,31 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
     return _build(names, parents, offsets, channels, data, rate, unit, up, path, name)
 
 
-def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) -> Motion:
-    from .joints import find_joints
+def _reroot(names, parents, offsets, channels, root_t, rot, tracks):
+    """Drop a static root whose only child carries the travel (exact).
 
+    The root's constant rotation ``R0`` and position ``p0`` fold into the child:
+    world rotation ``R0 · R_c(f)``, world position ``p0 + R0 · t_c(f)``.
+    """
+    n = rot.shape[0]
+    kids = [j for j in range(1, len(names)) if parents[j] == 0]
+    if n < 2 or len(kids) != 1 or kids[0] not in tracks or not channels[kids[0]]:
+        return None
+    if np.ptp(root_t, axis=0).max() != 0 or np.ptp(rot[:, 0], axis=0).max() != 0:
+        return None
+    c = kids[0]
+    r0 = rot[0, 0]
+    new_root = root_t[0] + quat.qrot(np.broadcast_to(r0, (n, 4)), tracks.pop(c))
+    rot = rot.copy()
+    rot[:, c] = quat.qmul(np.broadcast_to(r0, (n, 4)), rot[:, c])
+    keep = list(range(1, len(names)))
+    parents = np.array([-1] + [int(parents[j]) - 1 for j in keep[1:]])
+    tracks = {j - 1: t for j, t in tracks.items()}
+    return ([names[j] for j in keep], parents, offsets[keep], [channels[j] for j in keep],
+            new_root, rot[:, keep], tracks)
+
+
+def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) -> Motion:
     n = data.shape[0]
     j_count = len(names)
     parents = np.array(parents)
@@ -354,11 +376,11 @@ def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) 
     for ch in channels:
         col.append(c0)
         c0 += len(ch)
-    # Positions: channel values replace the offset (file units).
-    root_file = np.broadcast_to(offsets[0], (n, 3)).copy()
+    # Positions: channel values replace the offset (file units). Constant ones fold
+    # into the offset; varying ones become the joint's translation track.
+    root_t = np.broadcast_to(offsets[0], (n, 3)).copy()
     offsets = offsets.copy()
-    moving: list[str] = []
-    drift = 0.0
+    tracks: dict[int, np.ndarray] = {}
     for j, ch in enumerate(channels):
         pos = [(ci, _CHANNELS[c][1]) for ci, c in enumerate(ch, col[j]) if c.endswith("position")]
         if not pos:
@@ -367,64 +389,73 @@ def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) 
         for c, ax in pos:
             t[:, ax] = data[:, c]
         if j == 0:
-            root_file = t
+            root_t = t
         elif n:
-            offsets[j] = t.mean(axis=0)
-            dev = float(np.abs(t - offsets[j]).max())
-            if dev > 0:
-                moving.append(names[j])
-                drift = max(drift, dev)
+            tracks[j] = t
+    # A track that varies by less than 1e-12 of the skeleton's extent is print noise:
+    # it folds into the offset (as its mean; FK changes by < 1e-12 of the height).
+    extent = float(np.abs(offsets).sum()) or 1.0
+    for j in list(tracks):
+        t = tracks[j]
+        if float(np.ptp(t, axis=0).max()) <= 1e-12 * extent:
+            offsets[j] = t.mean(axis=0) if np.ptp(t, axis=0).max() else t[0]
+            del tracks[j]
+        else:
+            offsets[j] = t[0]
     # Rotations, all joints at once.
     axes = np.tile(np.arange(3), (j_count, 1))
     angles = np.zeros((3, n, j_count))
     for j, ch in enumerate(channels):
-        rot = [(c, _CHANNELS[ch_][1]) for c, ch_ in enumerate(ch, col[j])
+        rch = [(c, _CHANNELS[ch_][1]) for c, ch_ in enumerate(ch, col[j])
                if ch_.endswith("rotation")]
-        if not rot:
+        if not rch:
             continue
         # Missing axes (1 or 2 rotation channels) follow with zero angles.
-        used = [ax for _, ax in rot]
+        used = [ax for _, ax in rch]
         axes[j] = used + [ax for ax in range(3) if ax not in used]
-        for k, (c, _) in enumerate(rot):
+        for k, (c, _) in enumerate(rch):
             angles[k, :, j] = data[:, c]
     rot = _euler_quats(np.deg2rad(angles), axes)
-    sk = Skeleton(names=tuple(names), parents=parents, offsets=offsets,
-                  channels=tuple(channels), unit=1.0, up="y")
-    rest = sk.rest_positions()
-    if up is None:
-        roles = find_joints(sk)
-        feet = [roles[r] for r in ("left_ankle", "right_ankle", "left_toe", "right_toe")
-                if r in roles]
-        if feet and roles.get("hips", 0) not in feet:
-            d = rest[roles["hips"]] - rest[feet].mean(axis=0)
-            up = "z" if abs(d[2]) > abs(d[1]) else "y"
-        else:
-            ext = rest.max(axis=0) - rest.min(axis=0) if len(rest) else np.zeros(3)
-            up = "z" if ext[2] > ext[1] else "y"
-    if up not in ("y", "z"):
-        raise InputError(f"up must be 'y' or 'z', got {up!r}", path=path)
-    height_file = float(np.ptp(rest[:, 1 if up == "y" else 2])) if len(rest) else 0.0
-    if unit is None or unit == "auto":
-        u = auto_unit(height_file)
-    elif isinstance(unit, str):
-        raise InputError(f"unit must be a number (metres per file unit) or 'auto', "
-                         f"got {unit!r}", path=path)
-    else:
-        u = float(unit)
-        if not (u > 0 and math.isfinite(u)):
-            raise InputError(f"unit must be positive, got {unit!r}", path=path)
-    if moving and drift > 1e-4 * height_file:
-        warnings.warn(f"{path}: translation channels of {', '.join(moving[:3])} vary; "
-                      "they are replaced by their mean offset", UserWarning, stacklevel=3)
-    offsets_m = offsets * u
-    root_m = root_file * u
-    if up == "z":
-        offsets_m, root_m, rot = _z_to_y(offsets_m), _z_to_y(root_m), _z_to_y(rot)
     end = np.array([len(c) == 0 for c in channels])
     rot[:, end] = quat.identity()
+    rerooted = _reroot(names, parents, offsets, channels, root_t, rot, tracks)
+    if rerooted is not None:
+        names, parents, offsets, channels, root_t, rot, tracks = rerooted
+    tj = tuple(sorted(tracks))
+    tr = np.stack([tracks[j] for j in tj], axis=1) if tj else None
+    sk = Skeleton(names=tuple(names), parents=parents, offsets=offsets,
+                  channels=tuple(channels), unit=1.0, up="y")
+    raw = Motion(skeleton=sk, fps=rate, root_positions=root_t, rotations=rot, name=name,
+                 translation_joints=tj, translations=tr)
+    if up is not None and up not in ("y", "z"):
+        raise InputError(f"up must be 'y' or 'z', got {up!r}", path=path)
+    given: float | None = None
+    if unit is not None and unit != "auto":
+        if isinstance(unit, str):
+            key = units.UNIT_NAMES.get(unit.lower())
+            if key is None:
+                raise InputError(f"unit must be a number (metres per file unit), 'auto' or "
+                                 f"one of {', '.join(sorted(units.UNIT_NAMES))}, got {unit!r}",
+                                 path=path)
+            given = units.UNITS[key]
+        else:
+            given = float(unit)
+            if not (given > 0 and math.isfinite(given)):
+                raise InputError(f"unit must be positive, got {unit!r}", path=path)
+    conv = units.detect(raw, up=up, unit=given)
+    u, up = conv.unit, conv.up
+    offsets_m = offsets * u
+    root_m = root_t * u
+    tr_m = tr * u if tr is not None else None
+    if up == "z":
+        offsets_m, root_m, rot = _z_to_y(offsets_m), _z_to_y(root_m), _z_to_y(rot)
+        if tr_m is not None:
+            tr_m = _z_to_y(tr_m)
     sk = Skeleton(names=tuple(names), parents=parents, offsets=offsets_m,
-                  channels=tuple(channels), unit=u, up=up)
-    return Motion(skeleton=sk, fps=rate, root_positions=root_m, rotations=rot, name=name)
+                  channels=tuple(channels), unit=u, up=up, unit_rule=conv.unit_rule,
+                  up_rule=conv.up_rule)
+    return Motion(skeleton=sk, fps=rate, root_positions=root_m, rotations=rot, name=name,
+                  translation_joints=tj, translations=tr_m)
 
 
 def read_bvh(path: str | os.PathLike[str], *, fps: float | None = None,
@@ -462,9 +493,10 @@ def read_bvh(path: str | os.PathLike[str], *, fps: float | None = None,
                      name=Path(path).stem)
 
 
-def _write_channels(sk: Skeleton) -> list[tuple[str, ...]]:
+def _write_channels(sk: Skeleton, tracked: tuple[int, ...] = ()) -> list[tuple[str, ...]]:
     """The channel layout to write: the skeleton's, completed where it cannot hold
-    the motion (root without position channels, joints with < 3 rotation channels)."""
+    the motion (root or a joint with a translation track without position channels,
+    joints with < 3 rotation channels)."""
     out = []
     for j, ch in enumerate(sk.channels):
         if sk.end_sites[j]:
@@ -474,8 +506,9 @@ def _write_channels(sk: Skeleton) -> list[tuple[str, ...]]:
         if len(rot) < 3:
             missing = [f"{a}rotation" for a in "ZXY" if f"{a}rotation" not in rot]
             ch = tuple(ch) + tuple(missing)
-        if j == 0 and not any(c.endswith("position") for c in ch):
-            ch = ("Xposition", "Yposition", "Zposition") + tuple(ch)
+        if (j == 0 or j in tracked) and sum(c.endswith("position") for c in ch) < 3:
+            ch = tuple(f"{a}position" for a in "XYZ"
+                       if f"{a}position" not in ch) + tuple(ch)
         out.append(tuple(ch))
     return out
 
@@ -495,9 +528,12 @@ def format_bvh(motion: Motion) -> str:
     offsets = sk.offsets / u
     root = motion.root_positions / u
     rot = motion.rotations
+    tr = motion.translations / u if motion.translations is not None else None
     if sk.up == "z":
         offsets, root, rot = _y_to_z(offsets), _y_to_z(root), _y_to_z(rot)
-    chans = _write_channels(sk)
+        tr = _y_to_z(tr) if tr is not None else None
+    track = {j: k for k, j in enumerate(motion.translation_joints)}
+    chans = _write_channels(sk, motion.translation_joints)
     kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
     for j in range(1, sk.n_joints):
         kids[sk.parents[j]].append(j)
@@ -528,7 +564,12 @@ def format_bvh(motion: Motion) -> str:
         rch = [c for c in ch if c.endswith("rotation")]
         order = "".join(c[0] for c in rch)
         eul = np.rad2deg(quat.to_euler(rot[:, j], order)) if n else np.zeros((0, 3))
-        pos = root if j == 0 else np.broadcast_to(offsets[j], (n, 3))
+        if j == 0:
+            pos = root
+        elif j in track:
+            pos = tr[:, track[j]]  # type: ignore[index]
+        else:
+            pos = np.broadcast_to(offsets[j], (n, 3))
         k = 0
         for c in ch:
             if c.endswith("rotation"):

@@ -62,10 +62,13 @@ def forward_kinematics(motion: Motion, *, return_rotations: bool = False
     pos[:, 0] = motion.root_positions
     g[:, 0] = motion.rotations[:, 0]
     parents = sk.parents
+    track = {j: k for k, j in enumerate(motion.translation_joints)}
     for j in range(1, j_count):
         p = parents[j]
         g[:, j] = quat.qmul(g[:, p], motion.rotations[:, j])
-        pos[:, j] = pos[:, p] + quat.qrot(g[:, p], sk.offsets[j])
+        k = track.get(j)
+        off = sk.offsets[j] if k is None else motion.translations[:, k]  # type: ignore[index]
+        pos[:, j] = pos[:, p] + quat.qrot(g[:, p], off)
     if return_rotations:
         return pos, g
     return pos
@@ -90,7 +93,8 @@ def sample(motion: Motion, frames: np.ndarray) -> np.ndarray | Motion:
     Returns
     -------
     Motion
-        ``N`` frames; keeps ``motion.fps``, skeleton and name.
+        ``N`` frames; keeps ``motion.fps``, skeleton and name; a translation track
+        is linearly interpolated like the root.
 
     Examples
     --------
@@ -102,7 +106,11 @@ def sample(motion: Motion, frames: np.ndarray) -> np.ndarray | Motion:
     a = t - i0
     rp = motion.root_positions[i0] * (1 - a)[:, None] + motion.root_positions[i1] * a[:, None]
     rot = quat.qslerp(motion.rotations[i0], motion.rotations[i1], a[:, None])
-    return motion.with_arrays(rp, rot)
+    if motion.translations is None:
+        return motion.with_arrays(rp, rot)
+    tr = (motion.translations[i0] * (1 - a)[:, None, None]
+          + motion.translations[i1] * a[:, None, None])
+    return motion.with_arrays(rp, rot, translations=tr)
 
 
 def resample(motion: Motion, fps: float) -> Motion:
@@ -192,7 +200,12 @@ def concatenate(motions: list[Motion]) -> Motion:
     if not motions:
         raise ValueError("nothing to concatenate")
     first = motions[0]
+    if any(m.translation_joints != first.translation_joints for m in motions):
+        raise ValueError("concatenate: the motions have different translation tracks")
+    tr = (np.concatenate([m.translations for m in motions])  # type: ignore[misc]
+          if first.translation_joints else None)
     return first.with_arrays(
         np.concatenate([m.root_positions for m in motions]),
         np.concatenate([m.rotations for m in motions]),
+        translations=tr,
     )

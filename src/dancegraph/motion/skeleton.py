@@ -9,6 +9,11 @@ Arrays at the centre, few classes. Conventions used everywhere in dancegraph:
   it has an offset but its rotation is always identity.
 * ``Motion.root_positions`` is the world position of joint 0 in metres; the
   root's own offset is folded into it on load.
+* A non-root joint whose local translation varies over the clip (a BVH joint with
+  varying position channels) carries it in the optional, sparse *translation track*
+  ``Motion.translations[:, k]`` for joint ``Motion.translation_joints[k]``: that
+  joint's local offset per frame (metres, replacing ``skeleton.offsets[j]``). Most
+  motions have none (``translation_joints == ()``).
 """
 
 from __future__ import annotations
@@ -41,6 +46,9 @@ class Skeleton:
         Metres per unit of the file this skeleton came from (1.0 for metres).
     up : str
         The up axis of the source file (``"y"`` or ``"z"``); the library itself is Y up.
+    unit_rule, up_rule : str
+        How a reader decided the unit and the up axis, and why (empty when the format
+        states them, as an ASF does).
     """
 
     names: tuple[str, ...]
@@ -49,6 +57,8 @@ class Skeleton:
     channels: tuple[tuple[str, ...], ...]
     unit: float = 1.0
     up: str = "y"
+    unit_rule: str = ""
+    up_rule: str = ""
 
     def __post_init__(self) -> None:
         parents = np.asarray(self.parents, dtype=np.int64)
@@ -125,6 +135,11 @@ class Motion:
         Local joint rotations, unit quaternions, w first.
     name : str
         A label (the clip's file stem, for instance).
+    translation_joints : tuple of int
+        Joints (> 0, increasing) with a per-frame local translation; usually empty.
+    translations : ndarray of float64, shape (F, K, 3), optional
+        Local offsets of ``translation_joints`` per frame, metres, Y up (they replace
+        ``skeleton.offsets`` of those joints). None when ``translation_joints`` is empty.
 
     Examples
     --------
@@ -136,6 +151,8 @@ class Motion:
     root_positions: np.ndarray
     rotations: np.ndarray
     name: str = field(default="")
+    translation_joints: tuple[int, ...] = ()
+    translations: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         rp = np.asarray(self.root_positions, dtype=np.float64)
@@ -151,6 +168,31 @@ class Motion:
             )
         if not self.fps > 0:
             raise ValueError("Motion: fps must be positive")
+        tj = tuple(int(j) for j in self.translation_joints)
+        object.__setattr__(self, "translation_joints", tj)
+        if not tj:
+            if self.translations is not None and np.asarray(self.translations).size:
+                raise ValueError("Motion: translations given without translation_joints")
+            object.__setattr__(self, "translations", None)
+            return
+        tr = np.asarray(self.translations, dtype=np.float64)
+        object.__setattr__(self, "translations", tr)
+        if tr.shape != (f, len(tj), 3):
+            raise ValueError(f"Motion: translations {tr.shape} do not fit {f} frames and "
+                             f"{len(tj)} translation joints (the track must be resampled "
+                             "with the rotations)")
+        if any(b <= a for a, b in zip(tj, tj[1:], strict=False)) or tj[0] < 1 \
+                or tj[-1] >= self.skeleton.n_joints:
+            raise ValueError("Motion: translation_joints must be increasing non-root joints")
+
+    def local_offsets(self) -> np.ndarray:
+        """Every joint's local offset per frame, ``[F, J, 3]`` metres (the skeleton's
+        offsets, with the translation track where there is one)."""
+        off = np.broadcast_to(self.skeleton.offsets, (self.n_frames, self.skeleton.n_joints,
+                                                      3)).copy()
+        if self.translation_joints:
+            off[:, list(self.translation_joints)] = self.translations
+        return off
 
     @property
     def n_frames(self) -> int:
@@ -169,12 +211,21 @@ class Motion:
         """Frames selected by a slice, an index array, or one int (kept as 1 frame)."""
         if isinstance(index, (int, np.integer)):
             index = slice(int(index), int(index) + 1 if int(index) != -1 else None)
+        tr = self.translations[index] if self.translations is not None else None
         return replace(self, root_positions=self.root_positions[index],
-                       rotations=self.rotations[index])
+                       rotations=self.rotations[index], translations=tr)
 
     def with_arrays(self, root_positions: np.ndarray | None = None,
                     rotations: np.ndarray | None = None, **kw: object) -> Motion:
-        """A copy with some arrays (or ``fps``, ``name``, ``skeleton``) replaced."""
+        """A copy with some arrays (or ``fps``, ``name``, ``skeleton``,
+        ``translations``, ``translation_joints``) replaced.
+
+        A translation track is kept as it is unless ``translations`` is given, so a copy
+        with a different number of frames must pass it (or ``translation_joints=()``
+        to drop it explicitly); otherwise ValueError.
+        """
+        if "translation_joints" in kw and not kw["translation_joints"]:
+            kw.setdefault("translations", None)
         return replace(
             self,
             root_positions=self.root_positions if root_positions is None else root_positions,
