@@ -156,7 +156,7 @@ def test_bandai_namco_clips(name):
     assert m.skeleton.unit == 0.01 and m.skeleton.up == "y"
     assert m.skeleton.names[0] == "Hips"          # the static joint_Root re-rooted away
     h = standing_height(m)
-    assert 1.4 < h < 1.8, h
+    assert 1.55 < h < 1.75, h
     text = path.read_text()
     names_, ref = reference_read(text)
     pos = forward_kinematics(m)

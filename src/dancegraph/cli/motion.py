@@ -14,19 +14,26 @@ def _add_input(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, metavar="N",
                    help="frame rate (overrides a BVH's Frame Time; AMC default: the CMU "
                    "registry's rate for a known clip, e.g. 60 for subject 60, else 120)")
-    p.add_argument("--unit", metavar="M",
-                   help="BVH input: metres per file unit, or 'auto' (default)")
+    p.add_argument("--unit", metavar="U",
+                   help="BVH input: metres per file unit, a unit (m, cm, mm, inch, cmu), "
+                   "or 'auto' (default: from the motion's standing height)")
+    p.add_argument("--up", choices=("y", "z"),
+                   help="BVH input: the file's up axis (default: from the motion)")
 
 
 def _unit(value: str | None) -> float | str | None:
     from ..errors import InputError
+    from ..motion.units import UNIT_NAMES
 
     if value is None or value == "auto":
         return value
+    if value.lower() in UNIT_NAMES:
+        return value.lower()
     try:
         return float(value)
     except ValueError:
-        raise InputError(f"--unit must be a number or 'auto', got {value!r}") from None
+        raise InputError(f"--unit must be a number, 'auto' or one of "
+                         f"{', '.join(sorted(UNIT_NAMES))}; got {value!r}") from None
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -65,7 +72,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
     if source == "default":
         warn(f"{Path(args.input).name}: frame rate unknown (not a CMU clip of the registry); "
              "assuming 120 fps (pass --fps)")
-    motion = load_motion(args.input, asf=args.asf, fps=fps, unit=_unit(args.unit))
+    motion = load_motion(args.input, asf=args.asf, fps=fps, unit=_unit(args.unit), up=args.up)
     save_bvh(motion, out, force=args.force)
     ends = int(motion.skeleton.end_sites.sum())
     print(f"wrote {out} ({motion.n_frames} frames at {motion.fps:g} fps, "
@@ -117,7 +124,7 @@ def clip_fps(path: str | Path, fps: float | None) -> tuple[float | None, str]:
 
 
 def describe(path: str | Path, *, asf: str | None = None, fps: float | None = None,
-             unit: float | str | None = None) -> dict:
+             unit: float | str | None = None, up: str | None = None) -> dict:
     """The facts ``dancegraph info`` prints, as a dict (JSON-ready).
 
     Parameters
@@ -132,15 +139,24 @@ def describe(path: str | Path, *, asf: str | None = None, fps: float | None = No
     -------
     dict
         ``file``, ``format``, ``joints`` (without end sites), ``end_sites``, ``frames``,
-        ``fps``, ``fps_source``, ``seconds``, ``height_m`` (rest pose, metres),
-        ``unit_m`` (metres per file unit), ``up`` and ``root``.
+        ``fps``, ``fps_source``, ``seconds``, ``height_m`` (standing height over the
+        clip, metres; the rest pose's if no head and feet are found), ``rest_height_m``,
+        ``unit_m`` (metres per file unit), ``unit_rule`` (which rule chose it and why),
+        ``up``, ``up_rule``, ``root``, ``translation_joints`` (joints with a varying
+        translation), ``roles`` (humanoid role → ``"joint (name|topology)"``) and
+        ``unmapped_roles``.
     """
     from ..motion.io import load_motion
+    from ..motion.joints import map_roles
+    from ..motion.units import standing_height
 
     fps, source = clip_fps(path, fps)
-    m = load_motion(path, asf=asf, fps=fps, unit=unit)
+    m = load_motion(path, asf=asf, fps=fps, unit=unit, up=up)
     sk = m.skeleton
     ends = int(sk.end_sites.sum())
+    roles = map_roles(sk)
+    stand = standing_height(m)
+    is_amc = Path(path).suffix.lower() == ".amc"
     return {
         "file": str(path),
         "format": "amc" if Path(path).suffix.lower() == ".amc" else "bvh",
@@ -150,16 +166,22 @@ def describe(path: str | Path, *, asf: str | None = None, fps: float | None = No
         "fps": m.fps,
         "fps_source": source,
         "seconds": m.duration,
-        "height_m": sk.height(),
+        "height_m": stand if stand is not None else sk.height(),
+        "rest_height_m": sk.height(),
         "unit_m": sk.unit,
+        "unit_rule": sk.unit_rule or ("the ASF file's units section" if is_amc else ""),
         "up": sk.up,
+        "up_rule": sk.up_rule or ("ASF/AMC is Y up" if is_amc else ""),
         "root": sk.names[0] if sk.n_joints else None,
+        "translation_joints": [sk.names[j] for j in m.translation_joints],
+        "roles": roles.describe(),
+        "unmapped_roles": roles.missing,
     }
 
 
 def cmd_info(args: argparse.Namespace) -> int:
     """``dancegraph info FILE``: format, joints, frames, fps, duration, height."""
-    info = describe(args.file, asf=args.asf, fps=args.fps, unit=_unit(args.unit))
+    info = describe(args.file, asf=args.asf, fps=args.fps, unit=_unit(args.unit), up=args.up)
     if args.json:
         print_json(info)
         return 0
@@ -169,6 +191,14 @@ def cmd_info(args: argparse.Namespace) -> int:
     where = {"registry": " (CMU registry rate)", "default": " (assumed; pass --fps)"}
     print(f"  frames   {info['frames']} at {info['fps']:g} fps = {info['seconds']:.2f} s"
           f"{where.get(info['fps_source'], '')}")
-    print(f"  height   {info['height_m']:.3f} m (rest pose; file unit {info['unit_m']:.6g} m, "
-          f"{info['up'].upper()} up)")
+    print(f"  height   {info['height_m']:.3f} m standing (rest pose {info['rest_height_m']:.3f} m)")
+    print(f"  unit     {info['unit_m']:.6g} m per file unit: {info['unit_rule']}")
+    print(f"  up       {info['up'].upper()}: {info['up_rule']}")
+    if info["translation_joints"]:
+        print(f"  tracks   varying translation on {', '.join(info['translation_joints'])}")
+    print(f"  roles    {len(info['roles'])} of {len(info['roles']) + len(info['unmapped_roles'])}"
+          + (f" (unmapped: {', '.join(info['unmapped_roles'])})" if info['unmapped_roles']
+             else ""))
+    for role, joint in info["roles"].items():
+        print(f"    {role:15s} {joint}")
     return 0

@@ -467,12 +467,13 @@ def read_bvh(path: str | os.PathLike[str], *, fps: float | None = None,
     path : path-like
     fps : float, optional
         Frames per second, overriding the file's ``Frame Time``.
-    unit : float or "auto"
-        Metres per file unit; ``"auto"`` (or None) infers it from the rest height
-        (see the module docstring: the nearest of m, cm, mm, inch, 1/0.45 inch to a
-        1.7 m person).
+    unit : float, str or "auto"
+        Metres per file unit, a unit name (``"m"``, ``"cm"``, ``"mm"``, ``"inch"``,
+        ``"cmu"``), or ``"auto"`` (or None) to infer it from the motion (see
+        :mod:`dancegraph.motion.units`).
     up : {"y", "z"}, optional
-        The file's up axis; default: detected from the rest pose.
+        The file's up axis; default: detected from the motion (standing frame), else
+        from the rest pose.
 
     Returns
     -------

@@ -6,6 +6,8 @@ import os
 from pathlib import Path
 
 from ..errors import InputError
+from .asfamc import load_amc
+from .bvh import read_bvh
 from .skeleton import Motion
 
 __all__ = ["load_motion", "find_asf", "MOTION_EXTENSIONS"]
@@ -38,7 +40,8 @@ def find_asf(amc: str | os.PathLike[str]) -> Path:
 
 
 def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | None = None,
-                fps: float | None = None, unit: float | str | None = None) -> Motion:
+                fps: float | None = None, unit: float | str | None = None,
+                up: str | None = None) -> Motion:
     """Read a BVH or an ASF/AMC motion file.
 
     Parameters
@@ -52,9 +55,12 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         Frame rate, frames per second in ``[0.01, 10000]``. Overrides a BVH's
         ``Frame Time`` (which can be wrong); an AMC file has none, so the default there
         is 120 (CMU's usual rate).
-    unit : float or "auto", optional
-        BVH only: metres per file unit, or ``"auto"`` (the default) to infer it from
-        the standing height (see :func:`dancegraph.motion.bvh.read_bvh`).
+    unit : float or str, optional
+        BVH only: metres per file unit, a unit name (``"cm"``, ``"inch"``, ``"cmu"``,
+        ...) or ``"auto"`` (the default) to infer it from the motion (see
+        :mod:`dancegraph.motion.units`).
+    up : {"y", "z"}, optional
+        BVH only: the file's up axis; default: from the motion.
 
     Returns
     -------
@@ -80,14 +86,12 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         raise InputError("no such file" if not p.exists() else "not a file", path=p)
     ext = p.suffix.lower()
     if ext == ".bvh":
-        from .bvh import read_bvh
-
-        return read_bvh(p, fps=fps, unit=unit)
+        return read_bvh(p, fps=fps, unit=unit, up=up)
     if ext == ".amc":
-        from .asfamc import load_amc
-
         if unit is not None and unit != "auto":
             raise InputError("unit= applies to BVH files; an ASF states its own unit", path=p)
+        if up is not None:
+            raise InputError("up= applies to BVH files; an ASF is Y up", path=p)
         return load_amc(p, asf if asf is not None else find_asf(p), fps=fps)
     if ext == ".asf":
         raise InputError("an ASF file is a skeleton; load its AMC motion with asf=", path=p)

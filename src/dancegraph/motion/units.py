@@ -14,8 +14,9 @@ Rules, first that decides wins (each result says which rule decided and why):
 **Unit** (metres per file unit, snapped to :data:`UNITS`: metre, centimetre,
 millimetre, inch and the CMU Acclaim unit 1/0.45 inch)
 
-1. *standing frame*: the standing height (see :func:`standing_height_file`) of an
-   upright clip;
+1. *standing frame*: the standing height (see :func:`standing_height_file`: the head
+   top and the hip, knee and shoulder joints over the feet, against a human prior) of
+   an upright clip;
 2. *bone lengths*: thigh, shin, upper arm and forearm lengths against a human prior
    (thigh ≈ 0.245, shin ≈ 0.246, upper arm ≈ 0.186, forearm ≈ 0.146 of the
    stature), median of their estimates;
@@ -36,7 +37,7 @@ from .joints import map_roles
 from .skeleton import Motion
 
 __all__ = ["UNITS", "UNIT_NAMES", "BONE_PRIOR", "Convention", "snap_unit", "detect",
-           "standing_height", "standing_height_file", "HEAD_JOINT_FRACTION"]
+           "standing_height", "standing_height_file", "JOINT_HEIGHT_PRIOR"]
 
 UNITS = {"metre": 1.0, "centimetre": 0.01, "millimetre": 0.001, "inch": 0.0254,
          "acclaim": 0.0254 / 0.45}
@@ -50,9 +51,9 @@ BONE_PRIOR = {("hip", "knee"): 0.245, ("knee", "ankle"): 0.246,
               ("shoulder", "elbow"): 0.186, ("elbow", "wrist"): 0.146}
 """Bone length (between the two roles) as a fraction of the stature."""
 
-HEAD_JOINT_FRACTION = 0.92
-"""Height of the head joint (the top of the neck) as a fraction of the stature, used
-when a skeleton has no head end site above its head joint."""
+JOINT_HEIGHT_PRIOR = {"hip": 0.530, "knee": 0.285, "shoulder": 0.818}
+"""Height of a standing person's hip, knee and shoulder joints as a fraction of the
+stature (Drillis & Contini's segment proportions)."""
 
 _TARGET = 1.7
 _MAX_FRAMES = 400
@@ -134,13 +135,16 @@ def _frames(n: int) -> np.ndarray:
 
 def standing_height_file(motion: Motion, up: str, pos: np.ndarray | None = None
                          ) -> float | None:
-    """Standing height in the motion's own units along ``up`` (None without head/feet).
+    """Standing height (stature) in the motion's own units along ``up``; None without
+    a head and feet.
 
-    Per frame, the top of the head group (the head joint and its descendants) minus
-    the lowest joint of the feet (ankles, toes and below); the 90th percentile over the
-    clip. Many skeletons end at the head joint (a zero-length head end site) or at the
-    eyes, so the result is at least the head joint's own height over the feet divided
-    by :data:`HEAD_JOINT_FRACTION` (the head joint sits at the top of the neck).
+    The floor of each frame is the lowest joint of the feet (ankles, toes and below).
+    Heights above the floor are 90th percentiles over the clip. When the head group (the
+    head joint and everything below it) rises more than 6% of the stature above the head
+    joint (a head end site at the crown), the stature is the top of the head. Many
+    skeletons end at a head joint at the top of the neck, or at the eyes; then the
+    stature is the median of the hip, knee and shoulder joints' heights divided by their
+    share of the stature (:data:`JOINT_HEIGHT_PRIOR`).
     """
     from .kinematics import forward_kinematics
 
@@ -150,11 +154,21 @@ def standing_height_file(motion: Motion, up: str, pos: np.ndarray | None = None
     if pos is None:
         pos = forward_kinematics(motion[_frames(motion.n_frames)])  # type: ignore[assignment]
     a = _axis(up)
-    top = pos[:, head, a].max(axis=1)
-    bottom = pos[:, feet, a].min(axis=1)
-    h = float(np.percentile(top - bottom, 90))
-    hj = float(np.percentile(pos[:, roles["head"], a] - bottom, 90))
-    h = max(h, hj / HEAD_JOINT_FRACTION)
+    floor = pos[:, feet, a].min(axis=1)
+    ests = []
+    for part, frac in JOINT_HEIGHT_PRIOR.items():
+        js = [roles[f"{side}_{part}"] for side in ("left", "right")
+              if f"{side}_{part}" in roles]
+        if js:
+            h = float(np.percentile(pos[:, js, a].mean(axis=1) - floor, 90)) / frac
+            if h > 0:
+                ests.append(h)
+    top = float(np.percentile(pos[:, head, a].max(axis=1) - floor, 90))
+    above = float(np.percentile(pos[:, head, a].max(axis=1) - pos[:, roles["head"], a], 50))
+    if not ests or above > 0.06 * float(np.median(ests)):
+        h = top   # a real head top (an end site a head's length above the head joint)
+    else:
+        h = float(np.median(ests))
     return h if h > 0 else None
 
 
