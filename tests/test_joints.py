@@ -1,13 +1,17 @@
-"""Semantic joint lookup by name."""
+"""Semantic joints: by name for the common exporters, by topology for unknown names."""
 
 from __future__ import annotations
 
+import humanoid
 import numpy as np
+import pytest
 from conftest import CMU, MOCAP, require_path
+from humanoid import known_motion, write_bvh
 
 from dancegraph.motion.asfamc import read_asf
+from dancegraph.motion.bvh import parse_bvh
 from dancegraph.motion.io import load_motion
-from dancegraph.motion.joints import ROLES, find_joints
+from dancegraph.motion.joints import HUMANOID_ROLES, ROLES, find_joints, map_roles
 from dancegraph.motion.skeleton import Skeleton
 
 
@@ -56,3 +60,40 @@ def test_missing_roles_are_absent_and_hips_fall_back_to_root():
     got = find_joints(chain(["Pelvis_not", "Torso", "Neck"]))
     assert got == {"hips": 0}
     assert find_joints(chain(["pelvis", "head"])) == {"hips": 0, "head": 1}
+
+
+# --- the humanoid role set (map_roles) ------------------------------------------------
+
+
+@pytest.mark.parametrize("style", ["mixamo", "daz", "bandai", "unreal", "unity", "cmu"])
+def test_every_exporter_maps_every_role_by_name(style):
+    nm = humanoid.names(style)
+    m = parse_bvh(write_bvh(known_motion(n=5), style=style))
+    rm = map_roles(m.skeleton)
+    assert rm.missing == []
+    assert set(rm.how.values()) == {"name"}
+    for role in HUMANOID_ROLES:
+        assert m.skeleton.names[rm.joints[role]] == nm[role], role
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_random_names_still_find_legs_arms_and_head_by_topology(seed):
+    rng = np.random.default_rng(seed)
+    nm = humanoid.names("random", rng)
+    m = parse_bvh(write_bvh(known_motion(n=5), style="random", joint_names=nm))
+    rm = map_roles(m.skeleton)
+    assert set(rm.how.values()) == {"topology"}
+    for role in HUMANOID_ROLES:
+        assert role in rm.joints, role
+        assert m.skeleton.names[rm.joints[role]] == nm[role], role
+    # find_joints' legs (foot locking) come from the topology too
+    fj = find_joints(m.skeleton)
+    for side in ("left", "right"):
+        assert m.skeleton.names[fj[f"{side}_ankle"]] == nm[f"{side}_ankle"]
+
+
+def test_real_skeletons_map_every_role():
+    for path in (MOCAP / "bvh" / "cmu_60_10_daz.bvh",
+                 MOCAP / "bvh" / "bandai_namco" / "dataset-1_bow_happy_001.bvh"):
+        m = load_motion(require_path(path))
+        assert map_roles(m.skeleton).missing == []
