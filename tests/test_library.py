@@ -56,23 +56,37 @@ def cmu_library():
 
 def test_shared_library(cmu_library):
     lib = cmu_library
-    assert len(lib) == 35 and len(lib.files) == 35 and len(lib.sha256) == 35
-    assert lib.names == [f"05_{t:02d}" for t in range(1, 21)] + [f"60_{t:02d}" for t in
-                                                                  range(1, 16)]
+    assert len(lib.files) == len(lib) == len(lib.sha256) == len(lib.clip_frames)
+    assert len(lib.sources) == 35
+    stems = sorted({n.split("#")[0] for n in lib.names})
+    assert stems == [f"05_{t:02d}" for t in range(1, 21)] + [f"60_{t:02d}" for t in
+                                                           range(1, 16)]
+    # capture glitches: the short ones repaired, the long ones cut (see test_glitch.py)
+    cut = sorted({n.split("#")[0] for n in lib.names if "#" in n})
+    assert cut == ["05_08", "05_10", "05_17", "60_08", "60_15"]
+    assert "60_08#1" in lib.names and lib.clip_frames[lib.names.index("60_08#2")][0] > 3000
     assert all(c.skeleton is lib.skeleton for c in lib.clips)  # one skeleton
     # Subject 60 has more frames (31k at 60 fps vs 18k at 120 fps): it is the reference.
     assert lib.reference == "60.asf"
-    for clip, f, h in zip(lib.clips, lib.files, lib.sha256, strict=True):
+    for clip, f, h, (a, b) in zip(lib.clips, lib.files, lib.sha256, lib.clip_frames,
+                                  strict=True):
         entry = data.registry_entry(f.name)
         assert clip.fps == (120.0 if clip.name.startswith("05") else 60.0)
-        assert clip.n_frames == entry.frames
+        assert clip.n_frames == b - a and 0 <= a < b <= entry.frames
+        if "#" not in clip.name:
+            assert (a, b) == (0, entry.frames)
         assert h == entry.sha256
+    for src in lib.sources:
+        kept = sum(b - a for a, b in src.glitches.pieces)
+        dropped = sum(b - a for _, a, b, _ in src.left_out)
+        assert kept + dropped == data.registry_entry(src.file.name).frames
     assert set(lib.fps_sources) == {"registry"}
     assert lib.skeleton_files == {"05.asf": data.registry_entry("05.asf").sha256,
                                   "60.asf": data.registry_entry("60.asf").sha256}
-    assert lib.clip_skeletons.count("05.asf") == 20
+    assert lib.clip_skeletons.count("05.asf") == sum(n.startswith("05") for n in lib.names)
     assert lib.warnings == []
-    assert lib.n_frames == sum(e.frames for e in data.registry() if e.kind == "amc")
+    assert lib.n_frames == sum(e.frames for e in data.registry() if e.kind == "amc") - sum(
+        b - a for s in lib.sources for _, a, b, _ in s.left_out)
 
 
 @pytest.fixture(scope="module")
@@ -189,7 +203,7 @@ def test_bad_library_json(tmp_path, text, match):
         load_library(tmp_path)
 
 
-def test_non_sharing_skeleton_refused(tmp_path):
+def test_renamed_bone_is_retargeted_semantically_and_a_legless_skeleton_refused(tmp_path):
     src = require_path(CMU)
     for name in ("05.asf", "60.asf"):
         shutil.copyfile(src / name, tmp_path / name)
@@ -199,15 +213,23 @@ def test_non_sharing_skeleton_refused(tmp_path):
     asf = (src / "60.asf").read_text().replace("lhumerus", "lupperarm")
     (tmp_path / "07.asf").write_text(asf)
     _cut_amc(src / "60_10.amc", tmp_path / "07_01.amc", 30, rename=("lhumerus", "lupperarm"))
-    with pytest.raises(LibraryError) as err, pytest.warns(LibraryWarning, match="07_01"):
-        load_library(tmp_path)
-    msg = str(err.value)
-    assert "07_01" in msg and "05_03" not in msg and "60_10" not in msg
-    assert "05.asf" in msg and "lupperarm" in msg
-    # Without the odd clip the rest loads, on 05's skeleton (most frames).
-    (tmp_path / "07_01.amc").unlink()
+    (tmp_path / "library.json").write_text('{"fps": 60, "reference": "60.asf"}')
     lib = load_library(tmp_path)
-    assert lib.reference == "05.asf" and len(lib) == 2
+    assert lib.reference == "60.asf" and len(lib) == 3
+    assert dict(zip(lib.names, lib.retargeting, strict=True)) == {
+        "05_03": "by name", "07_01": "semantic", "60_10": "reference"}
+    # the same motion on an identical rest pose: the same world positions
+    a = forward_kinematics(lib.clip("07_01"))
+    b = forward_kinematics(lib.clip("60_10")[:30])
+    assert np.abs(a - b).max() < 1e-9
+    # A BVH with no legs cannot be put on a humanoid
+    (tmp_path / "arm.bvh").write_text(
+        "HIERARCHY\nROOT a\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
+        "Zrotation Xrotation Yrotation\n JOINT b\n {\n  OFFSET 0 10 0\n  CHANNELS 3 "
+        "Zrotation Xrotation Yrotation\n  End Site\n  {\n   OFFSET 0 10 0\n  }\n }\n}\n"
+        "MOTION\nFrames: 40\nFrame Time: 0.1\n" + "0 0 0 0 0 0 0 0 0\n" * 40)
+    with pytest.raises(LibraryError, match=r"1 clip\(s\) cannot be retargeted.*arm"):
+        load_library(tmp_path)
 
 
 def test_empty_and_missing(tmp_path):
@@ -311,14 +333,18 @@ def test_bvh_clips(tmp_path):
     assert lib.sha256 == [data.sha256_file(src)]
     (tmp_path / "library.json").write_text('{"clips": [{"file": "daz.bvh", "fps": 60}]}')
     lib = load_library(tmp_path)
-    assert lib.clip("daz").fps == 60.0 and lib.clip("daz").n_frames == 1198
+    # the leading T-pose frame is a jump of 1.1 m: cut, the clip keeps the file's frames
+    assert lib.clip("daz").fps == 60.0 and lib.clip("daz").n_frames == 1197
+    assert lib.clip_frames == [(1, 1198)]
+    assert lib.sources[0].left_out == [("daz", 0, 1, "too short"), ("daz", 1, 1, "jump")]
 
     # A CMU clip (ASF bone names) next to the DAZ BVH (hip/lThigh/...): the BVH has the
-    # most frames, so it is the reference and the AMC clip is refused by name.
+    # most frames, so it is the reference and the AMC clip is retargeted semantically.
     shutil.copyfile(CMU / "05.asf", tmp_path / "05.asf")
     _cut_amc(CMU / "05_03.amc", tmp_path / "05_03.amc", 100)
-    with pytest.raises(LibraryError, match=r"1 clip\(s\) do not share .* daz\.bvh .*: 05_03"):
-        load_library(tmp_path)
+    lib = load_library(tmp_path)
+    assert lib.reference == "daz.bvh" and lib.retargeting == ["semantic", "reference"]
+    assert lib.clip("05_03").skeleton is lib.skeleton
 
 
 def test_hidden_files_ignored(pair_dir, tmp_path):

@@ -322,7 +322,8 @@ def _header_end(lines: list[str], path: str) -> tuple[int, bool | None]:
     raise InputError("no frames in AMC file", path=path, line=len(lines))
 
 
-def _fast_values(lines: list[str], start: int, asf: Asf) -> tuple[list[str], np.ndarray] | None:
+def _fast_values(lines: list[str], start: int, asf: Asf, allow_nan: bool = False
+                 ) -> tuple[list[str], np.ndarray] | None:
     """Parse a regular AMC body (same bone list every frame) in a few numpy calls.
 
     Each bone's column of lines goes through one ``np.loadtxt`` call (C speed, exact
@@ -377,12 +378,13 @@ def _fast_values(lines: list[str], start: int, asf: Asf) -> tuple[list[str], np.
             return None
         cols.append(v)
     vals = np.concatenate(cols, axis=1) if cols else np.zeros((n_frames, 0))
-    if not np.all(np.isfinite(vals)):
+    if not np.all(np.isfinite(vals)) and not (allow_nan and not np.isinf(vals).any()):
         return None
     return order, vals
 
 
-def _slow_values(lines: list[str], start: int, asf: Asf, path: str) -> dict[str, np.ndarray]:
+def _slow_values(lines: list[str], start: int, asf: Asf, path: str, allow_nan: bool = False
+                 ) -> dict[str, np.ndarray]:
     """Line-by-line AMC parser with precise error messages."""
     frames: list[dict[str, list[float]]] = []
     last_num: int | None = None
@@ -428,7 +430,7 @@ def _slow_values(lines: list[str], start: int, asf: Asf, path: str) -> dict[str,
             bad = next(t for t in tok[1:] if not _is_float(t))
             raise InputError(f"bone {name!r}: not a number: {bad[:30]!r}", path=path,
                              line=ln) from None
-        if not all(math.isfinite(v) for v in vals):
+        if not all(math.isfinite(v) or (allow_nan and math.isnan(v)) for v in vals):
             raise InputError(f"bone {name!r}: NaN or infinite value", path=path, line=ln)
         frames[-1][name] = vals
     close()
@@ -449,12 +451,12 @@ def _is_float(t: str) -> bool:
 
 
 def parse_amc(text: str, asf: Asf, *, path: str = "<amc>", fps: float = 120.0,
-              name: str = "") -> Motion:
+              name: str = "", allow_nan: bool = False) -> Motion:
     """Build a :class:`Motion` from AMC text and its parsed ASF (see :func:`load_amc`)."""
     lines = text.splitlines()
     start, amc_degrees = _header_end(lines, path)
     degrees = asf.degrees if amc_degrees is None else amc_degrees
-    fast = _fast_values(lines, start, asf)
+    fast = _fast_values(lines, start, asf, allow_nan)
     if fast is not None and set(b for b, d in asf.dofs.items() if d) <= set(fast[0]):
         order, vals = fast
         values, k = {}, 0
@@ -463,7 +465,7 @@ def parse_amc(text: str, asf: Asf, *, path: str = "<amc>", fps: float = 120.0,
             values[b] = vals[:, k:k + n]
             k += n
     else:
-        values = _slow_values(lines, start, asf, path)
+        values = _slow_values(lines, start, asf, path, allow_nan)
     n_frames = len(next(iter(values.values()))) if values else 0
     if n_frames == 0:
         raise InputError("no frames in AMC file", path=path, line=len(lines))
@@ -482,13 +484,13 @@ def parse_amc(text: str, asf: Asf, *, path: str = "<amc>", fps: float = 120.0,
             for k, d in enumerate(dof):
                 if d.startswith("t"):
                     root_pos[:, "xyz".index(d[1])] = v[:, k] * asf.unit
-    if not np.all(np.isfinite(rot)):  # pragma: no cover - inputs are finite
+    if not allow_nan and not np.all(np.isfinite(rot)):  # pragma: no cover - inputs are finite
         raise InputError("rotations are not finite", path=path)
     return Motion(skeleton=sk, fps=fps, root_positions=root_pos, rotations=rot, name=name)
 
 
 def load_amc(path: str | os.PathLike[str], asf: str | os.PathLike[str] | Asf, *,
-             fps: float | None = None) -> Motion:
+             fps: float | None = None, allow_nan: bool = False) -> Motion:
     """Read an AMC motion with its ASF skeleton.
 
     Parameters
@@ -500,6 +502,10 @@ def load_amc(path: str | os.PathLike[str], asf: str | os.PathLike[str] | Asf, *,
     fps : float, optional
         Frame rate; AMC files carry none. Default 120 (CMU's usual rate; CMU subject 60
         is 60 fps).
+    allow_nan : bool
+        Accept ``nan`` values (a capture's missing frames) instead of raising; they give
+        NaN frames, which :func:`dancegraph.motion.glitch.clean` cuts out (the library
+        loader does so).
 
     Returns
     -------
@@ -520,4 +526,5 @@ def load_amc(path: str | os.PathLike[str], asf: str | os.PathLike[str] | Asf, *,
     text = _read_text(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return parse_amc(text, a, path=os.fspath(path), fps=rate, name=Path(path).stem)
+        return parse_amc(text, a, path=os.fspath(path), fps=rate, name=Path(path).stem,
+                         allow_nan=allow_nan)

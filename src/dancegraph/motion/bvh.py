@@ -236,7 +236,8 @@ def _motion_header(lines: list[str], first: int, path: str) -> tuple[int, float,
     return n, ft, i
 
 
-def _locate_bad(rows: list[str], start: int, width: int, path: str) -> None:
+def _locate_bad(rows: list[str], start: int, width: int, path: str,
+                allow_nan: bool = False) -> None:
     """Raise an InputError naming the first bad data line."""
     for k, line in enumerate(rows):
         tok = line.split()
@@ -249,9 +250,11 @@ def _locate_bad(rows: list[str], start: int, width: int, path: str) -> None:
             except ValueError:
                 raise InputError(f"frame {k + 1}: not a number: {t[:40]!r}", path=path,
                                  line=start + k + 1) from None
-            if not math.isfinite(v):
+            if not math.isfinite(v) and not (allow_nan and math.isnan(v)):
                 raise InputError(f"frame {k + 1}: NaN or infinite value {t!r}", path=path,
                                  line=start + k + 1)
+    if allow_nan:
+        return
     raise InputError("malformed MOTION data", path=path, line=start + 1)  # pragma: no cover
 
 
@@ -286,7 +289,7 @@ def _euler_quats(angles: np.ndarray, axes: np.ndarray) -> np.ndarray:
 
 def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
               unit: float | str | None = "auto", up: str | None = None,
-              name: str = "") -> Motion:
+              name: str = "", allow_nan: bool = False) -> Motion:
     """Build a :class:`Motion` from BVH text (see :func:`read_bvh`)."""
     m = _MOTION_RE.search(text)
     if m is None:
@@ -335,8 +338,11 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
             data = np.loadtxt(rows, dtype=np.float64, comments=None, ndmin=2)
         except ValueError:
             pass
-        if data is None or data.shape != (n, width) or not np.isfinite(data).all():
-            _locate_bad(rows, start_line - 1, width, path)
+        if data is None or data.shape != (n, width) or not (
+                np.isfinite(data).all() or (allow_nan and not np.isinf(data).any())):
+            _locate_bad(rows, start_line - 1, width, path, allow_nan)
+            if data is None or data.shape != (n, width):
+                raise InputError("malformed MOTION data", path=path, line=start_line)
     else:
         if width == 0 and any(r.strip() for r in rows):
             _locate_bad(rows, start_line - 1, width, path)
@@ -459,7 +465,8 @@ def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) 
 
 
 def read_bvh(path: str | os.PathLike[str], *, fps: float | None = None,
-             unit: float | str | None = "auto", up: str | None = None) -> Motion:
+             unit: float | str | None = "auto", up: str | None = None,
+             allow_nan: bool = False) -> Motion:
     """Read a BVH file.
 
     Parameters
@@ -474,6 +481,9 @@ def read_bvh(path: str | os.PathLike[str], *, fps: float | None = None,
     up : {"y", "z"}, optional
         The file's up axis; default: detected from the motion (standing frame), else
         from the rest pose.
+    allow_nan : bool
+        Accept ``nan`` frame values (missing frames) instead of raising; they give NaN
+        frames, which :func:`dancegraph.motion.glitch.clean` cuts out.
 
     Returns
     -------
@@ -491,7 +501,7 @@ def read_bvh(path: str | os.PathLike[str], *, fps: float | None = None,
         raise InputError(f"fps must be positive, got {fps}", path=path)
     text = _read_text(path)
     return parse_bvh(text, path=os.fspath(path), fps=fps, unit=unit, up=up,
-                     name=Path(path).stem)
+                     name=Path(path).stem, allow_nan=allow_nan)
 
 
 def _write_channels(sk: Skeleton, tracked: tuple[int, ...] = ()) -> list[tuple[str, ...]]:

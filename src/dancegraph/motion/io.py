@@ -41,7 +41,7 @@ def find_asf(amc: str | os.PathLike[str]) -> Path:
 
 def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | None = None,
                 fps: float | None = None, unit: float | str | None = None,
-                up: str | None = None) -> Motion:
+                up: str | None = None, allow_nan: bool = False) -> Motion:
     """Read a BVH or an ASF/AMC motion file.
 
     Parameters
@@ -61,6 +61,9 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         :mod:`dancegraph.motion.units`).
     up : {"y", "z"}, optional
         BVH only: the file's up axis; default: from the motion.
+    allow_nan : bool
+        Accept ``nan`` frame values (missing frames; see
+        :func:`dancegraph.motion.glitch.clean`) instead of raising.
 
     Returns
     -------
@@ -86,13 +89,14 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         raise InputError("no such file" if not p.exists() else "not a file", path=p)
     ext = p.suffix.lower()
     if ext == ".bvh":
-        return read_bvh(p, fps=fps, unit=unit, up=up)
+        return read_bvh(p, fps=fps, unit=unit, up=up, allow_nan=allow_nan)
     if ext == ".amc":
         if unit is not None and unit != "auto":
             raise InputError("unit= applies to BVH files; an ASF states its own unit", path=p)
         if up is not None:
             raise InputError("up= applies to BVH files; an ASF is Y up", path=p)
-        return load_amc(p, asf if asf is not None else find_asf(p), fps=fps)
+        return load_amc(p, asf if asf is not None else find_asf(p), fps=fps,
+                        allow_nan=allow_nan)
     if ext == ".asf":
         raise InputError("an ASF file is a skeleton; load its AMC motion with asf=", path=p)
     raise InputError(f"unknown motion format {ext or '(no extension)'!r}; "

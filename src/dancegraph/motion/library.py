@@ -1,19 +1,32 @@
 """A motion library: every clip of a folder on one skeleton.
 
 :func:`load_library` reads all clips of a folder (AMC files with their ASF skeleton,
-found by subject number — ``05_02.amc`` uses ``05.asf`` — and BVH files), gives each its
-frame rate, and retargets them onto one reference skeleton with :func:`retarget`, so
-later stages (the motion graph) see a single skeleton.
+found by subject number — ``05_02.amc`` uses ``05.asf`` — and BVH files of any
+skeleton), gives each its frame rate, repairs or cuts its capture glitches
+(:mod:`dancegraph.motion.glitch`), and retargets every clip onto one reference skeleton,
+so later stages (the motion graph) see a single skeleton: clips of the reference's own
+joint names by :func:`retarget` (rotations copied by name), others by semantic joints
+(:func:`dancegraph.motion.retarget.retarget_semantic`).
+
+``library.json`` (optional) in the folder::
+
+    {"reference": "60.asf",
+     "fps": 120,
+     "clips": [{"file": "61_01.amc", "skeleton": "61.asf", "fps": 60},
+               {"file": "walk.bvh", "unit": "cm", "up": "y", "fps": 30,
+                "style": ["walk", "normal"], "mirror": true}]}
+
+* ``reference``: the reference skeleton (as the ``skeleton`` argument);
+* ``fps``: the frame rate of every clip not given one;
+* per clip: ``fps``, ``skeleton`` (AMC: its ASF file), ``unit`` (BVH: metres per file
+  unit or a unit name: m, cm, mm, inch, cmu), ``up`` (BVH: ``"y"`` or ``"z"``),
+  ``style`` (a tag or a list of tags) and ``mirror`` (true when the clip may also be used
+  mirrored). Style and mirror are kept on the library (:attr:`Library.styles`,
+  :attr:`Library.mirror`) for the stages that use them.
 
 Frame rates, first match wins:
 
-1. ``library.json`` in the folder, when present::
-
-       {"clips": [{"file": "61_01.amc", "skeleton": "61.asf", "fps": 60}, ...],
-        "fps": 120}
-
-   (per-clip ``fps`` and ``skeleton``; the optional top-level ``fps`` applies to every
-   clip not listed);
+1. ``library.json`` (the clip's ``fps``, else the top-level ``fps``);
 2. for AMC files, the package's registry of CMU clips (matched by sha256, then by file
    name): subject 05 is 120 fps, subject 60 is 60 fps;
 3. for BVH files, the ``Frame Time`` of the header;
@@ -26,6 +39,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import warnings
 from collections.abc import Callable, Sequence
@@ -35,21 +49,61 @@ from pathlib import Path
 import numpy as np
 
 from .._util import progress as _progress
+from ..data import registry_by_sha256, registry_entry, sha256_file
 from ..errors import InputError, LibraryError
 from . import quat
+from .asfamc import load_amc, read_asf
+from .glitch import GlitchReport, clean
+from .io import MAX_FPS, MIN_FPS, load_motion
+from .joints import find_joints, map_roles
+from .retarget import retarget_semantic
 from .skeleton import Motion, Skeleton
+from .units import UNIT_NAMES, UNITS
 
-__all__ = ["Library", "LibraryWarning", "load_library", "retarget", "leg_length",
-           "DEFAULT_FPS"]
+__all__ = ["Library", "LibraryWarning", "ClipSource", "load_library", "retarget",
+           "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS", "LOADER_VERSION"]
 
 DEFAULT_FPS = 120.0
 """Frame rate assumed for an AMC clip nobody describes (CMU's usual capture rate)."""
+MIN_CLIP_SECONDS = 0.5
+"""Good parts of a cut clip shorter than this are left out (and listed)."""
+LOADER_VERSION = 2
+"""Changes when the same files load into different clips (2: glitch repair and cuts,
+semantic retargeting); caches of loaded libraries should include it."""
 
 _CLIP_EXTENSIONS = (".amc", ".bvh")
 
 
 class LibraryWarning(UserWarning):
     """Something about a library clip was guessed (its frame rate, for instance)."""
+
+
+@dataclass
+class ClipSource:
+    """How one clip file of a library was read (for ``dancegraph library check``).
+
+    Attributes
+    ----------
+    file : Path
+    format : str
+        ``"amc"`` or ``"bvh"``.
+    skeleton : str
+        The skeleton's source (ASF name or the BVH file).
+    motion : Motion
+        The clip as read (its own skeleton, glitches repaired, before any cut).
+    fps_source : str
+    glitches : GlitchReport
+    left_out : list of (str, int, int, str)
+        Parts not kept as clips: name, start, stop, reason.
+    """
+
+    file: Path
+    format: str
+    skeleton: str
+    motion: Motion
+    fps_source: str
+    glitches: GlitchReport
+    left_out: list[tuple[str, int, int, str]] = field(default_factory=list)
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,6 +136,19 @@ class Library:
         ``"header"`` (BVH) or ``"default"``.
     warnings : list of str
         Messages of the :class:`LibraryWarning` s issued while loading.
+    clip_frames : list of (int, int)
+        Per clip, its frames ``[start, stop)`` in the file (a clip cut around a glitch
+        is ``NAME#1``, ``NAME#2``, ... and keeps the file's frame numbers).
+    styles : list of tuple of str
+        Per clip, the style tags of ``library.json`` (empty when none).
+    mirror : list of bool
+        Per clip, ``library.json``'s mirror flag (False when not given).
+    sources : list of ClipSource
+        Per clip *file* (in file order), how it was read: format, unit and up axis with
+        their rules, fps source, glitch repairs and cuts, and the parts left out.
+    retargeting : list of str
+        Per clip, how it reached the reference: ``"reference"``, ``"by name"`` or
+        ``"semantic"``.
     """
 
     skeleton: Skeleton
@@ -95,6 +162,11 @@ class Library:
     scales: list[float] = field(default_factory=list)
     fps_sources: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    clip_frames: list[tuple[int, int]] = field(default_factory=list)
+    styles: list[tuple[str, ...]] = field(default_factory=list)
+    mirror: list[bool] = field(default_factory=list)
+    sources: list[ClipSource] = field(default_factory=list)
+    retargeting: list[str] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.clips)
@@ -133,6 +205,12 @@ class Library:
         payload = {
             "clips": [[f.name, h, m.fps] for f, h, m in zip(self.files, self.sha256,
                                                           self.clips, strict=True)],
+            "loader": LOADER_VERSION,
+            "pieces": [[m.name, a, b] for m, (a, b) in zip(self.clips, self.clip_frames,
+                                                         strict=False)
+                       if "#" in m.name],
+            "repaired": [[c.file.name, c.glitches.repaired] for c in self.sources
+                         if c.glitches.repaired],
             "skeletons": sorted(self.skeleton_files.items()),
             "reference": self.reference,
             "skeleton": [list(self.skeleton.names), self.skeleton.parents.tolist(),
@@ -146,8 +224,6 @@ class Library:
 
 def _leg_joints(skeleton: Skeleton) -> list[tuple[int, int]]:
     """(hip, ankle) joint index pairs of the legs found in ``skeleton`` (by role)."""
-    from .joints import find_joints
-
     roles = find_joints(skeleton)
     pairs = []
     for side in ("left", "right"):
@@ -271,11 +347,12 @@ def retarget_scale(source: Skeleton, target: Skeleton) -> float:
 # ------------------------------------------------------------------- load_library
 
 
-def _read_library_json(folder: Path) -> tuple[dict[str, dict], float | None]:
-    """Per-clip entries of ``library.json`` by lower-case file name, and a default fps."""
+def _read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str | None]:
+    """Per-clip entries of ``library.json`` by lower-case file name, a default fps and the
+    reference skeleton."""
     path = folder / "library.json"
     if not path.is_file():
-        return {}, None
+        return {}, None, None
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
@@ -285,8 +362,6 @@ def _read_library_json(folder: Path) -> tuple[dict[str, dict], float | None]:
     if not isinstance(doc, dict):
         raise InputError('expected an object {"clips": [...]}', path=path)
 
-    from .io import MAX_FPS, MIN_FPS
-
     def _fps(value: object, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not MIN_FPS <= value <= MAX_FPS:
@@ -295,6 +370,9 @@ def _read_library_json(folder: Path) -> tuple[dict[str, dict], float | None]:
         return float(value)
 
     default = _fps(doc["fps"], "top level") if "fps" in doc else None
+    reference = doc.get("reference")
+    if reference is not None and not isinstance(reference, str):
+        raise InputError('"reference" must be a skeleton file name', path=path)
     clips = doc.get("clips", [])
     if not isinstance(clips, list):
         raise InputError('"clips" must be a list', path=path)
@@ -302,20 +380,44 @@ def _read_library_json(folder: Path) -> tuple[dict[str, dict], float | None]:
     for k, entry in enumerate(clips):
         if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
             raise InputError(f'clips[{k}]: expected an object with a "file" name', path=path)
-        e = {"file": entry["file"]}
+        where = f"clips[{k}] ({entry['file']})"
+        e: dict = {"file": entry["file"]}
         if "fps" in entry:
-            e["fps"] = _fps(entry["fps"], f"clips[{k}] ({entry['file']})")
+            e["fps"] = _fps(entry["fps"], where)
         if "skeleton" in entry:
             if not isinstance(entry["skeleton"], str):
-                raise InputError(f"clips[{k}]: skeleton must be a file name", path=path)
+                raise InputError(f"{where}: skeleton must be a file name", path=path)
             e["skeleton"] = entry["skeleton"]
+        if "unit" in entry:
+            u = entry["unit"]
+            if isinstance(u, str) and u.lower() in UNIT_NAMES:
+                e["unit"] = UNITS[UNIT_NAMES[u.lower()]]
+            elif isinstance(u, (int, float)) and not isinstance(u, bool) and u > 0 \
+                    and math.isfinite(u):
+                e["unit"] = float(u)
+            else:
+                raise InputError(f"{where}: unit must be metres per file unit or one of "
+                                 f"{', '.join(sorted(UNIT_NAMES))}, got {u!r}", path=path)
+        if "up" in entry:
+            if entry["up"] not in ("y", "z", "Y", "Z"):
+                raise InputError(f"{where}: up must be \"y\" or \"z\", got {entry['up']!r}",
+                                 path=path)
+            e["up"] = entry["up"].lower()
+        if "style" in entry:
+            st = entry["style"]
+            st = [st] if isinstance(st, str) else st
+            if not isinstance(st, list) or not all(isinstance(t, str) for t in st):
+                raise InputError(f"{where}: style must be a tag or a list of tags", path=path)
+            e["style"] = tuple(st)
+        if "mirror" in entry:
+            if not isinstance(entry["mirror"], bool):
+                raise InputError(f"{where}: mirror must be true or false", path=path)
+            e["mirror"] = entry["mirror"]
         out[entry["file"].lower()] = e
-    return out, default
+    return out, default, reference
 
 
 def _hash(path: Path) -> str:
-    from ..data import sha256_file
-
     try:
         return sha256_file(path)
     except OSError as exc:
@@ -323,8 +425,6 @@ def _hash(path: Path) -> str:
 
 
 def _registry_fps(name: str, digest: str) -> float | None:
-    from ..data import registry_by_sha256, registry_entry
-
     e = registry_by_sha256(digest)
     if e is None or e.kind != "amc":
         e = registry_entry(name)
@@ -342,36 +442,44 @@ def _reference_key(skeleton: str, keys: Sequence[str]) -> str | None:
 
 def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | None = None,
                  progress: bool = False,
-                 on_warning: Callable[[str], None] | None = None) -> Library:
+                 on_warning: Callable[[str], None] | None = None,
+                 repair: bool = True) -> Library:
     """Load every clip of a folder onto one skeleton.
 
     Parameters
     ----------
     folder : path-like
         A folder of ``.amc`` clips (each with ``<subject>.asf`` beside it, or the
-        skeleton named in ``library.json``) and/or ``.bvh`` clips. Not recursive;
-        hidden files (names starting with ``.``) are ignored.
+        skeleton named in ``library.json``) and/or ``.bvh`` clips of any skeleton. Not
+        recursive; hidden files (names starting with ``.``) are ignored.
     skeleton : str or Skeleton, optional
         The reference skeleton: a skeleton file of the folder (``"05.asf"``), a
         subject (``"05"``), a BVH clip (``"x.bvh"``), a path to an ASF or BVH file, or
-        a :class:`Skeleton`. Default: the skeleton with the most frames in the library.
+        a :class:`Skeleton`. Default: ``library.json``'s ``"reference"``, else the
+        best-mapped skeleton (most humanoid roles found), of equals the one with the most
+        frames in the library.
     progress : bool
         Show a progress bar on a terminal.
     on_warning : callable, optional
         Called with each warning message instead of :func:`warnings.warn` (the command
         line passes its one-line ``warn``).
+    repair : bool
+        Repair short glitches and cut NaN runs and long glitches
+        (:func:`dancegraph.motion.glitch.clean`); cut parts shorter than
+        :data:`MIN_CLIP_SECONDS` are left out. Every change is listed in
+        :attr:`Library.sources`. With False a clip with NaN frames is an InputError.
 
     Returns
     -------
     Library
-        Clips sorted by file name, all on the reference skeleton (see :func:`retarget`).
+        Clips sorted by file name (a cut clip's parts ``NAME#1``, ``NAME#2`` in order),
+        all on the reference skeleton.
 
     Raises
     ------
     LibraryError
         If the folder is missing or holds no clips, an AMC clip's skeleton file is
-        missing, or a clip's skeleton does not share the reference's joint names (the
-        message names the clips).
+        missing, or a clip's skeleton lacks the hips and legs needed to retarget it.
     InputError
         For a malformed clip, skeleton or ``library.json``.
 
@@ -384,11 +492,9 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     Examples
     --------
     >>> lib = load_library("../shared/data/mocap/cmu")   # doctest: +SKIP
-    >>> len(lib.clips), lib.reference, lib.clip("60_10").fps   # doctest: +SKIP
-    (35, '60.asf', 60.0)
+    >>> lib.reference, lib.clip("60_10").fps   # doctest: +SKIP
+    ('60.asf', 60.0)
     """
-    from .asfamc import load_amc, read_asf
-
     root = Path(folder).expanduser()
     if not root.is_dir():
         raise LibraryError(f"{root}: library folder not found")
@@ -400,7 +506,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     if not files:
         raise LibraryError(f"{root}: no motion clips (.amc or .bvh files) in this folder")
     by_lower = {p.name.lower(): p for p in listing}
-    meta, default_fps = _read_library_json(root)
+    meta, default_fps, json_reference = _read_library_json(root)
     unknown = sorted(set(meta) - set(by_lower))
     if unknown:
         raise InputError(f"lists clips that are not in the folder: {', '.join(unknown)}",
@@ -409,9 +515,14 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     asfs: dict[str, object] = {}
     skeleton_files: dict[str, str] = {}
     clips: list[Motion] = []
-    sources: list[str] = []
+    clip_files: list[Path] = []
+    keys: list[str] = []
     fps_sources: list[str] = []
     digests: list[str] = []
+    frames: list[tuple[int, int]] = []
+    styles: list[tuple[str, ...]] = []
+    mirror: list[bool] = []
+    sources: list[ClipSource] = []
     messages: list[str] = []
     for path in _progress(files, total=len(files), desc="loading library", unit="clip",
                           enable=None if progress else False):
@@ -443,38 +554,79 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
             if key not in asfs:
                 skeleton_files[key] = _hash(asf_path)
                 asfs[key] = read_asf(asf_path)
-            motion = load_amc(path, asfs[key], fps=fps)  # type: ignore[arg-type]
+            motion = load_amc(path, asfs[key], fps=fps, allow_nan=repair)  # type: ignore[arg-type]
         else:
-            from .io import load_motion
-
-            motion = load_motion(path, fps=fps)
+            motion = load_motion(path, fps=fps, unit=entry.get("unit"), up=entry.get("up"),
+                                 allow_nan=repair)
             if fps is None:
                 src = "header"
             key = path.name
-        clips.append(motion.with_arrays(name=path.stem))
-        sources.append(key)
-        fps_sources.append(src)
-        digests.append(digest)
+        motion = motion.with_arrays(name=path.stem)
+        if repair:
+            min_frames = max(2, int(math.ceil(MIN_CLIP_SECONDS * motion.fps)))
+            pieces, report = clean(motion, min_frames=min_frames)
+        else:
+            pieces, report = None, GlitchReport(pieces=[(0, motion.n_frames)])
+        info = ClipSource(file=path, format="amc" if is_amc else "bvh", skeleton=key,
+                          motion=motion, fps_source=src, glitches=report)
+        info.left_out = [(path.stem, a, b, why) for a, b, why in report.cut]
+        sources.append(info)
+        parts = [(motion, 0, motion.n_frames)] if pieces is None else \
+            [(pc.motion, pc.start, pc.stop) for pc in pieces]
+        for m, a, b in parts:
+            clips.append(m)
+            clip_files.append(path)
+            keys.append(key)
+            fps_sources.append(src)
+            digests.append(digest)
+            frames.append((a, b))
+            styles.append(tuple(entry.get("style", ())))
+            mirror.append(bool(entry.get("mirror", False)))
+    if not clips:
+        raise LibraryError(f"{root}: no usable clips (every clip was cut away; see "
+                           "dancegraph library check)")
 
-    ref_skel, ref_key = _choose_reference(clips, sources, skeleton, read_asf)
-    bad = [(c.name, _incompatibility(c.skeleton, ref_skel)) for c in clips
-           if c.skeleton is not ref_skel]
-    bad = [(n, why) for n, why in bad if why is not None]
+    ref_skel, ref_key = _choose_reference(clips, keys, skeleton if skeleton is not None
+                                          else json_reference, root)
+    how: list[str] = []
+    out: list[Motion] = []
+    scales: list[float] = []
+    bad: list[tuple[str, str]] = []
+    ref_roles = map_roles(ref_skel).joints
+    for c in clips:
+        if c.skeleton is ref_skel:
+            out.append(c)
+            how.append("reference")
+            scales.append(1.0)
+        elif _incompatibility(c.skeleton, ref_skel) is None:
+            out.append(retarget(c, ref_skel))
+            how.append("by name")
+            scales.append(retarget_scale(c.skeleton, ref_skel))
+        else:
+            roles = map_roles(c.skeleton).joints
+            need = [r for r in ("left_hip", "left_knee", "left_ankle", "right_hip",
+                                "right_knee", "right_ankle") if r in ref_roles]
+            missing = [r for r in need if r not in roles]
+            if missing:
+                bad.append((c.name, f"no {', '.join(missing[:3])} found in its skeleton"))
+                continue
+            m = retarget_semantic(c, ref_skel)
+            out.append(m)
+            how.append("semantic")
+            scales.append(retarget_scale(c.skeleton, ref_skel))
     if bad:
         names = ", ".join(n for n, _ in bad[:8]) + (" ..." if len(bad) > 8 else "")
-        raise LibraryError(f"{root}: {len(bad)} clip(s) do not share the joint names of the "
-                           f"reference skeleton {ref_key} and cannot be retargeted: {names} "
-                           f"({bad[0][1]})")
-    scales = [retarget_scale(c.skeleton, ref_skel) for c in clips]
-    clips = [retarget(c, ref_skel) for c in clips]
-    return Library(skeleton=ref_skel, clips=clips, files=files, sha256=digests,
-                   skeleton_files=skeleton_files, folder=root, clip_skeletons=sources,
+        raise LibraryError(f"{root}: {len(bad)} clip(s) cannot be retargeted onto the "
+                           f"reference skeleton {ref_key}: {names} ({bad[0][1]})")
+    return Library(skeleton=ref_skel, clips=out, files=clip_files, sha256=digests,
+                   skeleton_files=skeleton_files, folder=root, clip_skeletons=keys,
                    reference=ref_key, scales=scales, fps_sources=fps_sources,
-                   warnings=messages)
+                   warnings=messages, clip_frames=frames, styles=styles, mirror=mirror,
+                   sources=sources, retargeting=how)
 
 
 def _choose_reference(clips: list[Motion], sources: list[str],
-                      skeleton: str | Skeleton | None, read_asf) -> tuple[Skeleton, str]:
+                      skeleton: str | Skeleton | None, root: Path) -> tuple[Skeleton, str]:
     """The reference skeleton and its source name."""
     by_key: dict[str, Skeleton] = {}
     frames: dict[str, int] = {}
@@ -482,7 +634,9 @@ def _choose_reference(clips: list[Motion], sources: list[str],
         by_key.setdefault(k, c.skeleton)
         frames[k] = frames.get(k, 0) + c.n_frames
     if skeleton is None:
-        key = max(frames, key=lambda k: frames[k])  # first of equals, in file order
+        mapped = {k: len(map_roles(sk).joints) for k, sk in by_key.items()}
+        # best mapped, then most frames; first of equals, in file order
+        key = max(frames, key=lambda k: (mapped[k], frames[k]))
         return by_key[key], key
     if isinstance(skeleton, Skeleton):
         return skeleton, "<given>"
@@ -490,11 +644,11 @@ def _choose_reference(clips: list[Motion], sources: list[str],
     if key is not None:
         return by_key[key], key
     p = Path(skeleton).expanduser()
+    if not p.is_absolute() and not p.is_file() and (root / p).is_file():
+        p = root / p
     if p.is_file() and p.suffix.lower() == ".asf":
         return read_asf(p).skeleton, p.name
     if p.is_file() and p.suffix.lower() == ".bvh":
-        from .io import load_motion
-
         return load_motion(p).skeleton, p.name
     raise LibraryError(f"reference skeleton {skeleton!r} not found; the library's skeletons "
                        f"are: {', '.join(by_key)}")

@@ -129,8 +129,16 @@ def _groups(motion: Motion) -> tuple[list[int], list[int], dict[str, int]]:
     return head, sorted(set(feet)), roles
 
 
-def _frames(n: int) -> np.ndarray:
-    return np.unique(np.linspace(0, n - 1, min(n, _MAX_FRAMES)).round().astype(np.int64))
+def _frames(motion: Motion) -> np.ndarray:
+    """Up to ``_MAX_FRAMES`` evenly spread finite frames."""
+    ok = np.flatnonzero(np.isfinite(motion.root_positions).all(axis=1)
+                        & np.isfinite(motion.rotations).all(axis=(1, 2)))
+    if motion.translations is not None and len(ok):
+        ok = ok[np.isfinite(motion.translations[ok]).all(axis=(1, 2))]
+    if len(ok) == 0:
+        return ok
+    pick = np.unique(np.linspace(0, len(ok) - 1, min(len(ok), _MAX_FRAMES)).round())
+    return ok[pick.astype(np.int64)]
 
 
 def standing_height_file(motion: Motion, up: str, pos: np.ndarray | None = None
@@ -152,7 +160,10 @@ def standing_height_file(motion: Motion, up: str, pos: np.ndarray | None = None
     if not head or not feet or motion.n_frames == 0:
         return None
     if pos is None:
-        pos = forward_kinematics(motion[_frames(motion.n_frames)])  # type: ignore[assignment]
+        idx = _frames(motion)
+        if len(idx) == 0:
+            return None
+        pos = forward_kinematics(motion[idx])  # type: ignore[assignment]
     a = _axis(up)
     floor = pos[:, feet, a].min(axis=1)
     ests = []
@@ -216,8 +227,9 @@ def detect(motion: Motion, *, up: str | None = None, unit: float | None = None
     sk = motion.skeleton
     head, feet, roles = _groups(motion)
     pos = None
-    if head and feet and motion.n_frames:
-        pos = forward_kinematics(motion[_frames(motion.n_frames)])
+    idx = _frames(motion)
+    if head and feet and len(idx):
+        pos = forward_kinematics(motion[idx])
     up_rule = "given: --up/up="
     upright = False
     if up is None and pos is not None:

@@ -1,0 +1,177 @@
+"""Retargeting by semantic joints: a clip of one skeleton onto another.
+
+:func:`retarget_semantic` puts a motion on a target skeleton whose joints may have other
+names, other rest poses (T-pose against A-pose, a rest pose lying along +X) and other
+joints:
+
+* both skeletons' humanoid roles are found (:func:`~dancegraph.motion.joints.map_roles`);
+* each mapped target joint gets the *world* rotation of its source joint times a constant
+  rest-pose correction ``C``: the rotation that best turns the target's rest-pose bones
+  below the joint (towards the next mapped roles: the hips towards the spine and both
+  thighs, the knee towards the ankle, ...) onto the source's (Kabsch, or the shortest
+  arc for a single bone). A joint with no mapped bone below it (head, wrist, toe) keeps
+  its parent role's correction;
+* target joints with no role (extra spine joints, fingers, CMU's hip joints) copy the
+  local rotation of the source joint of the same name, if there is one, and are held at
+  rest (identity local rotation) otherwise; source joints with no role are dropped;
+* the root path is the source's hips path scaled by the ratio of leg lengths
+  (hip-to-ankle chains), so steps keep their size relative to the body; a translation
+  track of the source is not carried (the target has its own bone lengths).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import quat
+from .joints import HUMANOID_ROLES, map_roles
+from .kinematics import forward_kinematics
+from .skeleton import Motion, Skeleton
+
+__all__ = ["retarget_semantic", "leg_length", "ROLE_TREE"]
+
+ROLE_TREE: dict[str, tuple[str, ...]] = {
+    "hips": ("spine", "left_hip", "right_hip"),
+    "spine": ("chest",),
+    "chest": ("neck", "left_clavicle", "right_clavicle"),
+    "neck": ("head",),
+    "head": (),
+}
+for _side in ("left", "right"):
+    ROLE_TREE.update({
+        f"{_side}_clavicle": (f"{_side}_shoulder",),
+        f"{_side}_shoulder": (f"{_side}_elbow",),
+        f"{_side}_elbow": (f"{_side}_wrist",),
+        f"{_side}_wrist": (),
+        f"{_side}_hip": (f"{_side}_knee",),
+        f"{_side}_knee": (f"{_side}_ankle",),
+        f"{_side}_ankle": (f"{_side}_toe",),
+        f"{_side}_toe": (),
+    })
+_PARENT_ROLE = {c: p for p, cs in ROLE_TREE.items() for c in cs}
+
+
+def leg_length(skeleton: Skeleton, roles: dict[str, int] | None = None) -> float | None:
+    """Mean hip-to-ankle chain length of the rest pose (metres), or None without legs."""
+    roles = map_roles(skeleton).joints if roles is None else roles
+    lengths = []
+    for side in ("left", "right"):
+        h, a = roles.get(f"{side}_hip"), roles.get(f"{side}_ankle")
+        if h is None or a is None:
+            continue
+        total, j = 0.0, a
+        while j != h and j > 0:
+            total += float(np.linalg.norm(skeleton.offsets[j]))
+            j = int(skeleton.parents[j])
+        if j == h and total > 0:
+            lengths.append(total)
+    return float(np.mean(lengths)) if lengths else None
+
+
+def _below(role: str, roles: dict[str, int]) -> list[str]:
+    """The nearest mapped roles below ``role`` in the role tree."""
+    out = []
+    for c in ROLE_TREE[role]:
+        if c in roles:
+            out.append(c)
+        else:
+            out.extend(_below(c, roles))
+    return out
+
+
+def _align(src: np.ndarray, tgt: np.ndarray) -> np.ndarray:
+    """Unit quaternion C with ``C · tgt[k] ≈ src[k]`` (directions; Kabsch / shortest arc)."""
+    s = src / np.maximum(np.linalg.norm(src, axis=1, keepdims=True), 1e-12)
+    t = tgt / np.maximum(np.linalg.norm(tgt, axis=1, keepdims=True), 1e-12)
+    if len(s) == 1:
+        a, b = t[0], s[0]
+        c = float(a @ b)
+        axis = np.cross(a, b)
+        if c < -1 + 1e-9:
+            perp = np.cross(a, [1.0, 0.0, 0.0])
+            if np.linalg.norm(perp) < 1e-6:
+                perp = np.cross(a, [0.0, 1.0, 0.0])
+            perp /= np.linalg.norm(perp)
+            return np.array([0.0, *perp])
+        q = np.array([1.0 + c, *axis])
+        return q / np.linalg.norm(q)
+    h = t.T @ s
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return quat.qnormalize(quat.from_matrix(r))
+
+
+def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
+    """Put ``motion`` on ``skeleton`` by semantic joints (see the module docstring).
+
+    Parameters
+    ----------
+    motion : Motion
+    skeleton : Skeleton
+        The target; its humanoid roles must include the hips.
+
+    Returns
+    -------
+    Motion
+        On ``skeleton``; same fps, frames and name; no translation track.
+
+    Examples
+    --------
+    >>> m = retarget_semantic(read_bvh("bandai_walk.bvh"), read_asf("60.asf").skeleton)  # doctest: +SKIP
+    """
+    src = motion.skeleton
+    rs, rt = map_roles(src).joints, map_roles(skeleton).joints
+    shared = {r for r in HUMANOID_ROLES if r in rs and r in rt}
+    shared.add("hips")
+    rs = {r: rs.get(r, 0) for r in shared}
+    rt = {r: rt.get(r, 0) for r in shared}
+    rest_s, rest_t = src.rest_positions(), skeleton.rest_positions()
+    corr: dict[str, np.ndarray] = {}
+    order = [r for r in HUMANOID_ROLES if r in shared]
+    for r in order:                       # parents before children in HUMANOID_ROLES
+        kids = _below(r, rs)
+        if kids:
+            vs = np.array([rest_s[rs[k]] - rest_s[rs[r]] for k in kids])
+            vt = np.array([rest_t[rt[k]] - rest_t[rt[r]] for k in kids])
+            good = (np.linalg.norm(vs, axis=1) > 1e-9) & (np.linalg.norm(vt, axis=1) > 1e-9)
+            if good.any():
+                corr[r] = _align(vs[good], vt[good])
+                continue
+        p = _PARENT_ROLE.get(r)
+        while p is not None and p not in corr:
+            p = _PARENT_ROLE.get(p)
+        corr[r] = corr[p] if p is not None else quat.identity()
+    n = motion.n_frames
+    pos_s, g_s = forward_kinematics(motion, return_rotations=True)  # type: ignore[misc]
+    g_t = np.empty((n, skeleton.n_joints, 4))
+    by_joint = {rt[r]: r for r in order}
+    src_index = {name: k for k, name in enumerate(src.names)}
+    parents = skeleton.parents
+    local = quat.identity((n, skeleton.n_joints))
+    for j in range(skeleton.n_joints):
+        r = by_joint.get(j)
+        if r is not None:
+            g_t[:, j] = quat.qmul(g_s[:, rs[r]], np.broadcast_to(corr[r], (n, 4)))
+            if j == 0:
+                local[:, 0] = g_t[:, 0]
+            else:
+                local[:, j] = quat.qmul(quat.qconj(g_t[:, parents[j]]), g_t[:, j])
+        elif skeleton.names[j] in src_index and j > 0:
+            # an unmapped joint both skeletons have (CMU's upperback, fingers): copied
+            local[:, j] = motion.rotations[:, src_index[skeleton.names[j]]]
+            g_t[:, j] = quat.qmul(g_t[:, parents[j]], local[:, j])
+        else:
+            g_t[:, j] = g_t[:, parents[j]] if j > 0 else quat.identity((n,))
+    local = quat.qnormalize(local)
+    ls, lt = leg_length(src, rs), leg_length(skeleton, rt)
+    if ls and lt:
+        scale = lt / ls
+    else:
+        hs, ht = src.height(), skeleton.height()
+        scale = ht / hs if hs > 0 and ht > 0 else 1.0
+    root = pos_s[:, rs["hips"]] * scale
+    if rt["hips"] != 0:       # a target root above its hips: keep the hips on the path
+        root = root - quat.qrot(g_t[:, 0], rest_t[rt["hips"]])
+    return Motion(skeleton=skeleton, fps=motion.fps, root_positions=root, rotations=local,
+                  name=motion.name)
