@@ -211,7 +211,6 @@ def clean(motion: Motion, *, min_frames: int = 2) -> tuple[list[Piece], GlitchRe
     [(430, 431), (3072, 3074)]
     """
     report = GlitchReport()
-    n = motion.n_frames
     ok = _finite(motion)
     segments = _runs(ok)
     for a, b in _runs(~ok):

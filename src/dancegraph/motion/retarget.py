@@ -118,7 +118,8 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
 
     Examples
     --------
-    >>> m = retarget_semantic(read_bvh("bandai_walk.bvh"), read_asf("60.asf").skeleton)  # doctest: +SKIP
+    >>> ref = read_asf("60.asf").skeleton                       # doctest: +SKIP
+    >>> m = retarget_semantic(read_bvh("bandai_walk.bvh"), ref)  # doctest: +SKIP
     """
     src = motion.skeleton
     rs, rt = map_roles(src).joints, map_roles(skeleton).joints
