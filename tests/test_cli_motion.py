@@ -118,3 +118,58 @@ def test_amc_rate_comes_from_the_registry_without_fps(tmp_path, capsys):
     assert info["fps"] == 120.0 and info["fps_source"] == "default" and info["frames"] == 30
     assert main(["convert", str(clip), str(tmp_path / "77_01.bvh")]) == 0
     assert "assuming 120 fps" in capsys.readouterr().err
+
+
+# --- dancegraph library check ------------------------------------------------------------
+
+def _mixed(tmp_path):
+    import shutil
+
+    tmp_path.mkdir()
+    for f in ("05.asf", "05_01.amc"):
+        shutil.copyfile(require_path(CMU / f), tmp_path / f)
+    bandai = require_path(MOCAP / "bvh" / "bandai_namco" / "dataset-1_walk_normal_001.bvh")
+    shutil.copyfile(bandai, tmp_path / bandai.name)
+    return tmp_path
+
+
+def test_library_check_json_and_sheet(tmp_path, capsys):
+    lib = _mixed(tmp_path / "lib")
+    sheet = tmp_path / "sheet.png"
+    assert main(["library", "check", str(lib), "--json", "--sheet", str(sheet)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["status"] == 0 and out["reference"] == "05.asf"
+    clips = {c["clip"]: c for c in out["clips"]}
+    assert set(clips) == {"05_01", "dataset-1_walk_normal_001"}
+    b = clips["dataset-1_walk_normal_001"]
+    assert b["format"] == "bvh" and b["unit_m"] == 0.01 and b["up"] == "y"
+    assert b["unit_rule"].startswith("standing frame")
+    assert 1.55 < b["height_m"] < 1.75 and b["root_travel_m"] > 5
+    assert b["roles_unmapped"] == [] and b["roles_mapped"]["left_knee"] == "LowerLeg_L (name)"
+    assert b["retargeting"] == "semantic" and b["fps"] == 30.0 and b["fps_source"] == "header"
+    assert 0.5 < b["contact_share"] <= 1.0 and b["usable"]
+    assert clips["05_01"]["fps_source"] == "registry"
+    from PIL import Image
+
+    with Image.open(sheet) as im:
+        assert im.size[1] == 2 * 190 and im.size[0] > 4 * 150
+    # refuses to overwrite the sheet
+    assert main(["library", "check", str(lib), "--sheet", str(sheet)]) == 2
+
+
+def test_library_check_flags_a_wrong_unit(tmp_path, capsys):
+    lib = _mixed(tmp_path / "lib")
+    (lib / "library.json").write_text(
+        '{"clips": [{"file": "dataset-1_walk_normal_001.bvh", "unit": "inch"}]}')
+    assert main(["library", "check", str(lib)]) == 1
+    text = capsys.readouterr().out
+    assert "SUSPICIOUS" in text and "outside 1.2-2.2 m" in text
+
+
+def test_library_check_errors(tmp_path, capsys):
+    assert main(["library", "check", str(tmp_path / "missing")]) == 2
+    assert "not found" in capsys.readouterr().err
+    (tmp_path / "bad.bvh").write_text("HIERARCHY\nROOT a\n{\n")
+    assert main(["library", "check", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "bad.bvh" in err and err.count("\n") == 1

@@ -1,11 +1,16 @@
-"""Subcommands of the ``motion`` part of dancegraph: ``convert`` and ``info``."""
+"""Subcommands of the ``motion`` part of dancegraph: ``convert``, ``info`` and
+``library check``."""
 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ._common import add_force, print_json, warn
+
+SHEET_MAX_CLIPS = 64
+"""Clips drawn on a ``library check --sheet``."""
 
 
 def _add_input(p: argparse.ArgumentParser) -> None:
@@ -55,6 +60,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_input(p)
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.set_defaults(func=cmd_info)
+
+    g = sub.add_parser("library", help="check a motion library folder",
+                       description="Commands on a library folder of motion clips.")
+    gs = g.add_subparsers(dest="library_command", metavar="COMMAND")
+    p = gs.add_parser("check", help="check every clip of a library folder",
+                      description="Load a library folder as a dance would and describe "
+                      "every clip: format, skeleton, joints mapped to the humanoid roles, "
+                      "unit and the rule that chose it, standing height, fps and where it "
+                      "came from, duration, up axis, root travel, foot contact, glitches "
+                      "repaired and frames cut, and anything suspicious. Exit status 0 "
+                      "when every clip is usable, 1 when something is suspicious, 2 on "
+                      "error.")
+    p.add_argument("folder", help="library folder (.amc with their .asf, .bvh, "
+                   "library.json)")
+    p.add_argument("--skeleton", metavar="NAME",
+                   help="reference skeleton (default: library.json's, else the best "
+                   "mapped)")
+    p.add_argument("--json", action="store_true", help="print one JSON object per clip")
+    p.add_argument("--sheet", metavar="PNG",
+                   help="also draw a contact sheet: a few poses of each clip (at most "
+                   f"{SHEET_MAX_CLIPS}) at one scale")
+    add_force(p)
+    p.set_defaults(func=cmd_library_check)
+    g.set_defaults(func=lambda _a: (g.print_help(), 1)[1])
 
 
 def cmd_convert(args: argparse.Namespace) -> int:
@@ -202,3 +231,109 @@ def cmd_info(args: argparse.Namespace) -> int:
     for role, joint in info["roles"].items():
         print(f"    {role:15s} {joint}")
     return 0
+
+
+def cmd_library_check(args: argparse.Namespace) -> int:
+    """``dancegraph library check DIR``: describe every clip; exit 0, 1 (suspicious) or 2."""
+    from .._util import check_writable
+    from ..errors import InputError
+    from ..motion.check import check_library
+
+    if args.sheet:
+        sheet = Path(args.sheet)
+        if sheet.suffix.lower() != ".png":
+            raise InputError(f"{sheet}: the sheet must be a .png file")
+        check_writable(sheet, args.force)
+    report = check_library(args.folder, skeleton=args.skeleton)
+    if args.json:
+        print_json(report.to_json())
+    else:
+        lib = report.library
+        print(f"{report.folder}: {len(report.clips)} clip file(s), {len(lib)} clip(s) "
+              f"after cuts, reference skeleton {report.reference}")
+        for c in report.clips:
+            flag = "ok" if c.usable else "SUSPICIOUS"
+            h = f"{c.height_m:.2f} m" if c.height_m is not None else "?"
+            print(f"  {c.clip}: {flag}  {c.format.upper()} {c.joints} joints, "
+                  f"{len(c.roles_mapped)}/{len(c.roles_mapped) + len(c.roles_unmapped)} "
+                  f"roles; {h} tall, {c.up.upper()} up, unit {c.unit_m:.6g} m; "
+                  f"{c.frames} frames at {c.fps:g} fps ({c.fps_source}) = {c.seconds:.1f} s;"
+                  f" travel {c.root_travel_m:.2f} m; foot contact "
+                  f"{100 * c.contact_share:.0f}%; {c.retargeting}")
+            print(f"      unit: {c.unit_rule}")
+            for line in c.suspicious:
+                print(f"      suspicious: {line}")
+            for line in c.notes:
+                print(f"      note: {line}")
+    if args.sheet:
+        drawn = draw_sheet(report, Path(args.sheet), force=args.force)
+        more = len(report.clips) - drawn
+        print(f"wrote {args.sheet} ({drawn} clip(s)" + (f"; the first {drawn} of "
+              f"{len(report.clips)} by name" if more > 0 else "") + ")",
+              file=sys.stderr if args.json else sys.stdout)
+    return report.status
+
+
+def draw_sheet(report, path: Path, *, force: bool = False, poses: int = 4,
+               cell: tuple[int, int] = (150, 190)) -> int:
+    """Draw a contact sheet of ``report``'s clips (at most :data:`SHEET_MAX_CLIPS`).
+
+    One row per clip file: ``poses`` evenly spaced frames of the clip as read (its own
+    skeleton, metres), drawn by the renderer with one camera scale for all clips (a
+    1.75 m person fills a cell), so a dancer at the wrong size or lying down stands out;
+    each row is labelled with the clip's name, height and any suspicion.
+
+    Returns
+    -------
+    int
+        The number of clips drawn.
+    """
+    import numpy as np
+    from PIL import Image, ImageDraw
+
+    from .._util import atomic_path
+    from ..motion.skeleton import Skeleton
+    from ..render.raster import Scene
+
+    class _OneScale(Skeleton):
+        def height(self) -> float:   # one camera scale for every clip
+            return 1.75
+
+    clips = report.clips[:SHEET_MAX_CLIPS]
+    by_file = {s.file.name: s for s in report.library.sources}
+    label_w = 260
+    w, h = cell
+    img = Image.new("RGB", (label_w + poses * w, max(1, len(clips)) * h), (20, 22, 30))
+    draw = ImageDraw.Draw(img)
+    for row, c in enumerate(clips):
+        m = by_file[c.file].motion
+        sk = m.skeleton
+        one = _OneScale(names=sk.names, parents=sk.parents, offsets=sk.offsets,
+                        channels=sk.channels, unit=sk.unit, up=sk.up)
+        n = m.n_frames
+        kept = np.zeros(n, dtype=bool)
+        for a, b in by_file[c.file].glitches.pieces:   # the frames kept as clips
+            kept[a:b] = True
+        ok = np.flatnonzero(kept & np.isfinite(m.rotations).all(axis=(1, 2))
+                            & np.isfinite(m.root_positions).all(axis=1))
+        if len(ok) == 0:
+            continue
+        frames = ok[np.linspace(0, len(ok) - 1, poses).round().astype(int)]
+        shown = m[frames]
+        rp = shown.root_positions.copy()
+        rp[:, [0, 2]] = 0.0             # each pose centred under the camera
+        shown = shown.with_arrays(rp, skeleton=one)
+        scene = Scene(shown, (w, h), np.zeros(0))
+        for k in range(len(frames)):
+            img.paste(Image.fromarray(scene.frame(k)), (label_w + k * w, row * h))
+        colour = (120, 220, 140) if c.usable else (255, 120, 100)
+        hh = f"{c.height_m:.2f} m" if c.height_m is not None else "height ?"
+        lines = [c.clip[:36], f"{c.format.upper()}  {hh}  {c.up.upper()} up",
+                 f"{n} frames @ {c.fps:g} fps", f"travel {c.root_travel_m:.1f} m"]
+        lines += [s[:38] for s in c.suspicious[:3]]
+        for i, text in enumerate(lines):
+            draw.text((8, row * h + 8 + 16 * i), text,
+                      fill=colour if i == 0 or i >= 4 else (200, 204, 220))
+    with atomic_path(path, force=force) as tmp:
+        img.save(tmp, format="PNG")
+    return len(clips)
