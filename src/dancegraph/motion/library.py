@@ -56,7 +56,7 @@ from .asfamc import load_amc, read_asf
 from .glitch import GlitchReport, clean
 from .io import MAX_FPS, MIN_FPS, load_motion
 from .joints import find_joints, map_roles
-from .retarget import retarget_semantic
+from .retarget import retarget_semantic, twist_means
 from .skeleton import Motion, Skeleton
 from .units import UNIT_NAMES, UNITS
 
@@ -593,6 +593,8 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     scales: list[float] = []
     bad: list[tuple[str, str]] = []
     ref_roles = map_roles(ref_skel).joints
+    native = [c for c in clips if c.skeleton is ref_skel]
+    twist = twist_means(native, ref_skel) if len(native) < len(clips) else None
     for c in clips:
         if c.skeleton is ref_skel:
             out.append(c)
@@ -610,7 +612,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
             if missing:
                 bad.append((c.name, f"no {', '.join(missing[:3])} found in its skeleton"))
                 continue
-            m = retarget_semantic(c, ref_skel)
+            m = retarget_semantic(c, ref_skel, twist=twist)
             out.append(m)
             how.append("semantic")
             scales.append(retarget_scale(c.skeleton, ref_skel))

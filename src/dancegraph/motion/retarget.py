@@ -28,7 +28,7 @@ from .joints import HUMANOID_ROLES, map_roles
 from .kinematics import forward_kinematics
 from .skeleton import Motion, Skeleton
 
-__all__ = ["retarget_semantic", "leg_length", "ROLE_TREE"]
+__all__ = ["retarget_semantic", "leg_length", "ROLE_TREE", "twist_means"]
 
 ROLE_TREE: dict[str, tuple[str, ...]] = {
     "hips": ("spine", "left_hip", "right_hip"),
@@ -102,7 +102,57 @@ def _align(src: np.ndarray, tgt: np.ndarray) -> np.ndarray:
     return quat.qnormalize(quat.from_matrix(r))
 
 
-def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
+def _axes(skeleton: Skeleton, roles: dict[str, int]) -> dict[int, np.ndarray]:
+    """Per joint, the rest-pose bone axis its twist is measured about (unit vectors): the
+    direction to the next mapped role below it, else to its largest child."""
+    rest = skeleton.rest_positions()
+    out: dict[int, np.ndarray] = {}
+    by_joint = {j: r for r, j in roles.items()}
+    for j in range(1, skeleton.n_joints):
+        r = by_joint.get(j)
+        target = None
+        if r is not None:
+            kids = _below(r, roles) if r in ROLE_TREE else []
+            if len(kids) == 1:
+                target = rest[roles[kids[0]]]
+        if target is None:
+            ch = skeleton.children(j)
+            if not ch:
+                continue
+            c = max(ch, key=lambda c: float(np.linalg.norm(skeleton.offsets[c])))
+            target = rest[c]
+        d = target - rest[j]
+        if np.linalg.norm(d) > 1e-9:
+            out[j] = d / np.linalg.norm(d)
+    return out
+
+
+def _twist(q: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Twist angle (radians) of ``q`` (``[F, 4]``) about ``axis`` (``q = swing · twist``)."""
+    q = np.where((q[:, :1] < 0), -q, q)
+    return 2.0 * np.arctan2(q[:, 1:] @ axis, q[:, 0])
+
+
+def _circmean(a: np.ndarray) -> float:
+    return float(np.arctan2(np.sin(a).mean(), np.cos(a).mean())) if len(a) else 0.0
+
+
+def twist_means(motions: list[Motion], skeleton: Skeleton) -> dict[int, float]:
+    """Per joint of ``skeleton``, the circular mean twist (radians) of its local rotations
+    about its bone axis over ``motions`` (clips on ``skeleton``): what
+    :func:`retarget_semantic` matches so that blends between native and retargeted clips
+    slerp between rotations of the same twist convention."""
+    axes = _axes(skeleton, map_roles(skeleton).joints)
+    out = {}
+    for j, a in axes.items():
+        angles = np.concatenate([_twist(m.rotations[:, j], a) for m in motions]) \
+            if motions else np.zeros(0)
+        out[j] = _circmean(angles)
+    return out
+
+
+def retarget_semantic(motion: Motion, skeleton: Skeleton, *,
+                      twist: dict[int, float] | None = None) -> Motion:
     """Put ``motion`` on ``skeleton`` by semantic joints (see the module docstring).
 
     Parameters
@@ -110,6 +160,13 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
     motion : Motion
     skeleton : Skeleton
         The target; its humanoid roles must include the hips.
+    twist : dict of int to float, optional
+        Per target joint, the mean twist (radians) about its bone axis of the target's
+        own clips (:func:`twist_means`). A joint whose correction comes from a single bone
+        (the limbs, neck, head) gets the constant twist about that bone that makes its
+        retargeted local rotations' mean twist equal this (0 when not given): rest poses
+        fix a bone's direction, not its roll, and matching it keeps blends between native
+        and retargeted clips from swinging a limb.
 
     Returns
     -------
@@ -129,6 +186,7 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
     rt = {r: rt.get(r, 0) for r in shared}
     rest_s, rest_t = src.rest_positions(), skeleton.rest_positions()
     corr: dict[str, np.ndarray] = {}
+    full: set[str] = set()           # corrections fixed by two or more bones (no roll)
     order = [r for r in HUMANOID_ROLES if r in shared]
     for r in order:                       # parents before children in HUMANOID_ROLES
         kids = _below(r, rs)
@@ -138,6 +196,8 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
             good = (np.linalg.norm(vs, axis=1) > 1e-9) & (np.linalg.norm(vt, axis=1) > 1e-9)
             if good.any():
                 corr[r] = _align(vs[good], vt[good])
+                if good.sum() >= 2:
+                    full.add(r)
                 continue
         p = _PARENT_ROLE.get(r)
         while p is not None and p not in corr:
@@ -150,6 +210,7 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
     src_index = {name: k for k, name in enumerate(src.names)}
     parents = skeleton.parents
     local = quat.identity((n, skeleton.n_joints))
+    axes = _axes(skeleton, rt)
     for j in range(skeleton.n_joints):
         r = by_joint.get(j)
         if r is not None:
@@ -158,6 +219,11 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton) -> Motion:
                 local[:, 0] = g_t[:, 0]
             else:
                 local[:, j] = quat.qmul(quat.qconj(g_t[:, parents[j]]), g_t[:, j])
+                if r not in full and j in axes and n:
+                    psi = (twist or {}).get(j, 0.0) - _circmean(_twist(local[:, j], axes[j]))
+                    roll = quat.from_axis_angle(axes[j], np.array(psi))
+                    g_t[:, j] = quat.qmul(g_t[:, j], np.broadcast_to(roll, (n, 4)))
+                    local[:, j] = quat.qmul(local[:, j], np.broadcast_to(roll, (n, 4)))
         elif skeleton.names[j] in src_index and j > 0:
             # an unmapped joint both skeletons have (CMU's upperback, fingers): copied
             local[:, j] = motion.rotations[:, src_index[skeleton.names[j]]]
