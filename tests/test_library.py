@@ -15,6 +15,7 @@ from dancegraph import data
 from dancegraph.errors import InputError, LibraryError
 from dancegraph.motion import quat
 from dancegraph.motion.asfamc import load_amc, read_asf
+from dancegraph.motion.joints import map_roles
 from dancegraph.motion.kinematics import forward_kinematics
 from dancegraph.motion.library import (
     LibraryWarning,
@@ -218,10 +219,13 @@ def test_renamed_bone_is_retargeted_semantically_and_a_legless_skeleton_refused(
     assert lib.reference == "60.asf" and len(lib) == 3
     assert dict(zip(lib.names, lib.retargeting, strict=True)) == {
         "05_03": "by name", "07_01": "semantic", "60_10": "reference"}
-    # the same motion on an identical rest pose: the same world positions
+    # the same motion on an identical rest pose: the same world positions of the role
+    # joints; the others within the roll matched to the reference clips' mean twist
     a = forward_kinematics(lib.clip("07_01"))
     b = forward_kinematics(lib.clip("60_10")[:30])
-    assert np.abs(a - b).max() < 1e-9
+    roles = list(map_roles(lib.skeleton).joints.values())
+    assert np.abs(a[:, roles] - b[:, roles]).max() < 1e-9
+    assert np.abs(a - b).max() < 0.02
     # A BVH with no legs cannot be put on a humanoid
     (tmp_path / "arm.bvh").write_text(
         "HIERARCHY\nROOT a\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
