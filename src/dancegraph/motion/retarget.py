@@ -104,7 +104,8 @@ def _align(src: np.ndarray, tgt: np.ndarray) -> np.ndarray:
 
 def _axes(skeleton: Skeleton, roles: dict[str, int]) -> dict[int, np.ndarray]:
     """Per joint, the rest-pose bone axis its twist is measured about (unit vectors): the
-    direction to the next mapped role below it, else to its largest child."""
+    direction to the next mapped role below it when that is its child, else (no role
+    below) to its largest child. Joints whose next role is further down get none."""
     rest = skeleton.rest_positions()
     out: dict[int, np.ndarray] = {}
     by_joint = {j: r for r, j in roles.items()}
@@ -114,7 +115,11 @@ def _axes(skeleton: Skeleton, roles: dict[str, int]) -> dict[int, np.ndarray]:
         if r is not None:
             kids = _below(r, roles) if r in ROLE_TREE else []
             if len(kids) == 1:
+                if int(skeleton.parents[roles[kids[0]]]) != j:
+                    continue      # a roll would move the next role through the joints between
                 target = rest[roles[kids[0]]]
+            elif kids:
+                continue
         if target is None:
             ch = skeleton.children(j)
             if not ch:
