@@ -245,6 +245,11 @@ def cmd_library_check(args: argparse.Namespace) -> int:
             raise InputError(f"{sheet}: the sheet must be a .png file")
         check_writable(sheet, args.force)
     report = check_library(args.folder, skeleton=args.skeleton)
+    for c, short in zip(report.clips, _unsegmentable(report.library), strict=True):
+        c.too_short_for_a_segment = short
+        if short:
+            c.notes.append("too short for one graph segment (left out of the graph): "
+                           + ", ".join(short))
     if args.json:
         print_json(report.to_json())
     else:
@@ -272,6 +277,29 @@ def cmd_library_check(args: argparse.Namespace) -> int:
               f"{len(report.clips)} by name" if more > 0 else "") + ")",
               file=sys.stderr if args.json else sys.stdout)
     return report.status
+
+
+def _unsegmentable(lib) -> list[list[str]]:
+    """Per clip file of ``lib``, its clips the motion graph's segmentation (default
+    parameters, 30 fps) finds no segment in."""
+    from ..graph.build import DEFAULT_PARAMS
+    from ..graph.segment import body_speed, find_nodes
+    from ..motion.kinematics import forward_kinematics, resample
+
+    fps = 30.0
+    k = max(2, int(round(DEFAULT_PARAMS["blend_seconds"] * fps)))
+    body = ~lib.skeleton.end_sites
+    short: dict[str, list[str]] = {}
+    for m, f in zip(lib.clips, lib.files, strict=True):
+        pos = forward_kinematics(resample(m, fps))
+        speed = body_speed(pos, fps, smooth_seconds=DEFAULT_PARAMS["smooth_seconds"],
+                           joints=body)
+        nodes = find_nodes(speed, fps, min_seconds=DEFAULT_PARAMS["min_seconds"],
+                           max_seconds=DEFAULT_PARAMS["max_seconds"],
+                           margin=k + DEFAULT_PARAMS["refine"])
+        if len(nodes) < 2:
+            short.setdefault(f.name, []).append(f"{m.name} ({m.duration:.2f} s)")
+    return [short.get(s.file.name, []) for s in lib.sources]
 
 
 def draw_sheet(report, path: Path, *, force: bool = False, poses: int = 4,

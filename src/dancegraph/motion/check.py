@@ -66,6 +66,7 @@ class ClipCheck:
     retargeting: str
     suspicious: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    too_short_for_a_segment: list[str] = field(default_factory=list)
 
     @property
     def usable(self) -> bool:
