@@ -43,11 +43,12 @@ def _unit(value: str | None) -> float | str | None:
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
-    p = sub.add_parser("convert", help="convert a motion file (AMC or BVH) to BVH",
-                       description="Convert ASF/AMC or BVH motion to BVH. The BVH keeps the "
-                       "source's unit and rotation orders; its forward kinematics equal the "
-                       "source's.")
-    p.add_argument("input", help="input motion file (.amc or .bvh)")
+    p = sub.add_parser("convert", help="convert a motion file (AMC, BVH or FBX) to BVH",
+                       description="Convert ASF/AMC, BVH or FBX motion to BVH. The BVH keeps "
+                       "the source's unit and rotation orders; its forward kinematics equal "
+                       "the source's. FBX is read through Blender run headless (Debian: "
+                       "apt-get install blender; or set DANCEGRAPH_BLENDER).")
+    p.add_argument("input", help="input motion file (.amc, .bvh or .fbx)")
     p.add_argument("output", help="output .bvh file")
     _add_input(p)
     add_force(p)
@@ -56,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("info", help="describe a motion file",
                        description="Print the format, joints, frames, frame rate, duration "
                        "and skeleton height of a motion file.")
-    p.add_argument("file", help="motion file (.amc or .bvh)")
+    p.add_argument("file", help="motion file (.amc, .bvh or .fbx)")
     _add_input(p)
     p.add_argument("--json", action="store_true", help="print a JSON object")
     p.set_defaults(func=cmd_info)
@@ -188,7 +189,7 @@ def describe(path: str | Path, *, asf: str | None = None, fps: float | None = No
     is_amc = Path(path).suffix.lower() == ".amc"
     return {
         "file": str(path),
-        "format": "amc" if Path(path).suffix.lower() == ".amc" else "bvh",
+        "format": Path(path).suffix.lower().lstrip("."),
         "joints": sk.n_joints - ends,
         "end_sites": ends,
         "frames": m.n_frames,

@@ -6,7 +6,8 @@ Reading
   R = Rz · Rx · Ry), 1–3 rotation and 0–3 position channels on any joint, End Sites,
   tabs, CRLF, numbers like ``.0083333``, trailing blank lines.
 * Position channels give the joint's *absolute* local position (they replace the
-  OFFSET, as Blender and pybvh read them), on any joint. Constant ones fold into the
+  OFFSET, as Blender and pybvh read them), on any joint. Constant ones (varying by less
+  than 1e-6 of the sum of the bone lengths: an exporter's print rounding) fold into the
   offset; varying ones become the joint's translation track
   (``Motion.translation_joints`` / ``Motion.translations``), so nothing is thrown away.
 * A static root (constant position and rotation over the clip) whose only child carries
@@ -398,13 +399,14 @@ def _build(names, parents, offsets, channels, data, rate, unit, up, path, name) 
             root_t = t
         elif n:
             tracks[j] = t
-    # A track that varies by less than 1e-12 of the skeleton's extent is print noise:
-    # it folds into the offset (as its mean; FK changes by < 1e-12 of the height).
-    extent = float(np.abs(offsets).sum()) or 1.0
+    # A track that varies by less than 1e-6 of the skeleton's size is print rounding (an
+    # exporter's 6 decimals, Blender's for one): it folds into the offset as its mean.
+    size = float(np.linalg.norm(offsets[1:], axis=1).sum()) or 1.0   # all bone lengths
     for j in list(tracks):
         t = tracks[j]
-        if float(np.ptp(t, axis=0).max()) <= 1e-12 * extent:
-            offsets[j] = t.mean(axis=0) if np.ptp(t, axis=0).max() else t[0]
+        spread = float(np.ptp(t, axis=0).max())
+        if spread <= 1e-6 * size:
+            offsets[j] = t.mean(axis=0) if spread else t[0]
             del tracks[j]
         else:
             offsets[j] = t[0]

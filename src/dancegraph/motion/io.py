@@ -8,11 +8,12 @@ from pathlib import Path
 from ..errors import InputError
 from .asfamc import load_amc
 from .bvh import read_bvh
+from .fbx import read_fbx
 from .skeleton import Motion
 
 __all__ = ["load_motion", "find_asf", "MOTION_EXTENSIONS"]
 
-MOTION_EXTENSIONS = (".bvh", ".amc")
+MOTION_EXTENSIONS = (".bvh", ".amc", ".fbx")
 MIN_FPS, MAX_FPS = 0.01, 10000.0
 """Frame rates :func:`load_motion` and ``library.json`` accept (frames per second)."""
 
@@ -42,12 +43,13 @@ def find_asf(amc: str | os.PathLike[str]) -> Path:
 def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | None = None,
                 fps: float | None = None, unit: float | str | None = None,
                 up: str | None = None, allow_nan: bool = False) -> Motion:
-    """Read a BVH or an ASF/AMC motion file.
+    """Read a BVH, ASF/AMC or FBX motion file.
 
     Parameters
     ----------
     path : path-like
-        A ``.bvh`` or ``.amc`` file.
+        A ``.bvh``, ``.amc`` or ``.fbx`` file (FBX is converted to BVH by headless
+        Blender, once, into the cache: :mod:`dancegraph.motion.fbx`).
     asf : path-like, optional
         The skeleton of an AMC file; default ``<subject>.asf`` beside it
         (``05_02.amc`` → ``05.asf``).
@@ -97,7 +99,11 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
             raise InputError("up= applies to BVH files; an ASF is Y up", path=p)
         return load_amc(p, asf if asf is not None else find_asf(p), fps=fps,
                         allow_nan=allow_nan)
+    if ext == ".fbx":
+        if asf is not None:
+            raise InputError("asf= applies to AMC files", path=p)
+        return read_fbx(p, fps=fps, unit=unit, up=up, allow_nan=allow_nan)
     if ext == ".asf":
         raise InputError("an ASF file is a skeleton; load its AMC motion with asf=", path=p)
     raise InputError(f"unknown motion format {ext or '(no extension)'!r}; "
-                     "expected .bvh or .amc", path=p)
+                     "expected .bvh, .amc or .fbx", path=p)

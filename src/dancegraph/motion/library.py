@@ -1,8 +1,9 @@
 """A motion library: every clip of a folder on one skeleton.
 
 :func:`load_library` reads all clips of a folder (AMC files with their ASF skeleton,
-found by subject number — ``05_02.amc`` uses ``05.asf`` — and BVH files of any
-skeleton), gives each its frame rate, repairs or cuts its capture glitches
+found by subject number — ``05_02.amc`` uses ``05.asf`` — and BVH or FBX files of any
+skeleton; an FBX is converted by headless Blender into the cache, keyed by its sha256,
+since the folder is only read), gives each its frame rate, repairs or cuts its capture glitches
 (:mod:`dancegraph.motion.glitch`), and retargets every clip onto one reference skeleton,
 so later stages (the motion graph) see a single skeleton: clips of the reference's own
 joint names by :func:`retarget` (rotations copied by name), others by semantic joints
@@ -71,7 +72,7 @@ LOADER_VERSION = 2
 """Changes when the same files load into different clips (2: glitch repair and cuts,
 semantic retargeting); caches of loaded libraries should include it."""
 
-_CLIP_EXTENSIONS = (".amc", ".bvh")
+_CLIP_EXTENSIONS = (".amc", ".bvh", ".fbx")
 
 
 class LibraryWarning(UserWarning):
@@ -86,7 +87,7 @@ class ClipSource:
     ----------
     file : Path
     format : str
-        ``"amc"`` or ``"bvh"``.
+        ``"amc"``, ``"bvh"`` or ``"fbx"``.
     skeleton : str
         The skeleton's source (ASF name or the BVH file).
     motion : Motion
@@ -504,7 +505,8 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                      key=lambda p: p.name)
     files = [p for p in listing if p.suffix.lower() in _CLIP_EXTENSIONS]
     if not files:
-        raise LibraryError(f"{root}: no motion clips (.amc or .bvh files) in this folder")
+        raise LibraryError(f"{root}: no motion clips (.amc, .bvh or .fbx files) in this "
+                           "folder")
     by_lower = {p.name.lower(): p for p in listing}
     meta, default_fps, json_reference = _read_library_json(root)
     unknown = sorted(set(meta) - set(by_lower))
@@ -567,7 +569,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
             pieces, report = clean(motion, min_frames=min_frames)
         else:
             pieces, report = None, GlitchReport(pieces=[(0, motion.n_frames)])
-        info = ClipSource(file=path, format="amc" if is_amc else "bvh", skeleton=key,
+        info = ClipSource(file=path, format=path.suffix.lower().lstrip("."), skeleton=key,
                           motion=motion, fps_source=src, glitches=report)
         info.left_out = [(path.stem, a, b, why) for a, b, why in report.cut]
         sources.append(info)
