@@ -2,7 +2,10 @@
 
 Real files are cut to a few hundred frames so that each case is fast; hypothesis
 then deletes, duplicates and swaps lines and garbles, deletes and inserts bytes.
-Three tests of 400 examples each: 1,200 cases per run.
+Three tests of 400 examples each, and 200 each on the BVH conventions of the wild (the
+six-channel Bandai Namco layout with its static root; a constructed Z-up inch file with
+DAZ names and a varying joint translation), read strictly and with NaN frames allowed
+and cleaned (glitch repair and cuts): 2,000 cases per run.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from hypothesis import strategies as st
 from dancegraph.errors import InputError
 from dancegraph.motion.asfamc import load_amc, read_asf
 from dancegraph.motion.bvh import read_bvh
+from dancegraph.motion.glitch import clean
 
 EXAMPLES = 400
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None, derandomize=True,
@@ -33,6 +37,20 @@ def cut_bvh(text: str, frames: int) -> bytes:
         .encode() + ("\n".join(rows) + "\n").encode()
 
 
+def _constructed() -> bytes:
+    """A Z-up, inch, DAZ-named BVH with six channels everywhere and a stretching neck."""
+    import numpy as np
+    from humanoid import known_motion, write_bvh
+
+    text = write_bvh(known_motion(n=40, seed=9), style="daz", unit=0.0254, up="z", six=True)
+    head, _, rows = text.partition("MOTION\n")
+    lines = rows.split("\n")
+    data = np.array([r.split() for r in lines[2:] if r.strip()], dtype=float)
+    data[:, 6 * 3 + 2] += np.linspace(0, 2, len(data))     # the neck's Zposition moves
+    body = "\n".join(" ".join(f"{v:.6f}" for v in r) for r in data)
+    return f"{head}MOTION\n{lines[0]}\n{lines[1]}\n{body}\n".encode()
+
+
 def cut_amc(text: str, frames: int) -> bytes:
     marker = f"\n{frames + 1}\n"
     return text[:text.index(marker) + 1].encode()
@@ -41,8 +59,11 @@ def cut_amc(text: str, frames: int) -> bytes:
 @pytest.fixture(scope="module")
 def originals() -> dict[str, bytes]:
     daz = require_path(MOCAP / "bvh" / "cmu_60_10_daz.bvh").read_text()
+    bandai = require_path(MOCAP / "bvh" / "bandai_namco" / "dataset-1_walk_normal_001.bvh")
     return {
         "bvh": cut_bvh(daz, 150),
+        "bandai": cut_bvh(bandai.read_text(), 60),
+        "zup_track": _constructed(),
         "amc": cut_amc(require_path(CMU / "05_02.amc").read_text(), 120),
         "amc_short": cut_amc(require_path(CMU / "05_02.amc").read_text(), 10),
         "asf": require_path(CMU / "05.asf").read_bytes(),
@@ -124,6 +145,23 @@ def test_mutated_bvh(originals, workdir, spec):
     only_input_errors(read_bvh, path)
 
 
+CONVENTION_SETTINGS = settings(SETTINGS, max_examples=EXAMPLES // 2)
+
+
+def _read_and_clean(path: Path) -> None:
+    m = read_bvh(path, allow_nan=True)
+    clean(m)
+
+
+@CONVENTION_SETTINGS
+@given(spec=mutations, which=st.sampled_from(["bandai", "zup_track"]),
+       nan=st.booleans())
+def test_mutated_bvh_conventions(originals, workdir, spec, which, nan):
+    path = workdir / "c.bvh"
+    path.write_bytes(mutate(originals[which], spec))
+    only_input_errors(_read_and_clean if nan else read_bvh, path)
+
+
 @SETTINGS
 @given(spec=mutations)
 def test_mutated_amc(originals, workdir, spec):
@@ -151,6 +189,13 @@ def test_originals_load(originals, workdir):
     """The unmutated cuts are valid, so the mutations start from good files."""
     (workdir / "o.bvh").write_bytes(originals["bvh"])
     assert read_bvh(workdir / "o.bvh").n_frames == 150
+    (workdir / "b.bvh").write_bytes(originals["bandai"])
+    b = read_bvh(workdir / "b.bvh")
+    assert b.n_frames == 60 and b.skeleton.names[0] == "Hips" and b.skeleton.unit == 0.01
+    (workdir / "z.bvh").write_bytes(originals["zup_track"])
+    z = read_bvh(workdir / "z.bvh")
+    assert z.skeleton.up == "z" and z.skeleton.unit == 0.0254
+    assert [z.skeleton.names[j] for j in z.translation_joints] == ["neck"]
     (workdir / "05.asf").write_bytes(originals["asf"])
     (workdir / "05_09.amc").write_bytes(originals["amc"])
     assert load_amc(workdir / "05_09.amc", workdir / "05.asf").n_frames == 120
