@@ -7,7 +7,13 @@ Rows:
   ``load_motion`` + ``forward_kinematics`` (pybvh reads no ASF/AMC, so only its BVH);
 * the DAZ BVH (1198 frames, 43 joints) and two 12,000-frame BVH files written for
   the benchmark (the DAZ skeleton, and a CMU skeleton converted from 05_02.amc),
-  read + FK by dancegraph and by pybvh in the same run.
+  read + FK by dancegraph and by pybvh in the same run;
+* the six-channel Bandai Namco layout (position channels on every joint, a static root):
+  the walk, and its frame lines repeated to 12,000 frames. pybvh refuses position
+  channels on non-root joints, so these rows have no peer.
+
+Since issue 14 a read also finds the unit and up axis from the motion (FK of up to 400
+frames) and re-roots or keeps translation tracks; the figures include that.
 
 Each figure is the median of ``--repeat`` runs; dancegraph and pybvh alternate.
 """
@@ -84,6 +90,16 @@ def main() -> int:
         big_cmu = Path(tmp) / "cmu_05_02_12000.bvh"
         save_bvh(tile(load_motion(cmu / "05_02.amc"), 12000), big_cmu)
 
+        bandai = args.data / "bvh" / "bandai_namco" / "dataset-1_walk_normal_001.bvh"
+        big_bandai = Path(tmp) / "bandai_12000.bvh"
+        if bandai.is_file():
+            head, _, body = bandai.read_text().partition("MOTION")
+            lines = body.strip("\n").split("\n")
+            frames_ = lines[2:]
+            reps = (frames_ * (-(-12000 // len(frames_))))[:12000]
+            big_bandai.write_text(f"{head}MOTION\nFrames: 12000\n{lines[1]}\n"
+                                  + "\n".join(reps) + "\n")
+
         n_lib = ours_library()
         rows.append((f"shared library: {len(clips)} ASF/AMC + 1 BVH, {n_lib} frames",
                      medians([timed(ours_library) for _ in range(args.repeat)]), None))
@@ -99,6 +115,11 @@ def main() -> int:
             diff = np.abs(a() * 1.0 - b() * load_motion(path).skeleton.unit).max()
             assert diff < 1e-6, diff
             rows.append((label, medians(ta), medians(tb)))
+        if bandai.is_file():
+            for label, path in [("Bandai six-channel BVH, 195 frames x 21 joints", bandai),
+                                ("Bandai six-channel BVH, 12,000 frames", big_bandai)]:
+                rows.append((label, medians([timed(ours(path)) for _ in range(args.repeat)]),
+                             "refused"))
 
     print(f"median of {args.repeat} runs, read + forward kinematics, seconds wall (CPU)\n")
     print("| input | dancegraph | pybvh | pybvh / dancegraph, wall (CPU) |")
@@ -107,6 +128,9 @@ def main() -> int:
         ours_s = f"{ta[0]:.3f} ({ta[1]:.3f})"
         if tb is None:
             print(f"| {label} | {ours_s} | n/a (reads no ASF/AMC) | |")
+        elif tb == "refused":
+            print(f"| {label} | {ours_s} | n/a (refuses position channels on non-root "
+                  "joints) | |")
         else:
             print(f"| {label} | {ours_s} | {tb[0]:.3f} ({tb[1]:.3f}) | "
                   f"{tb[0] / ta[0]:.2f}x ({tb[1] / ta[1]:.2f}x) |")

@@ -56,7 +56,7 @@ JOINT_HEIGHT_PRIOR = {"hip": 0.530, "knee": 0.285, "shoulder": 0.818}
 stature (Drillis & Contini's segment proportions)."""
 
 _TARGET = 1.7
-_MAX_FRAMES = 400
+_MAX_FRAMES = 100
 
 
 @dataclass(frozen=True)
@@ -129,6 +129,30 @@ def _groups(motion: Motion) -> tuple[list[int], list[int], dict[str, int]]:
     return head, sorted(set(feet)), roles
 
 
+def _positions(motion: Motion) -> np.ndarray:
+    """World joint positions ``[F, J, 3]`` by rotation matrices: the same as
+    :func:`~dancegraph.motion.kinematics.forward_kinematics` to rounding, but with less
+    per-joint overhead (a detection looks at a few frames of every clip it reads)."""
+    from .quat import to_matrix
+
+    sk = motion.skeleton
+    n, j_count = motion.n_frames, sk.n_joints
+    r = to_matrix(motion.rotations)                  # [F, J, 3, 3]
+    off = motion.local_offsets() if motion.translation_joints else None
+    g = np.empty_like(r)
+    pos = np.empty((n, j_count, 3))
+    g[:, 0] = r[:, 0]
+    pos[:, 0] = motion.root_positions
+    parents = sk.parents
+    for j in range(1, j_count):
+        p = parents[j]
+        o = sk.offsets[j] if off is None else off[:, j]
+        pos[:, j] = pos[:, p] + (g[:, p] @ o[..., None])[..., 0] if off is not None \
+            else pos[:, p] + g[:, p] @ o
+        g[:, j] = g[:, p] @ r[:, j]
+    return pos
+
+
 def _frames(motion: Motion) -> np.ndarray:
     """Up to ``_MAX_FRAMES`` evenly spread finite frames."""
     ok = np.flatnonzero(np.isfinite(motion.root_positions).all(axis=1)
@@ -141,7 +165,8 @@ def _frames(motion: Motion) -> np.ndarray:
     return ok[pick.astype(np.int64)]
 
 
-def standing_height_file(motion: Motion, up: str, pos: np.ndarray | None = None
+def standing_height_file(motion: Motion, up: str, pos: np.ndarray | None = None,
+                         groups: tuple[list[int], list[int], dict[str, int]] | None = None
                          ) -> float | None:
     """Standing height (stature) in the motion's own units along ``up``; None without
     a head and feet.
@@ -154,16 +179,15 @@ def standing_height_file(motion: Motion, up: str, pos: np.ndarray | None = None
     stature is the median of the hip, knee and shoulder joints' heights divided by their
     share of the stature (:data:`JOINT_HEIGHT_PRIOR`).
     """
-    from .kinematics import forward_kinematics
 
-    head, feet, roles = _groups(motion)
+    head, feet, roles = _groups(motion) if groups is None else groups
     if not head or not feet or motion.n_frames == 0:
         return None
     if pos is None:
         idx = _frames(motion)
         if len(idx) == 0:
             return None
-        pos = forward_kinematics(motion[idx])  # type: ignore[assignment]
+        pos = _positions(motion[idx])  # type: ignore[assignment]
     a = _axis(up)
     floor = pos[:, feet, a].min(axis=1)
     ests = []
@@ -222,14 +246,12 @@ def detect(motion: Motion, *, up: str | None = None, unit: float | None = None
     -------
     Convention
     """
-    from .kinematics import forward_kinematics
-
     sk = motion.skeleton
     head, feet, roles = _groups(motion)
     pos = None
     idx = _frames(motion)
     if head and feet and len(idx):
-        pos = forward_kinematics(motion[idx])
+        pos = _positions(motion[idx])
     up_rule = "given: --up/up="
     upright = False
     if up is None and pos is not None:
@@ -272,7 +294,7 @@ def detect(motion: Motion, *, up: str | None = None, unit: float | None = None
     height = None
     bones = _bone_height(motion, roles)
     if upright and pos is not None:
-        height = standing_height_file(motion, up, pos)
+        height = standing_height_file(motion, up, pos, (head, feet, roles))
     if height is not None:
         name, u = snap_unit(height)
         rule = f"standing frame: standing height {height:.4g} file units"
