@@ -109,7 +109,8 @@ def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarr
                     back[j + k][ki] = (j, pi if j > 0 else -1)
     ki = int(np.argmin(cost[n]))
     if cost[n][ki] == inf:
-        raise InputError("cannot group the beats into sets")  # pragma: no cover
+        raise InputError(f"cannot group {n} beat interval(s) into sets of "
+                         f"{', '.join(map(str, sizes))} beats (set_sizes)")
     out = []
     j = n
     while j > 0:
@@ -127,6 +128,12 @@ def set_intensity(sets: list[tuple[int, int]], times: np.ndarray, *,
     With ``envelope`` (onset envelope, frames per second) the mean is taken over
     the set's time span; otherwise over ``strength`` at the set's beats
     (``start .. stop - 1``). Ties share their mean rank; one set gives 0.5.
+
+    Examples
+    --------
+    >>> set_intensity([(0, 1), (1, 2), (2, 3)], np.arange(4.0),
+    ...               strength=np.array([0.2, 0.9, 0.2, 0.5]))
+    array([0.25, 1.  , 0.25])
     """
     vals = np.zeros(len(sets))
     for i, (a, b) in enumerate(sets):
