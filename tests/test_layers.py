@@ -79,12 +79,9 @@ FUNCTION_LEVEL_ALLOWED_FOR_NOW: set[str] = {
     # module level by other work in progress (issue 10, section 2); the lead empties this
     # set after merging. Nothing may be added to it.
     "dancegraph/data.py",            # firstfive
-    "dancegraph/motion/bvh.py",      # library
-    "dancegraph/motion/library.py",  # library
     "dancegraph/web/app.py",         # web
     "dancegraph/web/songs.py",       # web
     # listed ahead of their merge (files of other branches, not on this one yet)
-    "dancegraph/motion/units.py",    # library
     "dancegraph/conftest.py",        # examples (doctest configuration)
     "dancegraph/reproduce.py",       # paper
 }

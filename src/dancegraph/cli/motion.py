@@ -282,22 +282,20 @@ def cmd_library_check(args: argparse.Namespace) -> int:
 
 def _unsegmentable(lib) -> list[list[str]]:
     """Per clip file of ``lib``, its clips the motion graph's segmentation (default
-    parameters, 30 fps) finds no segment in."""
-    from ..graph.build import DEFAULT_PARAMS
+    build parameters) finds no segment in."""
+    from ..graph.params import BuildParams
     from ..graph.segment import body_speed, find_nodes
     from ..motion.kinematics import forward_kinematics, resample
 
-    fps = 30.0
-    k = max(2, int(round(DEFAULT_PARAMS["blend_seconds"] * fps)))
+    params = BuildParams()            # the defaults a dance's graph is built with
+    fps = params.fps
     body = ~lib.skeleton.end_sites
     short: dict[str, list[str]] = {}
     for m, f in zip(lib.clips, lib.files, strict=True):
         pos = forward_kinematics(resample(m, fps))
-        speed = body_speed(pos, fps, smooth_seconds=DEFAULT_PARAMS["smooth_seconds"],
-                           joints=body)
-        nodes = find_nodes(speed, fps, min_seconds=DEFAULT_PARAMS["min_seconds"],
-                           max_seconds=DEFAULT_PARAMS["max_seconds"],
-                           margin=k + DEFAULT_PARAMS["refine"])
+        speed = body_speed(pos, fps, smooth_seconds=params.smooth_seconds, joints=body)
+        nodes = find_nodes(speed, fps, min_seconds=params.min_seconds,
+                           max_seconds=params.max_seconds, margin=params.k + params.refine)
         if len(nodes) < 2:
             short.setdefault(f.name, []).append(f"{m.name} ({m.duration:.2f} s)")
     return [short.get(s.file.name, []) for s in lib.sources]

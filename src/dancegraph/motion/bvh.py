@@ -578,8 +578,8 @@ def format_bvh(motion: Motion) -> str:
         if not ch:
             continue
         rch = [c for c in ch if c.endswith("rotation")]
-        order = "".join(c[0] for c in rch)
-        eul = np.rad2deg(quat.to_euler(rot[:, j], order)) if n else np.zeros((0, 3))
+        axes = "".join(c[0] for c in rch)
+        eul = np.rad2deg(quat.to_euler(rot[:, j], axes)) if n else np.zeros((0, 3))
         if j == 0:
             pos = root
         elif j in track:

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .joints import map_roles
+from .quat import to_matrix
 from .skeleton import Motion
 
 __all__ = ["UNITS", "UNIT_NAMES", "BONE_PRIOR", "Convention", "snap_unit", "detect",
@@ -133,8 +134,6 @@ def _positions(motion: Motion) -> np.ndarray:
     """World joint positions ``[F, J, 3]`` by rotation matrices: the same as
     :func:`~dancegraph.motion.kinematics.forward_kinematics` to rounding, but with less
     per-joint overhead (a detection looks at a few frames of every clip it reads)."""
-    from .quat import to_matrix
-
     sk = motion.skeleton
     n, j_count = motion.n_frames, sk.n_joints
     r = to_matrix(motion.rotations)                  # [F, J, 3, 3]
