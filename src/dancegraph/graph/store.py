@@ -30,7 +30,7 @@ from .. import __version__
 from .._util import atomic_write_text, cache_dir
 from ..data import find_library, find_or_fetch_library, sha256_file
 from ..errors import InputError, LibraryError
-from ..motion.library import load_library
+from ..motion.library import LOADER_VERSION, load_library
 from ..motion.skeleton import Motion, Skeleton
 from . import stages
 from .fileformat import FORMAT_VERSION, json_default, write_graph
@@ -111,7 +111,8 @@ _KEYED = ("files", "sha256", "fps", "skeleton_files", "skeleton")
 def graph_key(ident: Mapping[str, Any], params: BuildParams) -> str:
     """The cache key of a library's graph: 32 hex digits.
 
-    It hashes :data:`FORMAT_VERSION`, the package version, ``params`` and the keyed
+    It hashes :data:`FORMAT_VERSION`, the package version, the library loader's version
+    (:data:`dancegraph.motion.library.LOADER_VERSION`), ``params`` and the keyed
     parts of the library identity of :func:`library_inputs` (not its folder: a moved
     library keeps its graph).
 
@@ -125,7 +126,7 @@ def graph_key(ident: Mapping[str, Any], params: BuildParams) -> str:
     False
     """
     blob = json.dumps({"format": FORMAT_VERSION, "version": __version__,
-                       "params": params.as_dict(),
+                       "loader": LOADER_VERSION, "params": params.as_dict(),
                        "library": {k: ident.get(k) for k in _KEYED}},
                       sort_keys=True, default=json_default)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
@@ -173,7 +174,7 @@ def _folder_index(folder: Path) -> Path:
     (non-hidden, not recursive) by name and sha256, so a note is found again only
     while those files are unchanged.
     """
-    h = hashlib.sha256(f"dancegraph {__version__}\n".encode())
+    h = hashlib.sha256(f"dancegraph {__version__} loader {LOADER_VERSION}\n".encode())
     for f in sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")),
                     key=lambda p: p.name):
         h.update(f.name.encode() + b"\0" + sha256_file(f).encode() + b"\n")
