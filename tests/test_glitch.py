@@ -82,17 +82,19 @@ def test_nan_runs_are_cut_not_dropping_the_clip(smooth):
 
 
 def test_nan_frames_in_a_bvh_file_become_pieces_in_a_library(tmp_path):
-    text = write_bvh(known_motion(n=120, seed=5), style="daz")
+    text = write_bvh(known_motion(n=300, seed=5), style="daz")
     head, _, rows = text.partition("Frame Time: ")
     ft, _, rows = rows.partition("\n")
     lines = rows.strip().split("\n")
-    lines[40:45] = [" ".join(["nan"] * len(lines[0].split()))] * 5
+    lines[140:145] = [" ".join(["nan"] * len(lines[0].split()))] * 5
+    lines[280:282] = [" ".join(["nan"] * len(lines[0].split()))] * 2     # 18 frames left
     (tmp_path / "gap.bvh").write_text(f"{head}Frame Time: {ft}\n" + "\n".join(lines) + "\n")
     with pytest.raises(Exception, match="NaN"):
         load_motion(tmp_path / "gap.bvh")      # a single file: an error naming the line
     lib = load_library(tmp_path)
-    assert lib.names == ["gap#1", "gap#2"] and lib.clip_frames == [(0, 40), (45, 120)]
-    assert lib.sources[0].left_out == [("gap", 40, 45, "nan")]
+    assert lib.names == ["gap#1", "gap#2"] and lib.clip_frames == [(0, 140), (145, 280)]
+    assert lib.sources[0].left_out == [("gap", 140, 145, "nan"), ("gap", 280, 282, "nan"),
+                                       ("gap", 282, 300, "too short")]
 
 
 def test_cmu_60_08_glitches(tmp_path):

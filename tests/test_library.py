@@ -60,11 +60,13 @@ def test_shared_library(cmu_library):
     assert len(lib.files) == len(lib) == len(lib.sha256) == len(lib.clip_frames)
     assert len(lib.sources) == 35
     stems = sorted({n.split("#")[0] for n in lib.names})
+    assert len(lib) == 38
     assert stems == [f"05_{t:02d}" for t in range(1, 21)] + [f"60_{t:02d}" for t in
                                                            range(1, 16)]
     # capture glitches: the short ones repaired, the long ones cut (see test_glitch.py)
     cut = sorted({n.split("#")[0] for n in lib.names if "#" in n})
-    assert cut == ["05_08", "05_10", "05_17", "60_08", "60_15"]
+    assert cut == ["05_17", "60_08", "60_15"]
+    assert lib.clip_frames[lib.names.index("05_10")] == (253, 817)   # one good part kept
     assert "60_08#1" in lib.names and lib.clip_frames[lib.names.index("60_08#2")][0] > 3000
     assert all(c.skeleton is lib.skeleton for c in lib.clips)  # one skeleton
     # Subject 60 has more frames (31k at 60 fps vs 18k at 120 fps): it is the reference.
@@ -74,7 +76,7 @@ def test_shared_library(cmu_library):
         entry = data.registry_entry(f.name)
         assert clip.fps == (120.0 if clip.name.startswith("05") else 60.0)
         assert clip.n_frames == b - a and 0 <= a < b <= entry.frames
-        if "#" not in clip.name:
+        if not any(src.left_out for src in lib.sources if src.file == f):
             assert (a, b) == (0, entry.frames)
         assert h == entry.sha256
     for src in lib.sources:

@@ -195,7 +195,8 @@ def clean(motion: Motion, *, min_frames: int = 2) -> tuple[list[Piece], GlitchRe
     ----------
     motion : Motion
     min_frames : int
-        Pieces shorter than this are dropped (and listed in ``report.cut``).
+        Parts of a cut clip shorter than this are dropped (and listed in ``report.cut``);
+        a clip with nothing cut is kept whatever its length.
 
     Returns
     -------
@@ -239,9 +240,10 @@ def clean(motion: Motion, *, min_frames: int = 2) -> tuple[list[Piece], GlitchRe
             kept.append((s0 + start, s1, seg[start:]))
     finite = [t for t in thresholds if np.isfinite(t)]
     report.threshold = float(max(finite)) if finite else float("nan")
-    good = [(a, b, m) for a, b, m in kept if b - a >= min_frames]
+    whole = len(kept) == 1 and kept[0][:2] == (0, motion.n_frames)
+    good = [(a, b, m) for a, b, m in kept if whole or b - a >= min_frames]
     for a, b, _ in kept:
-        if b - a < min_frames:
+        if not whole and b - a < min_frames:
             report.cut.append((a, b, "too short"))
     report.cut.sort()
     report.repaired.sort()

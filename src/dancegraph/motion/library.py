@@ -66,8 +66,9 @@ __all__ = ["Library", "LibraryWarning", "ClipSource", "load_library", "retarget"
 
 DEFAULT_FPS = 120.0
 """Frame rate assumed for an AMC clip nobody describes (CMU's usual capture rate)."""
-MIN_CLIP_SECONDS = 0.5
-"""Good parts of a cut clip shorter than this are left out (and listed)."""
+MIN_CLIP_SECONDS = 2.5
+"""Good parts of a cut clip shorter than this are left out (and listed): a little longer
+than the motion graph's longest segment (2 s), so a part kept can hold a segment."""
 LOADER_VERSION = 2
 """Changes when the same files load into different clips (2: glitch repair and cuts,
 semantic retargeting); caches of loaded libraries should include it."""
