@@ -167,3 +167,17 @@ def test_bandai_namco_clips(name):
     if "walk" in name:
         travel = np.linalg.norm(m.root_positions[-1, [0, 2]] - m.root_positions[0, [0, 2]])
         assert travel > 3.0   # metres: the walk crosses the floor
+
+
+def test_a_track_survives_retargeting_by_name():
+    from dancegraph.motion.library import retarget
+    from dancegraph.motion.skeleton import Skeleton
+
+    m = parse_bvh(_moving_head_text()[0])
+    sk = m.skeleton
+    big = Skeleton(names=sk.names, parents=sk.parents, offsets=sk.offsets * 2,
+                   channels=sk.channels)
+    r = retarget(m, big)
+    assert r.translation_joints == m.translation_joints
+    np.testing.assert_allclose(r.translations, 2 * m.translations)
+    np.testing.assert_allclose(forward_kinematics(r), 2 * forward_kinematics(m), atol=1e-12)

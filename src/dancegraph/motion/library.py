@@ -293,8 +293,9 @@ def retarget(motion: Motion, skeleton: Skeleton) -> Motion:
 
     Local joint rotations are copied joint by joint (by name) and the root path is
     scaled by the ratio of leg lengths (hip-to-ankle chain, :func:`leg_length`) of the
-    target to the source, so steps keep their size relative to the body. Without legs
-    on either skeleton the ratio of rest-pose heights is used. Joints of the target
+    target to the source, so steps keep their size relative to the body (a translation
+    track moves to the joint of the same name, scaled alike). Without legs on either
+    skeleton the ratio of rest-pose heights is used. Joints of the target
     missing from the source may only be end sites (they get identity rotations).
 
     Parameters
@@ -330,8 +331,15 @@ def retarget(motion: Motion, skeleton: Skeleton) -> Motion:
     ends = skeleton.end_sites
     tgt = [j for j, n in enumerate(skeleton.names) if not ends[j] and n in index]
     rot[:, tgt] = motion.rotations[:, [index[skeleton.names[j]] for j in tgt]]
+    # A translation track moves with its joint, scaled like the root path.
+    tindex = {skeleton.names[j]: j for j in range(skeleton.n_joints)}
+    pairs = sorted((tindex[src.names[j]], k) for k, j in enumerate(motion.translation_joints)
+                   if src.names[j] in tindex and tindex[src.names[j]] > 0)
+    tr = (motion.translations[:, [k for _, k in pairs]] * ratio  # type: ignore[index]
+          if pairs else None)
     return Motion(skeleton=skeleton, fps=motion.fps, root_positions=motion.root_positions * ratio,
-                  rotations=rot, name=motion.name)
+                  rotations=rot, name=motion.name,
+                  translation_joints=tuple(j for j, _ in pairs), translations=tr)
 
 
 def retarget_scale(source: Skeleton, target: Skeleton) -> float:
