@@ -34,7 +34,8 @@ def test_build_info_json(cmu_graph, capsys):
     for key in ("clips", "segments", "big", "tiny", "edges", "cross_clip_transitions",
                 "scc_fraction", "build_seconds"):
         assert key in info
-    assert info["clips"] == 35 and info["big"] + info["tiny"] == info["segments"]
+    # 35 files, 38 clips: 05_17, 60_08 and 60_15 are cut around capture glitches
+    assert info["clips"] == 38 and info["big"] + info["tiny"] == info["segments"]
     assert info["edges"] > info["segments"] and 0 < info["scc_fraction"] <= 1
     assert main(["graph", "info", out]) == 0
     assert "cross_clip_transitions" in capsys.readouterr().out

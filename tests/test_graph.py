@@ -329,7 +329,7 @@ def test_real_library_graph(tmp_path):
     lib = load_library(cmu)
     g = build_graph(lib)
     s = g.summary()
-    assert s["clips"] == 35
+    assert s["clips"] == len(lib) == 38   # 35 files; 05_17, 60_08, 60_15 cut around glitches
     assert s["cross_clip_transitions"] > 50 and s["big"] > 50 and s["tiny"] > s["transitions"]
     assert 0.5 < g.stats["scc_fraction"] <= 1.0
     assert 10 < g.stats["jerk_p95"] < 5000

@@ -209,7 +209,7 @@ def clean(motion: Motion, *, min_frames: int = 2) -> tuple[list[Piece], GlitchRe
     --------
     >>> pieces, report = clean(load_motion("60_08.amc", fps=60))   # doctest: +SKIP
     >>> report.repaired                                           # doctest: +SKIP
-    [(430, 431), (3072, 3074)]
+    [(430, 431)]
     """
     report = GlitchReport()
     ok = _finite(motion)
