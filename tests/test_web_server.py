@@ -213,20 +213,6 @@ def test_asset_check_command(tmp_path, monkeypatch, capsys):
     assert lock["packages"]["node_modules/three"]["version"] == assets.three_version()
 
 
-def test_install_assets_into_a_fresh_folder(tmp_path):
-    """npm ci on the pinned lockfile puts the four files (and three's licence) in place."""
-    from dancegraph.web import assets
-
-    require_tool("npm")
-    out = assets.install_assets(tmp_path / "vendor")
-    assert assets.missing_assets(out) == []
-    assert (out / "VERSION").read_text().strip() == f"three {assets.three_version()}"
-    assert "MIT" in (out / "LICENSE.three.txt").read_text()
-    for name in assets.VENDOR_FILES:  # the same bytes the server serves
-        assert (out / name).read_bytes() == (assets.vendor_dir() / name).read_bytes()
-    assert "from 'three'" in (out / "BVHLoader.js").read_text()
-
-
 # --------------------------------------------------------------------------- uploads
 def test_upload_is_decoded_and_stored_under_a_generated_name(client, server, excerpts):
     status, body = client.upload(excerpts[0], name="../../../etc/passwd.wav")

@@ -11,8 +11,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "serve",
         help="run the local web app (pick a song, edit its tempo, dance in 3D)",
-        description="Serve the dancegraph web app on this machine. The three.js files must "
-                    "be in place first: `python -m dancegraph.web.assets` or --install-assets.",
+        description="Serve the dancegraph web app on this machine (three.js ships with "
+                    "dancegraph, no Node needed).",
     )
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1: this machine only)")
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seconds finished jobs and uploads are kept (default 3600)")
     p.add_argument("--no-video", action="store_true", help="do not offer MP4 export")
     p.add_argument("--install-assets", action="store_true",
-                   help="fetch the pinned three.js files with npm first (if missing)")
+                   help="maintainers: refetch the pinned three.js files with npm if missing")
     p.set_defaults(func=_serve)
 
 
