@@ -156,11 +156,12 @@ def test_build_without_library_argument_uses_dancegraph_library(tmp_path, capsys
         save_bvh(dance_clip(dancer(), 10.0, s, f"c{s}", fps=30.0), lib / f"c{s}.bvh")
     monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
     out = tmp_path / "g.graph"
-    assert main(["graph", "build", "-o", str(out)]) == 2     # nothing set up: say how
-    err = capsys.readouterr().err
-    assert "dancegraph fetch" in err and "DANCEGRAPH_LIBRARY" in err and err.count("\n") == 1
+    assert main(["graph", "build", "-o", str(out)]) == 0     # nothing set up: embedded
+    capsys.readouterr()
+    assert main(["graph", "info", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["clips"] == 8
     monkeypatch.setenv("DANCEGRAPH_LIBRARY", str(lib))
-    assert main(["graph", "build", "-o", str(out)]) == 0
+    assert main(["graph", "build", "-o", str(out), "--force"]) == 0
     assert capsys.readouterr().out.startswith(f"wrote {out}")
     assert main(["graph", "info", str(out), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["clips"] == 2

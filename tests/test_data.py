@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from conftest import CMU, MOCAP, require_path
 
-from dancegraph import data
+from dancegraph import cache, data
 from dancegraph.errors import InputError, LibraryError
 
 SUBSET = ["05_03", "60_10"]
@@ -154,7 +154,8 @@ def test_fetch_whole_library_then_find_it(server, monkeypatch):
     base, _root, _hits = server
     monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
     with pytest.raises(LibraryError, match="dancegraph fetch"):
-        data.find_library()
+        data.find_library(embedded=False)
+    assert data.find_library() == data.embedded_library_path()
     res = data.fetch(base_url=base)  # default destination: the (private) cache
     assert len(res.fetched) == 37
     dest = data.library_cache_path()
@@ -284,9 +285,13 @@ def test_find_library_order(tmp_path, monkeypatch):
     with pytest.raises(LibraryError, match="not found"):
         data.find_library(tmp_path / "nope")
     monkeypatch.delenv("DANCEGRAPH_LIBRARY")
+    # nothing configured or fetched: the embedded library (unless it is refused)
+    assert data.find_library() == data.embedded_library_path()
+    assert "embedded" in data.describe_library(data.find_library())
     with pytest.raises(LibraryError, match="dancegraph fetch") as err:
-        data.find_library()
+        data.find_library(embedded=False)
     assert "DANCEGRAPH_LIBRARY" in str(err.value)
+    assert data.describe_library(a) == f"the library folder {a}"
 
 
 def test_find_library_incomplete_cache(monkeypatch):
@@ -294,7 +299,11 @@ def test_find_library_incomplete_cache(monkeypatch):
     monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
     data.fetch(from_dir=src, clips=["60_10"])
     with pytest.raises(LibraryError, match="incomplete"):
-        data.find_library()
+        data.find_library(embedded=False)
+    # the embedded library stands in, and the description says why
+    folder = data.find_library()
+    assert folder == data.embedded_library_path()
+    assert "incomplete: rerun `dancegraph fetch`" in data.describe_library(folder)
 
 
 # ------------------------------------------------------------------------- cache
@@ -307,7 +316,7 @@ def test_cache_info_and_clear(tmp_path):
     (root / "audio").mkdir()
     (root / "audio" / "a.wav").write_bytes(b"y" * 500)
     data.fetch(from_dir=require_path(CMU), clips=["05_03"])
-    info = data.cache_info()
+    info = cache.cache_info()
     assert info["path"] == str(root)
     assert info["entries"]["graphs"] == {"bytes": 1000, "files": 1}
     assert info["entries"]["audio"] == {"bytes": 500, "files": 1}
@@ -316,19 +325,19 @@ def test_cache_info_and_clear(tmp_path):
     assert info["bytes"] == 1500 + lib_bytes
     assert info["library"]["complete"] is False and info["library"]["present"] == 2
 
-    out = data.clear_cache(keep_library=True)
+    out = cache.clear_cache(keep_library=True)
     assert sorted(out["removed"]) == ["audio", "graphs"] and out["bytes"] == 1500
     assert (root / "library" / "cmu" / "05_03.amc").exists()
-    out = data.clear_cache()
+    out = cache.clear_cache()
     assert out["removed"] == ["library"]
     assert [p.name for p in root.iterdir()] == ["CACHEDIR.TAG"]
-    assert data.cache_info()["bytes"] == 0
+    assert cache.cache_info()["bytes"] == 0
 
 
 def test_clear_refuses_home(monkeypatch):
     monkeypatch.setenv("DANCEGRAPH_CACHE", str(Path.home()))
     with pytest.raises(LibraryError, match="refusing"):
-        data.clear_cache()
+        cache.clear_cache()
 
 
 def test_stale_temp_files_are_removed(tmp_path):
@@ -381,9 +390,9 @@ def test_clear_refuses_a_folder_that_is_not_our_cache(tmp_path, monkeypatch):
     project.mkdir()
     (project / "thesis.tex").write_text("precious")
     monkeypatch.setenv("DANCEGRAPH_CACHE", str(project))
-    data.cache_info()  # using it as a cache must not make it clearable
+    cache.cache_info()  # using it as a cache must not make it clearable
     with pytest.raises(LibraryError, match="did not create"):
-        data.clear_cache()
+        cache.clear_cache()
     assert (project / "thesis.tex").read_text() == "precious"
 
 
@@ -393,5 +402,5 @@ def test_clear_keeps_the_cache_tag(tmp_path, monkeypatch):
     monkeypatch.setenv("DANCEGRAPH_CACHE", str(tmp_path / "new-cache"))
     (cache_dir("graphs") / "x.graph").write_bytes(b"x")
     assert is_tagged_cache(tmp_path / "new-cache")
-    assert data.clear_cache()["removed"] == ["graphs"]
+    assert cache.clear_cache()["removed"] == ["graphs"]
     assert is_tagged_cache(tmp_path / "new-cache")

@@ -9,7 +9,10 @@ checksum verified, and tells the other commands where the library is.
 
 Where a library is looked for (:func:`find_library`): an explicit ``--library``
 folder, else the ``DANCEGRAPH_LIBRARY`` environment variable, else the copy fetched
-by ``dancegraph fetch`` into the cache (when complete).
+by ``dancegraph fetch`` into the cache (when complete), else the embedded library
+shipped in the package (eight of the clips at 30 fps, see
+:mod:`dancegraph.motion.embedded`). The cache itself (``dancegraph cache``) is
+:mod:`dancegraph.cache`.
 
 The data used in this project was obtained from mocap.cs.cmu.edu. The database was
 created with funding from NSF EIA-0196217.
@@ -24,7 +27,6 @@ import hashlib
 import http.client
 import io
 import os
-import shutil
 import urllib.error
 import urllib.request
 from collections.abc import Callable, Iterable
@@ -48,12 +50,17 @@ __all__ = [
     "library_cache_path",
     "missing_files",
     "find_library",
-    "cache_info",
-    "clear_cache",
+    "find_or_fetch_library",
+    "describe_library",
+    "embedded_library_path",
+    "EMBEDDED_FILE",
 ]
 
 DEFAULT_BASE_URL = "http://mocap.cs.cmu.edu/subjects"
 """Where CMU serves its files: ``{base}/{SS}/{SS}_{TT}.amc`` and ``{base}/{SS}/{SS}.asf``."""
+
+EMBEDDED_FILE = "cmu-dance-8.npz"
+"""The embedded library's array file, in :func:`embedded_library_path`."""
 
 _CHUNK = 1 << 16
 _USER_AGENT = "dancegraph (https://mocap.cs.cmu.edu library fetch)"
@@ -240,6 +247,11 @@ class FetchResult:
 def library_cache_path() -> Path:
     """The folder ``dancegraph fetch`` fills by default (``<cache>/library/cmu``)."""
     return cache_dir("library", "cmu")
+
+
+def _fetched_path() -> Path:
+    """Where :func:`library_cache_path` is, without creating it."""
+    return cache_dir() / "library" / "cmu"
 
 
 def _verified(path: Path, entry: RegistryEntry) -> bool:
@@ -445,18 +457,35 @@ def missing_files(folder: str | os.PathLike[str],
     return out
 
 
-def find_library(explicit: str | os.PathLike[str] | None = None) -> Path:
+def embedded_library_path() -> Path:
+    """The folder of the embedded library (``dancegraph/embedded``, shipped in the wheel)."""
+    return Path(__file__).resolve().parent / "embedded"
+
+
+def find_library(explicit: str | os.PathLike[str] | None = None, *,
+                 embedded: bool = True) -> Path:
     """The motion library folder to use.
 
     Order: ``explicit`` (the ``--library`` option), else the environment variable
     ``DANCEGRAPH_LIBRARY``, else the copy fetched into the cache by ``dancegraph fetch``
-    when it is complete.
+    when it is complete, else (with ``embedded``) the embedded library shipped in the
+    package (:func:`embedded_library_path`; read it with
+    :func:`dancegraph.motion.embedded.load`). :func:`describe_library` says which one
+    it is.
+
+    Parameters
+    ----------
+    explicit : path-like, optional
+        The ``--library`` option.
+    embedded : bool
+        Fall back to the embedded library (false: only a real library folder will do).
 
     Raises
     ------
     LibraryError
-        If the chosen folder does not exist, or no library is configured; the message
-        says to run ``dancegraph fetch`` or set ``DANCEGRAPH_LIBRARY``.
+        If the chosen folder does not exist, or (without ``embedded``) no library is
+        configured; the message says to run ``dancegraph fetch`` or set
+        ``DANCEGRAPH_LIBRARY``.
 
     Examples
     --------
@@ -474,9 +503,11 @@ def find_library(explicit: str | os.PathLike[str] | None = None) -> Path:
         if not p.is_dir():
             raise LibraryError(f"{p}: library folder not found (from DANCEGRAPH_LIBRARY)")
         return p
-    cached = _cache_root() / "library" / "cmu"
+    cached = _fetched_path()
     if cached.is_dir() and not missing_files(cached):
         return cached
+    if embedded and (embedded_library_path() / EMBEDDED_FILE).is_file():
+        return embedded_library_path()
     hint = ""
     if cached.is_dir() and any(cached.iterdir()):
         hint = f" (the fetched copy in {cached} is incomplete)"
@@ -485,16 +516,36 @@ def find_library(explicit: str | os.PathLike[str] | None = None) -> Path:
                        "--library) to a folder of AMC/ASF or BVH files")
 
 
+def describe_library(folder: str | os.PathLike[str]) -> str:
+    """One line naming the library ``folder`` is, for messages and reports.
+
+    Examples
+    --------
+    >>> describe_library(embedded_library_path())[:38]
+    'the embedded CMU subset (8 dance clips'
+    """
+    p = Path(folder)
+    if p.resolve() == embedded_library_path().resolve():
+        text = ("the embedded CMU subset (8 dance clips at 30 fps; `dancegraph fetch` "
+                "gets the full library of 35)")
+        cached = _fetched_path()
+        if cached.is_dir() and any(cached.iterdir()):
+            text += f"; the fetched copy in {cached} is incomplete: rerun `dancegraph fetch`"
+        return text
+    if p.resolve() == _fetched_path().resolve():
+        return f"the fetched CMU library ({p})"
+    return f"the library folder {p}"
+
 
 def find_or_fetch_library(explicit: str | os.PathLike[str] | None = None, *,
                           base_url: str = DEFAULT_BASE_URL, show_progress: bool = True,
                           notify: Callable[[str], None] | None = None) -> Path:
     """:func:`find_library`, fetching the CMU library into the cache when none is set up.
 
-    Used by ``dancegraph demo``, so that ``pip install . && dancegraph demo`` works on a
-    fresh machine with internet. A library named by ``explicit`` or by
-    ``DANCEGRAPH_LIBRARY`` is never replaced by a download: if it is missing, that is
-    the error.
+    For a caller that wants the full library rather than the embedded subset (the
+    main job uses :func:`find_library`, which falls back to the embedded library and
+    needs no network). A library named by ``explicit`` or by ``DANCEGRAPH_LIBRARY`` is
+    never replaced by a download: if it is missing, that is the error.
 
     Parameters
     ----------
@@ -514,7 +565,7 @@ def find_or_fetch_library(explicit: str | os.PathLike[str] | None = None, *,
         the ways out (``DANCEGRAPH_LIBRARY``, ``dancegraph fetch --from-dir``).
     """
     try:
-        return find_library(explicit)
+        return find_library(explicit, embedded=False)
     except LibraryError:
         if (explicit is not None and str(explicit) != "") or os.environ.get(
                 "DANCEGRAPH_LIBRARY"):
@@ -528,114 +579,4 @@ def find_or_fetch_library(explicit: str | os.PathLike[str] | None = None, *,
         raise LibraryError(f"no motion library found and fetching it failed ({exc}); set "
                            "DANCEGRAPH_LIBRARY to a folder of AMC/ASF or BVH files, or run "
                            "`dancegraph fetch --from-dir DIR`") from None
-    return find_library()
-
-
-# ------------------------------------------------------------------------ the cache
-
-
-def _cache_root() -> Path:
-    return cache_dir()
-
-
-def _tree_size(path: Path) -> tuple[int, int]:
-    """(bytes, files) under ``path`` (not following symlinks)."""
-    if path.is_symlink() or path.is_file():
-        try:
-            return path.lstat().st_size, 1
-        except OSError:
-            return 0, 0
-    total = files = 0
-    for root, _dirs, names in os.walk(path):
-        for n in names:
-            with contextlib.suppress(OSError):
-                total += os.lstat(os.path.join(root, n)).st_size
-                files += 1
-    return total, files
-
-
-def cache_info() -> dict:
-    """What the cache holds.
-
-    Returns
-    -------
-    dict
-        ``path`` (the cache root), ``bytes`` and ``files`` in total, ``entries``: per
-        top-level folder (``library``, ``graphs``, ``audio``, ...) its ``bytes`` and
-        ``files``, and ``library``: the fetched CMU copy's ``path``, ``complete`` and
-        ``missing`` files.
-
-    Examples
-    --------
-    >>> cache_info()["path"]  # doctest: +SKIP
-    '/home/me/.cache/dancegraph'
-    """
-    from ._util import CACHEDIR_TAG
-
-    root = _cache_root()
-    entries = {}
-    total = files = 0
-    for child in sorted(root.iterdir(), key=lambda p: p.name):
-        if child.name == CACHEDIR_TAG:
-            continue
-        b, n = _tree_size(child)
-        entries[child.name] = {"bytes": b, "files": n}
-        total += b
-        files += n
-    lib = root / "library" / "cmu"
-    present = lib.is_dir()
-    missing = missing_files(lib) if present else [e.file for e in registry()]
-    return {
-        "path": str(root),
-        "bytes": total,
-        "files": files,
-        "entries": entries,
-        "library": {"path": str(lib), "complete": present and not missing,
-                    "present": len(registry()) - len(missing), "missing": missing},
-    }
-
-
-def clear_cache(*, keep_library: bool = False) -> dict:
-    """Empty the cache folder (built graphs, decoded audio and the fetched library).
-
-    Parameters
-    ----------
-    keep_library : bool
-        Keep the fetched CMU library (``library/``), delete only derived data.
-
-    Returns
-    -------
-    dict
-        ``path``, ``removed`` (top-level names deleted) and ``bytes`` freed.
-
-    Raises
-    ------
-    LibraryError
-        If the cache folder is the file-system root or the home folder (or above it),
-        or lacks the ``CACHEDIR.TAG`` that dancegraph writes into a cache it creates:
-        a mistaken ``DANCEGRAPH_CACHE`` could point at a folder of the user's.
-    """
-    from ._util import CACHEDIR_TAG, is_tagged_cache
-
-    root = _cache_root().resolve()
-    home = Path.home().resolve()
-    if root == Path(root.anchor) or root == home or root in home.parents:
-        raise LibraryError(f"{root}: refusing to empty this folder (check DANCEGRAPH_CACHE)")
-    if not is_tagged_cache(root):
-        raise LibraryError(f"{root}: refusing to empty a folder that dancegraph did not create "
-                           f"as its cache (no {CACHEDIR_TAG}; check DANCEGRAPH_CACHE)")
-    removed, freed = [], 0
-    for child in sorted(root.iterdir(), key=lambda p: p.name):
-        if child.name == CACHEDIR_TAG or (keep_library and child.name == "library"):
-            continue
-        b, _ = _tree_size(child)
-        try:
-            if child.is_dir() and not child.is_symlink():
-                shutil.rmtree(child)
-            else:
-                child.unlink()
-        except OSError as exc:
-            raise LibraryError(f"{child}: cannot remove: {exc.strerror or exc}") from None
-        removed.append(child.name)
-        freed += b
-    return {"path": str(root), "removed": removed, "bytes": freed}
+    return find_library(embedded=False)

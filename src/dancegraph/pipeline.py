@@ -305,14 +305,32 @@ def load_graph(library: str | os.PathLike | None = None, *, fps: float = 30.0,
             return MotionGraph.load(cached)
         except InputError:
             cached.unlink(missing_ok=True)
-    from .motion.library import load_library
+    from .motion.embedded import load as load_library
 
-    lib = load_library(folder, progress=progress)
+    lib = load_library(folder, progress=progress)   # the embedded library, or a folder
     # This cache (keyed on the folder's files) replaces build_graph's own, which would
     # keep a second copy of the same graph.
     graph = build_graph(lib, fps=fps, cache=False, progress=progress)
     graph.save(cached, force=True)
     return graph
+
+
+def library_report(graph: Any) -> dict[str, Any]:
+    """Which library a graph was built from, for ``report.json``: ``name`` (one line, see
+    :func:`dancegraph.data.describe_library`), ``folder``, ``embedded`` and ``clips``."""
+    from .data import EMBEDDED_FILE, describe_library
+
+    ident = getattr(graph, "library", None) or {}
+    folder = str(ident.get("folder", ""))
+    embedded = any(EMBEDDED_FILE in str(entry) for entry in ident.get("skeleton_files", []))
+    if embedded:
+        from .data import embedded_library_path
+
+        name = describe_library(embedded_library_path())
+    else:
+        name = describe_library(folder) if folder else "motions given in code"
+    return {"name": name, "folder": folder, "embedded": embedded,
+            "clips": len(getattr(graph, "clip_names", []))}
 
 
 # --------------------------------------------------------------------------- jobs
@@ -429,6 +447,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
     save_bvh(dance.motion, bvh_path, force=force)
+    dance.report["library"] = library_report(graph)
     atomic_write_text(report_path, json.dumps(dance.report, indent=1, allow_nan=False) + "\n",
                       force=force)
     result: dict[str, Any] = {"out_dir": out, "bvh": bvh_path, "report_json": report_path,
@@ -455,10 +474,11 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
 
     Without ``music`` the synthesised :func:`demo_song` is written to
     ``OUT_DIR/demo-song.wav`` and danced to. The library comes from
-    :func:`dancegraph.data.find_or_fetch_library`: ``library``, ``DANCEGRAPH_LIBRARY``,
-    the fetched copy, or else a download of the CMU clips into the cache (``notify``
-    hears of it). ``video=None`` renders ``dance.mp4`` when
-    ffmpeg is available and skips it otherwise (``result["video_skipped"]`` says why).
+    :func:`dancegraph.data.find_library`: ``library``, ``DANCEGRAPH_LIBRARY``,
+    the fetched copy, or else the embedded library (no network needed; ``report.json``
+    records which; ``notify`` is kept for callers and no longer called). ``video=None``
+    renders ``dance.mp4`` when ffmpeg is available and skips it otherwise
+    (``result["video_skipped"]`` says why).
 
     Returns
     -------
@@ -485,8 +505,7 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
         check_writable(t, force)
     if on_progress is not None:
         on_progress(0.01, "loading the motion graph")
-    graph = load_graph(library, fetch_missing=True, notify=notify,
-                       progress=on_progress is not None)
+    graph = load_graph(library, progress=on_progress is not None)
     if music is None:
         song = out / "demo-song.wav"
         check_writable(song, force)

@@ -18,8 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "OUTDIR/dance.bvh and OUTDIR/report.json.")
     p.add_argument("audio", help="the song (wav, flac, ogg, mp3)")
     p.add_argument("--library", metavar="DIR|GRAPH",
-                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY or the "
-                   "fetched library)")
+                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY, the "
+                   "fetched library, else the embedded one)")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     src = p.add_mutually_exclusive_group()
@@ -86,6 +86,8 @@ def summary(result: dict[str, Any]) -> str:
         f"foot skating {_fmt(m['foot_skate'], '.3f')} m/s (before locking "
         f"{_fmt(m['foot_skate_before'], '.3f')})",
     ]
+    if "library" in rep:
+        lines.append(f"library: {rep['library']['name']}")
     for key, label in (("bvh", "dance"), ("report_json", "report"), ("audio", "edited song"),
                        ("video", "video")):
         if key in result:

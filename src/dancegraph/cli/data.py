@@ -68,9 +68,9 @@ def _fetch(args: argparse.Namespace) -> int:
 
 
 def _cache_info(args: argparse.Namespace) -> int:
-    from .. import data
+    from .. import cache
 
-    info = data.cache_info()
+    info = cache.cache_info()
     if args.json:
         print_json(info)
         return 0
@@ -91,9 +91,9 @@ def _cache_info(args: argparse.Namespace) -> int:
 
 
 def _cache_clear(args: argparse.Namespace) -> int:
-    from .. import data
+    from .. import cache
 
-    out = data.clear_cache(keep_library=args.keep_library)
+    out = cache.clear_cache(keep_library=args.keep_library)
     what = ", ".join(out["removed"]) if out["removed"] else "nothing"
     print(f"cleared {out['path']}: removed {what} ({_mb(out['bytes'])})")
     return 0

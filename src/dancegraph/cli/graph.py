@@ -72,7 +72,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     from ..data import find_library
     from ..errors import InputError
     from ..graph.build import build_graph
-    from ..motion.library import load_library
+    from ..motion.embedded import load as load_library
 
     if not 0 < args.fps <= MAX_FPS:
         raise InputError(f"--fps must be a frame rate in (0, {MAX_FPS:g}], got {args.fps}")
