@@ -4,8 +4,8 @@ Each module in this package registers the subcommands of one part of the
 mission (``motion``: convert/info, ``data``: fetch/cache, ``audio``: beats/eval-beats,
 ``tempo``: stretch,
 ``graph``: graph build/info/plot/walk, ``dance``: dance/demo, ``render``:
-render, ``web``: serve). Commands parse arguments, call the library and print; they hold
-no logic of their own.
+render, ``web``: serve, ``doctor``: doctor). Commands parse arguments, call the library
+and print; they hold no logic of their own.
 
 Every :class:`~dancegraph.errors.DanceGraphError` is printed as one line on
 stderr and the process exits with status 2.
@@ -23,7 +23,7 @@ from ..errors import DanceGraphError
 
 __all__ = ["main", "build_parser"]
 
-_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web")
+_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web", "doctor")
 
 
 def build_parser() -> argparse.ArgumentParser:
