@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -21,6 +22,7 @@ __all__ = [
     "cache_dir",
     "check_writable",
     "progress",
+    "StageProgress",
 ]
 
 
@@ -245,3 +247,76 @@ def progress(iterable: Iterable[T], *, total: int | None = None, desc: str = "",
     from tqdm import tqdm
 
     return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, leave=False)
+
+
+class StageProgress:
+    """An ``on_progress(fraction, message)`` callback drawing one tqdm bar per stage.
+
+    A message that is not a count (``"finding the beats"``) starts a new stage: the
+    previous stage's bar is closed with its time left on screen. A count message
+    (``"frame 120/5400"``) advances a bar of its own (``frames``), with the rate and the
+    ETA. ``"done"`` closes the last bar. Nothing is drawn unless
+    stderr is a terminal (or ``enable`` is true) and ``DANCEGRAPH_NO_PROGRESS`` is unset.
+
+    Parameters
+    ----------
+    enable : bool, optional
+        Force the bars on or off; default: on a terminal only.
+    file : file-like, optional
+        Where to draw (default stderr).
+
+    Examples
+    --------
+    >>> bars = StageProgress(enable=False)
+    >>> bars(0.1, "finding the beats"); bars(0.5, "frame 1/2"); bars(1.0, "done")
+    >>> bars.stages
+    ['finding the beats', 'frames']
+    """
+
+    _COUNT = re.compile(r"(\D+?) (\d+)/(\d+)")
+
+    def __init__(self, enable: bool | None = None, file=None) -> None:
+        if enable is None:
+            enable = sys.stderr.isatty() and not os.environ.get("DANCEGRAPH_NO_PROGRESS")
+        self.enable = bool(enable)
+        self.file = file if file is not None else sys.stderr
+        self.stages: list[str] = []
+        self._bar = None
+        self._counting: int | None = None       # the total of the counted stage under way
+
+    def __call__(self, fraction: float, message: str) -> None:
+        m = self._COUNT.fullmatch(message.strip())
+        if m is not None:
+            unit, done, total = m.group(1).strip(), int(m.group(2)), int(m.group(3))
+            if self._counting != total:
+                # the first count of a stage: a bar of its own, with rate and ETA
+                self.close()
+                self._counting = total
+                self.stages.append(f"{unit}s")
+                if self.enable:
+                    from tqdm import tqdm
+
+                    self._bar = tqdm(total=total, desc=f"{unit}s", unit=unit,
+                                     file=self.file, leave=True, dynamic_ncols=True)
+            if self._bar is not None:
+                self._bar.n = min(done, total)
+                self._bar.refresh()
+            return
+        self.close()
+        if message == "done":
+            return
+        self.stages.append(message)
+        if self.enable:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=None, desc=message, file=self.file, leave=True,
+                             bar_format="{desc}: {elapsed_s:.1f} s", dynamic_ncols=True)
+
+    def close(self) -> None:
+        """Close the current stage's bar (its line stays, with the time taken)."""
+        self._counting = None
+        if self._bar is not None:
+            if self._bar.total:
+                self._bar.n = self._bar.total
+            self._bar.close()
+            self._bar = None

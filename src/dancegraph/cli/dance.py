@@ -53,15 +53,11 @@ def _say(message: str) -> None:
 
 
 def _progress(args: argparse.Namespace):
-    if not sys.stderr.isatty():
-        return None
+    """One tqdm bar per stage on a terminal (the video's frames with rate and ETA)."""
+    from .._util import StageProgress
 
-    def show(fraction: float, message: str) -> None:
-        print(f"\r[{100 * fraction:3.0f}%] {message:<40}", end="", file=sys.stderr, flush=True)
-        if fraction >= 1.0:
-            print(file=sys.stderr)
-
-    return show
+    bars = StageProgress()
+    return bars if bars.enable else None
 
 
 def _fmt(v: Any, spec: str = ".2f") -> str:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -77,14 +79,31 @@ def report_beats(path: str | Path) -> dict[str, Any]:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from .._util import check_writable
+    from .._util import StageProgress, check_writable
     from ..motion.io import load_motion
     from ..render.video import render
 
     check_writable(args.output, args.force)
     motion = load_motion(args.motion, fps=args.motion_fps)
     beats = report_beats(args.report) if args.report else None
+    bars = StageProgress()
+    frames: dict[str, Any] = {"n": 0, "n0": 0, "t0": None}
+
+    def on_progress(fraction: float, message: str) -> None:
+        bars(fraction, message)
+        if message.startswith("frame "):
+            frames["n"] = int(message.split()[1].split("/")[0])
+            if frames["t0"] is None:        # the rate is timed from the first report on
+                frames["t0"], frames["n0"] = time.perf_counter(), frames["n"]
+
+    t0 = time.perf_counter()
     out = render(motion, args.music, args.output, beats=beats, size=args.size,
-                 fps=args.fps, force=args.force)
+                 fps=args.fps, force=args.force, on_progress=on_progress)
+    t1 = time.perf_counter()
     print(out)
+    n = frames["n"]
+    timed = t1 - frames["t0"] if frames["t0"] is not None else 0.0
+    rate = (n - frames["n0"]) / timed if timed > 0 and n > frames["n0"] else n / (t1 - t0)
+    print(f"dancegraph: rendered {n} frames ({args.size[0]}x{args.size[1]}) in "
+          f"{t1 - t0:.1f} s: {rate:.1f} frames/s", file=sys.stderr)
     return 0

@@ -230,7 +230,9 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
         every = max(1, n // 100)
         broken = False
         try:
-            for i in progress(range(n), total=n, desc="render", unit="frame"):
+            # a caller's on_progress draws its own bar (the CLI's StageProgress)
+            for i in progress(range(n), total=n, desc="render", unit="frame",
+                              enable=False if on_progress is not None else None):
                 scene.frame(i, buf)
                 try:
                     proc.stdin.write(buf.data)

@@ -1,0 +1,75 @@
+"""Progress of long work: one bar per stage (with rate and ETA for counted stages), and
+``render`` reporting its frames per second."""
+
+from __future__ import annotations
+
+import io
+import re
+
+from conftest import require_tool
+
+from dancegraph._util import StageProgress
+from dancegraph.cli import main
+
+
+def test_stage_bars_one_per_stage_with_a_counted_bar():
+    out = io.StringIO()
+    bars = StageProgress(enable=True, file=out)
+    bars(0.02, "reading the song")
+    bars(0.1, "finding the beats")
+    bars(0.85, "rendering the video")
+    for i in range(1, 11):
+        bars(0.85 + 0.015 * i, f"frame {i}/10")
+    bars(1.0, "done")
+    assert bars.stages == ["reading the song", "finding the beats", "rendering the video",
+                           "frames"]
+    text = out.getvalue()
+    for stage in ("reading the song: ", "finding the beats: ", "rendering the video: "):
+        assert stage in text
+    assert re.search(r"frames: 100%\|.*\| 10/10 \[", text)
+    assert "frame/s" in text
+    assert bars._bar is None               # "done" closed the last bar
+
+
+def test_stage_bars_off_draw_nothing_but_follow_the_stages():
+    out = io.StringIO()
+    bars = StageProgress(enable=False, file=out)
+    bars(0.1, "a")
+    bars(0.2, "item 1/3")
+    bars(0.3, "item 2/3")
+    bars(0.5, "b")
+    bars(1.0, "done")
+    assert bars.stages == ["a", "items", "b"] and out.getvalue() == ""
+
+
+def test_stage_bars_respect_no_progress(monkeypatch):
+    monkeypatch.setenv("DANCEGRAPH_NO_PROGRESS", "1")
+    assert StageProgress().enable is False
+
+
+def test_render_prints_frames_per_second(tmp_path, capsys):
+    require_tool("ffmpeg")
+    import numpy as np
+    from test_render import swinging_motion
+
+    from dancegraph.audio.io import save_audio
+    from dancegraph.motion.bvh import save_bvh
+
+    bvh = tmp_path / "m.bvh"
+    save_bvh(swinging_motion(seconds=2.0, fps=30.0), bvh)
+    song = tmp_path / "s.wav"
+    save_audio(song, np.zeros(44100 * 2, np.float32), 44100)
+    out = tmp_path / "m.mp4"
+    assert main(["render", str(bvh), "--music", str(song), "-o", str(out),
+                 "--size", "128x96", "--report", str(_report(tmp_path))]) == 0
+    cap = capsys.readouterr()
+    assert cap.out.strip() == str(out)
+    m = re.search(r"rendered (\d+) frames \(128x96\) in ([\d.]+) s: ([\d.]+) frames/s",
+                  cap.err)
+    assert m and int(m.group(1)) == 60 and float(m.group(3)) > 0
+
+
+def _report(d):
+    p = d / "report.json"
+    p.write_text('{"beats": [0.5, 1.0, 1.5]}')
+    return p
