@@ -135,3 +135,20 @@ def test_without_npm_the_refresh_says_so(tmp_path, monkeypatch):
         assets.install_assets(tmp_path / "x")
     assert assets.main(["--verify-npm"]) == 2
 
+
+
+def test_the_package_data_ships_the_vendor_and_embedded_files():
+    """pyproject's package-data globs cover every shipped file (wheel and sdist)."""
+    import fnmatch
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    pkg = root / "src" / "dancegraph"
+    globs = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-data"]["dancegraph"]
+    shipped = [*(assets.vendor_dir().iterdir()), *(pkg / "embedded").iterdir()]
+    assert len(shipped) >= 8
+    for f in shipped:
+        rel = f.relative_to(pkg).as_posix()
+        assert any(fnmatch.fnmatch(rel, g.replace("**/", "")) or fnmatch.fnmatch(rel, g)
+                   for g in globs), rel
