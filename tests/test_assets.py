@@ -146,7 +146,7 @@ def test_the_package_data_ships_the_vendor_and_embedded_files():
     pkg = root / "src" / "dancegraph"
     globs = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
         "package-data"]["dancegraph"]
-    shipped = [*(assets.vendor_dir().iterdir()), *(pkg / "embedded").iterdir()]
+    shipped = [*(pkg / "web" / "static" / "vendor").iterdir(), *(pkg / "embedded").iterdir()]
     assert len(shipped) >= 8
     for f in shipped:
         rel = f.relative_to(pkg).as_posix()
