@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="address to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks one)")
     p.add_argument("--library", type=Path, default=None,
-                   help="motion library folder (default: DANCEGRAPH_LIBRARY or the fetched copy)")
+                   help="motion library folder (default: DANCEGRAPH_LIBRARY, the fetched "
+                        "copy, else the embedded one)")
     p.add_argument("--graph", type=Path, default=None,
                    help="a saved motion graph to use instead of building one")
     p.add_argument("--songs", type=Path, default=None,
