@@ -14,6 +14,7 @@ import pytest
 from conftest import CMU, MOCAP, require_path
 
 from dancegraph import cache, data
+from dancegraph._util import cache_dir, is_tagged_cache
 from dancegraph.errors import InputError, LibraryError
 
 SUBSET = ["05_03", "60_10"]
@@ -397,8 +398,6 @@ def test_clear_refuses_a_folder_that_is_not_our_cache(tmp_path, monkeypatch):
 
 
 def test_clear_keeps_the_cache_tag(tmp_path, monkeypatch):
-    from dancegraph._util import cache_dir, is_tagged_cache
-
     monkeypatch.setenv("DANCEGRAPH_CACHE", str(tmp_path / "new-cache"))
     (cache_dir("graphs") / "x.graph").write_bytes(b"x")
     assert is_tagged_cache(tmp_path / "new-cache")

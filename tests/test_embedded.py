@@ -13,10 +13,14 @@ import pytest
 from conftest import CMU, require_path
 
 from dancegraph import data
+from dancegraph._util import cache_dir
 from dancegraph.errors import LibraryError
+from dancegraph.graph.build import build_graph
 from dancegraph.motion import embedded
+from dancegraph.motion.bvh import save_bvh
 from dancegraph.motion.kinematics import resample
 from dancegraph.motion.library import load_library
+from dancegraph.pipeline import library_report, load_graph, run_demo
 
 NPZ = data.embedded_library_path() / data.EMBEDDED_FILE
 
@@ -69,9 +73,6 @@ def test_a_broken_file_is_a_one_line_error(tmp_path):
 
 
 def test_the_graph_of_the_embedded_library_is_built_once_and_cached(monkeypatch):
-    from dancegraph._util import cache_dir
-    from dancegraph.pipeline import library_report, load_graph
-
     monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
     assert not list(cache_dir("dance-graphs").iterdir())
     g = load_graph()
@@ -88,8 +89,6 @@ def test_the_graph_of_the_embedded_library_is_built_once_and_cached(monkeypatch)
 
 
 def test_demo_dances_from_the_embedded_library_without_configuration(tmp_path, monkeypatch):
-    from dancegraph.pipeline import run_demo
-
     monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
     import socket
 
@@ -107,16 +106,11 @@ def test_demo_dances_from_the_embedded_library_without_configuration(tmp_path, m
 
 
 def test_the_report_names_a_folder_library(tmp_path, monkeypatch):
-    from dancegraph.graph.build import build_graph
-    from dancegraph.motion.bvh import save_bvh
-    from dancegraph.motion.kinematics import resample as _r
-    from dancegraph.pipeline import library_report
-
     lib = embedded.load_embedded()
     folder = tmp_path / "lib"
     folder.mkdir()
     for m in lib.clips[4:6]:
-        save_bvh(_r(m, 30.0), folder / f"{m.name}.bvh")
+        save_bvh(resample(m, 30.0), folder / f"{m.name}.bvh")
     g = build_graph(load_library(folder), cache=False)
     rep = library_report(g)
     assert rep == {"name": f"the library folder {folder}", "folder": str(folder),

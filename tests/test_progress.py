@@ -6,10 +6,14 @@ from __future__ import annotations
 import io
 import re
 
+import numpy as np
 from conftest import require_tool
+from test_render import swinging_motion
 
 from dancegraph._util import StageProgress
+from dancegraph.audio.io import save_audio
 from dancegraph.cli import main
+from dancegraph.motion.bvh import save_bvh
 
 
 def test_stage_bars_one_per_stage_with_a_counted_bar():
@@ -49,12 +53,6 @@ def test_stage_bars_respect_no_progress(monkeypatch):
 
 def test_render_prints_frames_per_second(tmp_path, capsys):
     require_tool("ffmpeg")
-    import numpy as np
-    from test_render import swinging_motion
-
-    from dancegraph.audio.io import save_audio
-    from dancegraph.motion.bvh import save_bvh
-
     bvh = tmp_path / "m.bvh"
     save_bvh(swinging_motion(seconds=2.0, fps=30.0), bvh)
     song = tmp_path / "s.wav"
