@@ -74,15 +74,15 @@ def test_a_broken_file_is_a_one_line_error(tmp_path):
 
 def test_the_graph_of_the_embedded_library_is_built_once_and_cached(monkeypatch):
     monkeypatch.delenv("DANCEGRAPH_LIBRARY", raising=False)
-    assert not list(cache_dir("dance-graphs").iterdir())
+    assert not list(cache_dir("graphs").glob("*.graph"))
     g = load_graph()
-    cached = list(cache_dir("dance-graphs").iterdir())
+    cached = sorted(cache_dir("graphs").glob("*.graph"))
     assert len(cached) == 1
     s = g.summary()
     assert g.clip_names == list(embedded.CLIPS) and s["segments"] > 100
     assert s["transitions"] > 50
     g2 = load_graph()                         # read back, not rebuilt
-    assert list(cache_dir("dance-graphs").iterdir()) == cached
+    assert sorted(cache_dir("graphs").glob("*.graph")) == cached
     assert g2.summary()["segments"] == s["segments"]
     rep = library_report(g2)
     assert rep["embedded"] is True and rep["clips"] == 8 and "embedded" in rep["name"]

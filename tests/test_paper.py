@@ -40,11 +40,11 @@ def test_a_run_of_close_maxima_gives_one_beat_per_period(zero_phase):
     beats (12 beats at 40 bpm on this signal).
     """
     y, kicks = kicks_and_bass()
-    b = paper_beats(y, SR, zero_phase=zero_phase)
-    assert len(kicks) - 2 <= len(b.times) <= len(kicks)
-    assert np.median(np.diff(b.times)) == pytest.approx(0.5, rel=0.05)
+    times = paper_beats(y, SR, zero_phase=zero_phase)[0]
+    assert len(kicks) - 2 <= len(times) <= len(kicks)
+    assert np.median(np.diff(times)) == pytest.approx(0.5, rel=0.05)
     # the beats sit on kicks (the causal filter's group delay stays well inside 70 ms)
-    near = np.abs(b.times[:, None] - kicks[None, :]).min(axis=1)
+    near = np.abs(times[:, None] - kicks[None, :]).min(axis=1)
     assert np.mean(near < 0.07) >= 0.95
 
 
@@ -66,6 +66,6 @@ def test_paper_tracker_regression_guard_on_the_kick_signal():
     mir_eval = pytest.importorskip("mir_eval")
     y, kicks = kicks_and_bass()
     for zp in (True, False):
-        b = paper_beats(y, SR, zero_phase=zp)
-        f = mir_eval.beat.f_measure(kicks, b.times, f_measure_threshold=0.07)
+        times = paper_beats(y, SR, zero_phase=zp)[0]
+        f = mir_eval.beat.f_measure(kicks, times, f_measure_threshold=0.07)
         assert f >= 0.92, (zp, f)   # 0.95-0.97 after the fix, 0.46 before
