@@ -23,8 +23,8 @@ from ..errors import DanceGraphError
 
 __all__ = ["main", "build_parser"]
 
-_MODULES = ("motion", "data", "audio", "tempo", "graph", "dance", "render", "web", "paper",
-            "doctor")
+_MODULES = ("motion", "data", "audio", "structure", "tempo", "graph", "dance", "render", "web",
+            "paper", "batch", "edit", "doctor")
 
 
 def build_parser() -> argparse.ArgumentParser:
