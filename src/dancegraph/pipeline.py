@@ -30,7 +30,7 @@ from .audio.io import load_audio, save_audio
 from .audio.onset import onset_envelope, onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.tsm import edit_tempo
-from .data import sha256_file
+from .data import EMBEDDED_FILE, describe_library, embedded_library_path, sha256_file
 from .errors import InputError, ToolMissingError
 from .graph.store import load_graph
 from .motion.bvh import save_bvh
@@ -211,6 +211,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
     save_bvh(dance.motion, bvh_path, force=force)
+    dance.report["library"] = library_report(graph)
     atomic_write_text(report_path, json.dumps(dance.report, indent=1, allow_nan=False) + "\n",
                       force=force)
     save_plan(plan, graph, plan_path, force=force)
@@ -229,6 +230,32 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     return result
 
 
+def library_report(graph: Any) -> dict[str, Any]:
+    """Which library a graph was built from, for ``report.json``.
+
+    Returns
+    -------
+    dict
+        ``name`` (one line, see :func:`dancegraph.data.describe_library`), ``folder``,
+        ``embedded`` (the library shipped in the package) and ``clips``.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_graph
+    >>> library_report(example_graph())["embedded"]
+    False
+    """
+    ident = getattr(graph, "library", None) or {}
+    folder = str(ident.get("folder", ""))
+    embedded = any(EMBEDDED_FILE in str(entry) for entry in ident.get("skeleton_files", []))
+    if embedded:
+        name = describe_library(embedded_library_path())
+    else:
+        name = describe_library(folder) if folder else "motions given in code"
+    return {"name": name, "folder": folder, "embedded": embedded,
+            "clips": len(getattr(graph, "clip_names", []))}
+
+
 def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLike | None = None,
              out_dir: str | os.PathLike = "dancegraph-demo", force: bool = False,
              video: bool | None = None, seed: int = 0, on_progress: Progress = None,
@@ -237,12 +264,12 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
 
     Without ``music`` the synthesised :func:`demo_song` is written to
     ``OUT_DIR/demo-song.wav`` and danced to. The library comes from
-    :func:`dancegraph.data.find_or_fetch_library`: ``library``, ``DANCEGRAPH_LIBRARY``,
-    the fetched copy, or else a download of the CMU clips into the cache (``notify``
-    hears of it). ``video=None`` renders ``dance.mp4`` when
-    ffmpeg is available and skips it otherwise (``result["video_skipped"]`` says why).
-    ``params`` are passed to :func:`run_dance`: ``preset``, ``tracker``,
-    ``tracker_params``, ``foot_lock`` and the search parameters.
+    :func:`dancegraph.data.find_library`: ``library``, ``DANCEGRAPH_LIBRARY``,
+    the fetched copy, or else the embedded library (no network needed; ``report.json``
+    records which; ``notify`` is kept for callers and no longer called). ``video=None``
+    renders ``dance.mp4`` when ffmpeg is available and skips it otherwise
+    (``result["video_skipped"]`` says why). ``params`` are passed to :func:`run_dance`:
+    ``preset``, ``tracker``, ``tracker_params``, ``foot_lock`` and the search parameters.
 
     Returns
     -------
@@ -269,8 +296,7 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
         check_writable(t, force)
     if on_progress is not None:
         on_progress(0.01, "loading the motion graph")
-    graph = load_graph(library, fetch_missing=True, notify=notify,
-                       progress=on_progress is not None)
+    graph = load_graph(library, progress=on_progress is not None)
     if music is None:
         song = out / "demo-song.wav"
         check_writable(song, force)

@@ -71,8 +71,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="play this plan (written by dance or edit) without searching; the "
                    "song comes from the plan")
     p.add_argument("--library", metavar="DIR|GRAPH",
-                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY or the "
-                   "fetched library)")
+                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY, the "
+                   "fetched library, else the embedded one)")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     src = p.add_mutually_exclusive_group()
@@ -110,15 +110,11 @@ def _say(message: str) -> None:
 
 
 def _progress(args: argparse.Namespace):
-    if not sys.stderr.isatty():
-        return None
+    """One tqdm bar per stage on a terminal (the video's frames with rate and ETA)."""
+    from .._util import StageProgress
 
-    def show(fraction: float, message: str) -> None:
-        print(f"\r[{100 * fraction:3.0f}%] {message:<40}", end="", file=sys.stderr, flush=True)
-        if fraction >= 1.0:
-            print(file=sys.stderr)
-
-    return show
+    bars = StageProgress()
+    return bars if bars.enable else None
 
 
 def _fmt(v: Any, spec: str = ".2f") -> str:
@@ -143,6 +139,8 @@ def summary(result: dict[str, Any]) -> str:
         f"foot skating {_fmt(m['foot_skate'], '.3f')} m/s (before locking "
         f"{_fmt(m['foot_skate_before'], '.3f')})",
     ]
+    if "library" in rep:
+        lines.append(f"library: {rep['library']['name']}")
     for key, label in (("bvh", "dance"), ("report_json", "report"), ("plan_json", "plan"),
                        ("audio", "edited song"),
                        ("video", "video")):

@@ -18,8 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "serve",
         help="run the local web app (pick a song, edit its tempo, dance in 3D)",
-        description="Serve the dancegraph web app on this machine. The three.js files must "
-                    "be in place first: `python -m dancegraph.web.assets` or --install-assets. "
+        description="Serve the dancegraph web app on this machine (three.js ships with "
+                    "dancegraph, no Node needed). "
                     "Memory is bounded: decoded audio is kept in an LRU cache of "
                     "--audio-cache-mb, heavy work (analysis, tempo edits, dances, videos) "
                     "runs --workers at a time, and at most --max-pending tasks wait.",
@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "needed with --host 0.0.0.0 to use a name rather than an IP)")
     p.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks one)")
     p.add_argument("--library", type=Path, default=None,
-                   help="motion library folder (default: DANCEGRAPH_LIBRARY or the fetched copy)")
+                   help="motion library folder (default: DANCEGRAPH_LIBRARY, the fetched "
+                        "copy, else the embedded one)")
     p.add_argument("--graph", type=Path, default=None,
                    help="a saved motion graph to use instead of building one")
     p.add_argument("--songs", type=Path, default=None,
@@ -53,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="seconds finished jobs and unused uploads are kept (default 3600)")
     p.add_argument("--no-video", action="store_true", help="do not offer MP4 export")
     p.add_argument("--install-assets", action="store_true",
-                   help="fetch the pinned three.js files with npm first (if missing)")
+                   help="maintainers: refetch the pinned three.js files with npm if missing")
     p.set_defaults(func=_serve)
 
 

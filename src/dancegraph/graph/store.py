@@ -30,7 +30,8 @@ from .. import __version__
 from .._util import atomic_write_text, cache_dir
 from ..data import find_library, find_or_fetch_library, sha256_file
 from ..errors import InputError, LibraryError
-from ..motion.library import LOADER_VERSION, load_library
+from ..motion.embedded import load as load_library  # a library folder, or the embedded one
+from ..motion.library import LOADER_VERSION
 from ..motion.skeleton import Motion, Skeleton
 from . import stages
 from .fileformat import FORMAT_VERSION, json_default, write_graph
