@@ -67,10 +67,9 @@ def test_exact_repeat_scores_zero_and_unrelated_scores_one():
 def test_repeat_is_invariant_to_heading_and_position_but_not_to_a_shift():
     rng = np.random.default_rng(1)
     a, b = _random_chunk(rng), _random_chunk(rng)
+    root_rot = quat.qmul(quat.yaw_quat(np.full(SEC, 1.3)), a.rotations[:, 0])[:, None]
     turned = a.with_arrays(root_positions=a.root_positions + [2.0, 0.0, -1.0],
-                           rotations=np.concatenate(
-                               [quat.qmul(quat.yaw_quat(np.full(SEC, 1.3)), a.rotations[:, 0])[:, None],
-                                a.rotations[:, 1:]], axis=1))
+                           rotations=np.concatenate([root_rot, a.rotations[:, 1:]], axis=1))
     d = concatenate([a, b, turned])
     assert motif_repeat(d, _beats(3), _secs("ABA")) < 1e-6
     # the repeat played a beat late is no longer a repeat
