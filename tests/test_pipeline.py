@@ -36,7 +36,7 @@ def test_run_dance_writes_bvh_and_report(tmp_path, graph_file):
                     on_progress=lambda f, m: progress.append(f))
     rep = json.loads(out["report_json"].read_text())
     assert rep == out["report"]
-    assert rep["schema"] == 1 and rep["music"] == SONG.name
+    assert rep["schema"] == 2 and rep["music"] == SONG.name
     assert all(set(s) == SCHEMA_SEGMENT for s in rep["segments"])
     assert set(rep["metrics"]) == SCHEMA_METRICS | {"baseline_random_walk"}
     assert rep["metrics"]["beat_sets_filled"] == 1.0
@@ -104,7 +104,8 @@ def test_run_demo_writes_song_dance_and_report(tmp_path, graph_file, monkeypatch
     assert out["bvh"].is_file() and out["report_json"].is_file()
     assert "video_skipped" in out
     rep = out["report"]
-    assert 95 < rep["bpm"] < 135 and rep["metrics"]["beat_sets_filled"] == 1.0
+    true_bpm = 60.0 / float(np.median(np.diff(demo.demo_song_beats()[0])))     # 128; 125 detected
+    assert abs(rep["bpm"] - true_bpm) < 5.0 and rep["metrics"]["beat_sets_filled"] == 1.0
     with pytest.raises(OutputExistsError):
         run_demo(library=graph_file, out_dir=tmp_path / "demo")
 
