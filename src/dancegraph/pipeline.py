@@ -27,6 +27,7 @@ from .audio.demo import DEMO_SECTIONS, demo_song, demo_song_beats
 from .audio.io import load_audio, save_audio
 from .audio.onset import onset_envelope, onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
+from .audio.structure import analyze_structure
 from .audio.tsm import edit_tempo
 from .errors import InputError, ToolMissingError
 from .graph.store import load_graph
@@ -187,9 +188,12 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     step(0.3, "loading the motion graph")
     if graph is None:
         graph = load_graph(library, fps=fps)
+    follow = params.get("structure", params["params"].structure)
+    structure = analyze_structure(samples, sr, beats) if follow else None
     step(0.5, "choreographing")
     dance = choreograph(beats, graph, rng=np.random.default_rng(int(seed)), duration=duration,
-                        fps=fps, music=name, envelope=envelope, lock_feet=lock_feet, **params)
+                        fps=fps, music=name, envelope=envelope, lock_feet=lock_feet,
+                        structure=structure, **params)
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
     save_bvh(dance.motion, bvh_path, force=force)

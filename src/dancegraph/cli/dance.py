@@ -6,8 +6,9 @@ import argparse
 import sys
 from typing import Any
 
+from ..errors import InputError
 from ..limits import BPM_RANGE, describe
-from ..synth.params import PRESETS, SearchParams, preset
+from ..synth.params import PRESETS, REPEAT_MODES, SearchParams, preset
 from ._common import add_force, add_tracker, tracker_choice
 
 
@@ -32,7 +33,17 @@ def add_param(parser: argparse.ArgumentParser) -> None:
 def search_params(args: argparse.Namespace) -> SearchParams:
     """The :class:`SearchParams` of ``--preset`` and ``--param`` over it (an InputError
     names a bad one)."""
-    return SearchParams.from_strings(args.param, base=preset(args.preset).search)
+    params = SearchParams.from_strings(args.param, base=preset(args.preset).search)
+    style, repeats = getattr(args, "style", None), getattr(args, "repeats", None)
+    if (style is not None or repeats is not None) and not params.structure:
+        raise InputError("--style and --repeats follow the song's structure, which the "
+                         f"{args.preset} preset does not (use --preset default)")
+    changes: dict[str, Any] = {}
+    if style is not None:
+        changes["style"] = tuple(x.strip() for x in style.split(",") if x.strip())
+    if repeats is not None:
+        changes["repeats"] = repeats
+    return SearchParams.from_kwargs(params, **changes) if changes else params
 
 
 def _dance_options(args: argparse.Namespace) -> dict:
@@ -54,6 +65,14 @@ def add_preset(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--foot-lock", action=argparse.BooleanOptionalAction, default=None,
                         help="lock the feet in place during contacts (default: on; off in "
                         "the paper preset)")
+    parser.add_argument("--style", metavar="STYLE[,STYLE]",
+                        help="dance only with clips of these styles (e.g. salsa or "
+                        "salsa,ballet; default: every style of the library, one per section)")
+    parser.add_argument("--repeats", choices=REPEAT_MODES, default=None,
+                        help="a repeated section plays the motif of its first occurrence "
+                        "again (same), its mirror image (mirror: needs a library built with "
+                        "`graph build --mirror`), a variation keeping its big actions (vary), "
+                        "or new material (off) (default: vary)")
     add_tracker(parser)
 
 
@@ -116,6 +135,11 @@ def _progress(args: argparse.Namespace):
     return show
 
 
+def _notes(result: dict[str, Any]) -> None:
+    for note in result["report"].get("notes") or ():
+        _say(f"note: {note}")
+
+
 def _fmt(v: Any, spec: str = ".2f") -> str:
     return "n/a" if v is None else format(v, spec)
 
@@ -155,6 +179,7 @@ def cmd_dance(args: argparse.Namespace) -> int:
                        beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
                        video=args.video, force=args.force, on_progress=_progress(args),
                        params=params, **options)
+    _notes(result)
     print(summary(result))
     return 0
 
@@ -168,6 +193,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
                       seed=args.seed, on_progress=_progress(args), notify=_say, params=params,
                       **options)
+    _notes(result)
     print(summary(result))
     print(f"music: {result['music']}")
     if "video_skipped" in result:

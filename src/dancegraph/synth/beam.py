@@ -161,6 +161,9 @@ class FillQuery:
         The paper's distortion and loop (:attr:`SearchParams.distortion` ``"eq5"``).
     tolerance : float
         Its τ.
+    allowed : frozenset of int, optional
+        The only segments the chain may play (a style's part of the graph,
+        :mod:`dancegraph.synth.structured`); None: any.
     """
 
     length: float
@@ -174,6 +177,7 @@ class FillQuery:
     exhaustive: bool = False
     eq5: bool = False
     tolerance: float = 0.0
+    allowed: frozenset | None = None
 
 
 class _Limits(NamedTuple):
@@ -337,6 +341,8 @@ def expand(tab: GraphTables, beam: Beam, entry: tuple, recent: set[int], q: Fill
         options = succ[beam.last]
     else:
         options = _first_options(q.starts or [], 4 * p.beam, u)
+    if q.allowed is not None:
+        options = [o for o in options if o[0] in q.allowed]
     used = {c[0] for c in chain}
     comp = []
     cont = []

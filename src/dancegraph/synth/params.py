@@ -31,6 +31,9 @@ from ..limits import SIGMA_WINDOW
 
 __all__ = ["SearchParams", "Preset", "PRESETS", "PAPER_SEARCH", "DISTORTIONS", "preset"]
 
+#: The repeats modes of :attr:`SearchParams.repeats`.
+REPEAT_MODES = ("same", "mirror", "vary", "off")
+
 #: The distortion terms of :attr:`SearchParams.distortion`.
 DISTORTIONS = ("log", "eq5")
 
@@ -41,7 +44,7 @@ PAPER_SEARCH: dict[str, Any] = {
     "distortion": "eq5", "tolerance": 0.02, "w_sigma": 1.0,
     "w_repeat": 0.0, "repeat_window": 0, "w_intensity": 0.0, "w_transition": 0.0,
     "w_beat": 0.0, "rerank": 1, "retry": False, "snap": False, "anchor_beats": False,
-    "smooth_warp": False, "calm_ends": False,
+    "smooth_warp": False, "calm_ends": False, "structure": False,
 }
 
 
@@ -114,6 +117,17 @@ class SearchParams(Params):
         ``[sigma_min / (1 + τ), sigma_max / (1 − τ)]``.
     retry : bool
         When no beam path fills a set, retry exhaustively, then backtrack one set.
+    structure : bool
+        Follow the song's structure when the caller gives it (bars, phrases, sections,
+        repeats, energy per bar, a style per section: :mod:`dancegraph.synth.structured`);
+        off in the paper preset.
+    repeats : {"same", "mirror", "vary", "off"}
+        A repeated section plays its first occurrence's motif again, its mirror image
+        (needs mirrored clips, ``graph build --mirror``; else ``same``), a variation that
+        keeps its big actions and changes the tiny ones, or something new.
+    style : tuple of str
+        Styles the dance may use (``--style salsa,ballet``); empty: every style of the
+        library, one per section.
     calm_ends : bool
         A calm start of tiny actions before the first beat and a settle after the
         last (each when at least ``lead_min`` s long); False holds the first pose
@@ -153,6 +167,9 @@ class SearchParams(Params):
     tolerance: float = 0.02
     retry: bool = True
     calm_ends: bool = True
+    structure: bool = True
+    repeats: str = "vary"
+    style: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for lo_name, hi_name in (("sigma_min", "sigma_max"),
@@ -175,6 +192,15 @@ class SearchParams(Params):
         self.check("distortion", self.distortion in DISTORTIONS,
                    " or ".join(repr(d) for d in DISTORTIONS))
         self.number("tolerance", 0, 1, hi_open=True)
+        self.flag("structure")
+        self.check("repeats", self.repeats in REPEAT_MODES,
+                   " or ".join(repr(r) for r in REPEAT_MODES))
+        st = self.style
+        if isinstance(st, str):
+            st = tuple(x for x in st.split(",") if x.strip())
+        self.check("style", isinstance(st, (tuple, list)) and all(isinstance(x, str) for x in st),
+                   "a list of style names")
+        object.__setattr__(self, "style", tuple(x.strip().lower() for x in st))
 
     @classmethod
     def paper(cls, **overrides: Any) -> SearchParams:

@@ -17,6 +17,15 @@ import numpy as np
 
 from ..graph.walk import random_walk
 from ..metrics.motion import dance_metrics
+from ..metrics.structure import (
+    DEFINITIONS,
+    diversity,
+    energy_corr,
+    motif_changes,
+    motif_repeat,
+    style_compliance,
+    style_switches_within_sections,
+)
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .footlock import foot_lock
@@ -27,10 +36,13 @@ from .warp import PlayedSegment, Realisation, assemble_source, time_warp
 #: ``report.json``'s schema. 2: ``t_start``/``t_end``, ``sigma`` and ``beat_sets_filled``
 #: come from the time map the motion is sampled with (the smooth one included), not from
 #: the plan's straight lines.
-REPORT_SCHEMA = 2
+#: 3: ``structure`` (bars, meter, phrases, sections; None when the dance does not follow
+#: the song's structure), the structure metrics (:mod:`dancegraph.metrics.structure`),
+#: ``definitions`` of them and ``notes``.
+REPORT_SCHEMA = 3
 
 __all__ = ["REPORT_SCHEMA", "locked_motion", "segment_rows", "sets_filled", "dance_report",
-           "baseline_walk"]
+           "baseline_walk", "structure_report"]
 
 
 def locked_motion(unlocked: Motion, legs, enabled: bool = True):
@@ -176,6 +188,8 @@ def dance_report(graph, real: Realisation, motion: Motion, legs, contacts,
         "downbeats": [round(float(t), 6) for t in downbeats if 0 <= t <= duration],
         "segments": segments,
         "metrics": metrics,
+        "structure": None,
+        "notes": [],
     }
 
 
@@ -230,3 +244,90 @@ def baseline_walk(graph, n_out: int, fps: float, times: np.ndarray, sets: list[B
         sigmas=np.ones(len(nat)), durations=nat, transition=trans,
         join_times=bounds[1:][bounds[1:] < duration], segment_ids=seg_ids,
         sets_filled=filled / len(sets) if sets else 0.0, positions_before=pos_u)
+
+
+def structure_report(graph, plan, structure, motion: Motion, report: dict, p) -> dict:
+    """The report's structure part: ``structure``, the structure metrics, their
+    ``definitions`` and ``notes``.
+
+    Parameters
+    ----------
+    graph : MotionGraph
+    plan : StructuredPlan
+        :func:`dancegraph.synth.structured.structured_sets`' plan.
+    structure : Structure
+    motion : Motion
+        The dance as played (foot-locked).
+    report : dict
+        The report so far (its ``segments`` and ``metrics``).
+    p : SearchParams
+
+    Returns
+    -------
+    dict
+        ``structure`` (``bars``, ``meter``, ``phrases``, ``sections``, ``repeats``,
+        ``styles``: each section's style, ``library_styles``), ``metrics`` (the existing
+        ones plus ``motif_repeat``, ``energy_corr``, ``diversity``, ``big_kept``,
+        ``tiny_changed``, ``style_switches_within_sections``, ``style_compliance``),
+        ``definitions`` and ``notes``.
+    """
+    pos = forward_kinematics(motion)
+    keep = ~graph.skeleton.end_sites
+    secs = [(s.start, s.end, s.label) for s in structure.sections]
+    beats = np.asarray(report["beats"], dtype=np.float64)
+    segs = report["segments"]
+    sec_tags: dict[int, dict[str, int]] = {}
+    for r in segs:
+        if r["set"] < 0 or r["transition"] or r["set"] >= len(plan.roles):
+            continue
+        counts = sec_tags.setdefault(plan.roles[r["set"]].section, {})
+        for t in plan.styles.get(r["clip"], ()):
+            counts[t] = counts.get(t, 0) + 1
+    sec_style = {k: max(c, key=lambda t: (c[t], t)) if c else None
+                 for k, c in sec_tags.items()}
+    per_set: dict[int, list] = {}
+    big: dict = {}
+    for r in segs:
+        if r["set"] < 0 or r["transition"]:
+            continue
+        ident = (r["clip"].removesuffix("~m"), r["frame_start"], r["frame_end"])
+        per_set.setdefault(r["set"], []).append(ident)
+        big[ident] = r["kind"] == "big"
+    firsts, repeats = [], []
+    for i, role in enumerate(plan.roles):
+        if role.motif is not None:
+            firsts.append(per_set.get(role.motif, []))
+            repeats.append(per_set.get(i, []))
+    big_kept, tiny_changed = motif_changes(firsts, repeats, big) if firsts else (None, None)
+    lib_styles = sorted({t for tags in plan.styles.values() for t in tags})
+    metrics = dict(report["metrics"])
+    metrics.update({
+        "motif_repeat": motif_repeat(motion, beats, secs, mirrored=plan.repeats == "mirror",
+                                     positions=pos),
+        "energy_corr": energy_corr(motion, structure.bars, structure.end,
+                                   structure.bar_energy, positions=pos),
+        "diversity": diversity(pos[:, keep], motion.fps),
+        "big_kept": big_kept,
+        "tiny_changed": tiny_changed,
+        "style_switches_within_sections": style_switches_within_sections(segs, secs,
+                                                                         plan.styles),
+        "style_compliance": style_compliance(segs, plan.styles, list(p.style) or lib_styles)
+        if lib_styles else None,
+    })
+    st = {
+        "bars": [round(float(t), 6) for t in structure.bars],
+        "meter": int(structure.meter),
+        "phrases": [{"start": round(a, 6), "end": round(b, 6)} for a, b in structure.phrases],
+        "sections": [{"start": round(s.start, 6), "end": round(s.end, 6), "label": s.label,
+                      "style": sec_style.get(k)} for k, s in enumerate(structure.sections)],
+        "repeats": plan.repeats,
+        "style": list(p.style),
+        "library_styles": lib_styles,
+    }
+    defs = {k: DEFINITIONS[k] for k in ("motif_repeat", "energy_corr", "diversity",
+                                        "big_kept", "tiny_changed",
+                                        "style_switches_within_sections")}
+    defs["style_compliance"] = DEFINITIONS["style_compliance"] + (
+        " (--style, else any style of the library)")
+    notes = list(structure.notes) + list(plan.notes)
+    return {"structure": st, "metrics": metrics, "definitions": defs, "notes": notes}

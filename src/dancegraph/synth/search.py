@@ -45,7 +45,8 @@ from .beam import Beam, FillQuery, SearchedPath, Uniforms, fill, lead_in, make_b
 from .footlock import find_legs
 from .params import SearchParams
 from .plan import BeatSet, plan_beat_sets, set_intensity
-from .report import baseline_walk, dance_report, locked_motion
+from .report import baseline_walk, dance_report, locked_motion, structure_report
+from .structured import StructuredFill, StructuredPlan, structured_sets
 from .tables import GraphTables, graph_tables
 from .warp import Realisation, realise
 
@@ -120,11 +121,13 @@ def _check_lengths(tab: GraphTables, sets: list[BeatSet], smin: float) -> None:
 
 
 def _fill_set(tab: GraphTables, beams: list[Beam], prev: tuple | None, i: int, s: BeatSet,
-              q: FillQuery, p: SearchParams, u: Uniforms) -> tuple[list, list[Beam]]:
+              q: FillQuery, p: SearchParams, u: Uniforms, fill=fill) -> tuple[list, list[Beam]]:
     """Candidates filling set ``i``: the beam's draw, else exhaustive, else a backtrack.
 
     The backtrack re-chooses the previous set's chains (``prev``: the candidates and
     the beam of set ``i - 1``) among those from whose end this set can be filled.
+    ``fill`` is :func:`~dancegraph.synth.beam.fill` or a structured set's filler
+    (:class:`~dancegraph.synth.structured.StructuredFill`).
 
     Returns
     -------
@@ -194,7 +197,8 @@ def _unwind(tab: GraphTables, beam: Beam, lead_seconds: float, settled: bool,
 
 def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
                 lead_in: float = 0.0, tail: float = 0.0, beat_times: np.ndarray | None = None,
-                n_paths: int = 1, params: ParamsArg = None, **overrides: Any) -> list[SearchedPath]:
+                n_paths: int = 1, params: ParamsArg = None, plan: StructuredPlan | None = None,
+                **overrides: Any) -> list[SearchedPath]:
     """Beam search for the chains of segments that fill each beat set.
 
     A set of length L filled by segments of natural lengths sᵢ (every frame played,
@@ -227,6 +231,10 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
         How many of the cheapest complete paths to return.
     params : SearchParams or mapping, optional
         The search parameters (default: :class:`SearchParams`'s defaults).
+    plan : StructuredPlan, optional
+        The structure's roles of ``sets`` (:func:`~dancegraph.synth.structured.structured_sets`):
+        styles, repeated motifs; the notes of a set whose style had to be relaxed go to
+        its ``notes``.
     **overrides
         Fields of :class:`SearchParams` to override; an unknown name is an InputError.
 
@@ -270,7 +278,20 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
         q = FillQuery(s.length, smin, smax, s.intensity, p.w_sigma, rel_beats=rel,
                       starts=tab.all_starts if beams[0].last < 0 else None,
                       eq5=eq5, tolerance=p.tolerance)
-        cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u)
+        if plan is None:
+            cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u)
+        else:
+            filler = StructuredFill(plan, i)
+            try:
+                cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u, filler)
+            except SearchError:
+                if not plan.pools:
+                    raise
+                filler.relaxed = True      # feasibility before style
+                cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u, filler)
+                plan.notes.append(f"beat set {i} (beats {s.start}-{s.stop}): no chain of "
+                                  f"{filler.role.style or 'its section' + chr(39) + 's'} "
+                                  "style fills it; filled from the whole graph")
         prev = (cands, beams)
         beams = select(cands, beams, p.beam, p.repeat_window)
     settled = False
@@ -377,7 +398,8 @@ class _Laps:
 def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | None = None,
                 fps: float = 30.0, music: str = "",
                 envelope: tuple[np.ndarray, float] | None = None, lock_feet: bool = True,
-                baseline: bool = True, params: ParamsArg = None, **overrides: Any) -> Dance:
+                baseline: bool = True, params: ParamsArg = None, structure: Any = None,
+                **overrides: Any) -> Dance:
     """Choreograph a dance to ``beats`` from the motion ``graph``.
 
     Parameters
@@ -395,6 +417,12 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
         Onset envelope and its frames per second, to measure set intensity.
     lock_feet, baseline : bool
         Apply foot locking; also score a beat-blind random walk.
+    structure : Structure, optional
+        The song's structure (:func:`dancegraph.audio.structure.analyze_structure` of
+        these beats): with it, and ``structure=True`` in the parameters (the default
+        preset), the dance follows bars, phrases and sections, repeats motifs
+        (``repeats``), matches energy per bar and keeps one style per section (``style``);
+        the report gains ``structure``, the structure metrics and ``notes``.
     params : SearchParams or mapping, optional; **overrides
         Search parameters (:class:`SearchParams`; an unknown name is an InputError).
 
@@ -427,13 +455,19 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     p = SearchParams.from_kwargs(params, **overrides)
     times, strength, duration = _song_beats(beats, duration)
     downbeats = np.asarray(getattr(beats, "downbeats", ()), dtype=np.float64)
-    sets = _beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
+    tab = graph_tables(graph)
+    plan = None
+    if structure is not None and p.structure:
+        plan = structured_sets(graph, tab, times, downbeats, structure, p)
+        sets = plan.sets
+    else:
+        sets = _beat_sets(tab, times, strength, downbeats, envelope, p)
     baseline_seed = int(rng.integers(2 ** 63 - 1))
     lap = _Laps()
     n_paths = max(1, int(p.rerank)) if duration <= p.rerank_max_seconds else 1
     tail = float(duration - times[-1])
     found = search_path(graph, sets, rng=rng, lead_in=float(times[0]), tail=tail,
-                        beat_times=times, n_paths=n_paths, params=p)
+                        beat_times=times, n_paths=n_paths, params=p, plan=plan)
     lap("search")
     n_out = max(1, int(round(duration * fps)))
     real = _rerank(graph, found, sets, times, tail, duration, n_out, fps, p)
@@ -444,6 +478,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     report = dance_report(graph, real, motion, legs, contacts, pos_u, sets, beats=beats,
                           times=times, downbeats=downbeats, duration=duration, music=music,
                           sigma_window=(p.sigma_min, p.sigma_max))
+    if plan is not None:
+        report.update(structure_report(graph, plan, structure, motion, report, p))
     lap("metrics")
     if baseline:
         report["metrics"]["baseline_random_walk"] = baseline_walk(
