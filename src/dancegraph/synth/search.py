@@ -46,7 +46,7 @@ from .footlock import find_legs
 from .params import SearchParams
 from .plan import BeatSet, plan_beat_sets, set_intensity
 from .report import baseline_walk, dance_report, locked_motion, structure_report
-from .structured import StructuredFill, StructuredPlan, structured_sets
+from .structured import W_MOTIF, StructuredFill, StructuredPlan, structured_sets
 from .tables import GraphTables, graph_tables
 from .warp import Realisation, realise
 
@@ -195,6 +195,39 @@ def _unwind(tab: GraphTables, beam: Beam, lead_seconds: float, settled: bool,
     return SearchedPath(chains=chains, lead=lead, settle=settle, cost=beam.cost)
 
 
+def _search_sets(tab: GraphTables, sets: list[BeatSet], beat_times: np.ndarray,
+                 plan: StructuredPlan | None, p: SearchParams, u: Uniforms, eq5: bool,
+                 at: list[int]) -> list[Beam]:
+    """The beam after filling every set (``at[0]``: the set being filled, for a caller
+    that catches the SearchError)."""
+    smin, smax = p.sigma_min, p.sigma_max
+    beams = [Beam(0.0, -1, None, ())]
+    prev: tuple[list, list[Beam]] | None = None
+    for i, s in enumerate(sets):
+        at[0] = i
+        rel = tuple(float(t) - s.t0 for t in beat_times[s.start:s.stop + 1])
+        q = FillQuery(s.length, smin, smax, s.intensity, p.w_sigma, rel_beats=rel,
+                      starts=tab.all_starts if beams[0].last < 0 else None,
+                      eq5=eq5, tolerance=p.tolerance)
+        if plan is None:
+            cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u)
+        else:
+            filler = StructuredFill(plan, i)
+            try:
+                cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u, filler)
+            except SearchError:
+                if not plan.pools:
+                    raise
+                filler.relaxed = True      # feasibility before style
+                cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u, filler)
+                plan.notes.append(f"beat set {i} (beats {s.start}-{s.stop}): no chain of "
+                                  f"{filler.role.style or 'its section' + chr(39) + 's'} "
+                                  "style fills it; filled from the whole graph")
+        prev = (cands, beams)
+        beams = select(cands, beams, p.beam, p.repeat_window)
+    return beams
+
+
 def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
                 lead_in: float = 0.0, tail: float = 0.0, beat_times: np.ndarray | None = None,
                 n_paths: int = 1, params: ParamsArg = None, plan: StructuredPlan | None = None,
@@ -267,33 +300,23 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
     u = Uniforms(rng)
     if beat_times is None:
         beat_times = _default_beat_times(sets)
-    smin, smax = p.sigma_min, p.sigma_max
+    smin = p.sigma_min
     eq5 = p.distortion == "eq5"
     if not eq5:     # eq5 keeps the chain of least distortion where none fits
         _check_lengths(tab, sets, smin)
-    beams = [Beam(0.0, -1, None, ())]
-    prev: tuple[list, list[Beam]] | None = None
-    for i, s in enumerate(sets):
-        rel = tuple(float(t) - s.t0 for t in beat_times[s.start:s.stop + 1])
-        q = FillQuery(s.length, smin, smax, s.intensity, p.w_sigma, rel_beats=rel,
-                      starts=tab.all_starts if beams[0].last < 0 else None,
-                      eq5=eq5, tolerance=p.tolerance)
-        if plan is None:
-            cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u)
-        else:
-            filler = StructuredFill(plan, i)
-            try:
-                cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u, filler)
-            except SearchError:
-                if not plan.pools:
-                    raise
-                filler.relaxed = True      # feasibility before style
-                cands, beams = _fill_set(tab, beams, prev, i, s, q, p, u, filler)
-                plan.notes.append(f"beat set {i} (beats {s.start}-{s.stop}): no chain of "
-                                  f"{filler.role.style or 'its section' + chr(39) + 's'} "
-                                  "style fills it; filled from the whole graph")
-        prev = (cands, beams)
-        beams = select(cands, beams, p.beam, p.repeat_window)
+    for attempt in range(4):
+        at = [0]
+        try:
+            beams = _search_sets(tab, sets, beat_times, plan, p, u, eq5, at)
+            break
+        except SearchError:
+            if plan is None or attempt == 3:
+                raise
+            # repeats and leads into them off around the set that failed, search again
+            i = at[0]
+            plan.free |= {i - 2, i - 1, i, i + 1}
+            plan.notes.append(f"beat set {i}: the repeat's motif led the search into a dead "
+                              "end; sets around it were searched freely")
     settled = False
     if p.calm_ends and tail >= p.lead_min:
         cands = fill(tab, beams, FillQuery(tail, 1.0, p.lead_sigma_max, 0.0, 0.02,
@@ -468,6 +491,10 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     tail = float(duration - times[-1])
     found = search_path(graph, sets, rng=rng, lead_in=float(times[0]), tail=tail,
                         beat_times=times, n_paths=n_paths, params=p, plan=plan)
+    if plan is not None and plan.repeats != "off" and any(r.motif is not None
+                                                          for r in plan.roles):
+        # the rerank by BAS must not trade a repeat's motif away
+        found = [f for f in found if f.cost <= found[0].cost + W_MOTIF / 2] or found[:1]
     lap("search")
     n_out = max(1, int(round(duration * fps)))
     real = _rerank(graph, found, sets, times, tail, duration, n_out, fps, p)

@@ -47,9 +47,9 @@ REPEATS = ("same", "mirror", "vary", "off")
 
 #: Cost added to every chain of a repeated set that is not its motif (when the motif can
 #: be played), and to a chain before a repeat that does not lead into it.
-W_MOTIF = 6.0
+W_MOTIF = 10.0
 #: Cost per tiny action of the motif played again by a ``vary`` repeat.
-W_VARY = 1.5
+W_VARY = 3.0
 
 
 @dataclass(frozen=True)
@@ -106,6 +106,7 @@ class StructuredPlan:
     repeats: str = "vary"
     notes: list[str] = field(default_factory=list)
     entries: dict[str, frozenset] = field(default_factory=dict)
+    free: set[int] = field(default_factory=set)
 
     def style_of(self, segment: int) -> str | None:
         """The style whose part of the graph holds ``segment`` (or enters it)."""
@@ -534,7 +535,8 @@ class StructuredFill:
                 and nxt.style in plan.pools):
             cands = self._lead_into_style(tab, cands, plan.pools[nxt.style],
                                           plan.entries.get(nxt.style, frozenset()))
-        if role.motif is None and (self.next_role is None or self.next_role.motif is None):
+        if self.i in plan.free or (
+                role.motif is None and (self.next_role is None or self.next_role.motif is None)):
             return cands
         target = q.length * tab.fps
         lo, hi = target / q.sigma_hi, target / q.sigma_lo
@@ -549,20 +551,30 @@ class StructuredFill:
                                                 self._allowed(beam))
                 if found:
                     penal.add(bi)
-                    extra.extend((beam.cost + c, bi, ch, n) for c, ch, n in found)
+                    mine = [(beam.cost + c, bi, ch, n) for c, ch, n in found]
+                    if self.next_role is not None and self.next_role.motif is not None:
+                        nxt = _history(beam, self.i - 1 - self.next_role.motif)
+                        if nxt:
+                            mine = self._lead_into(tab, mine, bi, nxt, q)
+                    extra.extend(mine)
             elif self.next_role is not None and self.next_role.motif is not None:
                 # lead into the next set's motif: its first segment must follow
                 nxt = _history(beam, self.i - 1 - self.next_role.motif)
                 if nxt:
                     penal.add(bi)
-                    first = nxt[0][0]
-                    if plan.repeats == "mirror":
-                        first = (plan.mirror or {}).get(first, first)
-                    extra.extend(self._lead_into(tab, cands, bi, first))
+                    extra.extend(self._lead_into(tab, cands, bi, nxt, q))
         if role.motif is None:
             return [c for c in cands if c[1] not in penal] + extra
-        out = [(c + W_MOTIF, bi, ch, n) if bi in penal else (c, bi, ch, n)
-               for c, bi, ch, n in cands]
+        tiny: dict[int, set] = {}
+        if plan.repeats == "vary":
+            for bi in penal:
+                motif = self._motif_chain(beams[bi], role.motif) or ()
+                tiny[bi] = {d for d, _ in motif if not tab.big[d]}
+        out = []
+        for c, bi, ch, n in cands:
+            if bi in penal:
+                c += W_MOTIF + W_VARY * sum(1 for d, _ in ch if d in tiny.get(bi, ()))
+            out.append((c, bi, ch, n))
         return out + extra
 
     @staticmethod
@@ -577,15 +589,24 @@ class StructuredFill:
             out.append((c if ok else c + W_MOTIF, b, ch, n))
         return out
 
-    def _lead_into(self, tab: GraphTables, cands: list, bi: int, first: int) -> list:
-        """Beam ``bi``'s candidates, ``W_MOTIF`` dearer when the next set's motif cannot
-        follow their last segment."""
+    def _lead_into(self, tab: GraphTables, cands: list, bi: int, motif: tuple,
+                   q: FillQuery) -> list:
+        """Beam ``bi``'s candidates, ``W_MOTIF`` dearer when the next set's motif (or, for
+        ``vary``, a variation of it) cannot be played after their last segment."""
+        nxt = self.plan.sets[self.i + 1]
+        target = nxt.length * tab.fps
+        lo, hi = target / q.sigma_hi, target / q.sigma_lo
+        q2 = replace(q, length=nxt.length)
+        playable: dict[int, bool] = {}
         out = []
         for c, b, ch, n in cands:
             if b != bi:
                 continue
-            ok = tab.edge_of.get((ch[-1][0], first)) is not None
-            out.append((c if ok else c + W_MOTIF, b, ch, n))
+            last = ch[-1][0]
+            if last not in playable:
+                playable[last] = bool(self._motif_candidates(
+                    tab, Beam(0.0, last, None, ()), motif, lo, hi, target, q2, None))
+            out.append((c if playable[last] else c + W_MOTIF, b, ch, n))
         return out
 
     def _motif_candidates(self, tab: GraphTables, beam: Beam, motif: tuple, lo: float,

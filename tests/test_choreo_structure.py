@@ -1,0 +1,163 @@
+"""Choreography following the structure (issue 12): sets inside phrases, repeats, style,
+energy, notes; on the example graph with a constructed structure (A B A, 8 bars each)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from dancegraph.audio.sources import beats_from_times
+from dancegraph.audio.structure import Section, Structure
+from dancegraph.errors import InputError
+from dancegraph.examples import example_graph
+from dancegraph.synth.params import SearchParams
+from dancegraph.synth.search import choreograph
+from dancegraph.synth.structured import mirror_map, structured_sets
+from dancegraph.synth.tables import graph_tables
+
+IBI = 0.5
+
+
+def _song(labels: str = "ABA", bars_per_section: int = 8, meter: int = 4,
+          energy: np.ndarray | None = None):
+    n_bars = bars_per_section * len(labels)
+    times = 0.5 + IBI * np.arange(n_bars * meter + 1)
+    bars = times[:-1:meter]
+    end = float(times[-1])
+    down = bars.copy()
+    beats = beats_from_times(times, down, np.ones(len(times)), "file")
+    beats = dataclasses.replace(beats, meter=meter) if hasattr(beats, "meter") else beats
+    sec_len = bars_per_section * meter * IBI
+    sections = [Section(float(bars[0] + k * sec_len), float(bars[0] + (k + 1) * sec_len), lab)
+                for k, lab in enumerate(labels)]
+    phrases = [(float(bars[i]), float(bars[i + 4]) if i + 4 < n_bars else end)
+               for i in range(0, n_bars, 4)]
+    if energy is None:
+        energy = np.zeros(n_bars)
+    st = Structure(bpm=60 / IBI, meter=meter, beats=times, downbeats=down, bars=bars, end=end,
+                   phrases=phrases, sections=sections, phrase_bars=4,
+                   bar_energy=np.asarray(energy, float), ssm=np.zeros((n_bars, n_bars)))
+    return beats, st
+
+
+def _tagged_graph(tmp_path, styles: dict):
+    g = example_graph()
+    (tmp_path / "library.json").write_text(json.dumps(
+        {"clips": [{"file": f"{c}.bvh", "style": s} for c, s in styles.items()]}))
+    return dataclasses.replace(g, library={**g.library, "folder": str(tmp_path)})
+
+
+def _dance(beats, st, graph=None, seed=0, **kw):
+    return choreograph(beats, graph or example_graph(), rng=np.random.default_rng(seed),
+                       duration=float(st.end) + 0.5, structure=st, baseline=False, **kw)
+
+
+def test_sets_stay_inside_phrases_and_big_sets_start_on_downbeats():
+    beats, st = _song()
+    tab = graph_tables(example_graph())
+    plan = structured_sets(example_graph(), tab, np.asarray(beats.times), st.downbeats, st,
+                           SearchParams())
+    cuts = {int(np.argmin(np.abs(beats.times - a))) for a, _ in st.phrases}
+    for s in plan.sets:
+        assert not any(s.start < c < s.stop for c in cuts), (s.start, s.stop)
+        if s.stop - s.start == 4:
+            assert s.start % 4 == 0           # downbeats are every 4th beat
+    assert plan.sets[0].start == 0 and plan.sets[-1].stop == len(beats.times) - 1
+    # the repeated A's sets point at the first A's, same offsets and sizes
+    first_a = [i for i, r in enumerate(plan.roles) if r.section == 0]
+    rep = [r.motif for r in plan.roles if r.section == 2]
+    assert rep == first_a
+    assert all(r.motif is None for r in plan.roles if r.section in (0, 1))
+    openings = [i for i, r in enumerate(plan.roles) if r.opening]
+    assert [plan.roles[i].section for i in openings] == [0, 1, 2]
+    assert all(plan.sets[i].intensity == 1.0 for i in openings)
+
+
+def test_three_four_sets_of_three_and_six():
+    beats, st = _song(meter=3)
+    plan = structured_sets(example_graph(), graph_tables(example_graph()),
+                           np.asarray(beats.times), st.downbeats, st, SearchParams())
+    assert {s.stop - s.start for s in plan.sets} <= {3, 6}
+
+
+def test_repeats_same_repeats_and_off_does_not():
+    beats, st = _song()
+    same = _dance(beats, st, repeats="same").report
+    off = _dance(beats, st, repeats="off").report
+    assert same["schema"] == 3 and same["structure"]["repeats"] == "same"
+    assert same["metrics"]["motif_repeat"] < 0.5
+    assert off["metrics"]["motif_repeat"] > same["metrics"]["motif_repeat"] + 0.2
+    assert same["metrics"]["beat_sets_filled"] == 1.0
+    for key in ("motif_repeat", "energy_corr", "diversity", "style_compliance"):
+        assert key in same["definitions"]
+    # the example library carries no tags: a note says so
+    assert any("no style tags" in n for n in same["notes"])
+
+
+@pytest.mark.xfail(strict=True, reason="known miss (issue 12 target): on the example graph "
+                   "vary keeps 0-75% of the big actions (seeds 0-2), the search often "
+                   "finds no tiny chain into the motif's big action")
+def test_vary_keeps_big_actions_and_changes_tiny_ones():
+    beats, st = _song()
+    rep = _dance(beats, st, repeats="vary").report
+    m = rep["metrics"]
+    assert m["big_kept"] is not None and m["big_kept"] >= 0.8
+    assert m["tiny_changed"] is not None and m["tiny_changed"] >= 0.5
+
+
+def test_mirror_without_mirrored_clips_falls_back_to_same_with_a_note():
+    beats, st = _song()
+    rep = _dance(beats, st, repeats="mirror").report
+    assert rep["structure"]["repeats"] == "same"
+    assert any("graph build --mirror" in n for n in rep["notes"])
+    assert mirror_map(example_graph()) == {}
+
+
+def test_style_restricts_every_segment_and_unknown_style_names_the_library_s(tmp_path):
+    g = _tagged_graph(tmp_path, {"warmup": "calm", "chill": "calm", "groove": "party",
+                                 "party": "party", "finale": ["party", "calm"]})
+    beats, st = _song()
+    rep = _dance(beats, st, graph=g, style=("party",)).report
+    assert rep["metrics"]["style_compliance"] == 1.0
+    rows = [r for r in rep["segments"] if r["set"] >= 0 and not r["transition"]]
+    assert {r["clip"] for r in rows} <= {"groove", "party", "finale"}
+    with pytest.raises(InputError, match="unknown style 'salsa'.*calm, party"):
+        _dance(beats, st, graph=g, style=("salsa",))
+    # by default: one style per section
+    rep = _dance(beats, st, graph=g).report
+    assert rep["metrics"]["style_switches_within_sections"] == 0
+
+
+def test_a_style_without_a_cycle_is_an_error_naming_it(tmp_path):
+    g = _tagged_graph(tmp_path, {"warmup": "calm", "groove": "lonely"})
+    clip = g.clip_names.index("groove")
+    lonely = [s.index for s in g.segments if s.clip == clip and not s.transition]
+    # keep one segment of it only: no cycle inside the style
+    g2 = _tagged_graph(tmp_path, {"warmup": "calm"})
+    assert lonely
+    beats, st = _song()
+    from dancegraph.motion.style import clip_styles
+    from dancegraph.synth.structured import style_pools
+    styles = clip_styles(g2.clip_names, g2.library)
+    styles["groove"] = ()
+    styles["x"] = ("lonely",)
+    with pytest.raises(InputError, match="style 'lonely'"):
+        style_pools(g2, graph_tables(g2), styles, ["lonely"])
+
+
+def test_energy_follows_the_bars():
+    rng = np.random.default_rng(0)
+    energy = np.repeat(rng.permutation([-1.5, -0.5, 0.5, 1.5, -1.0, 1.0]), 4)
+    beats, st = _song(energy=energy)
+    corr = [_dance(beats, st, seed=s, repeats="off").report["metrics"]["energy_corr"]
+            for s in range(3)]
+    assert np.mean(corr) > 0.2
+
+
+def test_the_paper_preset_ignores_the_structure():
+    beats, st = _song()
+    rep = _dance(beats, st, params=SearchParams.paper()).report
+    assert rep["structure"] is None and rep["schema"] == 3
