@@ -79,6 +79,8 @@ class Dance:
         Segment indices played, in order (lead-in and tail included).
     unlocked : Motion
         The motion before foot locking.
+    sets : list of BeatSet
+        The beat sets danced, when they follow the song's structure (else empty).
     timings : dict
         Seconds spent in ``search``, ``warp``, ``foot_lock``, ``metrics`` and
         ``baseline``.
@@ -89,6 +91,7 @@ class Dance:
     path: list[int] = field(default_factory=list)
     unlocked: Motion | None = None
     timings: dict = field(default_factory=dict)
+    sets: list = field(default_factory=list)
 
 
 # --------------------------------------------------------------------------- search
@@ -513,4 +516,4 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
             graph, n_out, fps, times, sets, legs, lock_feet, np.random.default_rng(baseline_seed))
     lap("baseline")
     return Dance(motion=motion, report=report, path=real.path, unlocked=real.motion,
-                 timings=lap.timings)
+                 timings=lap.timings, sets=list(plan.sets) if plan is not None else [])
