@@ -52,6 +52,9 @@ SEARCH_BAD: dict[str, list] = {
     "tolerance": [-0.01, 1.0],
     "retry": [1],
     "calm_ends": ["no"],
+    "structure": ["no"],
+    "repeats": ["again"],
+    "style": [3],
 }
 
 #: One line per parameter object: (class, refused values per field).
@@ -132,7 +135,8 @@ def test_search_params_defaults_are_the_dance_defaults():
         "lead_min": 0.2, "lead_sigma_max": 6.0, "snap": False, "anchor_beats": True,
         "anchor_sigma_min": 0.85, "anchor_sigma_max": 1.18, "anchor_tolerance": 0.35,
         "smooth_warp": True, "rerank": 8, "rerank_max_seconds": 90.0, "distortion": "log",
-        "tolerance": 0.02, "retry": True, "calm_ends": True}
+        "tolerance": 0.02, "retry": True, "calm_ends": True,
+        "structure": True, "repeats": "vary", "style": ()}
 
 
 def test_the_paper_preset_is_the_papers_search_and_leaves_the_default_alone():
@@ -174,7 +178,7 @@ def test_readme_lists_every_search_parameter_of_both_presets():
 
     def text_of(v):
         if isinstance(v, tuple):
-            return ",".join(map(str, v))
+            return ",".join(map(str, v)) or "()"
         if isinstance(v, bool) or v is None:
             return str(v).lower()
         return f"{v:g}" if isinstance(v, float) else str(v)

@@ -36,9 +36,14 @@ def test_run_dance_writes_bvh_and_report(tmp_path, graph_file):
                     on_progress=lambda f, m: progress.append(f))
     rep = json.loads(out["report_json"].read_text())
     assert rep == out["report"]
-    assert rep["schema"] == 2 and rep["music"] == SONG.name
+    assert rep["schema"] == 3 and rep["music"] == SONG.name
     assert all(set(s) == SCHEMA_SEGMENT for s in rep["segments"])
-    assert set(rep["metrics"]) == SCHEMA_METRICS | {"baseline_random_walk"}
+    # schema 3: the structure metrics beside the others, each defined
+    structure_metrics = {"motif_repeat", "energy_corr", "diversity", "big_kept",
+                         "tiny_changed", "style_switches_within_sections", "style_compliance"}
+    assert set(rep["metrics"]) == SCHEMA_METRICS | {"baseline_random_walk"} | structure_metrics
+    assert set(rep["definitions"]) == structure_metrics
+    assert {"bars", "meter", "phrases", "sections"} <= set(rep["structure"])
     assert rep["metrics"]["beat_sets_filled"] == 1.0
     assert progress == sorted(progress) and progress[-1] == 1.0
     m = load_motion(out["bvh"])

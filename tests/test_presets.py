@@ -201,7 +201,7 @@ def test_run_dance_paper_preset_uses_the_papers_tracker(song20, graph, tmp_path)
     path, _ = song20
     out = run_dance(path, tmp_path / "p", graph=graph, preset="paper")
     rep = json.loads(out["report_json"].read_text())
-    assert rep["schema"] == 2
+    assert rep["schema"] == 3
     from dancegraph.audio.beats import detect_beats
 
     y, sr = load_audio(path)

@@ -197,8 +197,9 @@ def test_real_library_dance_matches_its_beats(graph):
     beats = FakeBeats(times[times < 20], down[down < 20])
     d = choreograph(beats, graph, rng=np.random.default_rng(3), duration=20.0)
     r = d.report
-    assert set(r) == {"schema", "music", "bpm", "beats", "downbeats", "segments", "metrics"}
-    assert r["schema"] == 2
+    assert set(r) == {"schema", "music", "bpm", "beats", "downbeats", "segments", "metrics",
+                      "structure", "notes"}
+    assert r["schema"] == 3
     assert all(set(s) == SCHEMA_SEGMENT for s in r["segments"])
     m = r["metrics"]
     assert set(m) == SCHEMA_METRICS | {"baseline_random_walk"}

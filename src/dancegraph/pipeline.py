@@ -197,7 +197,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     if graph is None:
         graph = load_graph(library, fps=fps)
     follow = params.get("structure", params["params"].structure)
-    structure = analyze_structure(samples, sr, beats) if follow else None
+    # (fewer than two beats: choreograph says why)
+    structure = (analyze_structure(samples, sr, beats)
+                 if follow and len(beats.times) >= 2 else None)
     step(0.5, "choreographing")
     song = {"path": str(Path(music_path).resolve()), "sha256": sha256_file(music_path),
             "duration": duration}
