@@ -2,10 +2,14 @@
 --repeats mode on held-out songs (>= 60 s) of the constructed structure set (a first, short
 run: two songs, seed 0). Run: PYTHONPATH=src python benchmarks/choreo_structure.py
 """
-import json, sys, numpy as np
+import json
+import sys
+
 sys.path.insert(0, "src")
 from pathlib import Path
-from dancegraph.pipeline import run_dance, load_graph
+
+from dancegraph.pipeline import load_graph, run_dance
+
 D = Path("/root/.cache/dancegraph/structure-set")
 idx = json.loads((D / "index.json").read_text())
 g = load_graph("/work/shared/data/mocap/cmu")
