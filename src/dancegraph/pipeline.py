@@ -29,6 +29,7 @@ from .audio.demo import DEMO_SECTIONS, demo_song, demo_song_beats
 from .audio.io import load_audio, save_audio
 from .audio.onset import onset_envelope, onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
+from .audio.structure import analyze_structure
 from .audio.tsm import edit_tempo
 from .data import EMBEDDED_FILE, describe_library, embedded_library_path, sha256_file
 from .errors import InputError, ToolMissingError
@@ -200,13 +201,17 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     step(0.3, "loading the motion graph")
     if graph is None:
         graph = load_graph(library, fps=fps)
+    follow = params.get("structure", params["params"].structure)
+    # (fewer than two beats: choreograph says why)
+    structure = (analyze_structure(samples, sr, beats)
+                 if follow and len(beats.times) >= 2 else None)
     step(0.5, "choreographing")
     song = {"path": str(Path(music_path).resolve()), "sha256": sha256_file(music_path),
             "duration": duration}
     plan, dance = make_plan(beats, graph, seed=int(seed), duration=duration, fps=fps,
                             music=name, envelope=envelope, song=song,
                             beats_source=str(getattr(beats, "method", "")),
-                            tempo_edits=tuple(edits), lock_feet=lock_feet,
+                            tempo_edits=tuple(edits), lock_feet=lock_feet, structure=structure,
                             **params)
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
