@@ -27,10 +27,14 @@ CASES = sorted(RECORDED["cases"])
 
 
 @pytest.fixture(scope="module")
-def graph():
+def graph(tmp_path_factory):
+    """The golden graph, built in a cache of its own (a module fixture is set up before the
+    per-test cache of conftest, and must never read a graph some other code cached)."""
     require_path(CMU)
     require_path(MUSIC)
-    return record.golden_graph()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("DANCEGRAPH_CACHE", str(tmp_path_factory.mktemp("golden-cache")))
+        return record.golden_graph()
 
 
 def test_every_planned_case_is_recorded():

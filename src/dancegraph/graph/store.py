@@ -17,6 +17,7 @@ A map:
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -109,13 +110,28 @@ def _motion_hash(m: Motion) -> str:
 _KEYED = ("files", "sha256", "fps", "skeleton_files", "skeleton")
 
 
+@functools.cache
+def code_fingerprint() -> str:
+    """sha256 (16 hex digits) of the source of the code that reads libraries and builds
+    graphs (``dancegraph/motion/*.py``, ``dancegraph/graph/*.py``, ``data.py``).
+
+    Part of every graph cache key, so a cached graph built by other code (another
+    checkout, an edited file, a development version) is never taken for this code's.
+    """
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted([*root.glob("motion/*.py"), *root.glob("graph/*.py"), root / "data.py"]):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def graph_key(ident: Mapping[str, Any], params: BuildParams) -> str:
     """The cache key of a library's graph: 32 hex digits.
 
     It hashes :data:`FORMAT_VERSION`, the package version, the library loader's version
-    (:data:`dancegraph.motion.library.LOADER_VERSION`), ``params`` and the keyed
-    parts of the library identity of :func:`library_inputs` (not its folder: a moved
-    library keeps its graph).
+    (:data:`dancegraph.motion.library.LOADER_VERSION`), the :func:`code_fingerprint`,
+    ``params`` and the keyed parts of the library identity of :func:`library_inputs`
+    (not its folder: a moved library keeps its graph).
 
     Examples
     --------
@@ -127,7 +143,8 @@ def graph_key(ident: Mapping[str, Any], params: BuildParams) -> str:
     False
     """
     blob = json.dumps({"format": FORMAT_VERSION, "version": __version__,
-                       "loader": LOADER_VERSION, "params": params.as_dict(),
+                       "loader": LOADER_VERSION, "code": code_fingerprint(),
+                       "params": params.as_dict(),
                        "library": {k: ident.get(k) for k in _KEYED}},
                       sort_keys=True, default=json_default)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
@@ -175,7 +192,8 @@ def _folder_index(folder: Path) -> Path:
     (non-hidden, not recursive) by name and sha256, so a note is found again only
     while those files are unchanged.
     """
-    h = hashlib.sha256(f"dancegraph {__version__} loader {LOADER_VERSION}\n".encode())
+    h = hashlib.sha256(f"dancegraph {__version__} loader {LOADER_VERSION} code "
+                       f"{code_fingerprint()}\n".encode())
     for f in sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")),
                     key=lambda p: p.name):
         h.update(f.name.encode() + b"\0" + sha256_file(f).encode() + b"\n")
