@@ -329,7 +329,7 @@ def test_real_library_graph(tmp_path):
     lib = load_library(cmu)
     g = build_graph(lib)
     s = g.summary()
-    assert s["clips"] >= 35 and s["clips"] == len(lib)
+    assert s["clips"] == len(lib) >= 35   # 35 files; 05_17, 60_08, 60_15 cut around glitches
     assert s["cross_clip_transitions"] > 50 and s["big"] > 50 and s["tiny"] > s["transitions"]
     assert 0.5 < g.stats["scc_fraction"] <= 1.0
     # 450 m/s³ on the 35 shared clips at 30 fps: a regression doubling it or halving it fails

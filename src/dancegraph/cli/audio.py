@@ -6,7 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
-from ._common import add_force, add_tracker, print_json, tracker_choice, warn
+from ._common import add_force, add_tempo_octave, add_tracker, print_json, tracker_choice, warn
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -27,6 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="reference beats file: plot it and print scores")
     p.add_argument("--click", metavar="WAV",
                    help="write the music with a click on every beat (higher on downbeats)")
+    add_tempo_octave(p)
     add_force(p)
     p.set_defaults(func=cmd_beats)
 
@@ -43,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.set_defaults(func=cmd_eval_beats)
 
 
-def _track(path: Path, method: str, params: dict | None = None):
+def _track(path: Path, method: str, params: dict | None = None,
+           tempo_octave: str | None = None):
     """Load and track one file, relaying warnings; returns (samples, sr, beats, seconds)."""
     import time
     import warnings
@@ -55,7 +57,8 @@ def _track(path: Path, method: str, params: dict | None = None):
     y, sr = load_audio(path)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        beats = detect_beats(y, sr, method=method, **(params or {}))
+        beats = detect_beats(y, sr, method=method, tempo_octave=tempo_octave,
+                             **(params or {}))
     seconds = time.perf_counter() - t0
     for w in caught:
         warn(f"{path}: {w.message}")
@@ -98,7 +101,8 @@ def cmd_beats(args: argparse.Namespace) -> int:
             check_writable(out, force=args.force)
     tracker, tracker_params = tracker_choice(args)
     ref = read_beats_file(args.ref) if args.ref else None
-    y, sr, beats, seconds = _track(path, tracker or "default", tracker_params)
+    y, sr, beats, seconds = _track(path, tracker or "default", tracker_params,
+                                   args.tempo_octave)
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:
         write_beats_file(args.output, beats.times, force=args.force)
@@ -114,7 +118,8 @@ def cmd_beats(args: argparse.Namespace) -> int:
         save_audio(args.click, click_track(y, sr, beats), sr, force=args.force)
     if args.json:
         obj = {"file": str(path), "method": beats.method, "bpm": round(beats.bpm, 3),
-               "meter": beats.meter, "n_beats": len(beats.times),
+               "meter": beats.meter, "tempo_octave": beats.octave,
+               "n_beats": len(beats.times),
                "beats": [round(float(t), 4) for t in beats.times],
                "downbeats": [round(float(t), 4) for t in beats.downbeats],
                "tempo_curve": [round(float(t), 2) for t in beats.tempo_curve],

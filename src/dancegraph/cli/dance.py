@@ -8,8 +8,8 @@ from typing import Any
 
 from ..errors import InputError
 from ..limits import BPM_RANGE, describe
-from ..synth.params import PRESETS, SearchParams, preset
-from ._common import add_force, add_tracker, tracker_choice
+from ..synth.params import PRESETS, REPEAT_MODES, SearchParams, preset
+from ._common import add_force, add_tempo_octave, add_tracker, tracker_choice
 
 
 def _param_help() -> str:
@@ -33,7 +33,17 @@ def add_param(parser: argparse.ArgumentParser) -> None:
 def search_params(args: argparse.Namespace) -> SearchParams:
     """The :class:`SearchParams` of ``--preset`` and ``--param`` over it (an InputError
     names a bad one)."""
-    return SearchParams.from_strings(args.param, base=preset(args.preset).search)
+    params = SearchParams.from_strings(args.param, base=preset(args.preset).search)
+    style, repeats = getattr(args, "style", None), getattr(args, "repeats", None)
+    if (style is not None or repeats is not None) and not params.structure:
+        raise InputError("--style and --repeats follow the song's structure, which the "
+                         f"{args.preset} preset does not (use --preset default)")
+    changes: dict[str, Any] = {}
+    if style is not None:
+        changes["style"] = tuple(x.strip() for x in style.split(",") if x.strip())
+    if repeats is not None:
+        changes["repeats"] = repeats
+    return SearchParams.from_kwargs(params, **changes) if changes else params
 
 
 def dance_options(args: argparse.Namespace) -> dict:
@@ -43,7 +53,7 @@ def dance_options(args: argparse.Namespace) -> dict:
     if kw is not None and (tracker or conf.tracker) == conf.tracker:
         kw = {**conf.tracker_params, **kw}
     return {"preset": args.preset, "tracker": tracker, "tracker_params": kw,
-            "foot_lock": args.foot_lock}
+            "foot_lock": args.foot_lock, "tempo_octave": args.tempo_octave}
 
 
 def add_preset(parser: argparse.ArgumentParser) -> None:
@@ -55,7 +65,16 @@ def add_preset(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--foot-lock", action=argparse.BooleanOptionalAction, default=None,
                         help="lock the feet in place during contacts (default: on; off in "
                         "the paper preset)")
+    parser.add_argument("--style", metavar="STYLE[,STYLE]",
+                        help="dance only with clips of these styles (e.g. salsa or "
+                        "salsa,ballet; default: every style of the library, one per section)")
+    parser.add_argument("--repeats", choices=REPEAT_MODES, default=None,
+                        help="a repeated section plays the motif of its first occurrence "
+                        "again (same), its mirror image (mirror: needs a library built with "
+                        "`graph build --mirror`), a variation keeping its big actions (vary), "
+                        "or new material (off) (default: vary)")
     add_tracker(parser)
+    add_tempo_octave(parser)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -70,8 +89,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="play this plan (written by dance or edit) without searching; the "
                    "song comes from the plan")
     p.add_argument("--library", metavar="DIR|GRAPH",
-                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY or the "
-                   "fetched library)")
+                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY, the "
+                   "fetched library, else the embedded one)")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     src = p.add_mutually_exclusive_group()
@@ -109,15 +128,16 @@ def _say(message: str) -> None:
 
 
 def _progress(args: argparse.Namespace):
-    if not sys.stderr.isatty():
-        return None
+    """One tqdm bar per stage on a terminal (the video's frames with rate and ETA)."""
+    from .._util import StageProgress
 
-    def show(fraction: float, message: str) -> None:
-        print(f"\r[{100 * fraction:3.0f}%] {message:<40}", end="", file=sys.stderr, flush=True)
-        if fraction >= 1.0:
-            print(file=sys.stderr)
+    bars = StageProgress()
+    return bars if bars.enable else None
 
-    return show
+
+def _notes(result: dict[str, Any]) -> None:
+    for note in result["report"].get("notes") or ():
+        _say(f"note: {note}")
 
 
 def _fmt(v: Any, spec: str = ".2f") -> str:
@@ -142,6 +162,8 @@ def summary(result: dict[str, Any]) -> str:
         f"foot skating {_fmt(m['foot_skate'], '.3f')} m/s (before locking "
         f"{_fmt(m['foot_skate_before'], '.3f')})",
     ]
+    if "library" in rep:
+        lines.append(f"library: {rep['library']['name']}")
     for key, label in (("bvh", "dance"), ("report_json", "report"), ("plan_json", "plan"),
                        ("audio", "edited song"),
                        ("video", "video")):
@@ -170,6 +192,7 @@ def cmd_dance(args: argparse.Namespace) -> int:
                        beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
                        video=args.video, force=args.force, on_progress=_progress(args),
                        params=params, **options)
+    _notes(result)
     print(summary(result))
     return 0
 
@@ -183,6 +206,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
                       seed=args.seed, on_progress=_progress(args), notify=_say, params=params,
                       **options)
+    _notes(result)
     print(summary(result))
     print(f"music: {result['music']}")
     if "video_skipped" in result:

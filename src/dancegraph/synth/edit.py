@@ -47,7 +47,7 @@ __all__ = ["make_plan", "regenerate", "pin", "unpin", "candidates", "replace", "
 def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps: float = 30.0,
               music: str = "", envelope=None, song: dict | None = None, beats_source: str = "",
               tempo_edits: Sequence[str] = (), params=None, lock_feet: bool = True,
-              baseline: bool = True, **overrides):
+              baseline: bool = True, structure=None, **overrides):
     """Choreograph a dance and return ``(plan, dance)``.
 
     The arguments are those of :func:`~dancegraph.synth.search.choreograph` (with the
@@ -66,7 +66,9 @@ def make_plan(beats, graph, *, seed: int = 0, duration: float | None = None, fps
     sets = choose_beat_sets(graph_tables(graph), times, strength, downbeats, envelope, p)
     dance = choreograph(beats, graph, rng=np.random.default_rng(int(seed)), duration=dur,
                         fps=fps, music=music, envelope=envelope, lock_feet=lock_feet,
-                        baseline=baseline, params=p)
+                        baseline=baseline, params=p, structure=structure)
+    if dance.sets:      # the structure's sets (synth.structured)
+        sets = dance.sets
     song = dict(song or {"path": "", "sha256": "", "duration": dur})
     song["duration"] = float(dur)
     plan = plan_from_dance(dance, graph, beats=beats, sets=sets, seed=int(seed), params=p,
