@@ -16,11 +16,13 @@ and leaves its input untouched; an edit that cannot be satisfied raises a one-li
 
 Locality. A changed run of sets keeps the numbering and placement of what precedes it;
 the kept segments after it keep theirs (their placement offset is absorbed inside the
-changed run as an eased floor correction, see :func:`_splice`), so beyond a margin of
-one anchor interval of the time map plus foot locking's reach (the contact detector's
-±1 s floor window and the 0.2 s easing) every output frame is byte-identical. Anchors
-of a kept chunk's first set are kept, but its kinematic-beat anchors near the cut are
-fixed as they were.
+changed run as an eased floor correction, see :func:`~dancegraph.synth.splice.splice`),
+so the unlocked motion is byte-identical beyond one anchor interval of the time map
+(the smooth map's slopes at the kept anchors next to the change), and the locked motion
+beyond that plus foot locking's reach: the contact detector's ±1 s floor window, the
+longest lock piece (:data:`~dancegraph.synth.footlock.LOCK_RUN`, 3 s: a longer contact
+run is locked piece by piece) and the 0.2 s easing. The root path is never touched by
+foot locking. Anchors of a kept chunk's first set are kept.
 """
 
 from __future__ import annotations
