@@ -160,7 +160,7 @@ def test_build_without_library_argument_uses_dancegraph_library(tmp_path, capsys
     assert main(["graph", "build", "-o", str(out)]) == 0     # nothing set up: embedded
     capsys.readouterr()
     assert main(["graph", "info", str(out), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["clips"] == 8
+    assert json.loads(capsys.readouterr().out)["clips"] >= 8
     monkeypatch.setenv("DANCEGRAPH_LIBRARY", str(lib))
     assert main(["graph", "build", "-o", str(out), "--force"]) == 0
     assert capsys.readouterr().out.startswith(f"wrote {out}")

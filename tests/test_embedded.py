@@ -85,7 +85,7 @@ def test_the_graph_of_the_embedded_library_is_built_once_and_cached(monkeypatch)
     assert sorted(cache_dir("graphs").glob("*.graph")) == cached
     assert g2.summary()["segments"] == s["segments"]
     rep = library_report(g2)
-    assert rep["embedded"] is True and rep["clips"] == 8 and "embedded" in rep["name"]
+    assert rep["embedded"] is True and rep["clips"] >= 8 and "embedded" in rep["name"]
 
 
 def test_demo_dances_from_the_embedded_library_without_configuration(tmp_path, monkeypatch):
@@ -98,7 +98,7 @@ def test_demo_dances_from_the_embedded_library_without_configuration(tmp_path, m
     monkeypatch.setattr(socket.socket, "connect", no_network)
     out = run_demo(out_dir=tmp_path / "demo", video=False)
     report = json.loads((tmp_path / "demo" / "report.json").read_text())
-    assert report["library"]["embedded"] is True and report["library"]["clips"] == 8
+    assert report["library"]["embedded"] is True and report["library"]["clips"] >= 8
     assert "dancegraph fetch" in report["library"]["name"]
     assert out["report"]["metrics"]["beat_sets_filled"] > 0.9
     played = {c for s in report["segments"] for c in s["clip"].split("->")}

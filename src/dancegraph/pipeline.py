@@ -181,7 +181,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     step(0.02, "reading the song")
     samples, sr = load_audio(audio_path)
     name = audio_path.name
-    features = onset_features(samples, sr)     # one onset analysis for beats and search
+    follow = params.get("structure", params["params"].structure)
+    # one onset analysis (and one chromagram) for the beats, the structure and the search
+    features = onset_features(samples, sr, chroma=bool(follow) or beats_file is None)
     envelope = features.onset
     step(0.1, "finding the beats")
     beats = song_beats(samples, sr, beats_file=beats_file, bpm=bpm, audio_name=str(audio_path),
@@ -193,6 +195,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         samples, tmap = edit_tempo(samples, sr, list(edits))
         beats = map_beats(beats, tmap)
         envelope = onset_envelope(samples, sr)
+        features = None                        # it described the song before the edit
         out.mkdir(parents=True, exist_ok=True)
         save_audio(edited_path, samples, sr, force=force)
         music_path = edited_path
@@ -201,9 +204,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     step(0.3, "loading the motion graph")
     if graph is None:
         graph = load_graph(library, fps=fps)
-    follow = params.get("structure", params["params"].structure)
     # (fewer than two beats: choreograph says why)
-    structure = (analyze_structure(samples, sr, beats)
+    structure = (analyze_structure(samples, sr, beats, features=features)
                  if follow and len(beats.times) >= 2 else None)
     step(0.5, "choreographing")
     song = {"path": str(Path(music_path).resolve()), "sha256": sha256_file(music_path),

@@ -287,7 +287,8 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     meter, down = 0, np.zeros(0)
     if p.downbeats and len(times) >= 4:
         meter, down = estimate_downbeats(features.spec, features.flux, features.centres,
-                                         features.fps, times, chroma=chromagram(y, int(sr)))
+                                         features.fps, times,
+                                         chroma=features.chroma or chromagram(y, int(sr)))
     return make_beats(times, curve, strength, method="default", downbeats=down, meter=meter,
                       octave=shift)
 

@@ -326,6 +326,10 @@ class OnsetFeatures:
     n_samples, sr : int
         Length (samples) and sample rate of the audio analysed, so a mismatch with
         the audio given beside the features is caught.
+    chroma : (ndarray ``[frames, 12]``, float) or None
+        The :func:`chromagram` of the audio and its frame rate, when asked for
+        (``onset_features(..., chroma=True)``): the downbeats and the structure analysis
+        share it instead of computing it twice.
 
     Instances compare by identity (the fields are arrays).
     """
@@ -339,6 +343,7 @@ class OnsetFeatures:
     requested_fps: float
     n_samples: int
     sr: int
+    chroma: tuple[np.ndarray, float] | None = None
 
     @property
     def onset(self) -> tuple[np.ndarray, float]:
@@ -347,7 +352,7 @@ class OnsetFeatures:
 
 
 def onset_features(samples: np.ndarray, sr: int, *, fps: float = FPS,
-                   low_weight: float = 1.5) -> OnsetFeatures:
+                   low_weight: float = 1.5, chroma: bool = False) -> OnsetFeatures:
     """Spectrogram, flux and onset envelope of ``samples`` from one STFT.
 
     Parameters
@@ -360,6 +365,8 @@ def onset_features(samples: np.ndarray, sr: int, *, fps: float = FPS,
         Requested frame rate (the default tracker's ``fps``).
     low_weight : float
         Low-band weight of the envelope (the default tracker's ``low_weight``).
+    chroma : bool
+        Also compute the :func:`chromagram` (a second, long-window STFT).
 
     Returns
     -------
@@ -380,7 +387,8 @@ def onset_features(samples: np.ndarray, sr: int, *, fps: float = FPS,
     env = envelope_from_flux(flux, centres, fps_out, low_weight=low_weight)
     return OnsetFeatures(spec=spec, centres=centres, fps=fps_out, flux=flux, envelope=env,
                          low_weight=float(low_weight), requested_fps=float(fps),
-                         n_samples=int(np.shape(samples)[0]), sr=int(sr))
+                         n_samples=int(np.shape(samples)[0]), sr=int(sr),
+                         chroma=chromagram(samples, sr) if chroma else None)
 
 
 def _robust_scale(x: np.ndarray) -> float:

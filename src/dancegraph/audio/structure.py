@@ -40,7 +40,7 @@ from scipy.fft import dct
 from scipy.signal import find_peaks
 
 from ..errors import InputError
-from .onset import chromagram, log_spectrogram, onset_envelope
+from .onset import OnsetFeatures, chromagram, log_spectrogram, onset_envelope
 
 __all__ = ["Section", "Structure", "analyze_structure", "bar_grid", "bar_features",
            "self_similarity", "novelty", "structure_novelty", "section_boundaries",
@@ -198,7 +198,8 @@ def _z(x: np.ndarray) -> np.ndarray:
 
 
 def bar_features(samples: np.ndarray, sr: int, beats: np.ndarray, bar_first: np.ndarray,
-                 end: float, meter: int) -> dict[str, np.ndarray]:
+                 end: float, meter: int, features: OnsetFeatures | None = None
+                 ) -> dict[str, np.ndarray]:
     """Per-bar features: chroma and timbre beat by beat, loudness and onset density.
 
     Parameters
@@ -216,6 +217,9 @@ def bar_features(samples: np.ndarray, sr: int, beats: np.ndarray, bar_first: np.
     meter : int
         Beats per bar: each bar's features are its first ``meter`` beats' features in
         order (shorter bars repeat their last beat).
+    features : OnsetFeatures, optional
+        The song's onset analysis (:func:`~dancegraph.audio.onset.onset_features`), so its
+        spectrogram, envelope and chromagram are not computed again.
 
     Returns
     -------
@@ -226,9 +230,13 @@ def bar_features(samples: np.ndarray, sr: int, beats: np.ndarray, bar_first: np.
     """
     beats = np.asarray(beats, dtype=float)
     edges = np.append(beats, end)
-    spec, _, sfps = log_spectrogram(samples, sr)
+    if features is not None:
+        spec, sfps = features.spec, features.fps
+    else:
+        spec, _, sfps = log_spectrogram(samples, sr)
     ceps = dct(spec, type=2, norm="ortho", axis=1)[:, 1:13]
-    chroma, cfps = chromagram(samples, sr)
+    chroma, cfps = (features.chroma if features is not None and features.chroma is not None
+                    else chromagram(samples, sr))
     ch = _frame_means(chroma, cfps, edges)
     ch = ch / (np.linalg.norm(ch, axis=1, keepdims=True) + 1e-9)
     tb = _frame_means(ceps, sfps, edges)
@@ -248,7 +256,8 @@ def bar_features(samples: np.ndarray, sr: int, beats: np.ndarray, bar_first: np.
     c2 = np.concatenate([[0.0], np.cumsum(y * y)])
     n = np.maximum(idx[1:] - idx[:-1], 1)
     loud = 10 * np.log10(np.maximum((c2[idx[1:]] - c2[idx[:-1]]) / n, 1e-12))
-    env, efps = onset_envelope(samples, sr)
+    env, efps = ((features.envelope, features.fps) if features is not None
+                 else onset_envelope(samples, sr))
     ons = _frame_means(env[:, None], efps, bar_edges)[:, 0]
     return {"chroma": chroma_bar, "timbre": timbre_bar, "loudness": loud, "onsets": ons}
 
@@ -494,7 +503,8 @@ def _choose_phrase_bars(nov: np.ndarray, bounds: np.ndarray, n_bars: int) -> int
 def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
                       phrase_bars: int | None = None, min_section_bars: int = 4,
                       kernel_bars: int = 4, sf_weight: float = 0.25,
-                      threshold: float = 0.3) -> Structure:
+                      threshold: float = 0.3,
+                      features: OnsetFeatures | None = None) -> Structure:
     """Bars, phrases and labelled sections of a song, from its beats.
 
     Parameters
@@ -512,6 +522,11 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
         Shortest section (bars).
     kernel_bars : int
         Half-width of the novelty kernel (bars).
+    sf_weight, threshold : float
+        Weight of the structure-feature novelty beside Foote's, and the boundary
+        threshold (share of the novelty's maximum), see :func:`section_boundaries`.
+    features : OnsetFeatures, optional
+        The song's onset analysis, shared with the beat tracker (computed otherwise).
 
     Returns
     -------
@@ -544,7 +559,7 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
     first, starts, end = bar_grid(times, down, meter)
     nb = len(first)
     bpm = float(getattr(beats, "bpm", 0.0) or 60.0 / float(np.median(np.diff(times))))
-    feats = bar_features(samples, sr, times, first, end, meter)
+    feats = bar_features(samples, sr, times, first, end, meter, features=features)
     energy = _z(feats["loudness"][:, None])[:, 0] + _z(feats["onsets"][:, None])[:, 0]
     S = self_similarity(feats["chroma"], feats["timbre"])
     if nb < MIN_BARS:

@@ -40,7 +40,7 @@ from .skeleton import Motion, Skeleton
 __all__ = ["CLIPS", "FPS", "is_embedded", "load_embedded", "load", "build_embedded"]
 
 CLIPS: tuple[str, ...] = ("05_02", "05_05", "05_07", "05_12",
-                          "60_01", "60_04", "60_08", "60_10")
+                          "60_01", "60_04", "60_09", "60_10")
 """The clips of the embedded library, chosen for variety: pirouettes and expressive arms
 (05_02), a raised leg and jeté en tournant (05_05), small jetés and a shifted-axis
 pirouette (05_07), upper-body rotation with arms held high (05_12), and four salsa takes

@@ -319,7 +319,9 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
 
     # styles: the wanted ones (or all the library has), one per section label
     styles = clip_styles(graph.clip_names, getattr(graph, "library", None))
-    have = sorted({t for tags in styles.values() for t in tags})
+    # only clips that kept a segment in the pruned graph offer their styles
+    present = {graph.clip_names[s.clip] for s in graph.segments if not s.transition}
+    have = sorted({t for name, tags in styles.items() if name in present for t in tags})
     wanted = [s.strip().lower() for s in p.style if s.strip()]
     pools: dict[str, frozenset] = {}
     unknown = [s for s in wanted if s not in have]
