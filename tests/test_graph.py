@@ -465,19 +465,21 @@ def test_clip_blocks_cover_whole_clips():
     assert clip_blocks(clip, 100) == [slice(0, len(clip))]
 
 
-def test_candidates_do_not_depend_on_the_blocks(clips):
-    p = BuildParams(threshold_percentile=10.0)
+@pytest.mark.parametrize("exact", [True, False])
+def test_candidates_do_not_depend_on_the_blocks(clips, exact):
+    p = BuildParams(threshold_percentile=10.0, exact=exact)
     _, cl, _ = library_inputs(clips)
     lib = stages.segment_library(cl[0].skeleton, cl, p)
     windows = stages.node_windows_of(lib, p, stages.joint_weights(None, cl[0].skeleton))
-    ref = candidate_transitions(*windows, lib.nodes, p)
+    search = None if exact else stages.neighbour_search(lib, windows, cl[0].skeleton, p)
+    ref = candidate_transitions(*windows, lib.nodes, p, search=search)
 
     def backwards(fn, blocks):               # another order, as a distributed map may run
         return list(reversed([fn(b) for b in reversed(blocks)]))
 
     for q, mapper in ((p.replace(block=1), None), (p.replace(block=13), backwards),
                       (p.replace(block=10_000), None)):
-        c = candidate_transitions(*windows, lib.nodes, q, map_blocks=mapper)
+        c = candidate_transitions(*windows, lib.nodes, q, search=search, map_blocks=mapper)
         assert c.blocks == len(clip_blocks(lib.nodes.clip, q.block))
         np.testing.assert_array_equal(c.src, ref.src)
         np.testing.assert_array_equal(c.dst, ref.dst)

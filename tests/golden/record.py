@@ -2,7 +2,8 @@
 
 Twelve dances: three songs of ``../shared/data/music`` (a GTZAN excerpt, the tutorial pop
 song, a MIDI render) x seeds 0 and 1 x reference and detected beats, made by
-:func:`dancegraph.pipeline.run_dance` from the shared CMU library's graph at 30 fps. For each
+:func:`dancegraph.pipeline.run_dance` from the shared CMU library's graph at 30 fps built
+on the exact all-pairs path (``exact=True``). For each
 dance this writes ``tests/golden/data/<case>.npz`` (the BVH's MOTION values as integers of
 1e-6, exactly the 6 decimals the file holds) and one ``tests/golden/golden.json`` with each
 case's path (segment ids), frame count, the BVH's sha256 and the numpy/scipy/python versions
@@ -71,10 +72,15 @@ def motion_values(bvh_text: str) -> np.ndarray:
 
 
 def golden_graph():
-    """The shared CMU library's motion graph at 30 fps (as the dances use it)."""
+    """The shared CMU library's motion graph at 30 fps, built on the exact all-pairs path.
+
+    The golden dances pin the exact path (``BuildParams(exact=True)``, issue 15): it is
+    today's build and the oracle of the sub-quadratic default, whose neighbour search
+    may find a slightly different set of transitions.
+    """
     from dancegraph.pipeline import load_graph
 
-    return load_graph(CMU, fps=30.0)
+    return load_graph(CMU, fps=30.0, params={"exact": True})
 
 
 def dance(case: dict, graph, out_dir: Path) -> tuple[list[int], str]:

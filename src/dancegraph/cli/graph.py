@@ -43,6 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--skeleton", metavar="NAME",
                    help="reference skeleton every clip is retargeted onto (e.g. 05.asf or "
                    "a BVH file name; default: the skeleton with the most frames)")
+    p.add_argument("--exact", action="store_true",
+                   help="compare every pair of nodes (the all-pairs path, quadratic in the "
+                   "library: the reference the default neighbour search is checked against)")
     p.add_argument("--no-cache", action="store_true",
                    help="build from scratch, neither reading nor writing the cache")
     add_force(p)
@@ -86,6 +89,8 @@ def cmd_build(args: argparse.Namespace) -> int:
     if not 0 < args.fps <= MAX_FPS:
         raise InputError(f"--fps must be a frame rate in (0, {MAX_FPS:g}], got {args.fps}")
     params = BuildParams.from_strings(args.param, BuildParams(fps=args.fps))
+    if args.exact:
+        params = params.replace(exact=True)
     check_writable(args.output, args.force)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -5,7 +5,9 @@ A map::
     build_graph(library, **params)      BuildParams, the cache (graph.store), then _build:
       segment_library                   clips ─ resample ─ FK ─ key-pose segments
       node_windows_of                   end-node continuations, start-node lead-ins
-      candidate_transitions             all-pairs distance over blocks of clips, threshold
+      neighbour_search                  (default) pose-window descriptors, a KD-tree
+      candidate_transitions             eq. 3 on each end node's 64 neighbours (or, exact,
+                                        on all pairs) over blocks of clips, threshold
       blend_and_reject                  alignment, (refinement), blends, jumpy ones dropped
       prune                             largest strongly connected part
       assemble                          the MotionGraph

@@ -1,12 +1,23 @@
-"""Candidate transitions: the all-pairs node distance over blocks of clips, best targets.
+"""Candidate transitions: node distances over blocks of clips, best targets, threshold.
 
 A map::
 
     clip_blocks(nodes, block)                       row ranges of whole clips
-    block_candidates(end_w, start_w, nodes, rows)   one block: distances, masks, best targets,
-                                                    a strided sample of the valid distances
+    block_candidates(end_w, start_w, nodes, rows)   exact path, one block: distances to every
+                                                    start node, masks, best targets, a strided
+                                                    sample of the valid distances
+    block_neighbours(..., search)                   default path, one block: the end nodes'
+                                                    nearest start nodes by descriptor
+                                                    (graph.descriptor), eq. 3 on those only,
+                                                    best targets; the same sample, computed
+                                                    exactly on its own (block_sample)
     candidate_transitions(...)                      every block, then the threshold and the
                                                     kept (end node, start node) pairs
+
+The default path evaluates eq. 3 on ``neighbours`` (64) start nodes per end node plus
+the sample (at most :data:`SAMPLE_PAIRS` pairs), so its cost grows like ``n log n``
+(the tree) plus ``64 n``; ``BuildParams(exact=True)`` compares all ``n²`` pairs (float64,
+today's graph: the oracle of the tests and the basis of the golden dances).
 
 Each block is a pure function of the windows and the node table, so the blocks can run
 in any order or place (one after the other here; on Dask workers in a distributed build)
@@ -22,8 +33,12 @@ whose lead-in window begins less than ``min_gap`` frames from the end node's con
 (mere time skips); of those, the ones with distance at most the threshold: the absolute
 ``threshold`` if given, else the ``threshold_percentile``-th percentile of the valid pair
 distances, estimated from at most :data:`SAMPLE_PAIRS` evenly strided pairs of the whole
-matrix (each block draws its share from its global position, so the sample does not
-depend on the blocks).
+matrix: pair ``(i, j)`` is in it when ``i·n + j`` is a multiple of ``s = ⌈n²/SAMPLE_PAIRS⌉``
+(every pair up to ``n = 1414`` nodes, the CMU library's 706 among them). The sample is
+fixed (it needs no seed) and the same in both paths: the exact path picks it out of its
+blocks, the default path computes just those pairs (:func:`block_sample`), so both get
+the same threshold; each block draws its share from its global position, so the sample
+does not depend on the blocks.
 
 References
 ----------
@@ -45,10 +60,12 @@ import numpy as np
 
 from .._util import progress as progress_bar
 from . import distance as dist
+from .descriptor import NeighbourSearch
 from .params import BuildParams
 
 __all__ = ["NodeTable", "BlockCandidates", "Candidates", "clip_blocks", "block_candidates",
-           "candidate_transitions", "smallest", "SAMPLE_PAIRS"]
+           "candidate_transitions", "smallest", "SAMPLE_PAIRS", "block_neighbours",
+           "block_sample"]
 
 SAMPLE_PAIRS = 2_000_000
 """Most pair distances sampled for the percentile threshold."""
@@ -89,12 +106,15 @@ class BlockCandidates:
         Their distances, m² (inf where fewer than ``m`` start nodes are valid).
     sample : ndarray of float32
         The block's share of the strided sample of valid distances.
+    pairs : int
+        Pairs whose eq.-3 distance the block computed.
     """
 
     rows: slice
     targets: np.ndarray
     distance: np.ndarray
     sample: np.ndarray
+    pairs: int = 0
 
 
 @dataclass(frozen=True)
@@ -108,7 +128,7 @@ class Candidates:
     threshold : float
         The distance threshold used, m².
     pairs : int
-        Pairs compared (``n²``).
+        Pairs whose eq.-3 distance was computed (``n²`` on the exact path).
     blocks : int
         Blocks the distances were computed in.
     peak_mb : float or None
@@ -225,7 +245,69 @@ def block_candidates(end_w: dist.Windows, start_w: dist.Windows, nodes: NodeTabl
     m = min(max_out, d.shape[1])
     targets = smallest(d, m)
     return BlockCandidates(rows, targets, np.take_along_axis(d, targets, axis=1),
-                           picked[np.isfinite(picked)].astype(np.float32))
+                           picked[np.isfinite(picked)].astype(np.float32), d.size)
+
+
+def _time_skip(nodes: NodeTable, ia: np.ndarray, cols: np.ndarray, k: int,
+               min_gap: int) -> np.ndarray:
+    """Where start nodes ``cols`` (broadcast against end nodes ``ia[:, None]``) are no
+    transition: the natural successor, or a same-clip lead-in within ``min_gap`` frames."""
+    same = nodes.clip[ia][:, None] == nodes.clip[cols]
+    lead = nodes.start[cols] - k - nodes.stop[ia][:, None]
+    return same & ((np.abs(lead) < min_gap) | (lead == -k))
+
+
+def block_sample(end_w: dist.Windows, start_w: dist.Windows, nodes: NodeTable,
+                 rows: slice, *, k: int, min_gap: int) -> tuple[np.ndarray, int]:
+    """The block's share of the strided sample, computed on the sampled pairs only.
+
+    Row ``i`` samples the columns ``j ≡ -i·n (mod s)``; rows sharing that residue are
+    one matrix product. Returns the valid distances (float32, the values the exact
+    path's :func:`block_candidates` picks, in another order) and the pairs computed.
+    """
+    ncol = len(start_w)
+    stride = _stride(len(nodes), ncol)
+    i = np.arange(rows.start, rows.stop, dtype=np.int64)
+    off = (-(i * ncol)) % stride
+    out: list[np.ndarray] = []
+    pairs = 0
+    for r in np.unique(off):
+        ia = i[off == r]
+        ib = np.arange(r, ncol, stride)
+        if not len(ib):
+            continue
+        d = dist.subset_distance(end_w, start_w, ia, ib)
+        d[_time_skip(nodes, ia, ib[None, :], k, min_gap)] = np.inf
+        pairs += d.size
+        out.append(d[np.isfinite(d)].astype(np.float32))
+    return (np.concatenate(out) if out else np.zeros(0, np.float32)), pairs
+
+
+def block_neighbours(end_w: dist.Windows, start_w: dist.Windows, nodes: NodeTable,
+                     rows: slice, search: NeighbourSearch, *, k: int, min_gap: int,
+                     max_out: int) -> BlockCandidates:
+    """One block of the default path: nearest start nodes by descriptor, eq. 3 on them.
+
+    Each end node of ``rows`` gets ``search.neighbours`` candidate start nodes
+    (:meth:`NeighbourSearch.query <dancegraph.graph.descriptor.NeighbourSearch.query>`),
+    their exact eq.-3 distances (:func:`dancegraph.graph.distance.row_distance`), the
+    same time-skip mask as the exact path, and its ``max_out`` best by
+    ``(distance, index)``; plus :func:`block_sample`.
+
+    Returns
+    -------
+    BlockCandidates
+    """
+    cols = search.query(end_w, rows)                          # (r, q), sorted by index
+    d = dist.row_distance(end_w, start_w, rows, cols)
+    ia = np.arange(rows.start, rows.stop, dtype=np.int64)
+    d[_time_skip(nodes, ia, cols, k, min_gap)] = np.inf
+    m = min(max_out, cols.shape[1])
+    best = smallest(d, m)                                      # ties: by column = by index
+    sample, sample_pairs = block_sample(end_w, start_w, nodes, rows, k=k, min_gap=min_gap)
+    return BlockCandidates(rows, np.take_along_axis(cols, best, axis=1),
+                           np.take_along_axis(d, best, axis=1), sample,
+                           d.size + sample_pairs)
 
 
 def transition_threshold(sample: np.ndarray, params: BuildParams) -> float:
@@ -242,7 +324,8 @@ Mapper = Callable[[Callable[[slice], BlockCandidates], Sequence[slice]],
 
 
 def candidate_transitions(end_w: dist.Windows, start_w: dist.Windows, nodes: NodeTable,
-                          params: BuildParams, *, progress: bool = False,
+                          params: BuildParams, *, search: NeighbourSearch | None = None,
+                          progress: bool = False,
                           map_blocks: Mapper | None = None) -> Candidates:
     """The candidate transitions of a library: every block, the threshold, the kept pairs.
 
@@ -252,7 +335,10 @@ def candidate_transitions(end_w: dist.Windows, start_w: dist.Windows, nodes: Nod
         Continuation windows of the end nodes, lead-in windows of the start nodes.
     nodes : NodeTable
     params : BuildParams
-        ``block``, ``max_out``, ``threshold``/``threshold_percentile`` and the window.
+        ``block``, ``max_out``, ``threshold``/``threshold_percentile``, the window and
+        ``exact`` (all pairs) or not (the neighbours of ``search``).
+    search : NeighbourSearch, optional
+        The descriptor index (required unless ``params.exact``).
     progress : bool
         A progress bar over the blocks.
     map_blocks : callable, optional
@@ -270,22 +356,31 @@ def candidate_transitions(end_w: dist.Windows, start_w: dist.Windows, nodes: Nod
     n = len(nodes)
     blocks = clip_blocks(nodes.clip, params.block)
 
+    if not params.exact and search is None:
+        raise ValueError("the default (non-exact) path needs a NeighbourSearch")
+
     def one(rows: slice) -> BlockCandidates:
-        return block_candidates(end_w, start_w, nodes, rows, k=params.k,
+        if params.exact:
+            return block_candidates(end_w, start_w, nodes, rows, k=params.k,
+                                    min_gap=params.min_gap, max_out=params.max_out)
+        assert search is not None
+        return block_neighbours(end_w, start_w, nodes, rows, search, k=params.k,
                                 min_gap=params.min_gap, max_out=params.max_out)
 
     results = (map(one, blocks) if map_blocks is None else map_blocks(one, blocks))
     best_idx = np.zeros((n, params.max_out), np.int64)
     best_d = np.full((n, params.max_out), np.inf)
     sample = []
+    pairs = 0
     for r in progress_bar(results, total=len(blocks), desc="distance",
                           enable=None if progress else False):
         m = r.targets.shape[1]
         best_idx[r.rows, :m], best_d[r.rows, :m] = r.targets, r.distance
         sample.append(r.sample)
+        pairs += r.pairs
     d_thr = transition_threshold(np.concatenate(sample) if sample else np.zeros(0, np.float32),
                                  params)
     ok = (np.isfinite(best_d) & (best_d <= d_thr)).ravel()
     peak = ((tracemalloc.get_traced_memory()[1] - mem0) / 1e6) if tracing else None
     return Candidates(np.repeat(np.arange(n), params.max_out)[ok], best_idx.ravel()[ok],
-                      d_thr, n * n, len(blocks), peak)
+                      d_thr, pairs, len(blocks), peak)

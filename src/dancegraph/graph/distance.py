@@ -58,6 +58,8 @@ __all__ = [
     "distance_blocks",
     "pairwise_distances",
     "align_pairs",
+    "subset_distance",
+    "row_distance",
     "normalise_weights",
 ]
 
@@ -258,3 +260,57 @@ def align_pairs(a: Windows, b: Windows, ia: np.ndarray, ib: np.ndarray
     x0 = ma[:, 0] - (ct * mb[:, 0] + st * mb[:, 1])
     z0 = ma[:, 1] - (-st * mb[:, 0] + ct * mb[:, 1])
     return d, theta, x0, z0
+
+
+def subset_distance(a: Windows, b: Windows, ia: np.ndarray, ib: np.ndarray) -> np.ndarray:
+    """``D[ia][:, ib]``: the distance of end windows ``a[ia]`` to start windows ``b[ib]``, m².
+
+    Three matrix products of the gathered rows (as :func:`block_distance`, which is
+    this with ``ia`` a slice and ``ib`` every start window).
+    """
+    w = a.w
+    xa, za, ya = a.x[ia] * w, a.z[ia] * w, a.y[ia] * w
+    xb, zb, yb = b.x[ib], b.z[ib], b.y[ib]
+    c = xa @ xb.T + za @ zb.T
+    s = xa @ zb.T - za @ xb.T
+    d = (a.norm2[ia, None] + b.norm2[None, ib] - 2.0 * (ya @ yb.T)
+         - 2.0 * np.hypot(c, s))
+    return np.maximum(d, 0.0, out=d)
+
+
+def row_distance(a: Windows, b: Windows, rows: slice, cols: np.ndarray, *,
+                 chunk: int = 32) -> np.ndarray:
+    """``D[i, cols[i - rows.start, q]]``: each end window of ``rows`` to its own start windows.
+
+    Parameters
+    ----------
+    a, b : Windows
+    rows : slice
+        End windows.
+    cols : ndarray of int (r, q)
+        Per end window, the start windows to compare it with.
+    chunk : int
+        End windows per step (memory: ``chunk · q · n`` values of each coordinate).
+
+    Returns
+    -------
+    ndarray (r, q)
+        Distances, m² (float64; float32 windows are widened per step).
+    """
+    w = a.w
+    r0 = rows.start or 0
+    out = np.empty(cols.shape)
+    for lo in range(0, cols.shape[0], chunk):
+        hi = min(lo + chunk, cols.shape[0])
+        ia = np.arange(r0 + lo, r0 + hi)
+        cb = cols[lo:hi]
+        xa = np.asarray(a.x[ia], np.float64) * w
+        za = np.asarray(a.z[ia], np.float64) * w
+        ya = np.asarray(a.y[ia], np.float64) * w
+        xb, zb, yb = (np.asarray(v[cb], np.float64) for v in (b.x, b.z, b.y))
+        c = np.einsum("rn,rqn->rq", xa, xb) + np.einsum("rn,rqn->rq", za, zb)
+        s = np.einsum("rn,rqn->rq", xa, zb) - np.einsum("rn,rqn->rq", za, xb)
+        yy = np.einsum("rn,rqn->rq", ya, yb)
+        d = a.norm2[ia, None] + b.norm2[cb] - 2.0 * yy - 2.0 * np.hypot(c, s)
+        out[lo:hi] = np.maximum(d, 0.0)
+    return out

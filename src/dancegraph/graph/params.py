@@ -70,6 +70,14 @@ class BuildParams(Params):
         At most this many end nodes per distance block, ``>= 1`` (256).
     refine : int
         Frames a transition may move off its nodes (Kovar's refinement), ``>= 0`` (0).
+    exact : bool
+        True: compare every pair of nodes (the all-pairs float64 path, quadratic in the
+        library; the oracle of the tests and the basis of the golden dances). False (the
+        default): compare each end node with its ``neighbours`` nearest start nodes by
+        pose-window descriptor (:mod:`dancegraph.graph.descriptor`), eq. 3 exactly on
+        those (recall of the exact build's transitions >= 0.98, docs/SCALING.md).
+    neighbours : int
+        Start nodes compared per end node on the default path, ``>= 1`` (64).
     """
 
     kind = "build"
@@ -86,6 +94,8 @@ class BuildParams(Params):
     big_percentile: float = 50.0
     block: int = 256
     refine: int = 0
+    exact: bool = False
+    neighbours: int = 64
 
     def __post_init__(self) -> None:
         self.number("fps", 0, MAX_FPS, lo_open=True)
@@ -102,6 +112,8 @@ class BuildParams(Params):
         self.number("big_percentile", 0, 100)
         self.number("block", 1, integer=True)
         self.number("refine", 0, integer=True)
+        self.flag("exact")
+        self.number("neighbours", 1, integer=True)
 
     @property
     def k(self) -> int:

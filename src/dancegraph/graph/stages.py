@@ -4,7 +4,9 @@ A map (:func:`build_stages` runs them in this order)::
 
     segment_library      clips ─ resample ─ FK ─ key-pose nodes ─ big/tiny energy   → Segmented
     node_windows_of      end-node continuations, start-node lead-ins                 → Windows ×2
-    candidate_transitions (graph.candidates) all-pairs distance over blocks of clips → Candidates
+    neighbour_search     (default path) facings, descriptor PCA, KD-tree         → NeighbourSearch
+    candidate_transitions (graph.candidates) eq. 3 over blocks of clips: the
+                         neighbours (default) or all pairs (exact)                   → Candidates
     blend_and_reject     alignment, refinement, blends, jumpy blends dropped         → Transitions
     prune                largest strongly connected part of the graph              → Pruned
     assemble             segments, edges, blends and stats of the kept part          → MotionGraph
@@ -41,12 +43,14 @@ from . import distance as dist
 from . import segment as seg
 from .blend import _blend, _refine, _smooth_blends
 from .candidates import Candidates, NodeTable, candidate_transitions
+from .descriptor import NeighbourSearch, hip_joints, window_facing
 from .elements import Blends, Edges, Segment, adjacency, csgraph
 from .model import MotionGraph
 from .params import BuildParams
 
 __all__ = ["Segmented", "Transitions", "Pruned", "build_stages", "segment_library",
-           "node_windows_of", "blend_and_reject", "prune", "assemble", "joint_weights"]
+           "node_windows_of", "neighbour_search", "blend_and_reject", "prune", "assemble",
+           "joint_weights"]
 
 
 def joint_weights(weights: Any, skeleton: Skeleton) -> np.ndarray:
@@ -81,7 +85,8 @@ def build_stages(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any],
     lib = segment_library(skeleton, clips, p, progress=progress)
     t1 = time.perf_counter()
     windows = node_windows_of(lib, p, jw)
-    cand = candidate_transitions(*windows, lib.nodes, p, progress=progress)
+    search = None if p.exact else neighbour_search(lib, windows, skeleton, p)
+    cand = candidate_transitions(*windows, lib.nodes, p, search=search, progress=progress)
     t2 = time.perf_counter()
     tr = blend_and_reject(lib, cand, windows, skeleton, p, jw)
     pruned = prune(lib.nodes, tr, cand.threshold)
@@ -237,6 +242,18 @@ def node_windows_of(lib: Segmented, params: BuildParams, joint_weights: np.ndarr
                                  joint_weights),
             dist.prepare_windows(dist.node_windows(lib.positions, glob_start, k, "before"),
                                  joint_weights))
+
+
+def neighbour_search(lib: Segmented, windows: tuple[dist.Windows, dist.Windows],
+                     skeleton: Skeleton, params: BuildParams) -> NeighbourSearch:
+    """The descriptor index of the default (non-exact) path: facings, PCA, a KD-tree."""
+    glob_start, glob_end = lib.global_frames()
+    hips = hip_joints(skeleton)
+    k = params.k
+    return NeighbourSearch.build(
+        *windows, window_facing(lib.positions, glob_end, k, "after", hips),
+        window_facing(lib.positions, glob_start, k, "before", hips),
+        neighbours=params.neighbours, hips_found=hips is not None)
 
 
 # -- 3. blend and reject -----------------------------------------------------------------
