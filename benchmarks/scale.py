@@ -10,7 +10,8 @@ Run (all figures of BENCHMARKS.md ## scale)::
 with an empty cache folder: the child loads the shared CMU library, makes ``size``
 distinct copies of every clip with :func:`dancegraph.motion.augment.augment` (mirrored,
 0.9x / 1.1x speed, per-joint rotation noise; each clip resampled to 30 fps first, so the
-native-rate clips are released), and builds the graph (no cache). Reported: the build's
+native-rate clips are released), and builds the graph (no cache), BLAS single-threaded (on 2 shared cores a
+threaded BLAS only spins). Reported: the build's
 CPU time (process time) and wall time, the child's peak RSS (``Maximum resident set
 size``), the peak size of the build's scratch folder (``cache_dir("scratch")``, polled),
 and the graph's nodes, pairs compared, candidates (transitions before pruning) and
@@ -143,7 +144,8 @@ def run_build(library: str, size: int, exact: bool, timeout: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "res.json"
         env = dict(os.environ, DANCEGRAPH_CACHE=str(Path(tmp) / "cache"),
-                   DANCEGRAPH_NO_PROGRESS="1",
+                   DANCEGRAPH_NO_PROGRESS="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+                   MKL_NUM_THREADS="1",
                    PYTHONPATH=str(ROOT / "src") + os.pathsep + os.environ.get("PYTHONPATH", ""))
         cmd = ["/usr/bin/time", "-v", sys.executable, __file__, "_child", library, str(size),
                "1" if exact else "0", str(out)]

@@ -30,6 +30,7 @@ import time
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,14 +43,16 @@ from ..motion.skeleton import Motion, Skeleton
 from . import distance as dist
 from . import segment as seg
 from .blend import _blend, _refine, _smooth_blends
-from .candidates import Candidates, NodeTable, candidate_transitions
+from .candidates import Candidates, NodeTable, candidate_transitions, clip_blocks
 from .descriptor import NeighbourSearch, hip_joints, window_facing
 from .elements import Blends, Edges, Segment, adjacency, csgraph
 from .model import MotionGraph
 from .params import BuildParams
+from .scratch import Appender, scratch_folder
 
 __all__ = ["Segmented", "Transitions", "Pruned", "build_stages", "segment_library",
-           "node_windows_of", "neighbour_search", "blend_and_reject", "prune", "assemble",
+           "node_windows_of", "neighbour_search", "blend_and_reject", "blend_block", "prune",
+           "assemble",
            "joint_weights"]
 
 
@@ -80,18 +83,22 @@ def build_stages(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any],
 
     ``ident`` is the library identity stored in the graph (``graph.library``).
     """
-    t0 = time.perf_counter()
-    jw = joint_weights(p.weights, skeleton)
-    lib = segment_library(skeleton, clips, p, progress=progress)
-    t1 = time.perf_counter()
-    windows = node_windows_of(lib, p, jw)
-    search = None if p.exact else neighbour_search(lib, windows, skeleton, p)
-    cand = candidate_transitions(*windows, lib.nodes, p, search=search, progress=progress)
-    t2 = time.perf_counter()
-    tr = blend_and_reject(lib, cand, windows, skeleton, p, jw)
-    pruned = prune(lib.nodes, tr, cand.threshold)
-    graph = assemble(skeleton, lib, cand, tr, pruned, p, ident)
-    t3 = time.perf_counter()
+    with scratch_folder() as scratch:
+        t0 = time.perf_counter()
+        jw = joint_weights(p.weights, skeleton)
+        out_of_core = None if p.exact else scratch
+        lib = segment_library(skeleton, clips, p, progress=progress, scratch=out_of_core)
+        t1 = time.perf_counter()
+        windows = node_windows_of(lib, p, jw, scratch=out_of_core)
+        search = None if p.exact else neighbour_search(lib, windows, skeleton, p)
+        cand = candidate_transitions(*windows, lib.nodes, p, search=search, progress=progress)
+        t2 = time.perf_counter()
+        tr = blend_and_reject(lib, cand, windows, skeleton, p, jw)
+        del windows, search
+        pruned = prune(lib.nodes, tr, cand.threshold)
+        graph = assemble(skeleton, lib, cand, tr, pruned, p, ident)
+        del lib
+        t3 = time.perf_counter()
     graph.stats.update(segment_seconds=t1 - t0, distance_seconds=t2 - t1,
                        graph_seconds=t3 - t2, build_seconds=time.perf_counter() - t0)
     return graph
@@ -148,7 +155,7 @@ def body_joints(skeleton: Skeleton) -> np.ndarray:
 
 
 def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams, *,
-                    progress: bool = False) -> Segmented:
+                    progress: bool = False, scratch: Path | None = None) -> Segmented:
     """Resample every clip to the graph fps, place its key-pose nodes, measure energies.
 
     Clips with NaN or infinite frames are left out with a warning naming the first bad
@@ -164,10 +171,16 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     params : BuildParams
     progress : bool
         A progress bar over the clips.
+    scratch : Path, optional
+        The build's scratch folder: the positions go there as a memory-mapped file
+        (:class:`~dancegraph.graph.scratch.Appender`) instead of the heap.
 
     Returns
     -------
     Segmented
+        Positions and jerk in float64 on the exact path (today's build, bit for bit),
+        float32 on the default path (the closed form is checked against the float64
+        oracle in the tests).
 
     Raises
     ------
@@ -176,6 +189,9 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     """
     fps, k = params.fps, params.k
     body = body_joints(skeleton)
+    dtype = np.float64 if params.exact else np.float32
+    store = (None if scratch is None
+             else Appender(scratch / "positions.raw", dtype, (skeleton.n_joints, 3)))
     names: list[str] = []
     cfps: list[float] = []
     roots, rots, pos_all, jerk_parts = [], [], [], []
@@ -207,11 +223,15 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
         cfps.append(m.fps)
         roots.append(r.root_positions)
         rots.append(r.rotations)
-        pos_all.append(pos)
+        if store is None:
+            pos_all.append(pos.astype(dtype, copy=False))
+        else:
+            store.append(pos)
         raw = seg.joint_speed(pos, fps)[:, body].mean(axis=1)
         energies.extend(seg.segment_energy(raw, nodes[:-1], nodes[1:]).tolist())
         seg_rows.extend((c, int(a), int(b)) for a, b in zip(nodes[:-1], nodes[1:], strict=True))
-        jerk_parts.append(seg.joint_jerk(pos, fps)[:, body].ravel())
+        jerk_parts.append(seg.joint_jerk(pos, fps)[:, body].ravel().astype(dtype, copy=False))
+        del pos, r
     if short:
         warnings.warn("clips too short for one segment, left out: " + ", ".join(short),
                       stacklevel=4)
@@ -221,27 +241,59 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     offsets = np.concatenate([[0], np.cumsum([len(x) for x in roots])]).astype(np.int64)
     rows = np.array(seg_rows, dtype=np.int64)
     energy = np.array(energies)
+    positions = np.concatenate(pos_all) if store is None else store.open()
+    del pos_all
     return Segmented(names, cfps, offsets, np.concatenate(roots), np.concatenate(rots),
-                     np.concatenate(pos_all), NodeTable(rows[:, 0], rows[:, 1], rows[:, 2]),
+                     positions, NodeTable(rows[:, 0], rows[:, 1], rows[:, 2]),
                      energy, seg.energy_threshold(energy, params.big_percentile),
                      np.concatenate(jerk_parts), short)
 
 
 # -- 2. windows (the candidate stage itself: dancegraph.graph.candidates) ----------------
 
-def node_windows_of(lib: Segmented, params: BuildParams, joint_weights: np.ndarray
-                    ) -> tuple[dist.Windows, dist.Windows]:
+WINDOW_CHUNK = 4096
+"""Windows prepared at a time on the default path (memory: a chunk's float64 copies)."""
+
+
+def node_windows_of(lib: Segmented, params: BuildParams, joint_weights: np.ndarray, *,
+                    scratch: Path | None = None) -> tuple[dist.Windows, dist.Windows]:
     """Every end node's continuation window and every start node's lead-in window.
 
     Returns ``(end_windows, start_windows)``, prepared with the joint weights
-    (:func:`dancegraph.graph.distance.prepare_windows`).
+    (:func:`dancegraph.graph.distance.prepare_windows`; float64). The exact path
+    prepares each side at once, as it always has; the default path in chunks of
+    :data:`WINDOW_CHUNK` windows, into memory-mapped files of ``scratch`` when given
+    (each window is prepared on its own, so the values are the same either way).
     """
     glob_start, glob_end = lib.global_frames()
     k = params.k
-    return (dist.prepare_windows(dist.node_windows(lib.positions, glob_end, k, "after"),
-                                 joint_weights),
-            dist.prepare_windows(dist.node_windows(lib.positions, glob_start, k, "before"),
-                                 joint_weights))
+    if params.exact:
+        return (dist.prepare_windows(dist.node_windows(lib.positions, glob_end, k, "after"),
+                                     joint_weights),
+                dist.prepare_windows(dist.node_windows(lib.positions, glob_start, k,
+                                                       "before"), joint_weights))
+    return (_chunked_windows(lib.positions, glob_end, k, "after", joint_weights, scratch),
+            _chunked_windows(lib.positions, glob_start, k, "before", joint_weights, scratch))
+
+
+def _chunked_windows(positions: np.ndarray, frames: np.ndarray, k: int, side: str,
+                     jw: np.ndarray, scratch: Path | None) -> dist.Windows:
+    parts: dict[str, list[np.ndarray] | Appender] = {}
+    w = None
+    for lo in range(0, max(len(frames), 1), WINDOW_CHUNK):
+        win = dist.prepare_windows(dist.node_windows(positions, frames[lo:lo + WINDOW_CHUNK],
+                                                     k, side), jw)
+        w = win.w
+        for f in ("x", "z", "y", "centroid", "norm2"):
+            a = getattr(win, f)
+            if f not in parts:
+                parts[f] = ([] if scratch is None
+                            else Appender(scratch / f"{side}.{f}.raw", np.float64, a.shape[1:]))
+            parts[f].append(a)
+    assert w is not None
+    out = {f: (v.open() if isinstance(v, Appender) else np.concatenate(v))
+           for f, v in parts.items()}
+    return dist.Windows(out["x"], out["z"], out["y"], out["centroid"], out["norm2"], w)
 
 
 def neighbour_search(lib: Segmented, windows: tuple[dist.Windows, dist.Windows],
@@ -292,20 +344,55 @@ class Transitions:
 
 def blend_and_reject(lib: Segmented, cand: Candidates, windows: tuple[dist.Windows,
                      dist.Windows], skeleton: Skeleton, params: BuildParams,
-                     joint_weights: np.ndarray) -> Transitions:
+                     joint_weights: np.ndarray, *, map_blocks: Any = None) -> Transitions:
     """Align each candidate, refine it (``params.refine``), blend it, drop jumpy blends.
 
     The alignment is the closed form of :func:`dancegraph.graph.distance.align_pairs`;
     refinement, the blend and the rejection test are those of
-    :mod:`dancegraph.graph.blend`, applied to every candidate at once.
+    :mod:`dancegraph.graph.blend`. The candidates are blended in blocks: those of one
+    block of end nodes (:func:`~dancegraph.graph.candidates.clip_blocks`) at a time, so
+    memory is a block's blends whatever the library (each transition is computed on its
+    own, so the blocks change no value).
+
+    Parameters
+    ----------
+    map_blocks : callable, optional
+        ``map_blocks(fn, blocks)`` returns ``fn(b)`` per block of candidates (a slice of
+        ``cand.src``), in order; default: one after the other in this process.
 
     Returns
     -------
     Transitions
     """
+    src = cand.src
+    bounds = [slice(int(a), int(b)) for a, b in
+              ((np.searchsorted(src, r.start), np.searchsorted(src, r.stop))
+               for r in clip_blocks(lib.nodes.clip, params.block)) if b > a]
+
+    def one(sel: slice) -> tuple[Transitions, np.ndarray]:
+        return blend_block(lib, windows, cand.src[sel], cand.dst[sel], skeleton, params,
+                           joint_weights)
+
+    parts = list(map(one, bounds) if map_blocks is None else map_blocks(one, bounds))
+    if not parts:
+        e = np.zeros(0, np.int64)
+        z = np.zeros(0)
+        return Transitions(e, e, z, z, z, z, e, e, e, e, z)
+    tr = Transitions(**{f.name: np.concatenate([getattr(t, f.name) for t, _ in parts])
+                        for f in fields(Transitions) if f.name != "rejected"})
+    smooth = np.concatenate([m for _, m in parts])
+    return tr.take(smooth, int((~smooth).sum())) if not smooth.all() else tr
+
+
+def blend_block(lib: Segmented, windows: tuple[dist.Windows, dist.Windows], src: np.ndarray,
+                dst: np.ndarray, skeleton: Skeleton, params: BuildParams,
+                joint_weights: np.ndarray) -> tuple[Transitions, np.ndarray]:
+    """One block of candidates: alignment, refinement, blend, and which blends are smooth.
+
+    Returns the block's :class:`Transitions` (every candidate) and the smooth mask.
+    """
     end_w, start_w = windows
     k, fps = params.k, params.fps
-    src, dst = cand.src, cand.dst
     glob_start, glob_end = lib.global_frames()
     td, theta, x0, z0 = dist.align_pairs(end_w, start_w, src, dst)
     n_tr = len(src)
@@ -317,16 +404,15 @@ def blend_and_reject(lib: Segmented, cand: Candidates, windows: tuple[dist.Windo
                                                x0, z0)
     a0 = glob_end[src] + pre               # blend covers A frames e+pre .. e+pre+k-1
     b0 = glob_start[dst] - post - k        # and B frames s-post-k .. s-post-1
-    tr = Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0, np.zeros(n_tr))
     if not n_tr:
-        return tr
+        return Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0,
+                           np.zeros(n_tr)), np.zeros(0, bool)
     brp, brot = _blend(lib.root, lib.rotations, a0, b0, theta, x0, z0, k)
     bm = Motion(skeleton, fps, brp.reshape(-1, 3), brot.reshape(-1, *brot.shape[2:]))
     bpos = forward_kinematics(bm).reshape(n_tr, k, skeleton.n_joints, 3)
     bsp = np.linalg.norm(np.gradient(bpos, axis=1), axis=-1)[..., body_joints(skeleton)] * fps
     tr = Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0, bsp.mean(axis=(1, 2)))
-    smooth = _smooth_blends(lib.positions, bpos, a0, b0, theta, x0, z0, k)
-    return tr.take(smooth, int((~smooth).sum())) if not smooth.all() else tr
+    return tr, _smooth_blends(lib.positions, bpos, a0, b0, theta, x0, z0, k)
 
 
 # -- 4. prune ----------------------------------------------------------------------------
