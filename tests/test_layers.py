@@ -37,7 +37,8 @@ LAYERS: dict[str, frozenset[str]] = {
     "motion": BOTTOM | {"data"},
     # analysis on top of them
     "metrics": BOTTOM | {"audio", "motion"},
-    "graph": BOTTOM | {"motion", "data"},
+    # the build runs its blocks on a Dask backend when given one
+    "graph": BOTTOM | {"motion", "data", "distributed"},
     # the built-in procedural dancer, its graph, song and beats (for runnable examples)
     "examples": BOTTOM | {"audio", "motion", "graph"},
     "synth": BOTTOM | {"graph", "metrics", "motion", "audio"},

@@ -14,6 +14,7 @@ from .._util import check_writable
 from ..errors import InputError
 from ..graph.params import MAX_FPS, BuildParams
 from ._common import add_force, print_json, warn
+from .batch import add_backend
 
 __all__ = ["register", "MAX_FPS", "MAX_WALK_SECONDS"]
 
@@ -48,6 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "library: the reference the default neighbour search is checked against)")
     p.add_argument("--no-cache", action="store_true",
                    help="build from scratch, neither reading nor writing the cache")
+    add_backend(p)
     add_force(p)
     p.set_defaults(func=cmd_build)
 
@@ -83,6 +85,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     import warnings
 
     from ..data import find_library
+    from ..distributed import check_backend, open_backend
     from ..graph.build import build_graph
     from ..motion.library import load_library
 
@@ -92,12 +95,15 @@ def cmd_build(args: argparse.Namespace) -> int:
     if args.exact:
         params = params.replace(exact=True)
     check_writable(args.output, args.force)
+    check_backend(args.workers, args.scheduler)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             lib = load_library(find_library(args.library), skeleton=args.skeleton,
                                progress=True)
-            graph = build_graph(lib, params=params, cache=not args.no_cache, progress=True)
+            with open_backend(args.workers, args.scheduler) as backend:
+                graph = build_graph(lib, params=params, cache=not args.no_cache,
+                                    progress=True, backend=backend)
         finally:   # the warnings (guessed rates, short clips) matter most when it fails
             for w in caught:
                 warn(str(w.message))

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from ..distributed import Backend
 from ..motion.kinematics import forward_kinematics
 from . import distance as dist
 from .blend import blend_weights as blend_weights
@@ -51,7 +52,8 @@ __all__ = ["Segment", "Edges", "Blends", "MotionGraph", "BuildParams", "build_gr
 
 
 def build_graph(library: Any, *, params: BuildParams | Mapping[str, Any] | None = None,
-                cache: bool = True, progress: bool = False, **kwargs: Any) -> MotionGraph:
+                cache: bool = True, progress: bool = False, backend: Backend | None = None,
+                **kwargs: Any) -> MotionGraph:
     """Build (or fetch from the cache) the motion graph of a library.
 
     Parameters
@@ -67,6 +69,10 @@ def build_graph(library: Any, *, params: BuildParams | Mapping[str, Any] | None 
         their sha256, each clip's frame rate and the reference skeleton).
     progress : bool
         Show progress bars on stderr.
+    backend : Backend, optional
+        Run the candidate and blend blocks on Dask workers
+        (:func:`dancegraph.distributed.open_backend`); the graph is the same as in
+        this process (default).
     **kwargs
         Overrides of ``params`` fields, for example ``fps`` (30), ``max_out`` (4),
         ``threshold_percentile`` (5), ``refine`` (0); see :class:`BuildParams`. An
@@ -99,7 +105,7 @@ def build_graph(library: Any, *, params: BuildParams | Mapping[str, Any] | None 
     :func:`dancegraph.graph.store.load_graph` with the folder.
     """
     return build_cached(library, BuildParams.from_kwargs(params, **kwargs), cache=cache,
-                        progress=progress)
+                        progress=progress, backend=backend)
 
 
 def graph_windows(graph: MotionGraph, weights: Any = None

@@ -37,11 +37,13 @@ import numpy as np
 from scipy.sparse.csgraph import connected_components
 
 from .._util import progress as progress_bar
+from ..distributed import Backend, InProcess
 from ..errors import InputError, LibraryError
 from ..motion.kinematics import forward_kinematics, resample
 from ..motion.skeleton import Motion, Skeleton
 from . import distance as dist
 from . import segment as seg
+from . import tasks
 from .blend import _blend, _refine, _smooth_blends
 from .candidates import Candidates, NodeTable, candidate_transitions, clip_blocks
 from .descriptor import NeighbourSearch, hip_joints, window_facing
@@ -78,10 +80,14 @@ def joint_weights(weights: Any, skeleton: Skeleton) -> np.ndarray:
 
 
 def build_stages(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any],
-                 p: BuildParams, *, progress: bool = False) -> MotionGraph:
+                 p: BuildParams, *, progress: bool = False,
+                 backend: Backend | None = None) -> MotionGraph:
     """Run the stages in order, timing them (the ``*_seconds`` stats).
 
-    ``ident`` is the library identity stored in the graph (``graph.library``).
+    ``ident`` is the library identity stored in the graph (``graph.library``). With a
+    Dask ``backend`` (:mod:`dancegraph.distributed`), the candidate blocks and the blend
+    blocks run as tasks on its workers (:mod:`dancegraph.graph.tasks`); the blocks are
+    the same as in this process, so is the graph.
     """
     with scratch_folder() as scratch:
         t0 = time.perf_counter()
@@ -91,9 +97,17 @@ def build_stages(skeleton: Skeleton, clips: list[Motion], ident: dict[str, Any],
         t1 = time.perf_counter()
         windows = node_windows_of(lib, p, jw, scratch=out_of_core)
         search = None if p.exact else neighbour_search(lib, windows, skeleton, p)
-        cand = candidate_transitions(*windows, lib.nodes, p, search=search, progress=progress)
+        cand_map = blend_map = None
+        if backend is not None and not isinstance(backend, InProcess):
+            ctx, windows, lib = tasks.share_library(lib, windows, scratch, skeleton, p, jw,
+                                                    search)
+            handle = backend.share(ctx)
+            cand_map = tasks.block_mapper(backend, tasks.candidate_task, handle)
+            blend_map = tasks.block_mapper(backend, tasks.blend_task, handle)
+        cand = candidate_transitions(*windows, lib.nodes, p, search=search, progress=progress,
+                                     map_blocks=cand_map)
         t2 = time.perf_counter()
-        tr = blend_and_reject(lib, cand, windows, skeleton, p, jw)
+        tr = blend_and_reject(lib, cand, windows, skeleton, p, jw, map_blocks=blend_map)
         del windows, search
         pruned = prune(lib.nodes, tr, cand.threshold)
         graph = assemble(skeleton, lib, cand, tr, pruned, p, ident)
@@ -357,8 +371,8 @@ def blend_and_reject(lib: Segmented, cand: Candidates, windows: tuple[dist.Windo
     Parameters
     ----------
     map_blocks : callable, optional
-        ``map_blocks(fn, blocks)`` returns ``fn(b)`` per block of candidates (a slice of
-        ``cand.src``), in order; default: one after the other in this process.
+        ``map_blocks(fn, blocks)`` returns ``fn(b)`` per block of candidates (a pair of
+        ``src``, ``dst`` arrays), in order; default: one after the other in this process.
 
     Returns
     -------
@@ -369,11 +383,12 @@ def blend_and_reject(lib: Segmented, cand: Candidates, windows: tuple[dist.Windo
               ((np.searchsorted(src, r.start), np.searchsorted(src, r.stop))
                for r in clip_blocks(lib.nodes.clip, params.block)) if b > a]
 
-    def one(sel: slice) -> tuple[Transitions, np.ndarray]:
-        return blend_block(lib, windows, cand.src[sel], cand.dst[sel], skeleton, params,
-                           joint_weights)
+    items = [(cand.src[sel], cand.dst[sel]) for sel in bounds]
 
-    parts = list(map(one, bounds) if map_blocks is None else map_blocks(one, bounds))
+    def one(item: tuple[np.ndarray, np.ndarray]) -> tuple[Transitions, np.ndarray]:
+        return blend_block(lib, windows, *item, skeleton, params, joint_weights)
+
+    parts = list(map(one, items) if map_blocks is None else map_blocks(one, items))
     if not parts:
         e = np.zeros(0, np.int64)
         z = np.zeros(0)

@@ -29,6 +29,7 @@ import numpy as np
 from .. import __version__
 from .._util import atomic_write_text, cache_dir
 from ..data import find_library, find_or_fetch_library, sha256_file
+from ..distributed import Backend
 from ..errors import InputError, LibraryError
 from ..motion.library import load_library
 from ..motion.skeleton import Motion, Skeleton
@@ -137,7 +138,7 @@ def cache_path(key: str) -> Path:
 
 
 def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
-                 progress: bool = False) -> MotionGraph:
+                 progress: bool = False, backend: Backend | None = None) -> MotionGraph:
     """The graph of ``library`` from the cache, else built and stored there.
 
     Parameters
@@ -148,6 +149,9 @@ def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
         False: build, neither reading nor writing the cache.
     progress : bool
         Progress bars while building.
+    backend : Backend, optional
+        Where the candidate and blend blocks run (:mod:`dancegraph.distributed`; the
+        graph does not depend on it).
 
     Returns
     -------
@@ -160,7 +164,8 @@ def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
             return MotionGraph.load(path)
         except InputError:            # damaged or of another format: build it again
             path.unlink(missing_ok=True)
-    graph = stages.build_stages(skeleton, clips, ident, params, progress=progress)
+    graph = stages.build_stages(skeleton, clips, ident, params, progress=progress,
+                                backend=backend)
     if path is not None:
         graph.save(path, force=True)
     return graph
