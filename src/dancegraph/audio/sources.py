@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -142,7 +144,8 @@ def grid_beats(bpm: float, duration: float, envelope: Envelope, *,
 def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | None = None,
                bpm: float | None = None, audio_name: str = "the song",
                envelope: Envelope | None = None,
-               features: OnsetFeatures | None = None) -> Beats:
+               features: OnsetFeatures | None = None, tracker: str = "default",
+               tracker_params: Mapping[str, Any] | None = None) -> Beats:
     """The beats of a song: from ``beats_file``, a steady ``bpm`` grid, or detection.
 
     Parameters
@@ -163,6 +166,10 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     features : OnsetFeatures, optional
         The song's onset analysis (:func:`~dancegraph.audio.onset.onset_features`),
         shared with the tracker; computed when not given.
+    tracker : {"default", "paper"}
+        The beat tracker (:func:`~dancegraph.audio.beats.detect_beats` ``method``).
+    tracker_params : mapping, optional
+        Its parameters (e.g. the paper tracker's ``order``, ``cutoff_hz``, ``zero_phase``).
 
     Returns
     -------
@@ -192,7 +199,8 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
         return grid_beats(bpm, len(samples) / float(sr), envelope, audio_name=audio_name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        beats = detect_beats(samples, sr, features=features)
+        beats = detect_beats(samples, sr, method=tracker, features=features,
+                             **dict(tracker_params or {}))
     if len(beats.times) < 2:
         raise InputError(
             f"{audio_name}: no beats detected (silent, too short, or no steady pulse); "
