@@ -15,8 +15,9 @@ analysis (fitted on a strided subsample of the windows) keeps :data:`DIMS` dimen
 The hips are a rough facing: a twisting torso, a raised leg or a wide stance puts the
 optimal eq.-3 angle up to ~60° from the facing difference, and such pairs fall out of
 the nearest neighbours. So each end window is queried at :data:`ROTATIONS` offsets of
-its facing (0°, ±15°, ±30°, ±45°) and a start window ranks by its best offset; the
-``neighbours`` best of the union are the candidates, on which eq. 3 is then computed
+its facing (0°, ±15°, ±30°, ±45°; ``neighbours`` at 0°, :data:`OFFSET_NEIGHBOURS` at
+the others) and a start window ranks by its best offset; the ``neighbours`` best of
+the union are the candidates, on which eq. 3 is then computed
 exactly. (A skeleton without both hips has no facing: its windows are queried every
 30° round the circle.)
 
@@ -38,7 +39,7 @@ from ..motion.joints import find_joints
 from ..motion.skeleton import Skeleton
 from . import distance as dist
 
-__all__ = ["DIMS", "ROTATIONS", "FIT_ROWS", "window_facing", "Descriptors",
+__all__ = ["DIMS", "ROTATIONS", "OFFSET_NEIGHBOURS", "FIT_ROWS", "window_facing", "Descriptors",
            "fit_descriptors", "NeighbourSearch", "rank_union"]
 
 DIMS = 24
@@ -46,6 +47,11 @@ DIMS = 24
 
 ROTATIONS = tuple(np.radians([0.0, -15.0, 15.0, -30.0, 30.0, -45.0, 45.0]).tolist())
 """Offsets of an end window's facing it is queried at, radians."""
+
+OFFSET_NEIGHBOURS = 24
+"""Neighbours queried at each non-zero facing offset (the zero offset gets all of them:
+most of the best candidates come from it, and a tree query costs more with every
+neighbour; recall on CMU x1 0.9986 against 0.9991 with 64 at every offset, x4 1.0)."""
 
 FULL_CIRCLE = tuple(np.radians(np.arange(0.0, 360.0, 30.0)).tolist())
 """The offsets when the skeleton has no hips to face by."""
@@ -238,9 +244,9 @@ class NeighbourSearch:
         m = self.neighbours
         q = self.descriptors.project(end_w, rows, self.end_phi[rows], self.offsets)
         ds, ixs = [], []
-        for qo in q:
-            d_, i_ = self.tree.query(qo, k=m)
-            d_, i_ = np.asarray(d_).reshape(len(qo), m), np.asarray(i_).reshape(len(qo), m)
-            ds.append(d_)
-            ixs.append(i_)
+        for j, qo in enumerate(q):
+            kk = m if j == 0 else min(OFFSET_NEIGHBOURS, m)
+            d_, i_ = self.tree.query(qo, k=kk)
+            ds.append(np.asarray(d_).reshape(len(qo), kk))
+            ixs.append(np.asarray(i_).reshape(len(qo), kk))
         return rank_union(np.concatenate(ds, axis=1), np.concatenate(ixs, axis=1), m)
