@@ -10,10 +10,10 @@ Run (all figures of BENCHMARKS.md ## scale)::
 with an empty cache folder: the child loads the shared CMU library, makes ``size``
 distinct copies of every clip with :func:`dancegraph.motion.augment.augment` (mirrored,
 0.9x / 1.1x speed, per-joint rotation noise; each clip resampled to 30 fps first, so the
-native-rate clips are released), and builds the graph (no cache), BLAS single-threaded (on 2 shared cores a
-threaded BLAS only spins). Reported: the build's
-CPU time (process time) and wall time, the child's peak RSS (``Maximum resident set
-size``), the peak size of the build's scratch folder (``cache_dir("scratch")``, polled),
+native-rate clips are released), and builds the graph (no cache), BLAS single-threaded
+(on 2 shared cores a threaded BLAS only spins). Reported: the build's CPU time
+(process time) and wall time, the child's peak RSS (``Maximum resident set size``), the
+peak size of the build's scratch folder (``cache_dir("scratch")``, polled),
 and the graph's nodes, pairs compared, candidates (transitions before pruning) and
 transitions kept. ``--exact-up-to N`` also runs the exact all-pairs path (``exact=True``,
 when the build has that parameter) for sizes up to N.

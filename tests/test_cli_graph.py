@@ -188,3 +188,52 @@ def test_build_params_on_the_command_line(tmp_path, capsys):
         assert main(["graph", "build", str(lib), "-o", str(tmp_path / "x.graph"), *bad]) == 2
         err = capsys.readouterr().err
         assert text in err and err.count("\n") == 1, err
+
+
+@pytest.fixture(scope="module")
+def example_folder(tmp_path_factory):
+    from dancegraph.examples import example_library
+    from dancegraph.motion.bvh import save_bvh
+
+    folder = tmp_path_factory.mktemp("examplelib")
+    for m in example_library():
+        save_bvh(m, folder / f"{m.name}.bvh")
+    return folder
+
+
+def test_build_exact_and_on_two_workers(example_folder, tmp_path, monkeypatch):
+    from conftest import require_module
+
+    from dancegraph.graph.model import MotionGraph
+
+    monkeypatch.setenv("DANCEGRAPH_NO_PROGRESS", "1")
+    monkeypatch.setenv("DANCEGRAPH_CACHE", str(tmp_path / "cache"))
+    one, exact = tmp_path / "one.graph", tmp_path / "exact.graph"
+    assert main(["graph", "build", str(example_folder), "-o", str(one), "--no-cache",
+                 "--param", "block=8"]) == 0
+    assert main(["graph", "build", str(example_folder), "-o", str(exact), "--exact",
+                 "--no-cache"]) == 0
+    assert MotionGraph.load(exact).params["exact"] is True
+    assert MotionGraph.load(one).params["exact"] is False
+    assert not any((tmp_path / "cache" / "scratch").iterdir())     # scratch cleaned
+    require_module("distributed")
+    two = tmp_path / "two.graph"
+    assert main(["graph", "build", str(example_folder), "-o", str(two), "--no-cache",
+                 "--param", "block=8", "--workers", "2"]) == 0
+    with np.load(one) as a, np.load(two) as b:
+        assert a.files == b.files
+        for k in a.files:
+            if k != "meta":
+                np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+        ma, mb = json.loads(bytes(a["meta"])), json.loads(bytes(b["meta"]))
+    timing = {k for k in ma["stats"] if k.endswith("_seconds")}
+    for m in (ma, mb):
+        m["stats"] = {k: v for k, v in m["stats"].items() if k not in timing}
+    assert ma == mb
+
+
+def test_build_bad_workers_is_a_one_line_error(example_folder, tmp_path, capsys):
+    assert main(["graph", "build", str(example_folder), "-o", str(tmp_path / "x.graph"),
+                 "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "workers" in err and "Traceback" not in err
