@@ -37,7 +37,7 @@ from ..errors import InputError, SearchError
 from .anchors import fill_anchors
 from .params import SearchParams
 from .plandata import Choreography, Entry, entry_frames, plan_from_dance
-from .research import _drift_size, _overlap, search_run, segment_styles, set_runs
+from .research import choose_option, search_run, segment_styles, set_runs
 from .search import beats_in_song, choose_beat_sets, choreograph
 from .splice import FRESH_SLACK, describe, first_segment, fresh_blend, fresh_blends, splice
 from .tables import graph_tables
@@ -212,9 +212,7 @@ def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, gra
             run = grown
         if style is not None:
             options = [[dataclasses.replace(e, style=style) for e in o] for o in options]
-        fresh = [o for o in options if tuple(e.segment for e in o) != old] if avoid_old else []
-        best = min(fresh or options, key=lambda o: (_overlap(o, old) if avoid_old else 0,
-                                                    _drift_size(plan, graph, lo, hi, o)))
+        best = choose_option(plan, graph, lo, hi, options, old if avoid_old else None)
         plan = splice(plan, graph, lo, hi, best)
     return plan
 

@@ -20,7 +20,7 @@ from .plandata import Choreography, Entry
 from .splice import describe, fresh_blend, fresh_blends, splice
 from .tables import GraphTables, graph_tables
 
-__all__ = ["search_run", "set_runs", "segment_styles", "style_tables"]
+__all__ = ["search_run", "set_runs", "choose_option", "segment_styles", "style_tables"]
 
 
 def segment_styles(graph) -> list[str | None]:
@@ -163,6 +163,18 @@ def _complete_paths(graph, tab: GraphTables, plan: Choreography, beams: list[Bea
     if not options:
         raise SearchError(f"cannot join the new beat sets to the kept {describe(graph, target)}")
     return [o[1] for o in options]
+
+
+def choose_option(plan: Choreography, graph, lo: int, hi: int, options: list[list[Entry]],
+                  old: tuple[int, ...] | None = None) -> list[Entry]:
+    """The option to splice in for entries ``lo:hi``: with ``old`` (a re-roll) one that
+    plays other segments than ``old`` and as few of them as it can, then the one leaving
+    the smallest placement offset at the next kept entry."""
+    if old is None:
+        return min(options, key=lambda o: _drift_size(plan, graph, lo, hi, o))
+    fresh = [o for o in options if tuple(e.segment for e in o) != old]
+    return min(fresh or options, key=lambda o: (_overlap(o, old),
+                                                _drift_size(plan, graph, lo, hi, o)))
 
 
 def _overlap(option: list[Entry], old: tuple[int, ...]) -> int:
