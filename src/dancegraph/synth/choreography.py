@@ -1,4 +1,4 @@
-"""The plan of a dance as data: :class:`Choreography` (``plan.json``) and its realisation.
+"""A dance's plan, ``plan.json``: read, validated and written; the plan API in one place.
 
 A :class:`Choreography` holds the choices that make a dance -- the song, the beats and
 their beat sets, the graph's identity, the search parameters and seed, and the played
@@ -6,25 +6,15 @@ segments (:class:`Entry`) -- and what is needed to play them again exactly: each
 floor placement, its source-frame numbering (``origin``) and the time map's anchors that
 fall inside it. It is frozen; every edit (:mod:`dancegraph.synth.edit`) returns a new one.
 
-* :func:`plan_from_dance`: the plan of a dance :func:`~dancegraph.synth.search.choreograph`
-  made (its realisation gives the same motion, byte for byte).
-* :func:`realise_plan`: plan -> :class:`Realised` (the warped, placed and foot-locked
-  motion, with the arrays an incremental realisation reuses); ``previous=`` recomputes
-  only the frames an edit changed (assembly, warp, FK and foot locking), splicing them
-  into the previous realisation's arrays: the result is the same bytes as from scratch.
-* :func:`plan_report`: ``report.json``'s content of a realised plan.
-* :meth:`Choreography.to_json` / :func:`load_plan` / :func:`save_plan`: ``plan.json``
+* :func:`load_plan` / :func:`plan_from_json` / :func:`save_plan`: ``plan.json``
   (``"format": "dancegraph-plan"``, ``"version": 1``), validated on load with a one-line
   :class:`~dancegraph.errors.InputError` naming the bad field.
 
-How a plan is played (the locality rule of :mod:`dancegraph.synth.edit` rests on it):
-entries whose ``origin`` continues the previous entry's (``origin + n_frames``) form one
-*chunk*, numbered in one source-frame coordinate. Each chunk is played by a monotone
-cubic (PCHIP) or linear time map through its anchors, extended by one anchor of each
-neighbouring chunk (so its slopes are those of one map over the whole dance), and only
-its own time span is taken from it. A plan with one chunk is played exactly as
-:func:`dancegraph.synth.warp.realise` plays the path. Every step is per frame or per
-anchor interval, so an output frame depends only on the entries and anchors around it.
+Re-exported here, so that the plan's API is one import: the data and
+:func:`plan_from_dance` (:mod:`~dancegraph.synth.plandata`), :func:`fill_anchors`
+(:mod:`~dancegraph.synth.anchors`), :func:`realise_plan` (``previous=`` recomputes only
+the frames an edit changed, the same bytes as from scratch) and :func:`plan_report`
+(:mod:`~dancegraph.synth.player`, which also says how a plan is played).
 """
 
 from __future__ import annotations
