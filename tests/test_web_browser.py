@@ -47,7 +47,7 @@ def web(tmp_path_factory):
     for name in ("05.asf", *(f"05_{i:02d}.amc" for i in range(2, 11))):
         (lib / name).symlink_to(require_path(CMU / name))
     graph = build_graph(load_library(lib), cache=False)
-    srv = make_server(ServerConfig(port=0, graph=graph, workers=1, video=False,
+    srv = make_server(ServerConfig(port=0, graph=graph, jobs=1, video=False,
                                    work_dir=tmp_path_factory.mktemp("webwork")))
     threading.Thread(target=srv.serve_forever, daemon=True).start()
     yield srv

@@ -153,7 +153,7 @@ def fake():
 def server(tmp_path, fake):
     from dancegraph.web.server import ServerConfig
 
-    cfg = ServerConfig(port=0, graph=object(), workers=2, max_upload_mb=4, max_duration=30,
+    cfg = ServerConfig(port=0, graph=object(), jobs=2, max_upload_mb=4, max_duration=30,
                        video=False, work_dir=tmp_path / "work")
     srv = _serve(cfg, dance_fn=fake)
     yield srv
@@ -322,7 +322,7 @@ def test_tempo_edits_run_on_the_pool_one_at_a_time(tmp_path, monkeypatch):
                 running[0] -= 1
 
     monkeypatch.setattr(songs_mod, "edit_tempo", tracked)
-    srv = _serve(ServerConfig(port=0, graph=object(), workers=1, video=False,
+    srv = _serve(ServerConfig(port=0, graph=object(), jobs=1, video=False,
                               work_dir=tmp_path / "w"), dance_fn=FakeDance())
     try:
         c = Client(srv.server_address[1], srv.app.csrf_token)
@@ -348,7 +348,7 @@ def test_tempo_edits_run_on_the_pool_one_at_a_time(tmp_path, monkeypatch):
 def test_pool_refuses_work_beyond_max_pending_with_503(tmp_path, fake):
     from dancegraph.web.server import ServerConfig
 
-    srv = _serve(ServerConfig(port=0, graph=object(), workers=1, max_pending=2, video=False,
+    srv = _serve(ServerConfig(port=0, graph=object(), jobs=1, max_pending=2, video=False,
                               work_dir=tmp_path / "w"), dance_fn=fake)
     try:
         c = Client(srv.server_address[1], srv.app.csrf_token)
@@ -418,7 +418,7 @@ def test_cancel_a_running_job_stops_it_and_leaves_no_files(client, server, fake)
 def test_cancel_a_queued_job_never_starts_it(tmp_path, fake):
     from dancegraph.web.server import ServerConfig
 
-    srv = _serve(ServerConfig(port=0, graph=object(), workers=1, video=False,
+    srv = _serve(ServerConfig(port=0, graph=object(), jobs=1, video=False,
                               work_dir=tmp_path / "w"), dance_fn=fake)
     try:
         c = Client(srv.server_address[1], srv.app.csrf_token)

@@ -52,7 +52,7 @@ def web(tmp_path_factory, gated):
     for name in ("05.asf", *(f"05_{i:02d}.amc" for i in range(2, 11))):
         (lib / name).symlink_to(require_path(CMU / name))
     graph = build_graph(load_library(lib), cache=False)
-    cfg = ServerConfig(port=0, graph=graph, workers=2, video=False,
+    cfg = ServerConfig(port=0, graph=graph, jobs=2, video=False,
                        work_dir=tmp_path_factory.mktemp("webwork"))
     srv = make_server(cfg, app=DanceApp(cfg, dance_fn=gated))
     threading.Thread(target=srv.serve_forever, daemon=True).start()
@@ -316,7 +316,7 @@ def test_mp4_export_has_its_own_progress_bar(browser, web, tmp_path):
 
     y, sr = load_audio(require_path(MUSIC / SONG))
     short = save_audio(tmp_path / "short.wav", y[sr:5 * sr], sr)
-    cfg = ServerConfig(port=0, graph=web.app.graph(), workers=2, video=True,
+    cfg = ServerConfig(port=0, graph=web.app.graph(), jobs=2, video=True,
                        work_dir=tmp_path / "work")
     srv = make_server(cfg)
     threading.Thread(target=srv.serve_forever, daemon=True).start()

@@ -125,7 +125,7 @@ def _stop(srv) -> None:
 def server(small_graph, tmp_path_factory):
     from dancegraph.web.server import ServerConfig
 
-    cfg = ServerConfig(port=0, graph=small_graph, workers=2, max_upload_mb=4,
+    cfg = ServerConfig(port=0, graph=small_graph, jobs=2, max_upload_mb=4,
                        max_duration=30, max_pending=40,
                        work_dir=tmp_path_factory.mktemp("webwork"))
     srv = _start(cfg)
@@ -559,5 +559,15 @@ def test_serve_command_starts_and_answers(tmp_path):
 def test_serve_command_rejects_bad_limits(capsys):
     from dancegraph.cli import main
 
-    assert main(["serve", "--workers", "0"]) == 2
-    assert "--workers" in capsys.readouterr().err
+    assert main(["serve", "--jobs", "0"]) == 2
+    assert "--jobs" in capsys.readouterr().err
+
+
+def test_serve_workers_is_renamed_jobs(capsys):
+    """Issue 15: --workers means Dask workers; the web app's concurrency is --jobs."""
+    from dancegraph.cli import main
+
+    assert main(["serve", "--workers", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--jobs 3" in err and "Traceback" not in err
+    assert err.count("\n") == 1

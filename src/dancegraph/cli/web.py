@@ -22,7 +22,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "be in place first: `python -m dancegraph.web.assets` or --install-assets. "
                     "Memory is bounded: decoded audio is kept in an LRU cache of "
                     "--audio-cache-mb, heavy work (analysis, tempo edits, dances, videos) "
-                    "runs --workers at a time, and at most --max-pending tasks wait.",
+                    "runs --jobs at a time, and at most --max-pending tasks wait.",
     )
     p.add_argument("--host", default="127.0.0.1", help=_HOST_HELP)
     p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
@@ -39,9 +39,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="largest upload accepted, MiB (default 50)")
     p.add_argument("--max-duration", type=float, default=600.0,
                    help="longest song accepted or made by a tempo edit, seconds (default 600)")
-    p.add_argument("--workers", type=int, default=2,
+    p.add_argument("--jobs", type=int, default=2,
                    help="heavy tasks (analyses, tempo edits, dances, videos) run at once "
                         "(default 2)")
+    # the old name: --workers now means Dask worker processes (graph build, batch)
+    p.add_argument("--workers", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--max-pending", type=int, default=32,
                    help="heavy tasks waiting or running at once; more get HTTP 503 (default 32)")
     p.add_argument("--audio-cache-mb", type=float, default=256.0,
@@ -62,8 +64,11 @@ def _serve(args: argparse.Namespace) -> int:
     from ..web import assets
     from ..web.server import ServerConfig, serve
 
-    if args.workers < 1:
-        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if args.workers is not None:
+        raise InputError("serve --workers is now --jobs (concurrent heavy tasks; --workers "
+                         f"means Dask worker processes elsewhere): use --jobs {args.workers}")
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {args.jobs}")
     if args.max_pending < 1 or args.max_connections < 1:
         raise InputError("--max-pending and --max-connections must be at least 1")
     if args.max_upload_mb <= 0 or args.max_duration <= 0 or args.audio_cache_mb < 0:
@@ -81,7 +86,7 @@ def _serve(args: argparse.Namespace) -> int:
                           graph=args.graph, songs_dir=args.songs,
                           allow_hosts=tuple(args.allow_host),
                           max_upload_mb=args.max_upload_mb, max_duration=args.max_duration,
-                          workers=args.workers, max_pending=args.max_pending,
+                          jobs=args.jobs, max_pending=args.max_pending,
                           audio_cache_mb=args.audio_cache_mb,
                           max_connections=args.max_connections, job_ttl=args.job_ttl,
                           video=False if args.no_video else None)

@@ -63,7 +63,7 @@ class ServerConfig:
         Largest upload accepted, in MiB.
     max_duration : float
         Longest song accepted or made (uploads and tempo edits), in seconds.
-    workers : int
+    jobs : int
         Heavy tasks (analyses, tempo edits, dances, videos) running at once.
     max_pending : int
         Heavy tasks waiting or running at once; more get HTTP 503.
@@ -100,7 +100,7 @@ class ServerConfig:
     songs_dir: Path | None = None
     max_upload_mb: float = 50.0
     max_duration: float = 600.0
-    workers: int = 2
+    jobs: int = 2
     max_pending: int = 32
     job_ttl: float = 3600.0
     max_songs: int = 100
@@ -199,7 +199,7 @@ class DanceApp:
         else:
             self.work = Path(config.work_dir)
             self.work.mkdir(parents=True, exist_ok=True)
-        self.pool = WorkPool(config.workers, config.max_pending)
+        self.pool = WorkPool(config.jobs, config.max_pending)
         try:
             self.songs = SongStore(config, self.work / "songs", self.pool)
         except BaseException:

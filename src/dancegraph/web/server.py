@@ -139,7 +139,7 @@ class Handler(RequestHandler):
         self._send_json({"version": __version__, "three": assets.three_version(),
                          "assets_missing": assets.missing_assets(),
                          "max_upload_mb": cfg.max_upload_mb, "max_duration": cfg.max_duration,
-                         "workers": cfg.workers, "pending": self.app.pool.pending,
+                         "jobs": cfg.jobs, "pending": self.app.pool.pending,
                          "video": self.app.video_available(),
                          "token": self.app.csrf_token, "token_header": TOKEN_HEADER,
                          "limits": {"tempo_rate": list(RATE_RANGE), "bpm": list(BPM_RANGE),

@@ -346,7 +346,7 @@ class SongStore:
             typed = raw.rename(folder / f"upload{ext}")
 
             def decode() -> tuple[Path, float, int]:
-                # decoding and re-encoding run on the pool: at most ``workers`` decoded
+                # decoding and re-encoding run on the pool: at most ``jobs`` decoded
                 # copies exist at once, however many uploads arrive together
                 try:
                     declared = float(sf.info(str(typed)).duration)
@@ -450,7 +450,7 @@ class SongStore:
 
         def stretch() -> Song:
             # the stretch, the length check and the WAV all happen on the pool, so at
-            # most ``workers`` stretched copies exist at once
+            # most ``jobs`` stretched copies exist at once
             y, sr = self.audio(source)
             try:
                 y2, timemap = edit_tempo(y, sr, parsed)
