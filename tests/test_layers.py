@@ -78,11 +78,7 @@ FUNCTION_LEVEL_ALLOWED_FOR_NOW: set[str] = {
     # Files that still import first-party modules inside functions, being moved to
     # module level by other work in progress (issue 10, section 2); the lead empties this
     # set after merging. Nothing may be added to it.
-    "dancegraph/data.py",            # firstfive
-    "dancegraph/motion/bvh.py",      # library
-    "dancegraph/motion/library.py",  # library
     # listed ahead of their merge (files of other branches, not on this one yet)
-    "dancegraph/motion/units.py",    # library
     "dancegraph/conftest.py",        # examples (doctest configuration)
 }
 

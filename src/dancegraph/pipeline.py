@@ -30,7 +30,7 @@ from .audio.io import load_audio, save_audio
 from .audio.onset import onset_envelope, onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.tsm import edit_tempo
-from .data import sha256_file
+from .data import EMBEDDED_FILE, describe_library, embedded_library_path, sha256_file
 from .errors import InputError, ToolMissingError
 from .graph.store import load_graph
 from .motion.bvh import save_bvh
@@ -71,7 +71,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
               edits: Sequence[str] = (), video: bool = False, force: bool = False,
               on_progress: Progress = None, fps: float = 30.0, preset: str = "default",
               tracker: str | None = None, tracker_params: Mapping[str, Any] | None = None,
-              foot_lock: bool | None = None, **params: Any) -> dict[str, Any]:
+              foot_lock: bool | None = None, tempo_octave: str | int | None = "auto",
+              **params: Any) -> dict[str, Any]:
     """Choreograph a dance to a song and write it.
 
     Parameters
@@ -115,6 +116,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         the preset's when it uses that tracker); an InputError with the default tracker.
     foot_lock : bool, optional
         Lock the feet (default: the preset's: on, off in the paper preset).
+    tempo_octave : {"auto", "tracked", "half", "double"} or int
+        The dancing tempo octave (:func:`~dancegraph.audio.sources.song_beats`):
+        ``"auto"`` chooses it for detected beats, the others override.
     **params
         Search parameters for :func:`dancegraph.synth.search.choreograph`: ``params`` (a
         SearchParams, or a mapping applied over the preset's) and single overrides.
@@ -180,7 +184,8 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     envelope = features.onset
     step(0.1, "finding the beats")
     beats = song_beats(samples, sr, beats_file=beats_file, bpm=bpm, audio_name=str(audio_path),
-                       features=features, tracker=tracker, tracker_params=tracker_params)
+                       features=features, tracker=tracker, tracker_params=tracker_params,
+                       tempo_octave=tempo_octave)
     music_path = audio_path
     if edits:
         step(0.2, "stretching the song")
@@ -206,6 +211,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     step(0.8, "writing the dance")
     out.mkdir(parents=True, exist_ok=True)
     save_bvh(dance.motion, bvh_path, force=force)
+    dance.report["library"] = library_report(graph)
     atomic_write_text(report_path, json.dumps(dance.report, indent=1, allow_nan=False) + "\n",
                       force=force)
     save_plan(plan, graph, plan_path, force=force)
@@ -224,6 +230,32 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     return result
 
 
+def library_report(graph: Any) -> dict[str, Any]:
+    """Which library a graph was built from, for ``report.json``.
+
+    Returns
+    -------
+    dict
+        ``name`` (one line, see :func:`dancegraph.data.describe_library`), ``folder``,
+        ``embedded`` (the library shipped in the package) and ``clips``.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_graph
+    >>> library_report(example_graph())["embedded"]
+    False
+    """
+    ident = getattr(graph, "library", None) or {}
+    folder = str(ident.get("folder", ""))
+    embedded = any(EMBEDDED_FILE in str(entry) for entry in ident.get("skeleton_files", []))
+    if embedded:
+        name = describe_library(embedded_library_path())
+    else:
+        name = describe_library(folder) if folder else "motions given in code"
+    return {"name": name, "folder": folder, "embedded": embedded,
+            "clips": len(getattr(graph, "clip_names", []))}
+
+
 def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLike | None = None,
              out_dir: str | os.PathLike = "dancegraph-demo", force: bool = False,
              video: bool | None = None, seed: int = 0, on_progress: Progress = None,
@@ -232,12 +264,12 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
 
     Without ``music`` the synthesised :func:`demo_song` is written to
     ``OUT_DIR/demo-song.wav`` and danced to. The library comes from
-    :func:`dancegraph.data.find_or_fetch_library`: ``library``, ``DANCEGRAPH_LIBRARY``,
-    the fetched copy, or else a download of the CMU clips into the cache (``notify``
-    hears of it). ``video=None`` renders ``dance.mp4`` when
-    ffmpeg is available and skips it otherwise (``result["video_skipped"]`` says why).
-    ``params`` are passed to :func:`run_dance`: ``preset``, ``tracker``,
-    ``tracker_params``, ``foot_lock`` and the search parameters.
+    :func:`dancegraph.data.find_library`: ``library``, ``DANCEGRAPH_LIBRARY``,
+    the fetched copy, or else the embedded library (no network needed; ``report.json``
+    records which; ``notify`` is kept for callers and no longer called). ``video=None``
+    renders ``dance.mp4`` when ffmpeg is available and skips it otherwise
+    (``result["video_skipped"]`` says why). ``params`` are passed to :func:`run_dance`:
+    ``preset``, ``tracker``, ``tracker_params``, ``foot_lock`` and the search parameters.
 
     Returns
     -------
@@ -264,8 +296,7 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
         check_writable(t, force)
     if on_progress is not None:
         on_progress(0.01, "loading the motion graph")
-    graph = load_graph(library, fetch_missing=True, notify=notify,
-                       progress=on_progress is not None)
+    graph = load_graph(library, progress=on_progress is not None)
     if music is None:
         song = out / "demo-song.wav"
         check_writable(song, force)

@@ -8,11 +8,12 @@ from pathlib import Path
 from ..errors import InputError
 from .asfamc import load_amc
 from .bvh import read_bvh
+from .fbx import read_fbx
 from .skeleton import Motion
 
 __all__ = ["load_motion", "find_asf", "MOTION_EXTENSIONS"]
 
-MOTION_EXTENSIONS = (".bvh", ".amc")
+MOTION_EXTENSIONS = (".bvh", ".amc", ".fbx")
 MIN_FPS, MAX_FPS = 0.01, 10000.0
 """Frame rates :func:`load_motion` and ``library.json`` accept (frames per second)."""
 
@@ -40,13 +41,15 @@ def find_asf(amc: str | os.PathLike[str]) -> Path:
 
 
 def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | None = None,
-                fps: float | None = None, unit: float | str | None = None) -> Motion:
-    """Read a BVH or an ASF/AMC motion file.
+                fps: float | None = None, unit: float | str | None = None,
+                up: str | None = None, allow_nan: bool = False) -> Motion:
+    """Read a BVH, ASF/AMC or FBX motion file.
 
     Parameters
     ----------
     path : path-like
-        A ``.bvh`` or ``.amc`` file.
+        A ``.bvh``, ``.amc`` or ``.fbx`` file (FBX is converted to BVH by headless
+        Blender, once, into the cache: :mod:`dancegraph.motion.fbx`).
     asf : path-like, optional
         The skeleton of an AMC file; default ``<subject>.asf`` beside it
         (``05_02.amc`` → ``05.asf``).
@@ -54,9 +57,15 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         Frame rate, frames per second in ``[0.01, 10000]``. Overrides a BVH's
         ``Frame Time`` (which can be wrong); an AMC file has none, so the default there
         is 120 (CMU's usual rate).
-    unit : float or "auto", optional
-        BVH only: metres per file unit, or ``"auto"`` (the default) to infer it from
-        the standing height (see :func:`dancegraph.motion.bvh.read_bvh`).
+    unit : float or str, optional
+        BVH only: metres per file unit, a unit name (``"cm"``, ``"inch"``, ``"cmu"``,
+        ...) or ``"auto"`` (the default) to infer it from the motion (see
+        :mod:`dancegraph.motion.units`).
+    up : {"y", "z"}, optional
+        BVH only: the file's up axis; default: from the motion.
+    allow_nan : bool
+        Accept ``nan`` frame values (missing frames; see
+        :func:`dancegraph.motion.glitch.clean`) instead of raising.
 
     Returns
     -------
@@ -82,12 +91,19 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         raise InputError("no such file" if not p.exists() else "not a file", path=p)
     ext = p.suffix.lower()
     if ext == ".bvh":
-        return read_bvh(p, fps=fps, unit=unit)
+        return read_bvh(p, fps=fps, unit=unit, up=up, allow_nan=allow_nan)
     if ext == ".amc":
         if unit is not None and unit != "auto":
             raise InputError("unit= applies to BVH files; an ASF states its own unit", path=p)
-        return load_amc(p, asf if asf is not None else find_asf(p), fps=fps)
+        if up is not None:
+            raise InputError("up= applies to BVH files; an ASF is Y up", path=p)
+        return load_amc(p, asf if asf is not None else find_asf(p), fps=fps,
+                        allow_nan=allow_nan)
+    if ext == ".fbx":
+        if asf is not None:
+            raise InputError("asf= applies to AMC files", path=p)
+        return read_fbx(p, fps=fps, unit=unit, up=up, allow_nan=allow_nan)
     if ext == ".asf":
         raise InputError("an ASF file is a skeleton; load its AMC motion with asf=", path=p)
     raise InputError(f"unknown motion format {ext or '(no extension)'!r}; "
-                     "expected .bvh or .amc", path=p)
+                     "expected .bvh, .amc or .fbx", path=p)
