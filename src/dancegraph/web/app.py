@@ -25,12 +25,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._util import CACHEDIR_SIGNATURE, CACHEDIR_TAG, cache_dir, to_jsonable
 from ..errors import DanceGraphError, ToolMissingError
 from ..motion.io import load_motion
 from ..pipeline import load_graph, run_dance
 from ..render.video import find_ffmpeg, render
+from ..synth import edit as ed
+from ..synth.choreography import load_plan
 from ..synth.params import SearchParams
+from .beats import BEATS_FIELDS, BeatsChoice
+from .direct import DanceSession, Sessions
 from .handler import LOOPBACK_NAMES, HTTPError, error_fields
 from .jobs import Job, JobManager, WorkPool
 from .songs import Song, SongStore
@@ -38,7 +44,36 @@ from .songs import Song, SongStore
 __all__ = ["ServerConfig", "DanceApp", "work_root", "remove_stale_work"]
 
 #: Keys a dance request may hold (besides these, the page sends nothing).
-DANCE_FIELDS = ("song", "seed", "params")
+DANCE_FIELDS = ("song", "seed", "params", *BEATS_FIELDS)
+
+#: A clause of an error message that gives command-line advice (the page has its own).
+_CLI_HINT = re.compile(r"\s*(?:;[^;]*?--[a-z][^;]*|\([^()]*--[a-z][^()]*\))(?=;|$)")
+
+
+def page_message(exc: BaseException, names: dict[str, str]) -> DanceGraphError:
+    """The error as the page shows it: server paths replaced by the songs' display
+    names, command-line advice dropped (the page maps ``remedy`` to its own).
+
+    Examples
+    --------
+    >>> e = InputError("/tmp/w/songs/up-1/audio.wav: no beats detected (silent); give the "
+    ...                "tempo with --bpm B (or beat times with --beats FILE)")
+    >>> str(page_message(e, {"/tmp/w/songs/up-1/audio.wav": "my song.ogg"}))
+    'my song.ogg: no beats detected (silent)'
+    """
+    reason = getattr(exc, "reason", None) or str(exc)
+    path = getattr(exc, "path", None)
+    text = reason if path is None else f"{path}: {reason}" if path not in names else \
+        f"{names[path]}: {reason}"
+    for server_path, name in sorted(names.items(), key=lambda kv: -len(kv[0])):
+        text = text.replace(server_path, name)
+    text = _CLI_HINT.sub("", text).strip()
+    remedy = getattr(exc, "remedy", None)
+    cls = type(exc) if isinstance(exc, DanceGraphError) else DanceGraphError
+    try:
+        return cls(text, remedy=remedy)
+    except TypeError:
+        return DanceGraphError(text, remedy=remedy)
 
 
 @dataclass
@@ -206,6 +241,7 @@ class DanceApp:
             self.close()
             raise
         self.jobs = JobManager(self.work / "jobs", pool=self.pool, ttl=config.job_ttl)
+        self.sessions = Sessions()
         self._dance_fn = dance_fn or run_dance
         self._graph_lock = threading.Lock()
         self._graph: Any = None
@@ -273,20 +309,30 @@ class DanceApp:
 
     # -- jobs ---------------------------------------------------------------------------
     def start_dance(self, song_id: str, *, seed: int = 0,
-                    params: SearchParams | None = None) -> Job:
-        """Queue a dance for the song (with these search parameters); returns the job."""
+                    params: SearchParams | None = None,
+                    beats: BeatsChoice | None = None) -> Job:
+        """Queue a dance for the song (with these search parameters and the Beats
+        control's choice); returns the job. A finished dance can be edited
+        (:mod:`dancegraph.web.direct`)."""
         song = self.songs.get(song_id)
+        choice = beats or BeatsChoice()
         extra = dict(self.config.dance_kwargs)
         if params is not None and params != SearchParams():
-            extra["params"] = params
+            extra["params"] = params.as_dict()
+        extra.update(choice.dance_kwargs(self.songs.beats_files))
         dance_fn = self._dance_fn
+        names = {str(song.path): song.name}
+        if song.source is not None:
+            names[str(song.source.path)] = song.source.name
 
         def work(folder: Path, progress: Callable[[float, str], None]) -> dict[str, Any]:
             job = self.jobs.get(folder.name)
             stages: list[dict[str, Any]] = job.meta.setdefault("stages", []) if job else []
 
             def report(fraction: float, message: str = "") -> None:
-                if message and (not stages or stages[-1]["name"] != message):
+                if message == "done":
+                    message = ""
+                if message and all(s["name"] != message for s in stages):
                     stages.append({"name": message, "start": round(float(fraction), 4)})
                     if job is not None:
                         job.stage = message
@@ -294,19 +340,74 @@ class DanceApp:
 
             report(0.01, "loading the motion graph")
             graph = self.graph()
+            names[str(folder / "out")] = "the dance"
             kwargs = dict(graph=graph, seed=int(seed), video=False, force=True,
-                          on_progress=lambda f, m="": report(0.05 + 0.95 * float(f), m),
+                          on_progress=lambda f, m="": report(0.05 + 0.85 * float(f), m),
                           **extra)
-            if song.kind == "edit" and song.source is not None:
-                # run_dance stretches the original itself and moves its beats through the
-                # time map; the page then plays the edited audio run_dance wrote
-                out = dance_fn(song.source.path, folder / "out", edits=list(song.edits),
-                               **kwargs)
-            else:
-                out = dance_fn(song.path, folder / "out", **kwargs)
-            return _job_result(out, folder)
+            try:
+                if song.kind == "edit" and song.source is not None:
+                    # run_dance stretches the original itself and moves its beats through
+                    # the time map; the page then plays the edited audio run_dance wrote
+                    out = dance_fn(song.source.path, folder / "out", edits=list(song.edits),
+                                   **kwargs)
+                else:
+                    out = dance_fn(song.path, folder / "out", **kwargs)
+                result = _job_result(out, folder)
+                plan_path = (out or {}).get("plan_json") if isinstance(out, dict) else None
+                if plan_path and Path(plan_path).is_file():
+                    report(0.9, "preparing the timeline")
+                    plan = load_plan(plan_path, graph)
+                    self.sessions.add(DanceSession(folder.name, song.id, graph, plan,
+                                                   lock_feet=choice.lock_feet()))
+                    result["editable"] = True
+            except DanceGraphError as exc:
+                raise page_message(exc, names) from None
+            return result
 
         return self.jobs.submit("dance", work, meta={"song": song.id, "seed": int(seed)})
+
+    # -- directing a finished dance -----------------------------------------------------
+    def edit_dance(self, dance_id: str, base: int, op: str, args: dict[str, Any]) -> bytes:
+        """Apply an edit to version ``base`` of a dance; the packed delta
+        (:func:`dancegraph.web.direct.pack`). Runs on the pool (bounded like all heavy
+        work); one edit of a dance at a time."""
+        session = self.sessions.get(dance_id)
+
+        def work() -> bytes:
+            with session.lock:
+                retimed = None
+                if op == "retime":
+                    retimed = self._retimed(session, base, args)
+                try:
+                    return session.edit(base, op, args, retimed=retimed)
+                except DanceGraphError as exc:
+                    song = self.songs.get(session.songs.get(base, session.song_id))
+                    raise page_message(exc, {str(song.path): song.name}) from None
+
+        return self.pool.run(None, work)
+
+    def _retimed(self, session: DanceSession, base: int, args: dict[str, Any]):
+        """A tempo edit of a region that keeps the dance: the new song and the plan
+        retimed onto its beats (the old beats moved through the tempo map)."""
+        plan = session._check(base)
+        old = self.songs.get(session.songs[base])
+        new = self.songs.tempo(old.id, float(args["start"]), float(args["end"]),
+                               rate=args.get("rate"), bpm=args.get("bpm"))
+        times = np.asarray(plan.beats, dtype=np.float64)
+        down = np.asarray(plan.downbeats, dtype=np.float64)
+        if old.timemap is not None:
+            times = np.asarray(old.timemap.to_original(times), dtype=np.float64)
+            down = np.asarray(old.timemap.to_original(down), dtype=np.float64) \
+                if len(down) else down
+        times = np.atleast_1d(np.asarray(new.timemap.to_edited(times), dtype=np.float64))
+        down = np.atleast_1d(np.asarray(new.timemap.to_edited(down), dtype=np.float64)) \
+            if len(down) else np.zeros(0)
+        retimed = ed.retime(plan, times, graph=session.graph, seed=plan.seed + base + 1,
+                            downbeats=down, duration=new.duration,
+                            song={"path": str(new.path), "sha256": "",
+                                  "duration": new.duration},
+                            tempo_edits=tuple(new.edits))
+        return retimed, new.id
 
     def start_video(self, job_id: str) -> Job:
         """Queue an MP4 render of a finished dance job; returns the new job."""
@@ -347,6 +448,8 @@ class DanceApp:
         if job is None:
             raise HTTPError(404, f"no such job: {job_id}")
         st = job.status_dict()
+        if st.get("stages"):
+            st["stages"] = _with_shares(st["stages"], job.progress, job.active)
         err = job.meta.get("_error")
         if err is not None:
             st.update(error_fields(err, self.work))
@@ -355,6 +458,7 @@ class DanceApp:
                            for k in job.result.get("files", {})}
             if "report" in job.result:
                 st["report"] = job.result["report"]
+            st["editable"] = bool(job.result.get("editable"))
             if job.kind == "dance" and "audio" not in st["files"]:
                 st["files"]["audio"] = f"/api/songs/{job.meta['song']}/audio"
         return st
@@ -368,6 +472,19 @@ class DanceApp:
         if path is None or not Path(path).is_file():
             raise HTTPError(404, f"job {job_id} has no file {key!r}")
         return Path(path)
+
+
+def _with_shares(stages: list[dict[str, Any]], progress: float, active: bool
+                 ) -> list[dict[str, Any]]:
+    """Each stage with its ``share`` of the whole job (to the next stage's start; the
+    last one to the progress so far while running, to 1 when done) and ``done``."""
+    out = []
+    for k, s in enumerate(stages):
+        end = stages[k + 1]["start"] if k + 1 < len(stages) else (
+            max(progress, s["start"]) if active else 1.0)
+        out.append({**s, "share": round(max(0.0, end - s["start"]), 4),
+                    "done": k + 1 < len(stages) or not active})
+    return out
 
 
 def _job_result(out: dict[str, Any], folder: Path) -> dict[str, Any]:

@@ -12,9 +12,19 @@ header, see :mod:`dancegraph.web.handler`)::
     GET    /api/songs                   [{id, name, duration, sr, kind, edits, source}]
     POST   /api/upload                  raw audio bytes as the body (X-Filename: name)
     GET    /api/songs/<id>/audio        the song as 16-bit WAV (Range requests supported)
-    GET    /api/songs/<id>/analysis     waveform peaks, beats, downbeats, bpm
+    GET    /api/songs/<id>/analysis     waveform peaks, beats, downbeats, bpm, sections
+                                        (?preset, source, tracker, order, cutoff_hz,
+                                        zero_phase, bpm, beats_file, octave: the Beats
+                                        control, see :mod:`dancegraph.web.beats`)
     POST   /api/songs/<id>/tempo        {"start": s, "end": s, "rate": r | "bpm": b} -> song
-    POST   /api/dance                   {"song": id, "seed": n} -> job
+    POST   /api/beats                   a beats file as the body (X-Filename) -> {id, times}
+    POST   /api/dance                   {"song": id, "seed": n, ...Beats control} -> job
+    GET    /api/dances/<id>/plan        the plan's timeline (?v=version)
+    GET    /api/dances/<id>/motion      the motion as float32 BVH channels (binary, ?v=)
+    GET    /api/dances/<id>/candidates  what fits at segment ?i= (of version ?v=)
+    POST   /api/dances/<id>/edit        {"base": v, "op": regenerate|pin|unpin|replace|
+                                        retime, ...} -> the changed frames (binary, see
+                                        :mod:`dancegraph.web.direct`)
     GET    /api/jobs/<id>               {status, progress, stage, stages, files, report, error}
     DELETE /api/jobs/<id>               cancel the job (its files are deleted)
     GET    /api/jobs/<id>/files/<key>   a file the job wrote (dance.bvh, report, audio, mp4)
@@ -41,19 +51,24 @@ import shutil
 import signal
 import sys
 import threading
+import urllib.parse
 from http.server import ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
 from .. import __version__
+from .._params import unknown_name_error
 from ..errors import DanceGraphError, InputError
 from ..limits import BPM_RANGE, MIN_EDIT_SECONDS, RATE_RANGE
 from ..synth.params import SearchParams
 from . import assets
 from .app import DANCE_FIELDS, DanceApp, ServerConfig
+from .beats import BEATS_FIELDS, BeatsChoice
+from .direct import OPS
 from .handler import CONTENT_TYPES as CONTENT_TYPES
 from .handler import TOKEN_HEADER, HTTPError, RequestHandler
 from .songs import Song as Song
+from .songs import _safe_name
 
 __all__ = ["ServerConfig", "DanceApp", "DanceServer", "make_server", "serve",
            "AssetsMissingError", "HTTPError", "Song"]
@@ -61,8 +76,11 @@ __all__ = ["ServerConfig", "DanceApp", "DanceServer", "make_server", "serve",
 STATIC = Path(__file__).resolve().parent / "static"
 #: the page's files: the HTML, the style sheet and the ES modules of the page
 STATIC_FILES = ("index.html", "style.css", "app.js", "api.js", "songs.js", "waveform.js",
-                "viewer.js", "jobs.js")
+                "viewer.js", "jobs.js", "timeline.js", "direct.js")
 _ID = r"[A-Za-z0-9-]{1,40}"
+#: Keys of an edit request.
+EDIT_FIELDS = ("base", "op", "t0", "t1", "seed", "style", "i", "segment", "start", "end",
+               "rate", "bpm")
 _KEY = r"[A-Za-z0-9_]{1,40}"
 
 
@@ -110,6 +128,11 @@ class Handler(RequestHandler):
         ("get", re.compile(rf"/api/songs/({_ID})/analysis"), "song_analysis"),
         ("get", re.compile(rf"/api/jobs/({_ID})"), "job"),
         ("get", re.compile(rf"/api/jobs/({_ID})/files/({_KEY})"), "job_file"),
+        ("get", re.compile(rf"/api/dances/({_ID})/plan"), "plan"),
+        ("get", re.compile(rf"/api/dances/({_ID})/motion"), "motion"),
+        ("get", re.compile(rf"/api/dances/({_ID})/candidates"), "candidates"),
+        ("post", re.compile(rf"/api/dances/({_ID})/edit"), "edit"),
+        ("post", re.compile(r"/api/beats"), "beats"),
         ("post", re.compile(r"/api/upload"), "upload"),
         ("post", re.compile(rf"/api/songs/({_ID})/tempo"), "tempo"),
         ("post", re.compile(r"/api/dance"), "dance"),
@@ -154,7 +177,44 @@ class Handler(RequestHandler):
         self._send_file(self.app.songs.get(song_id).path)
 
     def get_song_analysis(self, song_id: str) -> None:
-        self._send_json(self.app.songs.analysis(song_id))
+        query = self._query(BEATS_FIELDS, "analysis parameter")
+        self._send_json(self.app.songs.analysis(song_id, BeatsChoice.parse(query)))
+
+    def _query(self, fields: tuple[str, ...], kind: str) -> dict[str, str]:
+        q = urllib.parse.parse_qs(urllib.parse.urlsplit(self.path).query)
+        q.pop("token", None)
+        for key in q:
+            if key not in fields:
+                raise HTTPError(400, str(unknown_name_error(kind, key, list(fields))))
+        return {k: v[-1] for k, v in q.items()}
+
+    def _version(self, q: dict[str, str], session) -> int:
+        v = q.get("v", "")
+        if v == "":
+            return max(session.plans)
+        if not re.fullmatch(r"\d{1,6}", v):
+            raise HTTPError(400, f"field 'v' must be a plan version number, got {v!r}")
+        return int(v)
+
+    def get_plan(self, dance_id: str) -> None:
+        session = self.app.sessions.get(dance_id)
+        self._send_json(session.summary(self._version(self._query(("v",), "plan parameter"),
+                                                      session)))
+
+    def get_motion(self, dance_id: str) -> None:
+        session = self.app.sessions.get(dance_id)
+        v = self._version(self._query(("v",), "motion parameter"), session)
+        body = self.app.pool.run(None, lambda: session.motion(v))
+        self._send(body, 200, "application/octet-stream", {"Cache-Control": "no-store"})
+
+    def get_candidates(self, dance_id: str) -> None:
+        session = self.app.sessions.get(dance_id)
+        q = self._query(("v", "i"), "candidates parameter")
+        if not re.fullmatch(r"\d{1,6}", q.get("i", "")):
+            raise HTTPError(400, "field 'i' must be a segment index")
+        v = self._version(q, session)
+        out = self.app.pool.run(None, lambda: session.candidates(v, int(q["i"])))
+        self._send_json({"version": v, "i": int(q["i"]), "candidates": out})
 
     def get_job(self, job_id: str) -> None:
         self._send_json(self.app.job_status(job_id))
@@ -201,8 +261,57 @@ class Handler(RequestHandler):
             params = SearchParams.from_kwargs(raw)
         except InputError as exc:
             raise HTTPError(400, str(exc)) from None
-        job = self.app.start_dance(song_id, seed=_seed(body.get("seed", 0)), params=params)
+        choice = BeatsChoice.parse({k: body.get(k) for k in BEATS_FIELDS})
+        job = self.app.start_dance(song_id, seed=_seed(body.get("seed", 0)), params=params,
+                                   beats=choice)
         self._send_json({"job": job.id, "status": f"/api/jobs/{job.id}"}, 202)
+
+    def post_beats(self) -> None:
+        raw = self._read_body(1024 * 1024)
+        name = _safe_name(self.headers.get("X-Filename", ""), "beats file")
+        self._send_json(self.app.songs.beats_files.add(raw, name), 201)
+
+    def post_edit(self, dance_id: str) -> None:
+        body = self._json_body(EDIT_FIELDS, "edit")
+        op = body.get("op")
+        if op not in OPS:
+            raise HTTPError(400, f"field 'op' must be one of {', '.join(OPS)}")
+        base = body.get("base")
+        if isinstance(base, bool) or not isinstance(base, int) or base < 0:
+            raise HTTPError(400, "field 'base' must be the plan version the edit starts from")
+        args: dict[str, Any] = {}
+        if op == "regenerate":
+            for k in ("t0", "t1"):
+                v = _number(body, k)
+                if v is None:
+                    raise HTTPError(400, f"field {k!r}: give the range in seconds")
+                args[k] = v
+            args["seed"] = _seed(body.get("seed", 0))
+            style = body.get("style")
+            if style is not None and not isinstance(style, str):
+                raise HTTPError(400, "field 'style' must be a style name")
+            args["style"] = style
+        elif op in ("pin", "unpin"):
+            idx = body.get("i")
+            idx = [idx] if isinstance(idx, int) and not isinstance(idx, bool) else idx
+            if not isinstance(idx, list) or not idx or not all(
+                    isinstance(i, int) and not isinstance(i, bool) for i in idx):
+                raise HTTPError(400, "field 'i' must be a segment index or a list of them")
+            args["i"] = idx
+        elif op == "replace":
+            for k in ("i", "segment"):
+                v = body.get(k)
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise HTTPError(400, f"field {k!r} must be a whole number")
+                args[k] = v
+        else:  # retime: a tempo edit of a region that keeps the dance
+            start, end = _number(body, "start"), _number(body, "end")
+            rate, bpm = _number(body, "rate"), _number(body, "bpm")
+            if start is None or end is None or (rate is None) == (bpm is None):
+                raise HTTPError(400, "a retime needs start, end and one of rate and bpm")
+            args.update(start=start, end=end, rate=rate, bpm=bpm)
+        data = self.app.edit_dance(dance_id, int(base), op, args)
+        self._send(data, 200, "application/octet-stream", {"Cache-Control": "no-store"})
 
     def post_video(self, job_id: str) -> None:
         self._json_body((), "video request")

@@ -30,12 +30,13 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 import numpy as np
 import soundfile as sf
 
-from ..audio.beats import detect_beats
 from ..audio.io import AUDIO_EXTENSIONS, load_audio, save_audio
+from ..audio.structure import analyze_structure
 from ..audio.tsm import TempoEdit, edit_tempo, parse_edit
 from ..errors import InputError
 from ..limits import BPM_RANGE, MIN_EDIT_SECONDS, RATE_RANGE, describe, in_range
 from ..pipeline import demo_song
+from .beats import BeatsChoice, BeatsFiles
 from .handler import HTTPError
 from .jobs import WorkPool
 
@@ -130,7 +131,8 @@ class Song:
     timemap: Any = None            # source time <-> this song's time, for an edit
     created: float = field(default_factory=time.time)
     used: float = field(default_factory=time.time)
-    analysis: dict[str, Any] | None = None
+    analyses: dict[tuple, dict[str, Any]] = field(default_factory=dict)  # per beats choice
+    peaks: list[list[float]] | None = None
 
     @property
     def removable(self) -> bool:
@@ -198,6 +200,7 @@ class SongStore:
         self.root = Path(root)
         self.root.mkdir(parents=True, exist_ok=True)
         self.pool = pool
+        self.beats_files = BeatsFiles(self.root.parent / "beats", config.max_songs)
         self._songs: dict[str, Song] = {}
         self._lock = threading.Lock()
         self.audio_cache: BytesLRU[str, tuple[np.ndarray, int]] = BytesLRU(
@@ -258,9 +261,18 @@ class SongStore:
         if song.kind == "library" and not song.sr:
             try:
                 info = sf.info(str(song.path))
+                duration, rate = float(info.duration), int(info.samplerate)
             except Exception:
-                raise HTTPError(422, f"cannot decode {song.name}") from None
-            song.duration, song.sr = float(info.duration), int(info.samplerate)
+                duration, rate = 0.0, 0
+            if not (duration > 0 and rate > 0):
+                # a container whose header does not give its length (some Ogg and MP3
+                # files): decode it once (the samples stay in the audio cache)
+                try:
+                    y, rate = self.audio(song)
+                except InputError as exc:
+                    raise HTTPError(422, f"cannot decode {song.name} ({exc.reason})") from None
+                duration = len(y) / rate
+            song.duration, song.sr = duration, rate
         return song
 
     def audio(self, song: Song) -> tuple[np.ndarray, int]:
@@ -379,24 +391,56 @@ class SongStore:
                                    duration=duration, sr=sr))
 
     # -- analysis -----------------------------------------------------------------------
-    def analysis(self, song_id: str) -> dict[str, Any]:
-        """Waveform peaks and the beat track of a song (computed once, on the pool)."""
+    def analysis(self, song_id: str, choice: BeatsChoice | None = None) -> dict[str, Any]:
+        """Waveform peaks, the beats of ``choice`` (the page's Beats control; default:
+        detected by the default preset's tracker) and the song's sections, computed once
+        per choice on the pool.
+
+        Fewer than two beats is not an error here: ``beat_error`` names the song (by its
+        display name) and ``remedy`` is ``"bpm"`` (the page offers its bpm field).
+        """
         song = self.get(song_id)
-        if song.analysis is not None:
-            return song.analysis
+        choice = choice or BeatsChoice()
+        key = choice.key()
+        if key in song.analyses:
+            return song.analyses[key]
 
         def compute() -> dict[str, Any]:
-            if song.analysis is not None:
-                return song.analysis
+            if key in song.analyses:
+                return song.analyses[key]
             y, sr = self.audio(song)
-            b = detect_beats(y, sr)
-            song.analysis = {"id": song.id, "duration": len(y) / sr, "sr": sr,
-                             "peaks": _peaks(y), "beats": np.round(b.times, 4).tolist(),
-                             "downbeats": np.round(b.downbeats, 4).tolist(),
-                             "bpm": float(b.bpm), "beat_method": b.method}
-            return song.analysis
+            if song.peaks is None:
+                song.peaks = _peaks(y)
+            try:
+                b = choice.beats(y, sr, self.beats_files, song.name)
+            except InputError as exc:
+                raise InputError(f"{song.name}: {exc.reason}",
+                                 remedy=exc.remedy or ("beats_file" if choice.source == "file"
+                                                       else "bpm")) from None
+            out: dict[str, Any] = {
+                "id": song.id, "name": song.name, "duration": len(y) / sr, "sr": sr,
+                "peaks": song.peaks, "beats": np.round(b.times, 4).tolist(),
+                "downbeats": np.round(b.downbeats, 4).tolist(), "bpm": float(b.bpm),
+                "beat_method": b.method, "octave": int(getattr(b, "octave", 0)),
+                "meter": int(getattr(b, "meter", 0)), "choice": choice.__dict__,
+                "sections": []}
+            if len(b.times) < 2:
+                out["beat_error"] = (f"{song.name}: no beats detected (silent, too short, or "
+                                     "no steady pulse)")
+                out["remedy"] = "bpm"
+            else:
+                try:
+                    st = analyze_structure(y, sr, b)
+                    out["sections"] = [{"start": round(float(x.start), 3),
+                                        "end": round(float(x.end), 3), "label": x.label}
+                                       for x in st.sections]
+                    out["structure_notes"] = list(st.notes)
+                except InputError as exc:
+                    out["structure_notes"] = [exc.reason]
+            song.analyses[key] = out
+            return out
 
-        return self.pool.run(("analysis", song.id), compute)
+        return self.pool.run(("analysis", song.id, key), compute)
 
     # -- tempo edits --------------------------------------------------------------------
     def tempo(self, song_id: str, start: float, end: float, *, rate: float | None = None,

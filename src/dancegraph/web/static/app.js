@@ -2,15 +2,132 @@
 // tempo edits (waveform.js), dance / MP4 jobs (jobs.js) and the three.js view (viewer.js),
 // and exposes window.dancegraph for the browser tests.
 import { $, api, setStatus, state } from './api.js';
-import { initJobs, resetDance } from './jobs.js';
-import { initSongs, loadSongs, onSongChange } from './songs.js';
+import {
+  candidates, canEdit, direct, edit, onPlanChange, plan, redo, reroll, setSelected, togglePin, undo,
+} from './direct.js';
+import { initJobs, resetDance, showTempo } from './jobs.js';
+import { adoptSong, initSongs, loadSongs, onSongChange } from './songs.js';
+import { drawTimeline, initTimeline, tl } from './timeline.js';
 import { initViewer, onFrame, requestRender } from './viewer.js';
 import { drawWaveform, initWaveform, updateSelection } from './waveform.js';
 
 const audio = $('audio');
 
-onSongChange(() => { resetDance(); updateSelection(); }, () => drawWaveform());
-onFrame((playing) => { if (playing && state.analysis) drawWaveform(); });
+function redraw() { drawWaveform(); drawTimeline(); }
+
+onSongChange(() => { resetDance(); updateSelection(); drawTimeline(); },
+  (a) => { showTempo(a); redraw(); });
+onFrame((playing) => { if (playing && state.analysis) redraw(); });
+
+// ------------------------------------------------------------------ directing the dance
+function refreshControls() {
+  const p = plan();
+  const ok = canEdit();
+  $('reroll-btn').disabled = !ok || !state.sel;
+  $('pin-btn').disabled = !ok || direct.selected === null;
+  $('cand-btn').disabled = !ok || direct.selected === null;
+  $('undo-btn').disabled = !ok || direct.at <= 0;
+  $('redo-btn').disabled = !ok || direct.at < 0 || direct.at >= direct.history.length - 1;
+  $('style-btn').disabled = !ok || tl.section === null || !$('style-select').value;
+  const styles = p ? p.styles : [];
+  const sel = $('style-select');
+  if (sel.dataset.styles !== styles.join(',')) {
+    sel.dataset.styles = styles.join(',');
+    sel.innerHTML = '<option value="">any</option>' +
+      styles.map((x) => `<option value="${x}">${x}</option>`).join('');
+    sel.title = styles.length ? '' : 'the library has no style tags';
+  }
+  const seg = p && direct.selected !== null ? p.segments[direct.selected] : null;
+  $('seg-info').textContent = seg ? `segment ${seg.i}: ${seg.clip} (${seg.kind}${seg.style ?
+    `, ${seg.style}` : ''}) ${seg.t_start.toFixed(2)}–${seg.t_end.toFixed(2)} s σ ${seg.sigma}` +
+    (seg.pinned ? ' · pinned' : '') : (p ? `${p.segments.length} segments, plan v${p.version}` : '');
+  redraw();
+}
+
+onPlanChange(refreshControls, (songId) => adoptSong(songId));
+
+async function doReroll() {
+  if (!canEdit() || !state.sel) return;
+  state.keyAt = performance.now();
+  await reroll(state.sel.start, state.sel.end);
+}
+
+async function doPin() {
+  if (canEdit() && direct.selected !== null) await togglePin(direct.selected);
+}
+
+async function showCandidates() {
+  const menu = $('cand-menu');
+  if (!menu.hidden) { menu.hidden = true; return; }
+  const i = direct.selected;
+  if (i === null) return;
+  menu.innerHTML = '<li class="muted">finding what fits…</li>';
+  menu.hidden = false;
+  try {
+    const { candidates: list } = await candidates(i);
+    menu.innerHTML = '';
+    if (!list.length) menu.innerHTML = '<li class="muted">nothing else fits here</li>';
+    for (const c of list) {
+      const li = document.createElement('li');
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.setAttribute('role', 'menuitem');
+      b.textContent = `${c.clip} (${c.kind}) σ ${c.sigma} — ${c.join}`;
+      b.addEventListener('click', async () => {
+        menu.hidden = true;
+        await edit('replace', { i, segment: c.segment });
+      });
+      li.appendChild(b);
+      menu.appendChild(li);
+    }
+  } catch (e) {
+    menu.hidden = true;
+    setStatus(`candidates: ${e.message}`, true);
+  }
+}
+
+async function setSectionStyle() {
+  const sections = (state.analysis && state.analysis.sections) || [];
+  const s = sections[tl.section];
+  const style = $('style-select').value;
+  if (!s || !style) return;
+  direct.seed += 1;
+  await edit('regenerate', { t0: s.start, t1: s.end, seed: direct.seed, style });
+}
+
+function initDirect() {
+  initTimeline({
+    onSelectSegment: (i) => { setSelected(i); $('cand-menu').hidden = true; },
+    onSelectRange: (a, b) => { state.sel = { start: a, end: b }; updateSelection(); refreshControls(); },
+    onSection: (s) => {
+      if (s) { state.sel = { start: s.start, end: s.end }; updateSelection(); }
+      refreshControls();
+    },
+  });
+  $('reroll-btn').addEventListener('click', doReroll);
+  $('pin-btn').addEventListener('click', doPin);
+  $('cand-btn').addEventListener('click', showCandidates);
+  $('undo-btn').addEventListener('click', undo);
+  $('redo-btn').addEventListener('click', redo);
+  $('style-btn').addEventListener('click', setSectionStyle);
+  $('style-select').addEventListener('change', refreshControls);
+  $('waveform').addEventListener('pointerup', () => setTimeout(refreshControls, 0));
+  document.addEventListener('keydown', (ev) => {
+    const tag = (ev.target && ev.target.tagName) || '';
+    if (['INPUT', 'SELECT', 'TEXTAREA'].includes(tag)) return;
+    const k = ev.key.toLowerCase();
+    if ((ev.ctrlKey || ev.metaKey) && k === 'z') {
+      ev.preventDefault();
+      if (ev.shiftKey) redo(); else undo();
+    } else if (!ev.ctrlKey && !ev.metaKey && !ev.altKey && k === 'r') {
+      ev.preventDefault();
+      doReroll();
+    } else if (!ev.ctrlKey && !ev.metaKey && !ev.altKey && k === 'p') {
+      ev.preventDefault();
+      doPin();
+    }
+  });
+}
 
 // ---------------------------------------------------------------------- test hooks
 window.dancegraph = {
@@ -33,6 +150,21 @@ window.dancegraph = {
   files: () => state.files,
   error: () => state.error,
   ready: () => !!state.dance,
+  // directing (timeline, edits, undo): the plan shown, its version, the motion's hash
+  editable: () => !!direct.dance && !!direct.channels,
+  plan: () => plan(),
+  version: () => (direct.at >= 0 ? direct.history[direct.at].version : null),
+  historyLength: () => direct.history.length,
+  historyAt: () => direct.at,
+  motionHash: () => direct.hash,
+  channelsSlice: (f0, f1) => (direct.channels ?
+    Array.from(direct.channels.slice(f0 * direct.stride, f1 * direct.stride)) : null),
+  stride: () => direct.stride,
+  busy: () => direct.busy,
+  editTimings: () => direct.timings,
+  selectedSegment: () => direct.selected,
+  markers: () => state.markers || [],
+  sections: () => (state.analysis ? state.analysis.sections : []),
   loaded: () => state.loaded === true,
   requestRender,
 };
@@ -42,6 +174,7 @@ initSongs();
 initWaveform();
 initJobs();
 initViewer();
+initDirect();
 audio.addEventListener('play', () => { if (state.dance) setStatus('dancing'); });
 audio.addEventListener('ended', () => { if (state.dance) setStatus('the end — play again?'); });
 (async () => {

@@ -113,6 +113,78 @@ export function loadBVH(text) {
   requestRender();
 }
 
+// ------------------------------------------------------------- motion from channels
+// The page's copy of the motion is the server's float32 BVH channel values
+// (dancegraph/web/direct.py); the animation tracks are derived from them exactly as
+// BVHLoader derives them from the file's text (offset + position channels; rotations
+// multiplied in channel order), so a delta of frames is written in place.
+const AXES = { X: new THREE.Vector3(1, 0, 0), Y: new THREE.Vector3(0, 1, 0), Z: new THREE.Vector3(0, 0, 1) };
+const qTmp = new THREE.Quaternion(), qAcc = new THREE.Quaternion();
+
+function trackMap(d) {
+  const m = {};
+  for (const tr of d.clip.tracks) m[tr.name] = tr;
+  return m;
+}
+
+function writeFrames(d, f0, f1, data, stride, srcStart) {
+  const tracks = d.tracks;
+  for (let f = f0; f < f1; f++) {
+    let c = (f - srcStart) * stride;
+    for (const j of d.layout) {
+      const pos = [0, 0, 0];
+      qAcc.identity();
+      for (const ch of j.channels) {
+        const v = data[c++];
+        if (ch.endsWith('position')) pos['XYZ'.indexOf(ch[0])] = v;
+        else { qTmp.setFromAxisAngle(AXES[ch[0]], v * Math.PI / 180); qAcc.multiply(qTmp); }
+      }
+      const tp = tracks[`${j.name}.position`], tq = tracks[`${j.name}.quaternion`];
+      if (tp) {
+        tp.values[3 * f] = pos[0] + j.offset[0];
+        tp.values[3 * f + 1] = pos[1] + j.offset[1];
+        tp.values[3 * f + 2] = pos[2] + j.offset[2];
+      }
+      if (tq) {
+        tq.values[4 * f] = qAcc.x; tq.values[4 * f + 1] = qAcc.y;
+        tq.values[4 * f + 2] = qAcc.z; tq.values[4 * f + 3] = qAcc.w;
+      }
+    }
+  }
+}
+
+/** Replace the whole motion (the layout's joints, n frames at fps) from channels. */
+export function setMotion(layout, data, nFrames, fps) {
+  const d = state.dance;
+  const stride = layout.reduce((a, j) => a + j.channels.length, 0);
+  const times = new Float32Array(nFrames);
+  for (let i = 0; i < nFrames; i++) times[i] = i / fps;
+  const tracks = [];
+  for (const j of layout) {
+    tracks.push(new THREE.VectorKeyframeTrack(`${j.name}.position`, times, new Float32Array(3 * nFrames)));
+    tracks.push(new THREE.QuaternionKeyframeTrack(`${j.name}.quaternion`, times, new Float32Array(4 * nFrames)));
+  }
+  const clip = new THREE.AnimationClip('animation', -1, tracks);
+  d.mixer.stopAllAction();
+  d.mixer.uncacheRoot(d.root);
+  d.clip = clip;
+  d.layout = layout;
+  d.stride = stride;
+  d.tracks = trackMap(d);
+  writeFrames(d, 0, nFrames, data, stride, 0);
+  d.mixer.clipAction(clip).play();
+  d.frameTime = 1 / fps; d.fps = fps; d.nFrames = nFrames; d.duration = clip.duration;
+  state.frame = -1;
+  requestRender();
+}
+
+/** Write frames [f0, f1) of the motion in place (``data`` holds those frames only). */
+export function patchMotion(f0, f1, data) {
+  const d = state.dance;
+  writeFrames(d, f0, f1, data, d.stride, f0);
+  requestRender();
+}
+
 export function clearDance() {
   if (!state.dance) return;
   figure.remove(state.dance.root);

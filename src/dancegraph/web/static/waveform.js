@@ -1,6 +1,8 @@
 // The waveform with its beats, the region selection (drag; click seeks) and tempo edits.
 import { $, fmt, postJSON, setStatus, state } from './api.js';
+import { direct, edit } from './direct.js';
 import { loadSongs } from './songs.js';
+import { drawTimeline } from './timeline.js';
 
 const wave = () => $('waveform');
 const audio = () => $('audio');
@@ -37,10 +39,16 @@ export function drawWaveform() {
     const y1 = mid - peaks[i][0] * mid * 0.95;
     g.fillRect(x, y0, Math.max(1, w / peaks.length), Math.max(1, y1 - y0));
   }
+  // the beats in use: the dance's (report.json / its plan) once danced, else the choice's
+  const danced = state.danceBeats && state.danceSong === (state.song && state.song.id);
+  const planBeats = direct.at >= 0 ? direct.history[direct.at].plan.beats : null;
+  const beats = planBeats || (danced ? state.danceBeats : a.beats);
+  state.markers = beats;
   g.fillStyle = '#4aa3ff';
-  for (const t of a.beats) g.fillRect(waveX(t) - dpr / 2, h * 0.72, dpr, h * 0.28);
+  for (const t of beats) g.fillRect(waveX(t) - dpr / 2, h * 0.72, dpr, h * 0.28);
   g.fillStyle = '#ff5470';
-  for (const t of a.downbeats) g.fillRect(waveX(t) - dpr, 0, 2 * dpr, h * 0.2);
+  const downs = direct.at >= 0 ? direct.history[direct.at].plan.downbeats : a.downbeats;
+  for (const t of downs) g.fillRect(waveX(t) - dpr, 0, 2 * dpr, h * 0.2);
   g.fillStyle = '#ffffff';
   g.fillRect(waveX(audio().currentTime || 0), 0, dpr, h);
 }
@@ -51,6 +59,7 @@ export function updateSelection() {
   $('apply-tempo').disabled = !s || s.end - s.start < 0.25;
   $('play-sel').disabled = !s;
   drawWaveform();
+  drawTimeline();
 }
 
 async function applyTempo() {
@@ -60,6 +69,13 @@ async function applyTempo() {
   if (bpm) body.bpm = Number(bpm); else body.rate = Number($('tempo-rate').value);
   setStatus('stretching the region (WSOLA)…');
   $('apply-tempo').disabled = true;
+  if (direct.dance && state.danceSong === state.song.id) {
+    // a dance is loaded: keep it and retime it onto the edited song's beats
+    const ok = await edit('retime', body);
+    if (ok) setStatus(`tempo edited; the dance was kept and retimed (${state.song.name})`);
+    updateSelection();
+    return;
+  }
   try {
     const { song } = await postJSON(`/api/songs/${state.song.id}/tempo`, body);
     const region = state.sel;
