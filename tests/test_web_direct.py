@@ -176,10 +176,16 @@ def test_octave_buttons_halve_and_double_the_beats(page):
     assert abs(d["bpm"] - 2 * bpm) < 4 and abs(len(d["beats"]) - (2 * n - 1)) <= 1
     mids = 0.5 * (np.asarray(a["beats"][:-1]) + np.asarray(a["beats"][1:]))
     assert np.min(np.abs(np.asarray(d["beats"])[:, None] - mids[None, :]), axis=0).max() < 0.02
-    # the dance follows the doubled beats: its markers are the report's beats
+    # the dance follows the halved beats (240 bpm is too fast for nine clips): its
+    # plan's beats are the ones shown
+    page.click("#half-btn")
+    page.click("#half-btn")
+    page.wait_for_function(f"window.dancegraph.analysis().octave === {a['octave'] - 1}",
+                           timeout=60_000)
     _dance(page)
-    report_beats = page.evaluate("window.dancegraph.plan().beats")
-    assert len(report_beats) >= len(d["beats"]) - 2
+    assert page.evaluate("window.dancegraph.plan().beats") == pytest.approx(h["beats"],
+                                                                            abs=1e-3)
+    assert page.evaluate("window.dancegraph.markers()") == pytest.approx(h["beats"], abs=1e-3)
 
 
 def test_no_beats_names_the_song_and_offers_the_bpm_field(page):
@@ -243,7 +249,7 @@ def test_paper_preset_tracker_options_and_grid(page):
     assert page.is_visible("#paper-order")
     page.fill("#paper-order", "2")
     page.dispatch_event("#paper-order", "change")
-    page.wait_for_function("window.dancegraph.analysis().beat_method === 'paper'",
+    page.wait_for_function("window.dancegraph.analysis().choice.order === 2",
                            timeout=60_000)
     p = page.evaluate("window.dancegraph.analysis()")
     assert p["choice"]["order"] == 2 and p["choice"]["preset"] == "paper"

@@ -37,7 +37,7 @@ from ..synth.choreography import load_plan
 from ..synth.params import SearchParams
 from .beats import BEATS_FIELDS, BeatsChoice
 from .direct import DanceSession, Sessions
-from .handler import LOOPBACK_NAMES, HTTPError, error_fields
+from .handler import LOOPBACK_NAMES, HTTPError, error_fields, page_text
 from .jobs import Job, JobManager, WorkPool
 from .songs import Song, SongStore
 
@@ -46,16 +46,13 @@ __all__ = ["ServerConfig", "DanceApp", "work_root", "remove_stale_work"]
 #: Keys a dance request may hold (besides these, the page sends nothing).
 DANCE_FIELDS = ("song", "seed", "params", *BEATS_FIELDS)
 
-#: A clause of an error message that gives command-line advice (the page has its own).
-_CLI_HINT = re.compile(r"\s*(?:;[^;]*?--[a-z][^;]*|\([^()]*--[a-z][^()]*\))(?=;|$)")
-
-
 def page_message(exc: BaseException, names: dict[str, str]) -> DanceGraphError:
     """The error as the page shows it: server paths replaced by the songs' display
     names, command-line advice dropped (the page maps ``remedy`` to its own).
 
     Examples
     --------
+    >>> from dancegraph.errors import InputError
     >>> e = InputError("/tmp/w/songs/up-1/audio.wav: no beats detected (silent); give the "
     ...                "tempo with --bpm B (or beat times with --beats FILE)")
     >>> str(page_message(e, {"/tmp/w/songs/up-1/audio.wav": "my song.ogg"}))
@@ -67,7 +64,7 @@ def page_message(exc: BaseException, names: dict[str, str]) -> DanceGraphError:
         f"{names[path]}: {reason}"
     for server_path, name in sorted(names.items(), key=lambda kv: -len(kv[0])):
         text = text.replace(server_path, name)
-    text = _CLI_HINT.sub("", text).strip()
+    text = page_text(text)
     remedy = getattr(exc, "remedy", None)
     cls = type(exc) if isinstance(exc, DanceGraphError) else DanceGraphError
     try:

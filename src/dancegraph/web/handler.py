@@ -63,7 +63,7 @@ if TYPE_CHECKING:
 
 __all__ = ["HTTPError", "RequestHandler", "CONTENT_TYPES", "ERROR_STATUS", "error_response",
            "error_fields",
-           "TOKEN_HEADER", "ACCESS_COOKIE", "MAX_JSON_DEPTH", "parse_json_object"]
+           "TOKEN_HEADER", "page_text", "ACCESS_COOKIE", "MAX_JSON_DEPTH", "parse_json_object"]
 
 CONTENT_TYPES = {
     ".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
@@ -101,6 +101,26 @@ ERROR_STATUS: tuple[tuple[type[BaseException], int], ...] = (
     (InputError, 422),          # the song or file itself is unusable
     (DanceGraphError, 422),
 )
+
+
+#: A clause of an error message that gives command-line advice (the page has its own).
+_CLI_HINT = re.compile(r"\s*(?:;[^;]*?--[a-z][^;]*|\([^()]*--[a-z][^()]*\))(?=;|$)")
+_FLAG = re.compile(r"(?<![\w-])--([a-z][a-z0-9-]*)")
+
+
+def page_text(text: str) -> str:
+    """An error message without command-line advice: clauses naming a flag are dropped
+    and a flag left inside a sentence loses its dashes (the page maps the error's
+    ``remedy`` key to its own fields).
+
+    Examples
+    --------
+    >>> page_text("no beats detected (silent); give the tempo with --bpm B")
+    'no beats detected (silent)'
+    >>> page_text("no onsets to start a --bpm grid from (silent?)")
+    'no onsets to start a bpm grid from (silent?)'
+    """
+    return _FLAG.sub(r"\1", _CLI_HINT.sub("", text)).strip()
 
 
 def error_fields(exc: BaseException, work: Path | None = None) -> dict[str, Any]:

@@ -37,7 +37,7 @@ from ..errors import InputError
 from ..limits import BPM_RANGE, MIN_EDIT_SECONDS, RATE_RANGE, describe, in_range
 from ..pipeline import demo_song
 from .beats import BeatsChoice, BeatsFiles
-from .handler import HTTPError
+from .handler import HTTPError, page_text
 from .jobs import WorkPool
 
 if TYPE_CHECKING:
@@ -414,7 +414,9 @@ class SongStore:
             try:
                 b = choice.beats(y, sr, self.beats_files, song.name)
             except InputError as exc:
-                raise InputError(f"{song.name}: {exc.reason}",
+                reason = page_text(exc.reason)
+                raise InputError(reason if reason.startswith(song.name) else
+                                 f"{song.name}: {reason}",
                                  remedy=exc.remedy or ("beats_file" if choice.source == "file"
                                                        else "bpm")) from None
             out: dict[str, Any] = {

@@ -7,13 +7,17 @@ const hooks = { onSelect: () => {}, onAnalysis: () => {} };
 export const beatsQuery = { get: () => '' };
 
 /** Fetch the current song's analysis for the current Beats choice. */
+let analysisRequest = 0;
+
 export async function refreshAnalysis() {
   if (!state.song) return;
   const id = state.song.id;
   const q = beatsQuery.get();
+  const mine = ++analysisRequest; // an older answer arriving late is dropped
   setStatus('analysing beats…');
   try {
     const a = await api(`/api/songs/${id}/analysis${q ? `?${q}` : ''}`);
+    if (mine !== analysisRequest) return;
     if (state.song && state.song.id === id) {
       state.analysis = a;
       if (a.duration && (!state.song.duration || !state.song.sr)) {
@@ -26,7 +30,7 @@ export async function refreshAnalysis() {
       hooks.onAnalysis(a);
     }
   } catch (e) {
-    if (state.song && state.song.id === id) {
+    if (mine === analysisRequest && state.song && state.song.id === id) {
       setStatus(`analysis failed: ${e.message}`, true);
       hooks.onAnalysis(null, e);
     }
