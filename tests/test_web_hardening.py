@@ -278,10 +278,10 @@ def test_serve_help_says_what_listening_beyond_loopback_exposes(capsys):
 
 # ------------------------------------------------------------ the one bounded pool
 def test_identical_analyses_in_flight_are_computed_once(client, monkeypatch):
-    from dancegraph.web import songs as songs_mod
+    from dancegraph.web import beats as beats_mod
 
     calls, threads = [], set()
-    real = songs_mod.detect_beats
+    real = beats_mod.song_beats
 
     def counting(y, sr, **kw):
         calls.append(y.dtype)
@@ -289,7 +289,7 @@ def test_identical_analyses_in_flight_are_computed_once(client, monkeypatch):
         time.sleep(0.3)  # keep the first in flight while the others arrive
         return real(y, sr, **kw)
 
-    monkeypatch.setattr(songs_mod, "detect_beats", counting)
+    monkeypatch.setattr(beats_mod, "song_beats", counting)
     _, up = client.upload(_wav_bytes(6.0))
     sid = up["song"]["id"]
     with ThreadPoolExecutor(10) as pool:

@@ -447,12 +447,12 @@ def test_dance_of_the_demo_song(client, tmp_path):
 def test_dance_with_search_parameters(client):
     """A dance request's ``params`` reach the search (a narrower beam, another dance)."""
     bvhs = []
-    for params in ({}, {"beam": 4, "w_beat": 0.0}):
+    for params in ({}, {"beam": 8, "w_beat": 0.0}):
         status, body = client.json("POST", "/api/dance",
                                    {"song": "demo", "seed": 4, "params": params})
         assert status == 202, body
         st = client.wait(body["job"])
-        assert st["status"] == "done", st
+        assert st["status"] == "done", st.get("error")
         bvhs.append(client.request("GET", st["files"]["bvh"])[2])
     assert bvhs[0].startswith(b"HIERARCHY") and bvhs[0] != bvhs[1]
 

@@ -315,7 +315,9 @@ class DanceApp:
         choice = beats or BeatsChoice()
         extra = dict(self.config.dance_kwargs)
         if params is not None and params != SearchParams():
-            extra["params"] = params.as_dict()
+            # only the fields the page changed, applied over the preset's search
+            default = SearchParams().as_dict()
+            extra["params"] = {k: v for k, v in params.as_dict().items() if v != default[k]}
         extra.update(choice.dance_kwargs(self.songs.beats_files))
         dance_fn = self._dance_fn
         names = {str(song.path): song.name}

@@ -164,6 +164,7 @@ window.dancegraph = {
   editTimings: () => direct.timings,
   selectedSegment: () => direct.selected,
   markers: () => state.markers || [],
+  setSelection: (a, b) => { state.sel = { start: a, end: b }; updateSelection(); refreshControls(); },
   sections: () => (state.analysis ? state.analysis.sections : []),
   loaded: () => state.loaded === true,
   requestRender,
