@@ -17,6 +17,7 @@ A map:
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -29,6 +30,7 @@ import numpy as np
 from .. import __version__
 from .._util import atomic_write_text, cache_dir
 from ..data import find_library, find_or_fetch_library, sha256_file
+from ..distributed import Backend
 from ..errors import InputError, LibraryError
 from ..motion.embedded import load as load_library  # a library folder, or the embedded one
 from ..motion.library import LOADER_VERSION
@@ -109,13 +111,28 @@ def _motion_hash(m: Motion) -> str:
 _KEYED = ("files", "sha256", "fps", "skeleton_files", "skeleton")
 
 
+@functools.cache
+def code_fingerprint() -> str:
+    """sha256 (16 hex digits) of the source of the code that reads libraries and builds
+    graphs (``dancegraph/motion/*.py``, ``dancegraph/graph/*.py``, ``data.py``).
+
+    Part of every graph cache key, so a cached graph built by other code (another
+    checkout, an edited file, a development version) is never taken for this code's.
+    """
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for f in sorted([*root.glob("motion/*.py"), *root.glob("graph/*.py"), root / "data.py"]):
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def graph_key(ident: Mapping[str, Any], params: BuildParams) -> str:
     """The cache key of a library's graph: 32 hex digits.
 
     It hashes :data:`FORMAT_VERSION`, the package version, the library loader's version
-    (:data:`dancegraph.motion.library.LOADER_VERSION`), ``params`` and the keyed
-    parts of the library identity of :func:`library_inputs` (not its folder: a moved
-    library keeps its graph).
+    (:data:`dancegraph.motion.library.LOADER_VERSION`), the :func:`code_fingerprint`,
+    ``params`` and the keyed parts of the library identity of :func:`library_inputs`
+    (not its folder: a moved library keeps its graph).
 
     Examples
     --------
@@ -127,7 +144,8 @@ def graph_key(ident: Mapping[str, Any], params: BuildParams) -> str:
     False
     """
     blob = json.dumps({"format": FORMAT_VERSION, "version": __version__,
-                       "loader": LOADER_VERSION, "params": params.as_dict(),
+                       "loader": LOADER_VERSION, "code": code_fingerprint(),
+                       "params": params.as_dict(),
                        "library": {k: ident.get(k) for k in _KEYED}},
                       sort_keys=True, default=json_default)
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
@@ -139,7 +157,7 @@ def cache_path(key: str) -> Path:
 
 
 def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
-                 progress: bool = False) -> MotionGraph:
+                 progress: bool = False, backend: Backend | None = None) -> MotionGraph:
     """The graph of ``library`` from the cache, else built and stored there.
 
     Parameters
@@ -150,6 +168,9 @@ def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
         False: build, neither reading nor writing the cache.
     progress : bool
         Progress bars while building.
+    backend : Backend, optional
+        Where the candidate and blend blocks run (:mod:`dancegraph.distributed`; the
+        graph does not depend on it).
 
     Returns
     -------
@@ -162,7 +183,8 @@ def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
             return MotionGraph.load(path)
         except InputError:            # damaged or of another format: build it again
             path.unlink(missing_ok=True)
-    graph = stages.build_stages(skeleton, clips, ident, params, progress=progress)
+    graph = stages.build_stages(skeleton, clips, ident, params, progress=progress,
+                                backend=backend)
     if path is not None:
         graph.save(path, force=True)
     return graph
@@ -175,7 +197,8 @@ def _folder_index(folder: Path) -> Path:
     (non-hidden, not recursive) by name and sha256, so a note is found again only
     while those files are unchanged.
     """
-    h = hashlib.sha256(f"dancegraph {__version__} loader {LOADER_VERSION}\n".encode())
+    h = hashlib.sha256(f"dancegraph {__version__} loader {LOADER_VERSION} code "
+                       f"{code_fingerprint()}\n".encode())
     for f in sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")),
                     key=lambda p: p.name):
         h.update(f.name.encode() + b"\0" + sha256_file(f).encode() + b"\n")
