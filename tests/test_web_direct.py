@@ -372,3 +372,44 @@ def test_edit_route_refuses_cross_site_and_bad_bodies(web):
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(req, timeout=30)
         assert e.value.code == code, body
+
+
+# ------------------------------------------------------------------ issue 12: bands, style
+def test_section_bands_and_the_library_styles(page, web):
+    base = f"http://127.0.0.1:{web.server_address[1]}"
+    with urllib.request.urlopen(base + "/api/styles", timeout=120) as r:
+        styles = json.loads(r.read())["styles"]
+    from dancegraph.synth.edit import segment_styles
+
+    assert styles == sorted({t for t in segment_styles(web.app.graph()) if t})
+    options = page.eval_on_selector_all("#dance-style option", "els => els.map(e => e.value)")
+    assert options == [""] + styles
+    _pick(page, "demo song")
+    sections = page.evaluate("window.dancegraph.sections()")
+    assert len(sections) >= 2 and all(s["label"] for s in sections)
+    assert sections[0]["start"] < sections[0]["end"] <= sections[1]["start"] + 1e-6
+    if styles:
+        page.select_option("#dance-style", styles[0])
+    _dance(page)
+    plan = page.evaluate("window.dancegraph.plan()")
+    if styles:
+        tagged = [s for s in plan["segments"] if not s["transition"] and s["set"] >= 0]
+        assert tagged and all(s["style"] in (styles[0], None) for s in tagged)
+    # click the second band: its section is selected (the range to restyle)
+    box = page.locator("#timeline").bounding_box()
+    s1 = sections[1]
+    page.mouse.click(box["x"] + box["width"] * (s1["start"] + s1["end"]) / 2 / plan["duration"],
+                     box["y"] + 6)
+    sel = page.text_content("#sel-text")
+    assert sel.startswith(f"{s1['start']:.2f}"), sel
+    _shot(page, "bands-and-timeline.png")
+    if styles:
+        page.select_option("#style-select", styles[-1])
+        n = page.evaluate("window.dancegraph.historyLength()")
+        page.click("#style-btn")
+        _wait_edit(page, n)
+        p2 = page.evaluate("window.dancegraph.plan()")
+        inside = [s for s in p2["segments"] if s["t_start"] >= s1["start"] + 0.5
+                  and s["t_end"] <= s1["end"] - 0.5 and not s["transition"] and s["set"] >= 0]
+        assert inside and all(s["style"] == styles[-1] for s in inside)
+        _shot(page, "section-restyled.png")

@@ -37,6 +37,7 @@ from ..graph.stages import joint_weights
 from ..graph.walk import compose
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
+from ..motion.style import clip_styles
 from .beam import Beam, FillQuery, Uniforms, fill, lead_in, select
 from .choreography import (
     Blend,
@@ -132,9 +133,13 @@ def _set_pins(plan: Choreography, indices, value: bool) -> Choreography:
 
 
 def segment_styles(graph) -> list[str | None]:
-    """Per segment its clip's style tag (``graph.library["styles"]``, per clip), or None."""
+    """Per segment its clip's style tag (``graph.library["styles"]``, per clip, else the
+    first tag :func:`dancegraph.motion.style.clip_styles` gives the clip), or None."""
     styles = graph.library.get("styles") if isinstance(graph.library, dict) else None
     if not styles:
+        tags = clip_styles(graph.clip_names, getattr(graph, "library", None))
+        styles = [(tags.get(n) or (None,))[0] for n in graph.clip_names]
+    if not any(styles):
         return [None] * len(graph.segments)
     return [styles[s.clip] if s.clip < len(styles) else None for s in graph.segments]
 

@@ -19,6 +19,7 @@ header, see :mod:`dancegraph.web.handler`)::
     POST   /api/songs/<id>/tempo        {"start": s, "end": s, "rate": r | "bpm": b} -> song
     POST   /api/beats                   a beats file as the body (X-Filename) -> {id, times}
     POST   /api/dance                   {"song": id, "seed": n, ...Beats control} -> job
+    GET    /api/styles                  the library's style tags and the repeats modes
     GET    /api/dances/<id>/plan        the plan's timeline (?v=version)
     GET    /api/dances/<id>/motion      the motion as float32 BVH channels (binary, ?v=)
     GET    /api/dances/<id>/candidates  what fits at segment ?i= (of version ?v=)
@@ -60,7 +61,8 @@ from .. import __version__
 from .._params import unknown_name_error
 from ..errors import DanceGraphError, InputError
 from ..limits import BPM_RANGE, MIN_EDIT_SECONDS, RATE_RANGE
-from ..synth.params import SearchParams
+from ..synth.edit import segment_styles
+from ..synth.params import REPEAT_MODES, SearchParams
 from . import assets
 from .app import DANCE_FIELDS, DanceApp, ServerConfig
 from .beats import BEATS_FIELDS, BeatsChoice
@@ -128,6 +130,7 @@ class Handler(RequestHandler):
         ("get", re.compile(rf"/api/songs/({_ID})/analysis"), "song_analysis"),
         ("get", re.compile(rf"/api/jobs/({_ID})"), "job"),
         ("get", re.compile(rf"/api/jobs/({_ID})/files/({_KEY})"), "job_file"),
+        ("get", re.compile(r"/api/styles"), "styles"),
         ("get", re.compile(rf"/api/dances/({_ID})/plan"), "plan"),
         ("get", re.compile(rf"/api/dances/({_ID})/motion"), "motion"),
         ("get", re.compile(rf"/api/dances/({_ID})/candidates"), "candidates"),
@@ -195,6 +198,13 @@ class Handler(RequestHandler):
         if not re.fullmatch(r"\d{1,6}", v):
             raise HTTPError(400, f"field 'v' must be a plan version number, got {v!r}")
         return int(v)
+
+    def get_styles(self) -> None:
+        """The library's style tags (the page's style choice; none when untagged) and the
+        repeats modes."""
+        graph = self.app.pool.run(("graph",), self.app.graph)
+        styles = sorted({t for t in segment_styles(graph) if t})
+        self._send_json({"styles": styles, "repeats": list(REPEAT_MODES)})
 
     def get_plan(self, dance_id: str) -> None:
         session = self.app.sessions.get(dance_id)

@@ -37,7 +37,24 @@ function choiceQuery() {
     .map(([k, v]) => `${k}=${encodeURIComponent(v)}`).join('&');
 }
 
+/** The library's styles for the style choice (none listed when it has no tags). */
+async function loadStyles() {
+  try {
+    const { styles } = await api('/api/styles');
+    const sel = $('dance-style');
+    for (const s of styles) {
+      const o = document.createElement('option');
+      o.value = s; o.textContent = s;
+      sel.appendChild(o);
+    }
+    sel.disabled = !styles.length;
+    sel.title = styles.length ? '' : 'the library has no style tags';
+  } catch (e) { /* the first dance reports a missing library */ }
+}
+
 function showBeatsFields() {
+  $('dance-style').parentElement.hidden = $('preset').value !== 'default';
+  $('repeats').parentElement.hidden = $('preset').value !== 'default';
   const source = $('beats-source').value;
   const tracker = $('tracker').value || ($('preset').value === 'paper' ? 'paper' : 'default');
   $('tracker-label').hidden = source !== 'detected';
@@ -198,7 +215,12 @@ async function dance() {
     const choice = beatsChoice();
     if (choice.source === 'grid' && !choice.bpm) throw Object.assign(new Error('no bpm given'), { remedy: 'bpm' });
     if (choice.source === 'file' && !choice.beats_file) throw Object.assign(new Error('no beats file chosen'), { remedy: 'beats_file' });
-    const { job } = await postJSON('/api/dance', Object.assign({ song: songId, seed }, choice));
+    const params = {};
+    if ($('preset').value === 'default') { // the paper preset ignores the song's structure
+      if ($('dance-style').value) params.style = [$('dance-style').value];
+      if ($('repeats').value !== 'vary') params.repeats = $('repeats').value;
+    }
+    const { job } = await postJSON('/api/dance', Object.assign({ song: songId, seed, params }, choice));
     state.job = job;
     state.jobSong = songId;
     state.lastSeed = seed;
@@ -275,6 +297,7 @@ export function initJobs() {
   input.addEventListener('change', (ev) => { uploadBeats(ev.target.files[0]); input.value = ''; });
   $('beats-upload-btn').addEventListener('click', () => input.click());
   showBeatsFields();
+  loadStyles();
   $('dance-btn').addEventListener('click', dance);
   $('cancel-btn').addEventListener('click', cancel);
 }
