@@ -27,6 +27,9 @@ def main() -> None:
     ap.add_argument("--range", type=float, default=15.0, dest="span")
     ap.add_argument("--n", type=int, default=10)
     ap.add_argument("--library", type=Path, default=None)
+    ap.add_argument("--paused", action="store_true",
+                    help="leave the audio paused (the software-rendered 3D view then draws "
+                         "only on changes, so the page's main thread is free)")
     args = ap.parse_args()
 
     from playwright.sync_api import sync_playwright
@@ -65,7 +68,8 @@ def main() -> None:
             if err:
                 raise SystemExit(err)
             dur = page.evaluate("window.dancegraph.plan().duration")
-            page.evaluate("document.getElementById('audio').play()")
+            if not args.paused:
+                page.evaluate("document.getElementById('audio').play()")
             rows = []
             for k in range(args.n):
                 t0 = (k * 3.0) % max(1.0, dur - args.span)
@@ -81,7 +85,8 @@ def main() -> None:
                       f" request {t['fetch_ms']:.0f} ms, page {t['page_ms']:.1f} ms, "
                       f"frames {t['frames']}")
             med = lambda xs: statistics.median(xs)  # noqa: E731
-            print(f"median over {len(rows)}: server {med([r['server_ms']['total'] for r in rows]):.0f}"
+            server = med([r["server_ms"]["total"] for r in rows])
+            print(f"median over {len(rows)}: server {server:.0f}"
                   f" ms, request round trip {med([r['fetch_ms'] for r in rows]):.0f} ms, page "
                   f"{med([r['page_ms'] for r in rows]):.1f} ms; load average "
                   f"{os.getloadavg()[0]:.2f}")

@@ -413,3 +413,45 @@ def test_section_bands_and_the_library_styles(page, web):
                   and s["t_end"] <= s1["end"] - 0.5 and not s["transition"] and s["set"] >= 0]
         assert inside and all(s["style"] == styles[-1] for s in inside)
         _shot(page, "section-restyled.png")
+
+
+def test_a_tempo_edit_of_a_region_keeps_the_dance_and_retimes_it(web):
+    """HTTP level: dance, then ``retime`` a region: the same segments, the new song's
+    length, a whole-motion answer whose hash is the server's from-scratch realisation."""
+    import time as _time
+
+    base = f"http://127.0.0.1:{web.server_address[1]}"
+
+    def call(method, path, obj=None, token=None):
+        data = None if obj is None else json.dumps(obj).encode()
+        h = {"Content-Type": "application/json"}
+        if token:
+            h["X-DanceGraph-Token"] = token
+        req = urllib.request.Request(base + path, data=data, method=method, headers=h)
+        with urllib.request.urlopen(req, timeout=300) as r:
+            return r.read()
+
+    token = json.loads(call("GET", "/api/config"))["token"]
+    job = json.loads(call("POST", "/api/dance", {"song": "demo", "seed": 2}, token))["job"]
+    for _ in range(1200):
+        st = json.loads(call("GET", f"/api/jobs/{job}"))
+        if st["status"] not in ("queued", "running"):
+            break
+        _time.sleep(0.1)
+    assert st["status"] == "done" and st["editable"], st.get("error")
+    plan0 = json.loads(call("GET", f"/api/dances/{job}/plan"))
+    buf = call("POST", f"/api/dances/{job}/edit",
+               {"base": 0, "op": "retime", "start": 4.0, "end": 10.0, "rate": 1.25}, token)
+    n = struct.unpack("<I", buf[:4])[0]
+    head = json.loads(buf[4:4 + n])
+    data = np.frombuffer(buf[4 + n:], "<f4")
+    assert head["full"] and head["plan"]["song"] != "demo"
+    assert abs(head["plan"]["duration"] - (plan0["duration"] - 6.0 + 6.0 / 1.25)) < 0.1
+    whole = call("GET", f"/api/dances/{job}/motion")
+    layout = json.loads(whole[4:4 + struct.unpack("<I", whole[:4])[0]])["layout"]
+    assert data.size == head["n_frames"] * sum(len(j["channels"]) for j in layout)
+    kept = {s["segment"] for s in plan0["segments"]} & {s["segment"] for s in
+                                                        head["plan"]["segments"]}
+    assert len(kept) >= 0.6 * len({s["segment"] for s in plan0["segments"]})
+    # the server's whole-motion answer for the new version has the same hash
+    assert head["hash"] == _server_hash(web, job, head["version"])
