@@ -125,7 +125,7 @@ def _stop(srv) -> None:
 def server(small_graph, tmp_path_factory):
     from dancegraph.web.server import ServerConfig
 
-    cfg = ServerConfig(port=0, graph=small_graph, workers=2, max_upload_mb=4,
+    cfg = ServerConfig(port=0, graph=small_graph, jobs=2, max_upload_mb=4,
                        max_duration=30, max_pending=40,
                        work_dir=tmp_path_factory.mktemp("webwork"))
     srv = _start(cfg)
@@ -447,12 +447,12 @@ def test_dance_of_the_demo_song(client, tmp_path):
 def test_dance_with_search_parameters(client):
     """A dance request's ``params`` reach the search (a narrower beam, another dance)."""
     bvhs = []
-    for params in ({}, {"beam": 4, "w_beat": 0.0}):
+    for params in ({}, {"beam": 8, "w_beat": 0.0}):
         status, body = client.json("POST", "/api/dance",
                                    {"song": "demo", "seed": 4, "params": params})
         assert status == 202, body
         st = client.wait(body["job"])
-        assert st["status"] == "done", st
+        assert st["status"] == "done", st.get("error")
         bvhs.append(client.request("GET", st["files"]["bvh"])[2])
     assert bvhs[0].startswith(b"HIERARCHY") and bvhs[0] != bvhs[1]
 
@@ -545,5 +545,15 @@ def test_serve_command_starts_and_answers(tmp_path):
 def test_serve_command_rejects_bad_limits(capsys):
     from dancegraph.cli import main
 
-    assert main(["serve", "--workers", "0"]) == 2
-    assert "--workers" in capsys.readouterr().err
+    assert main(["serve", "--jobs", "0"]) == 2
+    assert "--jobs" in capsys.readouterr().err
+
+
+def test_serve_workers_is_renamed_jobs(capsys):
+    """Issue 15: --workers means Dask workers; the web app's concurrency is --jobs."""
+    from dancegraph.cli import main
+
+    assert main(["serve", "--workers", "3"]) == 2
+    err = capsys.readouterr().err
+    assert "--jobs 3" in err and "Traceback" not in err
+    assert err.count("\n") == 1
