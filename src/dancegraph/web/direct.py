@@ -37,7 +37,8 @@ from ..motion import quat
 from ..motion.bvh import _write_channels, _y_to_z
 from ..motion.skeleton import Motion
 from ..synth import edit as ed
-from ..synth.choreography import Choreography, Realised, entry_labels, realise_plan
+from ..synth.choreography import Choreography, Realised, realise_plan
+from ..synth.plandata import entry_labels
 from .handler import HTTPError
 
 __all__ = ["DanceSession", "Sessions", "bvh_channels", "channel_layout", "pack", "OPS"]
