@@ -22,22 +22,22 @@ IBI = 0.5
 
 
 def _song(labels: str = "ABA", bars_per_section: int = 8, meter: int = 4,
-          energy: np.ndarray | None = None):
+          energy: np.ndarray | None = None, ibi: float = IBI):
     n_bars = bars_per_section * len(labels)
-    times = 0.5 + IBI * np.arange(n_bars * meter + 1)
+    times = 0.5 + ibi * np.arange(n_bars * meter + 1)
     bars = times[:-1:meter]
     end = float(times[-1])
     down = bars.copy()
     beats = beats_from_times(times, down, np.ones(len(times)), "file")
     beats = dataclasses.replace(beats, meter=meter) if hasattr(beats, "meter") else beats
-    sec_len = bars_per_section * meter * IBI
+    sec_len = bars_per_section * meter * ibi
     sections = [Section(float(bars[0] + k * sec_len), float(bars[0] + (k + 1) * sec_len), lab)
                 for k, lab in enumerate(labels)]
     phrases = [(float(bars[i]), float(bars[i + 4]) if i + 4 < n_bars else end)
                for i in range(0, n_bars, 4)]
     if energy is None:
         energy = np.zeros(n_bars)
-    st = Structure(bpm=60 / IBI, meter=meter, beats=times, downbeats=down, bars=bars, end=end,
+    st = Structure(bpm=60 / ibi, meter=meter, beats=times, downbeats=down, bars=bars, end=end,
                    phrases=phrases, sections=sections, phrase_bars=4,
                    bar_energy=np.asarray(energy, float), ssm=np.zeros((n_bars, n_bars)))
     return beats, st
@@ -161,3 +161,22 @@ def test_the_paper_preset_ignores_the_structure():
     beats, st = _song()
     rep = _dance(beats, st, params=SearchParams.paper()).report
     assert rep["structure"] is None and rep["schema"] == 3
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_repeats_same_repeats_on_the_cmu_library(seed):
+    """The repeat plays its first occurrence's segments (the route into it planned from
+    the sets before): motif_repeat <= 0.5, most sets the motif exactly; off does not."""
+    from test_search import shared_graph
+    g = shared_graph()
+    beats, st = _song("ABA", ibi=0.6)
+    rep = _dance(beats, st, graph=g, seed=seed, repeats="same").report
+    m = rep["metrics"]
+    assert m["motif_repeat"] is not None and m["motif_repeat"] <= 0.5
+    assert m["big_kept"] is None or m["big_kept"] >= 0.8
+    note = [n for n in rep["notes"] if "play the motif exactly" in n]
+    assert len(note) == 1
+    exact, total = (int(x) for x in note[0].split(": ")[1].split(" beat sets")[0].split(" of "))
+    assert exact >= 0.7 * total
+    off = _dance(beats, st, graph=g, seed=seed, repeats="off").report["metrics"]
+    assert off["motif_repeat"] >= 0.8

@@ -46,7 +46,7 @@ from .footlock import find_legs
 from .params import SearchParams
 from .plan import BeatSet, plan_beat_sets, set_intensity
 from .report import baseline_walk, dance_report, locked_motion, structure_report
-from .structured import W_MOTIF, StructuredFill, StructuredPlan, structured_sets
+from .structured import W_MOTIF, StructuredFill, StructuredPlan, repeat_notes, structured_sets
 from .tables import GraphTables, graph_tables
 from .warp import Realisation, realise
 
@@ -509,6 +509,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
                           times=times, downbeats=downbeats, duration=duration, music=music,
                           sigma_window=(p.sigma_min, p.sigma_max))
     if plan is not None:
+        plan.notes.extend(repeat_notes(plan, tab, real.segments))
         report.update(structure_report(graph, plan, structure, motion, report, p))
     lap("metrics")
     if baseline:

@@ -30,17 +30,18 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import connected_components, dijkstra
 
 from ..errors import InputError, SearchError
 from ..motion.style import MIRROR_SUFFIX, base_clip, clip_styles
-from .beam import Beam, FillQuery, Uniforms, fill
+from .beam import Beam, FillQuery, Uniforms, fill, misalignment
 from .params import SearchParams
 from .plan import BeatSet, plan_beat_sets
 from .tables import GraphTables
 
 __all__ = ["REPEATS", "SetRole", "StructuredPlan", "structured_sets", "style_pools",
-           "mirror_map", "StructuredFill", "W_MOTIF", "W_VARY"]
+           "mirror_map", "StructuredFill", "repeat_notes", "W_MOTIF", "W_VARY", "W_LATE",
+           "W_ROUTE"]
 
 #: The ``--repeats`` modes.
 REPEATS = ("same", "mirror", "vary", "off")
@@ -50,6 +51,22 @@ REPEATS = ("same", "mirror", "vary", "off")
 W_MOTIF = 10.0
 #: Cost per tiny action of the motif played again by a ``vary`` repeat.
 W_VARY = 3.0
+#: Cost per motif segment skipped by a repeat that joins its motif late.
+W_LATE = 1.0
+#: Cost per hop to the next repeat's motif beyond what the sets left before it can play.
+W_ROUTE = 1.0
+#: Hops (segments) one beat set is taken to play at most, for that budget.
+HOPS_PER_SET = 2
+#: Cost per hop to the next repeat's motif within that budget (a pull towards it).
+W_PULL = 0.3
+#: Beat sets ahead of a repeat that are steered towards its motif.
+LOOKAHEAD = 8
+#: Segments of a connecting chain at most.
+ROUTE_DEPTH = 5
+#: Beat sets before a repeat over which routes into its motif are searched exactly.
+JOINT_SETS = 3
+#: Cost of a chain from whose end no route into the next repeat's motif was found.
+W_MISS = 3.0
 
 
 @dataclass(frozen=True)
@@ -107,6 +124,25 @@ class StructuredPlan:
     notes: list[str] = field(default_factory=list)
     entries: dict[str, frozenset] = field(default_factory=dict)
     free: set[int] = field(default_factory=set)
+
+    def hops_to(self, tab: GraphTables, goals: tuple[int, ...]) -> np.ndarray:
+        """Per segment, the fewest edges to one of ``goals`` (1: a direct edge; 0 for a
+        goal; inf: none), cached per goal set (shortest paths over the reversed edges)."""
+        cache = self.__dict__.setdefault("_hops", {})
+        key = tuple(sorted(goals))
+        hit = cache.get(key)
+        if hit is None:
+            rev = self.__dict__.get("_rev")
+            if rev is None:
+                src = [s for s in range(tab.n) for _d, _e in tab.succ[s]]
+                dst = [d for s in range(tab.n) for d, _e in tab.succ[s]]
+                rev = self.__dict__["_rev"] = csr_matrix(
+                    (np.ones(len(src)), (dst, src)), shape=(tab.n, tab.n))
+            hit = dijkstra(rev, indices=list(key), unweighted=True, min_only=True)
+            if len(cache) > 4096:
+                cache.clear()
+            cache[key] = hit
+        return hit
 
     def style_of(self, segment: int) -> str | None:
         """The style whose part of the graph holds ``segment`` (or enters it)."""
@@ -247,6 +283,54 @@ def _bar_intensity(sets: list[tuple[int, int]], times: np.ndarray, structure) ->
     return ranks / (len(vals) - 1)
 
 
+def _copy_repeats(spans: list[tuple[int, int]], sections: list[tuple[int, int, str]],
+                  cuts: list[int], times: np.ndarray, plan_span: Callable,
+                  min_seconds: float) -> list[tuple[int, int]]:
+    """The beat sets with each repeated section planned as its first occurrence.
+
+    Over the overlap of a repeat with its first occurrence, the repeat's sets take the
+    first occurrence's offsets and sizes (so that each set of the motif is played again
+    by one set of the repeat, warped to its beats), as long as a set crosses none of the
+    repeat's phrase boundaries and stays playable; the rest is planned phrase by phrase.
+    A section whose sets cross its own boundaries keeps its plan.
+    """
+    first_of: dict[str, int] = {}
+    for i, (_, _, lab) in enumerate(sections):
+        first_of.setdefault(lab, i)
+
+    def inside(lst, a0, b0):
+        own = [(a, b) for a, b in lst if a0 <= a < b0]
+        ok = bool(own) and own[0][0] == a0 and own[-1][1] == b0
+        return own if ok else None
+
+    out = list(spans)
+    for sec, (ra, rb, lab) in enumerate(sections):
+        src = first_of[lab]
+        if src == sec or inside(out, ra, rb) is None:
+            continue
+        sa, sb, _ = sections[src]
+        first = inside(out, sa, sb)
+        if first is None:
+            continue
+        inner = [c for c in cuts if ra < c < rb]
+        copy: list[tuple[int, int]] = []
+        for a0, b0 in first:
+            a, b = ra + a0 - sa, ra + b0 - sa
+            if b > rb or any(a < c < b for c in inner) or times[b] - times[a] < min_seconds - 1e-9:
+                break
+            copy.append((a, b))
+        if not copy:
+            continue
+        pts = [copy[-1][1]] + [c for c in inner if c > copy[-1][1]] + [rb]
+        try:
+            rest = [s for x, y in zip(pts[:-1], pts[1:], strict=False) if y > x
+                    for s in plan_span(x, y)]
+        except (InputError, SearchError):
+            continue
+        out = sorted([s for s in out if not ra <= s[0] < rb] + copy + rest)
+    return out
+
+
 def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.ndarray,
                     structure, p: SearchParams) -> StructuredPlan:
     """The beat sets of a dance that follows ``structure``, and their roles.
@@ -305,7 +389,6 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
                 notes.append(f"beats {a}-{b}: no plan fits inside the phrase; planned with "
                              "the next one")
         k = j
-    z = _bar_intensity(spans, times, structure)
     sec_start_beat = []
     for s in structure.sections:
         sec_start_beat.append(int(np.argmin(np.abs(times - s.start))))
@@ -314,6 +397,11 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
         a = sec_start_beat[i]
         b = sec_start_beat[i + 1] if i + 1 < len(sec_start_beat) else len(times) - 1
         sections.append((a, b, s.label))
+    if p.repeats != "off":
+        spans = _copy_repeats(spans, sections, cuts, times, lambda x, y: _plan_span(
+            times, x, y, set_seconds, downbeats, sizes, p.switch_penalty, min_seconds),
+            min_seconds)
+    z = _bar_intensity(spans, times, structure)
     set_section = [int(np.clip(np.searchsorted(sec_start_beat, a, side="right") - 1, 0,
                                len(sections) - 1)) for a, _ in spans]
 
@@ -378,6 +466,8 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
 
 def _history(beam: Beam, back: int) -> tuple | None:
     """The chain ``back`` sets before the beam's last (0: its last chain)."""
+    if back < 0:
+        return None
     node = beam.node
     for _ in range(back):
         if node is None:
@@ -409,13 +499,158 @@ def _paths(tab: GraphTables, start: int, depth: int, allowed, avoid: set[int],
     return out
 
 
+def _routes(tab: GraphTables, start: int, goals: dict[int, tuple], lo: float, hi: float,
+            allowed, hops: np.ndarray, depth: int = ROUTE_DEPTH, tiny_only: bool = False,
+            limit: int = 96) -> list[tuple[tuple, int]]:
+    """Connecting chains from segment ``start`` into one of ``goals``.
+
+    Parameters
+    ----------
+    tab : GraphTables
+    start : int
+        The segment played last.
+    goals : dict
+        Goal segment -> its tail: the chain ``((goal, edge), ...)`` played after the
+        connector (its first edge is replaced by the connector's), or ``()`` when the
+        goal is played by the next set (the connector must then end on a predecessor of
+        the goal).
+    lo, hi : float
+        Frames the whole chain (connector and tail) must have.
+    allowed : frozenset or None
+        Segments the connector may play.
+    hops : ndarray
+        Per segment, the fewest edges to a goal (1: a direct edge).
+    depth : int
+        Segments of the connector at most.
+    tiny_only : bool
+        The connector plays no big action (else at most one big action in the chain).
+    limit : int
+        Chains returned at most.
+
+    Returns
+    -------
+    list of (chain, frames)
+        Chains ``((segment, edge), ...)``, connector then tail.
+    """
+    tails = {g: (t, sum(tab.frames[d] for d, _ in t), sum(tab.big[d] for d, _ in t))
+             for g, t in goals.items()}
+    out: list[tuple[tuple, int]] = []
+    stack: list[tuple[tuple, int, int, int]] = [((), 0, start, 0)]
+    while stack and len(out) < limit:
+        chain, n, cur, nbig = stack.pop()
+        if cur >= 0:
+            for g, (tail, tn, tb) in tails.items():
+                e = tab.edge_of.get((cur, g))
+                if e is None or nbig + tb > 1 or not (chain or tail):
+                    continue
+                total = n + tn
+                if lo <= total <= hi:
+                    out.append((chain + (((g, e),) + tail[1:] if tail else ()), total))
+        if len(chain) >= depth or cur < 0:
+            continue
+        left = depth - len(chain)
+        for d, e in tab.succ[cur]:
+            if allowed is not None and d not in allowed:
+                continue
+            m = n + tab.frames[d]
+            if m > hi or hops[d] > left:
+                continue
+            b = nbig + tab.big[d]
+            if b > (0 if tiny_only else 1):
+                continue
+            stack.append((chain + ((d, e),), m, d, b))
+    return out
+
+
+def _joint_routes(tab: GraphTables, start: int, windows: list[tuple[float, float]], goal: int,
+                  allowed, hops: np.ndarray, *, depth: int = ROUTE_DEPTH, limit: int = 24,
+                  budget: int = 4000) -> list[tuple[tuple, ...]]:
+    """Chains for several consecutive beat sets, from ``start`` to a predecessor of ``goal``.
+
+    Parameters
+    ----------
+    tab : GraphTables
+    start : int
+        The segment played last.
+    windows : list of (float, float)
+        Per set, the frames its chain may have (lo, hi).
+    goal : int
+        The segment the set after the last window starts with.
+    allowed : frozenset or None
+    hops : ndarray
+        Per segment, the fewest edges to ``goal``.
+    depth : int
+        Segments per set at most.
+    limit, budget : int
+        Routes returned, and partial routes tried, at most.
+
+    Returns
+    -------
+    list of tuple
+        Per route, one chain ``((segment, edge), ...)`` per window; at most one big
+        action per chain. Empty when none is found (within ``budget``).
+    """
+    out: list[tuple[tuple, ...]] = []
+    k_last = len(windows) - 1
+    stack: list[tuple[int, tuple, tuple, int, int, int]] = [(0, (), (), 0, start, 0)]
+    tried = 0
+    while stack and len(out) < limit and tried < budget:
+        k, done, chain, n, cur, nbig = stack.pop()
+        tried += 1
+        lo, hi = windows[k]
+        if chain and n >= lo:
+            if k < k_last:
+                stack.append((k + 1, done + (chain,), (), 0, cur, 0))
+            elif (cur, goal) in tab.edge_of:
+                out.append(done + (chain,))
+        if len(chain) >= depth:
+            continue
+        left = (k_last - k) * depth + depth - len(chain)
+        for d, e in tab.succ[cur]:
+            if allowed is not None and d not in allowed:
+                continue
+            m = n + tab.frames[d]
+            if m > hi or hops[d] > left:
+                continue
+            b = nbig + tab.big[d]
+            if b > 1:
+                continue
+            stack.append((k, done, chain + ((d, e),), m, d, b))
+    return out
+
+
+def _price(tab: GraphTables, chain: tuple, n: int, q: FillQuery, p: SearchParams) -> float:
+    """A chain's cost as :func:`~dancegraph.synth.beam.expand` and
+    :func:`~dancegraph.synth.beam.rank_completions` price it (σ, transitions,
+    intensity, beat alignment; no repeat term: a repeat is what is asked)."""
+    target = q.length * tab.fps
+    d = math.log(target / n) / 0.1
+    big = any(tab.big[s] for s, _ in chain)
+    c = (q.w_sigma * d * d + p.w_transition * sum(tab.trans[s] for s, _ in chain)
+         + p.w_intensity * ((1.0 - q.intensity) if big else q.intensity))
+    if q.rel_beats and p.w_beat:
+        rel = q.rel_beats
+        c += p.w_beat * misalignment(chain, tab.frames, tab.minima, q.length / n, rel,
+                                     rel[1:-1], 1.0 / (2.0 * p.beat_width ** 2))
+    return c
+
+
 class StructuredFill:
     """The search's filler of one beat set under the structure's constraints.
 
     Called as :func:`~dancegraph.synth.beam.fill` is (``(tab, beams, q, p, u)``) for set
-    ``index``; adds the motif's chain (or its mirror, or a variation) of a repeated set
-    as a candidate for each beam path that can play it, and makes every other candidate
-    of that set ``W_MOTIF`` dearer.
+    ``index``. For each beam path:
+
+    * a repeated set adds the motif's chain of its first occurrence (``same``), its
+      mirror image (``mirror``) or variations keeping its big action (``vary``) as
+      candidates, every other candidate :data:`W_MOTIF` dearer. When the motif does not
+      follow the path's last segment, ``same``/``mirror`` join it late (a connector
+      into a later segment of the motif's chain, :data:`W_LATE` per segment skipped);
+      ``vary`` falls back to them when no other tiny chain joins the big action.
+    * the sets before a repeat steer towards its motif: every candidate costs
+      :data:`W_ROUTE` per hop to the motif's first segment beyond what the sets left can
+      play (:data:`HOPS_PER_SET` each), and the set just before it adds connectors
+      ending on a predecessor of that segment.
     """
 
     def __init__(self, plan: StructuredPlan, index: int) -> None:
@@ -425,6 +660,10 @@ class StructuredFill:
         nxt = index + 1
         self.next_role = plan.roles[nxt] if nxt < len(plan.roles) else None
         self.relaxed = False
+        #: the repeated sets ahead (within LOOKAHEAD) whose motif this set steers towards
+        self.upcoming = [j for j in range(index + 1, min(len(plan.roles), index + 1 + LOOKAHEAD))
+                         if plan.roles[j].motif is not None and j not in plan.free]
+        self.ahead = self.upcoming[0] if self.upcoming else None
 
     def _allowed(self, beam: Beam) -> frozenset | None:
         """The segments beam path ``beam`` may play in this set (None: any)."""
@@ -466,20 +705,217 @@ class StructuredFill:
                 out.append((c, idx[bi], ch, n))
         return out
 
-    # the motif chain of a beam path
-    def _motif_chain(self, beam: Beam, src: int) -> tuple | None:
-        return _history(beam, self.i - 1 - src)
+    # the motif of a beam path
+    def _motif_segments(self, beam: Beam, j: int) -> tuple | None:
+        """The segments set ``j`` repeats on beam path ``beam`` (mirrored for
+        ``mirror``), or None (not a repeat, or its first occurrence not yet played)."""
+        src = self.plan.roles[j].motif
+        if src is None or src >= self.i:
+            return None
+        chain = _history(beam, self.i - 1 - src)
+        if not chain:
+            return None
+        segs = tuple(d for d, _ in chain)
+        if self.plan.repeats == "mirror":
+            m = self.plan.mirror or {}
+            if all(d in m for d in segs):
+                segs = tuple(m[d] for d in segs)
+        return segs
 
-    def _mirrored(self, chain: tuple) -> tuple | None:
-        m = self.plan.mirror or {}
+    def _goals(self, tab: GraphTables, beam: Beam) -> list[tuple[int, int, int]]:
+        """Where the sets before a repeat steer beam path ``beam``: per repeated set
+        ahead, ``(set, segment, slack)``: the segment its motif starts with (``vary``:
+        its big action, with 2 hops of slack for the tiny actions before it)."""
         out = []
-        for d, _e in chain:
-            if d not in m:
-                return None
-            out.append(m[d])
-        return tuple(out)
+        for j in self.upcoming:
+            segs = self._motif_segments(beam, j)
+            if not segs:
+                continue
+            if self.plan.repeats == "vary":
+                bigs = [d for d in segs if tab.big[d]]
+                if bigs:
+                    out.append((j, bigs[0], 2))
+            else:
+                out.append((j, segs[0], 0))
+        return out
 
-    def _link(self, tab: GraphTables, last: int, segs: tuple) -> tuple | None:
+    def _windows(self, tab: GraphTables, q: FillQuery, k0: int, k1: int
+                 ) -> list[tuple[float, float]]:
+        """Frames (lo, hi) a chain may have in each of the sets ``k0 .. k1 - 1``."""
+        out = []
+        for s in self.plan.sets[k0:k1]:
+            t = s.length * tab.fps
+            out.append((t / q.sigma_hi, t / q.sigma_lo))
+        return out
+
+    def _joint(self, tab: GraphTables, q: FillQuery, last: int, k0: int, j: int, g: int,
+               allowed) -> list[tuple[tuple, ...]]:
+        """:func:`_joint_routes` from ``last`` through sets ``k0 .. j - 1`` to a
+        predecessor of ``g`` (cached on the plan)."""
+        cache = self.plan.__dict__.setdefault("_joint", {})
+        key = (last, k0, j, g, id(allowed))
+        hit = cache.get(key)
+        if hit is None:
+            if k0 >= j:
+                hit = [()] if (last, g) in tab.edge_of else []
+            else:
+                hit = _joint_routes(tab, last, self._windows(tab, q, k0, j), g, allowed,
+                                    self.plan.hops_to(tab, (g,)))
+            if len(cache) > 200_000:
+                cache.clear()
+            cache[key] = hit
+        return hit
+
+    def _route_cost(self, tab: GraphTables, q: FillQuery, goals: list[tuple[int, int, int]],
+                    last: int, allowed) -> float:
+        """The cheapest way on from ``last`` (this set's chain's end) to a repeat's motif
+        ahead: nothing when the sets before it can reach the motif's first segment
+        (checked for repeats up to :data:`JOINT_SETS` sets ahead), else :data:`W_MISS`
+        plus :data:`W_ROUTE` per hop beyond what they can play (:data:`HOPS_PER_SET`
+        each), with :data:`W_PULL` per hop within it; :data:`W_LATE` per repeated set
+        skipped on the way."""
+        best = math.inf
+        skipped = 0
+        for j, g, extra in goals:
+            h = float(self.plan.hops_to(tab, (g,))[last])
+            slack = HOPS_PER_SET * (j - self.i - 1)
+            if j - self.i - 1 <= JOINT_SETS and self._joint(tab, q, last, self.i + 1, j, g,
+                                                            allowed):
+                c = 0.0
+            else:
+                over = h - 1 - slack - extra
+                c = (W_MISS + W_PULL * min(max(h - 1 - extra, 0.0), slack)
+                     + W_ROUTE * min(max(over, 0.0), 2.0 * W_MOTIF))
+            best = min(best, c + W_LATE * skipped)
+            skipped += 1
+            if best == 0.0:
+                break
+        return 0.0 if best == math.inf else best
+
+    def __call__(self, tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
+                 u: Uniforms) -> list:
+        role, plan = self.role, self.plan
+        cands = self._fill_styled(tab, beams, q, p, u)
+        nxt = self.next_role
+        if (nxt is not None and nxt.opening and nxt.style != role.style
+                and nxt.style in plan.pools):
+            cands = self._lead_into_style(tab, cands, plan.pools[nxt.style],
+                                          plan.entries.get(nxt.style, frozenset()))
+        if self.i in plan.free or plan.repeats == "off" or (
+                role.motif is None and self.ahead is None):
+            return cands
+        target = q.length * tab.fps
+        lo, hi = target / q.sigma_hi, target / q.sigma_lo
+        extra: list = []
+        penal: dict[int, tuple[float, set]] = {}
+        goals: dict[int, list] = {}
+        for bi, beam in enumerate(beams):
+            allowed = self._allowed(beam)
+            goals[bi] = self._goals(tab, beam)
+            if role.motif is not None:
+                segs = self._motif_segments(beam, self.i)
+                if segs:
+                    tiny = {d for d in segs if not tab.big[d] and not tab.trans[d]}
+                    found = self._motif_candidates(tab, beam, segs, lo, hi, q, p, allowed)
+                    if found:
+                        penal[bi] = (W_MOTIF, tiny if plan.repeats == "vary" else set())
+                        extra.extend((beam.cost + c, bi, ch, n) for c, ch, n in found)
+                    elif plan.repeats == "vary" and not any(tab.big[d] for d in segs):
+                        penal[bi] = (0.0, tiny)
+            if beam.last >= 0:
+                # routes into the motif of a repeat a few sets ahead: their first chain
+                seen = set()
+                for skipped, (j, g, _x) in enumerate(goals[bi]):
+                    if j - self.i > JOINT_SETS + 1:
+                        break
+                    for route in self._joint(tab, q, beam.last, self.i, j, g, allowed):
+                        ch = route[0]
+                        if ch in seen:
+                            continue
+                        seen.add(ch)
+                        n = sum(tab.frames[d] for d, _ in ch)
+                        c = _price(tab, ch, n, q, p) + W_LATE * skipped
+                        if bi in penal:
+                            c += penal[bi][0]
+                        extra.append((beam.cost + c, bi, ch, n))
+        out = []
+        for c, bi, ch, n in cands:
+            if bi in penal:
+                w, tiny = penal[bi]
+                c += w + W_VARY * sum(1 for d, _ in ch if d in tiny)
+            out.append((c, bi, ch, n))
+        out += extra
+        if not self.upcoming:
+            return out
+        # steer towards the motif of the repeats ahead
+        memo: dict[tuple[int, int], float] = {}
+        routed = []
+        for c, bi, ch, n in out:
+            key = (bi, ch[-1][0])
+            if key not in memo:
+                memo[key] = (self._route_cost(tab, q, goals[bi], ch[-1][0],
+                                              self._allowed(beams[bi])) if goals[bi] else 0.0)
+            routed.append((c + memo[key], bi, ch, n))
+        return routed
+
+    @staticmethod
+    def _lead_into_style(tab: GraphTables, cands: list, pool: frozenset, entries: frozenset
+                         ) -> list:
+        """Candidates ``W_MOTIF`` dearer when the next section's style cannot be entered
+        from their last segment (by an edge into it or a transition into it)."""
+        out = []
+        for c, b, ch, n in cands:
+            last = ch[-1][0]
+            ok = any(d in pool or d in entries for d, _e in tab.succ[last])
+            out.append((c if ok else c + W_MOTIF, b, ch, n))
+        return out
+
+    def _motif_candidates(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float,
+                          hi: float, q: FillQuery, p: SearchParams, pool
+                          ) -> list[tuple[float, tuple, int]]:
+        """Chains playing the motif ``segs`` in this set from ``beam``: (cost, chain, frames).
+
+        ``same``/``mirror``: the motif's segments when they follow the beam's last
+        segment and fit the set; else joined late (a connector into its k-th segment,
+        :data:`W_LATE` per segment skipped). ``vary``: chains keeping the big action,
+        each tiny action of the motif still played costing :data:`W_VARY`; the motif
+        itself as ``same`` plays it when no other tiny chain joins them.
+        """
+        mode = self.plan.repeats
+        if mode == "vary":
+            var = self._variations(tab, beam.last, segs, lo, hi, q, p, pool)
+            n_tiny = sum(1 for d in segs if not tab.big[d] and not tab.trans[d])
+            if any(r < n_tiny for r, _, _, _ in var):
+                var.sort(key=lambda x: x[0])
+                return [(c, ch, n) for c, ch, n, _ in var[:8]]
+            fixed = self._same(tab, beam, segs, lo, hi, q, p, pool)
+            return fixed or [(c, ch, n) for c, ch, n, _ in sorted(var)[:8]]
+        return self._same(tab, beam, segs, lo, hi, q, p, pool)
+
+    def _same(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
+              q: FillQuery, p: SearchParams, pool) -> list[tuple[float, tuple, int]]:
+        """The motif as is, or joined late (see :meth:`_motif_candidates`)."""
+        n_motif = sum(tab.frames[d] for d in segs)
+        exact = self._link(tab, beam.last, segs)
+        if exact is not None and lo <= n_motif <= hi:
+            return [(_price(tab, exact, n_motif, q, p), exact, n_motif)]
+        if beam.last < 0 or len(segs) < 2:
+            return []
+        full = self._link(tab, -1, segs)
+        if full is None:
+            return []
+        goals = {segs[k]: full[k:] for k in range(1, len(segs))}
+        skipped = {segs[k]: k for k in range(len(segs) - 1, 0, -1)}
+        hops = self.plan.hops_to(tab, tuple(goals))
+        out = []
+        for ch, n in _routes(tab, beam.last, goals, lo, hi, pool, hops, depth=3):
+            k = len(segs) - sum(1 for d, _ in ch if d in skipped)
+            out.append((_price(tab, ch, n, q, p) + W_LATE * max(k, 1), ch, n))
+        out.sort(key=lambda x: x[0])
+        return out[:8]
+
+    @staticmethod
+    def _link(tab: GraphTables, last: int, segs: tuple) -> tuple | None:
         """``segs`` as a chain entered from ``last`` (None if an edge is missing)."""
         chain = []
         prev = last
@@ -494,158 +930,84 @@ class StructuredFill:
             prev = d
         return tuple(chain)
 
-    def _variations(self, tab: GraphTables, last: int, motif: tuple, lo: float, hi: float,
-                    allowed) -> list[tuple[float, tuple, int]]:
-        """Chains keeping the motif's big action, the tiny ones before and after replaced
-        by other tiny chains (scored by the motif tiny actions they still play)."""
-        segs = [d for d, _ in motif]
-        bigs = [k for k, d in enumerate(segs) if tab.big[d]]
-        if not bigs:
+    def _variations(self, tab: GraphTables, last: int, segs: tuple, lo: float, hi: float,
+                    q: FillQuery, p: SearchParams, allowed
+                    ) -> list[tuple[float, tuple, int, int]]:
+        """Chains keeping the motif's big action, the tiny ones before and after it
+        replaced by other tiny chains: (cost, chain, frames, tiny actions reused)."""
+        bigs = [d for d in segs if tab.big[d]]
+        if not bigs or last < 0:
             return []
-        b = segs[bigs[0]]
-        tiny = {d for d in segs if not tab.big[d]}
+        b = bigs[0]
+        tiny = {d for d in segs if not tab.big[d] and not tab.trans[d]}
+        hops = self.plan.hops_to(tab, (b,))
+        heads = _routes(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=4,
+                         tiny_only=True)
         out = []
-        pre_pool = _paths(tab, last, 3, allowed, set(), hi)
-        for pre, n1 in pre_pool:
-            end = pre[-1][0] if pre else last
-            e = tab.edge_of.get((end, b)) if end >= 0 else -1
-            if e is None:
-                continue
-            n2 = n1 + tab.frames[b]
-            if n2 > hi:
-                continue
-            head = pre + ((b, e),)
-            for post, n3 in _paths(tab, b, 3, allowed, set(), hi - n2):
-                n = n2 + n3
+        for head, n1 in heads:
+            for post, n3 in _paths(tab, b, 3, allowed, set(), hi - n1):
+                n = n1 + n3
                 if n < lo:
                     continue
                 chain = head + post
                 reused = sum(1 for d, _ in chain if d in tiny)
-                out.append((reused, chain, n))
+                out.append((_price(tab, chain, n, q, p) + W_VARY * reused, chain, n, reused))
                 if len(out) > 400:
-                    break
+                    return out
         return out
 
-    def __call__(self, tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
-                 u: Uniforms) -> list:
-        role, plan = self.role, self.plan
-        cands = self._fill_styled(tab, beams, q, p, u)
-        nxt = self.next_role
-        if (nxt is not None and nxt.opening and nxt.style != role.style
-                and nxt.style in plan.pools):
-            cands = self._lead_into_style(tab, cands, plan.pools[nxt.style],
-                                          plan.entries.get(nxt.style, frozenset()))
-        if self.i in plan.free or (
-                role.motif is None and (self.next_role is None or self.next_role.motif is None)):
-            return cands
-        target = q.length * tab.fps
-        lo, hi = target / q.sigma_hi, target / q.sigma_lo
-        extra: list = []
-        penal = set()
-        for bi, beam in enumerate(beams):
-            if role.motif is not None:
-                motif = self._motif_chain(beam, role.motif)
-                if motif is None:
-                    continue
-                found = self._motif_candidates(tab, beam, motif, lo, hi, target, q,
-                                                self._allowed(beam))
-                if found:
-                    penal.add(bi)
-                    mine = [(beam.cost + c, bi, ch, n) for c, ch, n in found]
-                    if self.next_role is not None and self.next_role.motif is not None:
-                        nxt = _history(beam, self.i - 1 - self.next_role.motif)
-                        if nxt:
-                            mine = self._lead_into(tab, mine, bi, nxt, q)
-                    extra.extend(mine)
-            elif self.next_role is not None and self.next_role.motif is not None:
-                # lead into the next set's motif: its first segment must follow
-                nxt = _history(beam, self.i - 1 - self.next_role.motif)
-                if nxt:
-                    penal.add(bi)
-                    extra.extend(self._lead_into(tab, cands, bi, nxt, q))
-        if role.motif is None:
-            return [c for c in cands if c[1] not in penal] + extra
-        tiny: dict[int, set] = {}
+
+def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[str]:
+    """Notes on how the repeats were played: per repeated section, the sets that play
+    their motif exactly, late, or not at all, and ``vary``'s fallbacks to ``same``.
+
+    Parameters
+    ----------
+    plan : StructuredPlan
+    tab : GraphTables
+    played : list
+        The played segments (objects with ``segment`` and ``set``).
+
+    Returns
+    -------
+    list of str
+    """
+    per_set: dict[int, list[int]] = {}
+    for s in played:
+        if s.set >= 0:
+            per_set.setdefault(s.set, []).append(int(s.segment))
+    if plan.repeats == "off":
+        return []
+    by_sec: dict[int, list[int]] = {}
+    for i, r in enumerate(plan.roles):
+        if r.motif is not None:
+            by_sec.setdefault(r.section, []).append(i)
+    notes = []
+    m = plan.mirror or {}
+    for sec, idx in by_sec.items():
+        exact = kept = fallback = 0
+        for i in idx:
+            a = per_set.get(plan.roles[i].motif, [])
+            if plan.repeats == "mirror":
+                a = [m.get(d, d) for d in a]
+            b = per_set.get(i, [])
+            if a == b:
+                exact += 1
+            bigs = [d for d in a if tab.big[d]]
+            if bigs and all(d in b for d in bigs):
+                kept += 1
+            if plan.repeats == "vary" and a == b and any(
+                    not tab.big[d] and not tab.trans[d] for d in a):
+                fallback += 1
+        label = plan.sections[sec][2]
+        text = (f"section {sec} ({label}) repeats section "
+                f"{plan.roles[plan.roles[idx[0]].motif].section}: {exact} of {len(idx)} "
+                f"beat sets play the motif exactly")
         if plan.repeats == "vary":
-            for bi in penal:
-                motif = self._motif_chain(beams[bi], role.motif) or ()
-                tiny[bi] = {d for d, _ in motif if not tab.big[d]}
-        out = []
-        for c, bi, ch, n in cands:
-            if bi in penal:
-                c += W_MOTIF + W_VARY * sum(1 for d, _ in ch if d in tiny.get(bi, ()))
-            out.append((c, bi, ch, n))
-        return out + extra
-
-    @staticmethod
-    def _lead_into_style(tab: GraphTables, cands: list, pool: frozenset, entries: frozenset
-                         ) -> list:
-        """Candidates ``W_MOTIF`` dearer when the next section's style cannot be entered
-        from their last segment (by an edge into it or a transition into it)."""
-        out = []
-        for c, b, ch, n in cands:
-            last = ch[-1][0]
-            ok = any(d in pool or d in entries for d, _e in tab.succ[last])
-            out.append((c if ok else c + W_MOTIF, b, ch, n))
-        return out
-
-    def _lead_into(self, tab: GraphTables, cands: list, bi: int, motif: tuple,
-                   q: FillQuery) -> list:
-        """Beam ``bi``'s candidates, ``W_MOTIF`` dearer when the next set's motif (or, for
-        ``vary``, a variation of it) cannot be played after their last segment."""
-        nxt = self.plan.sets[self.i + 1]
-        target = nxt.length * tab.fps
-        lo, hi = target / q.sigma_hi, target / q.sigma_lo
-        q2 = replace(q, length=nxt.length)
-        playable: dict[int, bool] = {}
-        out = []
-        for c, b, ch, n in cands:
-            if b != bi:
-                continue
-            last = ch[-1][0]
-            if last not in playable:
-                playable[last] = bool(self._motif_candidates(
-                    tab, Beam(0.0, last, None, ()), motif, lo, hi, target, q2, None))
-            out.append((c if playable[last] else c + W_MOTIF, b, ch, n))
-        return out
-
-    def _motif_candidates(self, tab: GraphTables, beam: Beam, motif: tuple, lo: float,
-                          hi: float, target: float, q: FillQuery, pool
-                          ) -> list[tuple[float, tuple, int]]:
-        """Chains playing the motif in this set from ``beam``: (cost, chain, frames).
-
-        ``same``/``mirror``: the motif's segments (or their mirror images), when they
-        follow the beam's last segment and fit the set; else, as ``vary`` does, chains
-        keeping its big action. ``vary``: chains keeping the big action, each tiny action
-        of the motif still played costing :data:`W_VARY`; the motif itself (all of it
-        tiny actions reused) when no other tiny chain joins them.
-        """
-        mode = self.plan.repeats
-        segs = tuple(d for d, _ in motif)
-        if mode == "mirror":
-            ms = self._mirrored(motif)
-            segs = ms if ms is not None else segs
-
-        def sig(n: float) -> float:
-            d = math.log(target / n) / 0.1
-            return q.w_sigma * d * d
-
-        n_motif = sum(tab.frames[d] for d in segs)
-        exact = self._link(tab, beam.last, segs)
-        fits = exact is not None and lo <= n_motif <= hi
-        if mode in ("same", "mirror") and fits:
-            return [(sig(n_motif), exact, n_motif)]
-        var = self._variations(tab, beam.last, tuple((d, -1) for d in segs), lo, hi, pool)
-        out = []
-        n_tiny = sum(1 for d in segs if not tab.big[d])
-        for reused, chain, n in var:
-            # vary: reuse is what it avoids; same/mirror: reuse is what it wants
-            extra = reused if mode == "vary" else n_tiny - reused
-            out.append((sig(n) + W_VARY * extra, chain, n))
-        if mode == "vary" and fits and not any(r < n_tiny for r, _, _ in var):
-            out.append((sig(n_motif) + W_VARY * n_tiny, exact, n_motif))
-        out.sort(key=lambda x: x[0])
-        return out[:8]
+            text += (f", {kept} keep its big actions; {fallback} fall back to the motif as is "
+                     "(repeats=same: no other tiny chain joins their big action)")
+        notes.append(text)
+    return notes
 
 
 def filler_for(plan: StructuredPlan | None, index: int) -> Callable | None:
