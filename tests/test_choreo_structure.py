@@ -97,9 +97,10 @@ def test_repeats_same_repeats_and_off_does_not():
     assert any("no style tags" in n for n in same["notes"])
 
 
-@pytest.mark.xfail(strict=True, reason="known miss (issue 12 target): on the example graph "
-                   "vary keeps 0-75% of the big actions (seeds 0-2), the search often "
-                   "finds no tiny chain into the motif's big action")
+@pytest.mark.xfail(strict=True, reason="known miss (issue 12 target): vary keeps its big "
+                   "actions only when a route reaches them and changes tiny ones only where "
+                   "another tiny chain joins them; on the example graph big kept 0-75%, tiny "
+                   "changed 0-67% (seeds 0-4); on the CMU library see BENCHMARKS.md")
 def test_vary_keeps_big_actions_and_changes_tiny_ones():
     beats, st = _song()
     rep = _dance(beats, st, repeats="vary").report

@@ -58,7 +58,7 @@ W_ROUTE = 1.0
 #: Hops (segments) one beat set is taken to play at most, for that budget.
 HOPS_PER_SET = 2
 #: Cost per hop to the next repeat's motif within that budget (a pull towards it).
-W_PULL = 0.3
+W_PULL = 0.5
 #: Beat sets ahead of a repeat that are steered towards its motif.
 LOOKAHEAD = 8
 #: Segments of a connecting chain at most.
@@ -820,7 +820,7 @@ class StructuredFill:
                     if found:
                         penal[bi] = (W_MOTIF, tiny if plan.repeats == "vary" else set())
                         extra.extend((beam.cost + c, bi, ch, n) for c, ch, n in found)
-                    elif plan.repeats == "vary" and not any(tab.big[d] for d in segs):
+                    elif plan.repeats == "vary":
                         penal[bi] = (0.0, tiny)
             if beam.last >= 0:
                 # routes into the motif of a repeat a few sets ahead: their first chain
@@ -836,7 +836,8 @@ class StructuredFill:
                         n = sum(tab.frames[d] for d, _ in ch)
                         c = _price(tab, ch, n, q, p) + W_LATE * skipped
                         if bi in penal:
-                            c += penal[bi][0]
+                            w, tiny = penal[bi]
+                            c += w + W_VARY * sum(1 for d, _ in ch if d in tiny)
                         extra.append((beam.cost + c, bi, ch, n))
         out = []
         for c, bi, ch, n in cands:
