@@ -229,6 +229,7 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         step(0.85, "rendering the video")
         render(dance.motion, music_path, video_path, beats=np.asarray(dance.report["beats"]),
                fps=fps, force=force,
+               sections=(dance.report.get("structure") or {}).get("sections"),
                on_progress=(lambda f, m="": step(0.85 + 0.15 * float(f), m)))
         result["video"] = video_path
     step(1.0, "done")

@@ -45,6 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "a BVH file name; default: the skeleton with the most frames)")
     p.add_argument("--no-cache", action="store_true",
                    help="build from scratch, neither reading nor writing the cache")
+    p.add_argument("--mirror", action="store_true",
+                   help="double the library with the left-right mirror of every clip "
+                   "(named NAME~m; used by `dance --repeats mirror`)")
     add_force(p)
     p.set_defaults(func=cmd_build)
 
@@ -92,6 +95,9 @@ def cmd_build(args: argparse.Namespace) -> int:
         try:
             lib = load_library(find_library(args.library), skeleton=args.skeleton,
                                progress=True)
+            if args.mirror:
+                from ..motion.library import with_mirrors
+                lib = with_mirrors(lib)
             graph = build_graph(lib, params=params, cache=not args.no_cache, progress=True)
         finally:   # the warnings (guessed rates, short clips) matter most when it fails
             for w in caught:

@@ -44,7 +44,7 @@ import math
 import os
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -57,12 +57,15 @@ from .asfamc import load_amc, read_asf
 from .glitch import GlitchReport, clean
 from .io import MAX_FPS, MIN_FPS, load_motion
 from .joints import find_joints, map_roles
+from .mirror import mirror
 from .retarget import retarget_semantic, twist_means
 from .skeleton import Motion, Skeleton
+from .style import MIRROR_SUFFIX
 from .units import UNIT_NAMES, UNITS
 
 __all__ = ["Library", "LibraryWarning", "ClipSource", "load_library", "retarget",
-           "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS", "LOADER_VERSION"]
+           "with_mirrors", "MIRROR_SUFFIX", "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS",
+           "LOADER_VERSION"]
 
 DEFAULT_FPS = 120.0
 """Frame rate assumed for an AMC clip nobody describes (CMU's usual capture rate)."""
@@ -220,6 +223,56 @@ class Library:
         }
         text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def with_mirrors(library: Library, *, flagged_only: bool = False) -> Library:
+    """The library doubled: each clip followed by its left-right mirror ``NAME~m``.
+
+    Parameters
+    ----------
+    library : Library
+    flagged_only : bool
+        Mirror only the clips whose ``library.json`` entry says ``"mirror": true``.
+
+    Returns
+    -------
+    Library
+        Every per-clip list extended alike (the mirrored clip keeps its original's
+        file, hash, frames and style tags; its file name gains ``~m`` so that the graph's
+        cache key differs from the plain library's). The mirror is
+        :func:`dancegraph.motion.mirror.mirror` (left and right joints swapped, the
+        lateral axis reflected).
+
+    Examples
+    --------
+    >>> from dancegraph.motion.embedded import load_embedded
+    >>> plain = load_embedded()
+    >>> lib = with_mirrors(plain)
+    >>> lib.names[:2] == [plain.names[0], plain.names[0] + "~m"], len(lib) == 2 * len(plain)
+    (True, True)
+    """
+    n = len(library.clips)
+    keep = [not flagged_only or (i < len(library.mirror) and library.mirror[i])
+            for i in range(n)]
+    per_clip = {}
+    for name in ("files", "sha256", "clip_skeletons", "scales", "fps_sources",
+                 "clip_frames", "styles", "mirror", "retargeting"):
+        vals = list(getattr(library, name))
+        if len(vals) != n:
+            per_clip[name] = vals
+            continue
+        out = []
+        for i, v in enumerate(vals):
+            out.append(v)
+            if keep[i]:
+                out.append(Path(str(v) + MIRROR_SUFFIX) if name == "files" else v)
+        per_clip[name] = out
+    clips = []
+    for i, m in enumerate(library.clips):
+        clips.append(m)
+        if keep[i]:
+            clips.append(mirror(m).with_arrays(name=m.name + MIRROR_SUFFIX))
+    return replace(library, clips=clips, **per_clip)
 
 
 # ------------------------------------------------------------------------ retarget

@@ -13,7 +13,10 @@ The scene is drawn with numpy only, frame by frame, into a ``uint8`` RGB buffer:
 * an expanding light ring on the floor under the dancer on every beat;
 * the figure: shaded capsules (:mod:`.figure`, styled by :mod:`.styles`);
 * a beat indicator (a glowing disc in the top-right corner that flashes and swells on
-  every beat) and a timeline strip with the beats marked.
+  every beat) and a timeline strip with the beats marked;
+* the song's section label (``A``, ``B``, ...) in the top-left corner, when sections are
+  given: each label is drawn once with PIL's default font into a cached layer, so a
+  frame only blends one small box.
 
 All geometry of the whole clip (forward kinematics, camera path, projections) is
 computed up front, vectorised over frames; the per-frame loop only rasterises.
@@ -22,7 +25,7 @@ computed up front, vectorised over frames; the per-frame loop only rasterises.
 from __future__ import annotations
 
 import numpy as np
-from PIL import Image
+from PIL import Image, ImageDraw, ImageFont
 
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
@@ -73,6 +76,10 @@ class Scene:
         Downbeat times in seconds (drawn in a second colour).
     strength : ndarray, optional
         Per-beat strength in [0, 1] (scales the pulse).
+    sections : sequence, optional
+        The song's sections, each ``(start, end, label)`` in seconds or a mapping with
+        those keys (``report.json``'s ``structure.sections``): the label of the section
+        playing is shown in the top-left corner.
 
     Examples
     --------
@@ -93,7 +100,7 @@ class Scene:
 
     def __init__(self, motion: Motion, size: tuple[int, int], beats: np.ndarray, *,
                  downbeats: np.ndarray | None = None,
-                 strength: np.ndarray | None = None) -> None:
+                 strength: np.ndarray | None = None, sections=None) -> None:
         self.width, self.height = int(size[0]), int(size[1])
         w, h = self.width, self.height
         self.fps = motion.fps
@@ -142,8 +149,50 @@ class Scene:
         self.pulse, self.since_beat, self.is_down = self._pulses(t)
         self._build_indicator()
         self._build_timeline()
+        self._build_labels(sections or (), t)
 
     # --------------------------------------------------------------- static parts
+    def _build_labels(self, sections, t: np.ndarray) -> None:
+        """Per frame the index of its section's label layer (-1: none), and the layers."""
+        spans = []
+        for sec in sections:
+            if isinstance(sec, dict):
+                a, b, lab = sec["start"], sec["end"], sec["label"]
+            else:
+                a, b, lab = sec[0], sec[1], sec[2]
+            spans.append((float(a), float(b), str(lab)))
+        self.label_of = np.full(self.n_frames, -1, np.int32)
+        self._labels: list[tuple[np.ndarray, np.ndarray]] = []
+        if not spans:
+            return
+        h, w = self.height, self.width
+        size = max(10, int(round(0.045 * h)))
+        try:
+            font = ImageFont.load_default(size=size)
+        except TypeError:                      # Pillow < 10.1: one bitmap size
+            font = ImageFont.load_default()
+        names = sorted({lab for _, _, lab in spans})
+        pad = max(2, size // 4)
+        x0, y0 = int(0.03 * w), int(0.03 * h)
+        for lab in names:
+            text = f"section {lab}"
+            box = ImageDraw.Draw(Image.new("L", (1, 1))).textbbox((0, 0), text, font=font)
+            tw, th = box[2] - box[0] + 2 * pad, box[3] - box[1] + 2 * pad
+            tw, th = min(tw, w - x0), min(th, h - y0)
+            mask = Image.new("L", (max(tw, 1), max(th, 1)), 0)
+            ImageDraw.Draw(mask).text((pad - box[0], pad - box[1]), text, fill=255, font=font)
+            alpha = np.asarray(mask, np.float32)[..., None] / 255.0
+            # a dark plate at 45% under white text
+            plate = 0.45
+            keep = (1 - plate) * (1 - alpha)
+            add = alpha * 240.0
+            self._labels.append((keep.astype(np.float32), add.astype(np.float32)))
+        self._label_xy = (x0, y0)
+        index = {lab: k for k, lab in enumerate(names)}
+        for a, b, lab in spans:
+            self.label_of[(t >= a - 1e-9) & (t < b - 1e-9)] = index[lab]
+
+
     def _build_background(self) -> None:
         h, w = self.height, self.width
         cam_y = float(self.cam[0, 1])
@@ -247,7 +296,18 @@ class Scene:
         self.figure.draw(out, self.u[i], self.v[i], self.z[i])
         self._draw_indicator(out, i)
         self._draw_timeline(out, i)
+        if self._labels and self.label_of[i] >= 0:
+            self._draw_label(out, int(self.label_of[i]))
         return out
+
+    def _draw_label(self, out: np.ndarray, k: int) -> None:
+        keep, add = self._labels[k]
+        x0, y0 = self._label_xy
+        box = out[y0:y0 + keep.shape[0], x0:x0 + keep.shape[1]]
+        res = box * keep[:box.shape[0], :box.shape[1]]
+        res += add[:box.shape[0], :box.shape[1]]
+        res += 0.5
+        box[:] = res
 
     def _draw_grid(self, out: np.ndarray, cam: np.ndarray) -> None:
         ft = self.floor_top

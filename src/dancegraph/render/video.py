@@ -116,7 +116,7 @@ def ffmpeg_command(ffmpeg: str, out: Path, size: tuple[int, int], fps: float,
 
 
 def render_frames(motion: Motion, *, beats: Any = (), size: tuple[int, int] = (1280, 720),
-                  fps: float = 30) -> Iterator[np.ndarray]:
+                  fps: float = 30, sections: Any = None) -> Iterator[np.ndarray]:
     """Yield the video frames (``[H, W, 3]`` uint8 arrays, reused) without encoding.
 
     Useful for previews and tests; :func:`render` uses the same scene. The array
@@ -124,7 +124,7 @@ def render_frames(motion: Motion, *, beats: Any = (), size: tuple[int, int] = (1
     """
     motion = resample(motion, fps)
     times, down, strength = _beat_arrays(beats)
-    scene = Scene(motion, size, times, downbeats=down, strength=strength)
+    scene = Scene(motion, size, times, downbeats=down, strength=strength, sections=sections)
     buf = np.empty((scene.height, scene.width, 3), np.uint8)
     for i in range(scene.n_frames):
         yield scene.frame(i, buf)
@@ -140,7 +140,8 @@ def _set_pipe_size(pipe: Any, nbytes: int) -> None:
 def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
            out_path: str | os.PathLike[str], *, beats: Any = None,
            size: tuple[int, int] = (1280, 720), fps: float = 30, force: bool = False,
-           on_progress: Callable[[float, str], None] | None = None) -> Path:
+           on_progress: Callable[[float, str], None] | None = None,
+           sections: Any = None) -> Path:
     """Render ``motion`` as an MP4 video with ``audio_path`` as its soundtrack.
 
     Parameters
@@ -163,6 +164,9 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
         Overwrite ``out_path`` if it exists (else :class:`OutputExistsError`).
     on_progress : callable, optional
         Called as ``on_progress(fraction, message)`` while frames are rendered.
+    sections : sequence, optional
+        The song's sections (``(start, end, label)`` or ``report.json``'s
+        ``structure.sections``): the playing section's label is shown top left.
 
     Returns
     -------
@@ -216,7 +220,7 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
     report(0.0, "preparing scene")
     motion = resample(motion, float(fps))
     times, down, strength = _beat_arrays(beats)
-    scene = Scene(motion, (w, h), times, downbeats=down, strength=strength)
+    scene = Scene(motion, (w, h), times, downbeats=down, strength=strength, sections=sections)
     n = scene.n_frames
     duration = n / float(fps)
 
