@@ -40,8 +40,8 @@ from .plan import BeatSet, plan_beat_sets
 from .tables import GraphTables
 
 __all__ = ["REPEATS", "SetRole", "StructuredPlan", "structured_sets", "style_pools",
-           "mirror_map", "StructuredFill", "repeat_notes", "W_MOTIF", "W_VARY", "W_LATE",
-           "W_ROUTE"]
+           "mirror_map", "mirror_chain", "StructuredFill", "repeat_notes", "W_MOTIF", "W_VARY",
+           "W_LATE", "W_ROUTE"]
 
 #: The ``--repeats`` modes.
 REPEATS = ("same", "mirror", "vary", "off")
@@ -124,6 +124,7 @@ class StructuredPlan:
     notes: list[str] = field(default_factory=list)
     entries: dict[str, frozenset] = field(default_factory=dict)
     free: set[int] = field(default_factory=set)
+    graph: object = None
 
     def hops_to(self, tab: GraphTables, goals: tuple[int, ...]) -> np.ndarray:
         """Per segment, the fewest edges to one of ``goals`` (1: a direct edge; 0 for a
@@ -223,6 +224,82 @@ def mirror_map(graph) -> dict[int, int]:
         if a in out and b in out and (out[a], out[b]) in trans:
             out[t] = trans[(out[a], out[b])]
     return out
+
+
+def mirror_chain(graph, segs: tuple[int, ...], exact: dict[int, int]) -> tuple | None:
+    """The mirror image of a chain of segments, in the mirrored clips.
+
+    Where every segment has an exact counterpart (:func:`mirror_map`) those are taken.
+    Else each run of consecutive segments of one clip becomes the segments of the
+    mirrored clip whose middle frame lies in the run's frame range (a mirrored clip is
+    segmented on its own, so its key poses can fall a few frames off), and each
+    transition the one between the mirrored runs' ends.
+
+    Returns
+    -------
+    tuple of int or None
+        None when a run has no mirrored segment or no transition joins two runs.
+    """
+    if all(d in exact for d in segs):
+        return tuple(exact[d] for d in segs)
+    cache = graph.__dict__.setdefault("_mirror_index", {})
+    if not cache:
+        names = {n: i for i, n in enumerate(graph.clip_names)}
+        by_clip: dict[int, list] = {}
+        for sg in graph.segments:
+            if not sg.transition:
+                by_clip.setdefault(sg.clip, []).append(sg)
+        other = {}
+        for c, n in enumerate(graph.clip_names):
+            o = base_clip(n) if n.endswith(MIRROR_SUFFIX) else n + MIRROR_SUFFIX
+            if o in names:
+                other[c] = names[o]
+        cache["by_clip"] = {c: sorted(v, key=lambda x: x.start) for c, v in by_clip.items()}
+        cache["other"] = other
+        cache["trans"] = {(sg.source, sg.target): sg.index for sg in graph.segments
+                          if sg.transition}
+    by_clip, other, trans = cache["by_clip"], cache["other"], cache["trans"]
+    seg = graph.segments
+    runs: list[list] = []          # [clip, start, stop] of regular runs; None: a transition
+    for d in segs:
+        sg = seg[d]
+        if sg.transition:
+            runs.append(None)
+        elif runs and runs[-1] is not None and runs[-1][0] == sg.clip \
+                and runs[-1][2] == sg.start:
+            runs[-1][2] = sg.stop
+        else:
+            runs.append([sg.clip, sg.start, sg.stop])
+    mapped: list = []
+    for r in runs:
+        if r is None:
+            mapped.append(None)
+            continue
+        c = other.get(r[0])
+        if c is None:
+            return None
+        inside = [x.index for x in by_clip.get(c, []) if r[1] <= (x.start + x.stop) / 2 < r[2]]
+        if not inside:
+            return None
+        mapped.append(inside)
+    out: list[int] = []
+    for k, r in enumerate(mapped):
+        if r is not None:
+            out.extend(r)
+            continue
+        prev = mapped[k - 1] if k > 0 else None
+        nxt = mapped[k + 1] if k + 1 < len(mapped) else None
+        if prev is None or nxt is None:
+            d = exact.get(segs[len(out)] if len(out) < len(segs) else -1)
+            if d is None:
+                return None
+            out.append(d)
+            continue
+        t = trans.get((prev[-1], nxt[0]))
+        if t is None:
+            return None
+        out.append(t)
+    return tuple(out)
 
 
 # --------------------------------------------------------------------------- planning
@@ -458,7 +535,7 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
                for st, pool in pools.items()}
     return StructuredPlan(sets=sets, roles=roles, sections=sections, pools=pools,
                           styles=styles, mirror=mirror, repeats=repeats, notes=notes,
-                          entries=entries)
+                          entries=entries, graph=graph)
 
 
 # --------------------------------------------------------------------------- the search
@@ -717,9 +794,11 @@ class StructuredFill:
             return None
         segs = tuple(d for d, _ in chain)
         if self.plan.repeats == "mirror":
-            m = self.plan.mirror or {}
-            if all(d in m for d in segs):
-                segs = tuple(m[d] for d in segs)
+            key = ("mirror", segs)
+            cache = self.plan.__dict__.setdefault("_mirrored", {})
+            if key not in cache:
+                cache[key] = mirror_chain(self.plan.graph, segs, self.plan.mirror or {})
+            segs = cache[key] or segs
         return segs
 
     def _goals(self, tab: GraphTables, beam: Beam) -> list[tuple[int, int, int]]:
