@@ -181,3 +181,26 @@ def test_repeats_same_repeats_on_the_cmu_library(seed):
     assert exact >= 0.7 * total
     off = _dance(beats, st, graph=g, seed=seed, repeats="off").report["metrics"]
     assert off["motif_repeat"] >= 0.8
+
+
+def test_graph_build_mirror_doubles_the_library(tmp_path):
+    """`graph build --mirror`: every clip and its mirror NAME~m, the graph pairs them."""
+    from dancegraph.cli import main
+    from dancegraph.graph.model import MotionGraph
+    from dancegraph.motion.embedded import load_embedded
+    from dancegraph.motion.library import with_mirrors
+    from dancegraph.motion.mirror import mirror
+
+    plain = load_embedded()
+    lib = with_mirrors(plain)
+    assert lib.names[::2] == plain.names and lib.names[1::2] == [n + "~m" for n in plain.names]
+    assert len(lib.files) == len(lib.sha256) == len(lib.clips) == 2 * len(plain)
+    np.testing.assert_array_equal(lib.clips[1].rotations, mirror(plain.clips[0]).rotations)
+    out = tmp_path / "m.graph"
+    from dancegraph.data import embedded_library_path
+    assert main(["graph", "build", str(embedded_library_path()), "--mirror", "-o", str(out)]) == 0
+    g = MotionGraph.load(out)
+    assert {c.removesuffix("~m") for c in g.clip_names} == set(plain.names)
+    assert any(c.endswith("~m") for c in g.clip_names)
+    pairs = mirror_map(g)
+    assert pairs and all(pairs[pairs[k]] == k for k in pairs)
