@@ -14,6 +14,7 @@ from .._util import check_writable
 from ..errors import InputError
 from ..graph.params import MAX_FPS, BuildParams
 from ._common import add_force, print_json, warn
+from .batch import add_backend
 
 __all__ = ["register", "MAX_FPS", "MAX_WALK_SECONDS"]
 
@@ -43,11 +44,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--skeleton", metavar="NAME",
                    help="reference skeleton every clip is retargeted onto (e.g. 05.asf or "
                    "a BVH file name; default: the skeleton with the most frames)")
+    p.add_argument("--exact", action="store_true",
+                   help="compare every pair of nodes (the all-pairs path, quadratic in the "
+                   "library: the reference the default neighbour search is checked against)")
     p.add_argument("--no-cache", action="store_true",
                    help="build from scratch, neither reading nor writing the cache")
     p.add_argument("--mirror", action="store_true",
                    help="double the library with the left-right mirror of every clip "
                    "(named NAME~m; used by `dance --repeats mirror`)")
+    add_backend(p)
     add_force(p)
     p.set_defaults(func=cmd_build)
 
@@ -83,13 +88,17 @@ def cmd_build(args: argparse.Namespace) -> int:
     import warnings
 
     from ..data import find_library
+    from ..distributed import check_backend, open_backend
     from ..graph.build import build_graph
     from ..motion.embedded import load as load_library
 
     if not 0 < args.fps <= MAX_FPS:
         raise InputError(f"--fps must be a frame rate in (0, {MAX_FPS:g}], got {args.fps}")
     params = BuildParams.from_strings(args.param, BuildParams(fps=args.fps))
+    if args.exact:
+        params = params.replace(exact=True)
     check_writable(args.output, args.force)
+    check_backend(args.workers, args.scheduler)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -98,7 +107,9 @@ def cmd_build(args: argparse.Namespace) -> int:
             if args.mirror:
                 from ..motion.library import with_mirrors
                 lib = with_mirrors(lib)
-            graph = build_graph(lib, params=params, cache=not args.no_cache, progress=True)
+            with open_backend(args.workers, args.scheduler) as backend:
+                graph = build_graph(lib, params=params, cache=not args.no_cache,
+                                    progress=True, backend=backend)
         finally:   # the warnings (guessed rates, short clips) matter most when it fails
             for w in caught:
                 warn(str(w.message))
