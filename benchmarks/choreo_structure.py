@@ -62,7 +62,7 @@ def quiet_and_loud(st) -> bool:
         k = (bars >= s.start - 1e-6) & (bars < s.end - 1e-6)
         if k.any():
             means.append(float(e[k].mean()))
-    return st.end >= 60 and len(bars) >= 24 and len(means) > 1 and np.ptp(means) >= 1.0
+    return bool(st.end >= 60 and len(bars) >= 24 and len(means) > 1 and np.ptp(means) >= 1.0)
 
 
 def main() -> int:
@@ -94,7 +94,7 @@ def main() -> int:
     rows: list[dict] = []
     for e in index:
         b, st, dur, env = prepared(folder / f"{e['name']}.wav")
-        energy_song = quiet_and_loud(st)
+        energy_song = bool(quiet_and_loud(st))
         if e["split"] != "heldout" and not energy_song:
             continue
         runs = [(m, ()) for m in modes] if e["split"] == "heldout" else [("vary", ())]
