@@ -2,20 +2,24 @@
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import functools
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import CMU, require_path
 
+import dancegraph.synth as synth
 from dancegraph.audio.io import save_audio
 from dancegraph.audio.sources import beats_from_times as _beats_obj
 from dancegraph.cli import main
 from dancegraph.errors import InputError, SearchError
 from dancegraph.examples import example_beats, example_graph, example_song
 from dancegraph.motion.contacts import contact_runs
+from dancegraph.motion.kinematics import forward_kinematics
 from dancegraph.pipeline import load_graph, run_dance
 from dancegraph.synth.choreography import (
     FLOOR_WINDOW,
@@ -29,6 +33,8 @@ from dancegraph.synth.choreography import (
     save_plan,
 )
 from dancegraph.synth.edit import candidates, make_plan, pin, regenerate, replace, retime
+from dancegraph.synth.footlock import LOCK_RUN, find_legs, foot_contacts, foot_lock
+from dancegraph.synth.tables import graph_tables
 
 
 @functools.cache
@@ -155,20 +161,46 @@ def test_regenerate_is_local_on_the_shared_library():
         assert np.array_equal(m_old.root_positions[:lo], m_new.root_positions[:lo])
         assert np.array_equal(m_old.rotations[hi:], m_new.rotations[hi:])
         assert np.array_equal(m_old.root_positions[hi:], m_new.root_positions[hi:])
-    # Foot locking: beyond its reach (floor window + easing) and the contact runs that
-    # cross the change (a planted foot's lock point is its run's mean), also identical.
-    reach = FLOOR_WINDOW + LOCK_BLEND + 2.0 / fps
+    # Foot locking: beyond its reach -- the contacts' floor window (and the speed's and
+    # the short-run filter's few frames), the longest lock piece (a long contact run is
+    # locked piece by piece, so a run crossing the change moves no far lock point) and
+    # the easing -- every byte is kept too, even where a contact run crosses the change.
+    reach = FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND + 4.0 / fps
     lo2, hi2 = int((t0 - margin - reach) * fps), int(np.ceil((t1 + margin + reach) * fps))
-    keep = np.ones(new.n_frames, dtype=bool)
-    keep[max(0, lo2):hi2] = False
-    ramp = int(round(LOCK_BLEND * fps))
-    for cts in (real.contacts, r.contacts):
-        for li in range(cts.shape[1]):
-            for s, e in contact_runs(cts[:, li, :].any(axis=1)):
-                if e + ramp > lo2 and s - ramp < hi2:
-                    keep[max(0, s - ramp):e + ramp] = False
-    assert np.array_equal(r.motion.rotations[keep], real.motion.rotations[keep])
+    assert lo2 > 0 and hi2 < new.n_frames
+    assert np.array_equal(r.motion.rotations[:lo2], real.motion.rotations[:lo2])
+    assert np.array_equal(r.motion.rotations[hi2:], real.motion.rotations[hi2:])
     assert np.array_equal(r.motion.root_positions, r.unlocked.root_positions)
+
+
+def test_a_long_contact_run_is_locked_locally():
+    """An edit inside a long contact run moves no lock point far from it (a run's mean
+    over the whole run would move the whole run)."""
+    graph, plan, dance, real = _shared()
+    fps = real.unlocked.fps
+    legs = find_legs(graph.skeleton)
+    # A dancer standing for 12 s on a planted foot, drifting 1 cm/s (the mocap's slide).
+    k = int(np.flatnonzero(real.contacts[:, 0, :].all(axis=1))[0])
+    n = int(12 * fps)
+    rot = np.repeat(real.unlocked.rotations[k:k + 1], n, axis=0)
+    rp = np.repeat(real.unlocked.root_positions[k:k + 1], n, axis=0)
+    rp[:, 0] += 0.01 * np.arange(n) / fps
+    m = real.unlocked.with_arrays(rp, rot)
+    cts = foot_contacts(forward_kinematics(m), fps, legs)
+    (s, e), = contact_runs(cts[:, 0, :].any(axis=1))
+    assert (s, e) == (0, n)
+    # Change a few frames in the middle of the run: the foot slides 2 cm more there.
+    mid = (s + e) // 2
+    rp = m.root_positions.copy()
+    rp[mid:mid + 4, 0] += 0.02
+    edited = m.with_arrays(root_positions=rp)
+    a, _ = foot_lock(m, legs=legs)
+    b, _ = foot_lock(edited, legs=legs)
+    reach = int(np.ceil((FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND) * fps)) + 4
+    assert not np.array_equal(a.rotations[mid - 10:mid + 10], b.rotations[mid - 10:mid + 10])
+    assert np.array_equal(a.rotations[:mid - reach], b.rotations[:mid - reach])
+    assert np.array_equal(a.rotations[mid + 4 + reach:], b.rotations[mid + 4 + reach:])
+    assert e - s > 2 * reach + 4       # the run reaches beyond the margin on both sides
 
 
 def test_incremental_realisation_is_the_same_bytes_as_from_scratch():
@@ -234,27 +266,39 @@ def test_retime_to_half_tempo_searches_the_merged_sets_again():
     assert merged or len(new.sets) < len(real.plan.sets)
 
 
-@pytest.mark.xfail(strict=True, reason="no slot of this 40 s dance has a fresh-blend candidate "
-                   "within 2x the transition threshold yet (issue 13: open)")
-def test_a_candidate_needing_a_fresh_blend():
-    graph, plan, dance, real = _shared()
+def test_a_candidate_needing_a_fresh_blend(tmp_path):
+    """A slot whose only other fitting segment joins the next one through a fresh blend.
+
+    Not a bug that the shared 40 s dance offers none: a fresh blend plays its k frames
+    too, so the set's sigma drops by about k / (set frames) -- a third for the example
+    graph's 10-frame blends in 1 s sets -- and the joins within 2x the threshold that
+    the graph did not keep fall below sigma_min = 0.8 (the example graph's best one has
+    sigma 0.79). With sigma_min = 0.75 the example dance has two such slots.
+    """
+    graph = example_graph()
+    plan, _ = make_plan(example_beats(), graph, seed=0, sigma_min=0.75)
+    real = realise_plan(plan, graph)
     found = None
     for i in range(1, len(real.plan.entries) - 1):
-        if real.plan.entries[i].set < 0:
-            continue
         c = [x for x in candidates(real.plan, i, graph=graph) if x["join"] == "fresh blend"]
         if c:
             found = (i, c[0])
             break
     assert found is not None, "no slot of the dance takes a fresh blend"
     i, cand = found
+    assert 0.75 <= cand["sigma"] < 0.8
+    nxt = real.plan.entries[i + 1].segment
+    assert (cand["segment"], nxt) not in graph_tables(graph).edge_of    # not a graph edge
     new = replace(real.plan, i, cand["segment"], graph=graph)
     blends = [e for e in new.entries if e.blend is not None]
     assert len(blends) == 1 and blends[0].blend.source == cand["segment"]
+    assert blends[0].blend.target == nxt and new.entries[i + 2].segment == nxt
     r = realise_plan(new, graph, previous=real)
     assert _same(r.motion, realise_plan(new, graph).motion)
-    back = plan_from_json(plan_json(r.plan, graph))
+    assert not _same(r.motion, real.motion)
+    back = load_plan(save_plan(r.plan, graph, tmp_path / "plan.json"), graph)
     assert back.entries == r.plan.entries
+    assert _same(realise_plan(back, graph).motion, r.motion)
 
 
 def test_an_infeasible_edit_leaves_the_plan_unchanged():
@@ -324,3 +368,22 @@ def test_cli_dance_plan_edit(tmp_path, capsys):
     assert main(["dance", "--plan", str(d / "plan.json"), "--library", str(gfile),
                  "-o", str(tmp_path / "x")]) == 2
     assert "song changed" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- shape
+
+
+def test_synth_modules_are_short_and_choreograph_is_one_screen():
+    """Issue 10's shape for synth/: no module over 600 lines; ``choreograph`` under 60.
+
+    ``structured.py`` (issue 12's structure-aware search, another branch's) is not
+    split yet and is left out here.
+    """
+    root = Path(synth.__file__).parent
+    long = {p.name: n for p in root.glob("*.py")
+            if (n := len(p.read_text("utf-8").splitlines())) > 600
+            and p.name != "structured.py"}
+    assert not long
+    tree = ast.parse((root / "search.py").read_text("utf-8"))
+    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "choreograph")
+    assert fn.end_lineno - fn.lineno + 1 < 60

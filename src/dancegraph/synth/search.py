@@ -13,6 +13,23 @@
 Re-exported here: :class:`BeatSet`, :func:`plan_beat_sets`, :func:`set_intensity`,
 :class:`SearchedPath`.
 
+Examples
+--------
+A dance of the built-in example graph (every set filled, σ within its window); an
+unknown search parameter is refused by name:
+
+>>> from dancegraph.examples import example_beats, example_graph
+>>> beats, graph = example_beats(), example_graph()
+>>> dance = choreograph(beats, graph, rng=np.random.default_rng(0))
+>>> dance.report["metrics"]["beat_sets_filled"], dance.motion.n_frames
+(1.0, 255)
+>>> all(0.8 <= s["sigma"] <= 1.25 for s in dance.report["segments"] if s["set"] >= 0)
+True
+>>> choreograph(beats, graph, rng=np.random.default_rng(0), w_beats=2)
+Traceback (most recent call last):
+    ...
+dancegraph.errors.InputError: unknown search parameter 'w_beats' (did you mean 'w_beat'?)
+
 References
 ----------
 .. [1] K.-M. Chen, S.-T. Shen, S. D. Prior, "Using music and motion analysis to
@@ -334,7 +351,7 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
 # --------------------------------------------------------------------------- the dance
 
 
-def _song_beats(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, float]:
+def beats_in_song(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, float]:
     """The beats inside ``[0, duration]``, their strengths, and the duration (s).
 
     Returns
@@ -365,7 +382,7 @@ def _song_beats(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray, 
     return times, strength, duration
 
 
-def _beat_sets(tab: GraphTables, times: np.ndarray, strength: np.ndarray,
+def choose_beat_sets(tab: GraphTables, times: np.ndarray, strength: np.ndarray,
                downbeats: np.ndarray, envelope, p: SearchParams) -> list[BeatSet]:
     """The song's beat sets with their intensities (:mod:`dancegraph.synth.plan`).
 
@@ -426,7 +443,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
                 envelope: tuple[np.ndarray, float] | None = None, lock_feet: bool = True,
                 baseline: bool = True, params: ParamsArg = None, structure: Any = None,
                 **overrides: Any) -> Dance:
-    """Choreograph a dance to ``beats`` from the motion ``graph``.
+    """Choreograph a dance to ``beats`` from the motion ``graph`` (see the module's examples).
 
     Parameters
     ----------
@@ -435,69 +452,32 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     graph : MotionGraph
     rng : numpy.random.Generator
         The only source of randomness (the search's draws and the baseline walk).
-    duration, fps : float
-        Seconds of music (default: last beat plus one interval); output frame rate.
-    music : str
-        Name of the music, for the report.
-    envelope : (ndarray, float), optional
-        Onset envelope and its frames per second, to measure set intensity.
-    lock_feet, baseline : bool
-        Apply foot locking; also score a beat-blind random walk.
+    duration, fps, music, envelope, lock_feet, baseline
+        Seconds of music (default: last beat plus one interval); output frame rate; the
+        music's name (report); onset envelope and its frame rate (set intensity); apply
+        foot locking; also score a beat-blind random walk.
     structure : Structure, optional
-        The song's structure (:func:`dancegraph.audio.structure.analyze_structure` of
-        these beats): with it, and ``structure=True`` in the parameters (the default
-        preset), the dance follows bars, phrases and sections, repeats motifs
-        (``repeats``), matches energy per bar and keeps one style per section (``style``);
-        the report gains ``structure``, the structure metrics and ``notes``.
+        The song's structure, followed when ``params.structure`` (:func:`dance_sets`).
     params : SearchParams or mapping, optional; **overrides
         Search parameters (:class:`SearchParams`; an unknown name is an InputError).
 
     Returns
     -------
-    Dance
-        ``round(duration * fps)`` frames at ``fps``.
+    Dance of ``round(duration * fps)`` frames at ``fps``.
 
     Raises
     ------
-    InputError
-        Fewer than two beats, or an invalid or unknown parameter.
-    SearchError
-        Beat sets the library cannot fill.
-
-    Examples
-    --------
-    >>> from dancegraph.examples import example_beats, example_graph
-    >>> beats, graph = example_beats(), example_graph()
-    >>> dance = choreograph(beats, graph, rng=np.random.default_rng(0))
-    >>> dance.report["metrics"]["beat_sets_filled"], dance.motion.n_frames
-    (1.0, 255)
-    >>> all(0.8 <= s["sigma"] <= 1.25 for s in dance.report["segments"] if s["set"] >= 0)
-    True
-    >>> choreograph(beats, graph, rng=np.random.default_rng(0), w_beats=2)
-    Traceback (most recent call last):
-        ...
-    dancegraph.errors.InputError: unknown search parameter 'w_beats' (did you mean 'w_beat'?)
+    InputError, SearchError
+        Fewer than two beats, a bad or unknown parameter; beat sets the graph cannot fill.
     """
     p = SearchParams.from_kwargs(params, **overrides)
-    times, strength, duration = _song_beats(beats, duration)
+    times, strength, duration = beats_in_song(beats, duration)
     downbeats = np.asarray(getattr(beats, "downbeats", ()), dtype=np.float64)
-    tab = graph_tables(graph)
-    plan = None
-    if structure is not None and p.structure:
-        plan = structured_sets(graph, tab, times, downbeats, structure, p)
-        sets = plan.sets
-    else:
-        sets = _beat_sets(tab, times, strength, downbeats, envelope, p)
+    sets, plan = dance_sets(graph, times, strength, downbeats, envelope, structure, p)
     baseline_seed = int(rng.integers(2 ** 63 - 1))
     lap = _Laps()
-    n_paths = max(1, int(p.rerank)) if duration <= p.rerank_max_seconds else 1
     tail = float(duration - times[-1])
-    found = search_path(graph, sets, rng=rng, lead_in=float(times[0]), tail=tail,
-                        beat_times=times, n_paths=n_paths, params=p, plan=plan)
-    if plan is not None and plan.repeats != "off" and any(r.motif is not None
-                                                          for r in plan.roles):
-        # the rerank by BAS must not trade a repeat's motif away
-        found = [f for f in found if f.cost <= found[0].cost + W_MOTIF / 2] or found[:1]
+    found = _search_paths(graph, sets, plan, rng, times, tail, duration, p)
     lap("search")
     n_out = max(1, int(round(duration * fps)))
     real = _rerank(graph, found, sets, times, tail, duration, n_out, fps, p)
@@ -518,3 +498,35 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     lap("baseline")
     return Dance(motion=motion, report=report, path=real.path, unlocked=real.motion,
                  timings=lap.timings, sets=list(plan.sets) if plan is not None else [])
+
+
+def dance_sets(graph, times: np.ndarray, strength: np.ndarray, downbeats: np.ndarray,
+               envelope, structure: Any, p: SearchParams
+               ) -> tuple[list[BeatSet], StructuredPlan | None]:
+    """The beat sets a dance fills, and the structure's plan of them.
+
+    With a ``structure`` and ``p.structure`` the sets follow bars, phrases and sections,
+    with repeated motifs (``repeats``), energy per bar and one style per section
+    (:func:`~dancegraph.synth.structured.structured_sets`); else they are
+    :func:`choose_beat_sets`'s and the plan is None.
+    """
+    tab = graph_tables(graph)
+    if structure is not None and p.structure:
+        plan = structured_sets(graph, tab, times, downbeats, structure, p)
+        return plan.sets, plan
+    return choose_beat_sets(tab, times, strength, downbeats, envelope, p), None
+
+
+def _search_paths(graph, sets: list[BeatSet], plan: StructuredPlan | None,
+                  rng: np.random.Generator, times: np.ndarray, tail: float, duration: float,
+                  p: SearchParams) -> list[SearchedPath]:
+    """The cheapest paths the rerank chooses from (one for a long song); with repeated
+    motifs only those within half a motif's cost of the cheapest, so that the rerank by
+    Beat Align Score cannot trade a repeat's motif away."""
+    n_paths = max(1, int(p.rerank)) if duration <= p.rerank_max_seconds else 1
+    found = search_path(graph, sets, rng=rng, lead_in=float(times[0]), tail=tail,
+                        beat_times=times, n_paths=n_paths, params=p, plan=plan)
+    if plan is not None and plan.repeats != "off" and any(r.motif is not None
+                                                          for r in plan.roles):
+        found = [f for f in found if f.cost <= found[0].cost + W_MOTIF / 2] or found[:1]
+    return found
