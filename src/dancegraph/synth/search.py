@@ -489,7 +489,7 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
                           times=times, downbeats=downbeats, duration=duration, music=music,
                           sigma_window=(p.sigma_min, p.sigma_max))
     if plan is not None:
-        plan.notes.extend(repeat_notes(plan, tab, real.segments))
+        plan.notes.extend(repeat_notes(plan, graph_tables(graph), real.segments))
         report.update(structure_report(graph, plan, structure, motion, report, p))
     lap("metrics")
     if baseline:
