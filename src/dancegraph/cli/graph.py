@@ -49,6 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "library: the reference the default neighbour search is checked against)")
     p.add_argument("--no-cache", action="store_true",
                    help="build from scratch, neither reading nor writing the cache")
+    p.add_argument("--mirror", action="store_true",
+                   help="double the library with the left-right mirror of every clip "
+                   "(named NAME~m; used by `dance --repeats mirror`)")
     add_backend(p)
     add_force(p)
     p.set_defaults(func=cmd_build)
@@ -101,6 +104,9 @@ def cmd_build(args: argparse.Namespace) -> int:
         try:
             lib = load_library(find_library(args.library), skeleton=args.skeleton,
                                progress=True)
+            if args.mirror:
+                from ..motion.library import with_mirrors
+                lib = with_mirrors(lib)
             with open_backend(args.workers, args.scheduler) as backend:
                 graph = build_graph(lib, params=params, cache=not args.no_cache,
                                     progress=True, backend=backend)
