@@ -160,9 +160,8 @@ def test_cli_backend_options_and_missing_dask(tmp_path, songs_dir, graph_file, c
             str(graph_file)]
     assert main(argv + ["--workers", "0"]) == 2
     assert "--workers must be a whole number >= 1" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
-        main(argv + ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"])
-    capsys.readouterr()
+    assert main(argv + ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    assert "not allowed with" in capsys.readouterr().err
     monkeypatch.setattr(distributed, "have_dask", lambda: False)
     for extra in (["--workers", "2"], ["--scheduler", "tcp://127.0.0.1:8786"]):
         assert main(argv + extra) == 2

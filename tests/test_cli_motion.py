@@ -95,7 +95,7 @@ def test_info_errors_are_one_line(tmp_path, capsys):
     for fps in ("0", "-5", "nan", "inf", "1e-300"):
         assert main(["info", str(CMU / "05_03.amc"), "--fps", fps]) == 2, fps
         err = capsys.readouterr().err
-        assert "fps must be a frame rate" in err and err.count("\n") == 1
+        assert "--fps: must be a number in [0.01, 10000]" in err and err.count("\n") == 1
 
 
 def test_amc_rate_comes_from_the_registry_without_fps(tmp_path, capsys):

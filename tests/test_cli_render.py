@@ -72,9 +72,11 @@ def test_render_command_bad_inputs(inputs, capsys):
     require_tool("ffmpeg")
     out = inputs["dir"] / "x.mp4"
     base = ["render", str(inputs["bvh"]), "--music", str(inputs["song"]), "-o", str(out)]
-    with pytest.raises(SystemExit) as exc:
-        main([*base, "--size", "big"])
-    assert exc.value.code == 2
+    assert main([*base, "--size", "big"]) == 2
+    assert main([*base, "--size", "127x96"]) == 2     # odd: H.264 needs even sizes
+    assert main([*base, "--fps", "nan"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "--size" in err[1] and "--fps" in err[2], err
     bad = inputs["dir"] / "bad.json"
     bad.write_text("{not json")
     assert main([*base, "--report", str(bad)]) == 2

@@ -69,8 +69,9 @@ def test_refuses_to_overwrite_without_force(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--rate", "5"], "outside [0.25, 4]"),
-    (["--rate", "0"], "positive"),
+    (["--rate", "5"], "--rate: must be a number in [0.25, 4]"),
+    (["--rate", "0"], "--rate: must be a number in [0.25, 4]"),
+    (["--rate", "nan"], "--rate: must be a number in [0.25, 4]"),
     (["--edit", "1-3:1.1", "--edit", "2-4:0.9"], "2-4:0.9: overlaps"),
     (["--edit", "1-30:1.1"], "1-30:1.1: outside the song"),
     (["--edit", "oops"], "tempo edit 'oops'"),
@@ -102,10 +103,9 @@ def test_bad_beats_file_and_missing_input(tmp_path, capsys):
 
 
 def test_rate_or_edit_is_required(tmp_path, capsys):
-    with pytest.raises(SystemExit):
-        main(["stretch", "a.wav", "b.wav"])
-    with pytest.raises(SystemExit):
-        main(["stretch", "a.wav", "b.wav", "--rate", "1.1", "--edit", "1-2:1.1"])
+    assert main(["stretch", "a.wav", "b.wav"]) == 2
+    assert main(["stretch", "a.wav", "b.wav", "--rate", "1.1", "--edit", "1-2:1.1"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 2
 
 
 def test_real_song_with_annotated_beats(tmp_path, capsys):

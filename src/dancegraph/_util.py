@@ -21,6 +21,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "cache_dir",
+    "check_output_dir",
     "check_writable",
     "progress",
     "to_jsonable",
@@ -48,7 +49,8 @@ def check_writable(path: str | os.PathLike[str], force: bool = False) -> Path:
     OutputExistsError
         If ``path`` exists and ``force`` is false.
     InputError
-        If ``path`` is an existing folder (never replaced, even with ``force``).
+        If ``path`` is an existing folder (never replaced, even with ``force``), or its
+        folder cannot be made or written (a part of the path is a file, no permission).
     """
     p = Path(path)
     if p.is_dir():
@@ -56,7 +58,61 @@ def check_writable(path: str | os.PathLike[str], force: bool = False) -> Path:
                          remedy="output_path")
     if p.exists() and not force:
         raise OutputExistsError("already exists (use --force to overwrite)", path=p)
+    _check_creatable(p.parent, p)
     return p
+
+
+def check_output_dir(path: str | os.PathLike[str]) -> Path:
+    """Refuse an output folder that cannot be made or written, before any work.
+
+    The folder may exist (its files are checked one by one with :func:`check_writable`)
+    or not (it is made when the first output is written): either way the nearest
+    existing folder on its path must be a folder this process may write in.
+
+    Parameters
+    ----------
+    path : path-like
+        An output folder about to be written into.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    InputError
+        If ``path`` is an existing file, or a part of it is a file, or the nearest
+        existing folder is not writable.
+
+    Examples
+    --------
+    >>> _ = Path("notes").write_text("x")
+    >>> check_output_dir("notes/out")
+    Traceback (most recent call last):
+    dancegraph.errors.InputError: notes/out: cannot write here: notes is a file, not a folder
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError("is a file; the output must be a folder", path=p,
+                         remedy="output_path")
+    _check_creatable(p, p)
+    return p
+
+
+def _check_creatable(folder: Path, target: Path) -> None:
+    """The nearest existing ancestor of ``folder`` (itself included) is a writable folder,
+    so ``target`` can be created below it (an InputError naming ``target`` otherwise)."""
+    here = folder
+    while not os.path.lexists(here) and here != here.parent:
+        here = here.parent
+    if not here.is_dir():
+        what = "a file" if here.exists() else "a broken link"
+        raise InputError(f"cannot write here: {here} is {what}, not a folder", path=target,
+                         remedy="output_path")
+    if not os.access(here, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write here: no permission to write in {here}",
+                         path=target, remedy="output_path")
 
 
 @contextlib.contextmanager

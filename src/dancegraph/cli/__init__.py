@@ -8,7 +8,8 @@ render, ``web``: serve, ``paper``: reproduce-paper, ``doctor``: doctor). Command
 arguments, call the library and print; they hold no logic of their own.
 
 Every :class:`~dancegraph.errors.DanceGraphError` is printed as one line on
-stderr and the process exits with status 2.
+stderr and the process exits with status 2; so is a usage error (an unknown option, a
+value out of range), checked before any work.
 """
 
 from __future__ import annotations
@@ -17,19 +18,33 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from .. import __version__
 from ..errors import DanceGraphError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "UsageError"]
 
 _MODULES = ("motion", "data", "audio", "structure", "tempo", "graph", "dance", "render", "web",
             "paper", "batch", "edit", "doctor")
 
 
+class UsageError(SystemExit):
+    """A bad command line (unknown option, value out of range): its one line is printed
+    on stderr; :func:`main` returns 2, ``parse_args`` alone exits with 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line (and exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise UsageError(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dancegraph",
         description="Turn a song into a dance: beats, tempo editing, motion-graph choreography.",
     )
@@ -42,9 +57,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status (0, 1 usage, 2 error)."""
+    """Run the command line; returns the exit status (0; 1 no command given; 2 a bad
+    command line or an error, in one line on stderr)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except UsageError:
+        return 2
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 1

@@ -4,13 +4,89 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Callable
 from typing import Any
 
 from ..errors import InputError
+from ..limits import SEED_RANGE
 
 #: The beat trackers of ``--tracker``.
 TRACKERS = ("default", "paper")
+
+
+def seed_arg(text: str) -> int:
+    """argparse ``type`` of ``--seed``: a whole number in :data:`dancegraph.limits.SEED_RANGE`.
+
+    Examples
+    --------
+    >>> seed_arg("7")
+    7
+    >>> seed_arg("-1")
+    Traceback (most recent call last):
+    argparse.ArgumentTypeError: must be a whole number from 0 to 4294967295, got '-1'
+    """
+    lo, hi = SEED_RANGE
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value is None or not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"must be a whole number from {lo} to {hi}, "
+                                         f"got {text!r}")
+    return value
+
+
+def count_arg(text: str) -> int:
+    """argparse ``type`` of a count (``--sequences``, ``--workers``): a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number of at least 1, got {text!r}")
+    return value
+
+
+def number_arg(low: float, high: float = math.inf, *, low_open: bool = True,
+               unit: str = "") -> Callable[[str], float]:
+    """An argparse ``type`` for a finite number in ``(low, high]`` (``[low, high]`` when
+    not ``low_open``): frame rates, durations, timeouts, sizes.
+
+    Examples
+    --------
+    >>> fps = number_arg(0, 240, unit="fps")
+    >>> fps("30")
+    30.0
+    >>> fps("nan")
+    Traceback (most recent call last):
+    argparse.ArgumentTypeError: must be a number in (0, 240] fps, got 'nan'
+    """
+    span = (f"in {'(' if low_open else '['}{low:g}, {high:g}]" if math.isfinite(high)
+            else f"{'>' if low_open else '>='} {low:g}")
+    suffix = f" {unit}" if unit else ""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        ok = math.isfinite(value) and (value > low if low_open else value >= low) \
+            and value <= high
+        if not ok:
+            raise argparse.ArgumentTypeError(f"must be a number {span}{suffix}, "
+                                             f"got {text!r}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def add_seed(parser: argparse.ArgumentParser, help: str = "random seed (default 0)",
+             default: int | None = 0) -> None:
+    """Add ``--seed`` (validated by :func:`seed_arg`)."""
+    parser.add_argument("--seed", type=seed_arg, default=default, metavar="N", help=help)
 
 
 def add_force(parser: argparse.ArgumentParser) -> None:
@@ -56,9 +132,9 @@ def add_tracker(parser: argparse.ArgumentParser, *, preset_default: bool = True)
                         "'paper' (the paper's low-pass volume peaks; section 4.1) (default: "
                         + ("the preset's" if preset_default else "default") + ")")
     g = parser.add_argument_group("paper tracker (--tracker paper)")
-    g.add_argument("--order", type=int, metavar="N",
+    g.add_argument("--order", type=count_arg, metavar="N",
                    help="Butterworth low-pass order (default 4)")
-    g.add_argument("--cutoff", type=float, metavar="HZ",
+    g.add_argument("--cutoff", type=number_arg(0, unit="Hz"), metavar="HZ",
                    help="Butterworth low-pass cutoff in Hz (default 150)")
     g.add_argument("--zero-phase", action=argparse.BooleanOptionalAction, default=None,
                    help="filter forwards and backwards (no delay; order N acts as 2N) "

@@ -5,13 +5,19 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from .._util import check_output_dir
+from ..errors import InputError
+from ..graph.params import MAX_FPS
+from ..limits import VIDEO_FPS_RANGE, describe
+from ._common import add_seed, number_arg
 from .dance import add_param, add_preset, dance_options, search_params
 
 #: Options of ``dancegraph batch`` passed through to every song's ``run_dance``:
 #: (flags, run_dance keyword, argparse keywords). An option left unset is not passed, so
 #: a new option of run_dance is one line here.
 PASS_THROUGH: tuple[tuple[tuple[str, ...], str, dict[str, Any]], ...] = (
-    (("--fps",), "fps", {"type": float, "default": None, "help": "output frame rate (default 30)"}),
+    (("--fps",), "fps", {"type": number_arg(0, MAX_FPS, unit="fps"), "default": None,
+                         "help": f"output frame rate, at most {MAX_FPS:g} (default 30)"}),
 )
 
 
@@ -40,7 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--library", metavar="DIR|GRAPH",
                    help="library folder or graph file (default: DANCEGRAPH_LIBRARY or the "
                    "fetched library); loaded once and shared with every worker")
-    p.add_argument("--seed", type=int, default=0, help="random seed of every song (default 0)")
+    add_seed(p, help="random seed of every song (default 0)")
     p.add_argument("--video", action="store_true", help="also render each dance.mp4")
     for flags, dest, kwargs in PASS_THROUGH:
         p.add_argument(*flags, dest=dest, **kwargs)
@@ -57,6 +63,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
     from ..batch import find_songs, run_batch
     from ..distributed import check_backend
 
+    check_output_dir(args.output)
     check_backend(args.workers, args.scheduler)
     options: dict[str, Any] = {"params": search_params(args), **dance_options(args)}
     for _, dest, _ in PASS_THROUGH:
@@ -64,6 +71,9 @@ def cmd_batch(args: argparse.Namespace) -> int:
         if value is not None:
             options[dest] = value
     fps = options.pop("fps", 30.0)
+    if args.video and not VIDEO_FPS_RANGE[0] <= fps <= VIDEO_FPS_RANGE[1]:
+        raise InputError(f"--fps {fps:g} with --video: a video's frame rate must be in "
+                         f"{describe(VIDEO_FPS_RANGE)}")
     songs = find_songs(args.songs)
     result = run_batch(songs, args.output, library=args.library, seed=args.seed,
                        video=args.video, force=args.force, workers=args.workers,

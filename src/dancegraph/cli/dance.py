@@ -6,10 +6,11 @@ import argparse
 import sys
 from typing import Any
 
+from .._util import check_output_dir
 from ..errors import InputError
 from ..limits import BPM_RANGE, describe
 from ..synth.params import PRESETS, REPEAT_MODES, SearchParams, preset
-from ._common import add_force, add_tempo_octave, add_tracker, tracker_choice
+from ._common import add_force, add_seed, add_tempo_octave, add_tracker, number_arg, tracker_choice
 
 
 def _param_help() -> str:
@@ -92,10 +93,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="library folder or graph file (default: DANCEGRAPH_LIBRARY, the "
                    "fetched library, else the embedded one)")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_seed(p)
     src = p.add_mutually_exclusive_group()
     src.add_argument("--beats", metavar="FILE", help="beat times file (one time per line)")
-    src.add_argument("--bpm", type=float, metavar="B",
+    src.add_argument("--bpm", type=number_arg(*BPM_RANGE, low_open=False, unit="bpm"),
+                     metavar="B",
                      help="skip beat detection: a steady grid at B bpm from the first strong "
                      f"onset ({describe(BPM_RANGE)})")
     p.add_argument("--edit", action="append", default=[], metavar="START-END:RATE|START-END@BPM",
@@ -116,7 +118,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--library", metavar="DIR|GRAPH", help="library folder or graph file")
     p.add_argument("-o", "--output", default="dancegraph-demo", metavar="DIR",
                    help="output folder (default ./dancegraph-demo)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_seed(p)
     add_preset(p)
     add_param(p)
     add_force(p)
@@ -174,6 +176,12 @@ def summary(result: dict[str, Any]) -> str:
 
 def cmd_dance(args: argparse.Namespace) -> int:
     """``dancegraph dance AUDIO -o OUTDIR``."""
+    check_output_dir(args.output)          # before any work, as every option below
+    if args.edit:
+        from ..audio.tsm import parse_edit
+
+        for text in args.edit:
+            parse_edit(text)
     params = search_params(args)
     if args.plan is not None:
         from ..pipeline import run_plan
@@ -199,6 +207,7 @@ def cmd_dance(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """``dancegraph demo [--music AUDIO] [--library DIR] [-o DIR]``."""
+    check_output_dir(args.output)
     params = search_params(args)
     options = dance_options(args)
     from ..pipeline import run_demo

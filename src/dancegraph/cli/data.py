@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import print_json
+from .._util import check_output_dir
+from ._common import number_arg, print_json
+
+MAX_TIMEOUT = 3600.0
+"""Longest ``fetch --timeout`` (seconds)."""
 
 
 def _mb(n: int) -> str:
@@ -32,8 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clips", metavar="LIST",
                    help="comma-separated subset, e.g. 05_02,05_03 or a subject 60 "
                         "(default: all)")
-    p.add_argument("--timeout", type=float, default=60.0, metavar="S",
-                   help="network timeout in seconds (default 60)")
+    p.add_argument("--timeout", type=number_arg(0, MAX_TIMEOUT, unit="s"), default=60.0,
+                   metavar="S", help=f"network timeout in seconds, at most {MAX_TIMEOUT:g} "
+                   "(default 60)")
     p.add_argument("--force", action="store_true",
                    help="fetch again even files already present and verified")
     p.set_defaults(func=_fetch)
@@ -55,6 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _fetch(args: argparse.Namespace) -> int:
     from .. import data
 
+    if args.dest is not None:
+        check_output_dir(args.dest)
     clips = args.clips.split(",") if args.clips else None
     result = data.fetch(args.dest, base_url=args.base_url or data.DEFAULT_BASE_URL,
                         from_dir=args.from_dir, force=args.force, clips=clips,

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Any
 
+from .._util import check_output_dir
 from ..errors import InputError
-from ._common import add_force, print_json
+from ._common import add_force, add_seed, print_json
 
 
 def _range(text: str) -> tuple[float, float]:
@@ -16,6 +18,8 @@ def _range(text: str) -> tuple[float, float]:
         t0, t1 = float(a), float(b)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected START-END in seconds, got {text!r}") from None
+    if not (math.isfinite(t0) and math.isfinite(t1) and t0 >= 0):
+        raise argparse.ArgumentTypeError(f"START and END must be seconds from 0 on, got {text!r}")
     if not t0 < t1:
         raise argparse.ArgumentTypeError(f"START must be before END in {text!r}")
     return t0, t1
@@ -23,18 +27,34 @@ def _range(text: str) -> tuple[float, float]:
 
 def _ints(text: str) -> list[int]:
     try:
-        return [int(v) for v in text.split(",") if v.strip()]
+        out = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected segment indices I[,J...], got {text!r}") \
-            from None
+        out = []
+    if not out or min(out) < 0:
+        raise argparse.ArgumentTypeError(f"expected segment indices I[,J...] (0 or more), "
+                                         f"got {text!r}")
+    return out
 
 
 def _pair(text: str) -> tuple[int, int]:
     try:
         a, b = text.split("=", 1)
-        return int(a), int(b)
+        i, seg = int(a), int(b)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected I=SEGMENT, got {text!r}") from None
+        i = seg = -1
+    if i < 0 or seg < 0:
+        raise argparse.ArgumentTypeError(f"expected I=SEGMENT (indices 0 or more), got {text!r}")
+    return i, seg
+
+
+def _index(text: str) -> int:
+    try:
+        i = int(text)
+    except ValueError:
+        i = -1
+    if i < 0:
+        raise argparse.ArgumentTypeError(f"expected a segment index (0 or more), got {text!r}")
+    return i
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -60,8 +80,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--replace", action="append", default=[], type=_pair, metavar="I=SEGMENT",
                    help="play graph SEGMENT at index I (see `dancegraph plan --candidates I`)")
     p.add_argument("--style", metavar="S", help="regenerate with segments of style S only")
-    p.add_argument("--seed", type=int, default=None,
-                   help="seed of the regenerated parts (default: the plan's seed + 1)")
+    add_seed(p, default=None,
+             help="seed of the regenerated parts (default: the plan's seed + 1)")
     src = p.add_mutually_exclusive_group()
     src.add_argument("--beats", metavar="FILE", help="retime onto these beat times")
     src.add_argument("--edit", action="append", default=[], metavar="START-END:RATE",
@@ -77,7 +97,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("plan", metavar="PLAN.json")
     p.add_argument("--library", metavar="DIR|GRAPH", help="library folder or graph file")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    p.add_argument("--candidates", type=int, metavar="I",
+    p.add_argument("--candidates", type=_index, metavar="I",
                    help="list the segments that fit at index I")
     p.set_defaults(func=cmd_plan)
 
@@ -91,6 +111,12 @@ def cmd_edit(args: argparse.Namespace) -> int:
             or args.edit):
         raise InputError("nothing to edit: give --regenerate, --pin, --unpin, --replace, "
                          "--beats or --edit")
+    check_output_dir(args.output)
+    if args.edit:
+        from ..audio.tsm import parse_edit
+
+        for text in args.edit:
+            parse_edit(text)
     result = run_edit(args.plan, args.output, library=args.library,
                       regenerate=args.regenerate, pin=[i for g in args.pin for i in g],
                       unpin=[i for g in args.unpin for i in g], replace=args.replace,

@@ -13,7 +13,7 @@ from pathlib import Path
 from .._util import check_writable
 from ..errors import InputError
 from ..graph.params import MAX_FPS, BuildParams
-from ._common import add_force, print_json, warn
+from ._common import add_force, add_seed, number_arg, print_json, warn
 
 __all__ = ["register", "MAX_FPS", "MAX_WALK_SECONDS"]
 
@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="library folder (default: DANCEGRAPH_LIBRARY, else the copy fetched "
                    "by `dancegraph fetch`)")
     p.add_argument("-o", "--output", required=True, help="output graph file (e.g. lib.graph)")
-    p.add_argument("--fps", type=float, default=BuildParams.fps,
+    p.add_argument("--fps", type=number_arg(0, MAX_FPS, unit="fps"), default=BuildParams.fps,
                    help=f"graph frame rate, at most {MAX_FPS:g} (default {BuildParams.fps:g})")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="a build parameter (repeatable), e.g. --param max_out=6; names: "
@@ -65,10 +65,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                       description="A uniform random walk along the graph's edges (the "
                       "beat-blind baseline), assembled and written as BVH.")
     p.add_argument("graph", help="graph file")
-    p.add_argument("--seconds", type=float, default=30.0,
+    p.add_argument("--seconds", type=number_arg(0, MAX_WALK_SECONDS, unit="s"), default=30.0,
                    help="length, at most 3600 (default 30 s)")
     p.add_argument("-o", "--output", required=True, help="output .bvh file")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_seed(p)
     add_force(p)
     p.set_defaults(func=cmd_walk)
 

@@ -4,10 +4,12 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
-from ._common import add_force, print_json, warn
+from ..limits import MOTION_FPS_RANGE
+from ._common import add_force, number_arg, print_json, warn
 
 SHEET_MAX_CLIPS = 64
 """Clips drawn on a ``library check --sheet``."""
@@ -16,7 +18,8 @@ SHEET_MAX_CLIPS = 64
 def _add_input(p: argparse.ArgumentParser) -> None:
     p.add_argument("--asf", metavar="ASF",
                    help="ASF skeleton of an AMC file (default: <subject>.asf beside it)")
-    p.add_argument("--fps", type=float, metavar="N",
+    p.add_argument("--fps", type=number_arg(*MOTION_FPS_RANGE, low_open=False, unit="fps"),
+                   metavar="N",
                    help="frame rate (overrides a BVH's Frame Time; AMC default: the CMU "
                    "registry's rate for a known clip, e.g. 60 for subject 60, else 120)")
     p.add_argument("--unit", metavar="U",
@@ -35,10 +38,13 @@ def _unit(value: str | None) -> float | str | None:
     if value.lower() in UNIT_NAMES:
         return value.lower()
     try:
-        return float(value)
+        number = float(value)
     except ValueError:
-        raise InputError(f"--unit must be a number, 'auto' or one of "
+        number = math.nan
+    if not (math.isfinite(number) and number > 0):
+        raise InputError(f"--unit must be a positive number, 'auto' or one of "
                          f"{', '.join(sorted(UNIT_NAMES))}; got {value!r}") from None
+    return number
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -7,7 +7,8 @@ import os
 import sys
 from pathlib import Path
 
-from ._common import add_force
+from .._util import check_output_dir
+from ._common import add_force, count_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "ratios. Without the shared music folder the songs are synthesised in code, and "
         "the tables say so.")
     p.add_argument("output", metavar="OUTDIR", help="output folder")
-    p.add_argument("--sequences", type=int, default=30, metavar="N",
+    p.add_argument("--sequences", type=count_arg, default=30, metavar="N",
                    help="dances per song and preset for Table 4, seeds 0..N-1 (default 30)")
     p.add_argument("--music", metavar="DIR",
                    help="the shared music folder (default: DANCEGRAPH_MUSIC, else "
@@ -42,12 +43,10 @@ def _music_dir(arg: str | None) -> Path | None:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``dancegraph reproduce-paper OUTDIR``."""
-    from ..errors import InputError
     from ..pipeline import load_graph
     from ..reproduce import reproduce_paper
 
-    if args.sequences < 1:
-        raise InputError(f"--sequences must be at least 1, got {args.sequences}")
+    check_output_dir(args.output)   # before the graph is loaded (or built)
 
     def show(fraction: float, message: str) -> None:
         if sys.stderr.isatty():

@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ._common import add_force
+from ..limits import MOTION_FPS_RANGE, VIDEO_FPS_RANGE, VIDEO_SIZE_RANGE, describe
+from ._common import add_force, number_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,8 +30,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "(else the beats are tracked in the song)")
     p.add_argument("--size", default="1280x720", type=_parse_size,
                    help="WIDTHxHEIGHT in pixels, even numbers (default 1280x720)")
-    p.add_argument("--fps", type=float, default=30.0, help="video frame rate (default 30)")
-    p.add_argument("--motion-fps", type=float, default=None,
+    p.add_argument("--fps", type=number_arg(*VIDEO_FPS_RANGE, low_open=False), default=30.0,
+                   help=f"video frame rate, {describe(VIDEO_FPS_RANGE)} (default 30)")
+    p.add_argument("--motion-fps", type=number_arg(*MOTION_FPS_RANGE, low_open=False),
+                   default=None,
                    help="frame rate of the motion file, overriding a BVH header (or the "
                         "AMC default of 120)")
     add_force(p)
@@ -41,7 +44,12 @@ def _parse_size(text: str) -> tuple[int, int]:
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
     if not m:
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}")
-    return int(m.group(1)), int(m.group(2))
+    w, h = int(m.group(1)), int(m.group(2))
+    (w0, h0), (w1, h1) = VIDEO_SIZE_RANGE
+    if w % 2 or h % 2 or not (w0 <= w <= w1 and h0 <= h <= h1):
+        raise argparse.ArgumentTypeError(f"must be even numbers from {w0}x{h0} to {w1}x{h1}, "
+                                         f"got {text!r}")
+    return w, h
 
 
 def report_beats(path: str | Path) -> dict[str, Any]:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import add_force, print_json
+from ..limits import RATE_RANGE, describe
+from ._common import add_force, number_arg, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,8 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("input", metavar="IN", help="input audio file")
     p.add_argument("output", metavar="OUT", help="output audio file")
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--rate", type=float, metavar="R",
-                   help="tempo factor for the whole song, in [0.25, 4] (1.25 = 25%% faster)")
+    g.add_argument("--rate", type=number_arg(*RATE_RANGE, low_open=False), metavar="R",
+                   help=f"tempo factor for the whole song, in {describe(RATE_RANGE)} (1.25 = "
+                   "25%% faster)")
     g.add_argument("--edit", action="append", metavar="START-END:RATE|START-END@BPM",
                    help="tempo edit of a segment (seconds of the original); repeatable")
     p.add_argument("--beats-in", metavar="FILE",

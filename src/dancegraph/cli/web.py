@@ -5,12 +5,24 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._common import count_arg, number_arg
+
 _HOST_HELP = (
     "address to listen on (default 127.0.0.1: this machine only). Listening beyond "
     "loopback (e.g. 0.0.0.0) lets anyone who can reach the port upload audio and run "
     "dances on this machine's CPU and disk; the server then requires an access token "
     "(printed in its URL) from every client and accepts only IP addresses and the "
     "--allow-host names in the Host header")
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in 0-65535, got {text!r}")
+    return port
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
                    help="a host name clients may use to reach the server (repeatable; "
                         "needed with --host 0.0.0.0 to use a name rather than an IP)")
-    p.add_argument("--port", type=int, default=8000, help="port (default 8000; 0 picks one)")
+    p.add_argument("--port", type=_port, default=8000, help="port (default 8000; 0 picks one)")
     p.add_argument("--library", type=Path, default=None,
                    help="motion library folder (default: DANCEGRAPH_LIBRARY, the fetched "
                         "copy, else the embedded one)")
@@ -36,21 +48,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a saved motion graph to use instead of building one")
     p.add_argument("--songs", type=Path, default=None,
                    help="a folder of audio files offered as sample songs")
-    p.add_argument("--max-upload-mb", type=float, default=50.0,
+    p.add_argument("--max-upload-mb", type=number_arg(0), default=50.0,
                    help="largest upload accepted, MiB (default 50)")
-    p.add_argument("--max-duration", type=float, default=600.0,
+    p.add_argument("--max-duration", type=number_arg(0), default=600.0,
                    help="longest song accepted or made by a tempo edit, seconds (default 600)")
-    p.add_argument("--workers", type=int, default=2,
+    p.add_argument("--workers", type=count_arg, default=2,
                    help="heavy tasks (analyses, tempo edits, dances, videos) run at once "
                         "(default 2)")
-    p.add_argument("--max-pending", type=int, default=32,
+    p.add_argument("--max-pending", type=count_arg, default=32,
                    help="heavy tasks waiting or running at once; more get HTTP 503 (default 32)")
-    p.add_argument("--audio-cache-mb", type=float, default=256.0,
+    p.add_argument("--audio-cache-mb", type=number_arg(0, low_open=False), default=256.0,
                    help="decoded audio kept in memory at most, MiB; least recently used "
                         "songs are dropped first (default 256)")
-    p.add_argument("--max-connections", type=int, default=64,
+    p.add_argument("--max-connections", type=count_arg, default=64,
                    help="connections served at once; more get HTTP 503 (default 64)")
-    p.add_argument("--job-ttl", type=float, default=3600.0,
+    p.add_argument("--job-ttl", type=number_arg(0), default=3600.0,
                    help="seconds finished jobs and unused uploads are kept (default 3600)")
     p.add_argument("--no-video", action="store_true", help="do not offer MP4 export")
     p.add_argument("--install-assets", action="store_true",

@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 
 from ..errors import InputError
+from ..limits import MOTION_FPS_RANGE
 from .asfamc import load_amc
 from .bvh import read_bvh
 from .fbx import read_fbx
@@ -14,7 +15,7 @@ from .skeleton import Motion
 __all__ = ["load_motion", "find_asf", "MOTION_EXTENSIONS"]
 
 MOTION_EXTENSIONS = (".bvh", ".amc", ".fbx")
-MIN_FPS, MAX_FPS = 0.01, 10000.0
+MIN_FPS, MAX_FPS = MOTION_FPS_RANGE
 """Frame rates :func:`load_motion` and ``library.json`` accept (frames per second)."""
 
 
