@@ -248,6 +248,10 @@ def test_empty_and_missing(tmp_path):
         load_library(tmp_path / "nope")
     _cut_amc(CMU / "60_10.amc", tmp_path / "60_10.amc", 10)
     with pytest.raises(LibraryError, match=r"60_10\.amc: skeleton file 60\.asf not found"):
+        load_library(tmp_path, strict=True)
+    with pytest.warns(LibraryWarning, match=r"60_10\.amc: skeleton file 60\.asf not found"), \
+            pytest.raises(LibraryError, match=r"no usable clips: 1 clip file\(s\) cannot be read "
+                          r"\(60_10\.amc: skeleton file 60\.asf not found"):
         load_library(tmp_path)
 
 
@@ -255,7 +259,10 @@ def test_corrupt_clip_is_input_error(tmp_path):
     src = require_path(CMU)
     shutil.copyfile(src / "05.asf", tmp_path / "05.asf")
     (tmp_path / "05_03.amc").write_text(":FULLY-SPECIFIED\n:DEGREES\n1\nroot 1 2 x 4 5 6\n")
-    with pytest.raises(InputError, match="05_03.amc"):
+    with pytest.raises(InputError, match="05_03.amc:4: bone 'root': not a number"):
+        load_library(tmp_path, strict=True)
+    with pytest.warns(LibraryWarning, match="05_03.amc:4: bone 'root'"), \
+            pytest.raises(LibraryError, match="no usable clips"):
         load_library(tmp_path)
 
 

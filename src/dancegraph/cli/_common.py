@@ -89,6 +89,15 @@ def add_seed(parser: argparse.ArgumentParser, help: str = "random seed (default 
     parser.add_argument("--seed", type=seed_arg, default=default, metavar="N", help=help)
 
 
+def add_strict(parser: argparse.ArgumentParser) -> None:
+    """Add ``--strict``: refuse a library with an unreadable clip
+    (``DANCEGRAPH_STRICT_LIBRARY=1``)."""
+    parser.add_argument("--strict", action="store_true",
+                        help="refuse a library with a clip that cannot be read, instead of "
+                        "leaving the clip out with a warning (default: on when "
+                        "DANCEGRAPH_STRICT_LIBRARY=1)")
+
+
 def add_force(parser: argparse.ArgumentParser) -> None:
     """Add the standard ``--force`` flag (overwrite existing outputs)."""
     parser.add_argument("--force", action="store_true",

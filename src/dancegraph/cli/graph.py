@@ -13,7 +13,7 @@ from pathlib import Path
 from .._util import check_writable
 from ..errors import InputError
 from ..graph.params import MAX_FPS, BuildParams
-from ._common import add_force, add_seed, number_arg, print_json, warn
+from ._common import add_force, add_seed, add_strict, number_arg, print_json, warn
 
 __all__ = ["register", "MAX_FPS", "MAX_WALK_SECONDS"]
 
@@ -45,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "a BVH file name; default: the skeleton with the most frames)")
     p.add_argument("--no-cache", action="store_true",
                    help="build from scratch, neither reading nor writing the cache")
+    add_strict(p)
     add_force(p)
     p.set_defaults(func=cmd_build)
 
@@ -90,8 +91,9 @@ def cmd_build(args: argparse.Namespace) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            lib = load_library(find_library(args.library), skeleton=args.skeleton,
-                               progress=True)
+            folder = find_library(args.library)
+            lib = load_library(folder, skeleton=args.skeleton, progress=True,
+                               **({"strict": True} if args.strict else {}))
             graph = build_graph(lib, params=params, cache=not args.no_cache, progress=True)
         finally:   # the warnings (guessed rates, short clips) matter most when it fails
             for w in caught:

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..limits import MOTION_FPS_RANGE
-from ._common import add_force, number_arg, print_json, warn
+from ._common import add_force, add_strict, number_arg, print_json, warn
 
 SHEET_MAX_CLIPS = 64
 """Clips drawn on a ``library check --sheet``."""
@@ -77,7 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       "unit and the rule that chose it, standing height, fps and where it "
                       "came from, duration, up axis, root travel, foot contact, glitches "
                       "repaired and frames cut, and anything suspicious. Exit status 0 "
-                      "when every clip is usable, 1 when something is suspicious, 2 on "
+                      "when every clip is usable, 1 when something is suspicious or a clip "
+                      "cannot be read (it is listed as unusable), 2 on "
                       "error.")
     p.add_argument("folder", help="library folder (.amc with their .asf, .bvh, "
                    "library.json)")
@@ -85,6 +86,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="reference skeleton (default: library.json's, else the best "
                    "mapped)")
     p.add_argument("--json", action="store_true", help="print one JSON object per clip")
+    add_strict(p)
     p.add_argument("--sheet", metavar="PNG",
                    help="also draw a contact sheet: a few poses of each clip (at most "
                    f"{SHEET_MAX_CLIPS}) at one scale")
@@ -251,7 +253,7 @@ def cmd_library_check(args: argparse.Namespace) -> int:
         if sheet.suffix.lower() != ".png":
             raise InputError(f"{sheet}: the sheet must be a .png file")
         check_writable(sheet, args.force)
-    report = check_library(args.folder, skeleton=args.skeleton)
+    report = check_library(args.folder, skeleton=args.skeleton, strict=args.strict or None)
     for c, short in zip(report.clips, _unsegmentable(report.library), strict=True):
         c.too_short_for_a_segment = short
         if short:
@@ -261,8 +263,11 @@ def cmd_library_check(args: argparse.Namespace) -> int:
         print_json(report.to_json())
     else:
         lib = report.library
-        print(f"{report.folder}: {len(report.clips)} clip file(s), {len(lib)} clip(s) "
-              f"after cuts, reference skeleton {report.reference}")
+        print(f"{report.folder}: {len(report.clips) + len(report.unusable)} clip file(s), "
+              f"{len(lib)} clip(s) after cuts, reference skeleton {report.reference}"
+              + (f"; {len(report.unusable)} unusable" if report.unusable else ""))
+        for name, error in report.unusable:
+            print(f"  {name}: UNUSABLE (cannot be read; left out of the library): {error}")
         for c in report.clips:
             flag = "ok" if c.usable else "SUSPICIOUS"
             h = f"{c.height_m:.2f} m" if c.height_m is not None else "?"

@@ -32,7 +32,7 @@ from .._util import atomic_write_text, cache_dir
 from ..data import find_library, find_or_fetch_library, sha256_file
 from ..errors import InputError, LibraryError
 from ..motion.embedded import load as load_library  # a library folder, or the embedded one
-from ..motion.library import LOADER_VERSION
+from ..motion.library import LOADER_VERSION, report_skipped
 from ..motion.skeleton import Motion, Skeleton
 from . import stages
 from .fileformat import FORMAT_VERSION, json_default, write_graph
@@ -72,6 +72,8 @@ def library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any]
                  "sha256": list(getattr(library, "sha256", [])),
                  "skeleton_files": _as_list(getattr(library, "skeleton_files", [])),
                  "fps": [float(m.fps) for m in clips]}
+        if getattr(library, "skipped", None):   # unreadable clips left out (not keyed)
+            ident["skipped"] = [str(why) for _, why in library.skipped]
     else:
         clips = list(library)
         skeleton = clips[0].skeleton if clips else None
@@ -260,9 +262,12 @@ def load_graph(library: str | os.PathLike[str] | None = None, *, fps: float | No
         else:
             if cached.is_file():
                 try:
-                    return MotionGraph.load(cached)
+                    graph = MotionGraph.load(cached)
                 except InputError:
                     cached.unlink(missing_ok=True)
+                else:   # the clips left out are said again (or refused, when strict)
+                    report_skipped(graph.library.get("skipped", ()), folder)
+                    return graph
     graph = build_cached(load_library(folder, progress=progress), p, progress=progress)
     atomic_write_text(note, json.dumps(graph.library, sort_keys=True, default=json_default),
                       force=True)

@@ -13,7 +13,9 @@ glitch repairs and cut frames, parts too short to keep, and anything suspicious:
 * no legs found.
 
 Glitches repaired or cut and parts too short to keep are listed as notes (the clip is
-still usable).
+still usable). A clip file that cannot be read at all is listed as unusable with its
+one-line error (:attr:`LibraryCheck.unusable`; the library loads without it, unless
+strict).
 """
 
 from __future__ import annotations
@@ -87,16 +89,20 @@ class LibraryCheck:
     reference: str
     clips: list[ClipCheck]
     library: Library
+    unusable: list[tuple[str, str]] = field(default_factory=list)
+    """Clip files that cannot be read: (file name, its one-line error)."""
 
     @property
     def status(self) -> int:
-        """0 when every clip is usable, 1 when something is suspicious."""
-        return 0 if all(c.usable for c in self.clips) else 1
+        """0 when every clip is usable, 1 when something is suspicious or unreadable."""
+        return 0 if all(c.usable for c in self.clips) and not self.unusable else 1
 
     def to_json(self) -> dict:
-        """A JSON-ready dict: folder, reference, status and one object per clip."""
+        """A JSON-ready dict: folder, reference, status, one object per clip, and the
+        unreadable clip files (``unusable``: file and error)."""
         return {"folder": self.folder, "reference": self.reference, "status": self.status,
-                "clips": [c.to_json() for c in self.clips]}
+                "clips": [c.to_json() for c in self.clips],
+                "unusable": [{"file": f, "error": e} for f, e in self.unusable]}
 
 
 def _contact_share(motion: Motion, pos: np.ndarray, feet: list[int]) -> float:
@@ -135,8 +141,8 @@ def describe_clip(motion: Motion) -> dict:
             "contact_share": _contact_share(motion, pos, feet), "floor_m": floor}
 
 
-def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
-                  ) -> LibraryCheck:
+def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None,
+                  strict: bool | None = None) -> LibraryCheck:
     """Load and check every clip of a library folder.
 
     Parameters
@@ -144,6 +150,8 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
     folder : path-like
     skeleton : str, optional
         The reference skeleton (as :func:`~dancegraph.motion.library.load_library`).
+    strict : bool, optional
+        Refuse a library with an unreadable clip (as ``load_library``'s ``strict``).
 
     Returns
     -------
@@ -153,9 +161,10 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
     Raises
     ------
     LibraryError, InputError
-        When the library cannot be loaded at all (the message names the file).
+        When the library cannot be loaded at all, or (strict) a clip cannot be read (the
+        message names the file).
     """
-    lib = load_library(folder, skeleton=skeleton, on_warning=lambda _m: None)
+    lib = load_library(folder, skeleton=skeleton, on_warning=lambda _m: None, strict=strict)
     out = []
     for src in lib.sources:
         m = src.motion
@@ -213,4 +222,4 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
             pieces=[list(p) for p in g.pieces], retargeting=", ".join(how),
             suspicious=sus, notes=notes))
     return LibraryCheck(folder=str(Path(folder)), reference=lib.reference, clips=out,
-                        library=lib)
+                        library=lib, unusable=[(f.name, why) for f, why in lib.skipped])

@@ -33,6 +33,13 @@ Frame rates, first match wins:
 3. for BVH files, the ``Frame Time`` of the header;
 4. otherwise 120 fps (CMU's usual rate), with a :class:`LibraryWarning` naming the clip.
 
+A clip file that cannot be read (a truncated or garbled AMC, its skeleton file missing or
+broken, an unreadable file) is left out with a :class:`LibraryWarning` naming the clip and
+what is wrong (``file:line: what``), and listed in :attr:`Library.skipped` (``dancegraph
+library check`` shows it as unusable). In strict mode (``strict=True``, or
+``DANCEGRAPH_STRICT_LIBRARY=1``) such a clip refuses the whole library with its one-line
+error instead.
+
 The folder is only read, never written.
 """
 
@@ -62,7 +69,8 @@ from .skeleton import Motion, Skeleton
 from .units import UNIT_NAMES, UNITS
 
 __all__ = ["Library", "LibraryWarning", "ClipSource", "load_library", "retarget",
-           "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS", "LOADER_VERSION"]
+           "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS", "LOADER_VERSION", "STRICT_ENV",
+           "strict_library", "skipped_message", "report_skipped"]
 
 DEFAULT_FPS = 120.0
 """Frame rate assumed for an AMC clip nobody describes (CMU's usual capture rate)."""
@@ -74,6 +82,75 @@ LOADER_VERSION = 2
 semantic retargeting); caches of loaded libraries should include it."""
 
 _CLIP_EXTENSIONS = (".amc", ".bvh", ".fbx")
+
+STRICT_ENV = "DANCEGRAPH_STRICT_LIBRARY"
+"""Set to ``1``: a library with an unreadable clip is refused instead of loaded without it."""
+
+
+def strict_library(strict: bool | None = None) -> bool:
+    """Whether an unreadable clip refuses its library: ``strict`` if given, else whether
+    :data:`STRICT_ENV` is ``1``."""
+    return bool(strict) if strict is not None else os.environ.get(STRICT_ENV) == "1"
+
+
+def skipped_message(reason: str) -> str:
+    """The warning for a clip left out of its library; ``reason`` is its one-line error
+    (``05_04.amc:11311: bone 'lti' is not in the skeleton 05.asf``).
+
+    Examples
+    --------
+    >>> skipped_message("05_04.amc:11311: bone 'lti' is not in the skeleton").split("; ")
+    ["05_04.amc:11311: bone 'lti' is not in the skeleton", 'this clip is left out of the \
+library (DANCEGRAPH_STRICT_LIBRARY=1 refuses the library instead)']
+    """
+    return (f"{reason}; this clip is left out of the library ({STRICT_ENV}=1 refuses the "
+            "library instead)")
+
+
+def report_skipped(reasons: Sequence[str], folder: str | os.PathLike[str], *,
+                   strict: bool | None = None) -> None:
+    """Say again what :func:`load_library` said about the clips it left out, for a graph
+    read from the cache instead of the folder (``graph.library["skipped"]``).
+
+    Parameters
+    ----------
+    reasons : sequence of str
+        The one-line errors of :attr:`Library.skipped`.
+    folder : path-like
+        The library folder.
+    strict : bool, optional
+        As :func:`load_library`'s ``strict``.
+
+    Raises
+    ------
+    LibraryError
+        In strict mode, when a clip was left out (the first one's error).
+
+    Warns
+    -----
+    LibraryWarning
+        Otherwise, one per clip left out.
+    """
+    if not reasons:
+        return
+    if strict_library(strict):
+        raise LibraryError(f"{Path(folder)}{os.sep}{reasons[0]}")
+    for reason in reasons:
+        warnings.warn(skipped_message(str(reason)), LibraryWarning, stacklevel=3)
+
+
+def _reason(path: Path, exc: Exception) -> str:
+    """``exc`` as one line naming the clip: ``05_04.amc:11311: what`` (an error of its
+    skeleton file keeps that file's name: ``05_02.amc: skeleton 05.asf:12: what``)."""
+    where = getattr(exc, "path", None)
+    line = getattr(exc, "line", None)
+    reason = getattr(exc, "reason", None) or str(exc)
+    if where is not None and Path(where).name == path.name:
+        return f"{path.name}:{line}: {reason}" if line is not None else f"{path.name}: {reason}"
+    if where is not None:
+        tail = f"{Path(where).name}:{line}" if line is not None else Path(where).name
+        return f"{path.name}: skeleton {tail}: {reason}"
+    return f"{path.name}: {reason}"
 
 
 class LibraryWarning(UserWarning):
@@ -151,6 +228,9 @@ class Library:
     retargeting : list of str
         Per clip, how it reached the reference: ``"reference"``, ``"by name"`` or
         ``"semantic"``.
+    skipped : list of (Path, str)
+        The clip files left out because they cannot be read, each with its one-line
+        error naming the file (and line).
     """
 
     skeleton: Skeleton
@@ -169,6 +249,7 @@ class Library:
     mirror: list[bool] = field(default_factory=list)
     sources: list[ClipSource] = field(default_factory=list)
     retargeting: list[str] = field(default_factory=list)
+    skipped: list[tuple[Path, str]] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.clips)
@@ -453,7 +534,7 @@ def _reference_key(skeleton: str, keys: Sequence[str]) -> str | None:
 def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | None = None,
                  progress: bool = False,
                  on_warning: Callable[[str], None] | None = None,
-                 repair: bool = True) -> Library:
+                 repair: bool = True, strict: bool | None = None) -> Library:
     """Load every clip of a folder onto one skeleton.
 
     Parameters
@@ -478,6 +559,10 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
         (:func:`dancegraph.motion.glitch.clean`); cut parts shorter than
         :data:`MIN_CLIP_SECONDS` are left out. Every change is listed in
         :attr:`Library.sources`. With False a clip with NaN frames is an InputError.
+    strict : bool, optional
+        Refuse the library when a clip file cannot be read (its one-line error), instead
+        of leaving the clip out with a warning (listed in :attr:`Library.skipped`).
+        Default: :data:`STRICT_ENV` (``DANCEGRAPH_STRICT_LIBRARY=1``).
 
     Returns
     -------
@@ -488,16 +573,18 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     Raises
     ------
     LibraryError
-        If the folder is missing or holds no clips, an AMC clip's skeleton file is
-        missing, or a clip's skeleton lacks the hips and legs needed to retarget it.
+        If the folder is missing or holds no readable clips, or a clip's skeleton lacks
+        the hips and legs needed to retarget it; in strict mode, if an AMC clip's
+        skeleton file is missing.
     InputError
-        For a malformed clip, skeleton or ``library.json``.
+        For a malformed ``library.json``; in strict mode, for a malformed clip or
+        skeleton.
 
     Warns
     -----
     LibraryWarning
-        For each clip whose frame rate is unknown (120 fps assumed), unless
-        ``on_warning`` is given.
+        For each clip whose frame rate is unknown (120 fps assumed), and each clip left
+        out because it cannot be read, unless ``on_warning`` is given.
 
     Examples
     --------
@@ -535,43 +622,65 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     mirror: list[bool] = []
     sources: list[ClipSource] = []
     messages: list[str] = []
+    skipped: list[tuple[Path, str]] = []
+    strict = strict_library(strict)
+
+    def warn(msg: str) -> None:
+        if on_warning is not None:
+            on_warning(msg)
+        else:
+            warnings.warn(msg, LibraryWarning, stacklevel=3)
+        messages.append(msg)
+
     for path in _progress(files, total=len(files), desc="loading library", unit="clip",
                           enable=None if progress else False):
         entry = meta.get(path.name.lower(), {})
-        digest = _hash(path)
-        fps = entry.get("fps")
-        src = "library.json" if fps is not None else ""
         is_amc = path.suffix.lower() == ".amc"
-        if fps is None and default_fps is not None:
-            fps, src = default_fps, "library.json"
-        if fps is None and is_amc:
-            fps = _registry_fps(path.name, digest)
-            src = "registry" if fps is not None else ""
-        if is_amc:
-            if fps is None:
-                fps, src = DEFAULT_FPS, "default"
-                msg = (f"{path.name}: frame rate unknown (not in library.json or the CMU "
-                       f"registry); assuming {DEFAULT_FPS:g} fps")
-                if on_warning is not None:
-                    on_warning(msg)
-                else:
-                    warnings.warn(msg, LibraryWarning, stacklevel=2)
-                messages.append(msg)
-            asf_name = entry.get("skeleton") or f"{path.stem.split('_')[0]}.asf"
-            asf_path = by_lower.get(asf_name.lower())
-            if asf_path is None:
-                raise LibraryError(f"{path.name}: skeleton file {asf_name} not found in {root}")
-            key = asf_path.name
-            if key not in asfs:
-                skeleton_files[key] = _hash(asf_path)
-                asfs[key] = read_asf(asf_path)
-            motion = load_amc(path, asfs[key], fps=fps, allow_nan=repair)  # type: ignore[arg-type]
-        else:
-            motion = load_motion(path, fps=fps, unit=entry.get("unit"), up=entry.get("up"),
-                                 allow_nan=repair)
-            if fps is None:
-                src = "header"
-            key = path.name
+        try:
+            digest = _hash(path)
+            fps = entry.get("fps")
+            src = "library.json" if fps is not None else ""
+            if fps is None and default_fps is not None:
+                fps, src = default_fps, "library.json"
+            if fps is None and is_amc:
+                fps = _registry_fps(path.name, digest)
+                src = "registry" if fps is not None else ""
+            if is_amc:
+                guessed = fps is None
+                if guessed:
+                    fps, src = DEFAULT_FPS, "default"
+                asf_name = entry.get("skeleton") or f"{path.stem.split('_')[0]}.asf"
+                asf_path = by_lower.get(asf_name.lower())
+                if asf_path is None:
+                    raise LibraryError(f"skeleton file {asf_name} not found in {root}",
+                                       path=path)
+                key = asf_path.name
+                if key not in asfs:
+                    try:
+                        asfs[key] = read_asf(asf_path)
+                        skeleton_files[key] = _hash(asf_path)
+                    except (InputError, LibraryError) as exc:
+                        asfs[key] = exc            # every clip of this skeleton says so
+                if isinstance(asfs[key], Exception):
+                    raise asfs[key]                                   # type: ignore[misc]
+                motion = load_amc(path, asfs[key], fps=fps,           # type: ignore[arg-type]
+                                  allow_nan=repair)
+                if guessed:
+                    warn(f"{path.name}: frame rate unknown (not in library.json or the CMU "
+                         f"registry); assuming {DEFAULT_FPS:g} fps")
+            else:
+                motion = load_motion(path, fps=fps, unit=entry.get("unit"), up=entry.get("up"),
+                                     allow_nan=repair)
+                if fps is None:
+                    src = "header"
+                key = path.name
+        except (InputError, LibraryError) as exc:
+            if strict:
+                raise
+            reason = _reason(path, exc)
+            skipped.append((path, reason))
+            warn(skipped_message(reason))
+            continue
         motion = motion.with_arrays(name=path.stem)
         if repair:
             min_frames = max(2, int(math.ceil(MIN_CLIP_SECONDS * motion.fps)))
@@ -593,6 +702,9 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
             frames.append((a, b))
             styles.append(tuple(entry.get("style", ())))
             mirror.append(bool(entry.get("mirror", False)))
+    if not clips and skipped:
+        raise LibraryError(f"{root}: no usable clips: {len(skipped)} clip file(s) cannot be "
+                           f"read ({skipped[0][1]}{', ...' if len(skipped) > 1 else ''})")
     if not clips:
         raise LibraryError(f"{root}: no usable clips (every clip was cut away; see "
                            "dancegraph library check)")
@@ -635,7 +747,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                    skeleton_files=skeleton_files, folder=root, clip_skeletons=keys,
                    reference=ref_key, scales=scales, fps_sources=fps_sources,
                    warnings=messages, clip_frames=frames, styles=styles, mirror=mirror,
-                   sources=sources, retargeting=how)
+                   sources=sources, retargeting=how, skipped=skipped)
 
 
 def _choose_reference(clips: list[Motion], sources: list[str],
