@@ -201,9 +201,8 @@ def test_beats_and_structure_json_agree_and_honour_the_override(tmp_path, capsys
     assert out["beats", 0]["bpm"] == pytest.approx(88.0, rel=0.03)
     assert out["beats", 0]["tempo_octave"] == -1
     assert out["beats", 2]["bpm"] == pytest.approx(176.0, rel=0.03)
-    with pytest.raises(SystemExit) as exc:
-        main(["beats", str(song), "--tempo-octave", "triple"])
-    assert exc.value.code == 2
+    assert main(["beats", str(song), "--tempo-octave", "triple"]) == 2
+    assert "--tempo-octave: invalid choice" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ shared songs
