@@ -130,7 +130,7 @@ BAD_NUMBERS: dict[str, tuple[list[str], str]] = {
     "serve --port": (["serve", "--port", "70000", "--no-video"], "--port"),
     "serve --max-duration": (["serve", "--max-duration", "nan", "--no-video"],
                              "--max-duration"),
-    "serve --workers": (["serve", "--workers", "0", "--no-video"], "--workers"),
+    "serve --jobs": (["serve", "--jobs", "0", "--no-video"], "--jobs"),
 }
 
 
