@@ -374,15 +374,10 @@ def test_cli_dance_plan_edit(tmp_path, capsys):
 
 
 def test_synth_modules_are_short_and_choreograph_is_one_screen():
-    """Issue 10's shape for synth/: no module over 600 lines; ``choreograph`` under 60.
-
-    ``structured.py`` (issue 12's structure-aware search, another branch's) is not
-    split yet and is left out here.
-    """
+    """Issue 10's shape for synth/: no module over 600 lines; ``choreograph`` under 60."""
     root = Path(synth.__file__).parent
     long = {p.name: n for p in root.glob("*.py")
-            if (n := len(p.read_text("utf-8").splitlines())) > 600
-            and p.name != "structured.py"}
+            if (n := len(p.read_text("utf-8").splitlines())) > 600}
     assert not long
     tree = ast.parse((root / "search.py").read_text("utf-8"))
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "choreograph")
