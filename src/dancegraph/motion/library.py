@@ -50,25 +50,32 @@ import json
 import math
 import os
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from .._util import progress as _progress
-from ..data import registry_by_sha256, registry_entry, sha256_file
 from ..errors import InputError, LibraryError
-from . import quat
 from .asfamc import load_amc, read_asf
 from .glitch import GlitchReport, clean
-from .io import MAX_FPS, MIN_FPS, load_motion
-from .joints import find_joints, map_roles
+from .io import load_motion
+from .joints import map_roles
+from .libfile import clip_sha256, read_library_json, reference_key, registry_fps
+from .libskip import (
+    STRICT_ENV,
+    LibraryWarning,
+    clip_reason,
+    report_skipped,
+    skipped_message,
+    strict_library,
+)
 from .mirror import mirror
 from .retarget import retarget_semantic, twist_means
+from .retarget_byname import leg_length, retarget, retarget_incompatibility, retarget_scale
 from .skeleton import Motion, Skeleton
 from .style import MIRROR_SUFFIX
-from .units import UNIT_NAMES, UNITS
 
 __all__ = ["Library", "LibraryWarning", "ClipSource", "load_library", "retarget",
            "with_mirrors", "MIRROR_SUFFIX", "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS",
@@ -86,78 +93,7 @@ semantic retargeting); caches of loaded libraries should include it."""
 
 _CLIP_EXTENSIONS = (".amc", ".bvh", ".fbx")
 
-STRICT_ENV = "DANCEGRAPH_STRICT_LIBRARY"
-"""Set to ``1``: a library with an unreadable clip is refused instead of loaded without it."""
 
-
-def strict_library(strict: bool | None = None) -> bool:
-    """Whether an unreadable clip refuses its library: ``strict`` if given, else whether
-    :data:`STRICT_ENV` is ``1``."""
-    return bool(strict) if strict is not None else os.environ.get(STRICT_ENV) == "1"
-
-
-def skipped_message(reason: str) -> str:
-    """The warning for a clip left out of its library; ``reason`` is its one-line error
-    (``05_04.amc:11311: bone 'lti' is not in the skeleton 05.asf``).
-
-    Examples
-    --------
-    >>> skipped_message("05_04.amc:11311: bone 'lti' is not in the skeleton").split("; ")
-    ["05_04.amc:11311: bone 'lti' is not in the skeleton", 'this clip is left out of the \
-library (DANCEGRAPH_STRICT_LIBRARY=1 refuses the library instead)']
-    """
-    return (f"{reason}; this clip is left out of the library ({STRICT_ENV}=1 refuses the "
-            "library instead)")
-
-
-def report_skipped(reasons: Sequence[str], folder: str | os.PathLike[str], *,
-                   strict: bool | None = None) -> None:
-    """Say again what :func:`load_library` said about the clips it left out, for a graph
-    read from the cache instead of the folder (``graph.library["skipped"]``).
-
-    Parameters
-    ----------
-    reasons : sequence of str
-        The one-line errors of :attr:`Library.skipped`.
-    folder : path-like
-        The library folder.
-    strict : bool, optional
-        As :func:`load_library`'s ``strict``.
-
-    Raises
-    ------
-    LibraryError
-        In strict mode, when a clip was left out (the first one's error).
-
-    Warns
-    -----
-    LibraryWarning
-        Otherwise, one per clip left out.
-    """
-    if not reasons:
-        return
-    if strict_library(strict):
-        raise LibraryError(f"{Path(folder)}{os.sep}{reasons[0]}")
-    for reason in reasons:
-        warnings.warn(skipped_message(str(reason)), LibraryWarning, stacklevel=3)
-
-
-def _reason(path: Path, exc: Exception) -> str:
-    """``exc`` as one line naming the clip: ``05_04.amc:11311: what`` (an error of its
-    skeleton file keeps that file's name: ``05_02.amc: skeleton 05.asf:12: what``)."""
-    where = getattr(exc, "path", None)
-    line = getattr(exc, "line", None)
-    reason = getattr(exc, "reason", None) or str(exc)
-    if where is not None and Path(where).name == path.name:
-        return f"{path.name}:{line}: {reason}" if line is not None else f"{path.name}: {reason}"
-    if where is not None:
-        tail = f"{Path(where).name}:{line}" if line is not None else Path(where).name
-        return f"{path.name}: skeleton {tail}: {reason}"
-    return f"{path.name}: {reason}"
-
-
-class LibraryWarning(UserWarning):
-    """Something about a library clip was guessed (its frame rate, for instance)."""
 
 
 @dataclass
@@ -356,232 +292,8 @@ def with_mirrors(library: Library, *, flagged_only: bool = False) -> Library:
     return replace(library, clips=clips, **per_clip)
 
 
-# ------------------------------------------------------------------------ retarget
-
-def _leg_joints(skeleton: Skeleton) -> list[tuple[int, int]]:
-    """(hip, ankle) joint index pairs of the legs found in ``skeleton`` (by role)."""
-    roles = find_joints(skeleton)
-    pairs = []
-    for side in ("left", "right"):
-        h, a = roles.get(f"{side}_hip"), roles.get(f"{side}_ankle")
-        if h is not None and a is not None:
-            pairs.append((int(h), int(a)))
-    return pairs
-
-
-def leg_length(skeleton: Skeleton) -> float | None:
-    """Hip-to-ankle chain length in metres (mean of both legs), or None if no legs.
-
-    The chain is the sum of the bone lengths from the hip joint down to the ankle joint
-    in the rest pose (for CMU: femur + tibia).
-
-    Examples
-    --------
-    >>> leg_length(read_asf("05.asf").skeleton)   # doctest: +SKIP
-    0.8199...
-    """
-    lengths = []
-    for hip, ankle in _leg_joints(skeleton):
-        total, j = 0.0, ankle
-        while j != hip and j > 0:
-            total += float(np.linalg.norm(skeleton.offsets[j]))
-            j = int(skeleton.parents[j])
-        if j == hip and total > 0:
-            lengths.append(total)
-    return float(np.mean(lengths)) if lengths else None
-
-
-def _moving(skeleton: Skeleton) -> dict[str, str | None]:
-    """Non-end-site joints → their parent's name."""
-    ends = skeleton.end_sites
-    out: dict[str, str | None] = {}
-    for j, n in enumerate(skeleton.names):
-        if not ends[j]:
-            p = int(skeleton.parents[j])
-            out[n] = skeleton.names[p] if p >= 0 else None
-    return out
-
-
-def _incompatibility(source: Skeleton, target: Skeleton) -> str | None:
-    """Why rotations of ``source`` cannot be copied onto ``target`` (None if they can)."""
-    a, b = _moving(source), _moving(target)
-    if a == b:
-        return None
-    only_src = sorted(set(a) - set(b))
-    only_tgt = sorted(set(b) - set(a))
-    parts = []
-    if only_src:
-        parts.append(f"joints missing from the reference: {', '.join(only_src[:6])}"
-                     + (" ..." if len(only_src) > 6 else ""))
-    if only_tgt:
-        parts.append(f"reference joints it lacks: {', '.join(only_tgt[:6])}"
-                     + (" ..." if len(only_tgt) > 6 else ""))
-    if not parts:
-        diff = [n for n in a if a[n] != b[n]]
-        parts.append(f"different hierarchy at {', '.join(diff[:6])}")
-    return "; ".join(parts)
-
-
-def retarget(motion: Motion, skeleton: Skeleton) -> Motion:
-    """Put ``motion`` on ``skeleton``, a skeleton with the same joint names.
-
-    Local joint rotations are copied joint by joint (by name) and the root path is
-    scaled by the ratio of leg lengths (hip-to-ankle chain, :func:`leg_length`) of the
-    target to the source, so steps keep their size relative to the body (a translation
-    track moves to the joint of the same name, scaled alike). Without legs on either
-    skeleton the ratio of rest-pose heights is used. Joints of the target
-    missing from the source may only be end sites (they get identity rotations).
-
-    Parameters
-    ----------
-    motion : Motion
-    skeleton : Skeleton
-        The target. Its moving (non-end-site) joints must have the same names and
-        parents as the source's.
-
-    Returns
-    -------
-    Motion
-        On ``skeleton``, same fps, frames and name.
-
-    Raises
-    ------
-    LibraryError
-        If the skeletons do not share their joint names and hierarchy.
-
-    Examples
-    --------
-    >>> m60 = retarget(load_motion("05_02.amc"), read_asf("60.asf").skeleton)  # doctest: +SKIP
-    """
-    src = motion.skeleton
-    if src is skeleton:
-        return motion
-    why = _incompatibility(src, skeleton)
-    if why is not None:
-        raise LibraryError(f"{motion.name or 'motion'}: cannot retarget: {why}")
-    ratio = retarget_scale(src, skeleton)
-    index = {n: i for i, n in enumerate(src.names)}
-    rot = quat.identity((motion.n_frames, skeleton.n_joints))
-    ends = skeleton.end_sites
-    tgt = [j for j, n in enumerate(skeleton.names) if not ends[j] and n in index]
-    rot[:, tgt] = motion.rotations[:, [index[skeleton.names[j]] for j in tgt]]
-    # A translation track moves with its joint, scaled like the root path.
-    tindex = {skeleton.names[j]: j for j in range(skeleton.n_joints)}
-    pairs = sorted((tindex[src.names[j]], k) for k, j in enumerate(motion.translation_joints)
-                   if src.names[j] in tindex and tindex[src.names[j]] > 0)
-    tr = (motion.translations[:, [k for _, k in pairs]] * ratio  # type: ignore[index]
-          if pairs else None)
-    return Motion(skeleton=skeleton, fps=motion.fps, root_positions=motion.root_positions * ratio,
-                  rotations=rot, name=motion.name,
-                  translation_joints=tuple(j for j, _ in pairs), translations=tr)
-
-
-def retarget_scale(source: Skeleton, target: Skeleton) -> float:
-    """Root-path scale for :func:`retarget`: target leg length over source leg length
-    (rest-pose heights if either skeleton has no recognisable legs)."""
-    if source is target:
-        return 1.0
-    a, b = leg_length(source), leg_length(target)
-    if a and b:
-        return b / a
-    ha, hb = source.height(), target.height()
-    return hb / ha if ha > 0 and hb > 0 else 1.0
-
 
 # ------------------------------------------------------------------- load_library
-
-
-def _read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str | None]:
-    """Per-clip entries of ``library.json`` by lower-case file name, a default fps and the
-    reference skeleton."""
-    path = folder / "library.json"
-    if not path.is_file():
-        return {}, None, None
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON: {exc.msg}", path=path, line=exc.lineno) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read: {exc}", path=path) from None
-    if not isinstance(doc, dict):
-        raise InputError('expected an object {"clips": [...]}', path=path)
-
-    def _fps(value: object, where: str) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not MIN_FPS <= value <= MAX_FPS:
-            raise InputError(f"{where}: fps must be a positive number (a frame rate in "
-                             f"{MIN_FPS:g}-{MAX_FPS:g}), got {value!r}", path=path)
-        return float(value)
-
-    default = _fps(doc["fps"], "top level") if "fps" in doc else None
-    reference = doc.get("reference")
-    if reference is not None and not isinstance(reference, str):
-        raise InputError('"reference" must be a skeleton file name', path=path)
-    clips = doc.get("clips", [])
-    if not isinstance(clips, list):
-        raise InputError('"clips" must be a list', path=path)
-    out: dict[str, dict] = {}
-    for k, entry in enumerate(clips):
-        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
-            raise InputError(f'clips[{k}]: expected an object with a "file" name', path=path)
-        where = f"clips[{k}] ({entry['file']})"
-        e: dict = {"file": entry["file"]}
-        if "fps" in entry:
-            e["fps"] = _fps(entry["fps"], where)
-        if "skeleton" in entry:
-            if not isinstance(entry["skeleton"], str):
-                raise InputError(f"{where}: skeleton must be a file name", path=path)
-            e["skeleton"] = entry["skeleton"]
-        if "unit" in entry:
-            u = entry["unit"]
-            if isinstance(u, str) and u.lower() in UNIT_NAMES:
-                e["unit"] = UNITS[UNIT_NAMES[u.lower()]]
-            elif isinstance(u, (int, float)) and not isinstance(u, bool) and u > 0 \
-                    and math.isfinite(u):
-                e["unit"] = float(u)
-            else:
-                raise InputError(f"{where}: unit must be metres per file unit or one of "
-                                 f"{', '.join(sorted(UNIT_NAMES))}, got {u!r}", path=path)
-        if "up" in entry:
-            if entry["up"] not in ("y", "z", "Y", "Z"):
-                raise InputError(f"{where}: up must be \"y\" or \"z\", got {entry['up']!r}",
-                                 path=path)
-            e["up"] = entry["up"].lower()
-        if "style" in entry:
-            st = entry["style"]
-            st = [st] if isinstance(st, str) else st
-            if not isinstance(st, list) or not all(isinstance(t, str) for t in st):
-                raise InputError(f"{where}: style must be a tag or a list of tags", path=path)
-            e["style"] = tuple(st)
-        if "mirror" in entry:
-            if not isinstance(entry["mirror"], bool):
-                raise InputError(f"{where}: mirror must be true or false", path=path)
-            e["mirror"] = entry["mirror"]
-        out[entry["file"].lower()] = e
-    return out, default, reference
-
-
-def _hash(path: Path) -> str:
-    try:
-        return sha256_file(path)
-    except OSError as exc:
-        raise LibraryError(f"{path}: cannot read: {exc.strerror or exc}") from None
-
-
-def _registry_fps(name: str, digest: str) -> float | None:
-    e = registry_by_sha256(digest)
-    if e is None or e.kind != "amc":
-        e = registry_entry(name)
-    return e.fps if e is not None and e.fps else None
-
-
-def _reference_key(skeleton: str, keys: Sequence[str]) -> str | None:
-    low = {k.lower(): k for k in keys}
-    s = skeleton.lower()
-    for cand in (s, f"{s}.asf", f"{s}.bvh"):
-        if cand in low:
-            return low[cand]
-    return None
 
 
 def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | None = None,
@@ -657,7 +369,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
         raise LibraryError(f"{root}: no motion clips (.amc, .bvh or .fbx files) in this "
                            "folder")
     by_lower = {p.name.lower(): p for p in listing}
-    meta, default_fps, json_reference = _read_library_json(root)
+    meta, default_fps, json_reference = read_library_json(root)
     unknown = sorted(set(meta) - set(by_lower))
     if unknown:
         raise InputError(f"lists clips that are not in the folder: {', '.join(unknown)}",
@@ -690,13 +402,13 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
         entry = meta.get(path.name.lower(), {})
         is_amc = path.suffix.lower() == ".amc"
         try:
-            digest = _hash(path)
+            digest = clip_sha256(path)
             fps = entry.get("fps")
             src = "library.json" if fps is not None else ""
             if fps is None and default_fps is not None:
                 fps, src = default_fps, "library.json"
             if fps is None and is_amc:
-                fps = _registry_fps(path.name, digest)
+                fps = registry_fps(path.name, digest)
                 src = "registry" if fps is not None else ""
             if is_amc:
                 guessed = fps is None
@@ -711,7 +423,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                 if key not in asfs:
                     try:
                         asfs[key] = read_asf(asf_path)
-                        skeleton_files[key] = _hash(asf_path)
+                        skeleton_files[key] = clip_sha256(asf_path)
                     except (InputError, LibraryError) as exc:
                         asfs[key] = exc            # every clip of this skeleton says so
                 if isinstance(asfs[key], Exception):
@@ -730,7 +442,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
         except (InputError, LibraryError) as exc:
             if strict:
                 raise
-            reason = _reason(path, exc)
+            reason = clip_reason(path, exc)
             skipped.append((path, reason))
             warn(skipped_message(reason))
             continue
@@ -776,7 +488,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
             out.append(c)
             how.append("reference")
             scales.append(1.0)
-        elif _incompatibility(c.skeleton, ref_skel) is None:
+        elif retarget_incompatibility(c.skeleton, ref_skel) is None:
             out.append(retarget(c, ref_skel))
             how.append("by name")
             scales.append(retarget_scale(c.skeleton, ref_skel))
@@ -818,7 +530,7 @@ def _choose_reference(clips: list[Motion], sources: list[str],
         return by_key[key], key
     if isinstance(skeleton, Skeleton):
         return skeleton, "<given>"
-    key = _reference_key(str(skeleton), list(by_key))
+    key = reference_key(str(skeleton), list(by_key))
     if key is not None:
         return by_key[key], key
     p = Path(skeleton).expanduser()

@@ -1,0 +1,117 @@
+"""A library folder's files: ``library.json`` read and checked, clip hashes, the CMU
+registry's frame rates, the reference skeleton's key.
+
+The format of ``library.json`` is described in :mod:`dancegraph.motion.library`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from ..data import registry_by_sha256, registry_entry, sha256_file
+from ..errors import InputError, LibraryError
+from .io import MAX_FPS, MIN_FPS
+from .units import UNIT_NAMES, UNITS
+
+__all__ = ["read_library_json", "clip_sha256", "registry_fps", "reference_key"]
+
+
+def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str | None]:
+    """Per-clip entries of ``library.json`` by lower-case file name, a default fps and the
+    reference skeleton."""
+    path = folder / "library.json"
+    if not path.is_file():
+        return {}, None, None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise InputError(f"invalid JSON: {exc.msg}", path=path, line=exc.lineno) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read: {exc}", path=path) from None
+    if not isinstance(doc, dict):
+        raise InputError('expected an object {"clips": [...]}', path=path)
+
+    def _fps(value: object, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not MIN_FPS <= value <= MAX_FPS:
+            raise InputError(f"{where}: fps must be a positive number (a frame rate in "
+                             f"{MIN_FPS:g}-{MAX_FPS:g}), got {value!r}", path=path)
+        return float(value)
+
+    default = _fps(doc["fps"], "top level") if "fps" in doc else None
+    reference = doc.get("reference")
+    if reference is not None and not isinstance(reference, str):
+        raise InputError('"reference" must be a skeleton file name', path=path)
+    clips = doc.get("clips", [])
+    if not isinstance(clips, list):
+        raise InputError('"clips" must be a list', path=path)
+    out: dict[str, dict] = {}
+    for k, entry in enumerate(clips):
+        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
+            raise InputError(f'clips[{k}]: expected an object with a "file" name', path=path)
+        where = f"clips[{k}] ({entry['file']})"
+        e: dict = {"file": entry["file"]}
+        if "fps" in entry:
+            e["fps"] = _fps(entry["fps"], where)
+        if "skeleton" in entry:
+            if not isinstance(entry["skeleton"], str):
+                raise InputError(f"{where}: skeleton must be a file name", path=path)
+            e["skeleton"] = entry["skeleton"]
+        if "unit" in entry:
+            u = entry["unit"]
+            if isinstance(u, str) and u.lower() in UNIT_NAMES:
+                e["unit"] = UNITS[UNIT_NAMES[u.lower()]]
+            elif isinstance(u, (int, float)) and not isinstance(u, bool) and u > 0 \
+                    and math.isfinite(u):
+                e["unit"] = float(u)
+            else:
+                raise InputError(f"{where}: unit must be metres per file unit or one of "
+                                 f"{', '.join(sorted(UNIT_NAMES))}, got {u!r}", path=path)
+        if "up" in entry:
+            if entry["up"] not in ("y", "z", "Y", "Z"):
+                raise InputError(f"{where}: up must be \"y\" or \"z\", got {entry['up']!r}",
+                                 path=path)
+            e["up"] = entry["up"].lower()
+        if "style" in entry:
+            st = entry["style"]
+            st = [st] if isinstance(st, str) else st
+            if not isinstance(st, list) or not all(isinstance(t, str) for t in st):
+                raise InputError(f"{where}: style must be a tag or a list of tags", path=path)
+            e["style"] = tuple(st)
+        if "mirror" in entry:
+            if not isinstance(entry["mirror"], bool):
+                raise InputError(f"{where}: mirror must be true or false", path=path)
+            e["mirror"] = entry["mirror"]
+        out[entry["file"].lower()] = e
+    return out, default, reference
+
+
+def clip_sha256(path: Path) -> str:
+    """The sha256 of a library file (an unreadable one is a LibraryError naming it)."""
+    try:
+        return sha256_file(path)
+    except OSError as exc:
+        raise LibraryError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+def registry_fps(name: str, digest: str) -> float | None:
+    """The frame rate the package's CMU registry gives an AMC clip (by sha256, then by
+    file name), or None."""
+    e = registry_by_sha256(digest)
+    if e is None or e.kind != "amc":
+        e = registry_entry(name)
+    return e.fps if e is not None and e.fps else None
+
+
+def reference_key(skeleton: str, keys: Sequence[str]) -> str | None:
+    """The key of ``keys`` naming skeleton file ``skeleton`` (case-insensitive, with or
+    without its ``.asf``/``.bvh`` extension), or None."""
+    low = {k.lower(): k for k in keys}
+    s = skeleton.lower()
+    for cand in (s, f"{s}.asf", f"{s}.bvh"):
+        if cand in low:
+            return low[cand]
+    return None
