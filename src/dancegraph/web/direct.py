@@ -34,7 +34,7 @@ import numpy as np
 from .._util import to_jsonable
 from ..errors import InputError
 from ..motion import quat
-from ..motion.bvh import _write_channels, _y_to_z
+from ..motion.bvh_write import write_channels, y_to_z
 from ..motion.skeleton import Motion
 from ..synth import edit as ed
 from ..synth.choreography import Choreography, Realised, realise_plan
@@ -69,7 +69,7 @@ def _order(motion: Motion) -> list[int]:
 
 def _chans(motion: Motion) -> list[tuple[str, ...]]:
     sk = motion.skeleton
-    chans = _write_channels(sk)
+    chans = write_channels(sk)
     has_kids = {int(p) for p in sk.parents[1:]}
     return [ch or (("Zrotation", "Xrotation", "Yrotation") if j in has_kids else ())
             for j, ch in enumerate(chans)]
@@ -82,7 +82,7 @@ def channel_layout(motion: Motion) -> list[dict[str, Any]]:
     u = sk.unit if sk.unit > 0 else 1.0
     offsets = sk.offsets / u
     if sk.up == "z":
-        offsets = _y_to_z(offsets)
+        offsets = y_to_z(offsets)
     chans = _chans(motion)
     return [{"name": sk.names[j], "channels": list(chans[j]),
              "offset": [float(v) for v in offsets[j]]}
@@ -102,7 +102,7 @@ def bvh_channels(motion: Motion, start: int = 0, stop: int | None = None) -> np.
     root = motion.root_positions[start:stop] / u
     rot = motion.rotations[start:stop]
     if sk.up == "z":
-        offsets, root, rot = _y_to_z(offsets), _y_to_z(root), _y_to_z(rot)
+        offsets, root, rot = y_to_z(offsets), y_to_z(root), y_to_z(rot)
     n = len(root)
     chans = _chans(motion)
     cols = []
