@@ -114,7 +114,7 @@ def test_the_report_names_a_folder_library(tmp_path, monkeypatch):
     g = build_graph(load_library(folder), cache=False)
     rep = library_report(g)
     assert rep == {"name": f"the library folder {folder}", "folder": str(folder),
-                   "embedded": False, "clips": 2}
+                   "embedded": False, "clips": 2, "skipped": []}
 
 
 # ------------------------------------------------------------------- rebuilding

@@ -19,7 +19,7 @@ import pytest
 from conftest import CMU, require_path
 
 from dancegraph.errors import InputError, LibraryError
-from dancegraph.graph.store import load_graph
+from dancegraph.graph.store import library_report, load_graph
 from dancegraph.motion.check import check_library
 from dancegraph.motion.library import STRICT_ENV, LibraryWarning, load_library
 
@@ -159,6 +159,9 @@ def test_a_cached_graph_says_it_again_and_strict_still_refuses(broken, monkeypat
     with pytest.warns(LibraryWarning) as caught:       # from the cache: no clip is parsed
         again = load_graph(broken)
     assert again.library == first.library
+    rep = library_report(again)                      # report.json's "library" entry
+    assert rep["skipped"] == first.library["skipped"] and len(rep["skipped"]) == 2
+    assert rep["skipped"][1].startswith("05_05.amc:") and rep["clips"] == len(again.clip_names)
     assert [str(w.message).split(":")[0] for w in caught] == ["05_04.amc", "05_05.amc"]
     monkeypatch.setenv(STRICT_ENV, "1")
     with pytest.raises(LibraryError, match=f"05_04.amc:{TRUNCATED_LINE}: frame 34"):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -99,3 +101,19 @@ def test_reproduce_paper_writes_every_table_and_refuses_to_overwrite(tmp_path):
     assert len(list(out.glob("sigma_*_paper.png"))) == 3
     with pytest.raises(OutputExistsError):
         reproduce_paper(out, graph, music_dir=None, sequences=1)
+
+
+def test_cli_refuses_existing_tables_before_loading_the_graph(tmp_path):
+    """An existing table file is refused (one line, exit 2) before the graph is loaded:
+    the library given does not even exist, so loading it would be another error."""
+    out = tmp_path / "paper"
+    out.mkdir()
+    (out / "table3.csv").write_text("old\n")
+    r = subprocess.run([sys.executable, "-m", "dancegraph", "reproduce-paper", str(out),
+                        "--library", str(tmp_path / "no-such-library")],
+                       capture_output=True, text=True, timeout=120,
+                       stdin=subprocess.DEVNULL)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "table3.csv" in lines[0] and "no-such-library" not in lines[0]
+    assert (out / "table3.csv").read_text() == "old\n"

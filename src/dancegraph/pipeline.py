@@ -31,9 +31,9 @@ from .audio.onset import onset_envelope, onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.structure import analyze_structure
 from .audio.tsm import edit_tempo
-from .data import EMBEDDED_FILE, describe_library, embedded_library_path, sha256_file
+from .data import sha256_file
 from .errors import InputError, ToolMissingError
-from .graph.store import load_graph
+from .graph.store import library_report, load_graph
 from .motion.bvh import save_bvh
 from .render.video import find_ffmpeg, render
 from .synth import edit as ed
@@ -238,32 +238,6 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     return result
 
 
-def library_report(graph: Any) -> dict[str, Any]:
-    """Which library a graph was built from, for ``report.json``.
-
-    Returns
-    -------
-    dict
-        ``name`` (one line, see :func:`dancegraph.data.describe_library`), ``folder``,
-        ``embedded`` (the library shipped in the package) and ``clips``.
-
-    Examples
-    --------
-    >>> from dancegraph.examples import example_graph
-    >>> library_report(example_graph())["embedded"]
-    False
-    """
-    ident = getattr(graph, "library", None) or {}
-    folder = str(ident.get("folder", ""))
-    embedded = any(EMBEDDED_FILE in str(entry) for entry in ident.get("skeleton_files", []))
-    if embedded:
-        name = describe_library(embedded_library_path())
-    else:
-        name = describe_library(folder) if folder else "motions given in code"
-    return {"name": name, "folder": folder, "embedded": embedded,
-            "clips": len(getattr(graph, "clip_names", []))}
-
-
 def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLike | None = None,
              out_dir: str | os.PathLike = "dancegraph-demo", force: bool = False,
              video: bool | None = None, seed: int = 0, on_progress: Progress = None,
@@ -447,7 +421,7 @@ def run_edit(plan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     if edited is not None:
         save_audio(edited, *edited_samples, force=force)
         song = dict(real.plan.song, sha256=sha256_file(edited))
-        real = dataclasses_replace(real, plan=real.plan.replace(song=song))
+        real = dataclasses.replace(real, plan=real.plan.replace(song=song))
         music = edited
     result = _write_plan_outputs(real, graph, out, force=force, video=video, music_path=music,
                                  step=step)
@@ -455,8 +429,3 @@ def run_edit(plan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         result["audio"] = edited
     step(1.0, "done")
     return result
-
-
-def dataclasses_replace(obj: Any, **changes: Any) -> Any:
-    """``dataclasses.replace`` (a mutable dataclass copied with ``changes``)."""
-    return dataclasses.replace(obj, **changes)

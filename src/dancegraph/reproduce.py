@@ -40,7 +40,7 @@ from .synth.params import preset as preset_named
 from .synth.search import choreograph
 
 __all__ = ["PaperSong", "choose_songs", "synthetic_songs", "onset_density", "table2",
-           "table3", "table4", "reproduce_paper", "PAPER_LENGTHS"]
+           "table3", "table4", "reproduce_paper", "PAPER_LENGTHS", "TABLE_FILES", "check_tables"]
 
 #: Length (s) of the paper's recordings (Table 1).
 PAPER_LENGTHS = {"A": 31.266, "B": 11.716, "C": 5.561}
@@ -442,6 +442,24 @@ def _histograms(stats: dict[tuple[str, str], dict[str, Any]], out: Path, force: 
     return paths
 
 
+TABLE_FILES = tuple(f"table{k}.{ext}" for k in (2, 3, 4) for ext in ("md", "csv"))
+"""The table files :func:`reproduce_paper` writes into its output folder."""
+
+
+def check_tables(out_dir: str | os.PathLike[str], *, force: bool = False) -> None:
+    """Refuse before any work when a table file of ``out_dir`` exists (unless ``force``).
+
+    Raises
+    ------
+    OutputExistsError
+        A file of :data:`TABLE_FILES` exists in ``out_dir`` and ``force`` is false.
+    InputError
+        One of them is a folder, or ``out_dir`` cannot be written.
+    """
+    for n in TABLE_FILES:
+        check_writable(Path(out_dir) / n, force)
+
+
 def reproduce_paper(out_dir: str | os.PathLike[str], graph: Any, *,
                     music_dir: str | os.PathLike[str] | None = None, sequences: int = 30,
                     force: bool = False,
@@ -471,9 +489,7 @@ def reproduce_paper(out_dir: str | os.PathLike[str], graph: Any, *,
     if sequences < 1:
         raise InputError(f"--sequences must be at least 1, got {sequences}")
     out = Path(out_dir)
-    names = [f"table{k}.{ext}" for k in (2, 3, 4) for ext in ("md", "csv")]
-    for n in names:
-        check_writable(out / n, force)
+    check_tables(out, force=force)
     songs = choose_songs(music_dir)
     synthetic = any(s.name.startswith("synthetic") for s in songs)
     src_note = [f"song {s.key} ({_KINDS[s.key]}): {s.name}, {s.duration:.2f} s — {s.note}"

@@ -44,9 +44,10 @@ def _music_dir(arg: str | None) -> Path | None:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``dancegraph reproduce-paper OUTDIR``."""
     from ..pipeline import load_graph
-    from ..reproduce import reproduce_paper
+    from ..reproduce import check_tables, reproduce_paper
 
     check_output_dir(args.output)   # before the graph is loaded (or built)
+    check_tables(args.output, force=args.force)
 
     def show(fraction: float, message: str) -> None:
         if sys.stderr.isatty():

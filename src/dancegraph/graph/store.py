@@ -29,7 +29,14 @@ import numpy as np
 
 from .. import __version__
 from .._util import atomic_write_text, cache_dir
-from ..data import find_library, find_or_fetch_library, sha256_file
+from ..data import (
+    EMBEDDED_FILE,
+    describe_library,
+    embedded_library_path,
+    find_library,
+    find_or_fetch_library,
+    sha256_file,
+)
 from ..distributed import Backend
 from ..errors import InputError, LibraryError
 from ..motion.embedded import load as load_library  # a library folder, or the embedded one
@@ -42,7 +49,7 @@ from .model import MotionGraph
 from .params import BuildParams
 
 __all__ = ["FORMAT_VERSION", "write_graph", "read_graph", "library_inputs", "graph_key",
-           "cache_path", "build_cached", "load_graph"]
+           "cache_path", "build_cached", "load_graph", "library_report"]
 
 
 def read_graph(path: str | Path, cls: type[MotionGraph] = MotionGraph) -> MotionGraph:
@@ -277,3 +284,33 @@ def load_graph(library: str | os.PathLike[str] | None = None, *, fps: float | No
     atomic_write_text(note, json.dumps(graph.library, sort_keys=True, default=json_default),
                       force=True)
     return graph
+
+
+def library_report(graph: Any) -> dict[str, Any]:
+    """Which library a graph was built from, for ``report.json``.
+
+    Returns
+    -------
+    dict
+        ``name`` (one line, see :func:`dancegraph.data.describe_library`), ``folder``,
+        ``embedded`` (the library shipped in the package), ``clips`` and ``skipped``: the
+        one-line reasons of the clips left out as unreadable
+        (:attr:`dancegraph.motion.library.Library.skipped`; empty when none were).
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_graph
+    >>> rep = library_report(example_graph())
+    >>> rep["embedded"], rep["skipped"]
+    (False, [])
+    """
+    ident = getattr(graph, "library", None) or {}
+    folder = str(ident.get("folder", ""))
+    embedded = any(EMBEDDED_FILE in str(entry) for entry in ident.get("skeleton_files", []))
+    if embedded:
+        name = describe_library(embedded_library_path())
+    else:
+        name = describe_library(folder) if folder else "motions given in code"
+    return {"name": name, "folder": folder, "embedded": embedded,
+            "clips": len(getattr(graph, "clip_names", [])),
+            "skipped": [str(why) for why in ident.get("skipped", ())]}
