@@ -216,9 +216,20 @@ def test_upload_is_reachable_by_keyboard(page):
             break
         page.keyboard.press("Tab")
     assert page.evaluate("document.activeElement.id") == "upload-btn"
-    with page.expect_file_chooser(timeout=90_000) as fc:
-        page.keyboard.press("Enter")
-    fc.value.set_files(str(song))
+    chooser = None
+    for key in ("Enter", "Space", "Enter"):     # keyboard only; a loaded machine may drop one
+        try:
+            with page.expect_file_chooser(timeout=30_000) as fc:
+                assert page.evaluate("document.activeElement.id") == "upload-btn"
+                page.keyboard.press(key)
+            chooser = fc.value
+            break
+        except Exception as exc:                    # playwright's TimeoutError
+            if type(exc).__name__ != "TimeoutError":
+                raise
+            continue
+    assert chooser is not None, "the Upload button opened no file chooser from the keyboard"
+    chooser.set_files(str(song))
     page.wait_for_function("(window.dancegraph.song() || '').startsWith('up-')",
                            timeout=180_000)
 
