@@ -19,7 +19,8 @@ from .._util import atomic_path
 from . import quat
 from .skeleton import Motion, Skeleton
 
-__all__ = ["format_bvh", "save_bvh", "write_channels", "y_to_z"]
+__all__ = ["format_bvh", "save_bvh", "write_channels", "file_channels", "hierarchy_order",
+           "channel_values", "y_to_z"]
 
 
 def y_to_z(v: np.ndarray) -> np.ndarray:
@@ -50,59 +51,54 @@ def write_channels(sk: Skeleton, tracked: tuple[int, ...] = ()) -> list[tuple[st
     return out
 
 
-_NEG_ZERO = re.compile(r"(?<![0-9.])-0\.000000(?![0-9])")
-
-
-def _fmt(v: float) -> str:
-    s = f"{v:.9g}"
-    return "0" if s == "-0" else s
-
-
-def format_bvh(motion: Motion) -> str:
-    """The BVH text of ``motion`` (see :func:`save_bvh`)."""
+def file_channels(motion: Motion) -> list[tuple[str, ...]]:
+    """Each joint's channels as ``dance.bvh`` writes them: :func:`write_channels`, and
+    Z-X-Y rotations for a joint with children but no channels (end sites: none)."""
     sk = motion.skeleton
+    chans = write_channels(sk, motion.translation_joints)
+    has_kids = {int(p) for p in sk.parents[1:]}
+    return [ch or (("Zrotation", "Xrotation", "Yrotation") if j in has_kids else ())
+            for j, ch in enumerate(chans)]
+
+
+def hierarchy_order(sk: Skeleton) -> list[int]:
+    """The joints in the order the BVH hierarchy lists them (depth first, children in
+    index order): the order of the data columns."""
+    kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
+    for j in range(1, sk.n_joints):
+        kids[sk.parents[j]].append(j)
+    out: list[int] = []
+    stack = [0]
+    while stack:
+        j = stack.pop()
+        out.append(j)
+        stack.extend(reversed(kids[j]))
+    return out
+
+
+def channel_values(motion: Motion, start: int = 0, stop: int | None = None) -> np.ndarray:
+    """The BVH frame values of frames ``[start, stop)``, ``[frames, channels]`` float64:
+    degrees, file units, the file's up axis, columns in :func:`hierarchy_order` (the very
+    numbers :func:`format_bvh` prints)."""
+    sk = motion.skeleton
+    stop = motion.n_frames if stop is None else stop
     u = sk.unit if sk.unit > 0 else 1.0
     offsets = sk.offsets / u
-    root = motion.root_positions / u
-    rot = motion.rotations
-    tr = motion.translations / u if motion.translations is not None else None
+    root = motion.root_positions[start:stop] / u
+    rot = motion.rotations[start:stop]
+    tr = motion.translations[start:stop] / u if motion.translations is not None else None
     if sk.up == "z":
         offsets, root, rot = y_to_z(offsets), y_to_z(root), y_to_z(rot)
         tr = y_to_z(tr) if tr is not None else None
     track = {j: k for k, j in enumerate(motion.translation_joints)}
-    chans = write_channels(sk, motion.translation_joints)
-    kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
-    for j in range(1, sk.n_joints):
-        kids[sk.parents[j]].append(j)
-    out = ["HIERARCHY"]
-    order: list[int] = []     # joints as the hierarchy lists them: the data columns' order
-
-    def emit(j: int, depth: int) -> None:
-        order.append(j)
-        ind = "\t" * depth
-        if not chans[j] and not kids[j]:
-            out.append(f"{ind}End Site")
-        else:
-            out.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {sk.names[j]}")
-        out.append(ind + "{")
-        out.append(f"{ind}\tOFFSET {' '.join(_fmt(v) for v in offsets[j])}")
-        if chans[j] or kids[j]:
-            ch = chans[j] or ("Zrotation", "Xrotation", "Yrotation")
-            chans[j] = ch
-            out.append(f"{ind}\tCHANNELS {len(ch)} {' '.join(ch)}")
-        for c in kids[j]:
-            emit(c, depth + 1)
-        out.append(ind + "}")
-
-    emit(0, 0)
-    n = motion.n_frames
+    chans = file_channels(motion)
+    n = len(root)
     cols = []
-    for j in order:
+    for j in hierarchy_order(sk):
         ch = chans[j]
         if not ch:
             continue
-        rch = [c for c in ch if c.endswith("rotation")]
-        axes = "".join(c[0] for c in rch)
+        axes = "".join(c[0] for c in ch if c.endswith("rotation"))
         eul = np.rad2deg(quat.to_euler(rot[:, j], axes)) if n else np.zeros((0, 3))
         if j == 0:
             pos = root
@@ -117,9 +113,48 @@ def format_bvh(motion: Motion) -> str:
                 k += 1
             else:
                 cols.append(pos[:, "XYZ".index(c[0])])
-    data = np.stack(cols, axis=1) if cols else np.zeros((n, 0))
+    return np.stack(cols, axis=1) if cols else np.zeros((n, 0))
+
+
+_NEG_ZERO = re.compile(r"(?<![0-9.])-0\.000000(?![0-9])")
+
+
+def _fmt(v: float) -> str:
+    s = f"{v:.9g}"
+    return "0" if s == "-0" else s
+
+
+def format_bvh(motion: Motion) -> str:
+    """The BVH text of ``motion`` (see :func:`save_bvh`)."""
+    sk = motion.skeleton
+    u = sk.unit if sk.unit > 0 else 1.0
+    offsets = sk.offsets / u
+    if sk.up == "z":
+        offsets = y_to_z(offsets)
+    chans = file_channels(motion)
+    kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
+    for j in range(1, sk.n_joints):
+        kids[sk.parents[j]].append(j)
+    out = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        if not chans[j] and not kids[j]:
+            out.append(f"{ind}End Site")
+        else:
+            out.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {sk.names[j]}")
+        out.append(ind + "{")
+        out.append(f"{ind}\tOFFSET {' '.join(_fmt(v) for v in offsets[j])}")
+        if chans[j]:
+            out.append(f"{ind}\tCHANNELS {len(chans[j])} {' '.join(chans[j])}")
+        for c in kids[j]:
+            emit(c, depth + 1)
+        out.append(ind + "}")
+
+    emit(0, 0)
+    data = channel_values(motion)
     out.append("MOTION")
-    out.append(f"Frames: {n}")
+    out.append(f"Frames: {motion.n_frames}")
     out.append(f"Frame Time: {1.0 / motion.fps:.8f}")
     row = " ".join(["%.6f"] * data.shape[1])
     frames = "\n".join(row % tuple(r) for r in data.tolist())

@@ -33,8 +33,7 @@ import numpy as np
 
 from .._util import to_jsonable
 from ..errors import InputError
-from ..motion import quat
-from ..motion.bvh_write import write_channels, y_to_z
+from ..motion.bvh_write import channel_values, file_channels, hierarchy_order, y_to_z
 from ..motion.skeleton import Motion
 from ..synth import edit as ed
 from ..synth.choreography import Choreography, Realised, realise_plan
@@ -52,29 +51,6 @@ KEEP_REALISED = 3
 # --------------------------------------------------------------------------- channels
 
 
-def _order(motion: Motion) -> list[int]:
-    """Joints in the order the BVH hierarchy lists them (depth first, children by index)."""
-    sk = motion.skeleton
-    kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
-    for j in range(1, sk.n_joints):
-        kids[sk.parents[j]].append(j)
-    out: list[int] = []
-    stack = [0]
-    while stack:
-        j = stack.pop()
-        out.append(j)
-        stack.extend(reversed(kids[j]))
-    return out
-
-
-def _chans(motion: Motion) -> list[tuple[str, ...]]:
-    sk = motion.skeleton
-    chans = write_channels(sk)
-    has_kids = {int(p) for p in sk.parents[1:]}
-    return [ch or (("Zrotation", "Xrotation", "Yrotation") if j in has_kids else ())
-            for j, ch in enumerate(chans)]
-
-
 def channel_layout(motion: Motion) -> list[dict[str, Any]]:
     """The joints with channels, in the BVH's column order: name, channels, offset
     (file units, the file's up axis), as ``dance.bvh`` writes them."""
@@ -83,10 +59,10 @@ def channel_layout(motion: Motion) -> list[dict[str, Any]]:
     offsets = sk.offsets / u
     if sk.up == "z":
         offsets = y_to_z(offsets)
-    chans = _chans(motion)
+    chans = file_channels(motion)
     return [{"name": sk.names[j], "channels": list(chans[j]),
              "offset": [float(v) for v in offsets[j]]}
-            for j in _order(motion) if chans[j]]
+            for j in hierarchy_order(sk) if chans[j]]
 
 
 def bvh_channels(motion: Motion, start: int = 0, stop: int | None = None) -> np.ndarray:
@@ -95,33 +71,7 @@ def bvh_channels(motion: Motion, start: int = 0, stop: int | None = None) -> np.
     The same numbers :func:`dancegraph.motion.bvh.format_bvh` prints (degrees, file
     units, the file's up axis, the columns of :func:`channel_layout`), before printing.
     """
-    sk = motion.skeleton
-    stop = motion.n_frames if stop is None else stop
-    u = sk.unit if sk.unit > 0 else 1.0
-    offsets = sk.offsets / u
-    root = motion.root_positions[start:stop] / u
-    rot = motion.rotations[start:stop]
-    if sk.up == "z":
-        offsets, root, rot = y_to_z(offsets), y_to_z(root), y_to_z(rot)
-    n = len(root)
-    chans = _chans(motion)
-    cols = []
-    for j in _order(motion):
-        ch = chans[j]
-        if not ch:
-            continue
-        rch = "".join(c[0] for c in ch if c.endswith("rotation"))
-        eul = np.rad2deg(quat.to_euler(rot[:, j], rch)) if n else np.zeros((0, 3))
-        pos = root if j == 0 else np.broadcast_to(offsets[j], (n, 3))
-        k = 0
-        for c in ch:
-            if c.endswith("rotation"):
-                cols.append(eul[:, k])
-                k += 1
-            else:
-                cols.append(pos[:, "XYZ".index(c[0])])
-    data = np.stack(cols, axis=1) if cols else np.zeros((n, 0))
-    return np.ascontiguousarray(data, dtype=np.float32)
+    return np.ascontiguousarray(channel_values(motion, start, stop), dtype=np.float32)
 
 
 def _differing(a: Motion, b: Motion) -> tuple[int, int]:
