@@ -27,7 +27,7 @@ from ._util import atomic_write_text, check_writable
 from .audio.beats import read_beats_file
 from .audio.demo import DEMO_SECTIONS, demo_song, demo_song_beats
 from .audio.io import load_audio, save_audio
-from .audio.onset import onset_envelope, onset_features
+from .audio.onset import onset_features
 from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.structure import analyze_structure
 from .audio.tsm import edit_tempo
@@ -194,8 +194,9 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         step(0.2, "stretching the song")
         samples, tmap = edit_tempo(samples, sr, list(edits))
         beats = map_beats(beats, tmap)
-        envelope = onset_envelope(samples, sr)
-        features = None                        # it described the song before the edit
+        # the edited song's own onset analysis, for the search and the structure
+        features = onset_features(samples, sr, chroma=bool(follow))
+        envelope = features.onset
         out.mkdir(parents=True, exist_ok=True)
         save_audio(edited_path, samples, sr, force=force)
         music_path = edited_path
