@@ -471,8 +471,10 @@ def serve(config: ServerConfig | None = None) -> None:
         raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGTERM, on_term)
-    print(f"dancegraph: serving on {srv.url}  (Ctrl-C to stop)", flush=True)
     try:
+        # inside the try: a SIGTERM right after the line is printed (before serving) must
+        # still clean up, not escape as an uncaught KeyboardInterrupt (exit by SIGINT)
+        print(f"dancegraph: serving on {srv.url}  (Ctrl-C to stop)", flush=True)
         srv.serve_forever()
     except KeyboardInterrupt:
         pass
