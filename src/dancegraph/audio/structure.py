@@ -502,7 +502,7 @@ def _choose_phrase_bars(nov: np.ndarray, bounds: np.ndarray, n_bars: int) -> int
 
 def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
                       phrase_bars: int | None = None, min_section_bars: int = 4,
-                      kernel_bars: int = 4, sf_weight: float = 0.5,
+                      kernel_bars: int = 4, sf_weight: float = 0.25,
                       threshold: float = 0.3,
                       features: OnsetFeatures | None = None) -> Structure:
     """Bars, phrases and labelled sections of a song, from its beats.
