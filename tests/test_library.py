@@ -23,6 +23,7 @@ from dancegraph.motion.library import (
     load_library,
     retarget,
 )
+from dancegraph.motion.retarget_byname import rest_corrections
 from dancegraph.motion.skeleton import Motion, Skeleton
 
 
@@ -117,13 +118,22 @@ def test_reference_choice_and_retarget_on_real_clips(cmu_library, pair_dir):
     orig05 = load_amc(folder / "05_03.amc", a05)
     np.testing.assert_array_equal(lib05.clip("05_03").rotations, orig05.rotations)
     np.testing.assert_array_equal(lib05.clip("05_03").root_positions, orig05.root_positions)
-    # Clips of subject 60: same local rotations, root path scaled by the leg ratio.
+    # Clips of subject 60: local rotations corrected for the rest-pose difference
+    # (q = C_parent^-1 q C_joint, tests/test_library_rest.py), root path scaled by the
+    # leg ratio.
     orig60 = load_amc(folder / "60_10.amc", a60, fps=60)
     ratio = leg_length(a05.skeleton) / leg_length(a60.skeleton)
     assert 0.95 < ratio < 1.0  # subject 05's legs are a little shorter
     got = lib05.clip("60_10")
     np.testing.assert_allclose(got.root_positions, orig60.root_positions * ratio)
-    np.testing.assert_array_equal(got.rotations, orig60.rotations)
+    corr = rest_corrections(a60.skeleton, a05.skeleton)
+    sk5 = a05.skeleton
+    for j in np.flatnonzero(~sk5.end_sites):
+        k = a60.skeleton.index(sk5.names[j])
+        want = quat.qmul(orig60.rotations[:, k], corr[j])
+        if j > 0:
+            want = quat.qmul(quat.qconj(corr[sk5.parents[j]]), want)
+        assert np.abs(np.abs((got.rotations[:, j] * want).sum(-1)) - 1).max() < 1e-12
     assert got.fps == 60.0
     assert lib05.scales[lib05.names.index("60_10")] == pytest.approx(ratio)
     assert cmu_library.scales[cmu_library.names.index("05_03")] == pytest.approx(1 / ratio)

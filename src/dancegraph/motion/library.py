@@ -6,7 +6,8 @@ skeleton; an FBX is converted by headless Blender into the cache, keyed by its s
 since the folder is only read), gives each its frame rate, repairs or cuts its capture glitches
 (:mod:`dancegraph.motion.glitch`), and retargets every clip onto one reference skeleton,
 so later stages (the motion graph) see a single skeleton: clips of the reference's own
-joint names by :func:`retarget` (rotations copied by name), others by semantic joints
+joint names by :func:`retarget` (rotations mapped by name, corrected per joint for a
+rest-pose difference, as between two CMU subjects), others by semantic joints
 (:func:`dancegraph.motion.retarget.retarget_semantic`).
 
 ``library.json`` (optional) in the folder::
@@ -87,9 +88,10 @@ DEFAULT_FPS = 120.0
 MIN_CLIP_SECONDS = 2.5
 """Good parts of a cut clip shorter than this are left out (and listed): a little longer
 than the motion graph's longest segment (2 s), so a part kept can hold a segment."""
-LOADER_VERSION = 2
+LOADER_VERSION = 3
 """Changes when the same files load into different clips (2: glitch repair and cuts,
-semantic retargeting); caches of loaded libraries should include it."""
+semantic retargeting; 3: retargeting by name corrects rest-pose differences); caches of
+loaded libraries should include it."""
 
 _CLIP_EXTENSIONS = (".amc", ".bvh", ".fbx")
 

@@ -1,9 +1,25 @@
 """Retargeting by joint name: a clip onto a skeleton with the same joints.
 
-:func:`retarget` copies local rotations joint by joint (by name) and scales the root path
-by :func:`retarget_scale` (the ratio of leg lengths, :func:`leg_length`);
+:func:`retarget` maps local rotations joint by joint (by name), corrected for the
+difference of the two rest poses (:func:`rest_corrections`; two CMU subjects share their
+joint names but not their rest bone directions), and scales the root path by
+:func:`retarget_scale` (the ratio of leg lengths, :func:`leg_length`);
 :func:`retarget_incompatibility` says why two skeletons do not qualify (then
 :func:`dancegraph.motion.retarget.retarget_semantic` is used instead).
+
+Rest-pose correction. A joint's rest frame is the world frame (offsets are rest-pose bone
+vectors; an ASF's ``axis`` frames are folded into the rotations when it is read), so the
+bones hanging from joint ``j`` point along ``G_j · offset_c`` in world space, ``G_j`` the
+joint's world rotation. Each target joint gets the world rotation of its source joint
+times a constant ``C_j``, the rotation that turns the target's rest bones below ``j``
+onto the source's (the shortest arc when they all point one way, as every joint of an ASF
+skeleton does; Kabsch otherwise)::
+
+    G_tgt[j] = G_src[j] · C_j,   so   q_tgt[j] = C_parent⁻¹ · q_src[j] · C_j
+
+and every bone keeps its world direction (exactly for a single bone direction, the best
+rigid fit for several). A joint with no bone below it keeps its parent's correction. Where
+the rest poses agree (every ``C`` the identity) the rotations are copied unchanged.
 """
 
 from __future__ import annotations
@@ -15,7 +31,13 @@ from . import quat
 from .joints import find_joints
 from .skeleton import Motion, Skeleton
 
-__all__ = ["retarget", "retarget_scale", "retarget_incompatibility", "leg_length"]
+__all__ = ["retarget", "retarget_scale", "retarget_incompatibility", "leg_length",
+           "rest_corrections"]
+
+_MIN_BONE = 1e-9
+"""Bones shorter than this (metres) have no direction."""
+_SAME_DIRECTION = 1e-12
+"""Unit rest directions closer than this need no correction (identity, exactly)."""
 
 
 def _leg_joints(skeleton: Skeleton) -> list[tuple[int, int]]:
@@ -82,15 +104,112 @@ def retarget_incompatibility(source: Skeleton, target: Skeleton) -> str | None:
     return "; ".join(parts)
 
 
+def _child_pairs(source: Skeleton, target: Skeleton, j: int, sj: int
+                 ) -> list[tuple[int, int]]:
+    """(target child, source child) pairs below target joint ``j`` / source joint ``sj``:
+    by name, and the lone end site of each side with the other's lone end site."""
+    s_kids = source.children(sj)
+    by_name = {source.names[c]: c for c in s_kids}
+    out, t_left = [], []
+    for c in target.children(j):
+        if target.names[c] in by_name:
+            out.append((c, by_name.pop(target.names[c])))
+        else:
+            t_left.append(c)
+    s_left = list(by_name.values())
+    if (len(t_left) == 1 and len(s_left) == 1 and target.end_sites[t_left[0]]
+            and source.end_sites[s_left[0]]):
+        out.append((t_left[0], s_left[0]))
+    return out
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Unit quaternion of the smallest rotation turning unit ``a`` onto unit ``b``."""
+    c = float(a @ b)
+    if c < -1 + 1e-12:
+        perp = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(perp) < 1e-6:
+            perp = np.cross(a, [0.0, 1.0, 0.0])
+        return np.array([0.0, *_unit(perp)])
+    q = np.array([1.0 + c, *np.cross(a, b)])
+    return q / np.linalg.norm(q)
+
+
+def _fit(t_dirs: np.ndarray, s_dirs: np.ndarray) -> np.ndarray:
+    """Rotation ``C`` (unit quaternion) with ``C · t_dirs[k] ≈ s_dirs[k]`` (unit rows)."""
+    if len(t_dirs) == 1 or (np.linalg.norm(np.cross(t_dirs[0], t_dirs), axis=1).max() < 1e-9
+                            and np.linalg.norm(np.cross(s_dirs[0], s_dirs), axis=1).max()
+                            < 1e-9):
+        # one direction (an ASF joint's children all start at its bone's tip): no roll
+        # is fixed by the rest pose, the smallest rotation is taken
+        return _shortest_arc(_unit(t_dirs.sum(axis=0)), _unit(s_dirs.sum(axis=0)))
+    u, _, vt = np.linalg.svd(t_dirs.T @ s_dirs)
+    d = 1.0 if np.linalg.det(vt.T @ u.T) >= 0 else -1.0
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return quat.qnormalize(quat.from_matrix(r))
+
+
+def rest_corrections(source: Skeleton, target: Skeleton) -> np.ndarray | None:
+    """Per target joint, the rest-pose correction ``C_j`` of :func:`retarget`.
+
+    Parameters
+    ----------
+    source, target : Skeleton
+        Skeletons with the same moving joints (:func:`retarget_incompatibility` is None).
+
+    Returns
+    -------
+    ndarray of float64, shape (J, 4), or None
+        Unit quaternions (w first), one per target joint: the rotation that turns the
+        target's rest bones below the joint onto the source's (module docstring); a joint
+        whose rest bones point as the source's gets the identity exactly, a joint with no
+        bone below it (or a target joint the source lacks) its parent's correction. None
+        when every correction is the identity (the rest poses agree up to bone lengths).
+
+    Examples
+    --------
+    >>> s05, s60 = read_asf("05.asf").skeleton, read_asf("60.asf").skeleton  # doctest: +SKIP
+    >>> c = rest_corrections(s05, s60)                                      # doctest: +SKIP
+    >>> float(np.degrees(quat.qangle(c[s60.index("upperneck")], quat.identity())))  # doctest: +SKIP
+    14.28...
+    """
+    index = {n: i for i, n in enumerate(source.names)}
+    corr = quat.identity((target.n_joints,))
+    same = np.ones(target.n_joints, dtype=bool)
+    for j in range(target.n_joints):         # parents come before their children
+        p = int(target.parents[j])
+        sj = index.get(target.names[j])
+        pairs = [] if sj is None else _child_pairs(source, target, j, sj)
+        t = np.array([target.offsets[c] for c, _ in pairs]).reshape(-1, 3)
+        s = np.array([source.offsets[c] for _, c in pairs]).reshape(-1, 3)
+        keep = (np.linalg.norm(t, axis=1) > _MIN_BONE) & (np.linalg.norm(s, axis=1) > _MIN_BONE)
+        if not keep.any():
+            if p >= 0:
+                corr[j], same[j] = corr[p], same[p]
+            continue
+        t, s = _unit(t[keep]), _unit(s[keep])
+        if np.abs(t - s).max() <= _SAME_DIRECTION:
+            continue
+        corr[j], same[j] = _fit(t, s), False
+    return None if same.all() else corr
+
+
 def retarget(motion: Motion, skeleton: Skeleton) -> Motion:
     """Put ``motion`` on ``skeleton``, a skeleton with the same joint names.
 
-    Local joint rotations are copied joint by joint (by name) and the root path is
-    scaled by the ratio of leg lengths (hip-to-ankle chain, :func:`leg_length`) of the
-    target to the source, so steps keep their size relative to the body (a translation
-    track moves to the joint of the same name, scaled alike). Without legs on either
-    skeleton the ratio of rest-pose heights is used. Joints of the target
-    missing from the source may only be end sites (they get identity rotations).
+    Local joint rotations are mapped joint by joint (by name) with the rest-pose
+    correction of :func:`rest_corrections`, ``q_tgt[j] = C_parent⁻¹ · q_src[j] · C_j``, so
+    every bone keeps its world direction; where the rest poses agree they are copied
+    unchanged. The root path is scaled by the ratio of leg lengths (hip-to-ankle chain,
+    :func:`leg_length`) of the target to the source, so steps keep their size relative to
+    the body (a translation track moves to the joint of the same name, scaled alike and
+    turned by its parent's correction). Without legs on either skeleton the ratio of
+    rest-pose heights is used. Joints of the target missing from the source may only be
+    end sites (they get identity rotations).
 
     Parameters
     ----------
@@ -120,17 +239,34 @@ def retarget(motion: Motion, skeleton: Skeleton) -> Motion:
     if why is not None:
         raise LibraryError(f"{motion.name or 'motion'}: cannot retarget: {why}")
     ratio = retarget_scale(src, skeleton)
+    corr = rest_corrections(src, skeleton)
     index = {n: i for i, n in enumerate(src.names)}
     rot = quat.identity((motion.n_frames, skeleton.n_joints))
     ends = skeleton.end_sites
     tgt = [j for j, n in enumerate(skeleton.names) if not ends[j] and n in index]
     rot[:, tgt] = motion.rotations[:, [index[skeleton.names[j]] for j in tgt]]
-    # A translation track moves with its joint, scaled like the root path.
+    if corr is not None:
+        ident = np.all(corr == quat.identity(), axis=1)
+        for j in tgt:
+            p = int(skeleton.parents[j])
+            if not ident[j]:
+                rot[:, j] = quat.qmul(rot[:, j], corr[j])
+            if p >= 0 and not ident[p]:
+                rot[:, j] = quat.qmul(quat.qconj(corr[p]), rot[:, j])
+            if not (ident[j] and (p < 0 or ident[p])):
+                rot[:, j] = quat.qnormalize(rot[:, j])
+    # A translation track moves with its joint, scaled like the root path (and turned
+    # into its parent's corrected frame).
     tindex = {skeleton.names[j]: j for j in range(skeleton.n_joints)}
     pairs = sorted((tindex[src.names[j]], k) for k, j in enumerate(motion.translation_joints)
                    if src.names[j] in tindex and tindex[src.names[j]] > 0)
     tr = (motion.translations[:, [k for _, k in pairs]] * ratio  # type: ignore[index]
           if pairs else None)
+    if tr is not None and corr is not None:
+        for i, (j, _) in enumerate(pairs):
+            cp = corr[int(skeleton.parents[j])]
+            if not np.all(cp == quat.identity()):
+                tr[:, i] = quat.qrot(quat.qconj(cp), tr[:, i])
     return Motion(skeleton=skeleton, fps=motion.fps, root_positions=motion.root_positions * ratio,
                   rotations=rot, name=motion.name,
                   translation_joints=tuple(j for j, _ in pairs), translations=tr)
