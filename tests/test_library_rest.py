@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation
 from dancegraph import data
 from dancegraph.motion import quat
 from dancegraph.motion.asfamc import load_amc, read_asf
+from dancegraph.motion.check import check_library
 from dancegraph.motion.kinematics import forward_kinematics
 from dancegraph.motion.library import load_library
 from dancegraph.motion.retarget_byname import rest_corrections, retarget, retarget_scale
@@ -267,3 +268,26 @@ def test_cmu_subjects_keep_their_bone_directions(two_subjects):
     m60 = load_amc(d / "60_10.amc", a60, fps=60)
     assert np.degrees(_bone_angles(m60, lib05.clip("60_10"))).max() < 1e-6
     np.testing.assert_array_equal(lib05.clip("05_03").rotations, m05.rotations)
+
+
+def test_library_check_says_which_reference_and_why(two_subjects, tmp_path):
+    d = two_subjects
+    lib = load_library(d)
+    # 60_10's 1197 frames against 05_03's 434; both skeletons map every role
+    assert lib.reference_rule == ("best mapped: 21 of 21 roles; the most frames (1197) of 2 "
+                                  "skeletons mapped as well")
+    assert load_library(d, skeleton="05").reference_rule == "the skeleton option"
+    rep = check_library(d)
+    js = rep.to_json()
+    assert js["reference"] == "60.asf" and js["reference_rule"] == lib.reference_rule
+    c05 = next(c for c in rep.clips if c.clip == "05_03")
+    assert c05.retargeting == "by name" and c05.usable
+    assert any("rest pose differs from the reference's by up to 14.3 degrees (at "
+               "upperneck); corrected per joint" in n for n in c05.notes), c05.notes
+    assert not any("rest pose" in n for c in rep.clips if c.clip == "60_10" for n in c.notes)
+    # library.json's reference
+    for f in d.iterdir():
+        (tmp_path / f.name).symlink_to(f)
+    (tmp_path / "library.json").write_text('{"reference": "05.asf"}')
+    lib = load_library(tmp_path)
+    assert lib.reference == "05.asf" and lib.reference_rule == "library.json's reference"

@@ -265,6 +265,7 @@ def cmd_library_check(args: argparse.Namespace) -> int:
         lib = report.library
         print(f"{report.folder}: {len(report.clips) + len(report.unusable)} clip file(s), "
               f"{len(lib)} clip(s) after cuts, reference skeleton {report.reference}"
+              + (f" ({report.reference_rule})" if report.reference_rule else "")
               + (f"; {len(report.unusable)} unusable" if report.unusable else ""))
         for name, error in report.unusable:
             print(f"  {name}: UNUSABLE (cannot be read; left out of the library): {error}")

@@ -26,9 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from . import quat
 from .joints import HUMANOID_ROLES, map_roles
 from .kinematics import forward_kinematics
 from .library import Library, load_library
+from .retarget_byname import rest_corrections
 from .skeleton import Motion
 from .units import standing_height
 
@@ -89,6 +91,8 @@ class LibraryCheck:
     reference: str
     clips: list[ClipCheck]
     library: Library
+    reference_rule: str = ""
+    """Why ``reference`` is the reference (:attr:`Library.reference_rule`)."""
     unusable: list[tuple[str, str]] = field(default_factory=list)
     """Clip files that cannot be read: (file name, its one-line error)."""
 
@@ -100,7 +104,8 @@ class LibraryCheck:
     def to_json(self) -> dict:
         """A JSON-ready dict: folder, reference, status, one object per clip, and the
         unreadable clip files (``unusable``: file and error)."""
-        return {"folder": self.folder, "reference": self.reference, "status": self.status,
+        return {"folder": self.folder, "reference": self.reference,
+                "reference_rule": self.reference_rule, "status": self.status,
                 "clips": [c.to_json() for c in self.clips],
                 "unusable": [{"file": f, "error": e} for f, e in self.unusable]}
 
@@ -205,6 +210,11 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
         if short:
             notes.append(f"{len(short)} part(s) too short for a segment left out: " + ", ".join(
                 f"frames {a}-{b - 1}" for a, b, _ in short))
+        if "by name" in how and (corr := rest_corrections(sk, lib.skeleton)) is not None:
+            ang = np.degrees(quat.qangle(corr, quat.identity()))
+            k = int(np.argmax(ang))
+            notes.append(f"rest pose differs from the reference's by up to {ang[k]:.1f} "
+                         f"degrees (at {lib.skeleton.names[k]}); corrected per joint")
         if translation := [sk.names[j] for j in m.translation_joints]:
             notes.append(f"varying translation on {', '.join(translation[:3])} (kept as a "
                        "track; retargeting does not carry it)")
@@ -222,4 +232,5 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
             pieces=[list(p) for p in g.pieces], retargeting=", ".join(how),
             suspicious=sus, notes=notes))
     return LibraryCheck(folder=str(Path(folder)), reference=lib.reference, clips=out,
-                        library=lib, unusable=[(f.name, why) for f, why in lib.skipped])
+                        library=lib, unusable=[(f.name, why) for f, why in lib.skipped],
+                        reference_rule=lib.reference_rule)

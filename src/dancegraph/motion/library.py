@@ -62,7 +62,7 @@ from ..errors import InputError, LibraryError
 from .asfamc import load_amc, read_asf
 from .glitch import GlitchReport, clean
 from .io import load_motion
-from .joints import map_roles
+from .joints import HUMANOID_ROLES, map_roles
 from .libfile import clip_sha256, read_library_json, reference_key, registry_fps
 from .libskip import (
     STRICT_ENV,
@@ -149,6 +149,10 @@ class Library:
     reference : str
         The source of the reference skeleton (``"60.asf"``, ``"x.bvh"``, or
         ``"<given>"`` for a Skeleton passed in).
+    reference_rule : str
+        Why it is the reference: ``"the skeleton option"``, ``"library.json's
+        reference"``, or the default rule with its figures (``"best mapped: 21 of 21
+        roles; the most frames (30885) of 2 skeletons mapped as well"``).
     scales : list of float
         Per clip, the factor its root path was scaled by (1.0 on the reference).
     fps_sources : list of str
@@ -191,6 +195,7 @@ class Library:
     sources: list[ClipSource] = field(default_factory=list)
     retargeting: list[str] = field(default_factory=list)
     skipped: list[tuple[Path, str]] = field(default_factory=list)
+    reference_rule: str = ""
 
     def __len__(self) -> int:
         return len(self.clips)
@@ -476,8 +481,12 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
         raise LibraryError(f"{root}: no usable clips (every clip was cut away; see "
                            "dancegraph library check)")
 
-    ref_skel, ref_key = _choose_reference(clips, keys, skeleton if skeleton is not None
-                                          else json_reference, root)
+    ref_skel, ref_key, ref_rule = _choose_reference(
+        clips, keys, skeleton if skeleton is not None else json_reference, root)
+    if skeleton is not None:
+        ref_rule = "the skeleton option"
+    elif json_reference is not None:
+        ref_rule = "library.json's reference"
     how: list[str] = []
     out: list[Motion] = []
     scales: list[float] = []
@@ -514,12 +523,14 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                    skeleton_files=skeleton_files, folder=root, clip_skeletons=keys,
                    reference=ref_key, scales=scales, fps_sources=fps_sources,
                    warnings=messages, clip_frames=frames, styles=styles, mirror=mirror,
-                   sources=sources, retargeting=how, skipped=skipped)
+                   sources=sources, retargeting=how, skipped=skipped,
+                   reference_rule=ref_rule)
 
 
 def _choose_reference(clips: list[Motion], sources: list[str],
-                      skeleton: str | Skeleton | None, root: Path) -> tuple[Skeleton, str]:
-    """The reference skeleton and its source name."""
+                      skeleton: str | Skeleton | None, root: Path
+                      ) -> tuple[Skeleton, str, str]:
+    """The reference skeleton, its source name and the rule that chose it."""
     by_key: dict[str, Skeleton] = {}
     frames: dict[str, int] = {}
     for c, k in zip(clips, sources, strict=True):
@@ -529,18 +540,23 @@ def _choose_reference(clips: list[Motion], sources: list[str],
         mapped = {k: len(map_roles(sk).joints) for k, sk in by_key.items()}
         # best mapped, then most frames; first of equals, in file order
         key = max(frames, key=lambda k: (mapped[k], frames[k]))
-        return by_key[key], key
+        equals = sum(1 for k in by_key if mapped[k] == mapped[key])
+        rule = (f"best mapped: {mapped[key]} of {len(HUMANOID_ROLES)} roles"
+                + (f"; the most frames ({frames[key]}) of {equals} skeletons mapped as well"
+                   if equals > 1 else "")
+                + ("" if len(by_key) > 1 else "; the library's only skeleton"))
+        return by_key[key], key, rule
     if isinstance(skeleton, Skeleton):
-        return skeleton, "<given>"
+        return skeleton, "<given>", "given"
     key = reference_key(str(skeleton), list(by_key))
     if key is not None:
-        return by_key[key], key
+        return by_key[key], key, "given"
     p = Path(skeleton).expanduser()
     if not p.is_absolute() and not p.is_file() and (root / p).is_file():
         p = root / p
     if p.is_file() and p.suffix.lower() == ".asf":
-        return read_asf(p).skeleton, p.name
+        return read_asf(p).skeleton, p.name, "given"
     if p.is_file() and p.suffix.lower() == ".bvh":
-        return load_motion(p).skeleton, p.name
+        return load_motion(p).skeleton, p.name, "given"
     raise LibraryError(f"reference skeleton {skeleton!r} not found; the library's skeletons "
                        f"are: {', '.join(by_key)}")

@@ -36,8 +36,10 @@ __all__ = ["retarget", "retarget_scale", "retarget_incompatibility", "leg_length
 
 _MIN_BONE = 1e-9
 """Bones shorter than this (metres) have no direction."""
-_SAME_DIRECTION = 1e-12
-"""Unit rest directions closer than this need no correction (identity, exactly)."""
+_SAME_DIRECTION = 1e-6
+"""Rest bone directions closer than this (radians) need no correction (the identity,
+exactly): below the precision of a BVH's six-decimal offsets on a 1 cm bone (two releases
+of one dataset's skeleton differ by such rounding)."""
 
 
 def _leg_joints(skeleton: Skeleton) -> list[tuple[int, int]]:
@@ -166,7 +168,8 @@ def rest_corrections(source: Skeleton, target: Skeleton) -> np.ndarray | None:
     ndarray of float64, shape (J, 4), or None
         Unit quaternions (w first), one per target joint: the rotation that turns the
         target's rest bones below the joint onto the source's (module docstring); a joint
-        whose rest bones point as the source's gets the identity exactly, a joint with no
+        whose rest bones point as the source's (to 1e-6 rad) gets the identity exactly, a
+        joint with no
         bone below it (or a target joint the source lacks) its parent's correction. None
         when every correction is the identity (the rest poses agree up to bone lengths).
 
@@ -192,7 +195,7 @@ def rest_corrections(source: Skeleton, target: Skeleton) -> np.ndarray | None:
                 corr[j], same[j] = corr[p], same[p]
             continue
         t, s = _unit(t[keep]), _unit(s[keep])
-        if np.abs(t - s).max() <= _SAME_DIRECTION:
+        if np.linalg.norm(t - s, axis=1).max() <= _SAME_DIRECTION:
             continue
         corr[j], same[j] = _fit(t, s), False
     return None if same.all() else corr
