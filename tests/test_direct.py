@@ -215,9 +215,15 @@ def test_incremental_realisation_is_the_same_bytes_as_from_scratch():
 
 def test_pins_survive_regenerates():
     graph, plan, dance, real = _shared()
-    inside = [i for i, e in enumerate(real.plan.entries)
+    ents = real.plan.entries
+
+    def opens_with_transition(s: int) -> bool:   # such a pinned set cannot be regenerated
+        first = next(e for e in ents if e.set == s)  # up to ("unpin it", synth/edit.py)
+        return first.blend is not None or graph.segments[first.segment].transition
+
+    inside = [i for i, e in enumerate(ents)
               if e.set >= 0 and 16.0 < e.t_start < 20.0
-              and not graph.segments[e.segment].transition]
+              and not graph.segments[e.segment].transition and not opens_with_transition(e.set)]
     k = inside[0]
     pinned = pin(real.plan, k)
     kept_set = pinned.entries[k].set
