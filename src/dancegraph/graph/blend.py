@@ -4,7 +4,8 @@ Transition semantics (Kovar et al. 2002): a transition leaves segment A at its e
 ``e`` and enters segment B at its start node ``s``. Over ``k`` frames it blends A's
 natural continuation (A's clip frames ``e .. e+k-1``) with B's lead-in (B's clip frames
 ``s-k .. s-1``, aligned by ``T(θ, x0, z0)`` into A's coordinates): joint rotations are
-slerped and the root position interpolated with the ease-in/out weight
+slerped and the root position (and any joint's translation track) interpolated with
+the ease-in/out weight
 ``β(i) = 3u² − 2u³``, ``u = (i+1)/k`` (β = 1 on the last frame, which is B's lead-in
 frame ``s-1`` aligned). The played order is A, transition (k frames, a tiny action, in A's
 coordinates), B. The node distance compares exactly those two windows.
@@ -66,6 +67,17 @@ def _blend(root: np.ndarray, rot: np.ndarray, a0: np.ndarray, b0: np.ndarray,
     rp = ra * (1 - beta)[None, :, None] + rb * beta[None, :, None]
     rq = quat.qslerp(qa, qb, np.broadcast_to(beta[None, :, None], qa.shape[:3]))
     return rp, rq
+
+
+def _blend_tracks(tracks: np.ndarray, a0: np.ndarray, b0: np.ndarray, k: int) -> np.ndarray:
+    """The translation tracks (``[F, K, 3]``, local offsets of non-root joints) of ``T``
+    blends, ``[T, k, K, 3]``: interpolated linearly with the blend weight, like the root
+    (a joint's local offset is in its parent's frame, so the floor transform leaves it)."""
+    idx = np.arange(k)
+    ta = tracks[np.asarray(a0)[:, None] + idx]
+    tb = tracks[np.asarray(b0)[:, None] + idx]
+    beta = blend_weights(k)[None, :, None, None]
+    return ta * (1 - beta) + tb * beta
 
 
 def _smooth_blends(pos: np.ndarray, bpos: np.ndarray, a0: np.ndarray, b0: np.ndarray,

@@ -3,11 +3,13 @@
 An npz archive (``np.savez``, no pickles) with a ``meta`` member of UTF-8 JSON (format
 name and version, fps, clip names, skeleton names/channels/unit/up, build parameters,
 library identity, scalar stats) beside the arrays: skeleton parents and offsets, clip
-fps and offsets, the concatenated frames, ``seg_*`` (one array per
+fps and offsets, the concatenated frames (``root_positions``, ``rotations``, and the
+translation tracks: ``track_joints`` ``[K]`` and ``translations`` ``[F, K, 3]``, K = 0
+without tracks), ``seg_*`` (one array per
 :class:`~dancegraph.graph.elements.Segment` field), ``edge_*``, ``blend_*`` (the
 :class:`~dancegraph.graph.elements.Blends` fields) and ``stat_*`` (array stats).
 :data:`FORMAT_VERSION` changes whenever that layout does; a file of another version is
-refused with a "rebuild it" message.
+refused with a "rebuild it" message (4: the translation tracks).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ if TYPE_CHECKING:                      # the model imports this module
 
 __all__ = ["FORMAT_VERSION", "write_graph", "read_graph"]
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 
 
 def write_graph(graph: MotionGraph, path: str | Path, *, force: bool = True) -> Path:
@@ -76,6 +78,9 @@ def write_graph(graph: MotionGraph, path: str | Path, *, force: bool = True) -> 
         "sk_parents": sk.parents, "sk_offsets": sk.offsets,
         "clip_fps": graph.clip_fps, "clip_offsets": graph.clip_offsets,
         "root_positions": graph.root_positions, "rotations": graph.rotations,
+        "track_joints": np.asarray(graph.translation_joints, dtype=np.int64),
+        "translations": (graph.translations if graph.translations is not None
+                         else np.zeros((len(graph.root_positions), 0, 3))),
         **{f"seg_{k}": v for k, v in _segments_to_arrays(graph.segments).items()},
         **{f"edge_{k}": getattr(graph.edges, k) for k in ("src", "dst", "theta", "x0", "z0")},
         **{f"blend_{k}": v for k, v in graph.blend.as_dict().items()},
@@ -150,9 +155,13 @@ def read_graph(path: str | Path, cls: type[MotionGraph]) -> MotionGraph:
                                      if k.startswith("blend_")})
         stats = dict(meta["stats"])
         stats.update({k[5:]: v for k, v in data.items() if k.startswith("stat_")})
+        tj = tuple(int(j) for j in data["track_joints"])
+        tr = data["translations"]
+        if tr.shape != (len(data["root_positions"]), len(tj), 3):
+            raise ValueError(f"translations {tr.shape} do not fit {len(tj)} track joints")
         return cls(float(meta["fps"]), sk, names, data["clip_fps"], data["clip_offsets"],
                    data["root_positions"], data["rotations"], segs, edges, blend, stats,
-                   meta["params"], meta["library"])
+                   meta["params"], meta["library"], tj, tr if tj else None)
     except (KeyError, IndexError, TypeError, ValueError) as exc:
         raise InputError(f"damaged motion graph ({type(exc).__name__}: {exc}); rebuild it",
                          path=p) from None

@@ -32,7 +32,7 @@ from scipy.sparse import csr_array
 from ..motion.kinematics import transform_floor
 from ..motion.skeleton import Motion, Skeleton
 from . import fileformat
-from .blend import _blend
+from .blend import _blend, _blend_tracks
 from .elements import Blends, Edges, Segment, adjacency, csgraph
 from .params import BuildParams
 
@@ -54,6 +54,13 @@ class MotionGraph:
     all clip frames at graph fps, the clips' ends and unsegmentable tails included),
     ``transitions_before_pruning``, ``transitions_rejected_jumpy``, ``build_seconds``
     and the per-stage times.
+
+    ``translation_joints`` / ``translations`` are the clips' per-joint translation tracks
+    (:class:`~dancegraph.motion.skeleton.Motion`), concatenated like ``rotations``:
+    ``[F, K, 3]`` for the joints any clip has a track for (a clip without one for a
+    joint holds the skeleton's constant offset there); ``()`` and None when no clip has
+    a track. Every motion the graph hands out (:meth:`clip_motion`,
+    :meth:`segment_motion`) carries them, blended linearly in transitions.
     """
 
     fps: float
@@ -69,8 +76,13 @@ class MotionGraph:
     stats: dict[str, Any] = field(default_factory=dict)
     params: dict[str, Any] = field(default_factory=dict)
     library: dict[str, Any] = field(default_factory=dict)
+    translation_joints: tuple[int, ...] = ()
+    translations: np.ndarray | None = None    # [F, K, 3], None without tracks
 
     def __post_init__(self) -> None:
+        self.translation_joints = tuple(int(j) for j in self.translation_joints)
+        if not self.translation_joints:
+            self.translations = None
         if not isinstance(self.blend, Blends):
             self.blend = Blends.from_mapping(self.blend)
         self.adjacency: csr_array = adjacency(self.edges.src, self.edges.dst,
@@ -130,11 +142,18 @@ class MotionGraph:
         """``(θ, x0, z0)`` placing edge ``e``'s destination coordinates into its source's."""
         return (float(self.edges.theta[e]), float(self.edges.x0[e]), float(self.edges.z0[e]))
 
+    def frames(self, index: slice | np.ndarray, name: str = "") -> Motion:
+        """Frames ``index`` of the concatenated frame arrays as a :class:`Motion` (with
+        the translation tracks, if any)."""
+        tr = None if self.translations is None else self.translations[index]
+        return Motion(self.skeleton, self.fps, self.root_positions[index],
+                      self.rotations[index], name=name,
+                      translation_joints=self.translation_joints, translations=tr)
+
     def clip_motion(self, c: int) -> Motion:
         """Clip ``c`` resampled to the graph fps (retargeted onto the reference skeleton)."""
         a, b = int(self.clip_offsets[c]), int(self.clip_offsets[c + 1])
-        return Motion(self.skeleton, self.fps, self.root_positions[a:b], self.rotations[a:b],
-                      name=self.clip_names[c])
+        return self.frames(slice(a, b), self.clip_names[c])
 
     def segment_motion(self, i: int) -> Motion:
         """The ``n_frames`` frames played for segment ``i``, at ``graph.fps``.
@@ -147,9 +166,7 @@ class MotionGraph:
         s = self.segments[i]
         if not s.transition:
             base = int(self.clip_offsets[s.clip])
-            a, b = base + s.start, base + s.stop
-            return Motion(self.skeleton, self.fps, self.root_positions[a:b],
-                          self.rotations[a:b], name=s.label)
+            return self.frames(slice(base + s.start, base + s.stop), s.label)
         bl = self.blend
         r = bl.row(i)
         k = self.blend_frames
@@ -159,13 +176,17 @@ class MotionGraph:
         rp, rot = _blend(self.root_positions, self.rotations, np.array([a0]), np.array([b0]),
                          np.array([th]), np.array([x0]), np.array([z0]), k)
         rp, rot = rp[0], rot[0]
+        tr = (None if self.translations is None else
+              _blend_tracks(self.translations, np.array([a0]), np.array([b0]), k)[0])
         if pre or post:   # refined transition: A's own frames before, aligned B's after
-            after = transform_floor(
-                Motion(self.skeleton, self.fps, self.root_positions[b0 + k:b0 + k + post],
-                       self.rotations[b0 + k:b0 + k + post]), th, x0, z0)
+            after = transform_floor(self.frames(slice(b0 + k, b0 + k + post)), th, x0, z0)
             rp = np.concatenate([self.root_positions[a0 - pre:a0], rp, after.root_positions])
             rot = np.concatenate([self.rotations[a0 - pre:a0], rot, after.rotations])
-        return Motion(self.skeleton, self.fps, rp, rot, name=s.label)
+            if tr is not None:
+                tr = np.concatenate([self.translations[a0 - pre:a0], tr,  # type: ignore[index]
+                                     after.translations])
+        return Motion(self.skeleton, self.fps, rp, rot, name=s.label,
+                      translation_joints=self.translation_joints, translations=tr)
 
     def segment_arrays(self) -> dict[str, np.ndarray]:
         """Per-segment arrays: ``clip``, ``n_frames``, ``big``, ``transition``, ``energy``."""

@@ -44,7 +44,7 @@ from ..motion.skeleton import Motion, Skeleton
 from . import distance as dist
 from . import segment as seg
 from . import tasks
-from .blend import _blend, _refine, _smooth_blends
+from .blend import _blend, _blend_tracks, _refine, _smooth_blends
 from .candidates import Candidates, NodeTable, candidate_transitions, clip_blocks
 from .descriptor import NeighbourSearch, hip_joints, window_facing
 from .elements import Blends, Edges, Segment, adjacency, csgraph
@@ -142,6 +142,11 @@ class Segmented:
         Every joint's jerk at graph fps (end sites excluded), m/s³, for the stats.
     skipped : list of str
         Clips too short for one segment (``"name (x.xx s)"``).
+    translation_joints : tuple of int
+        Joints any kept clip has a translation track for (usually none).
+    translations : ndarray, optional
+        Their local offsets, ``[F, K, 3]`` concatenated like ``root`` (a clip without a
+        track for a joint holds the skeleton's offset); None without tracks.
     """
 
     names: list[str]
@@ -155,6 +160,8 @@ class Segmented:
     energy_threshold: float
     jerk: np.ndarray
     skipped: list[str]
+    translation_joints: tuple[int, ...] = ()
+    translations: np.ndarray | None = None
 
     def global_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """Start and end node of every segment as indices into the concatenated frames."""
@@ -194,7 +201,9 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     Segmented
         Positions and jerk in float64 on the exact path (today's build, bit for bit),
         float32 on the default path (the closed form is checked against the float64
-        oracle in the tests).
+        oracle in the tests). Translation tracks (float64) over the union of the clips'
+        tracked joints; a clip without a track for one of them holds the skeleton's
+        offset there.
 
     Raises
     ------
@@ -212,12 +221,17 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     seg_rows: list[tuple[int, int, int]] = []          # (clip, start, stop)
     energies: list[float] = []
     short: list[str] = []
+    tracked = tuple(sorted({int(j) for m in clips for j in m.translation_joints}))
+    tracks: list[np.ndarray] = []
     for m in progress_bar(clips, total=len(clips), desc="segment",
                           enable=None if progress else False):
         label = m.name or f"clip {len(names)}"
-        if not (np.isfinite(m.root_positions).all() and np.isfinite(m.rotations).all()):
-            bad = np.flatnonzero(~(np.isfinite(m.root_positions).all(1)
-                                   & np.isfinite(m.rotations).all((1, 2))))
+        if not (np.isfinite(m.root_positions).all() and np.isfinite(m.rotations).all()
+                and (m.translations is None or np.isfinite(m.translations).all())):
+            good = np.isfinite(m.root_positions).all(1) & np.isfinite(m.rotations).all((1, 2))
+            if m.translations is not None:
+                good &= np.isfinite(m.translations).all((1, 2))
+            bad = np.flatnonzero(~good)
             warnings.warn(f"{label}: {len(bad)} frames with NaN or infinite values "
                           f"(first at frame {bad[0]}); clip left out of the graph",
                           stacklevel=4)
@@ -237,6 +251,8 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
         cfps.append(m.fps)
         roots.append(r.root_positions)
         rots.append(r.rotations)
+        if tracked:
+            tracks.append(_track_of(r, tracked))
         if store is None:
             pos_all.append(pos.astype(dtype, copy=False))
         else:
@@ -260,7 +276,19 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     return Segmented(names, cfps, offsets, np.concatenate(roots), np.concatenate(rots),
                      positions, NodeTable(rows[:, 0], rows[:, 1], rows[:, 2]),
                      energy, seg.energy_threshold(energy, params.big_percentile),
-                     np.concatenate(jerk_parts), short)
+                     np.concatenate(jerk_parts), short, tracked,
+                     np.concatenate(tracks) if tracked else None)
+
+
+def _track_of(m: Motion, joints: tuple[int, ...]) -> np.ndarray:
+    """``m``'s local offsets of ``joints`` per frame, ``[F, K, 3]``: its translation
+    track where it has one, the skeleton's constant offset elsewhere."""
+    out = np.empty((m.n_frames, len(joints), 3))
+    own = {j: k for k, j in enumerate(m.translation_joints)}
+    for k, j in enumerate(joints):
+        out[:, k] = (m.translations[:, own[j]] if j in own  # type: ignore[index]
+                     else m.skeleton.offsets[j])
+    return out
 
 
 # -- 2. windows (the candidate stage itself: dancegraph.graph.candidates) ----------------
@@ -423,7 +451,11 @@ def blend_block(lib: Segmented, windows: tuple[dist.Windows, dist.Windows], src:
         return Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0,
                            np.zeros(n_tr)), np.zeros(0, bool)
     brp, brot = _blend(lib.root, lib.rotations, a0, b0, theta, x0, z0, k)
-    bm = Motion(skeleton, fps, brp.reshape(-1, 3), brot.reshape(-1, *brot.shape[2:]))
+    btr = (None if lib.translations is None else
+           _blend_tracks(lib.translations, a0, b0, k).reshape(-1, *lib.translations.shape[1:]))
+    bm = Motion(skeleton, fps, brp.reshape(-1, 3), brot.reshape(-1, *brot.shape[2:]),
+                translation_joints=lib.translation_joints if btr is not None else (),
+                translations=btr)
     bpos = forward_kinematics(bm).reshape(n_tr, k, skeleton.n_joints, 3)
     bsp = np.linalg.norm(np.gradient(bpos, axis=1), axis=-1)[..., body_joints(skeleton)] * fps
     tr = Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0, bsp.mean(axis=(1, 2)))
@@ -551,4 +583,5 @@ def assemble(skeleton: Skeleton, lib: Segmented, cand: Candidates, tr: Transitio
         out["distance_peak_mb"] = cand.peak_mb
     return MotionGraph(fps, skeleton, lib.names, np.asarray(lib.clip_fps, dtype=np.float64),
                        lib.offsets, lib.root, lib.rotations, segments, edges, blends, out,
-                       {**params.as_dict(), "k": k}, ident)
+                       {**params.as_dict(), "k": k}, ident, lib.translation_joints,
+                       lib.translations)

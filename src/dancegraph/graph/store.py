@@ -114,6 +114,9 @@ def _motion_hash(m: Motion) -> str:
     h.update(repr((m.name, m.fps, m.skeleton.names)).encode())
     for a in (m.skeleton.offsets, m.root_positions, m.rotations):
         h.update(np.ascontiguousarray(a).tobytes())
+    if m.translation_joints:         # (a motion without tracks keeps its hash)
+        h.update(repr(m.translation_joints).encode())
+        h.update(np.ascontiguousarray(m.translations).tobytes())
     return h.hexdigest()
 
 

@@ -51,6 +51,8 @@ class BlockContext:
     joint_weights : ndarray (J,)
     search : NeighbourSearch or None
         The descriptor index (default path).
+    translation_joints : tuple of int
+        The joints of the ``translations`` array (translation tracks), if any.
     """
 
     folder: str
@@ -61,6 +63,7 @@ class BlockContext:
     offsets: np.ndarray
     joint_weights: np.ndarray
     search: NeighbourSearch | None
+    translation_joints: tuple[int, ...] = ()
 
 
 _OPEN: dict[str, Any] = {}
@@ -98,11 +101,12 @@ def share_library(lib: Any, windows: tuple[dist.Windows, dist.Windows], folder: 
     rotations are those memory maps.
     """
     specs = {name: _save_raw(getattr(lib, name), Path(folder), name)
-             for name in ("positions", "root", "rotations")}
+             for name in ("positions", "root", "rotations", "translations")
+             if getattr(lib, name) is not None}
     views = tuple(save_windows(w, folder, side) for w, side in zip(windows, ("end", "start"),
                                                                    strict=True))
     ctx = BlockContext(str(folder), specs, params, skeleton, lib.nodes, lib.offsets,
-                       np.asarray(joint_weights, np.float64), search)
+                       np.asarray(joint_weights, np.float64), search, lib.translation_joints)
     lib2 = replace(lib, **{name: open_array(spec) for name, spec in specs.items()})
     return ctx, views, lib2
 
@@ -123,7 +127,8 @@ def blend_task(item: tuple[np.ndarray, np.ndarray], ctx: BlockContext) -> Any:
     """One block of blends on a worker: :func:`dancegraph.graph.stages.blend_block`."""
     a = _opened(ctx)
     view = stages.Segmented([], [], ctx.offsets, a["root"], a["rotations"], a["positions"],
-                            ctx.nodes, np.zeros(0), 0.0, np.zeros(0), [])
+                            ctx.nodes, np.zeros(0), 0.0, np.zeros(0), [],
+                            ctx.translation_joints, a.get("translations"))
     src, dst = item
     return stages.blend_block(view, (a["end"], a["start"]), src, dst, ctx.skeleton,
                               ctx.params, ctx.joint_weights)

@@ -25,7 +25,8 @@ __all__ = ["world_frames", "apply_drift", "fill_anchors"]
 def world_frames(graph, plan: Choreography, idx: list[int]
                  ) -> tuple[np.ndarray, np.ndarray, Motion]:
     """The entries' frames placed in the world (root positions, rotations), as
-    :func:`~dancegraph.synth.warp.assemble_source` places them, drift applied."""
+    :func:`~dancegraph.synth.warp.assemble_source` places them, drift applied; and the
+    same frames as a Motion (with the graph's translation tracks, if any)."""
     motions = [entry_motion(graph, plan.entries[i]) for i in idx]
     n = np.array([m.n_frames for m in motions])
     tr = np.repeat(np.asarray([plan.entries[i].place for i in idx], dtype=np.float64), n, axis=0)
@@ -41,7 +42,9 @@ def world_frames(graph, plan: Choreography, idx: list[int]
         if d is not None:
             apply_drift(rp[off:off + m.n_frames], rot[off:off + m.n_frames], d)
         off += m.n_frames
-    return rp, rot, motions[0]
+    tr = (np.concatenate([m.translations for m in motions])  # type: ignore[misc]
+          if motions[0].translation_joints else None)
+    return rp, rot, motions[0].with_arrays(rp, rot, translations=tr)
 
 
 def apply_drift(rp: np.ndarray, rot: np.ndarray, drift: tuple[float, ...]) -> None:

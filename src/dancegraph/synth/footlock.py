@@ -325,7 +325,8 @@ def foot_lock_range(unlocked: Motion, prev_locked: Motion | None, legs: list[Leg
         rot = prev_locked.rotations.copy()
         rot[c0:c1] = unlocked.rotations[c0:c1]
     if hi <= lo and prev_locked is not None:
-        return prev_locked.with_arrays(unlocked.root_positions.copy(), rot)
+        return prev_locked.with_arrays(unlocked.root_positions.copy(), rot,
+                                       translations=unlocked.translations)
     pieces = [lock_pieces(contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]
     old = [] if prev_contacts is None else \
         [lock_pieces(prev_contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..graph.blend import _blend
+from ..graph.blend import _blend, _blend_tracks
 from ..graph.fileformat import FORMAT_VERSION
 from ..graph.store import graph_key
 from ..graph.walk import compose, place
@@ -280,7 +280,11 @@ def entry_motion(graph, e: Entry) -> Motion:
     b = e.blend
     rp, rot = _blend(graph.root_positions, graph.rotations, np.array([b.a0]), np.array([b.b0]),
                      np.array([b.theta]), np.array([b.x0]), np.array([b.z0]), int(b.k))
-    return Motion(graph.skeleton, graph.fps, rp[0], rot[0], name="fresh blend")
+    tr = (None if graph.translations is None else
+          _blend_tracks(graph.translations, np.array([b.a0]), np.array([b.b0]), int(b.k))[0])
+    return Motion(graph.skeleton, graph.fps, rp[0], rot[0], name="fresh blend",
+                  translation_joints=graph.translation_joints if tr is not None else (),
+                  translations=tr)
 
 
 def start_transform(graph, first: int) -> tuple[float, float, float]:

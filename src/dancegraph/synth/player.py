@@ -91,11 +91,13 @@ def _frame_map(cm: ChunkMap, t: np.ndarray, smooth: bool) -> np.ndarray:
     return warp_frames(t, cm.xb, cm.yf, smooth=smooth)
 
 
-def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, last: int
-            ) -> tuple[np.ndarray, np.ndarray]:
+def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, last: int,
+            tr: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """:func:`~dancegraph.motion.kinematics.sample` of a chunk's source numbered from
-    ``origin`` (``rp``/``rot`` may hold one more frame: the next chunk's first), clamped
-    to source frames ``[origin, last]`` -- the same arithmetic, so the same bytes."""
+    ``origin`` (``rp``/``rot``/``tr`` may hold one more frame: the next chunk's first),
+    clamped to source frames ``[origin, last]`` -- the same arithmetic, so the same
+    bytes. ``tr``: the translation tracks ``[F, K, 3]``, or None."""
     t = np.clip(np.asarray(frames, dtype=np.float64), origin, last)
     i0 = np.floor(t).astype(np.int64)
     i1 = np.minimum(i0 + 1, origin + len(rp) - 1)
@@ -103,7 +105,8 @@ def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, la
     j0, j1 = i0 - origin, i1 - origin
     out_rp = rp[j0] * (1 - a)[:, None] + rp[j1] * a[:, None]
     out_rot = quat.qslerp(rot[j0], rot[j1], a[:, None])
-    return out_rp, out_rot
+    out_tr = None if tr is None else tr[j0] * (1 - a)[:, None, None] + tr[j1] * a[:, None, None]
+    return out_rp, out_rot, out_tr
 
 
 @dataclass
@@ -278,12 +281,18 @@ def warp_plan(plan: Choreography, graph, maps: list[ChunkMap], changed: tuple[in
     n_out = plan.n_frames
     smooth = bool(plan.search_params.smooth_warp)
     t = np.arange(i0, i1) / float(plan.fps)
+    tracked = tuple(getattr(graph, "translation_joints", ()))
+    tr_out = None
     if previous is not None:
         rp_out = previous.unlocked.root_positions.copy()
         rot_out = previous.unlocked.rotations.copy()
+        if tracked:
+            tr_out = previous.unlocked.translations.copy()  # type: ignore[union-attr]
     else:
         rp_out = np.zeros((n_out, 3))
         rot_out = np.zeros((n_out, len(graph.skeleton.names), 4))
+        if tracked:
+            tr_out = np.zeros((n_out, len(tracked), 3))
     for c, cm in enumerate(maps):
         sel = np.flatnonzero((t >= cm.t_lo) & (t < cm.t_hi))
         if not len(sel):
@@ -298,16 +307,22 @@ def warp_plan(plan: Choreography, graph, maps: list[ChunkMap], changed: tuple[in
         k1 = int(np.searchsorted(ends, hi_f, side="left"))
         use = idx[min(k0, len(idx) - 1):min(k1, len(idx) - 1) + 1]
         extra = c + 1 < len(maps) and k1 >= len(idx) - 1
-        rp, rot, _fm = world_frames(graph, plan, use + ([maps[c + 1].idx[0]] if extra else []))
+        rp, rot, placed = world_frames(graph, plan,
+                                       use + ([maps[c + 1].idx[0]] if extra else []))
+        tr = placed.translations
         if extra:
             nxt = entry_frames(graph, plan.entries[maps[c + 1].idx[0]])
             rp, rot = rp[:len(rp) - nxt + 1], rot[:len(rot) - nxt + 1]
+            tr = None if tr is None else tr[:len(tr) - nxt + 1]
         last = cm.origin + cm.n_source - 1 if c + 1 == len(maps) else cm.origin + cm.n_source
         frames = np.clip(frames, cm.origin, last)
-        rp_out[i0 + sel], rot_out[i0 + sel] = _sample(rp, rot, frames,
-                                                      plan.entries[use[0]].origin, last)
+        rp_out[i0 + sel], rot_out[i0 + sel], tr_s = _sample(
+            rp, rot, frames, plan.entries[use[0]].origin, last, tr)
+        if tr_out is not None:
+            tr_out[i0 + sel] = tr_s
     base = graph.segment_motion(0)
-    return base.with_arrays(rp_out, rot_out, fps=float(plan.fps), name="dance")
+    return base.with_arrays(rp_out, rot_out, fps=float(plan.fps), name="dance",
+                            translations=tr_out)
 
 
 def _fk_changed(unlocked: Motion, changed: tuple[int, int], previous: Realised | None
@@ -318,7 +333,7 @@ def _fk_changed(unlocked: Motion, changed: tuple[int, int], previous: Realised |
     i0, i1 = changed
     pos, grot = previous.positions.copy(), previous.grotations.copy()
     if i1 > i0:
-        sub = unlocked.with_arrays(unlocked.root_positions[i0:i1], unlocked.rotations[i0:i1])
+        sub = unlocked[i0:i1]
         pos[i0:i1], grot[i0:i1] = forward_kinematics(sub, return_rotations=True)
     return pos, grot
 

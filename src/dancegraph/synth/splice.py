@@ -20,7 +20,6 @@ from ..graph.distance import align_pairs, prepare_windows
 from ..graph.stages import joint_weights
 from ..graph.walk import compose
 from ..motion.kinematics import forward_kinematics
-from ..motion.skeleton import Motion
 from .plandata import Blend, Choreography, Entry, entry_frames, start_transform
 from .warp import segment_motion
 
@@ -48,7 +47,7 @@ def _join_windows(graph, starts: list[int]) -> dict[int, np.ndarray]:
     todo = sorted({s for s in starts if s not in memo})
     if todo:
         idx = (np.asarray(todo)[:, None] + np.arange(k)[None, :]).reshape(-1)
-        m = Motion(graph.skeleton, graph.fps, graph.root_positions[idx], graph.rotations[idx])
+        m = graph.frames(idx)
         pos = forward_kinematics(m).reshape(len(todo), k, -1, 3)
         for s, p in zip(todo, pos, strict=True):
             memo[s] = p

@@ -13,8 +13,8 @@ graph built them), and joins the frames into one source motion at the graph's fp
 
 :func:`time_warp` then plays that source at the output fps with a monotone,
 piecewise-linear time map that sends segment boundary k to time ``bounds[k]``
-(seconds): each segment is resampled (slerp of rotations, linear root) to fill
-exactly its slot, so segment boundaries land on the beats. Before ``bounds[0]``
+(seconds): each segment is resampled (slerp of rotations, linear root and translation
+tracks) to fill exactly its slot, so segment boundaries land on the beats. Before ``bounds[0]``
 and after ``bounds[-1]`` the pose is held. :func:`beat_anchors` adds anchors that pin
 the motion's own kinematic beats (speed minima, after Kim et al. 2003) onto the music's
 beats, and ``smooth=True`` interpolates the map with a monotone cubic (PCHIP) (:func:`realise`
@@ -114,7 +114,11 @@ def assemble_source(graph, path: list[int]) -> tuple[Motion, np.ndarray]:
     rot = np.concatenate([m.rotations for m in motions])
     rot[:, 0] = quat.qmul(q, rot[:, 0])
     offsets = np.concatenate([[0], np.cumsum(n)]).astype(np.float64)
-    return first.with_arrays(rp, rot, fps=float(graph.fps), name="dance"), offsets
+    # translation tracks are local offsets (parent frame): the floor transform leaves them
+    tr = (np.concatenate([m.translations for m in motions])  # type: ignore[misc]
+          if first.translation_joints else None)
+    return first.with_arrays(rp, rot, fps=float(graph.fps), name="dance",
+                             translations=tr), offsets
 
 
 def _smooth_map(xb: np.ndarray, yf: np.ndarray) -> PchipInterpolator:
