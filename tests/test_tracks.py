@@ -173,3 +173,87 @@ def test_mixed_library_untracked_clips_hold_the_offset(tmp_path):
             np.testing.assert_array_equal(m.translations[:, 0],
                                           np.broadcast_to(lib.skeleton.offsets[j],
                                                           (m.n_frames, 3)))
+
+
+# -- retargeting by semantic joints ----------------------------------------------------
+
+def _renamed(sk, scale: float = 1.0):
+    """``sk`` with other joint names (so only semantic retargeting applies), offsets
+    scaled."""
+    from dancegraph.motion.skeleton import Skeleton
+    return Skeleton(tuple(f"mixamorig:{n}" for n in sk.names), sk.parents, sk.offsets * scale,
+                    sk.channels)
+
+
+def _with_neck_track():
+    from dancegraph.examples import example_motion
+    m = example_motion()
+    sk = m.skeleton
+    js = (sk.index("spine"), sk.index("neck"))
+    t = np.arange(m.n_frames) / m.fps
+    tr = np.stack([sk.offsets[j] + 0.03 * np.stack([np.sin(2 * t + k), np.cos(3 * t),
+                                                    np.sin(5 * t - k)], -1)
+                   for k, j in enumerate(js)], axis=1)
+    return m.with_arrays(translation_joints=js, translations=tr)
+
+
+@pytest.mark.parametrize("scale", [1.0, 2.0])
+def test_semantic_retargeting_carries_a_track_exactly_when_rest_poses_agree(scale):
+    from dancegraph.motion.joints import map_roles
+    from dancegraph.motion.retarget import retarget_semantic, twist_means
+    from dancegraph.motion.retarget_byname import retarget_incompatibility
+
+    m = _with_neck_track()
+    target = _renamed(m.skeleton, scale)
+    assert retarget_incompatibility(m.skeleton, target) is not None
+    assert map_roles(target).joints == map_roles(m.skeleton).joints
+    twist = twist_means([m.with_arrays(skeleton=target)], target)
+    r = retarget_semantic(m, target, twist=twist)
+    assert r.translation_joints == m.translation_joints
+    height = m.skeleton.height()
+    np.testing.assert_allclose(forward_kinematics(r), scale * forward_kinematics(m),
+                               atol=1e-9 * height * scale, rtol=0)
+    np.testing.assert_allclose(r.translations, scale * m.translations, atol=1e-12)
+
+
+def test_semantic_retargeting_refuses_a_track_it_cannot_place():
+    from dancegraph.errors import LibraryError
+    from dancegraph.motion.retarget import retarget_semantic
+
+    m = _with_neck_track()
+    sk = m.skeleton
+    end = sk.index("head_end")           # no role, and the target calls it otherwise
+    tr = np.concatenate([m.translations, np.broadcast_to(sk.offsets[end],
+                                                         (m.n_frames, 1, 3))], axis=1)
+    bad = m.with_arrays(translation_joints=(*m.translation_joints, end), translations=tr)
+    with pytest.raises(LibraryError, match="head_end.*no counterpart"):
+        retarget_semantic(bad, _renamed(sk))
+
+
+def test_a_track_of_the_hips_is_the_root_path():
+    """A static root with the travelling hips below it (Bandai's layout, not re-rooted):
+    the hips' track is in the retargeted root path, exactly."""
+    from dancegraph.motion.retarget import retarget_semantic, twist_means
+    from dancegraph.motion.skeleton import Motion, Skeleton
+
+    m = _with_neck_track()
+    sk = m.skeleton
+    names = ("joint_Root",) + sk.names
+    parents = np.concatenate([[-1], sk.parents + 1])
+    parents[1] = 0
+    offsets = np.concatenate([np.zeros((1, 3)), sk.offsets])
+    channels = (("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation",
+                 "Yrotation"),) + sk.channels
+    src_sk = Skeleton(names, parents, offsets, channels)
+    rot = np.concatenate([np.broadcast_to([1.0, 0, 0, 0], (m.n_frames, 1, 4)), m.rotations],
+                         axis=1)
+    tj = (1,) + tuple(j + 1 for j in m.translation_joints)
+    tr = np.concatenate([m.root_positions[:, None], m.translations], axis=1)
+    src = Motion(src_sk, m.fps, np.zeros((m.n_frames, 3)), rot, name="static root",
+                 translation_joints=tj, translations=tr)
+    target = _renamed(sk)
+    r = retarget_semantic(src, target,
+                          twist=twist_means([m.with_arrays(skeleton=target)], target))
+    np.testing.assert_allclose(r.root_positions, m.root_positions, atol=1e-12)
+    np.testing.assert_allclose(forward_kinematics(r), forward_kinematics(m),
+                               atol=1e-9 * sk.height(), rtol=0)

@@ -15,14 +15,21 @@ joints:
   local rotation of the source joint of the same name, if there is one, and are held at
   rest (identity local rotation) otherwise; source joints with no role are dropped;
 * the root path is the source's hips path scaled by the ratio of leg lengths
-  (hip-to-ankle chains), so steps keep their size relative to the body; a translation
-  track of the source is not carried (the target has its own bone lengths).
+  (hip-to-ankle chains), so steps keep their size relative to the body;
+* a translation track of the source (:class:`~dancegraph.motion.skeleton.Motion`) on the
+  hips or a joint above them is already in that path; one on another joint moves to its
+  counterpart (the target joint of its role, else of its name) as the target's rest
+  offset plus the source's displacement from its own rest offset, turned from the
+  source parent's world frame into the target parent's and scaled like the root path
+  (exact when the rest poses agree). A track on a joint with no counterpart is refused
+  (LibraryError), not dropped.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..errors import LibraryError
 from . import quat
 from .joints import HUMANOID_ROLES, map_roles
 from .kinematics import forward_kinematics
@@ -176,7 +183,13 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton, *,
     Returns
     -------
     Motion
-        On ``skeleton``; same fps, frames and name; no translation track.
+        On ``skeleton``; same fps, frames and name; the source's translation tracks
+        below the hips on their counterparts.
+
+    Raises
+    ------
+    LibraryError
+        A translation track on a source joint with no counterpart on ``skeleton``.
 
     Examples
     --------
@@ -245,5 +258,41 @@ def retarget_semantic(motion: Motion, skeleton: Skeleton, *,
     root = pos_s[:, rs["hips"]] * scale
     if rt["hips"] != 0:       # a target root above its hips: keep the hips on the path
         root = root - quat.qrot(g_t[:, 0], rest_t[rt["hips"]])
+    tj, tr = _carry_tracks(motion, skeleton, rs, rt, g_s, g_t, scale)
     return Motion(skeleton=skeleton, fps=motion.fps, root_positions=root, rotations=local,
-                  name=motion.name)
+                  name=motion.name, translation_joints=tj, translations=tr)
+
+
+def _carry_tracks(motion: Motion, skeleton: Skeleton, rs: dict[str, int], rt: dict[str, int],
+                  g_s: np.ndarray, g_t: np.ndarray, scale: float
+                  ) -> tuple[tuple[int, ...], np.ndarray | None]:
+    """The source's translation tracks on the target (see the module docstring)."""
+    if not motion.translation_joints:
+        return (), None
+    src = motion.skeleton
+    above_hips = set()
+    j = rs["hips"]
+    while j >= 0:
+        above_hips.add(j)
+        j = int(src.parents[j])
+    role_of = {v: r for r, v in rs.items()}
+    t_index = {n: k for k, n in enumerate(skeleton.names)}
+    out: dict[int, np.ndarray] = {}
+    for k, s in enumerate(motion.translation_joints):
+        if s in above_hips:
+            continue                               # in the root path already
+        r = role_of.get(s)
+        j = rt[r] if r is not None else t_index.get(src.names[s], -1)
+        if j <= 0 or j in out:
+            raise LibraryError(f"{motion.name or 'motion'}: the translation track of joint "
+                               f"{src.names[s]!r} has no counterpart on the reference "
+                               "skeleton (no joint of its role or name)")
+        # the displacement from the source's rest offset, in the world, then in the
+        # target parent's frame, scaled like the root path
+        d = quat.qrot(g_s[:, src.parents[s]], motion.translations[:, k] - src.offsets[s])
+        out[j] = skeleton.offsets[j] + scale * quat.qrot(
+            quat.qconj(g_t[:, skeleton.parents[j]]), d)
+    if not out:
+        return (), None
+    joints = tuple(sorted(out))
+    return joints, np.stack([out[j] for j in joints], axis=1)
