@@ -257,3 +257,133 @@ def test_a_track_of_the_hips_is_the_root_path():
     np.testing.assert_allclose(r.root_positions, m.root_positions, atol=1e-12)
     np.testing.assert_allclose(forward_kinematics(r), forward_kinematics(m),
                                atol=1e-9 * sk.height(), rtol=0)
+
+
+# -- the real Bandai Namco clips --------------------------------------------------------
+
+def _grid_beats(n: int = 80, ibi: float = 0.5):
+    from dancegraph.audio.beats import Beats
+    t = 0.5 + ibi * np.arange(n)
+    return Beats(times=t, bpm=60.0 / ibi, tempo_curve=np.full(n, 60.0 / ibi),
+                 downbeats=t[::4], strength=np.ones(n), method="grid", meter=4)
+
+
+def _wobbled_root(text: str) -> str:
+    """The Bandai file with a small varying yaw of its static ``joint_Root``: the root no
+    longer stays put, so the travel stays a translation track of its child ``Hips``."""
+    head, _, rest = text.partition("Frame Time:")
+    ft, _, rows = rest.partition("\n")
+    out = []
+    for k, row in enumerate(rows.strip().split("\n")):
+        v = row.split()
+        v[5] = f"{float(v[5]) + 3.0 * np.sin(k / 9.0):.6f}"     # Yrotation of joint_Root
+        out.append(" ".join(v))
+    return f"{head}Frame Time:{ft}\n" + "\n".join(out) + "\n"
+
+
+def _bandai_folder(tmp_path, *, wobble: bool, cmu=("05_01", "05_02", "05_03")):
+    import shutil
+
+    from conftest import CMU, MOCAP, require_path
+    folder = tmp_path / ("wobbled" if wobble else "plain")
+    folder.mkdir()
+    for p in sorted(require_path(MOCAP / "bvh" / "bandai_namco").glob("*.bvh")):
+        text = p.read_text()
+        (folder / p.name).write_text(_wobbled_root(text) if wobble else text)
+    cmu_dir = require_path(CMU)
+    shutil.copyfile(cmu_dir / "05.asf", folder / "05.asf")
+    for n in cmu:
+        shutil.copyfile(cmu_dir / f"{n}.amc", folder / f"{n}.amc")
+    return folder
+
+
+def _bandai_dance(lib, graph, tmp_path):
+    """Dances (a few seeds) until Bandai segments are played; their played segments, the
+    dance, and the dance read back from its BVH (checked against a plain reader)."""
+    import warnings
+
+    from humanoid import reference_read
+    for seed in range(6):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _, dance = make_plan(_grid_beats(), graph, seed=seed, baseline=False)
+        played = [s for s in dance.report["segments"]
+                  if not s["transition"] and s["clip"].startswith("dataset")]
+        if played:
+            break
+    assert played, "no Bandai segment danced"
+    path = save_bvh(dance.motion, tmp_path / f"dance-{seed}.bvh")
+    back = read_bvh(path)
+    names_, ref = reference_read(path.read_text())
+    pos = forward_kinematics(back)
+    height = lib.skeleton.height()
+    u = back.skeleton.unit
+    for k, n in enumerate(names_):
+        if n in back.skeleton.names:
+            np.testing.assert_allclose(pos[:, back.skeleton.index(n)], ref[:, k] * u,
+                                       atol=1e-9 * height, rtol=0)
+    np.testing.assert_allclose(pos, forward_kinematics(dance.motion), atol=1e-5 * height)
+    return played, dance, back
+
+
+def _hips_travel_matches(lib, graph, played, motion, fps=30.0):
+    """Where a Bandai clip is played, the dance's hips cover the floor as the clip's do."""
+    from dancegraph.motion.joints import map_roles
+    hips = map_roles(lib.skeleton).joints["hips"]
+    out = forward_kinematics(motion)[:, hips][:, [0, 2]]
+    checked = 0
+    for s in played:
+        c = graph.clip_names.index(s["clip"])
+        seg = next(g for g in graph.segments if not g.transition and g.clip == c
+                   and g.src_start == s["frame_start"] and g.src_stop == s["frame_end"])
+        src = forward_kinematics(graph.clip_motion(c))[seg.start:seg.stop, hips][:, [0, 2]]
+        i0 = int(np.ceil(s["t_start"] * fps))
+        i1 = min(int(np.floor(s["t_end"] * fps)), len(out) - 1)
+        if i1 - i0 < 10:
+            continue
+        d_src = np.linalg.norm(src[-1] - src[0])
+        d_out = np.linalg.norm(out[i1] - out[i0])
+        assert d_out == pytest.approx(d_src, rel=0.1, abs=0.08), s
+        checked += 1
+    assert checked
+
+
+def test_bandai_travel_survives_the_dance(tmp_path):
+    """The shared clips as they are (the static root re-rooted away, the travel in the
+    root), semantically retargeted onto CMU subject 05."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lib = load_library(_bandai_folder(tmp_path, wobble=False))
+        graph = build_graph(lib, cache=False)
+    assert graph.translation_joints == ()
+    played, dance, _ = _bandai_dance(lib, graph, tmp_path)
+    _hips_travel_matches(lib, graph, played, dance.motion)
+
+
+def test_bandai_travel_in_a_track_survives_the_dance(tmp_path):
+    """The same clips with a moving root, so the travel stays the ``Hips`` translation
+    track when read: semantic retargeting onto CMU subject 05 makes it the root path
+    (exactly the source's hips path, scaled), and the dance keeps it."""
+    import warnings
+
+    from dancegraph.motion.joints import map_roles
+    folder = _bandai_folder(tmp_path, wobble=True)
+    raw = read_bvh(folder / "dataset-2_walk_normal_001.bvh")
+    hips_src = raw.skeleton.index("Hips")
+    assert raw.skeleton.names[0] == "joint_Root" and raw.translation_joints == (hips_src,)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        lib = load_library(folder)
+        graph = build_graph(lib, cache=False)
+    assert lib.reference == "05.asf"
+    walk = lib.clip("dataset-2_walk_normal_001")
+    i = lib.names.index(walk.name)
+    assert lib.retargeting[i] == "semantic" and walk.translation_joints == ()
+    hips = map_roles(lib.skeleton).joints["hips"]
+    want = forward_kinematics(raw)[:, hips_src] * lib.scales[i]
+    got = forward_kinematics(walk)[:, hips]
+    np.testing.assert_allclose(got, want, atol=1e-9 * lib.skeleton.height(), rtol=0)
+    assert np.linalg.norm(got[-1, [0, 2]] - got[0, [0, 2]]) > 3.0 * lib.scales[i]
+    played, dance, _ = _bandai_dance(lib, graph, tmp_path)
+    _hips_travel_matches(lib, graph, played, dance.motion)
