@@ -387,3 +387,30 @@ def test_bandai_travel_in_a_track_survives_the_dance(tmp_path):
     assert np.linalg.norm(got[-1, [0, 2]] - got[0, [0, 2]]) > 3.0 * lib.scales[i]
     played, dance, _ = _bandai_dance(lib, graph, tmp_path)
     _hips_travel_matches(lib, graph, played, dance.motion)
+
+
+def test_a_graph_file_of_the_old_layout_asks_for_a_rebuild(tmp_path):
+    import io
+    import json
+
+    from dancegraph.errors import InputError
+    from dancegraph.examples import example_graph
+    from dancegraph.graph.fileformat import FORMAT_VERSION
+
+    assert FORMAT_VERSION == 4
+    g = example_graph()
+    assert g.translation_joints == () and g.translations is None
+    z = dict(np.load(g.save(tmp_path / "new.graph")))
+    assert z["track_joints"].shape == (0,) and z["translations"].shape == (len(z["rotations"]),
+                                                                          0, 3)
+    back = MotionGraph.load(tmp_path / "new.graph")
+    assert back.translation_joints == () and back.translations is None
+    meta = json.loads(bytes(z["meta"]).decode())
+    meta["format_version"] = 3
+    old = {k: v for k, v in z.items() if k not in ("track_joints", "translations")}
+    old["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **old)
+    (tmp_path / "old.graph").write_bytes(buf.getvalue())
+    with pytest.raises(InputError, match="format 3 is not supported .*reads 4.*rebuild it"):
+        MotionGraph.load(tmp_path / "old.graph")
