@@ -414,3 +414,15 @@ def test_a_graph_file_of_the_old_layout_asks_for_a_rebuild(tmp_path):
     (tmp_path / "old.graph").write_bytes(buf.getvalue())
     with pytest.raises(InputError, match="format 3 is not supported .*reads 4.*rebuild it"):
         MotionGraph.load(tmp_path / "old.graph")
+
+
+def test_an_edited_plan_replays_the_tracks_incrementally(graph):
+    from dancegraph.synth.edit import regenerate
+    plan, _ = make_plan(example_beats(), graph, seed=0)
+    real = realise_plan(plan, graph)
+    edited = regenerate(plan, 3.0, 5.0, seed=7, graph=graph)
+    fresh = realise_plan(edited, graph)
+    again = realise_plan(edited, graph, previous=real)
+    assert fresh.motion.translation_joints == graph.translation_joints
+    np.testing.assert_array_equal(again.motion.translations, fresh.motion.translations)
+    np.testing.assert_array_equal(again.motion.rotations, fresh.motion.rotations)
