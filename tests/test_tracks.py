@@ -426,3 +426,26 @@ def test_an_edited_plan_replays_the_tracks_incrementally(graph):
     assert fresh.motion.translation_joints == graph.translation_joints
     np.testing.assert_array_equal(again.motion.translations, fresh.motion.translations)
     np.testing.assert_array_equal(again.motion.rotations, fresh.motion.rotations)
+
+
+def test_mirroring_moves_a_track_to_the_other_side():
+    from dancegraph.motion.mirror import mirror
+    m = _with_neck_track()
+    sk = m.skeleton
+    left, right = sk.index("left_elbow"), sk.index("right_elbow")
+    tr = np.concatenate([m.translations, (sk.offsets[left] + 0.02 * m.translations[:, :1]
+                                          - 0.02 * sk.offsets[sk.index("spine")])], axis=1)
+    m = m.with_arrays(translation_joints=(*m.translation_joints, left), translations=tr)
+    q = mirror(m)
+    assert q.translation_joints == tuple(sorted((*m.translation_joints[:2], right)))
+    p_, q_ = forward_kinematics(m), forward_kinematics(q)
+    flip = np.array([-1.0, 1.0, 1.0])
+    for a in range(sk.n_joints):
+        b = int(np.flatnonzero(np.array([n == sk.names[a].replace("left", "right")
+                                          if "left" in sk.names[a] else
+                                          n == sk.names[a].replace("right", "left")
+                                          for n in sk.names]))[0])
+        np.testing.assert_allclose(q_[:, a] * flip, p_[:, b], atol=1e-9)
+    back = mirror(q)
+    assert back.translation_joints == m.translation_joints
+    np.testing.assert_allclose(back.translations, m.translations, atol=1e-15)

@@ -184,4 +184,10 @@ def mirror(motion: Motion, *, axis: int | None = None) -> Motion:
     rot[..., 1:] *= -flip
     root = motion.root_positions * flip
     name = motion.name[:-7] if motion.name.endswith("-mirror") else f"{motion.name}-mirror"
-    return motion.with_arrays(root_positions=root, rotations=rot, name=name)
+    # a translation track moves to the joint's counterpart, reflected like the offsets
+    own = {j: k for k, j in enumerate(motion.translation_joints)}
+    tj = tuple(sorted({int(pairs[j]) for j in own}))
+    tr = (np.stack([motion.translations[:, own[int(pairs[i])]] * flip  # type: ignore[index]
+                    for i in tj], axis=1) if tj else None)
+    return motion.with_arrays(root_positions=root, rotations=rot, name=name,
+                              translation_joints=tj, translations=tr)
