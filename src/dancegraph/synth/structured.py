@@ -32,7 +32,7 @@ from .tables import GraphTables
 
 __all__ = ["REPEATS", "SetRole", "StructuredPlan", "structured_sets", "style_pools",
            "mirror_map", "mirror_chain", "StructuredFill", "repeat_notes", "W_MOTIF", "W_VARY",
-           "W_LATE", "W_ROUTE", "ROUTE_DEPTH"]
+           "W_LATE", "W_SKIP", "W_ROUTE", "ROUTE_DEPTH"]
 
 #: The ``--repeats`` modes.
 REPEATS = ("same", "mirror", "vary", "off")
@@ -44,6 +44,10 @@ W_MOTIF = 10.0
 W_VARY = 3.0
 #: Cost per motif segment skipped by a repeat that joins its motif late.
 W_LATE = 1.0
+#: Cost per repeated set ahead whose motif a route skips (steering towards a later one),
+#: for ``vary`` (whose big actions cannot be joined late inside a set, so a skipped set
+#: loses its big action); the other modes take :data:`W_LATE`.
+W_SKIP = 4.0
 #: Cost per hop to the next repeat's motif beyond what the sets left before it can play.
 W_ROUTE = 1.0
 #: Hops (segments) one beat set is taken to play at most, for that budget.
@@ -87,6 +91,7 @@ class StructuredFill:
         self.upcoming = [j for j in range(index + 1, min(len(plan.roles), index + 1 + LOOKAHEAD))
                          if plan.roles[j].motif is not None and j not in plan.free]
         self.ahead = self.upcoming[0] if self.upcoming else None
+        self._w_skip = W_SKIP if plan.repeats == "vary" else W_LATE
 
     def _allowed(self, beam: Beam) -> frozenset | None:
         """The segments beam path ``beam`` may play in this set (None: any)."""
@@ -211,7 +216,7 @@ class StructuredFill:
                 over = h - 1 - slack - extra
                 c = (W_MISS + W_PULL * min(max(h - 1 - extra, 0.0), slack)
                      + W_ROUTE * min(max(over, 0.0), 2.0 * W_MOTIF))
-            best = min(best, c + W_LATE * skipped)
+            best = min(best, c + self._w_skip * skipped)
             skipped += 1
             if best == 0.0:
                 break
@@ -242,11 +247,10 @@ class StructuredFill:
                 if segs:
                     tiny = {d for d in segs if not tab.big[d] and not tab.trans[d]}
                     found = self._motif_candidates(tab, beam, segs, lo, hi, q, p, allowed)
-                    if found:
-                        penal[bi] = (W_MOTIF, tiny if plan.repeats == "vary" else set())
-                        extra.extend((beam.cost + c, bi, ch, n) for c, ch, n in found)
-                    elif plan.repeats == "vary":
-                        penal[bi] = (0.0, tiny)
+                    # every chain but the motif's costs W_MOTIF more, also on a beam
+                    # path that cannot play it: missing a repeat is a cost of the path
+                    penal[bi] = (W_MOTIF, tiny if plan.repeats == "vary" else set())
+                    extra.extend((beam.cost + c, bi, ch, n) for c, ch, n in found)
             if beam.last >= 0:
                 # routes into the motif of a repeat a few sets ahead: their first chain
                 seen = set()
@@ -259,7 +263,7 @@ class StructuredFill:
                             continue
                         seen.add(ch)
                         n = sum(tab.frames[d] for d, _ in ch)
-                        c = chain_cost(tab, ch, n, q, p) + W_LATE * skipped
+                        c = chain_cost(tab, ch, n, q, p) + self._w_skip * skipped
                         if bi in penal:
                             w, tiny = penal[bi]
                             c += w + W_VARY * sum(1 for d, _ in ch if d in tiny)
@@ -309,13 +313,14 @@ class StructuredFill:
         """
         mode = self.plan.repeats
         if mode == "vary":
-            var = self._variations(tab, beam.last, segs, lo, hi, q, p, pool)
+            var = self._variations(tab, beam, segs, lo, hi, q, p, pool)
             n_tiny = sum(1 for d in segs if not tab.big[d] and not tab.trans[d])
-            if any(r < n_tiny for r, _, _, _ in var):
-                var.sort(key=lambda x: x[0])
-                return [(c, ch, n) for c, ch, n, _ in var[:8]]
+            changed = [v for v in var if v[3] < n_tiny and v[4]]
+            if changed:
+                changed.sort(key=lambda x: x[0])
+                return [(c, ch, n) for c, ch, n, _, _ in changed[:8]]
             fixed = self._same(tab, beam, segs, lo, hi, q, p, pool)
-            return fixed or [(c, ch, n) for c, ch, n, _ in sorted(var)[:8]]
+            return fixed or [(c, ch, n) for c, ch, n, _, _ in sorted(var)[:8]]
         return self._same(tab, beam, segs, lo, hi, q, p, pool)
 
     def _same(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
@@ -356,31 +361,88 @@ class StructuredFill:
             prev = d
         return tuple(chain)
 
-    def _variations(self, tab: GraphTables, last: int, segs: tuple, lo: float, hi: float,
+    def _variations(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
                     q: FillQuery, p: SearchParams, allowed
-                    ) -> list[tuple[float, tuple, int, int]]:
-        """Chains keeping the motif's big action, the tiny ones before and after it
-        replaced by other tiny chains: (cost, chain, frames, tiny actions reused)."""
-        bigs = [d for d in segs if tab.big[d]]
-        if not bigs or last < 0:
+                    ) -> list[tuple[float, tuple, int, int, bool]]:
+        """Chains of a ``vary`` repeat: the motif's big action kept (when it has one), the
+        tiny actions before and after it replaced by other tiny chains; a motif without a
+        big action replaced by any tiny chain. Each is ``(cost, chain, frames, tiny
+        actions of the motif reused, joins)``, ``joins`` telling whether the next
+        repeated set whose motif holds a big action (:meth:`_next_big`) can still reach
+        it from the chain's end (:meth:`_joins_next`); a chain that does not costs
+        :data:`W_MISS` more."""
+        last = beam.last
+        if last < 0:
             return []
-        b = bigs[0]
+        bigs = [d for d in segs if tab.big[d]]
         tiny = {d for d in segs if not tab.big[d] and not tab.trans[d]}
-        hops = self.plan.hops_to(tab, (b,))
-        heads = connectors(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=4,
-                         tiny_only=True)
+        chains: list[tuple[tuple, int]] = []
+        if bigs:
+            b = bigs[0]
+            hops = self.plan.hops_to(tab, (b,))
+            heads = connectors(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=4,
+                               tiny_only=True)
+            for head, n1 in heads:
+                for post, n3 in tiny_chains(tab, b, 3, allowed, set(), hi - n1):
+                    chains.append((head + post, n1 + n3))
+                    if len(chains) > 400:
+                        break
+        else:
+            chains = [(ch, n) for ch, n in tiny_chains(tab, last, 4, allowed, set(), hi) if ch]
+        nxt = self._next_big(tab, beam)
         out = []
-        for head, n1 in heads:
-            for post, n3 in tiny_chains(tab, b, 3, allowed, set(), hi - n1):
-                n = n1 + n3
-                if n < lo:
-                    continue
-                chain = head + post
-                reused = sum(1 for d, _ in chain if d in tiny)
-                out.append((chain_cost(tab, chain, n, q, p) + W_VARY * reused, chain, n, reused))
-                if len(out) > 400:
-                    return out
+        for chain, n in chains:
+            if n < lo:
+                continue
+            reused = sum(1 for d, _ in chain if d in tiny)
+            joins = nxt is None or self._joins_next(tab, q, chain[-1][0], nxt, allowed)
+            c = chain_cost(tab, chain, n, q, p) + W_VARY * reused + (0.0 if joins else W_MISS)
+            out.append((c, chain, n, reused, joins))
         return out
+
+    def _next_big(self, tab: GraphTables, beam: Beam) -> tuple[int, int] | None:
+        """``(set, big action)``: the first of the repeated sets after this one (in a run
+        of repeated sets of this section) whose motif holds a big action (None: none)."""
+        sec = self.role.section
+        for j in range(self.i + 1, min(len(self.plan.roles), self.i + 1 + LOOKAHEAD)):
+            r = self.plan.roles[j]
+            if r.section != sec or r.motif is None or j in self.plan.free:
+                return None
+            segs = self._motif_segments(beam, j)
+            if not segs:
+                return None
+            bigs = [d for d in segs if tab.big[d]]
+            if bigs:
+                return j, bigs[0]
+        return None
+
+    def _joins_next(self, tab: GraphTables, q: FillQuery, end: int, nxt: tuple[int, int],
+                    allowed) -> bool:
+        """Whether repeated set ``j`` can still play its big action ``b`` (``nxt``) after
+        this set's chain ends on segment ``end``: for the next set, a chain of tiny
+        actions (possibly none) from ``end`` into ``b`` within its frames; up to
+        :data:`JOINT_SETS` sets further, routes through the sets between
+        (:meth:`_joint`); beyond, ``b`` within :data:`HOPS_PER_SET` hops per set between
+        (and 2 more). Cached on the plan."""
+        j, b = nxt
+        if j - self.i - 1 > JOINT_SETS:
+            h = float(self.plan.hops_to(tab, (b,))[end])
+            return h <= HOPS_PER_SET * (j - self.i - 1) + 2
+        cache = self.plan.__dict__.setdefault("_joins", {})
+        key = (end, b, j, id(allowed))
+        hit = cache.get(key)
+        if hit is None:
+            if j == self.i + 1:
+                hi = self.plan.sets[j].length * tab.fps / q.sigma_lo
+                hit = bool(connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
+                                      self.plan.hops_to(tab, (b,)), depth=4, tiny_only=True,
+                                      limit=1))
+            else:
+                hit = bool(self._joint(tab, q, end, self.i + 1, j, b, allowed))
+            if len(cache) > 200_000:
+                cache.clear()
+            cache[key] = hit
+        return hit
 
 
 def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[str]:
