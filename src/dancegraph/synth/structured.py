@@ -70,10 +70,12 @@ class StructuredFill:
 
     * a repeated set adds the motif's chain of its first occurrence (``same``), its
       mirror image (``mirror``) or variations keeping its big action (``vary``) as
-      candidates, every other candidate :data:`W_MOTIF` dearer. When the motif does not
+      candidates, every other candidate :data:`W_MOTIF` dearer (also on a path that
+      cannot play the motif: missing a repeat is a cost of the path). When the motif does not
       follow the path's last segment, ``same``/``mirror`` join it late (a connector
       into a later segment of the motif's chain, :data:`W_LATE` per segment skipped);
-      ``vary`` falls back to them when no other tiny chain joins the big action.
+      ``vary`` falls back to them when no other tiny chain joins the big actions (its
+      own, and the next repeated set's).
     * the sets before a repeat steer towards its motif: every candidate costs
       :data:`W_ROUTE` per hop to the motif's first segment beyond what the sets left can
       play (:data:`HOPS_PER_SET` each), and the set just before it adds connectors
@@ -308,8 +310,10 @@ class StructuredFill:
         ``same``/``mirror``: the motif's segments when they follow the beam's last
         segment and fit the set; else joined late (a connector into its k-th segment,
         :data:`W_LATE` per segment skipped). ``vary``: chains keeping the big action,
-        each tiny action of the motif still played costing :data:`W_VARY`; the motif
-        itself as ``same`` plays it when no other tiny chain joins them.
+        each tiny action of the motif still played costing :data:`W_VARY` (a motif
+        without a big action: any other tiny chain); the motif itself as ``same`` plays
+        it when no other tiny chain joins the big actions (this set's, and the next
+        repeated set's: :meth:`_variations`).
         """
         mode = self.plan.repeats
         if mode == "vary":
@@ -493,7 +497,7 @@ def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[s
                 f"beat sets play the motif exactly")
         if plan.repeats == "vary":
             text += (f", {kept} keep its big actions; {fallback} fall back to the motif as is "
-                     "(repeats=same: no other tiny chain joins their big action)")
+                     "(repeats=same: no other tiny chain joins the big actions around them)")
         notes.append(text)
     return notes
 
