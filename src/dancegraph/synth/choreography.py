@@ -166,6 +166,13 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
             if not isinstance(drift, list) or len(drift) != 7:
                 raise InputError(f"{w}: field 'drift' must be 7 numbers")
             drift = tuple(float(v) for v in drift)
+        slopes = []
+        for key in ("start_slope", "end_slope"):
+            v = d.get(key)
+            if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      and math.isfinite(v) and v > 0):
+                raise InputError(f"{w}: field {key!r} must be a positive number or null")
+            slopes.append(None if v is None else float(v))
         style = d.get("style")
         if style is not None and not isinstance(style, str):
             raise InputError(f"{w}: field 'style' must be a string or null")
@@ -176,7 +183,8 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
             segment=seg, set=st, beat_start=_need(d, "beat_start", int, w),
             beat_end=_need(d, "beat_end", int, w), place=tuple(float(v) for v in pl),
             origin=_need(d, "origin", int, w), anchors=anchors, pinned=pinned, style=style,
-            drift=drift, blend=blend, t_start=float(_need(d, "t_start", float, w)),
+            drift=drift, blend=blend, start_slope=slopes[0], end_slope=slopes[1],
+            t_start=float(_need(d, "t_start", float, w)),
             t_end=float(_need(d, "t_end", float, w)), sigma=float(_need(d, "sigma", float, w))))
     for i, e in enumerate(entries):
         if e.set >= 0 and (e.beat_start, e.beat_end) != sets[e.set][:2]:

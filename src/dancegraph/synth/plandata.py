@@ -72,7 +72,10 @@ class Entry:
     ``style``, ``blend``. Realisation fields: ``place`` (its floor transform θ, x, z),
     ``origin`` (its first frame in its chunk's source numbering), ``anchors`` (the time
     map's anchors ``(source frame, seconds)`` inside it; None: computed when realised),
-    ``drift`` (a floor correction eased over it, see :func:`apply_drift`).
+    ``drift`` (a floor correction eased over it, see :func:`apply_drift`),
+    ``start_slope``/``end_slope`` (the smooth time map's slope, source frames per second,
+    held at its first/last frame: an edit next to a kept entry keeps the slope the map had
+    there, so the kept entry's frames do not depend on the new ones; None: PCHIP's).
     Derived (recomputed when realised): ``t_start``, ``t_end``, ``sigma``.
     """
 
@@ -87,6 +90,8 @@ class Entry:
     style: str | None = None
     drift: tuple[float, ...] | None = None
     blend: Blend | None = None
+    start_slope: float | None = None
+    end_slope: float | None = None
     t_start: float = 0.0
     t_end: float = 0.0
     sigma: float = 1.0
@@ -177,6 +182,9 @@ class Choreography:
                       "anchors": None if e.anchors is None else [list(a) for a in e.anchors]})
             if e.drift is not None:
                 d["drift"] = list(e.drift)
+            for key in ("start_slope", "end_slope"):
+                if getattr(e, key) is not None:
+                    d[key] = getattr(e, key)
             if e.blend is not None:
                 d["blend"] = dataclasses.asdict(e.blend)
             segs.append(d)

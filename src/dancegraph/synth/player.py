@@ -23,6 +23,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
 
 from ..motion import quat
 from ..motion.contacts import find_legs, foot_contacts
@@ -35,7 +36,8 @@ from .report import baseline_walk, dance_report
 from .warp import PlayedSegment, Realisation, warp_frames
 
 __all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "warp_plan", "plan_report",
-           "chunk_maps", "entry_bounds", "with_derived"]
+           "chunk_maps", "entry_bounds", "with_derived", "entry_slope", "map_slopes",
+           "pchip_slopes"]
 
 
 #: Foot locking's reach (frames at 30 fps scale with fps): the contact detector's floor
@@ -56,6 +58,68 @@ class ChunkMap:
     t_lo: float             # the chunk's own time span [t_lo, t_hi)
     t_hi: float
     own: tuple[int, int]    # xb[own[0]:own[1]] are the chunk's own anchors
+    fixed: tuple[tuple[int, float], ...] = ()   # (index into xb, slope) held by entries
+
+
+def _fixed_slopes(plan: Choreography, graph, idx: list[int], yf: np.ndarray, first: int,
+                  next_start: float | None) -> tuple[tuple[int, float], ...]:
+    """The slopes the chunk's entries hold (:attr:`Entry.start_slope`/``end_slope``), as
+    ``(index into the extended anchors, slope)``; ``next_start``: the next chunk's held
+    start slope, which is also this chunk's at its last anchor (the same time)."""
+    out: dict[int, float] = {}
+    for i in idx:
+        e = plan.entries[i]
+        for frame, v in ((e.origin, e.start_slope),
+                         (e.origin + entry_frames(graph, e), e.end_slope)):
+            if v is None:
+                continue
+            k = np.flatnonzero(yf == float(frame))
+            if len(k):
+                out[first + int(k[0])] = float(v)
+    if next_start is not None and len(yf):
+        out[first + len(yf) - 1] = float(next_start)
+    return tuple(sorted(out.items()))
+
+
+def pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The slopes at the knots of scipy's ``PchipInterpolator(x, y)`` (Fritsch--Carlson:
+    a weighted harmonic mean inside, a shape-preserving three-point estimate at the ends),
+    computed with the same arithmetic, so a :class:`~scipy.interpolate.CubicHermiteSpline`
+    through them is the same bytes. Needs at least three knots."""
+    h = x[1:] - x[:-1]
+    m = (y[1:] - y[:-1]) / h
+    d = np.zeros_like(y)
+    sm = np.sign(m)
+    cond = (sm[1:] != sm[:-1]) | (m[1:] == 0) | (m[:-1] == 0)
+    w1 = 2 * h[1:] + h[:-1]
+    w2 = h[1:] + 2 * h[:-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        whmean = (w1 / m[:-1] + w2 / m[1:]) / (w1 + w2)
+    d[1:-1][cond] = 0.0
+    d[1:-1][~cond] = 1.0 / whmean[~cond]
+
+    def edge(h0, h1, m0, m1):
+        e = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+        if np.sign(e) != np.sign(m0):
+            return 0.0
+        if np.sign(m0) != np.sign(m1) and abs(e) > 3.0 * abs(m0):
+            return 3.0 * m0
+        return e
+    d[0] = edge(h[0], h[1], m[0], m[1])
+    d[-1] = edge(h[-1], h[-2], m[-1], m[-2])
+    return d
+
+
+def map_slopes(cm: ChunkMap) -> np.ndarray:
+    """Slopes (source frames per second) of a chunk's smooth map at its anchors ``cm.xb``:
+    PCHIP's, but those the entries hold. A held slope steeper than three times the secant
+    of a new neighbouring interval is capped there (a monotone map: frames never run back)."""
+    d = pchip_slopes(cm.xb, cm.yf)
+    m = np.diff(cm.yf) / np.diff(cm.xb)
+    for k, v in cm.fixed:
+        cap = min([3.0 * m[j] for j in (k - 1, k) if 0 <= j < len(m)] or [v])
+        d[k] = min(v, cap)
+    return d
 
 
 def chunk_maps(plan: Choreography, graph) -> list[ChunkMap]:
@@ -81,14 +145,43 @@ def chunk_maps(plan: Choreography, graph) -> list[ChunkMap]:
         n_src = sum(entry_frames(graph, plan.entries[i]) for i in idx)
         t_lo = -math.inf if c == 0 else float(xt[0])
         t_hi = math.inf if c + 1 == len(ch) else float(own[c + 1][0][0])
+        nxt = plan.entries[ch[c + 1][0]] if c + 1 < len(ch) else None
+        fixed = _fixed_slopes(plan, graph, idx, yf, len(xl),
+                              None if nxt is None else nxt.start_slope)
         maps.append(ChunkMap(idx, plan.entries[idx[0]].origin, n_src, xb, yb, t_lo, t_hi,
-                              (len(xl), len(xl) + len(xt))))
+                              (len(xl), len(xl) + len(xt)), fixed))
     return maps
 
 
 def _frame_map(cm: ChunkMap, t: np.ndarray, smooth: bool) -> np.ndarray:
-    """Source frames (chunk numbering) of output times ``t``, as ``time_warp`` maps them."""
-    return warp_frames(t, cm.xb, cm.yf, smooth=smooth)
+    """Source frames (chunk numbering) of output times ``t``, as ``time_warp`` maps them
+    (with the slopes the entries hold, :func:`map_slopes`)."""
+    if not (smooth and cm.fixed and len(cm.xb) > 2):
+        return warp_frames(t, cm.xb, cm.yf, smooth=smooth)
+    t = np.asarray(t, dtype=np.float64)
+    frames = np.interp(t, cm.xb, cm.yf)
+    inside = (t >= cm.xb[0]) & (t <= cm.xb[-1])
+    frames[inside] = CubicHermiteSpline(cm.xb, cm.yf, map_slopes(cm))(t[inside])
+    return frames
+
+
+def entry_slope(plan: Choreography, graph, i: int, *, end: bool) -> float | None:
+    """The played smooth map's slope (source frames per second) at the first (``end``:
+    last) frame of entry ``i``; None when the map there is linear or the entry has no
+    anchors (it is warped again when the plan is realised)."""
+    if not plan.search_params.smooth_warp or plan.entries[i].anchors is None:
+        return None
+    plan = fill_anchors(plan, graph)        # entries spliced in by an earlier run
+    e = plan.entries[i]
+    frame = float(e.origin + (entry_frames(graph, e) if end else 0))
+    for cm in chunk_maps(plan, graph):
+        if i not in cm.idx:
+            continue
+        if len(cm.xb) <= 2:
+            return None
+        k = np.flatnonzero(cm.yf[cm.own[0]:cm.own[1]] == frame)
+        return float(map_slopes(cm)[cm.own[0] + int(k[0])]) if len(k) else None
+    return None
 
 
 def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, last: int

@@ -4,7 +4,8 @@
 * :func:`join_transform`: how one entry's coordinates continue another's.
 * :func:`splice`: entries replaced, the placement offset left at the next kept entry
   absorbed inside the new ones (an eased floor correction), so every kept entry keeps
-  its placement byte for byte.
+  its placement byte for byte; the kept neighbours hold the time map's slope at the join
+  (:attr:`~dancegraph.synth.plandata.Entry.start_slope`), so they keep their timing too.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from ..graph.walk import compose
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .plandata import Blend, Choreography, Entry, entry_frames, start_transform
+from .player import entry_slope
 from .warp import segment_motion
 
 __all__ = ["FRESH_SLACK", "fresh_blend", "fresh_blends", "join_transform", "splice",
@@ -212,9 +214,20 @@ def splice(plan: Choreography, graph, lo: int, hi: int, new: list[Entry]) -> Cho
         n = entry_frames(graph, e)
         d = None if drift is None else drift + (done / total, (done + n) / total)
         out.append(dataclasses.replace(e, place=tuple(float(v) for v in t), origin=origin,
-                                       anchors=None, drift=d))
+                                       anchors=None, drift=d, start_slope=None, end_slope=None))
         origin += n
         done += n
+    # The kept neighbours hold the smooth map's slope they had at the join, so their frames
+    # do not depend on the new entries' anchors (PCHIP's slope at a knot depends on both
+    # neighbouring anchor intervals).
+    if prev is not None and prev.end_slope is None:
+        v = entry_slope(plan, graph, lo - 1, end=True)
+        if v is not None:
+            entries[lo - 1] = dataclasses.replace(prev, end_slope=v)
+    if nxt is not None and nxt.start_slope is None:
+        v = entry_slope(plan, graph, hi, end=False)
+        if v is not None:
+            nxt = dataclasses.replace(nxt, start_slope=v)
     if nxt is not None:
         if nxt.origin != origin and nxt.anchors is not None:
             # The kept entry now starts a chunk: it takes the start anchor it shared.
