@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import CMU, require_path
+from scipy.interpolate import CubicHermiteSpline, PchipInterpolator
 
 import dancegraph.synth as synth
 from dancegraph.audio.io import save_audio
@@ -27,13 +28,15 @@ from dancegraph.synth.choreography import (
     chunks,
     fill_anchors,
     load_plan,
+    locality_margin,
     plan_from_json,
     plan_json,
     realise_plan,
     save_plan,
 )
 from dancegraph.synth.edit import candidates, make_plan, pin, regenerate, replace, retime
-from dancegraph.synth.footlock import LOCK_RUN, find_legs, foot_contacts, foot_lock
+from dancegraph.synth.footlock import LOCK_RUN, find_legs, foot_contacts, foot_lock, lock_reach
+from dancegraph.synth.player import chunk_maps, pchip_slopes
 from dancegraph.synth.tables import graph_tables
 
 
@@ -135,42 +138,113 @@ def test_derived_fields_are_recomputed_with_a_warning(tmp_path):
 # --------------------------------------------------------------------------- edits
 
 
-def test_regenerate_is_local_on_the_shared_library():
-    """A new seed changes the range; beyond the margin every byte is kept."""
+def _changed_span(new) -> tuple[float, float]:
+    """Start and end (s) of the beat sets an edit changed (entries without anchors)."""
+    changed_sets = sorted({e.set for e in new.entries if e.anchors is None and e.set >= 0})
+    assert changed_sets
+    return new.beats[new.sets[changed_sets[0]][0]], new.beats[new.sets[changed_sets[-1]][1]]
+
+
+def _beyond(t0: float, t1: float, margin: float, fps: float, n: int) -> tuple[int, int]:
+    """Frames ``[:lo]`` are at or before ``t0 - margin``, frames ``[hi:]`` at or after
+    ``t1 + margin``."""
+    lo = int(np.floor((t0 - margin) * fps + 1e-9)) + 1
+    hi = int(np.ceil((t1 + margin) * fps - 1e-9))
+    return max(0, lo), min(n, hi)
+
+
+def _locality_violations(old, new, t0: float, t1: float, margin: float) -> list[str]:
+    """What differs between two realisations beyond ``margin`` s of ``[t0, t1]``."""
+    fps = new.motion.fps
+    lo, hi = _beyond(t0, t1, margin, fps, new.motion.n_frames)
+    bad = []
+    for name, a, b in (("rotations", old.motion.rotations, new.motion.rotations),
+                       ("root path", old.motion.root_positions, new.motion.root_positions)):
+        if not np.array_equal(a[:lo], b[:lo]):
+            bad.append(f"{name} before {lo / fps:.3f} s")
+        if not np.array_equal(a[hi:], b[hi:]):
+            bad.append(f"{name} after {hi / fps:.3f} s")
+    return bad
+
+
+@pytest.mark.parametrize("t0, t1, seed", [(15.0, 21.0, 5), (25.0, 30.0, 11), (8.0, 12.0, 3),
+                                          (30.0, 34.0, 7)])
+def test_regenerate_is_local_on_the_shared_library(t0, t1, seed, tmp_path):
+    """Issue 13's locality rule, checked at exactly the stated margin: with a seed other
+    than the dance's, the frames inside the range change, and beyond
+    ``locality_margin`` (max(blend window, floor window + longest lock piece + easing,
+    one beat interval) + one source frame) of the changed sets' ends every joint's local
+    rotation and the root path are byte-identical."""
     graph, plan, dance, real = _shared()
-    assert plan.seed != 5
+    assert plan.seed != seed
+    new = regenerate(real.plan, t0, t1, seed=seed, graph=graph)
+    r = realise_plan(new, graph, previous=real)
+    a, b = _changed_span(new)
+    fps = new.fps
+    margin = locality_margin(r.plan, graph)
+    blend = graph.blend_frames / graph.fps
+    ibi = float(np.max(np.diff(new.beats)))
+    reach = FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND + 4.0 / fps
+    assert margin == pytest.approx(max(blend, reach, ibi) + new.search_params.sigma_max
+                                   / graph.fps + 1.0 / fps)
+    assert margin < 3.0                  # 2.93 s: 1 s + 1.5 s + 0.2 s + 4 frames + 3 frames
+    # Frames inside the range change (another seed, another take), in both motions.
+    assert [e.segment for e in new.entries] != [e.segment for e in real.plan.entries]
+    inside = slice(int(a * fps) + 1, int(b * fps) - 1)
+    assert not np.array_equal(r.unlocked.rotations[inside], real.unlocked.rotations[inside])
+    assert not np.array_equal(r.motion.rotations[inside], real.motion.rotations[inside])
+    lo, hi = _beyond(a, b, margin, fps, new.n_frames)
+    assert lo > 0 and hi < new.n_frames        # there is something beyond the margin
+    assert _locality_violations(real, r, a, b, margin) == []
+    # The unlocked motion (the warp, the placement, FK) keeps every byte beyond one
+    # source frame of the changed sets: the kept neighbours hold the time map's slope.
+    near = new.search_params.sigma_max / graph.fps + 1.0 / fps
+    lo_u, hi_u = _beyond(a, b, near, fps, new.n_frames)
+    assert np.array_equal(r.unlocked.rotations[:lo_u], real.unlocked.rotations[:lo_u])
+    assert np.array_equal(r.unlocked.rotations[hi_u:], real.unlocked.rotations[hi_u:])
+    assert np.array_equal(r.unlocked.root_positions[:lo_u], real.unlocked.root_positions[:lo_u])
+    assert np.array_equal(r.unlocked.root_positions[hi_u:], real.unlocked.root_positions[hi_u:])
+    assert np.array_equal(r.motion.root_positions, r.unlocked.root_positions)
+    # The same from scratch (the plan holds all it needs: plan.json round trip).
+    back = load_plan(save_plan(r.plan, graph, tmp_path / "plan.json"), graph)
+    assert back.entries == r.plan.entries
+    assert _same(realise_plan(back, graph).motion, r.motion)
+
+
+def test_the_locality_check_fails_on_a_broken_edit():
+    """The check above is not vacuous: one changed bit just beyond the margin, in a
+    joint's rotation or in the root path, on either side, is caught."""
+    graph, plan, dance, real = _shared()
     new = regenerate(real.plan, 15.0, 21.0, seed=5, graph=graph)
     r = realise_plan(new, graph, previous=real)
-    changed_sets = sorted({e.set for e in new.entries if e.anchors is None})
-    assert changed_sets
-    a = new.sets[changed_sets[0]][0]
-    b = new.sets[changed_sets[-1]][1]
-    t0, t1 = new.beats[a], new.beats[b]
-    ibi = float(np.median(np.diff(new.beats)))
-    fps = new.fps
-    # Frames inside the range change (another seed, another take).
-    assert [e.segment for e in new.entries] != [e.segment for e in real.plan.entries]
-    inside = slice(int(t0 * fps) + 1, int(t1 * fps) - 1)
-    assert not np.array_equal(r.unlocked.rotations[inside], real.unlocked.rotations[inside])
-    # The warp, the placement and FK: byte-identical beyond one anchor interval (at most
-    # the adjacent kept set, which is up to 4 beats) on each side.
-    margin = 4 * ibi + 1.0 / fps
-    lo, hi = int((t0 - margin) * fps), int(np.ceil((t1 + margin) * fps))
-    for m_old, m_new in ((real.unlocked, r.unlocked),):
-        assert np.array_equal(m_old.rotations[:lo], m_new.rotations[:lo])
-        assert np.array_equal(m_old.root_positions[:lo], m_new.root_positions[:lo])
-        assert np.array_equal(m_old.rotations[hi:], m_new.rotations[hi:])
-        assert np.array_equal(m_old.root_positions[hi:], m_new.root_positions[hi:])
-    # Foot locking: beyond its reach -- the contacts' floor window (and the speed's and
-    # the short-run filter's few frames), the longest lock piece (a long contact run is
-    # locked piece by piece, so a run crossing the change moves no far lock point) and
-    # the easing -- every byte is kept too, even where a contact run crosses the change.
-    reach = FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND + 4.0 / fps
-    lo2, hi2 = int((t0 - margin - reach) * fps), int(np.ceil((t1 + margin + reach) * fps))
-    assert lo2 > 0 and hi2 < new.n_frames
-    assert np.array_equal(r.motion.rotations[:lo2], real.motion.rotations[:lo2])
-    assert np.array_equal(r.motion.rotations[hi2:], real.motion.rotations[hi2:])
-    assert np.array_equal(r.motion.root_positions, r.unlocked.root_positions)
+    a, b = _changed_span(new)
+    margin = locality_margin(r.plan, graph)
+    lo, hi = _beyond(a, b, margin, new.fps, new.n_frames)
+    assert _locality_violations(real, r, a, b, margin) == []
+    for frame, what in ((lo - 1, "rotations"), (hi, "rotations"), (lo - 1, "root path"),
+                        (hi, "root path")):
+        rot, rp = r.motion.rotations.copy(), r.motion.root_positions.copy()
+        if what == "rotations":
+            rot[frame, 3, 1] = np.nextafter(rot[frame, 3, 1], 2.0)
+        else:
+            rp[frame, 0] = np.nextafter(rp[frame, 0], np.inf)
+        broken = dataclasses.replace(r, motion=r.motion.with_arrays(rp, rot))
+        assert len(_locality_violations(real, broken, a, b, margin)) == 1
+
+
+def test_held_slopes_play_as_pchip_and_keep_the_neighbours():
+    """``pchip_slopes`` is scipy's PCHIP to the byte; an edited plan's kept neighbours
+    hold the slope the map had at the join."""
+    graph, plan, dance, real = _shared()
+    cm = max(chunk_maps(real.plan, graph), key=lambda c: len(c.xb))
+    t = np.linspace(cm.xb[0], cm.xb[-1], 5000)
+    assert np.array_equal(PchipInterpolator(cm.xb, cm.yf)(t),
+                          CubicHermiteSpline(cm.xb, cm.yf, pchip_slopes(cm.xb, cm.yf))(t))
+    new = regenerate(real.plan, 15.0, 21.0, seed=5, graph=graph)
+    held = [(i, e) for i, e in enumerate(new.entries)
+            if e.start_slope is not None or e.end_slope is not None]
+    assert len(held) == 2 and held[0][1].end_slope and held[1][1].start_slope
+    assert held[0][1].anchors == real.plan.entries[held[0][0]].anchors
 
 
 def test_a_long_contact_run_is_locked_locally():
@@ -196,7 +270,8 @@ def test_a_long_contact_run_is_locked_locally():
     edited = m.with_arrays(root_positions=rp)
     a, _ = foot_lock(m, legs=legs)
     b, _ = foot_lock(edited, legs=legs)
-    reach = int(np.ceil((FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND) * fps)) + 4
+    reach = int(np.ceil(lock_reach(fps) * fps))
+    assert reach == int(np.ceil((FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND) * fps)) + 4
     assert not np.array_equal(a.rotations[mid - 10:mid + 10], b.rotations[mid - 10:mid + 10])
     assert np.array_equal(a.rotations[:mid - reach], b.rotations[:mid - reach])
     assert np.array_equal(a.rotations[mid + 4 + reach:], b.rotations[mid + 4 + reach:])

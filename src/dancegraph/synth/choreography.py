@@ -50,6 +50,7 @@ from .player import (
     Realised,
     chunk_maps,
     entry_bounds,
+    locality_margin,
     plan_report,
     realise_plan,
     with_derived,
@@ -57,8 +58,8 @@ from .player import (
 
 __all__ = ["PLAN_FORMAT", "PLAN_VERSION", "FLOOR_WINDOW", "LOCK_BLEND", "Blend", "Entry",
            "Choreography", "Realised", "graph_identity", "check_graph", "check_song",
-           "plan_from_dance", "realise_plan", "plan_report", "fill_anchors", "plan_json",
-           "plan_from_json", "load_plan", "save_plan", "entry_frames", "chunks"]
+           "plan_from_dance", "realise_plan", "plan_report", "locality_margin", "fill_anchors",
+           "plan_json", "plan_from_json", "load_plan", "save_plan", "entry_frames", "chunks"]
 
 
 def save_plan(plan: Choreography, graph, path: str | Path, *, force: bool = False) -> Path:

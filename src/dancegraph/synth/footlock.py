@@ -3,7 +3,8 @@
 * :func:`two_bone_ik` -- move an ankle to a target by hip and knee rotations;
 * :func:`foot_lock` -- pin each foot contact run to the floor;
 * :func:`foot_lock_range` -- the same, solved again only around an edit;
-* :func:`lock_pieces`, :func:`lock_targets` -- the pieces pinned and their ankle targets.
+* :func:`lock_pieces`, :func:`lock_targets` -- the pieces pinned and their ankle targets;
+* :func:`lock_reach` -- how far around a frame its locked pose looks.
 
 Contacts and legs come from :mod:`dancegraph.motion.contacts` (re-exported here).
 Foot locking pins the contact point of each contact run (the ball or the ankle,
@@ -42,6 +43,7 @@ __all__ = [
     "foot_lock_range",
     "lock_pieces",
     "lock_targets",
+    "lock_reach",
     "LOCK_RUN",
     "LOCK_PIECE",
     "HEIGHT_TOL",
@@ -145,14 +147,38 @@ def two_bone_ik(motion: Motion, leg: Leg, targets: np.ndarray, frames: np.ndarra
     return motion.with_arrays(rotations=rot)
 
 
-#: Contact runs up to this long (s) are locked to one point, the mean over the run.
-LOCK_RUN = 3.0
+#: Contact runs up to this long (s) are locked to one point, the mean over the run; no
+#: lock piece is longer, so this bounds how far an edit moves a lock point
+#: (:func:`lock_reach`).
+LOCK_RUN = 1.5
 #: Longer runs are locked piece by piece: cut on a grid of this many seconds (frame
 #: ``k * piece * fps`` of the motion), an end piece shorter than half of it merged into
 #: its neighbour, so no piece is longer than 1.5 times this (= :data:`LOCK_RUN`). Shorter
-#: pieces cost foot skating (the foot moves from one lock point to the next; 1 s pieces
-#: raised the shared songs' mean skating by 12 %, 2 s pieces by 2 %, see BENCHMARKS.md).
-LOCK_PIECE = 2.0
+#: pieces cost foot skating (the foot moves from one lock point to the next): on the 17
+#: shared songs 3 s pieces cost +2.5 % against whole runs, 2.25 s +5.5 %, 1.5 s +11 %
+#: (BENCHMARKS.md, *Foot locking made local*); 1.5 s is the locality margin's choice.
+LOCK_PIECE = 1.0
+#: Frames beyond the contact detector's floor window that a contact depends on: the
+#: speed's central difference (1) and the short-run filter (2).
+CONTACT_FRAMES = 3
+
+
+def lock_reach(fps: float, *, floor_window: float = 1.0, blend: float = 0.2,
+               max_run: float = LOCK_RUN) -> float:
+    """How far (s) foot locking looks: the locked pose at a frame depends only on the
+    unlocked frames within this many seconds of it.
+
+    A contact depends on the frames within the detector's ``floor_window`` (the local
+    floor) and :data:`CONTACT_FRAMES` more; a lock point on the frames of its piece, whose
+    extent is known within ``max_run`` (a longer run is cut on a fixed grid,
+    :func:`lock_pieces`); the correction is eased over ``blend`` seconds beside the piece.
+
+    Examples
+    --------
+    >>> round(lock_reach(30.0), 4)
+    2.8333
+    """
+    return (floor_window + blend + max_run) + (CONTACT_FRAMES + 1) / float(fps)
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -177,8 +203,11 @@ def lock_pieces(mask: np.ndarray, fps: float, *, max_run: float = LOCK_RUN,
 
     Examples
     --------
-    >>> mask = np.zeros(400, bool); mask[10:20] = True; mask[40:300] = True
+    >>> mask = np.zeros(400, bool); mask[10:20] = True; mask[40:130] = True
     >>> lock_pieces(mask, 30.0)
+    [(10, 20), (40, 60), (60, 90), (90, 130)]
+    >>> mask[130:300] = True
+    >>> lock_pieces(mask, 30.0, max_run=3.0, piece=2.0)
     [(10, 20), (40, 120), (120, 180), (180, 240), (240, 300)]
     """
     cell = max(1, int(round(piece * fps)))

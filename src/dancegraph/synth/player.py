@@ -30,14 +30,14 @@ from ..motion.contacts import find_legs, foot_contacts
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .anchors import fill_anchors, world_frames
-from .footlock import foot_lock_range
+from .footlock import foot_lock_range, lock_reach
 from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, entry_labels
 from .report import baseline_walk, dance_report
 from .warp import PlayedSegment, Realisation, warp_frames
 
 __all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "warp_plan", "plan_report",
            "chunk_maps", "entry_bounds", "with_derived", "entry_slope", "map_slopes",
-           "pchip_slopes"]
+           "pchip_slopes", "locality_margin", "locality_statement"]
 
 
 #: Foot locking's reach (frames at 30 fps scale with fps): the contact detector's floor
@@ -448,4 +448,38 @@ def plan_report(real: Realised, graph, *, baseline: bool = True) -> dict:
         report["metrics"]["baseline_random_walk"] = baseline_walk(
             graph, plan.n_frames, plan.fps, times, sets, legs, real.contacts is not None,
             np.random.default_rng(bseed))
+    report["locality"] = locality_statement(plan, graph, lock_feet=real.contacts is not None)
     return report
+
+
+def locality_margin(plan: Choreography, graph, *, lock_feet: bool = True) -> float:
+    """Seconds beyond the ends of the beat sets an edit changed after which the edited
+    dance keeps every byte: every joint's local rotation and the root path.
+
+    ``max(blend window, foot locking's reach, one beat interval) + one source frame``:
+    the blend window (``graph.blend_frames``) is where a join's frames come from; foot
+    locking's reach (:func:`~dancegraph.synth.footlock.lock_reach`: the contacts' ±1 s
+    floor window, the longest lock piece, the easing and 4 frames); the longest beat
+    interval bounds how far the smooth time map's slopes look (the kept neighbours hold
+    theirs, so in fact they look no further than the join); and the output frames next to
+    a join sample the source frame across it (one source frame at the slowest play,
+    ``sigma_max``, plus one output frame).
+    """
+    ibi = float(np.max(np.diff(np.asarray(plan.beats, dtype=np.float64))))
+    blend = graph.blend_frames / float(graph.fps)
+    lock = lock_reach(plan.fps, floor_window=FLOOR_WINDOW, blend=LOCK_BLEND) if lock_feet else 0.0
+    sample = plan.search_params.sigma_max / float(graph.fps) + 1.0 / float(plan.fps)
+    return max(blend, lock, ibi) + sample
+
+
+def locality_statement(plan: Choreography, graph, *, lock_feet: bool = True) -> dict:
+    """``report.json``'s ``"locality"``: what an edit of this plan keeps (see
+    :func:`locality_margin`)."""
+    return {
+        "margin_s": round(locality_margin(plan, graph, lock_feet=lock_feet), 4),
+        "rule": "beyond margin_s seconds of the ends of the beat sets an edit changes, every "
+                "joint's local rotation and the root path are byte-identical",
+        "formula": "max(blend window, floor window + longest lock piece + easing + 4 frames, "
+                   "one beat interval) + one source frame at sigma_max + one output frame",
+        "root": "byte-identical (the placement offset is absorbed inside the new segments)",
+    }
