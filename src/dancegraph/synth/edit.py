@@ -17,12 +17,14 @@ and leaves its input untouched; an edit that cannot be satisfied raises a one-li
 Locality. A changed run of sets keeps the numbering and placement of what precedes it;
 the kept segments after it keep theirs (their placement offset is absorbed inside the
 changed run as an eased floor correction, see :func:`~dancegraph.synth.splice.splice`),
-so the unlocked motion is byte-identical beyond one anchor interval of the time map
-(the smooth map's slopes at the kept anchors next to the change), and the locked motion
-beyond that plus foot locking's reach: the contact detector's ±1 s floor window, the
-longest lock piece (:data:`~dancegraph.synth.footlock.LOCK_RUN`, 3 s: a longer contact
-run is locked piece by piece) and the 0.2 s easing. The root path is never touched by
-foot locking. Anchors of a kept chunk's first set are kept.
+and the kept neighbours hold the smooth time map's slope at the joins, so the unlocked
+motion and the root path are byte-identical beyond one source frame of the changed sets.
+The locked motion is byte-identical beyond
+:func:`~dancegraph.synth.player.locality_margin` (2.93 s at 30 fps): max(blend window,
+foot locking's reach, one beat interval) plus that frame, foot locking's reach being the
+contact detector's ±1 s floor window, the longest lock piece
+(:data:`~dancegraph.synth.footlock.LOCK_RUN`, 1.5 s: a longer contact run is locked piece
+by piece), the 0.2 s easing and 4 frames. The root path is never touched by foot locking.
 """
 
 from __future__ import annotations
