@@ -50,6 +50,7 @@ from .player import (
     Realised,
     chunk_maps,
     entry_bounds,
+    locality_margin,
     plan_report,
     realise_plan,
     with_derived,
@@ -57,8 +58,8 @@ from .player import (
 
 __all__ = ["PLAN_FORMAT", "PLAN_VERSION", "FLOOR_WINDOW", "LOCK_BLEND", "Blend", "Entry",
            "Choreography", "Realised", "graph_identity", "check_graph", "check_song",
-           "plan_from_dance", "realise_plan", "plan_report", "fill_anchors", "plan_json",
-           "plan_from_json", "load_plan", "save_plan", "entry_frames", "chunks"]
+           "plan_from_dance", "realise_plan", "plan_report", "locality_margin", "fill_anchors",
+           "plan_json", "plan_from_json", "load_plan", "save_plan", "entry_frames", "chunks"]
 
 
 def save_plan(plan: Choreography, graph, path: str | Path, *, force: bool = False) -> Path:
@@ -166,6 +167,13 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
             if not isinstance(drift, list) or len(drift) != 7:
                 raise InputError(f"{w}: field 'drift' must be 7 numbers")
             drift = tuple(float(v) for v in drift)
+        slopes = []
+        for key in ("start_slope", "end_slope"):
+            v = d.get(key)
+            if v is not None and not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      and math.isfinite(v) and v > 0):
+                raise InputError(f"{w}: field {key!r} must be a positive number or null")
+            slopes.append(None if v is None else float(v))
         style = d.get("style")
         if style is not None and not isinstance(style, str):
             raise InputError(f"{w}: field 'style' must be a string or null")
@@ -176,7 +184,8 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
             segment=seg, set=st, beat_start=_need(d, "beat_start", int, w),
             beat_end=_need(d, "beat_end", int, w), place=tuple(float(v) for v in pl),
             origin=_need(d, "origin", int, w), anchors=anchors, pinned=pinned, style=style,
-            drift=drift, blend=blend, t_start=float(_need(d, "t_start", float, w)),
+            drift=drift, blend=blend, start_slope=slopes[0], end_slope=slopes[1],
+            t_start=float(_need(d, "t_start", float, w)),
             t_end=float(_need(d, "t_end", float, w)), sigma=float(_need(d, "sigma", float, w))))
     for i, e in enumerate(entries):
         if e.set >= 0 and (e.beat_start, e.beat_end) != sets[e.set][:2]:

@@ -4,7 +4,8 @@
 * :func:`join_transform`: how one entry's coordinates continue another's.
 * :func:`splice`: entries replaced, the placement offset left at the next kept entry
   absorbed inside the new ones (an eased floor correction), so every kept entry keeps
-  its placement byte for byte.
+  its placement byte for byte; the kept neighbours hold the time map's slope at the join
+  (:attr:`~dancegraph.synth.plandata.Entry.start_slope`), so they keep their timing too.
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ from ..graph.distance import align_pairs, prepare_windows
 from ..graph.stages import joint_weights
 from ..graph.walk import compose
 from ..motion.kinematics import forward_kinematics
-from ..motion.skeleton import Motion
 from .plandata import Blend, Choreography, Entry, entry_frames, start_transform
+from .player import entry_slope
 from .warp import segment_motion
 
 __all__ = ["FRESH_SLACK", "fresh_blend", "fresh_blends", "join_transform", "splice",
@@ -48,7 +49,7 @@ def _join_windows(graph, starts: list[int]) -> dict[int, np.ndarray]:
     todo = sorted({s for s in starts if s not in memo})
     if todo:
         idx = (np.asarray(todo)[:, None] + np.arange(k)[None, :]).reshape(-1)
-        m = Motion(graph.skeleton, graph.fps, graph.root_positions[idx], graph.rotations[idx])
+        m = graph.frames(idx)
         pos = forward_kinematics(m).reshape(len(todo), k, -1, 3)
         for s, p in zip(todo, pos, strict=True):
             memo[s] = p
@@ -212,9 +213,20 @@ def splice(plan: Choreography, graph, lo: int, hi: int, new: list[Entry]) -> Cho
         n = entry_frames(graph, e)
         d = None if drift is None else drift + (done / total, (done + n) / total)
         out.append(dataclasses.replace(e, place=tuple(float(v) for v in t), origin=origin,
-                                       anchors=None, drift=d))
+                                       anchors=None, drift=d, start_slope=None, end_slope=None))
         origin += n
         done += n
+    # The kept neighbours hold the smooth map's slope they had at the join, so their frames
+    # do not depend on the new entries' anchors (PCHIP's slope at a knot depends on both
+    # neighbouring anchor intervals).
+    if prev is not None and prev.end_slope is None:
+        v = entry_slope(plan, graph, lo - 1, end=True)
+        if v is not None:
+            entries[lo - 1] = dataclasses.replace(prev, end_slope=v)
+    if nxt is not None and nxt.start_slope is None:
+        v = entry_slope(plan, graph, hi, end=False)
+        if v is not None:
+            nxt = dataclasses.replace(nxt, start_slope=v)
     if nxt is not None:
         if nxt.origin != origin and nxt.anchors is not None:
             # The kept entry now starts a chunk: it takes the start anchor it shared.
