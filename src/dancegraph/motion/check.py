@@ -210,14 +210,15 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
         if short:
             notes.append(f"{len(short)} part(s) too short for a segment left out: " + ", ".join(
                 f"frames {a}-{b - 1}" for a, b, _ in short))
-        if "by name" in how and (corr := rest_corrections(sk, lib.skeleton)) is not None:
+        if "by name" in how and (corr := rest_corrections(sk, lib.skeleton,
+                                                            m.translation_joints)) is not None:
             ang = np.degrees(quat.qangle(corr, quat.identity()))
             k = int(np.argmax(ang))
             notes.append(f"rest pose differs from the reference's by up to {ang[k]:.1f} "
                          f"degrees (at {lib.skeleton.names[k]}); corrected per joint")
         if translation := [sk.names[j] for j in m.translation_joints]:
             notes.append(f"varying translation on {', '.join(translation[:3])} (kept as a "
-                       "track; retargeting does not carry it)")
+                       "translation track, carried to the reference skeleton)")
         out.append(ClipCheck(
             clip=src.file.stem, file=src.file.name, format=src.format, skeleton=src.skeleton,
             joints=sk.n_joints - ends, roles_mapped=rm.describe(), roles_unmapped=missing,

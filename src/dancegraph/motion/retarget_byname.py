@@ -24,6 +24,8 @@ the rest poses agree (every ``C`` the identity) the rotations are copied unchang
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 from ..errors import LibraryError
@@ -155,13 +157,18 @@ def _fit(t_dirs: np.ndarray, s_dirs: np.ndarray) -> np.ndarray:
     return quat.qnormalize(quat.from_matrix(r))
 
 
-def rest_corrections(source: Skeleton, target: Skeleton) -> np.ndarray | None:
+def rest_corrections(source: Skeleton, target: Skeleton,
+                     tracked: Iterable[int] = ()) -> np.ndarray | None:
     """Per target joint, the rest-pose correction ``C_j`` of :func:`retarget`.
 
     Parameters
     ----------
     source, target : Skeleton
         Skeletons with the same moving joints (:func:`retarget_incompatibility` is None).
+    tracked : iterable of int, optional
+        Source joints with a translation track: their offsets are not fixed bones (the
+        track, carried to the target, gives the bone frame by frame), so they take no part
+        in the rest-pose comparison.
 
     Returns
     -------
@@ -181,12 +188,14 @@ def rest_corrections(source: Skeleton, target: Skeleton) -> np.ndarray | None:
     14.28...
     """
     index = {n: i for i, n in enumerate(source.names)}
+    moving = set(tracked)
     corr = quat.identity((target.n_joints,))
     same = np.ones(target.n_joints, dtype=bool)
     for j in range(target.n_joints):         # parents come before their children
         p = int(target.parents[j])
         sj = index.get(target.names[j])
-        pairs = [] if sj is None else _child_pairs(source, target, j, sj)
+        pairs = [] if sj is None else [
+            (c, sc) for c, sc in _child_pairs(source, target, j, sj) if sc not in moving]
         t = np.array([target.offsets[c] for c, _ in pairs]).reshape(-1, 3)
         s = np.array([source.offsets[c] for _, c in pairs]).reshape(-1, 3)
         keep = (np.linalg.norm(t, axis=1) > _MIN_BONE) & (np.linalg.norm(s, axis=1) > _MIN_BONE)
@@ -242,7 +251,7 @@ def retarget(motion: Motion, skeleton: Skeleton) -> Motion:
     if why is not None:
         raise LibraryError(f"{motion.name or 'motion'}: cannot retarget: {why}")
     ratio = retarget_scale(src, skeleton)
-    corr = rest_corrections(src, skeleton)
+    corr = rest_corrections(src, skeleton, motion.translation_joints)
     index = {n: i for i, n in enumerate(src.names)}
     rot = quat.identity((motion.n_frames, skeleton.n_joints))
     ends = skeleton.end_sites
