@@ -366,22 +366,36 @@ class DanceApp:
         return self.jobs.submit("dance", work, meta={"song": song.id, "seed": int(seed)})
 
     # -- directing a finished dance -----------------------------------------------------
-    def edit_dance(self, dance_id: str, base: int, op: str, args: dict[str, Any]) -> bytes:
+    def edit_dance(self, dance_id: str, base: int, op: str, args: dict[str, Any], *,
+                   timing: dict[str, float] | None = None) -> bytes:
         """Apply an edit to version ``base`` of a dance; the packed delta
         (:func:`dancegraph.web.direct.pack`). Runs on the pool (bounded like all heavy
-        work); one edit of a dance at a time."""
+        work); one edit of a dance at a time.
+
+        ``timing``, when given, receives the seconds the work waited for the pool
+        (``queue``, wall clock) and the CPU time of the pool thread doing it (``cpu``,
+        :func:`time.thread_time`: the edit and its packing, not other threads' work).
+        """
         session = self.sessions.get(dance_id)
+        t_submit = time.perf_counter()
 
         def work() -> bytes:
-            with session.lock:
-                retimed = None
-                if op == "retime":
-                    retimed = self._retimed(session, base, args)
-                try:
-                    return session.edit(base, op, args, retimed=retimed)
-                except DanceGraphError as exc:
-                    song = self.songs.get(session.songs.get(base, session.song_id))
-                    raise page_message(exc, {str(song.path): song.name}) from None
+            c0 = time.thread_time()
+            if timing is not None:
+                timing["queue"] = time.perf_counter() - t_submit
+            try:
+                with session.lock:
+                    retimed = None
+                    if op == "retime":
+                        retimed = self._retimed(session, base, args)
+                    try:
+                        return session.edit(base, op, args, retimed=retimed)
+                    except DanceGraphError as exc:
+                        song = self.songs.get(session.songs.get(base, session.song_id))
+                        raise page_message(exc, {str(song.path): song.name}) from None
+            finally:
+                if timing is not None:
+                    timing["cpu"] = time.thread_time() - c0
 
         return self.pool.run(None, work)
 

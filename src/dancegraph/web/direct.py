@@ -206,7 +206,7 @@ class DanceSession:
         the songs). An edit that cannot be satisfied raises (SearchError, InputError)
         and adds no version.
         """
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         plan = self._check(base)
         song = self.songs[base]
         if op == "regenerate":
@@ -228,10 +228,10 @@ class DanceSession:
             new, song = retimed
         else:
             raise HTTPError(400, f"unknown edit {op!r} (use {', '.join(OPS)})")
-        t_plan = time.perf_counter()
+        t_plan, c_plan = time.perf_counter(), time.thread_time()
         prev, prev_chan = self.realised(base)
         real = realise_plan(new, self.graph, lock_feet=self.lock_feet, previous=prev)
-        t_real = time.perf_counter()
+        t_real, c_real = time.perf_counter(), time.thread_time()
         n = real.motion.n_frames
         full = n != prev.motion.n_frames
         f0, f1 = (0, n) if full else _differing(prev.motion, real.motion)
@@ -250,7 +250,10 @@ class DanceSession:
                   "hash": frames_hash(whole),
                   "server_ms": {"plan": round(1000 * (t_plan - t0), 1),
                                 "realise": round(1000 * (t_real - t_plan), 1),
-                                "total": round(1000 * (time.perf_counter() - t0), 1)}}
+                                "total": round(1000 * (time.perf_counter() - t0), 1)},
+                  "server_cpu_ms": {"plan": round(1000 * (c_plan - c0), 1),
+                                    "realise": round(1000 * (c_real - c_plan), 1),
+                                    "total": round(1000 * (time.thread_time() - c0), 1)}}
         return pack(header, data)
 
 

@@ -38,6 +38,7 @@ import json
 import math
 import os
 import re
+import time
 import traceback
 import urllib.parse
 from collections.abc import Iterable
@@ -300,6 +301,7 @@ class RequestHandler(BaseHTTPRequestHandler):
 
     # -- dispatch -----------------------------------------------------------------------
     def _dispatch(self, method: str) -> None:
+        self._t_start, self._c_start = time.perf_counter(), time.thread_time()
         self._set_cookie: str | None = None
         try:
             url = urllib.parse.urlsplit(self.path)

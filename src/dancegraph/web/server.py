@@ -52,6 +52,7 @@ import shutil
 import signal
 import sys
 import threading
+import time
 import urllib.parse
 from http.server import ThreadingHTTPServer
 from pathlib import Path
@@ -320,8 +321,17 @@ class Handler(RequestHandler):
             if start is None or end is None or (rate is None) == (bpm is None):
                 raise HTTPError(400, "a retime needs start, end and one of rate and bpm")
             args.update(start=start, end=end, rate=rate, bpm=bpm)
-        data = self.app.edit_dance(dance_id, int(base), op, args)
-        self._send(data, 200, "application/octet-stream", {"Cache-Control": "no-store"})
+        timing: dict[str, float] = {}
+        data = self.app.edit_dance(dance_id, int(base), op, args, timing=timing)
+        # the server's part as the page's Resource Timing sees it (PerformanceServerTiming):
+        # wall clock from the request's headers read to the answer ready, the CPU time of
+        # the handler and pool threads, and the wait for a pool place
+        cpu = timing.get("cpu", 0.0) + time.thread_time() - self._c_start
+        server_timing = (f"total;dur={1000 * (time.perf_counter() - self._t_start):.1f}, "
+                         f"cpu;dur={1000 * cpu:.1f}, "
+                         f"queue;dur={1000 * timing.get('queue', 0.0):.1f}")
+        self._send(data, 200, "application/octet-stream",
+                   {"Cache-Control": "no-store", "Server-Timing": server_timing})
 
     def post_video(self, job_id: str) -> None:
         self._json_body((), "video request")

@@ -46,10 +46,9 @@ function refreshControls() {
 
 onPlanChange(refreshControls, (songId) => adoptSong(songId));
 
-async function doReroll() {
+async function doReroll(ev) {
   if (!canEdit() || !state.sel) return;
-  state.keyAt = performance.now();
-  await reroll(state.sel.start, state.sel.end);
+  await reroll(state.sel.start, state.sel.end, ev && ev.timeStamp ? ev.timeStamp : null);
 }
 
 async function doPin() {
@@ -121,7 +120,7 @@ function initDirect() {
       if (ev.shiftKey) redo(); else undo();
     } else if (!ev.ctrlKey && !ev.metaKey && !ev.altKey && k === 'r') {
       ev.preventDefault();
-      doReroll();
+      doReroll(ev);
     } else if (!ev.ctrlKey && !ev.metaKey && !ev.altKey && k === 'p') {
       ev.preventDefault();
       doPin();

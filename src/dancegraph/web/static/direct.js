@@ -19,7 +19,7 @@ export const direct = {
   selected: null,  // segment index
   seed: 0,
   busy: false,
-  timings: [],     // per edit: {op, server_ms, fetch_ms, page_ms, total_ms}
+  timings: [],     // per edit: {op, server_ms, request_ms, page_ms, total_ms, ...} (edit())
   hash: null,
 };
 
@@ -86,15 +86,33 @@ function applyFrames(f0, f1, values) {
   patchMotion(f0, f1, values);
 }
 
-/** Send an edit of the current version; apply the changed frames it answers. */
-export async function edit(op, args = {}) {
+/** The Resource Timing entry of the last request to ``url`` (its network times and the
+ * server's Server-Timing figures), or null. */
+function lastTiming(url) {
+  const all = performance.getEntriesByType('resource').filter((e) => e.name === url);
+  const e = all.length ? all[all.length - 1] : null;
+  performance.clearResourceTimings(); // keep the buffer from filling over a long session
+  return e;
+}
+
+// the next drawn frame's time (a hidden tab draws none: then after at most a second)
+const nextFrame = () => new Promise((r) => {
+  const done = () => r(performance.now());
+  requestAnimationFrame(done);
+  setTimeout(done, 1000);
+});
+
+/** Send an edit of the current version; apply the changed frames it answers.
+ * ``keyAt`` is the triggering event's time stamp (the key press), for the timings. */
+export async function edit(op, args = {}, keyAt = null) {
   const cur = current();
   if (!cur || direct.busy) return false;
   direct.busy = true;
   hooks.changed();
   const t0 = performance.now();
+  const path = `/api/dances/${direct.dance}/edit`;
   try {
-    const buf = await fetchBinary(`/api/dances/${direct.dance}/edit`, {
+    const buf = await fetchBinary(path, {
       method: 'POST', headers: { 'Content-Type': 'application/json' },
       body: JSON.stringify(Object.assign({ base: cur.version, op }, args)),
     });
@@ -118,9 +136,21 @@ export async function edit(op, args = {}) {
     direct.at = direct.history.length - 1;
     if (header.plan.song !== cur.song) await hooks.song(header.plan.song);
     const t2 = performance.now();
-    direct.timings.push({ op, server_ms: header.server_ms, fetch_ms: t1 - t0,
-      page_ms: t2 - t1, changed: [f0, f1], frames: f1 - f0 });
     hooks.changed();
+    const t3 = await nextFrame(); // the first frame drawn with the new motion
+    // key press -> request on the wire (page) -> answer received (server and loopback)
+    // -> frame drawn with the new motion (page)
+    const rt = lastTiming(new URL(path, location.href).href);
+    const key = keyAt === null ? t0 : keyAt;
+    const sent = rt && rt.requestStart > 0 ? rt.requestStart : t0;
+    const got = rt && rt.responseEnd > 0 ? rt.responseEnd : t1;
+    const st = {};
+    for (const x of (rt && rt.serverTiming) || []) st[x.name] = x.duration;
+    direct.timings.push({ op, server_ms: header.server_ms, server_cpu_ms: header.server_cpu_ms,
+      server_timing: st, fetch_ms: t1 - t0, request_ms: got - sent, before_ms: sent - key,
+      deliver_ms: t1 - got, apply_ms: t2 - t1, after_ms: t3 - got,
+      page_ms: (sent - key) + (t3 - got), total_ms: t3 - key,
+      changed: [f0, f1], frames: f1 - f0, bytes: buf.byteLength });
     await rehash();
     if (direct.hash !== header.hash) setStatus('motion hash mismatch after an edit', true);
     return true;
@@ -158,9 +188,9 @@ async function step(to) {
 export const undo = () => step(direct.at - 1);
 export const redo = () => step(direct.at + 1);
 
-export async function reroll(t0, t1) {
+export async function reroll(t0, t1, keyAt = null) {
   direct.seed += 1;
-  return edit('regenerate', { t0, t1, seed: direct.seed });
+  return edit('regenerate', { t0, t1, seed: direct.seed }, keyAt);
 }
 
 export async function togglePin(i) {
