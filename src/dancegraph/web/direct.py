@@ -93,7 +93,10 @@ def frames_hash(data: np.ndarray) -> str:
 
 def pack(header: dict[str, Any], data: np.ndarray) -> bytes:
     """A motion answer: uint32 header length, JSON header, padding, float32 values."""
-    head = json.dumps(to_jsonable(header), allow_nan=False).encode("utf-8")
+    try:  # the headers made here hold plain Python values: no walk over the plan
+        head = json.dumps(header, allow_nan=False).encode("utf-8")
+    except (TypeError, ValueError):  # numpy scalars, NaN: the general conversion
+        head = json.dumps(to_jsonable(header), allow_nan=False).encode("utf-8")
     pad = (-(4 + len(head))) % 4
     return (struct.pack("<I", len(head) + pad) + head + b" " * pad
             + np.ascontiguousarray(data, dtype="<f4").tobytes())
@@ -130,6 +133,7 @@ class DanceSession:
     lock: threading.Lock = field(default_factory=threading.Lock)
     layout: list[dict[str, Any]] = field(default_factory=list)
     styles: list[str] = field(default_factory=list)
+    _summaries: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         real = realise_plan(self.plan, self.graph, lock_feet=self.lock_feet)
@@ -165,8 +169,15 @@ class DanceSession:
             self.real.popitem(last=False)
 
     def summary(self, v: int) -> dict[str, Any]:
-        """What the page's timeline shows of version ``v``."""
+        """What the page's timeline shows of version ``v`` (made once per version: plans
+        are immutable)."""
         plan = self._check(v)
+        got = self._summaries.get(int(v))
+        if got is None:
+            got = self._summaries[int(v)] = self._summary(int(v), plan)
+        return got
+
+    def _summary(self, v: int, plan: Choreography) -> dict[str, Any]:
         segs = []
         for i, e in enumerate(plan.entries):
             lab = entry_labels(self.graph, e)

@@ -7,9 +7,9 @@ import {
 } from './direct.js';
 import { initJobs, resetDance, showTempo } from './jobs.js';
 import { adoptSong, initSongs, loadSongs, onSongChange } from './songs.js';
-import { drawTimeline, initTimeline, tl } from './timeline.js';
-import { initViewer, onFrame, requestRender } from './viewer.js';
-import { drawWaveform, initWaveform, updateSelection } from './waveform.js';
+import { drawTimeline, initTimeline, moveTimelineHead, tl } from './timeline.js';
+import { initViewer, onFrame, requestRender, software } from './viewer.js';
+import { drawWaveform, initWaveform, moveWaveHead, updateSelection } from './waveform.js';
 
 const audio = $('audio');
 
@@ -17,7 +17,8 @@ function redraw() { drawWaveform(); drawTimeline(); }
 
 onSongChange(() => { resetDance(); updateSelection(); drawTimeline(); },
   (a) => { showTempo(a); redraw(); });
-onFrame((playing) => { if (playing && state.analysis) redraw(); });
+// after each drawn frame only the playheads move (the canvases redraw on changes)
+onFrame(() => { moveWaveHead(); moveTimelineHead(); });
 
 // ------------------------------------------------------------------ directing the dance
 function refreshControls() {
@@ -140,6 +141,8 @@ window.dancegraph = {
   renderedTime: () => state.renderedTime,
   poseAge: () => performance.now() - (state.poseAt || 0), // ms since the pose was computed
   renders: () => state.renders,
+  softwareRendering: () => software,
+  pixelRatio: () => state.pixelRatio,
   song: () => (state.song ? state.song.id : null),
   danceSong: () => state.danceSong,
   job: () => state.job,

@@ -85,9 +85,13 @@ export function drawTimeline() {
     g.fillStyle = '#9aa0aa';
     g.fillText('dance to see its segments here', 8 * dpr, y0 + bh / 2);
   }
-  const audio = $('audio');
-  g.fillStyle = '#ffffff';
-  g.fillRect(tx(audio.currentTime || 0, w), 0, dpr, h);
+  moveTimelineHead();
+}
+
+/** Put the timeline's playhead (an element over the canvas) at the audio's time. */
+export function moveTimelineHead() {
+  const x = tx($('audio').currentTime || 0, cv().clientWidth);
+  $('timeline-head').style.transform = `translateX(${x.toFixed(1)}px)`;
 }
 
 function timeAt(clientX) {

@@ -9,8 +9,31 @@ import { $, state } from './api.js';
 
 const audio = $('audio');
 const view = $('view');
-const renderer = new THREE.WebGLRenderer({ canvas: view, antialias: true });
-renderer.setPixelRatio(Math.min(2, window.devicePixelRatio || 1));
+
+/** Whether WebGL is rasterised in software (SwiftShader, llvmpipe: a headless browser or
+ * a machine without a usable GPU). There every frame costs the CPU the server shares,
+ * and a full-quality frame of this scene blocks the page's main thread for hundreds of
+ * milliseconds on a loaded machine; so the view then draws without multisampling or
+ * anisotropic filtering, and at half resolution while it moves (playing, orbiting). */
+function softwareGL() {
+  try {
+    const gl = document.createElement('canvas').getContext('webgl2') ||
+      document.createElement('canvas').getContext('webgl');
+    if (!gl) return false;
+    const info = gl.getExtension('WEBGL_debug_renderer_info');
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    const lose = gl.getExtension('WEBGL_lose_context');
+    if (lose) lose.loseContext();
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch (e) {
+    return false;
+  }
+}
+export const software = softwareGL();
+const fullRatio = Math.min(2, window.devicePixelRatio || 1);
+const movingRatio = software ? 0.5 * fullRatio : fullRatio;
+const renderer = new THREE.WebGLRenderer({ canvas: view, antialias: !software });
+renderer.setPixelRatio(fullRatio);
 renderer.shadowMap.enabled = true;
 renderer.shadowMap.type = THREE.PCFShadowMap;
 const scene = new THREE.Scene();
@@ -46,7 +69,7 @@ function gridTexture() {
   tex.wrapS = tex.wrapT = THREE.RepeatWrapping;
   tex.repeat.set(60, 60);
   tex.colorSpace = THREE.SRGBColorSpace;
-  tex.anisotropy = renderer.capabilities.getMaxAnisotropy();
+  tex.anisotropy = software ? 1 : renderer.capabilities.getMaxAnisotropy();
   return tex;
 }
 const floor = new THREE.Mesh(new THREE.PlaneGeometry(60, 60),
@@ -223,10 +246,12 @@ function poseAt(t) {
   camera.position.add(delta);
   sun.position.set(d.follow.x + 3, 6, d.follow.z + 2);
   sun.target.position.copy(d.follow);
-  $('hud').textContent = `frame ${state.frame} / ${d.nFrames}   t ${t.toFixed(2)} s`;
+  $('hud').textContent = `frame ${state.frame} / ${d.nFrames}   t ${t.toFixed(2)} s` +
+    (software ? '   (software rendering: half resolution while playing)' : '');
 }
 
-function resize() {
+function resize(ratio) {
+  if (renderer.getPixelRatio() !== ratio) renderer.setPixelRatio(ratio);
   const w = view.clientWidth, h = view.clientHeight;
   if (view.width !== Math.round(w * renderer.getPixelRatio()) ||
       view.height !== Math.round(h * renderer.getPixelRatio())) {
@@ -256,14 +281,17 @@ function frame() {
     audio.pause();
     state.playUntil = null;
   }
-  resize();
+  const playing = !audio.paused && !audio.ended;
   if (state.dance) poseAt(t); // the animation clock is the audio element's clock
   const moving = controls.update();
+  // software rasteriser: half resolution while moving; the frame once still is full
+  const again = playing || moving;
+  resize(again ? movingRatio : fullRatio);
   renderer.render(scene, camera);
   state.renders += 1;
-  const playing = !audio.paused && !audio.ended;
+  state.pixelRatio = renderer.getPixelRatio();
   for (const fn of afterFrame) fn(playing);
-  if (playing || moving) requestRender();
+  if (again) requestRender();
 }
 
 export function initViewer() {

@@ -49,8 +49,14 @@ export function drawWaveform() {
   g.fillStyle = '#ff5470';
   const downs = direct.at >= 0 ? direct.history[direct.at].plan.downbeats : a.downbeats;
   for (const t of downs) g.fillRect(waveX(t) - dpr, 0, 2 * dpr, h * 0.2);
-  g.fillStyle = '#ffffff';
-  g.fillRect(waveX(audio().currentTime || 0), 0, dpr, h);
+  moveWaveHead();
+}
+
+/** Put the waveform's playhead (an element over the canvas) at the audio's time. */
+export function moveWaveHead() {
+  const d = state.song ? state.song.duration : 0;
+  const x = d > 0 ? ((audio().currentTime || 0) / d) * wave().clientWidth : 0;
+  $('wave-head').style.transform = `translateX(${x.toFixed(1)}px)`;
 }
 
 export function updateSelection() {
