@@ -104,16 +104,26 @@ def main() -> None:
             page.keyboard.press("r")
             wait_edit(n)
             shot("timeline-rerolled.png")
-            # click a block outside the range and pin it
-            segs = page.evaluate("window.dancegraph.plan()")["segments"]
-            pick = max((s for s in segs if not s["transition"] and s["t_end"] < a),
+            # click the widest danced block before the range and pin it
+            p1 = page.evaluate("window.dancegraph.plan()")
+            before = [s for s in p1["segments"] if s["t_end"] < a]
+            wide = max((s for s in before if not s["transition"]),
                        key=lambda s: s["t_end"] - s["t_start"])
-            page.mouse.click(x_at((pick["t_start"] + pick["t_end"]) / 2), y_blocks)
+            page.mouse.click(x_at((wide["t_start"] + wide["t_end"]) / 2), y_blocks)
             n = page.evaluate("window.dancegraph.historyLength()")
             page.keyboard.press("p")
             wait_edit(n)
             shot("timeline-pinned.png")
-            # its "⋯" menu: the candidates that fit there
+            # the "⋯" menu of the block with the most alternatives (few blocks have any:
+            # most fit only between their neighbours as they are)
+            fits = page.evaluate(f"""Promise.all({json.dumps([s["i"] for s in before])}.map(
+                (i) => fetch('/api/dances/{p1["dance"]}/candidates?v=' +
+                window.dancegraph.version() + '&i=' + i).then(r => r.json())
+                .then(j => j.candidates.length)))""")
+            pick = max(zip(fits, before, strict=True),
+                       key=lambda x: (x[0], not x[1]["transition"],
+                                      x[1]["t_end"] - x[1]["t_start"]))[1]
+            page.mouse.click(x_at((pick["t_start"] + pick["t_end"]) / 2), y_blocks)
             page.click("#cand-btn")
             page.wait_for_function("document.querySelectorAll('#cand-menu li').length > 0 && "
                                    "!document.querySelector('#cand-menu').textContent"

@@ -12,6 +12,7 @@ import { initViewer, onFrame, requestRender, software } from './viewer.js';
 import { drawWaveform, initWaveform, moveWaveHead, updateSelection } from './waveform.js';
 
 const audio = $('audio');
+const KIND_NAMES = { big: 'big move', tiny: 'small move' };
 
 function redraw() { drawWaveform(); drawTimeline(); }
 
@@ -39,9 +40,11 @@ function refreshControls() {
     sel.title = styles.length ? '' : 'the library has no style tags';
   }
   const seg = p && direct.selected !== null ? p.segments[direct.selected] : null;
-  $('seg-info').textContent = seg ? `segment ${seg.i}: ${seg.clip} (${seg.kind}${seg.style ?
-    `, ${seg.style}` : ''}) ${seg.t_start.toFixed(2)}–${seg.t_end.toFixed(2)} s σ ${seg.sigma}` +
-    (seg.pinned ? ' · pinned' : '') : (p ? `${p.segments.length} segments, plan v${p.version}` : '');
+  const kind = seg ? (seg.transition ? 'transition' : KIND_NAMES[seg.kind] || seg.kind) : '';
+  $('seg-info').textContent = seg ? `segment ${seg.i}: ${seg.clip} (${kind}${seg.style ?
+    `, ${seg.style}` : ''}) ${seg.t_start.toFixed(2)}–${seg.t_end.toFixed(2)} s, σ ` +
+    `${seg.sigma.toFixed(2)}` + (seg.pinned ? ' · pinned' : '') :
+    (p ? `${p.segments.length} segments, plan v${p.version}` : '');
   redraw();
 }
 
@@ -66,13 +69,25 @@ async function showCandidates() {
   try {
     const { candidates: list } = await candidates(i);
     menu.innerHTML = '';
-    if (!list.length) menu.innerHTML = '<li class="muted">nothing else fits here</li>';
+    const seg = plan().segments[i];
+    if (list.length) {
+      const head = document.createElement('li');
+      head.className = 'muted';
+      head.setAttribute('role', 'presentation');
+      head.textContent = `replace segment ${i} (${seg.clip}) with one that fits there ` +
+        '(σ: its time stretch to the beats, 1 = its own speed):';
+      menu.appendChild(head);
+    } else {
+      menu.innerHTML = '<li class="muted">nothing else fits between its neighbours: '
+        + 'select a range around it and Re-roll (R) instead</li>';
+    }
     for (const c of list) {
       const li = document.createElement('li');
       const b = document.createElement('button');
       b.type = 'button';
       b.setAttribute('role', 'menuitem');
-      b.textContent = `${c.clip} (${c.kind}) σ ${c.sigma} — ${c.join}`;
+      b.textContent = `${c.clip} (${KIND_NAMES[c.kind] || c.kind}) · σ ${Number(c.sigma).toFixed(2)}`
+        + ` · ${c.join === 'edge' ? 'joins along the graph' : 'joins through a fresh blend'}`;
       b.addEventListener('click', async () => {
         menu.hidden = true;
         await edit('replace', { i, segment: c.segment });

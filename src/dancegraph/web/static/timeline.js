@@ -33,15 +33,32 @@ export function drawTimeline() {
   const sections = (state.analysis && state.analysis.sections) || [];
   g.font = `${11 * dpr}px system-ui, sans-serif`;
   g.textBaseline = 'middle';
+  const p = plan();
   sections.forEach((s, k) => {
     const x0 = tx(s.start, w), x1 = tx(s.end, w);
     const hue = (s.label.charCodeAt(0) - 65) * 67 % 360;
-    g.fillStyle = `hsla(${hue}, 45%, 55%, ${tl.section === k ? 0.6 : 0.32})`;
-    g.fillRect(x0, 0, Math.max(1, x1 - x0 - dpr), bandH);
-    g.fillStyle = '#e6e6e6';
-    g.fillText(s.label, x0 + 4 * dpr, bandH / 2);
+    const chosen = tl.section === k;
+    g.fillStyle = `hsla(${hue}, 45%, 55%, ${chosen ? 0.7 : 0.32})`;
+    g.fillRect(x0 + dpr, 0, Math.max(1, x1 - x0 - 2 * dpr), bandH);
+    if (chosen) {
+      g.strokeStyle = '#ffffff';
+      g.lineWidth = 1.5 * dpr;
+      g.strokeRect(x0 + 1.75 * dpr, 0.75 * dpr, Math.max(1, x1 - x0 - 3.5 * dpr), bandH - 1.5 * dpr);
+    }
+    // the label, its times and the style its segments dance (when they share one)
+    const style = sectionStyle(p, s);
+    const full = `${s.label}  ${s.start.toFixed(1)}–${s.end.toFixed(1)} s${style ? `  · ${style}` : ''}`;
+    const short = `${s.label}${style ? ` · ${style}` : ''}`;
+    const room = x1 - x0 - 8 * dpr;
+    const text = g.measureText(full).width <= room ? full : short;
+    g.save();
+    g.beginPath();
+    g.rect(x0, 0, Math.max(1, x1 - x0 - dpr), bandH);
+    g.clip();
+    g.fillStyle = '#f2f2f2';
+    g.fillText(text, x0 + 5 * dpr, bandH / 2);
+    g.restore();
   });
-  const p = plan();
   const y0 = bandH + 3 * dpr, bh = h - y0 - 2 * dpr;
   if (state.sel) {
     g.fillStyle = 'rgba(255, 159, 67, 0.22)';
@@ -58,12 +75,9 @@ export function drawTimeline() {
       g.globalAlpha = direct.selected === s.i ? 1 : 0.75;
       g.fillRect(x0 + dpr / 2, y0, Math.max(dpr, x1 - x0 - dpr), bh);
       g.globalAlpha = 1;
-      if (s.pinned) { // a pin: a white bar on top and a dot
-        g.fillStyle = '#ffffff';
-        g.fillRect(x0 + dpr / 2, y0, Math.max(dpr, x1 - x0 - dpr), 3 * dpr);
-        g.beginPath();
-        g.arc(x0 + 5 * dpr, y0 + 9 * dpr, 3 * dpr, 0, 2 * Math.PI);
-        g.fill();
+      if (s.style) { // a styled segment: a strip of its style's colour at the bottom
+        g.fillStyle = styleColour(s.style);
+        g.fillRect(x0 + dpr / 2, y0 + bh - 5 * dpr, Math.max(dpr, x1 - x0 - dpr), 5 * dpr);
       }
       if (direct.selected === s.i) {
         g.strokeStyle = '#ffffff';
@@ -77,9 +91,10 @@ export function drawTimeline() {
         g.rect(x0, y0, x1 - x0, bh);
         g.clip();
         g.fillStyle = '#111';
-        g.fillText(label, x0 + 3 * dpr, y0 + bh * 0.62);
+        g.fillText(label, x0 + 3 * dpr, y0 + bh * 0.55);
         g.restore();
       }
+      if (s.pinned) pinMark(g, x0, x1, y0, dpr);
     }
   } else {
     g.fillStyle = '#9aa0aa';
@@ -92,6 +107,38 @@ export function drawTimeline() {
 export function moveTimelineHead() {
   const x = tx($('audio').currentTime || 0, cv().clientWidth);
   $('timeline-head').style.transform = `translateX(${x.toFixed(1)}px)`;
+}
+
+/** A pinned block: a white bar along its top and a pin head at its top left. */
+function pinMark(g, x0, x1, y0, dpr) {
+  g.fillStyle = '#ffffff';
+  g.fillRect(x0 + dpr / 2, y0, Math.max(dpr, x1 - x0 - dpr), 4 * dpr);
+  const cx = x0 + Math.min(7 * dpr, Math.max(3 * dpr, (x1 - x0) / 2)), cy = y0 + 9 * dpr;
+  g.beginPath();
+  g.arc(cx, cy, 4 * dpr, 0, 2 * Math.PI);
+  g.fill();
+  g.strokeStyle = '#111318';
+  g.lineWidth = 1.5 * dpr;
+  g.stroke();
+}
+
+const STYLE_COLOURS = ['#2ed573', '#ffd32a', '#ff6b81', '#1dd1a1', '#c8d6e5'];
+/** A colour per style name (stable: from the name's characters). */
+export function styleColour(name) {
+  let h = 0;
+  for (const ch of name) h = (h * 31 + ch.charCodeAt(0)) >>> 0;
+  return STYLE_COLOURS[h % STYLE_COLOURS.length];
+}
+
+/** The style the danced (non-transition) segments inside section ``s`` share, or null;
+ * "mixed styles" when they differ. */
+function sectionStyle(p, s) {
+  if (!p) return null;
+  const inside = p.segments.filter((x) => !x.transition && x.set >= 0 &&
+    x.t_start >= s.start - 0.05 && x.t_end <= s.end + 0.05);
+  const styles = new Set(inside.map((x) => x.style || ''));
+  if (!inside.length || (styles.size === 1 && styles.has(''))) return null;
+  return styles.size === 1 ? [...styles][0] : 'mixed styles';
 }
 
 function timeAt(clientX) {
