@@ -23,19 +23,21 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
 
 from ..motion import quat
 from ..motion.contacts import find_legs, foot_contacts
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .anchors import fill_anchors, world_frames
-from .footlock import foot_lock_range
+from .footlock import foot_lock_range, lock_reach
 from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, entry_labels
 from .report import baseline_walk, dance_report
 from .warp import PlayedSegment, Realisation, warp_frames
 
 __all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "warp_plan", "plan_report",
-           "chunk_maps", "entry_bounds", "with_derived"]
+           "chunk_maps", "entry_bounds", "with_derived", "entry_slope", "map_slopes",
+           "pchip_slopes", "locality_margin", "locality_statement"]
 
 
 #: Foot locking's reach (frames at 30 fps scale with fps): the contact detector's floor
@@ -56,6 +58,68 @@ class ChunkMap:
     t_lo: float             # the chunk's own time span [t_lo, t_hi)
     t_hi: float
     own: tuple[int, int]    # xb[own[0]:own[1]] are the chunk's own anchors
+    fixed: tuple[tuple[int, float], ...] = ()   # (index into xb, slope) held by entries
+
+
+def _fixed_slopes(plan: Choreography, graph, idx: list[int], yf: np.ndarray, first: int,
+                  next_start: float | None) -> tuple[tuple[int, float], ...]:
+    """The slopes the chunk's entries hold (:attr:`Entry.start_slope`/``end_slope``), as
+    ``(index into the extended anchors, slope)``; ``next_start``: the next chunk's held
+    start slope, which is also this chunk's at its last anchor (the same time)."""
+    out: dict[int, float] = {}
+    for i in idx:
+        e = plan.entries[i]
+        for frame, v in ((e.origin, e.start_slope),
+                         (e.origin + entry_frames(graph, e), e.end_slope)):
+            if v is None:
+                continue
+            k = np.flatnonzero(yf == float(frame))
+            if len(k):
+                out[first + int(k[0])] = float(v)
+    if next_start is not None and len(yf):
+        out[first + len(yf) - 1] = float(next_start)
+    return tuple(sorted(out.items()))
+
+
+def pchip_slopes(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """The slopes at the knots of scipy's ``PchipInterpolator(x, y)`` (Fritsch--Carlson:
+    a weighted harmonic mean inside, a shape-preserving three-point estimate at the ends),
+    computed with the same arithmetic, so a :class:`~scipy.interpolate.CubicHermiteSpline`
+    through them is the same bytes. Needs at least three knots."""
+    h = x[1:] - x[:-1]
+    m = (y[1:] - y[:-1]) / h
+    d = np.zeros_like(y)
+    sm = np.sign(m)
+    cond = (sm[1:] != sm[:-1]) | (m[1:] == 0) | (m[:-1] == 0)
+    w1 = 2 * h[1:] + h[:-1]
+    w2 = h[1:] + 2 * h[:-1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        whmean = (w1 / m[:-1] + w2 / m[1:]) / (w1 + w2)
+    d[1:-1][cond] = 0.0
+    d[1:-1][~cond] = 1.0 / whmean[~cond]
+
+    def edge(h0, h1, m0, m1):
+        e = ((2 * h0 + h1) * m0 - h0 * m1) / (h0 + h1)
+        if np.sign(e) != np.sign(m0):
+            return 0.0
+        if np.sign(m0) != np.sign(m1) and abs(e) > 3.0 * abs(m0):
+            return 3.0 * m0
+        return e
+    d[0] = edge(h[0], h[1], m[0], m[1])
+    d[-1] = edge(h[-1], h[-2], m[-1], m[-2])
+    return d
+
+
+def map_slopes(cm: ChunkMap) -> np.ndarray:
+    """Slopes (source frames per second) of a chunk's smooth map at its anchors ``cm.xb``:
+    PCHIP's, but those the entries hold. A held slope steeper than three times the secant
+    of a new neighbouring interval is capped there (a monotone map: frames never run back)."""
+    d = pchip_slopes(cm.xb, cm.yf)
+    m = np.diff(cm.yf) / np.diff(cm.xb)
+    for k, v in cm.fixed:
+        cap = min([3.0 * m[j] for j in (k - 1, k) if 0 <= j < len(m)] or [v])
+        d[k] = min(v, cap)
+    return d
 
 
 def chunk_maps(plan: Choreography, graph) -> list[ChunkMap]:
@@ -81,21 +145,52 @@ def chunk_maps(plan: Choreography, graph) -> list[ChunkMap]:
         n_src = sum(entry_frames(graph, plan.entries[i]) for i in idx)
         t_lo = -math.inf if c == 0 else float(xt[0])
         t_hi = math.inf if c + 1 == len(ch) else float(own[c + 1][0][0])
+        nxt = plan.entries[ch[c + 1][0]] if c + 1 < len(ch) else None
+        fixed = _fixed_slopes(plan, graph, idx, yf, len(xl),
+                              None if nxt is None else nxt.start_slope)
         maps.append(ChunkMap(idx, plan.entries[idx[0]].origin, n_src, xb, yb, t_lo, t_hi,
-                              (len(xl), len(xl) + len(xt))))
+                              (len(xl), len(xl) + len(xt)), fixed))
     return maps
 
 
 def _frame_map(cm: ChunkMap, t: np.ndarray, smooth: bool) -> np.ndarray:
-    """Source frames (chunk numbering) of output times ``t``, as ``time_warp`` maps them."""
-    return warp_frames(t, cm.xb, cm.yf, smooth=smooth)
+    """Source frames (chunk numbering) of output times ``t``, as ``time_warp`` maps them
+    (with the slopes the entries hold, :func:`map_slopes`)."""
+    if not (smooth and cm.fixed and len(cm.xb) > 2):
+        return warp_frames(t, cm.xb, cm.yf, smooth=smooth)
+    t = np.asarray(t, dtype=np.float64)
+    frames = np.interp(t, cm.xb, cm.yf)
+    inside = (t >= cm.xb[0]) & (t <= cm.xb[-1])
+    frames[inside] = CubicHermiteSpline(cm.xb, cm.yf, map_slopes(cm))(t[inside])
+    return frames
 
 
-def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, last: int
-            ) -> tuple[np.ndarray, np.ndarray]:
+def entry_slope(plan: Choreography, graph, i: int, *, end: bool) -> float | None:
+    """The played smooth map's slope (source frames per second) at the first (``end``:
+    last) frame of entry ``i``; None when the map there is linear or the entry has no
+    anchors (it is warped again when the plan is realised)."""
+    if not plan.search_params.smooth_warp or plan.entries[i].anchors is None:
+        return None
+    plan = fill_anchors(plan, graph)        # entries spliced in by an earlier run
+    e = plan.entries[i]
+    frame = float(e.origin + (entry_frames(graph, e) if end else 0))
+    for cm in chunk_maps(plan, graph):
+        if i not in cm.idx:
+            continue
+        if len(cm.xb) <= 2:
+            return None
+        k = np.flatnonzero(cm.yf[cm.own[0]:cm.own[1]] == frame)
+        return float(map_slopes(cm)[cm.own[0] + int(k[0])]) if len(k) else None
+    return None
+
+
+def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, last: int,
+            tr: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """:func:`~dancegraph.motion.kinematics.sample` of a chunk's source numbered from
-    ``origin`` (``rp``/``rot`` may hold one more frame: the next chunk's first), clamped
-    to source frames ``[origin, last]`` -- the same arithmetic, so the same bytes."""
+    ``origin`` (``rp``/``rot``/``tr`` may hold one more frame: the next chunk's first),
+    clamped to source frames ``[origin, last]`` -- the same arithmetic, so the same
+    bytes. ``tr``: the translation tracks ``[F, K, 3]``, or None."""
     t = np.clip(np.asarray(frames, dtype=np.float64), origin, last)
     i0 = np.floor(t).astype(np.int64)
     i1 = np.minimum(i0 + 1, origin + len(rp) - 1)
@@ -103,7 +198,8 @@ def _sample(rp: np.ndarray, rot: np.ndarray, frames: np.ndarray, origin: int, la
     j0, j1 = i0 - origin, i1 - origin
     out_rp = rp[j0] * (1 - a)[:, None] + rp[j1] * a[:, None]
     out_rot = quat.qslerp(rot[j0], rot[j1], a[:, None])
-    return out_rp, out_rot
+    out_tr = None if tr is None else tr[j0] * (1 - a)[:, None, None] + tr[j1] * a[:, None, None]
+    return out_rp, out_rot, out_tr
 
 
 @dataclass
@@ -278,12 +374,18 @@ def warp_plan(plan: Choreography, graph, maps: list[ChunkMap], changed: tuple[in
     n_out = plan.n_frames
     smooth = bool(plan.search_params.smooth_warp)
     t = np.arange(i0, i1) / float(plan.fps)
+    tracked = tuple(getattr(graph, "translation_joints", ()))
+    tr_out = None
     if previous is not None:
         rp_out = previous.unlocked.root_positions.copy()
         rot_out = previous.unlocked.rotations.copy()
+        if tracked:
+            tr_out = previous.unlocked.translations.copy()  # type: ignore[union-attr]
     else:
         rp_out = np.zeros((n_out, 3))
         rot_out = np.zeros((n_out, len(graph.skeleton.names), 4))
+        if tracked:
+            tr_out = np.zeros((n_out, len(tracked), 3))
     for c, cm in enumerate(maps):
         sel = np.flatnonzero((t >= cm.t_lo) & (t < cm.t_hi))
         if not len(sel):
@@ -298,16 +400,22 @@ def warp_plan(plan: Choreography, graph, maps: list[ChunkMap], changed: tuple[in
         k1 = int(np.searchsorted(ends, hi_f, side="left"))
         use = idx[min(k0, len(idx) - 1):min(k1, len(idx) - 1) + 1]
         extra = c + 1 < len(maps) and k1 >= len(idx) - 1
-        rp, rot, _fm = world_frames(graph, plan, use + ([maps[c + 1].idx[0]] if extra else []))
+        rp, rot, placed = world_frames(graph, plan,
+                                       use + ([maps[c + 1].idx[0]] if extra else []))
+        tr = placed.translations
         if extra:
             nxt = entry_frames(graph, plan.entries[maps[c + 1].idx[0]])
             rp, rot = rp[:len(rp) - nxt + 1], rot[:len(rot) - nxt + 1]
+            tr = None if tr is None else tr[:len(tr) - nxt + 1]
         last = cm.origin + cm.n_source - 1 if c + 1 == len(maps) else cm.origin + cm.n_source
         frames = np.clip(frames, cm.origin, last)
-        rp_out[i0 + sel], rot_out[i0 + sel] = _sample(rp, rot, frames,
-                                                      plan.entries[use[0]].origin, last)
+        rp_out[i0 + sel], rot_out[i0 + sel], tr_s = _sample(
+            rp, rot, frames, plan.entries[use[0]].origin, last, tr)
+        if tr_out is not None:
+            tr_out[i0 + sel] = tr_s
     base = graph.segment_motion(0)
-    return base.with_arrays(rp_out, rot_out, fps=float(plan.fps), name="dance")
+    return base.with_arrays(rp_out, rot_out, fps=float(plan.fps), name="dance",
+                            translations=tr_out)
 
 
 def _fk_changed(unlocked: Motion, changed: tuple[int, int], previous: Realised | None
@@ -318,7 +426,7 @@ def _fk_changed(unlocked: Motion, changed: tuple[int, int], previous: Realised |
     i0, i1 = changed
     pos, grot = previous.positions.copy(), previous.grotations.copy()
     if i1 > i0:
-        sub = unlocked.with_arrays(unlocked.root_positions[i0:i1], unlocked.rotations[i0:i1])
+        sub = unlocked[i0:i1]
         pos[i0:i1], grot[i0:i1] = forward_kinematics(sub, return_rotations=True)
     return pos, grot
 
@@ -355,4 +463,38 @@ def plan_report(real: Realised, graph, *, baseline: bool = True) -> dict:
         report["metrics"]["baseline_random_walk"] = baseline_walk(
             graph, plan.n_frames, plan.fps, times, sets, legs, real.contacts is not None,
             np.random.default_rng(bseed))
+    report["locality"] = locality_statement(plan, graph, lock_feet=real.contacts is not None)
     return report
+
+
+def locality_margin(plan: Choreography, graph, *, lock_feet: bool = True) -> float:
+    """Seconds beyond the ends of the beat sets an edit changed after which the edited
+    dance keeps every byte: every joint's local rotation and the root path.
+
+    ``max(blend window, foot locking's reach, one beat interval) + one source frame``:
+    the blend window (``graph.blend_frames``) is where a join's frames come from; foot
+    locking's reach (:func:`~dancegraph.synth.footlock.lock_reach`: the contacts' ±1 s
+    floor window, the longest lock piece, the easing and 4 frames); the longest beat
+    interval bounds how far the smooth time map's slopes look (the kept neighbours hold
+    theirs, so in fact they look no further than the join); and the output frames next to
+    a join sample the source frame across it (one source frame at the slowest play,
+    ``sigma_max``, plus one output frame).
+    """
+    ibi = float(np.max(np.diff(np.asarray(plan.beats, dtype=np.float64))))
+    blend = graph.blend_frames / float(graph.fps)
+    lock = lock_reach(plan.fps, floor_window=FLOOR_WINDOW, blend=LOCK_BLEND) if lock_feet else 0.0
+    sample = plan.search_params.sigma_max / float(graph.fps) + 1.0 / float(plan.fps)
+    return max(blend, lock, ibi) + sample
+
+
+def locality_statement(plan: Choreography, graph, *, lock_feet: bool = True) -> dict:
+    """``report.json``'s ``"locality"``: what an edit of this plan keeps (see
+    :func:`locality_margin`)."""
+    return {
+        "margin_s": round(locality_margin(plan, graph, lock_feet=lock_feet), 4),
+        "rule": "beyond margin_s seconds of the ends of the beat sets an edit changes, every "
+                "joint's local rotation and the root path are byte-identical",
+        "formula": "max(blend window, floor window + longest lock piece + easing + 4 frames, "
+                   "one beat interval) + one source frame at sigma_max + one output frame",
+        "root": "byte-identical (the placement offset is absorbed inside the new segments)",
+    }
