@@ -93,7 +93,10 @@ def frames_hash(data: np.ndarray) -> str:
 
 def pack(header: dict[str, Any], data: np.ndarray) -> bytes:
     """A motion answer: uint32 header length, JSON header, padding, float32 values."""
-    head = json.dumps(to_jsonable(header), allow_nan=False).encode("utf-8")
+    try:  # the headers made here hold plain Python values: no walk over the plan
+        head = json.dumps(header, allow_nan=False).encode("utf-8")
+    except (TypeError, ValueError):  # numpy scalars, NaN: the general conversion
+        head = json.dumps(to_jsonable(header), allow_nan=False).encode("utf-8")
     pad = (-(4 + len(head))) % 4
     return (struct.pack("<I", len(head) + pad) + head + b" " * pad
             + np.ascontiguousarray(data, dtype="<f4").tobytes())
@@ -130,6 +133,7 @@ class DanceSession:
     lock: threading.Lock = field(default_factory=threading.Lock)
     layout: list[dict[str, Any]] = field(default_factory=list)
     styles: list[str] = field(default_factory=list)
+    _summaries: dict[int, dict[str, Any]] = field(default_factory=dict, repr=False)
 
     def __post_init__(self) -> None:
         real = realise_plan(self.plan, self.graph, lock_feet=self.lock_feet)
@@ -165,8 +169,15 @@ class DanceSession:
             self.real.popitem(last=False)
 
     def summary(self, v: int) -> dict[str, Any]:
-        """What the page's timeline shows of version ``v``."""
+        """What the page's timeline shows of version ``v`` (made once per version: plans
+        are immutable)."""
         plan = self._check(v)
+        got = self._summaries.get(int(v))
+        if got is None:
+            got = self._summaries[int(v)] = self._summary(int(v), plan)
+        return got
+
+    def _summary(self, v: int, plan: Choreography) -> dict[str, Any]:
         segs = []
         for i, e in enumerate(plan.entries):
             lab = entry_labels(self.graph, e)
@@ -206,7 +217,7 @@ class DanceSession:
         the songs). An edit that cannot be satisfied raises (SearchError, InputError)
         and adds no version.
         """
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         plan = self._check(base)
         song = self.songs[base]
         if op == "regenerate":
@@ -228,10 +239,10 @@ class DanceSession:
             new, song = retimed
         else:
             raise HTTPError(400, f"unknown edit {op!r} (use {', '.join(OPS)})")
-        t_plan = time.perf_counter()
+        t_plan, c_plan = time.perf_counter(), time.thread_time()
         prev, prev_chan = self.realised(base)
         real = realise_plan(new, self.graph, lock_feet=self.lock_feet, previous=prev)
-        t_real = time.perf_counter()
+        t_real, c_real = time.perf_counter(), time.thread_time()
         n = real.motion.n_frames
         full = n != prev.motion.n_frames
         f0, f1 = (0, n) if full else _differing(prev.motion, real.motion)
@@ -250,7 +261,10 @@ class DanceSession:
                   "hash": frames_hash(whole),
                   "server_ms": {"plan": round(1000 * (t_plan - t0), 1),
                                 "realise": round(1000 * (t_real - t_plan), 1),
-                                "total": round(1000 * (time.perf_counter() - t0), 1)}}
+                                "total": round(1000 * (time.perf_counter() - t0), 1)},
+                  "server_cpu_ms": {"plan": round(1000 * (c_plan - c0), 1),
+                                    "realise": round(1000 * (c_real - c_plan), 1),
+                                    "total": round(1000 * (time.thread_time() - c0), 1)}}
         return pack(header, data)
 
 
