@@ -204,3 +204,40 @@ def test_graph_build_mirror_doubles_the_library(tmp_path):
     assert any(c.endswith("~m") for c in g.clip_names)
     pairs = mirror_map(g)
     assert pairs and all(pairs[pairs[k]] == k for k in pairs)
+
+
+def test_a_mirrored_clip_is_cut_at_its_original_s_key_poses():
+    """NAME~m takes NAME's nodes: the CMU skeleton's sides differ, so cutting the mirror
+    image on its own speed puts some key poses a few frames off (the pairing of
+    --repeats mirror needs the same frames)."""
+    from conftest import CMU, require_path
+
+    from dancegraph.graph import segment as seg
+    from dancegraph.graph.params import BuildParams
+    from dancegraph.graph.stages import body_joints, segment_library
+    from dancegraph.motion.kinematics import forward_kinematics, resample
+    from dancegraph.motion.library import load_library
+    from dancegraph.motion.mirror import mirror
+
+    lib = load_library(require_path(CMU))
+    sk, p = lib.skeleton, BuildParams()
+    clips, own_cut_differs = [], False
+    for m in lib.clips[:4]:
+        mm = mirror(m).with_arrays(name=m.name + "~m")
+        clips += [m, mm]
+        pos = forward_kinematics(resample(mm, p.fps).with_arrays(skeleton=sk))
+        own = seg.find_nodes(seg.body_speed(pos, p.fps, smooth_seconds=p.smooth_seconds,
+                                            joints=body_joints(sk)), p.fps,
+                             min_seconds=p.min_seconds, max_seconds=p.max_seconds,
+                             margin=p.k + p.refine)
+        base = seg.find_nodes(seg.body_speed(forward_kinematics(
+            resample(m, p.fps).with_arrays(skeleton=sk)), p.fps,
+            smooth_seconds=p.smooth_seconds, joints=body_joints(sk)), p.fps,
+            min_seconds=p.min_seconds, max_seconds=p.max_seconds, margin=p.k + p.refine)
+        own_cut_differs |= not np.array_equal(own, base)
+    assert own_cut_differs
+    s = segment_library(sk, clips, p)
+    rows = np.stack([s.nodes.clip, s.nodes.start, s.nodes.stop], axis=1)
+    for c in range(0, len(clips), 2):
+        a, b = rows[rows[:, 0] == c, 1:], rows[rows[:, 0] == c + 1, 1:]
+        assert len(a) and np.array_equal(a, b)

@@ -41,6 +41,7 @@ from ..distributed import Backend, InProcess
 from ..errors import InputError, LibraryError
 from ..motion.kinematics import forward_kinematics, resample
 from ..motion.skeleton import Motion, Skeleton
+from ..motion.style import MIRROR_SUFFIX, base_clip
 from . import distance as dist
 from . import segment as seg
 from . import tasks
@@ -223,6 +224,7 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     short: list[str] = []
     tracked = tuple(sorted({int(j) for m in clips for j in m.translation_joints}))
     tracks: list[np.ndarray] = []
+    cut: dict[str, tuple[np.ndarray, int]] = {}     # clip name -> (nodes, frames)
     for m in progress_bar(clips, total=len(clips), desc="segment",
                           enable=None if progress else False):
         label = m.name or f"clip {len(names)}"
@@ -240,9 +242,17 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
         if r.skeleton is not skeleton:     # same joint names: play on the reference skeleton
             r = r.with_arrays(skeleton=skeleton)
         pos = forward_kinematics(r)
-        speed = seg.body_speed(pos, fps, smooth_seconds=params.smooth_seconds, joints=body)
-        nodes = seg.find_nodes(speed, fps, min_seconds=params.min_seconds,
-                               max_seconds=params.max_seconds, margin=k + params.refine)
+        twin = cut.get(base_clip(label)) if label.endswith(MIRROR_SUFFIX) else None
+        if twin is not None and len(pos) == twin[1]:
+            # a mirror image NAME~m is cut at NAME's key poses: the skeleton's two sides
+            # are not exactly equal, so a cut of its own would fall a few frames off
+            nodes = twin[0]
+        else:
+            speed = seg.body_speed(pos, fps, smooth_seconds=params.smooth_seconds,
+                                   joints=body)
+            nodes = seg.find_nodes(speed, fps, min_seconds=params.min_seconds,
+                                   max_seconds=params.max_seconds, margin=k + params.refine)
+        cut[label] = (nodes, len(pos))
         if len(nodes) < 2:
             short.append(f"{label} ({m.duration:.2f} s)")
             continue
