@@ -348,32 +348,30 @@ def test_retime_to_half_tempo_searches_the_merged_sets_again():
 
 
 def test_a_candidate_needing_a_fresh_blend(tmp_path):
-    """A slot whose only other fitting segment joins the next one through a fresh blend.
-
-    Not a bug that the shared 40 s dance offers none: a fresh blend plays its k frames
-    too, so the set's sigma drops by about k / (set frames) -- a third for the example
-    graph's 10-frame blends in 1 s sets -- and the joins within 2x the threshold that
-    the graph did not keep fall below sigma_min = 0.8 (the example graph's best one has
-    sigma 0.79). With sigma_min = 0.75 the example dance has two such slots.
-    """
-    graph = example_graph()
-    plan, _ = make_plan(example_beats(), graph, seed=0, sigma_min=0.75)
-    real = realise_plan(plan, graph)
+    """A slot of the shared dance whose candidate joins a kept neighbour through a fresh
+    blend (not a graph edge, within the graph's transition threshold); replacing it
+    plays that blend, realises the same incrementally as from scratch and survives a
+    plan.json round trip. (The example graph has none at its threshold.)"""
+    graph, plan, dance, real = _shared()
     found = None
     for i in range(1, len(real.plan.entries) - 1):
-        c = [x for x in candidates(real.plan, i, graph=graph) if x["join"] == "fresh blend"]
+        if real.plan.entries[i].blend is not None:
+            continue
+        c = [x for x in candidates(real.plan, i, graph=graph) if "fresh blend" in x["join"]]
         if c:
             found = (i, c[0])
             break
     assert found is not None, "no slot of the dance takes a fresh blend"
     i, cand = found
-    assert 0.75 <= cand["sigma"] < 0.8
-    nxt = real.plan.entries[i + 1].segment
-    assert (cand["segment"], nxt) not in graph_tables(graph).edge_of    # not a graph edge
+    p = real.plan.search_params
+    assert p.sigma_min <= cand["sigma"] <= p.sigma_max
+    tab = graph_tables(graph)
+    for b in cand["blend"]:
+        assert (b.source, b.target) not in tab.edge_of               # not a graph edge
     new = replace(real.plan, i, cand["segment"], graph=graph)
-    blends = [e for e in new.entries if e.blend is not None]
-    assert len(blends) == 1 and blends[0].blend.source == cand["segment"]
-    assert blends[0].blend.target == nxt and new.entries[i + 2].segment == nxt
+    blends = [e.blend for e in new.entries if e.blend is not None]
+    assert set(cand["blend"]) <= set(blends)
+    assert cand["segment"] in {e.segment for e in new.entries}
     r = realise_plan(new, graph, previous=real)
     assert _same(r.motion, realise_plan(new, graph).motion)
     assert not _same(r.motion, real.motion)

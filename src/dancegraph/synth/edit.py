@@ -36,12 +36,20 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import InputError, SearchError
+from .alternatives import (
+    MAX_LISTED,
+    CandidateList,
+    block_span,
+    candidate_entries,
+    fresh_joins,
+    list_candidates,
+)
 from .anchors import fill_anchors
 from .params import SearchParams
 from .plandata import Choreography, Entry, entry_frames, plan_from_dance
 from .research import choose_option, search_run, segment_styles, set_runs
 from .search import beats_in_song, choose_beat_sets, choreograph
-from .splice import FRESH_SLACK, describe, first_segment, fresh_blend, fresh_blends, splice
+from .splice import describe, first_segment, fresh_blend, splice
 from .tables import graph_tables
 
 __all__ = ["make_plan", "regenerate", "pin", "unpin", "candidates", "replace", "retime",
@@ -270,76 +278,56 @@ def _grow(plan: Choreography, graph, run: list[int], pinned_sets: set[int], *,
     return [before] + run if can_back else None
 
 
-def candidates(plan: Choreography, i: int, *, graph) -> list[dict]:
-    """The segments that fit at entry ``i`` between its neighbours, with their σ.
+def candidates(plan: Choreography, i: int, *, graph, limit: int | None = MAX_LISTED
+               ) -> CandidateList:
+    """What can play at entry ``i`` between its kept neighbours, best first.
 
-    A candidate follows entry ``i - 1`` along a graph edge and leads into entry ``i + 1``
-    along an edge (``"join": "edge"``) or a fresh blend (``"join": "fresh blend"``, the
-    blend's frames counted in σ); σ is the set's length over its chain's natural length
-    and must lie within the plan's σ window.
+    Entry ``i``'s block is a regular segment together with the graph transition or fresh
+    blend right before and after it (a transition's block is itself); a candidate is any
+    graph segment that can take the block's place: joined to the kept entries by graph
+    edges, by graph transitions (a candidate is then a pair: transition + segment, or
+    segment + transition) or by fresh blends within the graph's transition threshold
+    (the graph build's rule, :func:`~dancegraph.synth.alternatives.fresh_joins`), with
+    every beat set it touches inside the search's σ window. See
+    :mod:`dancegraph.synth.alternatives` for the rules and the ranking.
+
+    Parameters
+    ----------
+    plan : Choreography
+    i : int
+        The entry (not a fresh blend).
+    graph : MotionGraph
+    limit : int or None
+        How many to list (:data:`~dancegraph.synth.alternatives.MAX_LISTED`, 20); None:
+        all of them.
 
     Returns
     -------
-    list of dict
-        ``segment``, ``clip``, ``kind``, ``sigma``, ``join``; sorted by ``|log σ|``.
+    CandidateList
+        Dicts ``segment``, ``clip``, ``kind``, ``sigma`` (of the entry's beat set),
+        ``join`` (``"IN / OUT"``: ``edge``, ``transition``, ``fresh blend``, ``start`` or
+        ``end``), ``chain`` (the segments played, ``-1`` a fresh blend), ``cost``,
+        ``blend``; ranked by cost (σ near 1 first, then the joins' cost); ``.total`` is
+        how many fit in all.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_beats, example_graph
+    >>> graph = example_graph()
+    >>> plan, _ = make_plan(example_beats(), graph, seed=0)
+    >>> found = candidates(plan, 2, graph=graph)
+    >>> found.total >= len(found) and all(c["segment"] != plan.entries[2].segment for c in found)
+    True
     """
-    k = _check_index(plan, i)
-    e = plan.entries[k]
-    if e.blend is not None:
-        raise InputError(f"segment {k} is a fresh blend; replace its neighbours instead")
-    tab = graph_tables(graph)
-    p = plan.search_params
-    prev = plan.entries[k - 1] if k > 0 else None
-    nxt = plan.entries[k + 1] if k + 1 < len(plan.entries) else None
-    if prev is None:
-        options = [d for d, _ in tab.all_starts]
-    elif prev.blend is not None:
-        options = [prev.blend.target]
-    else:
-        options = [d for d, _ in tab.succ[prev.segment]]
-    mine = [j for j, x in enumerate(plan.entries) if x.set == e.set and
-            (e.set >= 0 or x.beat_start == e.beat_start)]
-    others = sum(entry_frames(graph, plan.entries[j]) for j in mine if j != k)
-    times = plan.beats
-    if e.set >= 0:
-        a, b, _z = plan.sets[e.set]
-        length = times[b] - times[a]
-    else:
-        length = plan.entries[mine[-1]].t_end - plan.entries[mine[0]].t_start
-    out = []
-    target = None if nxt is None else first_segment(nxt)
-    options = [d for d in dict.fromkeys(options) if d != e.segment]
-    need = [] if target is None or nxt.blend is not None else \
-        [d for d in options if (d, target) not in tab.edge_of]
-    fresh = dict(zip(need, fresh_blends(graph, need, target, slack=FRESH_SLACK), strict=True))
-    for d in options:
-        if d == e.segment:
-            continue
-        join = "edge"
-        extra = 0
-        blend = None
-        if target is not None and nxt is not None and nxt.blend is not None:
-            if d != nxt.blend.source:
-                continue
-        elif target is not None and (d, target) not in tab.edge_of:
-            fb = fresh[d]
-            if fb is None:
-                continue
-            join, blend, extra = "fresh blend", fb[0], fb[0].k
-        sigma = length * graph.fps / (others + tab.frames[d] + extra)
-        lo, hi = (p.sigma_min, p.sigma_max) if e.set >= 0 else (1.0, p.lead_sigma_max)
-        if not lo <= sigma <= hi:
-            continue
-        s = graph.segments[d]
-        out.append({"segment": int(d), "clip": s.label if s.transition else
-                    graph.clip_names[s.clip], "kind": s.kind, "sigma": round(sigma, 4),
-                    "join": join, "blend": blend})
-    out.sort(key=lambda c: (abs(math.log(c["sigma"])), c["segment"]))
-    return out
+    return list_candidates(plan, _check_index(plan, i), graph=graph, limit=limit)
 
 
 def replace(plan: Choreography, i: int, segment: int, *, graph) -> Choreography:
-    """The plan with entry ``i`` playing ``segment`` (one of :func:`candidates`).
+    """The plan with entry ``i``'s block playing ``segment`` (one of :func:`candidates`,
+    listed or not: the cap does not apply), joined as that candidate is.
+
+    The beat sets the block touches are re-warped; the entries around them keep their
+    placement (:func:`~dancegraph.synth.splice.splice`).
 
     Raises
     ------
@@ -348,38 +336,36 @@ def replace(plan: Choreography, i: int, segment: int, *, graph) -> Choreography:
     """
     plan = fill_anchors(plan, graph)
     k = _check_index(plan, i)
-    fit = {c["segment"]: c for c in candidates(plan, k, graph=graph)}
+    fit = {c["segment"]: c for c in candidates(plan, k, graph=graph, limit=None)}
     if int(segment) not in fit:
-        e = plan.entries[k]
-        prev = plan.entries[k - 1] if k > 0 else None
-        nxt = plan.entries[k + 1] if k + 1 < len(plan.entries) else None
         if not 0 <= int(segment) < len(graph.segments):
             raise InputError(f"segment {segment} is not a segment of the graph "
                              f"(0..{len(graph.segments) - 1})")
+        lo, hi = block_span(plan, graph, k)
+        prev = plan.entries[lo - 1] if lo > 0 else None
+        nxt = plan.entries[hi] if hi < len(plan.entries) else None
         tab = graph_tables(graph)
-        if prev is not None and prev.blend is None and \
-                (prev.segment, int(segment)) not in tab.edge_of:
-            a, b = describe(graph, prev.segment), describe(graph, int(segment))
+        if prev is not None and not _reaches(graph, tab, first_segment(prev) if prev.blend
+                                             is None else prev.blend.target, int(segment)):
+            a, b = describe(graph, first_segment(prev)), describe(graph, int(segment))
         elif nxt is not None:
             a, b = describe(graph, int(segment)), describe(graph, first_segment(nxt))
         else:
-            a, b = describe(graph, first_segment(e)), describe(graph, int(segment))
+            a, b = describe(graph, first_segment(plan.entries[k])), describe(graph, int(segment))
         raise SearchError(f"cannot put segment {segment} at {k}: the join from {a} to {b} "
                           "has no edge, no fresh blend, or sigma leaves its window "
                           f"(see `dancegraph plan PLAN --candidates {k}`)")
-    c = fit[int(segment)]
-    e = plan.entries[k]
-    new = [dataclasses.replace(e, segment=int(segment))]
-    if c["blend"] is not None:
-        new.append(Entry(-1, e.set, e.beat_start, e.beat_end, (0.0, 0.0, 0.0), 0,
-                         blend=c["blend"]))
-    # The whole set is re-warped: its entries lose their anchors.
-    mine = [j for j, x in enumerate(plan.entries) if x.set == e.set and
-            (e.set >= 0 or x.beat_start == e.beat_start)]
-    lo, hi = mine[0], mine[-1] + 1
-    chain = [plan.entries[j] for j in range(lo, k)] + new + [plan.entries[j]
-                                                             for j in range(k + 1, hi)]
+    lo, hi, chain = candidate_entries(plan, graph, k, fit[int(segment)])
     return splice(plan, graph, lo, hi, chain)
+
+
+def _reaches(graph, tab, a: int, b: int) -> bool:
+    """``b`` can follow ``a``: an edge, a transition between them, or a fresh blend."""
+    if (a, b) in tab.edge_of:
+        return True
+    if any((t, b) in tab.edge_of for t, _e in tab.succ[a] if tab.trans[t]):
+        return True
+    return fresh_joins(graph, [(a, b)])[0] is not None
 
 
 def retime(plan: Choreography, beats: np.ndarray, *, graph, seed: int | None = None,

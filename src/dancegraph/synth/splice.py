@@ -172,7 +172,9 @@ def splice(plan: Choreography, graph, lo: int, hi: int, new: list[Entry]) -> Cho
         if k == 0:
             if prev is None:
                 t = start_transform(graph, first)
-            else:
+            elif e.blend is not None and prev.blend is None and e.blend.source == prev.segment:
+                t = compose(prev.place, (0.0, 0.0, 0.0))   # a fresh blend out of the kept
+            else:                                          # entry before
                 j = join_transform(graph, prev, first)
                 if j is None:
                     raise SearchError(f"cannot join {describe(graph, first_segment(prev))} to "
