@@ -151,15 +151,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
     plan = load_plan(args.plan, graph)
     if args.candidates is not None:
         found = candidates(fill_anchors(plan, graph), args.candidates, graph=graph)
-        rows = [{k: v for k, v in c.items() if k != "blend"} for c in found]
+        rows = [{k: v for k, v in c.items() if k not in ("blend", "_joins")} for c in found]
         if args.json:
-            print_json(rows)
+            print_json({"total": found.total, "candidates": rows})
         elif not rows:
             print(f"nothing else fits at {args.candidates}", file=sys.stderr)
         else:
+            print(f"{found.total} fit at {args.candidates}"
+                  + (f", the best {len(rows)} listed" if found.total > len(rows) else ""))
             for c in rows:
                 print(f"{c['segment']:>6}  {c['clip']:<24} {c['kind']:<5} sigma "
-                      f"{c['sigma']:.3f}  {c['join']}")
+                      f"{c['sigma']:.3f}  {c['join']:<26} {c['chain']}")
         return 0
     data = plan_json(plan, graph)
     if args.json:
