@@ -8,8 +8,10 @@ and leaves its input untouched; an edit that cannot be satisfied raises a one-li
 * :func:`regenerate`: re-search the beat sets overlapping ``[t0, t1]`` (pinned ones
   kept), joined to the kept segments before and after.
 * :func:`pin` / :func:`unpin`: pinned segments survive every later regenerate.
-* :func:`candidates` / :func:`replace`: what fits at entry ``i`` between its neighbours
-  (graph edges or a fresh blend), and putting one there.
+* :func:`candidates` / :func:`replace`: what can take entry ``i``'s block (a regular
+  segment with its adjacent transition or fresh blend) between the kept neighbours, joined
+  by graph edges, graph transitions or fresh blends under the graph build's threshold
+  (:mod:`~dancegraph.synth.alternatives`), and putting one there.
 * :func:`retime`: new beats (a tempo edit, corrected beats): the chosen segments kept and
   re-warped; only sets without a one-to-one mapping or whose σ leaves the window are
   searched again.
