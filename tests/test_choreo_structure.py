@@ -241,3 +241,33 @@ def test_a_mirrored_clip_is_cut_at_its_original_s_key_poses():
     for c in range(0, len(clips), 2):
         a, b = rows[rows[:, 0] == c, 1:], rows[rows[:, 0] == c + 1, 1:]
         assert len(a) and np.array_equal(a, b)
+
+
+def test_chain_energy_rank_orders_chains_and_slows_with_the_warp():
+    from dancegraph.synth.structured import _energy_ranks, chain_energy_rank
+
+    g = example_graph()
+    tab = graph_tables(g)
+    beats, st = _song()
+    plan = structured_sets(g, tab, np.asarray(beats.times), st.downbeats, st, SearchParams())
+    ranks = _energy_ranks(plan, tab)
+    regular = [s.index for s in g.segments if not s.transition]
+    lo = min(regular, key=lambda i: g.segments[i].energy)
+    hi = max(regular, key=lambda i: g.segments[i].energy)
+    f_lo, f_hi = tab.frames[lo], tab.frames[hi]
+    r_lo = chain_energy_rank(ranks, tab.frames, ((lo, -1),), f_lo, f_lo)
+    r_hi = chain_energy_rank(ranks, tab.frames, ((hi, -1),), f_hi, f_hi)
+    assert r_lo == 0.0 and r_hi > 0.9
+    # played over twice its natural length it moves at half the speed: ranks lower
+    assert chain_energy_rank(ranks, tab.frames, ((hi, -1),), f_hi, 2 * f_hi) < r_hi
+    # a set that a later section repeats asks for the mean energy of its occurrences
+    reps = [(r.motif, i) for i, r in enumerate(plan.roles) if r.motif is not None]
+    assert len(plan.energy) == len(plan.sets) and all(0.0 <= z <= 1.0 for z in plan.energy)
+    checked = 0
+    for m in {m for m, _ in reps}:
+        occ = [m] + [i for mm, i in reps if mm == m]
+        if not any(plan.roles[i].opening for i in occ):
+            want = np.mean([plan.sets[i].intensity for i in occ])
+            assert plan.energy[m] == pytest.approx(want)
+            checked += 1
+    assert checked

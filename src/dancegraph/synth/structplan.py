@@ -73,6 +73,10 @@ class StructuredPlan:
         The repeats mode in effect (``mirror`` falls back to ``same`` without mirrored
         clips).
     notes : list of str
+    energy : list of float
+        Per set the rank in [0, 1] of the music energy its motion should have: its bars'
+        rank (:func:`_bar_intensity`), for a set that a later section repeats the mean
+        over it and its repeats (the motif is chosen once for all of them).
     """
 
     sets: list[BeatSet]
@@ -86,6 +90,7 @@ class StructuredPlan:
     entries: dict[str, frozenset] = field(default_factory=dict)
     free: set[int] = field(default_factory=set)
     graph: object = None
+    energy: list[float] = field(default_factory=list)
 
     def hops_to(self, tab: GraphTables, goals: tuple[int, ...]) -> np.ndarray:
         """Per segment, the fewest edges to one of ``goals`` (1: a direct edge; 0 for a
@@ -340,6 +345,13 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
             motif = by_offset.get((src, a - sections[sec][0], b - a))
         roles.append(SetRole(section=sec, opening=a == sections[sec][0], motif=motif,
                              style=label_style.get(lab)))
+    want = [float(x) for x in z]
+    copies: dict[int, list[float]] = {}
+    for i, r in enumerate(roles):
+        if r.motif is not None:
+            copies.setdefault(r.motif, [float(z[r.motif])]).append(float(z[i]))
+    for i, zs in copies.items():
+        want[i] = float(np.mean(zs))
     sets = []
     for i, (a, b) in enumerate(spans):
         zi = 1.0 if roles[i].opening else float(z[i])
@@ -349,4 +361,4 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
                for st, pool in pools.items()}
     return StructuredPlan(sets=sets, roles=roles, sections=sections, pools=pools,
                           styles=styles, mirror=mirror, repeats=repeats, notes=notes,
-                          entries=entries, graph=graph)
+                          entries=entries, graph=graph, energy=want)

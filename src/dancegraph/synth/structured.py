@@ -20,6 +20,7 @@ big action, energy.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
 from collections.abc import Callable
 from dataclasses import replace
 
@@ -32,6 +33,7 @@ from .tables import GraphTables
 
 __all__ = ["REPEATS", "SetRole", "StructuredPlan", "structured_sets", "style_pools",
            "mirror_map", "mirror_chain", "StructuredFill", "repeat_notes", "W_MOTIF", "W_VARY",
+           "W_ENERGY", "chain_energy_rank",
            "W_LATE", "W_SKIP", "W_ROUTE", "ROUTE_DEPTH"]
 
 #: The ``--repeats`` modes.
@@ -60,6 +62,55 @@ LOOKAHEAD = 8
 JOINT_SETS = 3
 #: Cost of a chain from whose end no route into the next repeat's motif was found.
 W_MISS = 3.0
+
+
+#: Cost per unit of rank between a set's music energy and its chain's motion energy.
+W_ENERGY = 2.0
+
+
+def _energy_ranks(plan: StructuredPlan, tab: GraphTables) -> tuple:
+    """The graph's per-segment energies (mean joint speed, m/s) and, sorted, those of
+    its regular segments (the scale a chain's energy is ranked on); cached on the plan."""
+    hit = plan.__dict__.get("_energy_ranks")
+    if hit is None:
+        segs = plan.graph.segments  # type: ignore[attr-defined]
+        e = [float(s.energy) for s in segs]
+        ref = sorted(float(s.energy) for s in segs if not s.transition) or sorted(e)
+        hit = plan.__dict__["_energy_ranks"] = (e, ref)
+    return hit
+
+
+def chain_energy_rank(ranks: tuple, frames: list, chain: tuple, n: int,
+                      target: float) -> float:
+    """Rank in [0, 1] of a chain's motion energy among the graph's regular segments.
+
+    The chain's energy is the frame-weighted mean of its segments' mean joint speeds,
+    scaled by the warp that fits its ``n`` natural frames to ``target`` frames (a chain
+    played slower moves slower); its kinetic energy per second grows with the square of
+    that speed, so both rank alike.
+
+    Parameters
+    ----------
+    ranks : tuple
+        :func:`_energy_ranks`: per-segment energies and the sorted reference ones.
+    frames : list of int
+        Natural frames per segment (:attr:`GraphTables.frames`).
+    chain : tuple of (int, int)
+    n : int
+        The chain's natural frames.
+    target : float
+        Frames it is warped to.
+    """
+    e, ref = ranks
+    if not chain or not ref:
+        return 0.5
+    tot = 0.0
+    played = 0
+    for d, _e in chain:
+        tot += e[d] * frames[d]
+        played += frames[d]
+    speed = tot / max(played, 1) * (n / target if target > 0 else 1.0)
+    return bisect_left(ref, speed) / len(ref)
 
 
 class StructuredFill:
@@ -226,6 +277,19 @@ class StructuredFill:
 
     def __call__(self, tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
                  u: Uniforms) -> list:
+        cands = self._candidates(tab, beams, q, p, u)
+        plan = self.plan
+        if not W_ENERGY or self.i >= len(plan.energy):
+            return cands
+        z = plan.energy[self.i]
+        ranks = _energy_ranks(plan, tab)
+        target = q.length * tab.fps
+        frames = tab.frames
+        return [(c + W_ENERGY * abs(chain_energy_rank(ranks, frames, ch, n, target) - z),
+                 bi, ch, n) for c, bi, ch, n in cands]
+
+    def _candidates(self, tab: GraphTables, beams: list[Beam], q: FillQuery,
+                    p: SearchParams, u: Uniforms) -> list:
         role, plan = self.role, self.plan
         cands = self._fill_styled(tab, beams, q, p, u)
         nxt = self.next_role
