@@ -131,6 +131,9 @@ class StructuredFill:
       :data:`W_ROUTE` per hop to the motif's first segment beyond what the sets left can
       play (:data:`HOPS_PER_SET` each), and the set just before it adds connectors
       ending on a predecessor of that segment.
+    * every candidate costs :data:`W_ENERGY` per unit of rank between the set's music
+      energy (:attr:`StructuredPlan.energy`) and the chain's motion energy
+      (:func:`chain_energy_rank`): quiet sets prefer calm chains, loud ones vigorous.
     """
 
     def __init__(self, plan: StructuredPlan, index: int) -> None:
