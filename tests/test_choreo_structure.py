@@ -132,6 +132,21 @@ def test_style_restricts_every_segment_and_unknown_style_names_the_library_s(tmp
     assert rep["metrics"]["style_switches_within_sections"] == 0
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_no_weight_of_energy_buys_a_style_switch_inside_a_section(tmp_path, monkeypatch, seed):
+    """Style is a hard constraint of the search, not a weight: with the energy term
+    a thousand times heavier, loud and quiet bars alternating, and a clip tagged with
+    both styles, no section changes style; and a section's first set may open any."""
+    import dancegraph.synth.structured as structured
+    monkeypatch.setattr(structured, "W_ENERGY", 2000.0)
+    g = _tagged_graph(tmp_path, {"warmup": "calm", "chill": "calm", "groove": "party",
+                                 "party": "party", "finale": ["party", "calm"]})
+    beats, st = _song(energy=np.tile([-1.5, 1.5], 12))
+    rep = _dance(beats, st, graph=g, seed=seed).report
+    assert rep["metrics"]["style_switches_within_sections"] == 0
+    assert not any("filled from the whole graph" in n for n in rep["notes"])
+
+
 def test_a_style_without_a_cycle_is_an_error_naming_it(tmp_path):
     g = _tagged_graph(tmp_path, {"warmup": "calm", "groove": "lonely"})
     clip = g.clip_names.index("groove")
