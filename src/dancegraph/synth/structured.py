@@ -65,7 +65,7 @@ W_MISS = 3.0
 
 
 #: Cost per unit of rank between a set's music energy and its chain's motion energy.
-W_ENERGY = 2.0
+W_ENERGY = 4.0
 
 
 def _energy_ranks(plan: StructuredPlan, tab: GraphTables) -> tuple:
