@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import csr_matrix
+from scipy.sparse import csr_matrix, diags
 from scipy.sparse.csgraph import dijkstra
 
 from ..errors import InputError, SearchError
@@ -92,11 +92,18 @@ class StructuredPlan:
     graph: object = None
     energy: list[float] = field(default_factory=list)
 
-    def hops_to(self, tab: GraphTables, goals: tuple[int, ...]) -> np.ndarray:
+    def hops_to(self, tab: GraphTables, goals: tuple[int, ...], cap: float | None = None
+                ) -> np.ndarray:
         """Per segment, the fewest edges to one of ``goals`` (1: a direct edge; 0 for a
-        goal; inf: none), cached per goal set (shortest paths over the reversed edges)."""
+        goal; inf: none), cached per goal set and cap (shortest paths over the reversed
+        edges).
+
+        With ``cap``, the path passes only through segments of at most ``cap`` frames (a
+        longer segment fits no beat set the path is for; the segment it starts from and
+        the goals may be longer): without it, a route through one long segment counts
+        as short although no set can play it."""
         cache = self.__dict__.setdefault("_hops", {})
-        key = tuple(sorted(goals))
+        key = (tuple(sorted(goals)), None if cap is None else int(cap))
         hit = cache.get(key)
         if hit is None:
             rev = self.__dict__.get("_rev")
@@ -105,7 +112,14 @@ class StructuredPlan:
                 dst = [d for s in range(tab.n) for d, _e in tab.succ[s]]
                 rev = self.__dict__["_rev"] = csr_matrix(
                     (np.ones(len(src)), (dst, src)), shape=(tab.n, tab.n))
-            hit = dijkstra(rev, indices=list(key), unweighted=True, min_only=True)
+            if cap is not None:
+                # a reversed edge leaves segment d (the original edge enters it): keep
+                # it only where d fits a set (or is a goal)
+                keep = np.asarray(tab.frames, dtype=np.float64) <= int(cap)
+                keep[list(key[0])] = True
+                rev = (diags(keep.astype(np.float64)) @ rev).tocsr()
+                rev.eliminate_zeros()
+            hit = dijkstra(rev, indices=list(key[0]), unweighted=True, min_only=True)
             if len(cache) > 4096:
                 cache.clear()
             cache[key] = hit

@@ -34,7 +34,7 @@ from .tables import GraphTables
 __all__ = ["REPEATS", "SetRole", "StructuredPlan", "structured_sets", "style_pools",
            "mirror_map", "mirror_chain", "StructuredFill", "repeat_notes", "W_MOTIF", "W_VARY",
            "W_ENERGY", "chain_energy_rank",
-           "W_LATE", "W_SKIP", "W_ROUTE", "ROUTE_DEPTH"]
+           "W_LATE", "W_SKIP", "W_ROUTE", "ROUTE_DEPTH", "LOOKAHEAD", "HORIZON"]
 
 #: The ``--repeats`` modes.
 REPEATS = ("same", "mirror", "vary", "off")
@@ -58,6 +58,11 @@ HOPS_PER_SET = 2
 W_PULL = 0.5
 #: Beat sets ahead of a repeat that are steered towards its motif.
 LOOKAHEAD = 8
+#: Beat sets ahead of a repeat that are kept where they can still reach its motif (a
+#: cost per hop the sets left cannot play, no pull): without it a section could wander,
+#: beyond :data:`LOOKAHEAD`, into a part of the graph whose only ways out pass through
+#: segments too long for its beat sets, and its repeat could not start.
+HORIZON = 32
 #: Beat sets before a repeat over which routes into its motif are searched exactly.
 JOINT_SETS = 3
 #: Cost of a chain from whose end no route into the next repeat's motif was found.
@@ -150,7 +155,7 @@ class StructuredFill:
         self.next_role = plan.roles[nxt] if nxt < len(plan.roles) else None
         self.relaxed = False
         #: the repeated sets ahead (within LOOKAHEAD) whose motif this set steers towards
-        self.upcoming = [j for j in range(index + 1, min(len(plan.roles), index + 1 + LOOKAHEAD))
+        self.upcoming = [j for j in range(index + 1, min(len(plan.roles), index + 1 + HORIZON))
                          if plan.roles[j].motif is not None and j not in plan.free]
         self.ahead = self.upcoming[0] if self.upcoming else None
         self._w_skip = W_SKIP if plan.repeats == "vary" else W_LATE
@@ -338,6 +343,14 @@ class StructuredFill:
             out.append((t / q.sigma_hi, t / q.sigma_lo))
         return out
 
+    def _cap(self, tab: GraphTables, q: FillQuery, k0: int, k1: int) -> float | None:
+        """The most frames one segment may have to be played in one of the sets
+        ``k0 .. k1 - 1`` (None: no set), the cap of :meth:`StructuredPlan.hops_to`."""
+        sets = self.plan.sets[max(k0, 0):k1]
+        if not sets:
+            return None
+        return max(s.length for s in sets) * tab.fps / q.sigma_lo
+
     def _joint(self, tab: GraphTables, q: FillQuery, last: int, k0: int, j: int, g: int,
                allowed) -> list[tuple[tuple, ...]]:
         """:func:`_joint_routes` from ``last`` through sets ``k0 .. j - 1`` to a
@@ -350,7 +363,7 @@ class StructuredFill:
                 hit = [()] if (last, g) in tab.edge_of else []
             else:
                 hit = joint_connectors(tab, last, self._windows(tab, q, k0, j), g, allowed,
-                                    self.plan.hops_to(tab, (g,)))
+                                       self.plan.hops_to(tab, (g,), self._cap(tab, q, k0, j)))
             if len(cache) > 200_000:
                 cache.clear()
             cache[key] = hit
@@ -367,13 +380,15 @@ class StructuredFill:
         best = math.inf
         skipped = 0
         for j, g, extra in goals:
-            h = float(self.plan.hops_to(tab, (g,))[last])
+            h = float(self.plan.hops_to(tab, (g,), self._cap(tab, q, self.i + 1, j + 1))[last])
             slack = HOPS_PER_SET * (j - self.i - 1)
-            if j - self.i - 1 <= JOINT_SETS and self._joint(tab, q, last, self.i + 1, j, g,
-                                                            allowed):
+            over = h - 1 - slack - extra
+            if j - self.i > LOOKAHEAD:
+                c = W_ROUTE * min(max(over, 0.0), 2.0 * W_MOTIF)
+            elif j - self.i - 1 <= JOINT_SETS and self._joint(tab, q, last, self.i + 1, j, g,
+                                                              allowed):
                 c = 0.0
             else:
-                over = h - 1 - slack - extra
                 c = (W_MISS + W_PULL * min(max(h - 1 - extra, 0.0), slack)
                      + W_ROUTE * min(max(over, 0.0), 2.0 * W_MOTIF))
             best = min(best, c + self._w_skip * skipped)
@@ -513,7 +528,7 @@ class StructuredFill:
             return []
         goals = {segs[k]: full[k:] for k in range(1, len(segs))}
         skipped = {segs[k]: k for k in range(len(segs) - 1, 0, -1)}
-        hops = self.plan.hops_to(tab, tuple(goals))
+        hops = self.plan.hops_to(tab, tuple(goals), hi)
         out = []
         for ch, n in connectors(tab, beam.last, goals, lo, hi, pool, hops, depth=3):
             k = len(segs) - sum(1 for d, _ in ch if d in skipped)
@@ -555,7 +570,7 @@ class StructuredFill:
         chains: list[tuple[tuple, int]] = []
         if bigs:
             b = bigs[0]
-            hops = self.plan.hops_to(tab, (b,))
+            hops = self.plan.hops_to(tab, (b,), hi)
             heads = connectors(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=4,
                                tiny_only=True)
             for head, n1 in heads:
@@ -602,7 +617,7 @@ class StructuredFill:
         (and 2 more). Cached on the plan."""
         j, b = nxt
         if j - self.i - 1 > JOINT_SETS:
-            h = float(self.plan.hops_to(tab, (b,))[end])
+            h = float(self.plan.hops_to(tab, (b,), self._cap(tab, q, self.i + 1, j + 1))[end])
             return h <= HOPS_PER_SET * (j - self.i - 1) + 2
         cache = self.plan.__dict__.setdefault("_joins", {})
         key = (end, b, j, id(allowed))
@@ -611,7 +626,7 @@ class StructuredFill:
             if j == self.i + 1:
                 hi = self.plan.sets[j].length * tab.fps / q.sigma_lo
                 hit = bool(connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
-                                      self.plan.hops_to(tab, (b,)), depth=4, tiny_only=True,
+                                      self.plan.hops_to(tab, (b,), hi), depth=4, tiny_only=True,
                                       limit=1))
             else:
                 hit = bool(self._joint(tab, q, end, self.i + 1, j, b, allowed))
