@@ -320,18 +320,19 @@ class StructuredFill:
     def _goals(self, tab: GraphTables, beam: Beam) -> list[tuple[int, int, int]]:
         """Where the sets before a repeat steer beam path ``beam``: per repeated set
         ahead, ``(set, segment, slack)``: the segment its motif starts with (``vary``:
-        its big action, with 2 hops of slack for the tiny actions before it)."""
+        only motifs with a big action). For ``vary`` too the goal is the motif's first
+        segment, not its big action: from a predecessor of the first segment the motif
+        can always be played as is (and its big action kept), while a path ending on
+        the big action's predecessor may leave the repeat too few frames to fill its
+        set (a big action followed only by another big action, say)."""
         out = []
         for j in self.upcoming:
             segs = self._motif_segments(beam, j)
             if not segs:
                 continue
-            if self.plan.repeats == "vary":
-                bigs = [d for d in segs if tab.big[d]]
-                if bigs:
-                    out.append((j, bigs[0], 2))
-            else:
-                out.append((j, segs[0], 0))
+            if self.plan.repeats == "vary" and not any(tab.big[d] for d in segs):
+                continue
+            out.append((j, segs[0], 0))
         return out
 
     def _windows(self, tab: GraphTables, q: FillQuery, k0: int, k1: int
