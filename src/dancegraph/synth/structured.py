@@ -69,6 +69,10 @@ JOINT_SETS = 3
 W_MISS = 3.0
 
 
+#: Segments (transitions included) of a ``vary`` chain's tiny part, before and after
+#: its big action, at most.
+VARY_DEPTH = 6
+
 #: Cost per unit of rank between a set's music energy and its chain's motion energy.
 W_ENERGY = 4.0
 
@@ -319,20 +323,25 @@ class StructuredFill:
 
     def _goals(self, tab: GraphTables, beam: Beam) -> list[tuple[int, int, int]]:
         """Where the sets before a repeat steer beam path ``beam``: per repeated set
-        ahead, ``(set, segment, slack)``: the segment its motif starts with (``vary``:
-        only motifs with a big action). For ``vary`` too the goal is the motif's first
-        segment, not its big action: from a predecessor of the first segment the motif
-        can always be played as is (and its big action kept), while a path ending on
-        the big action's predecessor may leave the repeat too few frames to fill its
-        set (a big action followed only by another big action, say)."""
+        ahead, ``(set, segment, big)``: the segment its motif starts with, and for
+        ``vary`` (only motifs with a big action) that big action (else -1). A path
+        reaches such a repeat when it can play the motif from its first segment (as
+        is: its big action kept) or, for ``vary``, when the repeat's set can still be
+        filled with a chain keeping the big action (:meth:`_joins_next`); a path that
+        merely ends on the big action's predecessor may leave the repeat too few frames
+        to fill its set (a big action followed only by another big action, say)."""
         out = []
         for j in self.upcoming:
             segs = self._motif_segments(beam, j)
             if not segs:
                 continue
-            if self.plan.repeats == "vary" and not any(tab.big[d] for d in segs):
-                continue
-            out.append((j, segs[0], 0))
+            big = -1
+            if self.plan.repeats == "vary":
+                bigs = [d for d in segs if tab.big[d]]
+                if not bigs:
+                    continue
+                big = bigs[0]
+            out.append((j, segs[0], big))
         return out
 
     def _windows(self, tab: GraphTables, q: FillQuery, k0: int, k1: int
@@ -380,14 +389,22 @@ class StructuredFill:
         skipped on the way."""
         best = math.inf
         skipped = 0
-        for j, g, extra in goals:
-            h = float(self.plan.hops_to(tab, (g,), self._cap(tab, q, self.i + 1, j + 1))[last])
+        for j, g, big in goals:
+            cap = self._cap(tab, q, self.i + 1, j + 1)
+            h = float(self.plan.hops_to(tab, (g,), cap)[last])
+            extra = 0.0
+            if big >= 0:
+                # 2 hops of slack for tiny actions before the big one
+                hb = float(self.plan.hops_to(tab, (big,), cap)[last]) - 2.0
+                if hb < h:
+                    h, extra = hb + 2.0, 2.0
             slack = HOPS_PER_SET * (j - self.i - 1)
             over = h - 1 - slack - extra
             if j - self.i > LOOKAHEAD:
                 c = W_ROUTE * min(max(over, 0.0), 2.0 * W_MOTIF)
-            elif j - self.i - 1 <= JOINT_SETS and self._joint(tab, q, last, self.i + 1, j, g,
-                                                              allowed):
+            elif j - self.i - 1 <= JOINT_SETS and (
+                    self._joint(tab, q, last, self.i + 1, j, g, allowed)
+                    or (big >= 0 and self._joins_next(tab, q, last, (j, big), allowed))):
                 c = 0.0
             else:
                 c = (W_MISS + W_PULL * min(max(h - 1 - extra, 0.0), slack)
@@ -572,29 +589,31 @@ class StructuredFill:
         if bigs:
             b = bigs[0]
             hops = self.plan.hops_to(tab, (b,), hi)
-            heads = connectors(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=4,
+            heads = connectors(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=VARY_DEPTH,
                                tiny_only=True)
             for head, n1 in heads:
-                for post, n3 in tiny_chains(tab, b, 3, allowed, set(), hi - n1):
+                for post, n3 in tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1):
                     chains.append((head + post, n1 + n3))
                     if len(chains) > 400:
                         break
         else:
-            chains = [(ch, n) for ch, n in tiny_chains(tab, last, 4, allowed, set(), hi) if ch]
+            chains = [(ch, n) for ch, n in tiny_chains(tab, last, VARY_DEPTH, allowed, set(), hi)
+                      if ch]
         nxt = self._next_big(tab, beam)
         out = []
         for chain, n in chains:
             if n < lo:
                 continue
             reused = sum(1 for d, _ in chain if d in tiny)
-            joins = nxt is None or self._joins_next(tab, q, chain[-1][0], nxt, allowed)
+            joins = nxt is None or self._reaches(tab, q, chain[-1][0], nxt, allowed)
             c = chain_cost(tab, chain, n, q, p) + W_VARY * reused + (0.0 if joins else W_MISS)
             out.append((c, chain, n, reused, joins))
         return out
 
-    def _next_big(self, tab: GraphTables, beam: Beam) -> tuple[int, int] | None:
-        """``(set, big action)``: the first of the repeated sets after this one (in a run
-        of repeated sets of this section) whose motif holds a big action (None: none)."""
+    def _next_big(self, tab: GraphTables, beam: Beam) -> tuple[int, int, int] | None:
+        """``(set, big action, first segment)``: the first of the repeated sets after this
+        one (in a run of repeated sets of this section) whose motif holds a big action,
+        that action and the motif's first segment (None: none)."""
         sec = self.role.section
         for j in range(self.i + 1, min(len(self.plan.roles), self.i + 1 + LOOKAHEAD)):
             r = self.plan.roles[j]
@@ -605,14 +624,28 @@ class StructuredFill:
                 return None
             bigs = [d for d in segs if tab.big[d]]
             if bigs:
-                return j, bigs[0]
+                return j, bigs[0], segs[0]
         return None
+
+    def _reaches(self, tab: GraphTables, q: FillQuery, end: int, nxt: tuple[int, int, int],
+                 allowed) -> bool:
+        """Whether, after this set's chain ends on ``end``, repeated set ``j`` (``nxt``:
+        :meth:`_next_big`) can still keep its big action: play its motif as is (routes
+        through the sets between into its first segment, :meth:`_joint`, up to
+        :data:`JOINT_SETS` sets between) or a chain into the big action
+        (:meth:`_joins_next`)."""
+        j, b, first = nxt
+        if j - self.i - 1 <= JOINT_SETS and self._joint(tab, q, end, self.i + 1, j, first,
+                                                        allowed):
+            return True
+        return self._joins_next(tab, q, end, (j, b), allowed)
 
     def _joins_next(self, tab: GraphTables, q: FillQuery, end: int, nxt: tuple[int, int],
                     allowed) -> bool:
         """Whether repeated set ``j`` can still play its big action ``b`` (``nxt``) after
         this set's chain ends on segment ``end``: for the next set, a chain of tiny
-        actions (possibly none) from ``end`` into ``b`` within its frames; up to
+        actions (possibly none) from ``end`` into ``b`` and on, filling its frames (within
+        the window its sigma bounds allow); up to
         :data:`JOINT_SETS` sets further, routes through the sets between
         (:meth:`_joint`); beyond, ``b`` within :data:`HOPS_PER_SET` hops per set between
         (and 2 more). Cached on the plan."""
@@ -625,10 +658,16 @@ class StructuredFill:
         hit = cache.get(key)
         if hit is None:
             if j == self.i + 1:
-                hi = self.plan.sets[j].length * tab.fps / q.sigma_lo
-                hit = bool(connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
-                                      self.plan.hops_to(tab, (b,), hi), depth=4, tiny_only=True,
-                                      limit=1))
+                t = self.plan.sets[j].length * tab.fps
+                lo, hi = t / q.sigma_hi, t / q.sigma_lo
+                hit = False
+                for _head, n1 in connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
+                                            self.plan.hops_to(tab, (b,), hi),
+                                            depth=VARY_DEPTH, tiny_only=True, limit=24):
+                    if any(lo <= n1 + n3 for _p, n3 in
+                           tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1)):
+                        hit = True
+                        break
             else:
                 hit = bool(self._joint(tab, q, end, self.i + 1, j, b, allowed))
             if len(cache) > 200_000:
