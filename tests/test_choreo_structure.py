@@ -99,8 +99,10 @@ def test_repeats_same_repeats_and_off_does_not():
 
 @pytest.mark.xfail(strict=True, reason="known miss (issue 12 target): vary keeps its big "
                    "actions only when a route reaches them and changes tiny ones only where "
-                   "another tiny chain joins them; on the example graph big kept 0-75%, tiny "
-                   "changed 0-67% (seeds 0-4); on the CMU library see BENCHMARKS.md")
+                   "another tiny chain joins them; on the example graph big kept 0-67% (its "
+                   "few big actions include the song's first set's, chosen with no "
+                   "predecessor), tiny changed 95-100% (seeds 0-4); on the CMU library "
+                   "(BENCHMARKS.md) big kept 88%, tiny changed 32%")
 def test_vary_keeps_big_actions_and_changes_tiny_ones():
     beats, st = _song()
     rep = _dance(beats, st, repeats="vary").report
@@ -286,3 +288,42 @@ def test_chain_energy_rank_orders_chains_and_slows_with_the_warp():
             assert plan.energy[m] == pytest.approx(want)
             checked += 1
     assert checked
+
+
+def test_hops_to_a_repeat_pass_only_through_segments_that_fit_a_beat_set():
+    """Routes into a repeat's motif count only segments a beat set can play: with a cap,
+    the fewest edges equal a breadth-first search whose inner segments have at most
+    ``cap`` frames (the start and the goal may be longer), and never fewer than without."""
+    from collections import deque
+
+    g = example_graph()
+    tab = graph_tables(g)
+    beats, st = _song()
+    plan = structured_sets(g, tab, np.asarray(beats.times), st.downbeats, st, SearchParams())
+    frames = np.asarray(tab.frames)
+    cap = float(np.median(frames))
+    assert (frames > cap).any() and (frames <= cap).any()
+    longer = 0
+    for goal in range(0, tab.n, 7):
+        free = plan.hops_to(tab, (goal,))
+        capped = plan.hops_to(tab, (goal,), cap)
+        for s in range(tab.n):
+            dist = {s: 0}
+            todo = deque([s])
+            want = np.inf if s != goal else 0.0
+            while todo and s != goal:
+                x = todo.popleft()
+                if x != s and frames[x] > cap:
+                    continue                   # too long to pass through
+                for d, _e in tab.succ[x]:
+                    if d == goal:
+                        want = dist[x] + 1
+                        todo.clear()
+                        break
+                    if d not in dist:
+                        dist[d] = dist[x] + 1
+                        todo.append(d)
+            assert capped[s] == want, (goal, s)
+            assert capped[s] >= free[s]
+        longer += int((capped > free).sum())
+    assert longer > 0                           # the cap matters on this graph
