@@ -144,8 +144,10 @@ class StructuredFill:
       own, and the next repeated set's).
     * the sets before a repeat steer towards its motif: every candidate costs
       :data:`W_ROUTE` per hop to the motif's first segment beyond what the sets left can
-      play (:data:`HOPS_PER_SET` each), and the set just before it adds connectors
-      ending on a predecessor of that segment.
+      play (:data:`HOPS_PER_SET` each; hops only through segments short enough for those
+      sets), up to :data:`HORIZON` sets ahead, with a pull (:data:`W_PULL`, :data:`W_MISS`)
+      within :data:`LOOKAHEAD`; the sets just before it add connectors ending on a
+      predecessor of that segment.
     * every candidate costs :data:`W_ENERGY` per unit of rank between the set's music
       energy (:attr:`StructuredPlan.energy`) and the chain's motion energy
       (:func:`chain_energy_rank`): quiet sets prefer calm chains, loud ones vigorous.
@@ -382,11 +384,14 @@ class StructuredFill:
     def _route_cost(self, tab: GraphTables, q: FillQuery, goals: list[tuple[int, int, int]],
                     last: int, allowed) -> float:
         """The cheapest way on from ``last`` (this set's chain's end) to a repeat's motif
-        ahead: nothing when the sets before it can reach the motif's first segment
-        (checked for repeats up to :data:`JOINT_SETS` sets ahead), else :data:`W_MISS`
+        ahead: nothing when the sets before it can reach the motif's first segment, or
+        for ``vary`` fill the repeat's set keeping its big action (checked for repeats up
+        to :data:`JOINT_SETS` sets ahead), else :data:`W_MISS`
         plus :data:`W_ROUTE` per hop beyond what they can play (:data:`HOPS_PER_SET`
         each), with :data:`W_PULL` per hop within it; :data:`W_LATE` per repeated set
-        skipped on the way."""
+        skipped on the way. Beyond :data:`LOOKAHEAD` sets only the hops beyond what the
+        sets left can play cost (no pull). Hops pass only through segments that fit the
+        sets between (:meth:`_cap`)."""
         best = math.inf
         skipped = 0
         for j, g, big in goals:
