@@ -4,6 +4,7 @@ songs on one and two Dask workers.
 Run (all figures of BENCHMARKS.md ## scale)::
 
     /work/venv/bin/python benchmarks/scale.py builds --sizes 1 4 16 64 --exact-up-to 4
+    /work/venv/bin/python benchmarks/scale.py recall --sizes 1 4
     /work/venv/bin/python benchmarks/scale.py batch --songs 40
 
 ``builds``: each (size, path) runs in a fresh child process under ``/usr/bin/time -v``
@@ -17,6 +18,10 @@ peak size of the build's scratch folder (``cache_dir("scratch")``, polled),
 and the graph's nodes, pairs compared, candidates (transitions before pruning) and
 transitions kept. ``--exact-up-to N`` also runs the exact all-pairs path (``exact=True``,
 when the build has that parameter) for sizes up to N.
+
+``recall``: per size, the exact build's candidates (before the jumpy-blend rejection)
+and kept transitions (by blend frames) that the default build finds too, both built in
+this process with the same parameters (BLAS as the environment sets it).
 
 ``batch``: ``--songs`` songs (the shared annotated and MIDI songs, repeated with seeds 0,
 1, ...) danced by :func:`dancegraph.batch.run_batch` with the CMU graph, once on a
@@ -179,6 +184,69 @@ def cmd_builds(args: argparse.Namespace) -> list[dict]:
     return rows
 
 
+# --------------------------------------------------------------------------- recall
+
+
+def _pair_set(a, b) -> set[tuple[int, int]]:
+    return set(zip(a.tolist(), b.tolist(), strict=True))
+
+
+def cmd_recall(args: argparse.Namespace) -> list[dict]:
+    """Recall of the exact build's candidates and transitions by the default build.
+
+    Per size, in this process: the augmented library (as ``builds`` makes it), the
+    candidate stage of both paths on the same segmented library (the default path with
+    its float32 positions in a scratch folder, as in a build), and both whole builds
+    (``build_graph(..., cache=False)``), whose kept transitions are compared by their
+    blend frames ``(a0, b0)``.
+    """
+    from dancegraph.graph import stages
+    from dancegraph.graph.build import build_graph
+    from dancegraph.graph.candidates import candidate_transitions
+    from dancegraph.graph.params import BuildParams
+    from dancegraph.graph.scratch import scratch_folder
+    from dancegraph.graph.store import library_inputs
+    from dancegraph.motion.augment import augment
+    from dancegraph.motion.library import load_library
+
+    lib0 = load_library(args.library)
+    rows = []
+    for size in args.sizes:
+        clips = list(augment(lib0.clips, size, fps=30.0))
+        p = BuildParams(fps=30.0)
+        sk, clips_in, _ = library_inputs(clips)
+        jw = stages.joint_weights(None, sk)
+        lib = stages.segment_library(sk, clips_in, p)
+        c0 = time.process_time()
+        exact = candidate_transitions(*stages.node_windows_of(lib, p, jw), lib.nodes,
+                                      p.replace(exact=True))
+        exact_cpu = time.process_time() - c0
+        del lib
+        with scratch_folder() as scratch:
+            lib = stages.segment_library(sk, clips_in, p, scratch=scratch)
+            windows = stages.node_windows_of(lib, p, jw, scratch=scratch)
+            c0 = time.process_time()
+            search = stages.neighbour_search(lib, windows, sk, p)
+            fast = candidate_transitions(*windows, lib.nodes, p, search=search)
+            fast_cpu = time.process_time() - c0
+            del lib, windows, search
+        ce, cf = _pair_set(exact.src, exact.dst), _pair_set(fast.src, fast.dst)
+        g_exact = build_graph(clips, fps=30.0, cache=False, exact=True)
+        g_fast = build_graph(clips, fps=30.0, cache=False)
+        te = _pair_set(g_exact.blend.a0, g_exact.blend.b0)
+        tf = _pair_set(g_fast.blend.a0, g_fast.blend.b0)
+        row = {"size": size, "nodes": int(g_exact.stats["nodes_compared"]),
+               "threshold_equal": bool(exact.threshold == fast.threshold),
+               "exact_candidates": len(ce), "default_candidates": len(cf),
+               "candidate_recall": len(ce & cf) / max(1, len(ce)),
+               "exact_transitions": len(te), "default_transitions": len(tf),
+               "transition_recall": len(te & tf) / max(1, len(te)),
+               "candidate_stage_cpu_s": {"exact": exact_cpu, "default": fast_cpu}}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
 # --------------------------------------------------------------------------- batch
 
 
@@ -257,12 +325,16 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--exact-up-to", type=int, default=4)
     b.add_argument("--timeout", type=float, default=3600.0, help="per build, seconds")
     b.add_argument("--json", help="also write the rows here")
+    r = sub.add_parser("recall", help="recall of the exact build by the default one")
+    r.add_argument("--library", default=str(DEFAULT_LIBRARY))
+    r.add_argument("--sizes", type=int, nargs="+", default=[1, 4])
+    r.add_argument("--json", help="also write the rows here")
     c = sub.add_parser("batch", help="a batch of songs on 1 and 2 Dask workers")
     c.add_argument("--library", default=str(DEFAULT_LIBRARY))
     c.add_argument("--songs", type=int, default=40)
     c.add_argument("--json", help="also write the rows here")
     args = ap.parse_args(argv)
-    rows = cmd_builds(args) if args.what == "builds" else cmd_batch(args)
+    rows = {"builds": cmd_builds, "recall": cmd_recall, "batch": cmd_batch}[args.what](args)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
     return 0

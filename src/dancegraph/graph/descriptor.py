@@ -21,6 +21,18 @@ the union are the candidates, on which eq. 3 is then computed
 exactly. (A skeleton without both hips has no facing: its windows are queried every
 30° round the circle.)
 
+The tree queries are approximate (``cKDTree.query(..., eps=QUERY_EPS)``): the
+``k``-th neighbour returned is within ``1 + eps`` times the true ``k``-th neighbour's
+descriptor distance. In 24 dimensions an exact query must visit a share of the tree's
+leaves that shrinks only slowly as the tree grows (the tree is too shallow to split
+every dimension more than once at these sizes), so its cost grows almost like ``n``
+and the stage like ``n²``: 0.10 s for the zero-offset queries at ×4 of the CMU
+library, 1.5 s at ×16. With ``eps = 1`` a branch is skipped unless it could hold a
+point twice as close as the current ``k``-th, which cuts the queries about threefold
+at ×16 and their growth from ×15 to ×9 per quadrupling, while eq. 3 still ranks the
+neighbours exactly: recall of the exact build's candidates 0.998 on ×1, ×4 and ×16
+(0.9995–0.9999 with exact queries; docs/SCALING.md).
+
 References
 ----------
 .. [1] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
@@ -39,8 +51,8 @@ from ..motion.joints import find_joints
 from ..motion.skeleton import Skeleton
 from . import distance as dist
 
-__all__ = ["DIMS", "ROTATIONS", "OFFSET_NEIGHBOURS", "FIT_ROWS", "window_facing", "Descriptors",
-           "fit_descriptors", "NeighbourSearch", "rank_union"]
+__all__ = ["DIMS", "ROTATIONS", "OFFSET_NEIGHBOURS", "QUERY_EPS", "FIT_ROWS", "window_facing",
+           "Descriptors", "fit_descriptors", "NeighbourSearch", "rank_union"]
 
 DIMS = 24
 """Dimensions the descriptors keep."""
@@ -52,6 +64,10 @@ OFFSET_NEIGHBOURS = 24
 """Neighbours queried at each non-zero facing offset (the zero offset gets all of them:
 most of the best candidates come from it, and a tree query costs more with every
 neighbour; recall on CMU x1 0.9986 against 0.9991 with 64 at every offset, x4 1.0)."""
+
+QUERY_EPS = 1.0
+"""Approximation of the tree queries (``cKDTree.query(eps=...)``): a neighbour returned
+is at most ``1 + eps`` times farther than the true one of its rank."""
 
 FULL_CIRCLE = tuple(np.radians(np.arange(0.0, 360.0, 30.0)).tolist())
 """The offsets when the skeleton has no hips to face by."""
@@ -246,7 +262,7 @@ class NeighbourSearch:
         ds, ixs = [], []
         for j, qo in enumerate(q):
             kk = m if j == 0 else min(OFFSET_NEIGHBOURS, m)
-            d_, i_ = self.tree.query(qo, k=kk)
+            d_, i_ = self.tree.query(qo, k=kk, eps=QUERY_EPS)
             ds.append(np.asarray(d_).reshape(len(qo), kk))
             ixs.append(np.asarray(i_).reshape(len(qo), kk))
         return rank_union(np.concatenate(ds, axis=1), np.concatenate(ixs, axis=1), m)
