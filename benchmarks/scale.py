@@ -25,11 +25,19 @@ this process with the same parameters (BLAS as the environment sets it).
 
 ``batch``: ``--songs`` songs (the shared annotated and MIDI songs, repeated with seeds 0,
 1, ...) danced by :func:`dancegraph.batch.run_batch` with the CMU graph, once on a
-``LocalCluster`` of one worker and once on two (both clusters, BLAS single-threaded).
-CPU time is the workers' own (``getrusage`` in each worker, before and after, once the
-workers have imported dancegraph); parallel
-efficiency = CPU(1 worker) / CPU(2 workers); the wall-clock speed-up is shown with the
-load average beside it (the machine is shared).
+``LocalCluster`` of one worker and once on two (both clusters, BLAS single-threaded, the
+cluster as :class:`dancegraph.distributed.DaskBackend` starts it). Worker CPU is each
+worker process's whole CPU time (``getrusage(RUSAGE_SELF)``: the task thread, Dask's
+event loop, heartbeats and monitors, unpickling the graph, building its search tables)
+from after the warm-up import to the end of the batch; parallel efficiency = worker
+CPU(1 worker) / worker CPU(2 workers), the target. Also reported, not counted: the task
+threads' own CPU (``time.thread_time`` per task, so the efficiency on it is the
+contention between the two busy processes alone), the workers' CPU including their
+start-up, the main process's CPU (client, scheduler and the nannies live there: the
+same kind of work in both runs), an idle worker's CPU per second after the batch, the
+1-minute load average sampled every second and the share of the machine's CPU that was
+busy (every process's). The wall-clock speed-up means little on a loaded machine; read
+it with the load beside it. ``--repeat R`` alternates the two runs R times and sums.
 """
 
 from __future__ import annotations
@@ -251,6 +259,7 @@ def cmd_recall(args: argparse.Namespace) -> list[dict]:
 
 
 def _rusage() -> float:
+    """CPU time of this process since it started (all threads), s."""
     import resource
 
     u = resource.getrusage(resource.RUSAGE_SELF)
@@ -277,37 +286,98 @@ def _songs(n: int):
             for k in range(n)]
 
 
-def cmd_batch(args: argparse.Namespace) -> list[dict]:
+def _machine_busy() -> tuple[int, int]:
+    """Busy and total jiffies of the whole machine (``/proc/stat``), every process."""
+    try:
+        f = [int(x) for x in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    idle = f[3] + (f[4] if len(f) > 4 else 0)
+    return sum(f[:8]) - idle, sum(f[:8])
+
+
+class _LoadPoll(threading.Thread):
+    """The 1-minute load average, sampled every second while a run lasts."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.samples: list[float] = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            self.samples.append(os.getloadavg()[0])
+            self.stop.wait(1.0)
+
+
+def _one_batch(workers: int, songs, graph, idle_s: float) -> dict:
     from dancegraph.batch import run_batch
     from dancegraph.distributed import open_backend
+
+    with tempfile.TemporaryDirectory() as tmp, open_backend(workers, cluster=True) as b:
+        b.client.run(_warm)
+        before = b.client.run(_rusage)             # start-up and imports so far
+        poll = _LoadPoll()
+        busy0, main0 = _machine_busy(), time.process_time()
+        poll.start()
+        t0 = time.perf_counter()
+        res = run_batch(songs, Path(tmp) / "out", graph=graph, backend=b)
+        wall = time.perf_counter() - t0
+        after = b.client.run(_rusage)
+        main_cpu, busy1 = time.process_time() - main0, _machine_busy()
+        poll.stop.set()
+        poll.join()
+        # what an idle worker spends (Dask's own event loop, heartbeats, monitors)
+        time.sleep(idle_s)
+        idle = b.client.run(_rusage)
+    cpu = sum(after[w] - before[w] for w in after)
+    share = {w: res.task_workers.count(w) for w in set(res.task_workers)}
+    loads = poll.samples or [os.getloadavg()[0]]
+    busy = (busy1[0] - busy0[0]) / max(1, busy1[1] - busy0[1])
+    return {"workers": workers, "songs": len(songs), "done": res.count("done"),
+            "failed": res.count("failed"), "wall_s": wall,
+            "worker_cpu_s": cpu,
+            "worker_cpu_with_startup_s": sum(after.values()),
+            "task_cpu_s": float(sum(res.task_cpu)),
+            "main_process_cpu_s": main_cpu,
+            "idle_worker_cpu_ms_per_s": [1000 * (idle[w] - after[w]) / idle_s for w in idle],
+            "tasks_per_worker": sorted(share.values()),
+            "loadavg_1min": {"before": loads[0], "mean": sum(loads) / len(loads),
+                             "max": max(loads), "after": os.getloadavg()[0]},
+            "machine_busy_share": busy,
+            "errors": sorted({r["error"] for r in res.rows if r["error"]})[:3]}
+
+
+def cmd_batch(args: argparse.Namespace) -> list[dict]:
     from dancegraph.pipeline import load_graph
 
     graph = load_graph(args.library)
     songs = _songs(args.songs)
     rows = []
-    for workers in (1, 2):
-        with tempfile.TemporaryDirectory() as tmp, open_backend(workers, cluster=True) as b:
-            b.client.run(_warm)
-            before = b.client.run(_rusage)
-            load0 = os.getloadavg()
-            t0 = time.perf_counter()
-            res = run_batch(songs, Path(tmp) / "out", graph=graph, backend=b)
-            wall = time.perf_counter() - t0
-            after = b.client.run(_rusage)
-            load1 = os.getloadavg()
-            cpu = sum(after[w] - before[w] for w in after)
-            share = {w: res.task_workers.count(w) for w in set(res.task_workers)}
-            row = {"workers": workers, "songs": len(songs), "done": res.count("done"),
-                   "failed": res.count("failed"), "wall_s": wall, "worker_cpu_s": cpu,
-                   "tasks_per_worker": share,
-                   "loadavg_1min_before_after": [load0[0], load1[0]],
-                   "errors": sorted({r["error"] for r in res.rows if r["error"]})[:3]}
+    for _ in range(args.repeat):
+        for workers in (1, 2):
+            row = _one_batch(workers, songs, graph, args.idle)
             rows.append(row)
             print(json.dumps(row), flush=True)
-    one, two = rows
-    summary = {"parallel_efficiency_cpu": one["worker_cpu_s"] / two["worker_cpu_s"],
-               "wall_speedup": one["wall_s"] / two["wall_s"]}
+    one = [r for r in rows if r["workers"] == 1]
+    two = [r for r in rows if r["workers"] == 2]
+
+    def ratio(key: str) -> float:
+        return sum(r[key] for r in one) / sum(r[key] for r in two)
+
+    summary = {"parallel_efficiency_cpu": ratio("worker_cpu_s"),
+               "parallel_efficiency_task_cpu": ratio("task_cpu_s"),
+               "parallel_efficiency_cpu_with_startup": ratio("worker_cpu_with_startup_s"),
+               "wall_speedup": ratio("wall_s"),
+               "loadavg_1min_mean": sum(r["loadavg_1min"]["mean"] for r in rows) / len(rows)}
     print(json.dumps(summary), flush=True)
+    print(f"parallel efficiency on worker CPU {summary['parallel_efficiency_cpu']:.3f} "
+          f"(target >= 0.85; task threads alone "
+          f"{summary['parallel_efficiency_task_cpu']:.3f}, with worker start-up "
+          f"{summary['parallel_efficiency_cpu_with_startup']:.3f}), wall-clock speed-up "
+          f"{summary['wall_speedup']:.2f}, mean 1-min load average "
+          f"{summary['loadavg_1min_mean']:.1f} on {os.cpu_count()} cores (a quiet machine "
+          f"is below ~{os.cpu_count()} + the 2 workers)", flush=True)
     return rows + [summary]
 
 
@@ -332,6 +402,10 @@ def main(argv: list[str] | None = None) -> int:
     c = sub.add_parser("batch", help="a batch of songs on 1 and 2 Dask workers")
     c.add_argument("--library", default=str(DEFAULT_LIBRARY))
     c.add_argument("--songs", type=int, default=40)
+    c.add_argument("--repeat", type=int, default=1,
+                   help="run the 1-worker and 2-worker batches this many times (alternating)")
+    c.add_argument("--idle", type=float, default=3.0,
+                   help="seconds of idle workers measured after each batch")
     c.add_argument("--json", help="also write the rows here")
     args = ap.parse_args(argv)
     rows = {"builds": cmd_builds, "recall": cmd_recall, "batch": cmd_batch}[args.what](args)

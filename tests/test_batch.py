@@ -186,6 +186,29 @@ def test_inputs_the_batch_sets_itself_are_refused(tmp_path, songs_dir):
         run_batch([song, song], tmp_path / "o", graph=example_graph())
 
 
+def _worker_config(keys: list[str]) -> list[str]:
+    import dask
+
+    return [str(dask.config.get(k)) for k in keys]
+
+
+def test_backend_records_each_tasks_cpu_time():
+    with distributed.open_backend(1) as backend:
+        out = backend.map(_spin, [0.05, 0.0])
+    assert out == [0.05, 0.0]
+    assert len(backend.task_cpu) == 2 and backend.task_cpu[0] >= 0.04
+    assert backend.task_cpu[1] < backend.task_cpu[0]
+
+
+def _spin(seconds: float) -> float:
+    import time
+
+    t = time.thread_time()
+    while time.thread_time() - t < seconds:
+        pass
+    return seconds
+
+
 def test_two_worker_cluster_gives_the_in_process_bytes(tmp_path, songs_dir):
     require_module("distributed")
     require_path(MADMOM)
@@ -194,8 +217,13 @@ def test_two_worker_cluster_gives_the_in_process_bytes(tmp_path, songs_dir):
     with distributed.open_backend(2) as backend:
         assert isinstance(backend, distributed.DaskBackend) and backend.n_workers == 2
         res = run_batch([songs_dir], tmp_path / "dask", graph=graph, seed=1, backend=backend)
+        # the workers run with the dashboard's profiler and fast monitors off
+        quiet = backend.client.run(_worker_config, list(distributed.QUIET_CLUSTER_CONFIG))
     assert [r["status"] for r in res.rows] == ["done"] * 3
     assert len(res.task_workers) == 3 and "in-process" not in res.task_workers
+    assert len(res.task_cpu) == 3 and all(c > 0 for c in res.task_cpu)
+    want = [str(v) for v in distributed.QUIET_CLUSTER_CONFIG.values()]
+    assert list(quiet.values()) == [want, want]
     assert _outputs(tmp_path / "dask") == _outputs(tmp_path / "local")
     assert len(_outputs(tmp_path / "local")) == 6
     strip = [{k: r[k] for k in SUMMARY_COLUMNS if k != "seconds"} for r in local.rows]

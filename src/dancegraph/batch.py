@@ -106,11 +106,14 @@ class BatchResult:
         ``OUTDIR/summary.csv``.
     task_workers : list of str
         The worker of each song danced in this run (``"in-process"`` without Dask).
+    task_cpu : list of float
+        The CPU time of each of those songs' tasks (the task thread's), s.
     """
 
     rows: list[dict[str, Any]]
     summary: Path
     task_workers: list[str] = field(default_factory=list)
+    task_cpu: list[float] = field(default_factory=list)
 
     def count(self, status: str) -> int:
         """Number of songs with ``status`` (``done``, ``skipped``, ``failed``)."""
@@ -364,11 +367,12 @@ def run_batch(songs: Sequence[Song] | Iterable[str | os.PathLike[str]],
         if backend is None:
             with open_backend(workers, scheduler) as b:
                 _dance_all(b, graph, todo, rows, summary, progress)
-                result.task_workers = list(b.task_workers)
+                result.task_workers, result.task_cpu = list(b.task_workers), list(b.task_cpu)
         else:
             start = len(backend.task_workers)
             _dance_all(backend, graph, todo, rows, summary, progress)
             result.task_workers = list(backend.task_workers[start:])
+            result.task_cpu = list(backend.task_cpu[start:])
     result.rows = [r for r in rows if r is not None]
     write_summary(summary, result.rows)
     return result

@@ -28,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
@@ -37,6 +38,7 @@ from .errors import InputError, ToolMissingError
 __all__ = [
     "INSTALL_HINT",
     "SINGLE_THREADED_ENV",
+    "QUIET_CLUSTER_CONFIG",
     "have_dask",
     "check_backend",
     "open_backend",
@@ -56,6 +58,21 @@ SINGLE_THREADED_ENV: dict[str, str] = {
     "MKL_NUM_THREADS": "1",
     "VECLIB_MAXIMUM_THREADS": "1",
     "NUMEXPR_NUM_THREADS": "1",
+}
+
+#: Dask settings of the ``LocalCluster`` a :class:`DaskBackend` starts (its scheduler,
+#: nannies and workers): the statistical profiler (a stack sample of the worker thread
+#: every 10 ms), the 20 ms event-loop tick and the 100 ms / 500 ms memory and system
+#: monitors feed the dashboard; together they cost an idle worker ~33 ms of CPU per
+#: second and the scheduler's process as much again, which a batch of short songs pays
+#: per worker for as long as it runs. With these settings an idle worker spends ~4 ms
+#: per second (``benchmarks/scale.py batch`` reports both). Spilling, pausing and the
+#: blocked-event-loop warning still work, at a coarser interval.
+QUIET_CLUSTER_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
 }
 
 #: The worker name recorded for tasks run by :class:`InProcess`.
@@ -120,9 +137,12 @@ def _worker_name() -> str:
         return IN_PROCESS
 
 
-def _call(fn: Callable[..., Any], item: Any, shared: Mapping[str, Any]) -> tuple[Any, str]:
-    """Run one task; return its result and the worker it ran on."""
-    return fn(item, **shared), _worker_name()
+def _call(fn: Callable[..., Any], item: Any, shared: Mapping[str, Any]
+          ) -> tuple[Any, str, float]:
+    """Run one task; return its result, the worker it ran on and its thread's CPU time."""
+    c0 = time.thread_time()
+    result = fn(item, **shared)
+    return result, _worker_name(), time.thread_time() - c0
 
 
 class Backend:
@@ -134,19 +154,22 @@ class Backend:
         Number of workers (1 for :class:`InProcess`).
     task_workers : list of str
         The worker of each task run so far, in the order the tasks finished.
+    task_cpu : list of float
+        The CPU time of each of those tasks (its thread's, ``time.thread_time``), s.
     """
 
     n_workers: int = 1
 
     def __init__(self) -> None:
         self.task_workers: list[str] = []
+        self.task_cpu: list[float] = []
 
     def share(self, obj: Any) -> Any:
         """A handle of ``obj`` to pass in ``shared`` (the object itself, in process)."""
         return obj
 
     def _run(self, fn: Callable[..., Any], items: Sequence[Any],
-             shared: Mapping[str, Any]) -> Iterator[tuple[int, Any, str]]:
+             shared: Mapping[str, Any]) -> Iterator[tuple[int, Any, str, float]]:
         raise NotImplementedError
 
     def run(self, fn: Callable[..., Any], items: Iterable[Any], *,
@@ -174,9 +197,10 @@ class Backend:
         """
         items = list(items)
         done = self._run(fn, items, dict(shared or {}))
-        for index, result, worker in progress_bar(done, total=len(items), desc=desc,
-                                                  unit=unit, enable=progress):
+        for index, result, worker, cpu in progress_bar(done, total=len(items), desc=desc,
+                                                       unit=unit, enable=progress):
             self.task_workers.append(worker)
+            self.task_cpu.append(cpu)
             yield index, result
 
     def map(self, fn: Callable[..., Any], items: Iterable[Any], *,
@@ -204,10 +228,9 @@ class InProcess(Backend):
     """Every task in this process, one after another, in item order."""
 
     def _run(self, fn: Callable[..., Any], items: Sequence[Any],
-             shared: Mapping[str, Any]) -> Iterator[tuple[int, Any, str]]:
+             shared: Mapping[str, Any]) -> Iterator[tuple[int, Any, str, float]]:
         for i, item in enumerate(items):
-            result, worker = _call(fn, item, shared)
-            yield i, result, worker
+            yield (i, *_call(fn, item, shared))
 
 
 class DaskBackend(Backend):
@@ -217,7 +240,8 @@ class DaskBackend(Backend):
     ----------
     workers : int
         Worker processes of a new ``LocalCluster`` (one thread each, BLAS
-        single-threaded: :data:`SINGLE_THREADED_ENV`); ignored with ``scheduler``.
+        single-threaded: :data:`SINGLE_THREADED_ENV`; the dashboard's monitors slowed
+        down: :data:`QUIET_CLUSTER_CONFIG`); ignored with ``scheduler``.
     scheduler : str, optional
         Address of a running scheduler; its workers must be able to import dancegraph.
 
@@ -232,6 +256,7 @@ class DaskBackend(Backend):
     def __init__(self, workers: int = 2, scheduler: str | None = None) -> None:
         super().__init__()
         check_backend(1 if scheduler is not None else max(2, workers), scheduler)
+        import dask
         from distributed import Client, LocalCluster
 
         self._cluster = None
@@ -241,10 +266,12 @@ class DaskBackend(Backend):
             if os.environ.get("PYTHONPATH"):
                 env["PYTHONPATH"] = os.pathsep.join(
                     os.path.abspath(p) for p in os.environ["PYTHONPATH"].split(os.pathsep) if p)
-            self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1,
-                                         processes=True, dashboard_address=":0",
-                                         silence_logs=logging.ERROR, env=env)
-            self.client = Client(self._cluster)
+            # the nannies hand the configuration to the worker processes they spawn
+            with dask.config.set(QUIET_CLUSTER_CONFIG):
+                self._cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1,
+                                             processes=True, dashboard_address=":0",
+                                             silence_logs=logging.ERROR, env=env)
+                self.client = Client(self._cluster)
         else:
             try:
                 self.client = Client(scheduler, timeout="20s")
@@ -258,15 +285,14 @@ class DaskBackend(Backend):
         return self.client.scatter(obj, broadcast=True, hash=False)
 
     def _run(self, fn: Callable[..., Any], items: Sequence[Any],
-             shared: Mapping[str, Any]) -> Iterator[tuple[int, Any, str]]:
+             shared: Mapping[str, Any]) -> Iterator[tuple[int, Any, str, float]]:
         from distributed import as_completed
 
         futures = [self.client.submit(_call, fn, item, shared, pure=False) for item in items]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for future in as_completed(futures):
-                result, worker = future.result()
-                yield index[future.key], result, worker
+                yield (index[future.key], *future.result())
         finally:
             for f in futures:
                 f.cancel()
