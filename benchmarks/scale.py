@@ -46,6 +46,7 @@ import argparse
 import json
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -332,6 +333,11 @@ def _one_batch(workers: int, songs, graph, idle_s: float) -> dict:
         idle = b.client.run(_rusage)
     cpu = sum(after[w] - before[w] for w in after)
     share = {w: res.task_workers.count(w) for w in set(res.task_workers)}
+    per_worker = {w: [c for c, x in zip(res.task_cpu, res.task_workers, strict=True) if x == w]
+                  for w in share}
+    # a worker's first song pays its one-offs (the graph's search tables, first calls)
+    first_extra = sum(c[0] - statistics.median(c[1:]) for c in per_worker.values()
+                      if len(c) > 1)
     loads = poll.samples or [os.getloadavg()[0]]
     busy = (busy1[0] - busy0[0]) / max(1, busy1[1] - busy0[1])
     return {"workers": workers, "songs": len(songs), "done": res.count("done"),
@@ -339,6 +345,7 @@ def _one_batch(workers: int, songs, graph, idle_s: float) -> dict:
             "worker_cpu_s": cpu,
             "worker_cpu_with_startup_s": sum(after.values()),
             "task_cpu_s": float(sum(res.task_cpu)),
+            "first_task_extra_cpu_s": first_extra,
             "main_process_cpu_s": main_cpu,
             "idle_worker_cpu_ms_per_s": [1000 * (idle[w] - after[w]) / idle_s for w in idle],
             "tasks_per_worker": sorted(share.values()),
