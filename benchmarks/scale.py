@@ -36,8 +36,9 @@ contention between the two busy processes alone), the workers' CPU including the
 start-up, the main process's CPU (client, scheduler and the nannies live there: the
 same kind of work in both runs), an idle worker's CPU per second after the batch, the
 1-minute load average sampled every second and the share of the machine's CPU that was
-busy (every process's). The wall-clock speed-up means little on a loaded machine; read
-it with the load beside it. ``--repeat R`` alternates the two runs R times and sums.
+busy (every process's) or stolen by the hypervisor. The wall-clock speed-up means
+little on a loaded machine; read it with the load beside it. ``--repeat R`` alternates
+the two runs R times and sums.
 """
 
 from __future__ import annotations
@@ -287,14 +288,15 @@ def _songs(n: int):
             for k in range(n)]
 
 
-def _machine_busy() -> tuple[int, int]:
-    """Busy and total jiffies of the whole machine (``/proc/stat``), every process."""
+def _machine_busy() -> tuple[int, int, int]:
+    """Busy, stolen (by the hypervisor) and total jiffies of the whole machine
+    (``/proc/stat``), every process."""
     try:
         f = [int(x) for x in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
     except (OSError, ValueError):
-        return 0, 0
-    idle = f[3] + (f[4] if len(f) > 4 else 0)
-    return sum(f[:8]) - idle, sum(f[:8])
+        return 0, 0, 0
+    f += [0] * (8 - len(f))
+    return sum(f[:8]) - f[3] - f[4], f[7], sum(f[:8])
 
 
 class _LoadPoll(threading.Thread):
@@ -339,7 +341,8 @@ def _one_batch(workers: int, songs, graph, idle_s: float) -> dict:
     first_extra = sum(c[0] - statistics.median(c[1:]) for c in per_worker.values()
                       if len(c) > 1)
     loads = poll.samples or [os.getloadavg()[0]]
-    busy = (busy1[0] - busy0[0]) / max(1, busy1[1] - busy0[1])
+    total = max(1, busy1[2] - busy0[2])
+    busy, steal = (busy1[0] - busy0[0]) / total, (busy1[1] - busy0[1]) / total
     return {"workers": workers, "songs": len(songs), "done": res.count("done"),
             "failed": res.count("failed"), "wall_s": wall,
             "worker_cpu_s": cpu,
@@ -351,7 +354,7 @@ def _one_batch(workers: int, songs, graph, idle_s: float) -> dict:
             "tasks_per_worker": sorted(share.values()),
             "loadavg_1min": {"before": loads[0], "mean": sum(loads) / len(loads),
                              "max": max(loads), "after": os.getloadavg()[0]},
-            "machine_busy_share": busy,
+            "machine_busy_share": busy, "machine_steal_share": steal,
             "errors": sorted({r["error"] for r in res.rows if r["error"]})[:3]}
 
 
@@ -383,8 +386,8 @@ def cmd_batch(args: argparse.Namespace) -> list[dict]:
           f"{summary['parallel_efficiency_task_cpu']:.3f}, with worker start-up "
           f"{summary['parallel_efficiency_cpu_with_startup']:.3f}), wall-clock speed-up "
           f"{summary['wall_speedup']:.2f}, mean 1-min load average "
-          f"{summary['loadavg_1min_mean']:.1f} on {os.cpu_count()} cores (a quiet machine "
-          f"is below ~{os.cpu_count()} + the 2 workers)", flush=True)
+          f"{summary['loadavg_1min_mean']:.1f} on {os.cpu_count()} cores (the busy workers "
+          f"themselves account for 1 or 2 of it)", flush=True)
     return rows + [summary]
 
 
