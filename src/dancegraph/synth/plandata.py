@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
-from ..graph.blend import _blend
+from ..graph.blend import _blend, _blend_tracks
 from ..graph.fileformat import FORMAT_VERSION
 from ..graph.store import graph_key
 from ..graph.walk import compose, place
@@ -72,7 +72,10 @@ class Entry:
     ``style``, ``blend``. Realisation fields: ``place`` (its floor transform θ, x, z),
     ``origin`` (its first frame in its chunk's source numbering), ``anchors`` (the time
     map's anchors ``(source frame, seconds)`` inside it; None: computed when realised),
-    ``drift`` (a floor correction eased over it, see :func:`apply_drift`).
+    ``drift`` (a floor correction eased over it, see :func:`apply_drift`),
+    ``start_slope``/``end_slope`` (the smooth time map's slope, source frames per second,
+    held at its first/last frame: an edit next to a kept entry keeps the slope the map had
+    there, so the kept entry's frames do not depend on the new ones; None: PCHIP's).
     Derived (recomputed when realised): ``t_start``, ``t_end``, ``sigma``.
     """
 
@@ -87,6 +90,8 @@ class Entry:
     style: str | None = None
     drift: tuple[float, ...] | None = None
     blend: Blend | None = None
+    start_slope: float | None = None
+    end_slope: float | None = None
     t_start: float = 0.0
     t_end: float = 0.0
     sigma: float = 1.0
@@ -177,6 +182,9 @@ class Choreography:
                       "anchors": None if e.anchors is None else [list(a) for a in e.anchors]})
             if e.drift is not None:
                 d["drift"] = list(e.drift)
+            for key in ("start_slope", "end_slope"):
+                if getattr(e, key) is not None:
+                    d[key] = getattr(e, key)
             if e.blend is not None:
                 d["blend"] = dataclasses.asdict(e.blend)
             segs.append(d)
@@ -280,7 +288,11 @@ def entry_motion(graph, e: Entry) -> Motion:
     b = e.blend
     rp, rot = _blend(graph.root_positions, graph.rotations, np.array([b.a0]), np.array([b.b0]),
                      np.array([b.theta]), np.array([b.x0]), np.array([b.z0]), int(b.k))
-    return Motion(graph.skeleton, graph.fps, rp[0], rot[0], name="fresh blend")
+    tr = (None if graph.translations is None else
+          _blend_tracks(graph.translations, np.array([b.a0]), np.array([b.b0]), int(b.k))[0])
+    return Motion(graph.skeleton, graph.fps, rp[0], rot[0], name="fresh blend",
+                  translation_joints=graph.translation_joints if tr is not None else (),
+                  translations=tr)
 
 
 def start_transform(graph, first: int) -> tuple[float, float, float]:

@@ -7,17 +7,19 @@ import {
 } from './direct.js';
 import { initJobs, resetDance, showTempo } from './jobs.js';
 import { adoptSong, initSongs, loadSongs, onSongChange } from './songs.js';
-import { drawTimeline, initTimeline, tl } from './timeline.js';
-import { initViewer, onFrame, requestRender } from './viewer.js';
-import { drawWaveform, initWaveform, updateSelection } from './waveform.js';
+import { drawTimeline, initTimeline, moveTimelineHead, tl } from './timeline.js';
+import { initViewer, onFrame, requestRender, software } from './viewer.js';
+import { drawWaveform, initWaveform, moveWaveHead, updateSelection } from './waveform.js';
 
 const audio = $('audio');
+const KIND_NAMES = { big: 'big move', tiny: 'small move' };
 
 function redraw() { drawWaveform(); drawTimeline(); }
 
 onSongChange(() => { resetDance(); updateSelection(); drawTimeline(); },
   (a) => { showTempo(a); redraw(); });
-onFrame((playing) => { if (playing && state.analysis) redraw(); });
+// after each drawn frame only the playheads move (the canvases redraw on changes)
+onFrame(() => { moveWaveHead(); moveTimelineHead(); });
 
 // ------------------------------------------------------------------ directing the dance
 function refreshControls() {
@@ -38,18 +40,19 @@ function refreshControls() {
     sel.title = styles.length ? '' : 'the library has no style tags';
   }
   const seg = p && direct.selected !== null ? p.segments[direct.selected] : null;
-  $('seg-info').textContent = seg ? `segment ${seg.i}: ${seg.clip} (${seg.kind}${seg.style ?
-    `, ${seg.style}` : ''}) ${seg.t_start.toFixed(2)}–${seg.t_end.toFixed(2)} s σ ${seg.sigma}` +
-    (seg.pinned ? ' · pinned' : '') : (p ? `${p.segments.length} segments, plan v${p.version}` : '');
+  const kind = seg ? (seg.transition ? 'transition' : KIND_NAMES[seg.kind] || seg.kind) : '';
+  $('seg-info').textContent = seg ? `segment ${seg.i}: ${seg.clip} (${kind}${seg.style ?
+    `, ${seg.style}` : ''}) ${seg.t_start.toFixed(2)}–${seg.t_end.toFixed(2)} s, σ ` +
+    `${seg.sigma.toFixed(2)}` + (seg.pinned ? ' · pinned' : '') :
+    (p ? `${p.segments.length} segments, plan v${p.version}` : '');
   redraw();
 }
 
 onPlanChange(refreshControls, (songId) => adoptSong(songId));
 
-async function doReroll() {
+async function doReroll(ev) {
   if (!canEdit() || !state.sel) return;
-  state.keyAt = performance.now();
-  await reroll(state.sel.start, state.sel.end);
+  await reroll(state.sel.start, state.sel.end, ev && ev.timeStamp ? ev.timeStamp : null);
 }
 
 async function doPin() {
@@ -66,13 +69,25 @@ async function showCandidates() {
   try {
     const { candidates: list } = await candidates(i);
     menu.innerHTML = '';
-    if (!list.length) menu.innerHTML = '<li class="muted">nothing else fits here</li>';
+    const seg = plan().segments[i];
+    if (list.length) {
+      const head = document.createElement('li');
+      head.className = 'muted';
+      head.setAttribute('role', 'presentation');
+      head.textContent = `replace segment ${i} (${seg.clip}) with one that fits there ` +
+        '(σ: its time stretch to the beats, 1 = its own speed):';
+      menu.appendChild(head);
+    } else {
+      menu.innerHTML = '<li class="muted">nothing else fits between its neighbours: '
+        + 'select a range around it and Re-roll (R) instead</li>';
+    }
     for (const c of list) {
       const li = document.createElement('li');
       const b = document.createElement('button');
       b.type = 'button';
       b.setAttribute('role', 'menuitem');
-      b.textContent = `${c.clip} (${c.kind}) σ ${c.sigma} — ${c.join}`;
+      b.textContent = `${c.clip} (${KIND_NAMES[c.kind] || c.kind}) · σ ${Number(c.sigma).toFixed(2)}`
+        + ` · ${c.join === 'edge' ? 'joins along the graph' : 'joins through a fresh blend'}`;
       b.addEventListener('click', async () => {
         menu.hidden = true;
         await edit('replace', { i, segment: c.segment });
@@ -121,7 +136,7 @@ function initDirect() {
       if (ev.shiftKey) redo(); else undo();
     } else if (!ev.ctrlKey && !ev.metaKey && !ev.altKey && k === 'r') {
       ev.preventDefault();
-      doReroll();
+      doReroll(ev);
     } else if (!ev.ctrlKey && !ev.metaKey && !ev.altKey && k === 'p') {
       ev.preventDefault();
       doPin();
@@ -141,6 +156,8 @@ window.dancegraph = {
   renderedTime: () => state.renderedTime,
   poseAge: () => performance.now() - (state.poseAt || 0), // ms since the pose was computed
   renders: () => state.renders,
+  softwareRendering: () => software,
+  pixelRatio: () => state.pixelRatio,
   song: () => (state.song ? state.song.id : null),
   danceSong: () => state.danceSong,
   job: () => state.job,
