@@ -60,10 +60,13 @@ DIMS = 24
 ROTATIONS = tuple(np.radians([0.0, -15.0, 15.0, -30.0, 30.0, -45.0, 45.0]).tolist())
 """Offsets of an end window's facing it is queried at, radians."""
 
-OFFSET_NEIGHBOURS = 24
+OFFSET_NEIGHBOURS = 16
 """Neighbours queried at each non-zero facing offset (the zero offset gets all of them:
 most of the best candidates come from it, and a tree query costs more with every
-neighbour; recall on CMU x1 0.9986 against 0.9991 with 64 at every offset, x4 1.0)."""
+neighbour). With exact queries, 24 gave recall 0.9986 on CMU x1 against 0.9991 with 64
+at every offset; with the approximate ones (:data:`QUERY_EPS`), 16 instead of 24 costs
+~25 % less tree time at x16 for candidate recall 0.9981 / 0.9975 / 0.9974 at x1 / x4 /
+x16 instead of 0.9981 / 0.9979 / 0.9981."""
 
 QUERY_EPS = 1.0
 """Approximation of the tree queries (``cKDTree.query(eps=...)``): a neighbour returned
