@@ -30,8 +30,8 @@ and the stage like ``n²``: 0.10 s for the zero-offset queries at ×4 of the CMU
 library, 1.5 s at ×16. With ``eps = 1`` a branch is skipped unless it could hold a
 point twice as close as the current ``k``-th, which cuts the queries about threefold
 at ×16 and their growth from ×15 to ×9 per quadrupling, while eq. 3 still ranks the
-neighbours exactly: recall of the exact build's candidates 0.998 on ×1, ×4 and ×16
-(0.9995–0.9999 with exact queries; docs/SCALING.md).
+neighbours exactly: recall of the exact build's candidates 0.997–0.998 on ×1, ×4 and
+×16 (0.9995–0.9999 with exact queries; docs/SCALING.md).
 
 References
 ----------
