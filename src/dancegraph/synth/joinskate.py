@@ -18,9 +18,8 @@ frames where they are in contact. The library's distribution: that mean over eve
 window of ``n`` frames (stepping one frame, never crossing a clip's end) of each graph
 clip played at the graph's frame rate, contacts detected on the clip (``foot_contacts``,
 its ±1 s floor window); windows without a contact frame are left out. ``n`` is the
-join's own length,
-so a long join is compared with long windows (whose means vary less). The join's: the
-same mean over the output frames of the edited dance (foot-locked, contacts as the
+join's own length, so a long join is compared with long windows (whose means vary less).
+The join's: the same mean over the output frames of the edited dance (foot-locked, contacts as the
 dance's report detects them on the unlocked motion) that the absorbing entries play.
 """
 
@@ -36,11 +35,28 @@ from ..motion.contacts import find_legs, foot_contacts
 from ..motion.kinematics import forward_kinematics
 from .plandata import Choreography
 
-__all__ = ["JOIN_PERCENTILE", "LibrarySkate", "absorbing_spans", "library_skate",
-           "library_percentile", "join_skating"]
+__all__ = ["JOIN_PERCENTILE", "JOIN_RULE", "join_note", "LibrarySkate", "absorbing_spans",
+           "library_skate", "library_percentile", "join_skating"]
 
 #: The percentile of the library's skating a join must stay within (issue 13).
 JOIN_PERCENTILE = 95.0
+
+#: report.json's ``locality.join_rule``: what ``locality.joins`` measures.
+JOIN_RULE = ("each join absorbs the placement offset of the kept segments after an edit "
+             "inside the new ones; its foot skating (mean horizontal speed, m/s, of the "
+             "foot points in contact, over the output frames of the absorbing entries) "
+             "should lie within the library's 95th percentile of the same measure over "
+             "windows of the join's length, its clips played natively")
+
+
+def join_note(j: dict) -> str:
+    """The report's note for a join whose skating exceeds the library's percentile."""
+    p = next(v for k, v in j.items() if k.startswith("library_p"))
+    return (f"the join at {j['t_start']:.2f}-{j['t_end']:.2f} s (entries {j['entries'][0]}-"
+            f"{j['entries'][1]}) absorbs a placement offset of {j['offset_m']:.2f} m and "
+            f"{j['offset_deg']:.0f} deg: its foot skating {j['skate']:.3f} m/s exceeds the "
+            f"library's 95th percentile {p:.3f} m/s (median {j['library_median']:.3f}); "
+            "regenerate a longer range around it to spread the offset")
 
 
 @dataclass(frozen=True)

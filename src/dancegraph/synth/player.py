@@ -31,6 +31,7 @@ from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .anchors import fill_anchors, world_frames
 from .footlock import foot_lock_range, lock_reach
+from .joinskate import JOIN_RULE, join_note, join_skating
 from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, entry_labels
 from .report import baseline_walk, dance_report
 from .warp import PlayedSegment, Realisation, warp_frames
@@ -464,6 +465,12 @@ def plan_report(real: Realised, graph, *, baseline: bool = True) -> dict:
             graph, plan.n_frames, plan.fps, times, sets, legs, real.contacts is not None,
             np.random.default_rng(bseed))
     report["locality"] = locality_statement(plan, graph, lock_feet=real.contacts is not None)
+    joins = join_skating(plan, graph, real.motion, real.contacts)
+    report["locality"]["joins"] = joins
+    report["locality"]["join_rule"] = JOIN_RULE
+    for j in joins:
+        if not j["within"]:
+            report.setdefault("notes", []).append(join_note(j))
     return report
 
 
