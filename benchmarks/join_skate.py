@@ -77,6 +77,12 @@ def main() -> None:
     print(f"join skating median {np.median(sk):.4f} m/s (min {sk.min():.4f}, max {sk.max():.4f}); "
           f"library median over windows of the joins' lengths {np.median(lm):.4f}, p95 "
           f"{np.median(p95):.4f}; whole dances (locked) median {np.median(whole):.4f}")
+    pk = np.array([j["peak_1s"] for j in rows])
+    print(f"worst 1 s window of a join: median {np.median(pk):.4f}, max {pk.max():.4f} m/s; "
+          f"{sum(j['peak_1s'] <= j['library_p95_1s'] for j in rows)}/{n} within the library's "
+          f"1 s p95 {rows[0]['library_p95_1s']:.4f}" if rows else "")
+    within_mean = sum(j["skate"] <= j["library_p95"] for j in rows)
+    print(f"mean over the join within the library's p95 (windows of its length): {within_mean}/{n}")
     off = np.array([j["offset_m"] for j in rows])
     deg = np.abs([j["offset_deg"] for j in rows])
     dur = np.array([j["t_end"] - j["t_start"] for j in rows])

@@ -41,22 +41,32 @@ __all__ = ["JOIN_PERCENTILE", "JOIN_RULE", "join_note", "LibrarySkate", "absorbi
 #: The percentile of the library's skating a join must stay within (issue 13).
 JOIN_PERCENTILE = 95.0
 
+#: The window (s) of a join's worst stretch, ``peak_1s``.
+PEAK_WINDOW = 1.0
+
 #: report.json's ``locality.join_rule``: what ``locality.joins`` measures.
 JOIN_RULE = ("each join absorbs the placement offset of the kept segments after an edit "
              "inside the new ones; its foot skating (mean horizontal speed, m/s, of the "
              "foot points in contact, over the output frames of the absorbing entries) "
              "should lie within the library's 95th percentile of the same measure over "
-             "windows of the join's length, its clips played natively")
+             "windows of the join's length, its clips played natively; and so should its "
+             "worst 1 s window (peak_1s) against the library's 1 s windows")
 
 
 def join_note(j: dict) -> str:
     """The report's note for a join whose skating exceeds the library's percentile."""
-    p = next(v for k, v in j.items() if k.startswith("library_p"))
+    what = []
+    if j["skate"] > j["library_p95"]:
+        what.append(f"its foot skating {j['skate']:.3f} m/s exceeds the library's 95th "
+                    f"percentile {j['library_p95']:.3f} m/s over windows of its length "
+                    f"(median {j['library_median']:.3f})")
+    if j["peak_1s"] > j["library_p95_1s"]:
+        what.append(f"its worst 1 s skates {j['peak_1s']:.3f} m/s, over the library's 95th "
+                    f"percentile of 1 s windows {j['library_p95_1s']:.3f} m/s")
     return (f"the join at {j['t_start']:.2f}-{j['t_end']:.2f} s (entries {j['entries'][0]}-"
             f"{j['entries'][1]}) absorbs a placement offset of {j['offset_m']:.2f} m and "
-            f"{j['offset_deg']:.0f} deg: its foot skating {j['skate']:.3f} m/s exceeds the "
-            f"library's 95th percentile {p:.3f} m/s (median {j['library_median']:.3f}); "
-            "regenerate a longer range around it to spread the offset")
+            f"{j['offset_deg']:.0f} deg: " + "; ".join(what)
+            + "; regenerate a longer range around it to spread the offset")
 
 
 @dataclass(frozen=True)
@@ -192,7 +202,8 @@ def join_skating(plan: Choreography, graph, motion, contacts: np.ndarray | None,
         ``entries`` ([first, last]), ``t_start``, ``t_end`` (s), ``offset_m`` (the
         absorbed shift), ``offset_deg`` (the absorbed turn), ``skate`` (m/s),
         ``library_p{q}`` (m/s, windows of the span's length), ``library_median``,
-        ``within`` (bool).
+        ``peak_1s`` (the worst 1 s window inside the span), ``library_p{q}_1s``,
+        ``within`` (both at most the library's percentile).
     """
     legs = find_legs(graph.skeleton)
     fps = float(motion.fps)
@@ -210,6 +221,16 @@ def join_skating(plan: Choreography, graph, motion, contacts: np.ndarray | None,
         skate = float(s[inner].sum() / n[inner].sum()) if n[inner].sum() else 0.0
         lib_w = _library_windows(graph, (f1 - f0) / fps)
         p = float(np.percentile(lib_w, q)) if len(lib_w) else math.nan
+        # The worst 1 s inside the span (a local break is diluted by a long span's mean).
+        w1 = int(round(PEAK_WINDOW * fps))
+        cs, cn = np.cumsum(s[inner]), np.cumsum(n[inner])
+        cs, cn = np.concatenate([[0.0], cs]), np.concatenate([[0.0], cn])
+        if len(cs) - 1 >= w1:
+            dn = cn[w1:] - cn[:-w1]
+            peak = float(np.max(np.where(dn > 0, (cs[w1:] - cs[:-w1]) / np.maximum(dn, 1), 0)))
+        else:
+            peak = skate
+        p1 = library_percentile(graph, PEAK_WINDOW, q)
         d = plan.entries[lo].drift
         out.append({
             "entries": [lo, hi - 1], "t_start": round(t0, 4), "t_end": round(t1, 4),
@@ -218,7 +239,9 @@ def join_skating(plan: Choreography, graph, motion, contacts: np.ndarray | None,
             "skate": round(skate, 5),
             f"library_p{q:g}": round(p, 5),
             "library_median": round(float(np.median(lib_w)), 5) if len(lib_w) else math.nan,
-            "within": bool(skate <= p),
+            "peak_1s": round(peak, 5),
+            f"library_p{q:g}_1s": round(p1, 5),
+            "within": bool(skate <= p and peak <= p1),
         })
     return out
 

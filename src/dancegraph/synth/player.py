@@ -468,9 +468,9 @@ def plan_report(real: Realised, graph, *, baseline: bool = True) -> dict:
     joins = join_skating(plan, graph, real.motion, real.contacts)
     report["locality"]["joins"] = joins
     report["locality"]["join_rule"] = JOIN_RULE
-    for j in joins:
-        if not j["within"]:
-            report.setdefault("notes", []).append(join_note(j))
+    # A new list: the report's notes may be the plan's or the structure's own list.
+    report["notes"] = list(report.get("notes", [])) + [join_note(j) for j in joins
+                                                       if not j["within"]]
     return report
 
 
