@@ -119,7 +119,8 @@ def test_joins_skate_within_the_librarys_95th_percentile(t0, t1, seed):
     library's 95th percentile over windows of its length (true of all 20 joins of 20
     edits of 4 dances measured: BENCHMARKS.md, *Join skating*). Its worst 1 s is not
     always within the library's 1 s 95th percentile (19/20 there; here the first edit's
-    is 0.199 against 0.192, the others' 0.07-0.14), so that is not asserted: the report's notes must say it."""
+    is 0.199 against 0.192, the others' 0.07-0.14), so that is not asserted: the
+    report's notes must say it."""
     graph, _real = _shared()
     r, joins = _edited(t0, t1, seed)
     assert joins, "the edit absorbed no placement offset"
