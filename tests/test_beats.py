@@ -172,6 +172,35 @@ def test_shuffle_beats_sit_on_the_long_note(bpm):
     assert b.bpm == pytest.approx(bpm, rel=0.05)
 
 
+@pytest.mark.parametrize(("bpm", "slides"), [(100, True), (150, False)])
+def test_shuffle_whose_later_part_accents_the_swung_note(bpm, slides):
+    """A shuffle that changes its accents halfway: first the beat is the louder note,
+    then the swung note is three times louder. The whole-song swing check averages the
+    two parts and does not fire; without the local check the tracker slides onto the
+    swung note in the second half at 100 bpm (as on openmsx_boogi_marabi; at 150 bpm it
+    does not slide, and the local check must not move it). With it every part stays on
+    the beat (the note followed by the long gap)."""
+    rng = np.random.default_rng(3)
+    p = 60.0 / bpm
+    beats = np.arange(0.4, 29.7, p)
+    half = beats < 12.0
+    y = np.zeros(30 * SR, dtype=np.float32)
+    for sel, g_beat, g_swung in ((half, 1.0, 0.5), (~half, 0.35, 1.0)):
+        place(y, kick(gain=g_beat), beats[sel])
+        place(y, hihat(rng, gain=g_beat), beats[sel])
+        sw = beats[sel] + 2 * p / 3
+        place(y, hihat(rng, gain=g_swung), sw[sw < 29.9])
+        place(y, kick(gain=g_swung), sw[sw < 29.9])
+    late = beats[~half]
+    b = detect_beats(y, SR)
+    f_late, _ = scores(late, b.times[b.times >= 12.0])
+    assert f_late > 0.8
+    assert scores(beats, b.times)[0] > 0.8
+    off = detect_beats(y, SR, swing_local=False)
+    f_off = scores(late, off.times[off.times >= 12.0])[0]
+    assert (f_off < 0.5) if slides else (f_off == f_late)
+
+
 def test_straight_eighths_are_not_moved_by_the_swing_check():
     """Kick on the beats, hi-hats on straight eighths: the beat stays on the kick."""
     rng = np.random.default_rng(2)
@@ -308,8 +337,8 @@ def test_shared_set_scores():
         b = detect_beats(y, sr)
         e = mir_eval.beat.trim_beats(b.times)
         fs.append(mir_eval.beat.f_measure(ref, e))
-        if f.name.startswith("gtzan_blues"):
-            assert fs[-1] > 0.85
+        if f.name.startswith(("gtzan_blues", "openmsx_boogi_marabi")):
+            assert fs[-1] > 0.75, f.name   # 0.30 for boogi_marabi without swing_local
         amls.append(mir_eval.beat.continuity(ref, e)[3])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -26,6 +26,7 @@ TRACKER_BAD = {
     "activation_scale": 0.0, "low_weight": -0.1, "fps": 9.0, "tempo_harmonics": 0,
     "coarse_pass": 1, "level_contrast": -0.01, "tempo_spread": -1.0, "silence_db": 0.0,
     "coarse_lambda": -1.0, "swing_check": "yes", "swing_ratio": 0.0, "downbeats": None,
+    "swing_local": 0, "swing_window": 3, "swing_local_ratio": 0.0, "swing_local_quiet": 0.0,
 }
 PAPER_BAD = {
     "cutoff_hz": 11025.0, "order": 0, "frame_size": 1, "overlap": 1024,

@@ -6,7 +6,8 @@
   prior-weighted tempo salience and beat/off-beat contrast (:func:`_level_contrast`);
   the fine HMM pass within ``tempo_band`` of that tempo
   (:func:`~dancegraph.audio.tempo.viterbi_beats`); the swing check
-  (:func:`_swing_shift`); no beats in leading or trailing silence
+  (:func:`_swing_shift`, and on stretches of the song :func:`_swing_shift_local`); no
+  beats in leading or trailing silence
   (:func:`_active_span`).
 
 The tracker returns arrays; :func:`dancegraph.audio.beats.detect_beats` adds the
@@ -28,7 +29,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import maximum_filter1d
+from scipy.ndimage import maximum_filter1d, uniform_filter1d
 
 from .._params import Params
 from .onset import OnsetFeatures
@@ -92,6 +93,13 @@ class TrackerParams(Params):
         would make small tempo changes costlier.
     swing_check, swing_ratio : bool, float
         Swing / shuffle phase check (:func:`_swing_shift`).
+    swing_local : bool
+        When the whole-song swing check does not fire, also check stretches of the song
+        (:func:`_swing_shift_local`): the beats of a stretch of at least
+        ``swing_window`` beats that sits on the swung note move to the beat.
+    swing_window, swing_local_ratio, swing_local_quiet : int, float, float
+        The local check's window (beats), and its ``ratio`` and ``quiet`` thresholds
+        (see :func:`_swing_shift`), applied to means over the window.
     downbeats : bool
         Also estimate the meter and downbeats.
     """
@@ -116,6 +124,10 @@ class TrackerParams(Params):
     coarse_lambda: float | None = None
     swing_check: bool = True
     swing_ratio: float = 0.5
+    swing_local: bool = True
+    swing_window: int = 16
+    swing_local_ratio: float = 0.3
+    swing_local_quiet: float = 0.6
     downbeats: bool = True
 
     def __post_init__(self) -> None:
@@ -135,7 +147,10 @@ class TrackerParams(Params):
         self.number("silence_db", 0.0, lo_open=True)
         self.number("coarse_lambda", 0.0, optional=True)
         self.number("swing_ratio", 0.0, lo_open=True)
-        for name in ("coarse_pass", "swing_check", "downbeats"):
+        self.number("swing_window", 4, integer=True)
+        self.number("swing_local_ratio", 0.0, lo_open=True)
+        self.number("swing_local_quiet", 0.0, lo_open=True)
+        for name in ("coarse_pass", "swing_check", "swing_local", "downbeats"):
             self.check(name, _is_bool(getattr(self, name)), "true or false")
 
 
@@ -230,7 +245,12 @@ def track_beats(samples: np.ndarray, sr: int, features: OnsetFeatures,
                                  observation_lambda=params.observation_lambda,
                                  tempo_logprior=logprior)
     if params.swing_check and len(frames) >= 8:
-        frames, ints = _swing_shift(env, frames, ints, fps, ratio=params.swing_ratio)
+        shifted, ints2 = _swing_shift(env, frames, ints, fps, ratio=params.swing_ratio)
+        if params.swing_local and np.array_equal(shifted, frames):
+            shifted, ints2 = _swing_shift_local(env, frames, ints, window=params.swing_window,
+                                                ratio=params.swing_local_ratio,
+                                                quiet=params.swing_local_quiet)
+        frames, ints = shifted, ints2
     t_on, t_off = _active_span(samples, sr, params.silence_db)
     keep = (frames / fps >= t_on - 0.05) & (frames / fps <= t_off + 0.05)
     frames, ints = frames[keep], ints[keep]
@@ -300,6 +320,71 @@ def _swing_shift(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, fps: flo
         target = np.concatenate([[a + int(np.argmax(e[a:b]))], target])
         out_ints = np.concatenate([ints[:1], out_ints])
     return np.maximum.accumulate(target), out_ints
+
+
+def _swing_windows(env: np.ndarray, frames: np.ndarray
+                   ) -> tuple[dict[tuple[float, float], np.ndarray], np.ndarray]:
+    """Per beat interval, the envelope maximum within the phase windows of
+    :func:`_swing_shift`, and the frame of the maximum in the swung window."""
+    n = len(env)
+    e = np.asarray(env, dtype=np.float64)
+    f = np.asarray(frames, dtype=int)
+    gaps = np.diff(f).astype(float)
+
+    def window(a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.clip(f[:-1] + np.round(a * gaps).astype(int), 0, n - 1)
+        hi = np.clip(f[:-1] + np.round(b * gaps).astype(int), lo, n - 1)
+        width = int((hi - lo).max()) + 1
+        idx = np.minimum(lo[:, None] + np.arange(width)[None, :], hi[:, None])
+        vals = e[idx]
+        k = vals.argmax(axis=1)
+        return vals[np.arange(len(lo)), k], idx[np.arange(len(lo)), k]
+
+    out = {w: window(*w)[0] for w in ((-0.04, 0.04), (0.19, 0.27), (0.46, 0.54), (0.6, 0.73))}
+    out[(0.29, 0.43)], at = window(0.29, 0.43)
+    return out, at
+
+
+def _swing_shift_local(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, *,
+                       window: int = 16, ratio: float = 0.3, quiet: float = 0.6
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """The swing check of :func:`_swing_shift` on stretches of the song.
+
+    A song may change its accents: in a shuffle whose later part plays the swung note
+    louder than the beat, the tracker slides onto the swung note there while the
+    whole-song check (which averages over both parts) does not fire. Here the five
+    window means of :func:`_swing_shift` are moving means over ``window`` beat
+    intervals; an interval counts as on the swung note when the swung window holds at
+    least ``ratio`` of the beat window and the other three stay below ``quiet`` times
+    the swung window (looser than the whole-song thresholds: the accent of the swung
+    note may dominate, only the long-short gap pattern is asked for). Every run of at
+    least ``window`` such intervals moves its beats to the envelope maximum in their
+    swung window. Returns ``(frames, intervals)``, unchanged when no run is found.
+    """
+    f = np.asarray(frames, dtype=int)
+    ints = np.asarray(ints)
+    gaps = np.diff(f)
+    if len(gaps) < window or np.any(gaps < 6):
+        return f, ints
+    vals, sw_at = _swing_windows(env, f)
+
+    def mean(v: np.ndarray) -> np.ndarray:
+        return uniform_filter1d(v, window, mode="nearest")
+
+    s0, sw = mean(vals[(-0.04, 0.04)]), mean(vals[(0.29, 0.43)])
+    others = np.max([mean(vals[w]) for w in ((0.19, 0.27), (0.46, 0.54), (0.6, 0.73))],
+                    axis=0)
+    fire = (s0 > 0) & (sw >= ratio * s0) & (others < quiet * sw)
+    out = f.copy()
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], fire.astype(int), [0]])))
+    moved = False
+    for a, b in zip(edges[0::2], edges[1::2], strict=True):
+        if b - a >= window:
+            out[a:b] = sw_at[a:b]
+            moved = True
+    if not moved:
+        return f, ints
+    return np.maximum.accumulate(out), ints
 
 
 def _active_span(samples: np.ndarray, sr: int, silence_db: float) -> tuple[float, float]:
