@@ -52,12 +52,16 @@ from dancegraph.metrics.beats import (  # noqa: E402
 KEYS = ("f_measure", "cmlt", "amlt", "p_score", "redundant_rate", "missing_rate")
 
 
-def ours(method: str):
+#: The default tracker before the local swing check (the "before" row of one run).
+BEFORE = {"swing_local": False}
+
+
+def ours(method: str, **kw: object):
     def run(path: Path) -> np.ndarray:
         y, sr = load_audio(path)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            return detect_beats(y, sr, method=method).times
+            return detect_beats(y, sr, method=method, **kw).times
     return run
 
 
@@ -113,11 +117,11 @@ def _array_trackers() -> dict:
     """Trackers on (samples, sr): ours and librosa (for the generalisation sets)."""
     import librosa
 
-    def ours_a(method: str):
+    def ours_a(method: str, **kw: object):
         def run(y: np.ndarray, sr: int):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                b = detect_beats(y, sr, method=method)
+                b = detect_beats(y, sr, method=method, **kw)
             return b.times, (b.downbeats if method == "default" else None)
         return run
 
@@ -125,8 +129,9 @@ def _array_trackers() -> dict:
         _t, beats = librosa.beat.beat_track(y=np.asarray(y, dtype=np.float32), sr=sr,
                                             units="time")
         return np.asarray(beats), None
-    return {"dancegraph default": ours_a("default"), "dancegraph paper": ours_a("paper"),
-            "librosa beat_track": lib}
+    return {"dancegraph default": ours_a("default"),
+            "dancegraph default, before (swing_local off)": ours_a("default", **BEFORE),
+            "dancegraph paper": ours_a("paper"), "librosa beat_track": lib}
 
 
 def _cache_key(path: Path) -> str:
@@ -220,8 +225,9 @@ def print_set(title: str, items: list, res: dict) -> None:
 
 def main_table(files: list, skipped: list, no_madmom: bool) -> None:
     """The benchmark proper: every method on the shared annotated files, timed."""
-    methods = {"dancegraph default": ours("default"), "dancegraph paper": ours("paper"),
-               "librosa beat_track": librosa_tracker()}
+    methods = {"dancegraph default": ours("default"),
+               "dancegraph default, before (swing_local off)": ours("default", **BEFORE),
+               "dancegraph paper": ours("paper"), "librosa beat_track": librosa_tracker()}
     if not no_madmom:
         try:
             methods["madmom RNN+DBN"] = madmom_tracker()
@@ -271,7 +277,9 @@ def main_table(files: list, skipped: list, no_madmom: bool) -> None:
     dfiles = [(f, read_beats_file(f.with_suffix(".downbeats"))) for f, _r in files
               if f.with_suffix(".downbeats").is_file()]
     if dfiles:
-        runs = {"dancegraph default": lambda f: _ours_downbeats(f)}
+        runs = {"dancegraph default": lambda f: _ours_downbeats(f),
+                "dancegraph default, before (swing_local off)":
+                    lambda f: _ours_downbeats(f, **BEFORE)}
         if mad:
             runs["madmom RNN+DBN downbeats"] = madmom_downbeats()
         print(f"\nDownbeat F-measure (±70 ms, {TRIM_NOTE}) on the {len(dfiles)} files "
@@ -284,11 +292,11 @@ def main_table(files: list, skipped: list, no_madmom: bool) -> None:
                   + " |")
 
 
-def _ours_downbeats(path: Path) -> np.ndarray:
+def _ours_downbeats(path: Path, **kw: object) -> np.ndarray:
     y, sr = load_audio(path)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return detect_beats(y, sr).downbeats
+        return detect_beats(y, sr, **kw).downbeats
 
 
 def main() -> int:

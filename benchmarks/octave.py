@@ -15,7 +15,9 @@ frames its motion beats are found (the local minima of joint speed,
 
 The target is ``BAS(reference) >= 1.5 x BAS(control)`` on every song. The same is
 printed for the tracker's own level (``tempo_octave="tracked"``, the behaviour before the
-octave choice) unless ``--no-tracked``. Prints a markdown table.
+octave choice) unless ``--no-tracked``, and with ``--before`` for the tracker before the
+local swing check (automatic octave, ``swing_local=False``), in the same run. Prints a
+markdown table.
 """
 
 from __future__ import annotations
@@ -76,6 +78,8 @@ def main() -> int:
     ap.add_argument("--songs", type=int, default=0, help="only the first N songs")
     ap.add_argument("--no-tracked", action="store_true",
                     help="skip the tracker's own level (before the octave choice)")
+    ap.add_argument("--before", action="store_true",
+                    help="also the tracker before the local swing check (swing_local off)")
     args = ap.parse_args()
 
     from dancegraph.audio.beats import read_beats_file
@@ -90,6 +94,8 @@ def main() -> int:
     graph = load_graph(CMU)
     print(f"graph loaded in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     modes = ("auto",) if args.no_tracked else ("auto", "tracked")
+    if args.before:
+        modes = modes + ("before",)
     rows = []
     for audio, ref_file in songs()[: args.songs or None]:
         ref = read_beats_file(ref_file)
@@ -102,7 +108,9 @@ def main() -> int:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 beats = song_beats(y, sr, features=feats, audio_name=audio.name,
-                                   tempo_octave=mode)
+                                   tempo_octave="auto" if mode == "before" else mode,
+                                   tracker_params=({"swing_local": False}
+                                                   if mode == "before" else None))
                 dance = choreograph(beats, graph, rng=np.random.default_rng(args.seed),
                                     duration=dur, envelope=feats.onset, music=audio.name,
                                     baseline=False)
@@ -118,8 +126,8 @@ def main() -> int:
 
     head = "| song | ref bpm | bpm (octave) | BAS ref | BAS control | ratio |"
     sep = "|---|---:|---:|---:|---:|---:|"
-    if "tracked" in modes:
-        head += " tracked bpm | tracked ratio |"
+    for extra in modes[1:]:
+        head += f" {extra} bpm | {extra} ratio |"
         sep += "---:|---:|"
     print(head)
     print(sep)
@@ -127,8 +135,8 @@ def main() -> int:
         a = r["auto"]
         line = (f"| {r['song']} | {r['ref_bpm']:.1f} | {a['bpm']:.1f} ({a['octave']:+d}) | "
                 f"{a['ref']:.3f} | {a['ctl']:.3f} | {a['ratio']:.2f} |")
-        if "tracked" in r:
-            line += f" {r['tracked']['bpm']:.1f} | {r['tracked']['ratio']:.2f} |"
+        for extra in modes[1:]:
+            line += f" {r[extra]['bpm']:.1f} | {r[extra]['ratio']:.2f} |"
         print(line)
     for mode in modes:
         ratios = [r[mode]["ratio"] for r in rows]
