@@ -1,6 +1,11 @@
 """End-to-end beat alignment of the dance with detected beats (issue 12's BAS ratio target).
 
-Run: /work/venv/bin/python benchmarks/octave.py [--seed S] [--songs N] [--no-tracked]
+Run: /work/venv/bin/python benchmarks/octave.py [--seed S] [--seeds K] [--songs N]
+[--match TEXT] [--no-tracked] [--before]
+
+With ``--seeds K`` every dance is made with seeds S .. S+K-1 and the BAS figures are
+means over them (the per-seed ratios go to stderr); ``--match`` keeps the songs whose
+name contains TEXT.
 
 For every shared annotated song (../shared/data/music/annotated and midi, each with a
 ``NAME.beats``), the dance is made as ``dancegraph dance`` makes it: beats detected by the
@@ -75,6 +80,8 @@ def dance_motion_beats(dance) -> np.ndarray:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, default=1, help="seeds per dance (mean BAS)")
+    ap.add_argument("--match", default="", help="only songs whose name contains this")
     ap.add_argument("--songs", type=int, default=0, help="only the first N songs")
     ap.add_argument("--no-tracked", action="store_true",
                     help="skip the tracker's own level (before the octave choice)")
@@ -97,7 +104,7 @@ def main() -> int:
     if args.before:
         modes = modes + ("before",)
     rows = []
-    for audio, ref_file in songs()[: args.songs or None]:
+    for audio, ref_file in [s for s in songs() if args.match in s[0].name][: args.songs or None]:
         ref = read_beats_file(ref_file)
         ctrl = control_grid(ref)
         y, sr = load_audio(audio)
@@ -111,13 +118,22 @@ def main() -> int:
                                    tempo_octave="auto" if mode == "before" else mode,
                                    tracker_params=({"swing_local": False}
                                                    if mode == "before" else None))
-                dance = choreograph(beats, graph, rng=np.random.default_rng(args.seed),
-                                    duration=dur, envelope=feats.onset, music=audio.name,
-                                    baseline=False)
-            mb = dance_motion_beats(dance)
-            d = dance.motion.n_frames / dance.motion.fps
-            b_ref = bas_bailando(mb, ref, duration=d)
-            b_ctl = bas_bailando(mb, ctrl, duration=d)
+            refs, ctls, ratios = [], [], []
+            for seed in range(args.seed, args.seed + max(1, args.seeds)):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    dance = choreograph(beats, graph, rng=np.random.default_rng(seed),
+                                        duration=dur, envelope=feats.onset, music=audio.name,
+                                        baseline=False)
+                mb = dance_motion_beats(dance)
+                d = dance.motion.n_frames / dance.motion.fps
+                refs.append(bas_bailando(mb, ref, duration=d))
+                ctls.append(bas_bailando(mb, ctrl, duration=d))
+                ratios.append(refs[-1] / ctls[-1] if ctls[-1] > 0 else float("inf"))
+            b_ref, b_ctl = float(np.mean(refs)), float(np.mean(ctls))
+            if args.seeds > 1:
+                print(f"{audio.stem} {mode}: per-seed ratios "
+                      f"{' '.join(f'{r:.2f}' for r in ratios)}", file=sys.stderr)
             row[mode] = {"bpm": beats.bpm, "octave": beats.octave, "ref": b_ref, "ctl": b_ctl,
                          "ratio": b_ref / b_ctl if b_ctl > 0 else float("inf")}
             print(f"{audio.stem} {mode}: bpm {beats.bpm:.1f} BAS ref {b_ref:.3f} "
