@@ -3,6 +3,10 @@
 Run: /work/venv/bin/python benchmarks/octave.py [--seed S] [--seeds K] [--songs N]
 [--match TEXT] [--no-tracked] [--before]
 
+``--ternary SET_DIR`` prints instead the ternary-level survey of BENCHMARKS.md (``### Ternary
+tempo levels``) over the shared annotated songs and the constructed set in SET_DIR (from
+``benchmarks/structure_set.py``), no dances.
+
 With ``--seeds K`` every dance is made with seeds S .. S+K-1 and the BAS figures are
 means over them (the per-seed ratios go to stderr); ``--match`` keeps the songs whose
 name contains TEXT.
@@ -77,6 +81,48 @@ def dance_motion_beats(dance) -> np.ndarray:
     return motion_beats(pos[:, ~m.skeleton.end_sites], m.fps)
 
 
+def ternary_survey(set_dir: Path) -> None:
+    """Per song: the chosen beats' two- and three-phase accent contrasts, the onset ratio
+    at the midpoints of every third beat, and beat F of the chosen beats, of every third
+    of them (x1/3) and of those with their midpoints (x2/3)."""
+    import json
+
+    from dancegraph.audio.beats import detect_beats, read_beats_file
+    from dancegraph.audio.io import load_audio
+    from dancegraph.audio.octave import _at, _peaks, accent_curve, double_times, halve_times
+    from dancegraph.audio.onset import LOW_SPLIT_HZ, onset_features
+    from dancegraph.metrics.beats import beat_scores
+
+    items = [(a.stem, a, read_beats_file(b), "") for a, b in songs()]
+    for d in json.loads((set_dir / "index.json").read_text()):
+        meta = json.loads((set_dir / f"{d['name']}.json").read_text())
+        items.append((d["name"], set_dir / f"{d['name']}.wav", np.asarray(meta["beats"]),
+                      f"{d['split']}, {meta['meter']}/4"))
+    print("| song | set | ref bpm | bpm | c2 | c3 | r3 | F | F x1/3 | F x2/3 |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, audio, ref, tag in items:
+        if np.sum(ref >= 5.0) == 0:
+            continue
+        y, sr = load_audio(audio)
+        f = onset_features(y, sr)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t = detect_beats(y, sr, features=f).times
+        fps = f.fps
+        acc = accent_curve(f.envelope, fps, f.flux[:, f.centres < LOW_SPLIT_HZ].sum(axis=1), t)
+        c2 = halve_times(t, acc, fps)[2]
+        m = sorted(float(_at(acc, t[p::3] * fps).mean()) for p in range(3))
+        c3 = 1.0 - (m[0] + m[1]) / 2.0 / m[2] if m[2] > 0 else 0.0
+        a = _at(acc, t * fps)
+        t3 = t[int(np.argmax([a[p::3].mean() for p in range(3)]))::3]
+        env = _peaks(f.envelope, fps)
+        r3 = float(_at(env, 0.5 * (t3[:-1] + t3[1:]) * fps).mean() / _at(env, t3 * fps).mean())
+        fm = [beat_scores(ref, x)["f_measure"] for x in (t, t3, double_times(t3))]
+        print(f"| {name} | {tag or 'shared'} | {60 / np.median(np.diff(ref)):.1f} | "
+              f"{60 / np.median(np.diff(t)):.1f} | {c2:.2f} | {c3:.2f} | {r3:.2f} | "
+              + " | ".join(f"{x:.2f}" for x in fm) + " |")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seed", type=int, default=0)
@@ -87,7 +133,12 @@ def main() -> int:
                     help="skip the tracker's own level (before the octave choice)")
     ap.add_argument("--before", action="store_true",
                     help="also the tracker before the local swing check (swing_local off)")
+    ap.add_argument("--ternary", type=Path, default=None, metavar="SET_DIR",
+                    help="print the ternary-level survey instead (constructed set dir)")
     args = ap.parse_args()
+    if args.ternary is not None:
+        ternary_survey(args.ternary)
+        return 0
 
     from dancegraph.audio.beats import read_beats_file
     from dancegraph.audio.io import load_audio
