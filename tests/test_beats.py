@@ -196,6 +196,7 @@ def test_shuffle_whose_later_part_accents_the_swung_note(bpm, slides):
     f_late, _ = scores(late, b.times[b.times >= 12.0])
     assert f_late > 0.8
     assert scores(beats, b.times)[0] > 0.8
+    assert np.all(np.diff(b.times) > 0.5 * p)
     off = detect_beats(y, SR, swing_local=False)
     f_off = scores(late, off.times[off.times >= 12.0])[0]
     assert (f_off < 0.5) if slides else (f_off == f_late)

@@ -359,7 +359,8 @@ def _swing_shift_local(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, *,
     the swung window (looser than the whole-song thresholds: the accent of the swung
     note may dominate, only the long-short gap pattern is asked for). Every run of at
     least ``window`` such intervals moves its beats to the envelope maximum in their
-    swung window. Returns ``(frames, intervals)``, unchanged when no run is found.
+    swung window (a moved beat that lands on the next beat's frame is merged with it).
+    Returns ``(frames, intervals)``, unchanged when no run is found.
     """
     f = np.asarray(frames, dtype=int)
     ints = np.asarray(ints)
@@ -384,7 +385,9 @@ def _swing_shift_local(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, *,
             moved = True
     if not moved:
         return f, ints
-    return np.maximum.accumulate(out), ints
+    out = np.maximum.accumulate(out)
+    keep = np.concatenate([[True], np.diff(out) > 0])    # a moved beat may meet the next
+    return out[keep], ints[keep]
 
 
 def _active_span(samples: np.ndarray, sr: int, silence_db: float) -> tuple[float, float]:
