@@ -168,7 +168,7 @@ def _locality_violations(old, new, t0: float, t1: float, margin: float) -> list[
 
 
 @pytest.mark.parametrize("t0, t1, seed", [(15.0, 21.0, 5), (25.0, 30.0, 11), (8.0, 12.0, 3),
-                                          (30.0, 34.0, 7)])
+                                          (20.0, 24.0, 7)])
 def test_regenerate_is_local_on_the_shared_library(t0, t1, seed, tmp_path):
     """Issue 13's locality rule, checked at exactly the stated margin: with a seed other
     than the dance's, the frames inside the range change, and beyond
