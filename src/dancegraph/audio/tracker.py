@@ -291,14 +291,7 @@ def _swing_shift(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, fps: flo
         return f, ints
 
     def window(a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
-        """Per-interval envelope maximum and its frame within phases [a, b]."""
-        lo = np.clip(f[:-1] + np.round(a * gaps).astype(int), 0, n - 1)
-        hi = np.clip(f[:-1] + np.round(b * gaps).astype(int), lo, n - 1)
-        width = int((hi - lo).max()) + 1
-        idx = np.minimum(lo[:, None] + np.arange(width)[None, :], hi[:, None])
-        vals = e[idx]
-        k = vals.argmax(axis=1)
-        return vals[np.arange(len(lo)), k], idx[np.arange(len(lo)), k]
+        return _phase_window(e, f, a, b)
 
     s0 = float(window(-0.04, 0.04)[0].mean())
     sw_v, sw_at = window(0.29, 0.43)
@@ -322,23 +315,30 @@ def _swing_shift(env: np.ndarray, frames: np.ndarray, ints: np.ndarray, fps: flo
     return np.maximum.accumulate(target), out_ints
 
 
+def _phase_window(e: np.ndarray, f: np.ndarray, a: float, b: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Per beat interval ``f[i]..f[i+1]`` of envelope ``e``, the maximum within phases
+    [a, b] of the interval and the frame where it is."""
+    n = len(e)
+    gaps = np.diff(f).astype(float)
+    lo = np.clip(f[:-1] + np.round(a * gaps).astype(int), 0, n - 1)
+    hi = np.clip(f[:-1] + np.round(b * gaps).astype(int), lo, n - 1)
+    width = int((hi - lo).max()) + 1
+    idx = np.minimum(lo[:, None] + np.arange(width)[None, :], hi[:, None])
+    vals = e[idx]
+    k = vals.argmax(axis=1)
+    return vals[np.arange(len(lo)), k], idx[np.arange(len(lo)), k]
+
+
 def _swing_windows(env: np.ndarray, frames: np.ndarray
                    ) -> tuple[dict[tuple[float, float], np.ndarray], np.ndarray]:
     """Per beat interval, the envelope maximum within the phase windows of
     :func:`_swing_shift`, and the frame of the maximum in the swung window."""
-    n = len(env)
     e = np.asarray(env, dtype=np.float64)
     f = np.asarray(frames, dtype=int)
-    gaps = np.diff(f).astype(float)
 
     def window(a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
-        lo = np.clip(f[:-1] + np.round(a * gaps).astype(int), 0, n - 1)
-        hi = np.clip(f[:-1] + np.round(b * gaps).astype(int), lo, n - 1)
-        width = int((hi - lo).max()) + 1
-        idx = np.minimum(lo[:, None] + np.arange(width)[None, :], hi[:, None])
-        vals = e[idx]
-        k = vals.argmax(axis=1)
-        return vals[np.arange(len(lo)), k], idx[np.arange(len(lo)), k]
+        return _phase_window(e, f, a, b)
 
     out = {w: window(*w)[0] for w in ((-0.04, 0.04), (0.19, 0.27), (0.46, 0.54), (0.6, 0.73))}
     out[(0.29, 0.43)], at = window(0.29, 0.43)
