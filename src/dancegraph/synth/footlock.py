@@ -181,6 +181,19 @@ def lock_reach(fps: float, *, floor_window: float = 1.0, blend: float = 0.2,
     return (floor_window + blend + max_run) + (CONTACT_FRAMES + 1) / float(fps)
 
 
+def lock_half(fps: float, max_run: float = LOCK_RUN) -> int:
+    """Half-width (frames) of the window a locked frame's foot target averages over
+    (:func:`slide_targets`): the frames up to ``max_run`` seconds apart, as in a lock piece
+    of ``max_run`` seconds.
+
+    Examples
+    --------
+    >>> lock_half(30.0)
+    44
+    """
+    return max(0, int(round(max_run * fps)) - 1)
+
+
 def _smoothstep(x: np.ndarray) -> np.ndarray:
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3 - 2 * x)
@@ -270,6 +283,94 @@ def lock_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
     return frames, target
 
 
+#: How sharply the lock point leans to the ball or the ankle: the share of ball contacts
+#: in a frame's window, moved away from one half by this factor and clipped to 0..1, weighs
+#: the ball's correction against the ankle's (1: the plain share; a hard choice jumps).
+POINT_SHARPNESS = 2.0
+
+
+def slide_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
+                  ramp: int, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ankle targets that pin leg ``li``'s contact runs to the floor, frame by frame.
+
+    On a contact frame the foot point is moved to its mean horizontal position over the
+    frames of the same run within ``half`` frames of it (a window centred on the frame,
+    clipped to the run): a run up to ``half + 1`` frames long is pinned to one point (its
+    mean), a longer one follows a slow glide whose total is the foot's drift less what
+    the window absorbs, with no step anywhere (cut pieces step from one lock point to the
+    next). The point is the ball and the ankle weighed by the share of their contacts in
+    the same window (:data:`POINT_SHARPNESS`). Beside a run the correction of its edge
+    frame is eased out over ``ramp`` frames (smoothstep); where two runs' easings overlap
+    they are averaged by weight. Each frame's window is summed in a fixed order, so a
+    frame's target depends on the frames within ``half + ramp`` of it only, to the bit.
+
+    Returns
+    -------
+    frames : ndarray of int
+    targets : ndarray, shape (len(frames), 3)
+        World ankle positions for :func:`two_bone_ik`.
+    """
+    f = len(positions)
+    ankle = positions[:, leg.ankle]
+    toe = positions[:, leg.toe] if leg.toe >= 0 else ankle
+    mask = contacts[:, li, :].any(axis=1)
+    down_a = contacts[:, li, 0].astype(np.int64)
+    down_t = contacts[:, li, 1].astype(np.int64) if leg.toe >= 0 else np.zeros(f, np.int64)
+    pa, pt = ankle[:, [0, 2]], toe[:, [0, 2]]
+    ar = np.arange(f)
+
+    def shifted(x: np.ndarray, k: int, fill) -> np.ndarray:
+        out = np.full_like(x, fill)
+        if abs(k) >= f:
+            return out
+        if k >= 0:
+            out[:f - k] = x[k:]
+        else:
+            out[-k:] = x[:f + k]
+        return out
+
+    # member[k][t]: frame t + k lies in t's run (every frame between them is a contact).
+    member = {0: mask}
+    for sign in (1, -1):
+        run = mask
+        for k in range(1, half + 1):
+            run = run & shifted(mask, sign * k, False)
+            member[sign * k] = run
+    sa, st = np.zeros((f, 2)), np.zeros((f, 2))
+    n, na, nt = np.zeros(f, np.int64), np.zeros(f, np.int64), np.zeros(f, np.int64)
+    for k in range(-half, half + 1):
+        m = member[k]
+        idx = np.clip(ar + k, 0, f - 1)
+        sa += np.where(m[:, None], pa[idx], 0.0)
+        st += np.where(m[:, None], pt[idx], 0.0)
+        n += m
+        na += np.where(m, down_a[idx], 0)
+        nt += np.where(m, down_t[idx], 0)
+    cnt = np.maximum(n, 1)[:, None]
+    share = nt / np.maximum(na + nt, 1)
+    a = np.clip(0.5 + POINT_SHARPNESS * (share - 0.5), 0.0, 1.0)[:, None]
+    core = a * (st / cnt - pt) + (1.0 - a) * (sa / cnt - pa)
+    delta = np.where(mask[:, None], core, 0.0)
+    weight = mask.astype(np.float64)
+    # Easing beside the runs: frame t - k after a run's last frame t (ease out) and t + k
+    # before a run's first frame (ease in), no contact between.
+    for sign in (1, -1):
+        gap = ~mask
+        for k in range(1, ramp + 1):
+            edge = shifted(mask, -sign * k, False) & gap
+            w = float(_smoothstep(np.array((ramp + 1 - k) / (ramp + 1))))
+            src = np.clip(ar - sign * k, 0, f - 1)
+            delta[edge] += w * core[src[edge]]
+            weight[edge] += w
+            gap = gap & ~shifted(mask, -sign * k, False)
+    over = weight > 1
+    delta[over] /= weight[over][:, None]
+    frames = np.flatnonzero(weight > 0)
+    target = ankle[frames].copy()
+    target[:, [0, 2]] += delta[frames]
+    return frames, target
+
+
 def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
               contacts: np.ndarray | None = None, blend: float = 0.2,
               positions: np.ndarray | None = None, grotations: np.ndarray | None = None,
@@ -318,12 +419,10 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
     if motion.n_frames == 0 or not legs:
         return motion, contacts
     ramp = max(1, int(round(blend * motion.fps)))
+    half = lock_half(motion.fps)
     out = motion
     for li, leg in enumerate(legs):
-        pieces = lock_pieces(contacts[:, li, :].any(axis=1), motion.fps)
-        if not pieces:
-            continue
-        frames, target = lock_targets(positions, contacts, li, leg, pieces, ramp)
+        frames, target = slide_targets(positions, contacts, li, leg, ramp, half)
         out = two_bone_ik(out, leg, target, frames, positions, grotations)
         # Later legs use the same FK; legs do not share joints, so this stays exact.
     return out, contacts
@@ -356,21 +455,17 @@ def foot_lock_range(unlocked: Motion, prev_locked: Motion | None, legs: list[Leg
     if hi <= lo and prev_locked is not None:
         return prev_locked.with_arrays(unlocked.root_positions.copy(), rot,
                                        translations=unlocked.translations)
-    pieces = [lock_pieces(contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]
-    old = [] if prev_contacts is None else \
-        [lock_pieces(prev_contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]
-    solve_lo, solve_hi = lo, hi
-    for s, e in (r for runs in pieces + old for r in runs):
-        if e + ramp > lo and s - ramp < hi:
-            solve_lo, solve_hi = min(solve_lo, s - ramp), max(solve_hi, e + ramp)
-    solve_lo, solve_hi = max(0, solve_lo), min(f, solve_hi)
+    # A frame's target depends on the contacts and positions within half + ramp frames.
+    half = lock_half(fps)
+    pad = half + ramp
+    solve_lo, solve_hi = max(0, lo - pad), min(f, hi + pad)
     rot[solve_lo:solve_hi] = unlocked.rotations[solve_lo:solve_hi]
     out = unlocked.with_arrays(rotations=rot)
+    ctx_lo, ctx_hi = max(0, solve_lo - pad), min(f, solve_hi + pad)
     for li, leg in enumerate(legs):
-        near = [r for r in pieces[li] if r[1] + ramp > solve_lo and r[0] - ramp < solve_hi]
-        if not near:
-            continue
-        frames, target = lock_targets(positions, contacts, li, leg, near, ramp)
+        frames, target = slide_targets(positions[ctx_lo:ctx_hi], contacts[ctx_lo:ctx_hi], li,
+                                       leg, ramp, half)
+        frames = frames + ctx_lo
         keep = (frames >= solve_lo) & (frames < solve_hi)
         out = two_bone_ik(out, leg, target[keep], frames[keep], positions, grotations)
     return out
