@@ -3,18 +3,20 @@
 * :func:`two_bone_ik` -- move an ankle to a target by hip and knee rotations;
 * :func:`foot_lock` -- pin each foot contact run to the floor;
 * :func:`foot_lock_range` -- the same, solved again only around an edit;
-* :func:`lock_pieces`, :func:`lock_targets` -- the pieces pinned and their ankle targets;
+* :func:`slide_targets` -- the ankle targets pinning each contact frame;
+* :func:`lock_pieces`, :func:`lock_targets` -- the former lock (runs cut into pieces),
+  kept for ``benchmarks/lock_pieces.py``;
 * :func:`lock_reach` -- how far around a frame its locked pose looks.
 
 Contacts and legs come from :mod:`dancegraph.motion.contacts` (re-exported here).
-Foot locking pins the contact point of each contact run (the ball or the ankle,
-whichever is down for more of the run) to one floor position (the mean of its
-horizontal positions over the run, so the correction stays small; a run longer than
-:data:`LOCK_RUN` is cut into pieces on a fixed grid, :func:`lock_pieces`, so that a
-lock point depends only on the frames near it), eases that
-correction in and out over ``blend`` seconds (default 0.2 s, smoothstep) beside the
-run, and solves the legs by two-bone IK (hip and knee rotations; the foot keeps its
-world orientation), so the toes follow the ankle rigidly.
+Foot locking moves the contact point of each contact frame (the ball and the ankle,
+weighed by their contacts nearby) to its mean horizontal position over the frames of the
+same run within :data:`LOCK_RUN` of it (:func:`slide_targets`): a run up to that long is
+pinned to one point, a longer one glides slowly with the foot's drift, and a lock point
+depends only on the frames near it. The correction is eased out over ``blend`` seconds
+(default 0.2 s, smoothstep) beside the run, and the legs are solved by two-bone IK (hip and
+knee rotations; the foot keeps its world orientation), so the toes follow the ankle
+rigidly.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ __all__ = [
     "lock_pieces",
     "lock_targets",
     "lock_reach",
+    "lock_half",
+    "slide_targets",
+    "POINT_SHARPNESS",
     "LOCK_RUN",
     "LOCK_PIECE",
     "HEIGHT_TOL",
@@ -147,11 +152,12 @@ def two_bone_ik(motion: Motion, leg: Leg, targets: np.ndarray, frames: np.ndarra
     return motion.with_arrays(rotations=rot)
 
 
-#: Contact runs up to this long (s) are locked to one point, the mean over the run; no
-#: lock piece is longer, so this bounds how far an edit moves a lock point
-#: (:func:`lock_reach`).
+#: A contact frame is locked to the mean over the frames of its run less than this many
+#: seconds away (:func:`lock_half`), so a run up to this long is locked to one point and
+#: this bounds how far an edit moves a lock point (:func:`lock_reach`).
 LOCK_RUN = 1.5
-#: Longer runs are locked piece by piece: cut on a grid of this many seconds (frame
+#: The former lock (:func:`lock_pieces`): longer runs locked piece by piece, cut on a grid
+#: of this many seconds (frame
 #: ``k * piece * fps`` of the motion), an end piece shorter than half of it merged into
 #: its neighbour, so no piece is longer than 1.5 times this (= :data:`LOCK_RUN`). Shorter
 #: pieces cost foot skating (the foot moves from one lock point to the next): on the 17
@@ -169,9 +175,9 @@ def lock_reach(fps: float, *, floor_window: float = 1.0, blend: float = 0.2,
     unlocked frames within this many seconds of it.
 
     A contact depends on the frames within the detector's ``floor_window`` (the local
-    floor) and :data:`CONTACT_FRAMES` more; a lock point on the frames of its piece, whose
-    extent is known within ``max_run`` (a longer run is cut on a fixed grid,
-    :func:`lock_pieces`); the correction is eased over ``blend`` seconds beside the piece.
+    floor) and :data:`CONTACT_FRAMES` more; a lock point on the frames of its run less than
+    ``max_run`` away (:func:`lock_half`, :func:`slide_targets`); the correction is eased
+    over ``blend`` seconds beside the run.
 
     Examples
     --------
@@ -436,9 +442,10 @@ def foot_lock_range(unlocked: Motion, prev_locked: Motion | None, legs: list[Leg
 
     ``prev_locked`` is the locked motion before the edit, which changed the unlocked
     frames ``changed`` (and so the contacts up to ``reach`` frames around them). Only
-    the frames of the lock pieces (old or new) touching that window, with their easing,
-    are solved again; the others are copied. Same pieces, same order, same per-frame
-    IK: the same bytes as :func:`foot_lock` of the whole motion with ``contacts``.
+    the frames within :func:`lock_half` + easing of that window are solved again (a
+    frame's target depends on no frame farther away, to the bit); the others are copied.
+    Same targets, same per-frame IK: the same bytes as :func:`foot_lock` of the whole
+    motion with ``contacts`` (``prev_contacts`` is not needed and kept for callers).
     Without ``prev_locked`` the whole motion is locked.
     """
     f = unlocked.n_frames
