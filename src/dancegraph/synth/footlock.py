@@ -3,18 +3,20 @@
 * :func:`two_bone_ik` -- move an ankle to a target by hip and knee rotations;
 * :func:`foot_lock` -- pin each foot contact run to the floor;
 * :func:`foot_lock_range` -- the same, solved again only around an edit;
-* :func:`lock_pieces`, :func:`lock_targets` -- the pieces pinned and their ankle targets;
+* :func:`slide_targets` -- the ankle targets pinning each contact frame;
+* :func:`lock_pieces`, :func:`lock_targets` -- the former lock (runs cut into pieces),
+  kept for ``benchmarks/lock_pieces.py``;
 * :func:`lock_reach` -- how far around a frame its locked pose looks.
 
 Contacts and legs come from :mod:`dancegraph.motion.contacts` (re-exported here).
-Foot locking pins the contact point of each contact run (the ball or the ankle,
-whichever is down for more of the run) to one floor position (the mean of its
-horizontal positions over the run, so the correction stays small; a run longer than
-:data:`LOCK_RUN` is cut into pieces on a fixed grid, :func:`lock_pieces`, so that a
-lock point depends only on the frames near it), eases that
-correction in and out over ``blend`` seconds (default 0.2 s, smoothstep) beside the
-run, and solves the legs by two-bone IK (hip and knee rotations; the foot keeps its
-world orientation), so the toes follow the ankle rigidly.
+Foot locking moves the contact point of each contact frame (the ball and the ankle,
+weighed by their contacts nearby) to its mean horizontal position over the frames of the
+same run within :data:`LOCK_RUN` of it (:func:`slide_targets`): a run up to that long is
+pinned to one point, a longer one glides slowly with the foot's drift, and a lock point
+depends only on the frames near it. The correction is eased out over ``blend`` seconds
+(default 0.2 s, smoothstep) beside the run, and the legs are solved by two-bone IK (hip and
+knee rotations; the foot keeps its world orientation), so the toes follow the ankle
+rigidly.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ __all__ = [
     "lock_pieces",
     "lock_targets",
     "lock_reach",
+    "lock_half",
+    "slide_targets",
+    "POINT_SHARPNESS",
     "LOCK_RUN",
     "LOCK_PIECE",
     "HEIGHT_TOL",
@@ -147,11 +152,12 @@ def two_bone_ik(motion: Motion, leg: Leg, targets: np.ndarray, frames: np.ndarra
     return motion.with_arrays(rotations=rot)
 
 
-#: Contact runs up to this long (s) are locked to one point, the mean over the run; no
-#: lock piece is longer, so this bounds how far an edit moves a lock point
-#: (:func:`lock_reach`).
+#: A contact frame is locked to the mean over the frames of its run less than this many
+#: seconds away (:func:`lock_half`), so a run up to this long is locked to one point and
+#: this bounds how far an edit moves a lock point (:func:`lock_reach`).
 LOCK_RUN = 1.5
-#: Longer runs are locked piece by piece: cut on a grid of this many seconds (frame
+#: The former lock (:func:`lock_pieces`): longer runs locked piece by piece, cut on a grid
+#: of this many seconds (frame
 #: ``k * piece * fps`` of the motion), an end piece shorter than half of it merged into
 #: its neighbour, so no piece is longer than 1.5 times this (= :data:`LOCK_RUN`). Shorter
 #: pieces cost foot skating (the foot moves from one lock point to the next): on the 17
@@ -169,9 +175,9 @@ def lock_reach(fps: float, *, floor_window: float = 1.0, blend: float = 0.2,
     unlocked frames within this many seconds of it.
 
     A contact depends on the frames within the detector's ``floor_window`` (the local
-    floor) and :data:`CONTACT_FRAMES` more; a lock point on the frames of its piece, whose
-    extent is known within ``max_run`` (a longer run is cut on a fixed grid,
-    :func:`lock_pieces`); the correction is eased over ``blend`` seconds beside the piece.
+    floor) and :data:`CONTACT_FRAMES` more; a lock point on the frames of its run less than
+    ``max_run`` away (:func:`lock_half`, :func:`slide_targets`); the correction is eased
+    over ``blend`` seconds beside the run.
 
     Examples
     --------
@@ -179,6 +185,19 @@ def lock_reach(fps: float, *, floor_window: float = 1.0, blend: float = 0.2,
     2.8333
     """
     return (floor_window + blend + max_run) + (CONTACT_FRAMES + 1) / float(fps)
+
+
+def lock_half(fps: float, max_run: float = LOCK_RUN) -> int:
+    """Half-width (frames) of the window a locked frame's foot target averages over
+    (:func:`slide_targets`): the frames up to ``max_run`` seconds apart, as in a lock piece
+    of ``max_run`` seconds.
+
+    Examples
+    --------
+    >>> lock_half(30.0)
+    44
+    """
+    return max(0, int(round(max_run * fps)) - 1)
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -270,6 +289,94 @@ def lock_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
     return frames, target
 
 
+#: How sharply the lock point leans to the ball or the ankle: the share of ball contacts
+#: in a frame's window, moved away from one half by this factor and clipped to 0..1, weighs
+#: the ball's correction against the ankle's (1: the plain share; a hard choice jumps).
+POINT_SHARPNESS = 2.0
+
+
+def slide_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
+                  ramp: int, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ankle targets that pin leg ``li``'s contact runs to the floor, frame by frame.
+
+    On a contact frame the foot point is moved to its mean horizontal position over the
+    frames of the same run within ``half`` frames of it (a window centred on the frame,
+    clipped to the run): a run up to ``half + 1`` frames long is pinned to one point (its
+    mean), a longer one follows a slow glide whose total is the foot's drift less what
+    the window absorbs, with no step anywhere (cut pieces step from one lock point to the
+    next). The point is the ball and the ankle weighed by the share of their contacts in
+    the same window (:data:`POINT_SHARPNESS`). Beside a run the correction of its edge
+    frame is eased out over ``ramp`` frames (smoothstep); where two runs' easings overlap
+    they are averaged by weight. Each frame's window is summed in a fixed order, so a
+    frame's target depends on the frames within ``half + ramp`` of it only, to the bit.
+
+    Returns
+    -------
+    frames : ndarray of int
+    targets : ndarray, shape (len(frames), 3)
+        World ankle positions for :func:`two_bone_ik`.
+    """
+    f = len(positions)
+    ankle = positions[:, leg.ankle]
+    toe = positions[:, leg.toe] if leg.toe >= 0 else ankle
+    mask = contacts[:, li, :].any(axis=1)
+    down_a = contacts[:, li, 0].astype(np.int64)
+    down_t = contacts[:, li, 1].astype(np.int64) if leg.toe >= 0 else np.zeros(f, np.int64)
+    pa, pt = ankle[:, [0, 2]], toe[:, [0, 2]]
+    ar = np.arange(f)
+
+    def shifted(x: np.ndarray, k: int, fill) -> np.ndarray:
+        out = np.full_like(x, fill)
+        if abs(k) >= f:
+            return out
+        if k >= 0:
+            out[:f - k] = x[k:]
+        else:
+            out[-k:] = x[:f + k]
+        return out
+
+    # member[k][t]: frame t + k lies in t's run (every frame between them is a contact).
+    member = {0: mask}
+    for sign in (1, -1):
+        run = mask
+        for k in range(1, half + 1):
+            run = run & shifted(mask, sign * k, False)
+            member[sign * k] = run
+    sa, st = np.zeros((f, 2)), np.zeros((f, 2))
+    n, na, nt = np.zeros(f, np.int64), np.zeros(f, np.int64), np.zeros(f, np.int64)
+    for k in range(-half, half + 1):
+        m = member[k]
+        idx = np.clip(ar + k, 0, f - 1)
+        sa += np.where(m[:, None], pa[idx], 0.0)
+        st += np.where(m[:, None], pt[idx], 0.0)
+        n += m
+        na += np.where(m, down_a[idx], 0)
+        nt += np.where(m, down_t[idx], 0)
+    cnt = np.maximum(n, 1)[:, None]
+    share = nt / np.maximum(na + nt, 1)
+    a = np.clip(0.5 + POINT_SHARPNESS * (share - 0.5), 0.0, 1.0)[:, None]
+    core = a * (st / cnt - pt) + (1.0 - a) * (sa / cnt - pa)
+    delta = np.where(mask[:, None], core, 0.0)
+    weight = mask.astype(np.float64)
+    # Easing beside the runs: frame t - k after a run's last frame t (ease out) and t + k
+    # before a run's first frame (ease in), no contact between.
+    for sign in (1, -1):
+        gap = ~mask
+        for k in range(1, ramp + 1):
+            edge = shifted(mask, -sign * k, False) & gap
+            w = float(_smoothstep(np.array((ramp + 1 - k) / (ramp + 1))))
+            src = np.clip(ar - sign * k, 0, f - 1)
+            delta[edge] += w * core[src[edge]]
+            weight[edge] += w
+            gap = gap & ~shifted(mask, -sign * k, False)
+    over = weight > 1
+    delta[over] /= weight[over][:, None]
+    frames = np.flatnonzero(weight > 0)
+    target = ankle[frames].copy()
+    target[:, [0, 2]] += delta[frames]
+    return frames, target
+
+
 def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
               contacts: np.ndarray | None = None, blend: float = 0.2,
               positions: np.ndarray | None = None, grotations: np.ndarray | None = None,
@@ -318,12 +425,10 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
     if motion.n_frames == 0 or not legs:
         return motion, contacts
     ramp = max(1, int(round(blend * motion.fps)))
+    half = lock_half(motion.fps)
     out = motion
     for li, leg in enumerate(legs):
-        pieces = lock_pieces(contacts[:, li, :].any(axis=1), motion.fps)
-        if not pieces:
-            continue
-        frames, target = lock_targets(positions, contacts, li, leg, pieces, ramp)
+        frames, target = slide_targets(positions, contacts, li, leg, ramp, half)
         out = two_bone_ik(out, leg, target, frames, positions, grotations)
         # Later legs use the same FK; legs do not share joints, so this stays exact.
     return out, contacts
@@ -337,9 +442,10 @@ def foot_lock_range(unlocked: Motion, prev_locked: Motion | None, legs: list[Leg
 
     ``prev_locked`` is the locked motion before the edit, which changed the unlocked
     frames ``changed`` (and so the contacts up to ``reach`` frames around them). Only
-    the frames of the lock pieces (old or new) touching that window, with their easing,
-    are solved again; the others are copied. Same pieces, same order, same per-frame
-    IK: the same bytes as :func:`foot_lock` of the whole motion with ``contacts``.
+    the frames within :func:`lock_half` + easing of that window are solved again (a
+    frame's target depends on no frame farther away, to the bit); the others are copied.
+    Same targets, same per-frame IK: the same bytes as :func:`foot_lock` of the whole
+    motion with ``contacts`` (``prev_contacts`` is not needed and kept for callers).
     Without ``prev_locked`` the whole motion is locked.
     """
     f = unlocked.n_frames
@@ -356,21 +462,17 @@ def foot_lock_range(unlocked: Motion, prev_locked: Motion | None, legs: list[Leg
     if hi <= lo and prev_locked is not None:
         return prev_locked.with_arrays(unlocked.root_positions.copy(), rot,
                                        translations=unlocked.translations)
-    pieces = [lock_pieces(contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]
-    old = [] if prev_contacts is None else \
-        [lock_pieces(prev_contacts[:, li, :].any(axis=1), fps) for li in range(len(legs))]
-    solve_lo, solve_hi = lo, hi
-    for s, e in (r for runs in pieces + old for r in runs):
-        if e + ramp > lo and s - ramp < hi:
-            solve_lo, solve_hi = min(solve_lo, s - ramp), max(solve_hi, e + ramp)
-    solve_lo, solve_hi = max(0, solve_lo), min(f, solve_hi)
+    # A frame's target depends on the contacts and positions within half + ramp frames.
+    half = lock_half(fps)
+    pad = half + ramp
+    solve_lo, solve_hi = max(0, lo - pad), min(f, hi + pad)
     rot[solve_lo:solve_hi] = unlocked.rotations[solve_lo:solve_hi]
     out = unlocked.with_arrays(rotations=rot)
+    ctx_lo, ctx_hi = max(0, solve_lo - pad), min(f, solve_hi + pad)
     for li, leg in enumerate(legs):
-        near = [r for r in pieces[li] if r[1] + ramp > solve_lo and r[0] - ramp < solve_hi]
-        if not near:
-            continue
-        frames, target = lock_targets(positions, contacts, li, leg, near, ramp)
+        frames, target = slide_targets(positions[ctx_lo:ctx_hi], contacts[ctx_lo:ctx_hi], li,
+                                       leg, ramp, half)
+        frames = frames + ctx_lo
         keep = (frames >= solve_lo) & (frames < solve_hi)
         out = two_bone_ik(out, leg, target[keep], frames[keep], positions, grotations)
     return out
