@@ -6,9 +6,13 @@
 * :func:`mirror_map` — each segment's counterpart in the mirrored clips (``NAME~m``).
 * :func:`mirror_chain` — the mirror image of a chain of segments (exact counterparts, or
   the mirrored clip's segments over the same frames).
+* :class:`StyleRules` — style as a hard constraint of a structured set's filler: the
+  styles a beam path may play, its pool, and the candidates that keep to one style.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -16,9 +20,12 @@ from scipy.sparse.csgraph import connected_components
 
 from ..errors import InputError
 from ..motion.style import MIRROR_SUFFIX, base_clip
+from .beam import Beam, FillQuery, Uniforms, fill
+from .params import SearchParams
+from .routes import beam_history
 from .tables import GraphTables
 
-__all__ = ["style_pools", "mirror_map", "mirror_chain"]
+__all__ = ["style_pools", "mirror_map", "mirror_chain", "StyleRules"]
 
 
 def style_pools(graph, tab: GraphTables, styles: dict[str, tuple[str, ...]],
@@ -162,3 +169,153 @@ def mirror_chain(graph, segs: tuple[int, ...], exact: dict[int, int]) -> tuple |
             return None
         out.append(t)
     return tuple(out)
+
+
+class StyleRules:
+    """Style as a hard constraint of a structured set's filler (the style half of
+    :class:`~dancegraph.synth.structured.StructuredFill`, which sets ``plan``
+    (a :class:`~dancegraph.synth.structplan.StructuredPlan`), ``role``, ``i`` (the set's
+    index) and ``relaxed`` (the set is filled from the whole graph))."""
+
+    plan: object
+    role: object
+    i: int
+    relaxed: bool
+
+    def _seg_styles(self) -> dict[int, frozenset]:
+        """Segment -> the styles whose pool holds it (cached on the plan)."""
+        plan = self.plan
+        hit = plan.__dict__.get("_seg_styles")
+        if hit is None:
+            acc: dict[int, set] = {}
+            for st, pool in plan.pools.items():
+                for d in pool:
+                    acc.setdefault(d, set()).add(st)
+            hit = plan.__dict__["_seg_styles"] = {d: frozenset(v) for d, v in acc.items()}
+        return hit
+
+    def styles(self, beam: Beam) -> frozenset | None:
+        """The styles beam path ``beam`` may play in this set (None: any segment).
+
+        A set with a style (``--style`` with one style) keeps to it. Else a section's
+        first set may open any of the library's styles, and every later set of the
+        section keeps to the styles its chains so far all belong to (a clip tagged with
+        two styles leaves both open); after a set that had to be filled from the whole
+        graph (feasibility first) the section goes on in the style of its latest chains.
+        """
+        role, plan = self.role, self.plan
+        if self.relaxed or not plan.pools:
+            return None
+        if role.style is not None:
+            return frozenset((role.style,))
+        every = frozenset(plan.pools)
+        if role.opening or beam.last < 0:
+            return every
+        seg = self._seg_styles()
+        cur = every
+        for k in range(self.i):
+            j = self.i - 1 - k
+            if plan.roles[j].section != role.section:
+                break
+            chain = beam_history(beam, k)
+            if chain is None:
+                break
+            for d, _e in reversed(chain):
+                tags = seg.get(d)
+                if tags is None:          # an entering transition, or relaxed material
+                    continue
+                both = cur & tags
+                if not both:
+                    return cur
+                cur = both
+        return cur
+
+    def _style_pool(self, st: str) -> frozenset:
+        """The segments this set may play in style ``st`` (a section's first set may
+        enter it through a transition); cached on the plan."""
+        plan = self.plan
+        cache = plan.__dict__.setdefault("_style_pool", {})
+        key = (st, self.role.opening)
+        hit = cache.get(key)
+        if hit is None:
+            pool = plan.pools[st]
+            hit = cache[key] = pool | plan.entries[st] if self.role.opening else pool
+        return hit
+
+    def _allowed(self, beam: Beam) -> frozenset | None:
+        """The segments beam path ``beam`` may play in this set (None: any): the union
+        over its :meth:`styles` (a chain must keep to one of them: :meth:`_in_style`)."""
+        sts = self.styles(beam)
+        if sts is None:
+            return None
+        if len(sts) == 1:
+            return self._style_pool(next(iter(sts)))
+        cache = self.plan.__dict__.setdefault("_style_union", {})
+        key = (sts, self.role.opening)
+        hit = cache.get(key)
+        if hit is None:
+            hit = frozenset()
+            for st in sts:
+                hit |= self._style_pool(st)
+            cache[key] = hit
+        return hit
+
+    def _in_style(self, beams: list[Beam], cands: list) -> list:
+        """The candidates whose chain keeps to one style of its beam path's
+        :meth:`styles`: every segment in that style's pool (at a section's first set,
+        a transition entering it too). A hard constraint, applied after every term:
+        no cost (repeats, energy) can buy a style switch inside a section; where it
+        leaves nothing the search relaxes the set (feasibility first, with a note)."""
+        plan = self.plan
+        if self.relaxed or not plan.pools:
+            return cands
+        seg = self._seg_styles()
+        opening = self.role.opening
+        entries = plan.entries
+        of: dict[int, frozenset | None] = {}
+        out = []
+        for c, bi, ch, n in cands:
+            if bi not in of:
+                of[bi] = self.styles(beams[bi])
+            ok = of[bi]
+            if ok is None:
+                out.append((c, bi, ch, n))
+                continue
+            for d, _e in ch:
+                tags = seg.get(d)
+                if tags is None:
+                    tags = (frozenset(st for st in ok if d in entries[st]) if opening
+                            else frozenset())
+                ok = ok & tags
+                if not ok:
+                    break
+            if ok:
+                out.append((c, bi, ch, n))
+        return out
+
+    def _fill_styled(self, tab: GraphTables, beams: list[Beam], q: FillQuery,
+                     p: SearchParams, u: Uniforms) -> list:
+        """:func:`~dancegraph.synth.beam.fill` per beam path and style it may play (each
+        chain drawn inside one style's segments)."""
+        groups: dict[frozenset | None, list[int]] = {}
+        for bi, beam in enumerate(beams):
+            sts = self.styles(beam)
+            if sts is None:
+                groups.setdefault(None, []).append(bi)
+                continue
+            for st in sorted(sts):
+                groups.setdefault(self._style_pool(st), []).append(bi)
+        out = []
+        seen: set = set()
+        for allowed, idx in groups.items():
+            sub = q
+            if allowed is not None:
+                sub = replace(q, allowed=allowed, starts=[s for s in q.starts if s[0] in allowed]
+                              if q.starts else q.starts)
+            for c, bi, ch, n in fill(tab, [beams[i] for i in idx], sub, p, u):
+                key = (idx[bi], ch)
+                if key in seen:           # a chain of a clip tagged with both styles
+                    continue
+                seen.add(key)
+                out.append((c, idx[bi], ch, n))
+        return out

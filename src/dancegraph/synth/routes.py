@@ -7,6 +7,7 @@
 * :func:`joint_connectors` — chains for several consecutive sets at once, ending where
   the next set can start a goal.
 * :func:`chain_cost` — a chain's cost as the beam search prices it.
+* :func:`link_chain` — a list of segments as a chain entered from a given segment.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from .params import SearchParams
 from .tables import GraphTables
 
 __all__ = ["ROUTE_DEPTH", "beam_history", "tiny_chains", "connectors", "joint_connectors",
-           "chain_cost"]
+           "chain_cost", "link_chain"]
 
 #: Segments of a connecting chain at most.
 ROUTE_DEPTH = 5
@@ -195,3 +196,19 @@ def chain_cost(tab: GraphTables, chain: tuple, n: int, q: FillQuery, p: SearchPa
         c += p.w_beat * misalignment(chain, tab.frames, tab.minima, q.length / n, rel,
                                      rel[1:-1], 1.0 / (2.0 * p.beat_width ** 2))
     return c
+
+
+def link_chain(tab: GraphTables, last: int, segs: tuple) -> tuple | None:
+    """``segs`` as a chain entered from ``last`` (None if an edge is missing)."""
+    chain = []
+    prev = last
+    for d in segs:
+        if prev < 0:
+            e = -1
+        else:
+            e = tab.edge_of.get((prev, d))
+            if e is None:
+                return None
+        chain.append((d, e))
+        prev = d
+    return tuple(chain)

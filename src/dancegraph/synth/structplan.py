@@ -8,11 +8,16 @@
   section's first occurrence it repeats, its style; the sets' intensity is the rank of
   the music's energy per bar (:attr:`dancegraph.audio.structure.Structure.bar_energy`).
 * :class:`StructuredPlan` — those sets, their roles, the style pools
-  (:func:`~dancegraph.synth.pools.style_pools`) and the mirror map.
+  (:func:`~dancegraph.synth.pools.style_pools`) and the mirror map; its
+  :meth:`StructuredPlan.hops_to` (fewest edges to a goal, optionally only through
+  segments short enough for the sets between).
+* :func:`chain_energy_rank` — a chain's motion energy as a rank among the graph's segments.
+* :func:`repeat_notes` — report notes on how the repeats were played.
 """
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -27,7 +32,7 @@ from .plan import BeatSet, plan_beat_sets
 from .pools import mirror_map, style_pools
 from .tables import GraphTables
 
-__all__ = ["SetRole", "StructuredPlan", "structured_sets"]
+__all__ = ["SetRole", "StructuredPlan", "structured_sets", "chain_energy_rank", "repeat_notes"]
 
 
 @dataclass(frozen=True)
@@ -376,3 +381,101 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
     return StructuredPlan(sets=sets, roles=roles, sections=sections, pools=pools,
                           styles=styles, mirror=mirror, repeats=repeats, notes=notes,
                           entries=entries, graph=graph, energy=want)
+
+
+def _energy_ranks(plan: StructuredPlan, tab: GraphTables) -> tuple:
+    """The graph's per-segment energies (mean joint speed, m/s) and, sorted, those of
+    its regular segments (the scale a chain's energy is ranked on); cached on the plan."""
+    hit = plan.__dict__.get("_energy_ranks")
+    if hit is None:
+        segs = plan.graph.segments  # type: ignore[attr-defined]
+        e = [float(s.energy) for s in segs]
+        ref = sorted(float(s.energy) for s in segs if not s.transition) or sorted(e)
+        hit = plan.__dict__["_energy_ranks"] = (e, ref)
+    return hit
+
+
+def chain_energy_rank(ranks: tuple, frames: list, chain: tuple, n: int,
+                      target: float) -> float:
+    """Rank in [0, 1] of a chain's motion energy among the graph's regular segments.
+
+    The chain's energy is the frame-weighted mean of its segments' mean joint speeds,
+    scaled by the warp that fits its ``n`` natural frames to ``target`` frames (a chain
+    played slower moves slower); its kinetic energy per second grows with the square of
+    that speed, so both rank alike.
+
+    Parameters
+    ----------
+    ranks : tuple
+        :func:`_energy_ranks`: per-segment energies and the sorted reference ones.
+    frames : list of int
+        Natural frames per segment (:attr:`GraphTables.frames`).
+    chain : tuple of (int, int)
+    n : int
+        The chain's natural frames.
+    target : float
+        Frames it is warped to.
+    """
+    e, ref = ranks
+    if not chain or not ref:
+        return 0.5
+    tot = 0.0
+    played = 0
+    for d, _e in chain:
+        tot += e[d] * frames[d]
+        played += frames[d]
+    speed = tot / max(played, 1) * (n / target if target > 0 else 1.0)
+    return bisect_left(ref, speed) / len(ref)
+
+
+def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[str]:
+    """Notes on how the repeats were played: per repeated section, the sets that play
+    their motif exactly, late, or not at all, and ``vary``'s fallbacks to ``same``.
+
+    Parameters
+    ----------
+    plan : StructuredPlan
+    tab : GraphTables
+    played : list
+        The played segments (objects with ``segment`` and ``set``).
+
+    Returns
+    -------
+    list of str
+    """
+    per_set: dict[int, list[int]] = {}
+    for s in played:
+        if s.set >= 0:
+            per_set.setdefault(s.set, []).append(int(s.segment))
+    if plan.repeats == "off":
+        return []
+    by_sec: dict[int, list[int]] = {}
+    for i, r in enumerate(plan.roles):
+        if r.motif is not None:
+            by_sec.setdefault(r.section, []).append(i)
+    notes = []
+    m = plan.mirror or {}
+    for sec, idx in by_sec.items():
+        exact = kept = fallback = 0
+        for i in idx:
+            a = per_set.get(plan.roles[i].motif, [])
+            if plan.repeats == "mirror":
+                a = [m.get(d, d) for d in a]
+            b = per_set.get(i, [])
+            if a == b:
+                exact += 1
+            bigs = [d for d in a if tab.big[d]]
+            if bigs and all(d in b for d in bigs):
+                kept += 1
+            if plan.repeats == "vary" and a == b and any(
+                    not tab.big[d] and not tab.trans[d] for d in a):
+                fallback += 1
+        label = plan.sections[sec][2]
+        text = (f"section {sec} ({label}) repeats section "
+                f"{plan.roles[plan.roles[idx[0]].motif].section}: {exact} of {len(idx)} "
+                f"beat sets play the motif exactly")
+        if plan.repeats == "vary":
+            text += (f", {kept} keep its big actions; {fallback} fall back to the motif as is "
+                     "(repeats=same: no other tiny chain joins the big actions around them)")
+        notes.append(text)
+    return notes

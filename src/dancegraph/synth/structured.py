@@ -10,7 +10,10 @@ energy and style (issue 12; the default preset only).
   for a repeated set the motif of its first occurrence (``same``: the same chain;
   ``mirror``: its mirror image; ``vary``: its big action kept, the tiny ones around it
   replaced), cheaper than anything else the set could play.
-* :func:`repeat_notes`, :func:`filler_for`.
+* :func:`filler_for`; :func:`~dancegraph.synth.structplan.repeat_notes` and
+  :func:`~dancegraph.synth.structplan.chain_energy_rank` (in ``structplan``) and
+  :class:`~dancegraph.synth.pools.StyleRules` (in ``pools``, the filler's style half)
+  are re-exported here.
 
 When the goals pull against each other the order is: feasibility (a set the style cannot
 fill is filled from the whole graph, with a note), style, repeats, the section's opening
@@ -20,15 +23,28 @@ big action, energy.
 from __future__ import annotations
 
 import math
-from bisect import bisect_left
 from collections.abc import Callable
-from dataclasses import replace
 
-from .beam import Beam, FillQuery, Uniforms, fill
+from .beam import Beam, FillQuery, Uniforms
 from .params import SearchParams
-from .pools import mirror_chain, mirror_map, style_pools
-from .routes import ROUTE_DEPTH, beam_history, chain_cost, connectors, joint_connectors, tiny_chains
-from .structplan import SetRole, StructuredPlan, structured_sets
+from .pools import StyleRules, mirror_chain, mirror_map, style_pools
+from .routes import (
+    ROUTE_DEPTH,
+    beam_history,
+    chain_cost,
+    connectors,
+    joint_connectors,
+    link_chain,
+    tiny_chains,
+)
+from .structplan import (
+    SetRole,
+    StructuredPlan,
+    _energy_ranks,
+    chain_energy_rank,
+    repeat_notes,
+    structured_sets,
+)
 from .tables import GraphTables
 
 __all__ = ["REPEATS", "SetRole", "StructuredPlan", "structured_sets", "style_pools",
@@ -77,52 +93,7 @@ VARY_DEPTH = 6
 W_ENERGY = 4.0
 
 
-def _energy_ranks(plan: StructuredPlan, tab: GraphTables) -> tuple:
-    """The graph's per-segment energies (mean joint speed, m/s) and, sorted, those of
-    its regular segments (the scale a chain's energy is ranked on); cached on the plan."""
-    hit = plan.__dict__.get("_energy_ranks")
-    if hit is None:
-        segs = plan.graph.segments  # type: ignore[attr-defined]
-        e = [float(s.energy) for s in segs]
-        ref = sorted(float(s.energy) for s in segs if not s.transition) or sorted(e)
-        hit = plan.__dict__["_energy_ranks"] = (e, ref)
-    return hit
-
-
-def chain_energy_rank(ranks: tuple, frames: list, chain: tuple, n: int,
-                      target: float) -> float:
-    """Rank in [0, 1] of a chain's motion energy among the graph's regular segments.
-
-    The chain's energy is the frame-weighted mean of its segments' mean joint speeds,
-    scaled by the warp that fits its ``n`` natural frames to ``target`` frames (a chain
-    played slower moves slower); its kinetic energy per second grows with the square of
-    that speed, so both rank alike.
-
-    Parameters
-    ----------
-    ranks : tuple
-        :func:`_energy_ranks`: per-segment energies and the sorted reference ones.
-    frames : list of int
-        Natural frames per segment (:attr:`GraphTables.frames`).
-    chain : tuple of (int, int)
-    n : int
-        The chain's natural frames.
-    target : float
-        Frames it is warped to.
-    """
-    e, ref = ranks
-    if not chain or not ref:
-        return 0.5
-    tot = 0.0
-    played = 0
-    for d, _e in chain:
-        tot += e[d] * frames[d]
-        played += frames[d]
-    speed = tot / max(played, 1) * (n / target if target > 0 else 1.0)
-    return bisect_left(ref, speed) / len(ref)
-
-
-class StructuredFill:
+class StructuredFill(StyleRules):
     """The search's filler of one beat set under the structure's constraints.
 
     Called as :func:`~dancegraph.synth.beam.fill` is (``(tab, beams, q, p, u)``) for set
@@ -165,144 +136,6 @@ class StructuredFill:
                          if plan.roles[j].motif is not None and j not in plan.free]
         self.ahead = self.upcoming[0] if self.upcoming else None
         self._w_skip = W_SKIP if plan.repeats == "vary" else W_LATE
-
-    def _seg_styles(self) -> dict[int, frozenset]:
-        """Segment -> the styles whose pool holds it (cached on the plan)."""
-        plan = self.plan
-        hit = plan.__dict__.get("_seg_styles")
-        if hit is None:
-            acc: dict[int, set] = {}
-            for st, pool in plan.pools.items():
-                for d in pool:
-                    acc.setdefault(d, set()).add(st)
-            hit = plan.__dict__["_seg_styles"] = {d: frozenset(v) for d, v in acc.items()}
-        return hit
-
-    def styles(self, beam: Beam) -> frozenset | None:
-        """The styles beam path ``beam`` may play in this set (None: any segment).
-
-        A set with a style (``--style`` with one style) keeps to it. Else a section's
-        first set may open any of the library's styles, and every later set of the
-        section keeps to the styles its chains so far all belong to (a clip tagged with
-        two styles leaves both open); after a set that had to be filled from the whole
-        graph (feasibility first) the section goes on in the style of its latest chains.
-        """
-        role, plan = self.role, self.plan
-        if self.relaxed or not plan.pools:
-            return None
-        if role.style is not None:
-            return frozenset((role.style,))
-        every = frozenset(plan.pools)
-        if role.opening or beam.last < 0:
-            return every
-        seg = self._seg_styles()
-        cur = every
-        for k in range(self.i):
-            j = self.i - 1 - k
-            if plan.roles[j].section != role.section:
-                break
-            chain = beam_history(beam, k)
-            if chain is None:
-                break
-            for d, _e in reversed(chain):
-                tags = seg.get(d)
-                if tags is None:          # an entering transition, or relaxed material
-                    continue
-                both = cur & tags
-                if not both:
-                    return cur
-                cur = both
-        return cur
-
-    def _style_pool(self, st: str) -> frozenset:
-        """The segments this set may play in style ``st`` (a section's first set may
-        enter it through a transition); cached on the plan."""
-        plan = self.plan
-        cache = plan.__dict__.setdefault("_style_pool", {})
-        key = (st, self.role.opening)
-        hit = cache.get(key)
-        if hit is None:
-            pool = plan.pools[st]
-            hit = cache[key] = pool | plan.entries[st] if self.role.opening else pool
-        return hit
-
-    def _allowed(self, beam: Beam) -> frozenset | None:
-        """The segments beam path ``beam`` may play in this set (None: any): the union
-        over its :meth:`styles` (a chain must keep to one of them: :meth:`_in_style`)."""
-        sts = self.styles(beam)
-        if sts is None:
-            return None
-        if len(sts) == 1:
-            return self._style_pool(next(iter(sts)))
-        cache = self.plan.__dict__.setdefault("_style_union", {})
-        key = (sts, self.role.opening)
-        hit = cache.get(key)
-        if hit is None:
-            hit = frozenset()
-            for st in sts:
-                hit |= self._style_pool(st)
-            cache[key] = hit
-        return hit
-
-    def _in_style(self, beams: list[Beam], cands: list) -> list:
-        """The candidates whose chain keeps to one style of its beam path's
-        :meth:`styles`: every segment in that style's pool (at a section's first set,
-        a transition entering it too). A hard constraint, applied after every term:
-        no cost (repeats, energy) can buy a style switch inside a section; where it
-        leaves nothing the search relaxes the set (feasibility first, with a note)."""
-        plan = self.plan
-        if self.relaxed or not plan.pools:
-            return cands
-        seg = self._seg_styles()
-        opening = self.role.opening
-        entries = plan.entries
-        of: dict[int, frozenset | None] = {}
-        out = []
-        for c, bi, ch, n in cands:
-            if bi not in of:
-                of[bi] = self.styles(beams[bi])
-            ok = of[bi]
-            if ok is None:
-                out.append((c, bi, ch, n))
-                continue
-            for d, _e in ch:
-                tags = seg.get(d)
-                if tags is None:
-                    tags = (frozenset(st for st in ok if d in entries[st]) if opening
-                            else frozenset())
-                ok = ok & tags
-                if not ok:
-                    break
-            if ok:
-                out.append((c, bi, ch, n))
-        return out
-
-    def _fill_styled(self, tab: GraphTables, beams: list[Beam], q: FillQuery,
-                     p: SearchParams, u: Uniforms) -> list:
-        """:func:`~dancegraph.synth.beam.fill` per beam path and style it may play (each
-        chain drawn inside one style's segments)."""
-        groups: dict[frozenset | None, list[int]] = {}
-        for bi, beam in enumerate(beams):
-            sts = self.styles(beam)
-            if sts is None:
-                groups.setdefault(None, []).append(bi)
-                continue
-            for st in sorted(sts):
-                groups.setdefault(self._style_pool(st), []).append(bi)
-        out = []
-        seen: set = set()
-        for allowed, idx in groups.items():
-            sub = q
-            if allowed is not None:
-                sub = replace(q, allowed=allowed, starts=[s for s in q.starts if s[0] in allowed]
-                              if q.starts else q.starts)
-            for c, bi, ch, n in fill(tab, [beams[i] for i in idx], sub, p, u):
-                key = (idx[bi], ch)
-                if key in seen:           # a chain of a clip tagged with both styles
-                    continue
-                seen.add(key)
-                out.append((c, idx[bi], ch, n))
-        return out
 
     # the motif of a beam path
     def _motif_segments(self, beam: Beam, j: int) -> tuple | None:
@@ -541,12 +374,12 @@ class StructuredFill:
               q: FillQuery, p: SearchParams, pool) -> list[tuple[float, tuple, int]]:
         """The motif as is, or joined late (see :meth:`_motif_candidates`)."""
         n_motif = sum(tab.frames[d] for d in segs)
-        exact = self._link(tab, beam.last, segs)
+        exact = link_chain(tab, beam.last, segs)
         if exact is not None and lo <= n_motif <= hi:
             return [(chain_cost(tab, exact, n_motif, q, p), exact, n_motif)]
         if beam.last < 0 or len(segs) < 2:
             return []
-        full = self._link(tab, -1, segs)
+        full = link_chain(tab, -1, segs)
         if full is None:
             return []
         goals = {segs[k]: full[k:] for k in range(1, len(segs))}
@@ -558,22 +391,6 @@ class StructuredFill:
             out.append((chain_cost(tab, ch, n, q, p) + W_LATE * max(k, 1), ch, n))
         out.sort(key=lambda x: x[0])
         return out[:8]
-
-    @staticmethod
-    def _link(tab: GraphTables, last: int, segs: tuple) -> tuple | None:
-        """``segs`` as a chain entered from ``last`` (None if an edge is missing)."""
-        chain = []
-        prev = last
-        for d in segs:
-            if prev < 0:
-                e = -1
-            else:
-                e = tab.edge_of.get((prev, d))
-                if e is None:
-                    return None
-            chain.append((d, e))
-            prev = d
-        return tuple(chain)
 
     def _variations(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
                     q: FillQuery, p: SearchParams, allowed
@@ -679,59 +496,6 @@ class StructuredFill:
                 cache.clear()
             cache[key] = hit
         return hit
-
-
-def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[str]:
-    """Notes on how the repeats were played: per repeated section, the sets that play
-    their motif exactly, late, or not at all, and ``vary``'s fallbacks to ``same``.
-
-    Parameters
-    ----------
-    plan : StructuredPlan
-    tab : GraphTables
-    played : list
-        The played segments (objects with ``segment`` and ``set``).
-
-    Returns
-    -------
-    list of str
-    """
-    per_set: dict[int, list[int]] = {}
-    for s in played:
-        if s.set >= 0:
-            per_set.setdefault(s.set, []).append(int(s.segment))
-    if plan.repeats == "off":
-        return []
-    by_sec: dict[int, list[int]] = {}
-    for i, r in enumerate(plan.roles):
-        if r.motif is not None:
-            by_sec.setdefault(r.section, []).append(i)
-    notes = []
-    m = plan.mirror or {}
-    for sec, idx in by_sec.items():
-        exact = kept = fallback = 0
-        for i in idx:
-            a = per_set.get(plan.roles[i].motif, [])
-            if plan.repeats == "mirror":
-                a = [m.get(d, d) for d in a]
-            b = per_set.get(i, [])
-            if a == b:
-                exact += 1
-            bigs = [d for d in a if tab.big[d]]
-            if bigs and all(d in b for d in bigs):
-                kept += 1
-            if plan.repeats == "vary" and a == b and any(
-                    not tab.big[d] and not tab.trans[d] for d in a):
-                fallback += 1
-        label = plan.sections[sec][2]
-        text = (f"section {sec} ({label}) repeats section "
-                f"{plan.roles[plan.roles[idx[0]].motif].section}: {exact} of {len(idx)} "
-                f"beat sets play the motif exactly")
-        if plan.repeats == "vary":
-            text += (f", {kept} keep its big actions; {fallback} fall back to the motif as is "
-                     "(repeats=same: no other tiny chain joins the big actions around them)")
-        notes.append(text)
-    return notes
 
 
 def filler_for(plan: StructuredPlan | None, index: int) -> Callable | None:
