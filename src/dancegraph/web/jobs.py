@@ -330,11 +330,13 @@ class JobManager:
 
     # -- worker side --------------------------------------------------------------------
     def _finish_cancelled(self, job: Job) -> None:
-        job.status = "cancelled"
-        job.message = "cancelled"
-        job.result = {}
-        job.finished = time.time()
+        # The folder goes first and the status last: whoever sees "cancelled" (a page
+        # polling the job, JobManager.wait) must find the files already gone.
         shutil.rmtree(job.folder, ignore_errors=True)
+        job.result = {}
+        job.message = "cancelled"
+        job.finished = time.time()
+        job.status = "cancelled"
 
     def _run(self, job: Job, fn: JobFn) -> None:
         def progress(fraction: float, message: str = "") -> None:
