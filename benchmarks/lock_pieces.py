@@ -23,12 +23,110 @@ from dance import CMU, songs
 from dancegraph.audio.beats import onset_envelope
 from dancegraph.audio.io import load_audio
 from dancegraph.metrics.motion import foot_skate
-from dancegraph.motion.contacts import find_legs, foot_contacts
+from dancegraph.motion.contacts import Leg, contact_runs, find_legs, foot_contacts
 from dancegraph.motion.kinematics import forward_kinematics
 from dancegraph.pipeline import load_graph, song_beats
 from dancegraph.synth import footlock as fl
 from dancegraph.synth.params import preset
 from dancegraph.synth.search import choreograph
+
+#: The lock of today's foot locking is dancegraph.synth.footlock.slide_targets; the former
+#: lock, runs cut into pieces, lives here for the comparison only.
+LOCK_RUN = fl.LOCK_RUN
+_smoothstep = fl._smoothstep
+
+#: The former lock (:func:`lock_pieces`): longer runs locked piece by piece, cut on a grid
+#: of this many seconds (frame
+#: ``k * piece * fps`` of the motion), an end piece shorter than half of it merged into
+#: its neighbour, so no piece is longer than 1.5 times this (= :data:`LOCK_RUN`). Shorter
+#: pieces cost foot skating (the foot moves from one lock point to the next): on the 17
+#: shared songs 3 s pieces cost +2.5 % against whole runs, 2.25 s +5.5 %, 1.5 s +11 %
+#: (BENCHMARKS.md, *Foot locking made local*); 1.5 s is the locality margin's choice.
+LOCK_PIECE = 1.0
+
+
+def lock_pieces(mask: np.ndarray, fps: float, *, max_run: float = LOCK_RUN,
+                piece: float = LOCK_PIECE) -> list[tuple[int, int]]:
+    """The frame ranges foot locking pins to one point each: the contact runs of
+    ``mask``, a run longer than ``max_run`` seconds cut into pieces.
+
+    The cuts lie on a grid of ``piece`` seconds counted from the motion's first frame,
+    so a piece depends only on the frames near it: an edit far from a frame cannot move
+    its lock point, even when one long contact run spans both (a whole run's mean
+    would). An end piece shorter than half a piece joins its neighbour.
+
+    Returns
+    -------
+    list of (int, int)
+        Half-open ``(start, stop)`` ranges, in order.
+
+    Examples
+    --------
+    >>> mask = np.zeros(400, bool); mask[10:20] = True; mask[40:130] = True
+    >>> lock_pieces(mask, 30.0)
+    [(10, 20), (40, 60), (60, 90), (90, 130)]
+    >>> mask[130:300] = True
+    >>> lock_pieces(mask, 30.0, max_run=3.0, piece=2.0)
+    [(10, 20), (40, 120), (120, 180), (180, 240), (240, 300)]
+    """
+    cell = max(1, int(round(piece * fps)))
+    longest = int(round(max_run * fps))
+    out: list[tuple[int, int]] = []
+    for s, e in contact_runs(mask):
+        if e - s <= longest:
+            out.append((s, e))
+            continue
+        bounds = [s] + list(range((s // cell + 1) * cell, e, cell)) + [e]
+        if len(bounds) > 2 and 2 * (bounds[1] - bounds[0]) < cell:
+            del bounds[1]
+        if len(bounds) > 2 and 2 * (bounds[-1] - bounds[-2]) < cell:
+            del bounds[-2]
+        out.extend(zip(bounds[:-1], bounds[1:], strict=True))
+    return out
+
+
+def lock_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
+                 pieces: list[tuple[int, int]], ramp: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ankle targets that pin ``pieces`` of leg ``li``'s contacts to the floor.
+
+    Each piece locks the foot point down for more of it (the ball or the ankle) at its
+    mean floor position; the correction is eased in over ``ramp`` frames before the
+    piece and out after it (smoothstep), and where pieces' easings overlap their
+    corrections are averaged by weight.
+
+    Returns
+    -------
+    frames : ndarray of int
+    targets : ndarray, shape (len(frames), 3)
+        World ankle positions for :func:`two_bone_ik`.
+    """
+    f = len(positions)
+    ankle = positions[:, leg.ankle]
+    toe = positions[:, leg.toe] if leg.toe >= 0 else ankle
+    delta = np.zeros((f, 2))
+    weight = np.zeros(f)
+    frames_all = np.arange(f)
+    for s, e in pieces:
+        toe_down = int(contacts[s:e, li, 1].sum()) if leg.toe >= 0 else -1
+        point = toe if toe_down > int(contacts[s:e, li, 0].sum()) else ankle
+        lock = point[s:e][:, [0, 2]].mean(axis=0)
+        lo, hi = max(0, s - ramp), min(f, e + ramp)
+        idx = frames_all[lo:hi]
+        edge = np.clip(idx, s, e - 1)
+        w = np.ones(len(idx))
+        before = idx < s
+        after = idx >= e
+        w[before] = _smoothstep((idx[before] - (s - ramp - 1)) / (ramp + 1))
+        w[after] = _smoothstep(((e - 1 + ramp + 1) - idx[after]) / (ramp + 1))
+        d = lock[None, :] - point[edge][:, [0, 2]]
+        delta[idx] += w[:, None] * d
+        weight[idx] += w
+    over = weight > 1
+    delta[over] /= weight[over][:, None]
+    frames = np.flatnonzero(weight > 0)
+    target = ankle[frames].copy()
+    target[:, [0, 2]] += delta[frames]
+    return frames, target
 
 
 def lock(m, pieces_of) -> tuple[float, float, float]:
@@ -46,7 +144,7 @@ def lock(m, pieces_of) -> tuple[float, float, float]:
             pieces = pieces_of(c[:, li, :].any(axis=1), m.fps)
             if not pieces:
                 continue
-            frames, target = fl.lock_targets(pos, c, li, leg, pieces, ramp)
+            frames, target = lock_targets(pos, c, li, leg, pieces, ramp)
         out = fl.two_bone_ik(out, leg, target, frames, pos, grot)
         aims.append((leg, frames, target))
     p2 = forward_kinematics(out)
@@ -61,9 +159,9 @@ def main() -> None:
     args = ap.parse_args()
     conf = preset("default")
     graph = load_graph(CMU)
-    ways = {"whole run": lambda mk, f: fl.lock_pieces(mk, f, max_run=1e9),
-            "3 s / 2 s (before)": lambda mk, f: fl.lock_pieces(mk, f, max_run=3.0, piece=2.0),
-            f"{fl.LOCK_RUN:g} s / {fl.LOCK_PIECE:g} s pieces (before)": fl.lock_pieces,
+    ways = {"whole run": lambda mk, f: lock_pieces(mk, f, max_run=1e9),
+            "3 s / 2 s (before)": lambda mk, f: lock_pieces(mk, f, max_run=3.0, piece=2.0),
+            f"{fl.LOCK_RUN:g} s / {LOCK_PIECE:g} s pieces (before)": lock_pieces,
             f"window of ±{fl.LOCK_RUN:g} s in the run (now)": None}
     rows = {k: [] for k in ["unlocked", *ways]}
     ratio = {k: [] for k in ways}

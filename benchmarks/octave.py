@@ -42,26 +42,15 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from dance import songs  # noqa: E402  (the same song list as the dance table)
+
 SHARED = Path(os.environ.get("DANCEGRAPH_SHARED", ROOT.parent / "shared"))
-MUSIC = SHARED / "data" / "music"
 CMU = SHARED / "data" / "mocap" / "cmu"
 #: Control grid period as a fraction of the reference's median period.
 CONTROL_RATIO = 0.83
 #: The target ratio BAS(reference) / BAS(control).
 TARGET = 1.5
-
-
-def songs() -> list[tuple[Path, Path]]:
-    """(audio, reference beats) of every shared annotated and MIDI song."""
-    out = []
-    for sub in ("annotated", "midi"):
-        for beats in sorted((MUSIC / sub).glob("*.beats")):
-            stem = beats.name[: -len(".beats")]
-            audio = [p for p in (MUSIC / sub).glob(stem + ".*")
-                     if p.suffix in (".wav", ".flac", ".ogg")]
-            if audio:
-                out.append((audio[0], beats))
-    return out
 
 
 def control_grid(ref: np.ndarray) -> np.ndarray:
