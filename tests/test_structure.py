@@ -107,3 +107,47 @@ def test_structure_cli_says_when_there_are_no_beats(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2 and "no beats" in r.stderr
     assert len(r.stderr.strip().splitlines()) <= 2 and "Traceback" not in r.stderr
+
+
+def test_repetition_cues_mark_where_a_repeat_starts_and_ends():
+    from dancegraph.audio.structure import repetition_cues
+
+    lab, pos = np.repeat([0, 1, 1, 2], 8), np.tile(np.arange(8), 4)      # A B B C
+    key = 8 * lab + pos
+    S = (key[:, None] == key[None, :]).astype(float)
+    start, end = repetition_cues(S)
+    assert int(np.argmax(start)) == 16 and int(np.argmax(end)) == 24
+    assert start[0] == end[0] == 0.0 and np.all(start >= 0) and np.all(end >= 0)
+
+
+def test_pick_boundaries_keeps_sections_long_enough_and_prefers_the_grid():
+    from dancegraph.audio.structure import pick_boundaries
+
+    s = np.full(24, -5.0)
+    s[[8, 9, 16]] = 3.0                      # two strong bars one apart, and bar 16
+    b = pick_boundaries(s, threshold=0.0, min_section_bars=3, grid_bonus=0.5)
+    assert b.tolist() == [0, 8, 16]
+    assert np.all(np.diff(np.append(b, 24)) >= 3)
+    s[9] = 4.5                               # off the grid but clearly stronger
+    assert pick_boundaries(s, threshold=0.0, min_section_bars=3, grid_bonus=0.5).tolist() \
+        == [0, 9, 16]
+    assert pick_boundaries(np.full(24, -5.0)).tolist() == [0]
+    assert pick_boundaries(np.full(4, 5.0), min_section_bars=3).tolist() == [0]
+
+
+def test_boundary_cues_are_scaled_per_song():
+    from dancegraph.audio.structure import CUE_NAMES, boundary_cues
+
+    rng = np.random.default_rng(0)
+    lab = np.repeat([0, 1, 0, 2], 8)
+    base = rng.standard_normal((3, 24))
+    feats = {"chroma": base[lab] + 0.1 * rng.standard_normal((32, 24)),
+             "timbre": base[lab] + 0.1 * rng.standard_normal((32, 24)),
+             "loudness": np.where(lab == 1, -10.0, -20.0), "onsets": np.ones(32)}
+    from dancegraph.audio.structure import self_similarity
+
+    X = boundary_cues(feats, self_similarity(feats["chroma"], feats["timbre"]))
+    assert X.shape == (32, len(CUE_NAMES))
+    assert np.all(X[0] == 0) and X.max() <= 1.0 + 1e-12 and X.min() >= 0.0
+    assert int(np.argmax(X[:, CUE_NAMES.index("foote4")])) in (8, 16, 24)
+    assert int(np.argmax(X[:, CUE_NAMES.index("loudness")])) in (8, 16)

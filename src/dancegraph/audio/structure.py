@@ -9,8 +9,16 @@ Map of the module:
 - :func:`self_similarity` — the bars' cosine self-similarity matrix, over a two-bar
   time-delay embedding, chroma and timbre averaged;
 - :func:`novelty` — Foote's checkerboard-kernel novelty along its diagonal;
-- :func:`section_boundaries` — novelty peaks at least ``min_section_bars`` apart, nudged onto
-  the four-bar grid of the section they end;
+  :func:`structure_novelty` — Serrà et al.'s structure-feature novelty;
+  :func:`repetition_cues` — where a stripe of the time-lag matrix starts or ends;
+- :func:`boundary_cues` — per bar: Foote novelty at 2, 4 and 8 bars, structure features,
+  repetition start/end, chroma and timbre novelty, loudness and onset-density steps; the
+  boundary score is their weighted sum (:data:`CUE_WEIGHTS`, a logistic regression fitted
+  on the training set by ``benchmarks/fit_sections.py``);
+- :func:`pick_boundaries` — the section starts that maximise the score above a threshold,
+  sections at least :data:`SECTION_MIN_BARS` long, with a bonus for whole 4-bar phrases
+  (dynamic programming); :func:`section_boundaries` is the former peak picker on a plain
+  novelty curve;
 - :func:`label_sections` — A, B, A, C …: a section takes the label of the most similar
   earlier one (mean similarity along the aligned diagonal, best of small lags) when that
   similarity stands out from the song's own similarity distribution;
@@ -43,7 +51,9 @@ from ..errors import InputError
 from .onset import OnsetFeatures, chromagram, log_spectrogram, onset_envelope
 
 __all__ = ["Section", "Structure", "analyze_structure", "bar_grid", "bar_features",
-           "self_similarity", "novelty", "structure_novelty", "section_boundaries",
+           "self_similarity", "novelty", "structure_novelty", "repetition_cues", "boundary_cues",
+           "CUE_NAMES", "CUE_WEIGHTS", "CUE_BIAS", "pick_boundaries",
+           "section_boundaries",
            "label_sections", "phrase_grid", "MIN_BARS"]
 
 #: Songs with fewer bars get one section and a note.
@@ -381,6 +391,106 @@ def structure_novelty(S: np.ndarray, *, neighbours: float = 0.15, smooth: float 
     return c
 
 
+def repetition_cues(S: np.ndarray, *, width: int = 4, min_lag: int = 4
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Where a repetition starts and where one ends: the edges of the SSM's stripes.
+
+    The time-lag matrix ``D[i, l] = S[i, i - l]`` holds a stripe along ``i`` wherever the
+    bars from ``i`` repeat the bars ``l`` earlier. A section that repeats an earlier one
+    (A | A, where the music may continue smoothly) makes such a stripe *start* at its
+    first bar; a repeat that stops makes one *end*. For each bar, the cue is the largest
+    step over lags ``l >= min_lag`` between the mean of ``D`` over the ``width`` bars
+    after it and over the ``width`` bars before it (lags reaching before the song count as
+    the song's mean similarity).
+
+    Returns
+    -------
+    start, end : ndarray ``[n]``
+        Stripe-start and stripe-end cues per bar, >= 0 (0 at the first bar).
+
+    Examples
+    --------
+    >>> lab, pos = np.repeat([0, 1, 1, 2], 8), np.tile(np.arange(8), 4)   # A B B C
+    >>> key = 8 * lab + pos
+    >>> S = (key[:, None] == key[None, :]).astype(float)
+    >>> st, en = repetition_cues(S)
+    >>> int(np.argmax(st)), int(np.argmax(en))
+    (16, 24)
+    """
+    n = S.shape[0]
+    start, end = np.zeros(n), np.zeros(n)
+    if n <= min_lag + 1:
+        return start, end
+    mu = float(S.mean())
+    i = np.arange(n)[:, None]
+    lags = np.arange(min_lag, n)[None, :]
+    j = i - lags
+    D = np.where(j >= 0, S[i, np.clip(j, 0, n - 1)], mu)        # [n, lags]
+    c = np.vstack([np.zeros((1, D.shape[1])), np.cumsum(D, axis=0)])
+    w = max(1, int(width))
+    idx = np.arange(n)
+    a1 = np.minimum(idx + w, n)
+    b0 = np.maximum(idx - w, 0)
+    after = (c[a1] - c[idx]) / np.maximum(a1 - idx, 1)[:, None]
+    before = (c[idx] - c[b0]) / np.maximum(idx - b0, 1)[:, None]
+    ok = (a1 - idx >= 2) & (idx - b0 >= 2)
+    start[ok] = np.maximum((after - before)[ok].max(axis=1), 0.0)
+    end[ok] = np.maximum((before - after)[ok].max(axis=1), 0.0)
+    start[0] = end[0] = 0.0
+    return start, end
+
+
+def _step(x: np.ndarray, w: int = 2) -> np.ndarray:
+    """|mean of the ``w`` values from i - mean of the ``w`` before i| per index."""
+    n = len(x)
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    idx = np.arange(n)
+    a1, b0 = np.minimum(idx + w, n), np.maximum(idx - w, 0)
+    after = (c[a1] - c[idx]) / np.maximum(a1 - idx, 1)
+    before = (c[idx] - c[b0]) / np.maximum(idx - b0, 1)
+    out = np.abs(after - before)
+    out[(a1 == idx) | (b0 == idx)] = 0.0
+    return out
+
+
+#: Names of the per-bar boundary cues of :func:`boundary_cues`, in column order.
+CUE_NAMES = ("foote2", "foote4", "foote8", "sf", "rep_start", "rep_end", "chroma4",
+             "timbre4", "loudness", "onsets")
+
+
+def boundary_cues(feats: dict[str, np.ndarray], S: np.ndarray) -> np.ndarray:
+    """Per-bar evidence that a section starts there, one column per :data:`CUE_NAMES`.
+
+    Foote novelty of the self-similarity with kernels of half-width 2, 4 and 8 bars; the
+    structure-feature novelty (:func:`structure_novelty`); the repetition start and end
+    cues (:func:`repetition_cues`); Foote novelty (4 bars) of chroma alone and of timbre
+    alone; and the step in loudness and in onset density (z-scored, 2 bars after against 2
+    before). Each column is divided by its maximum over the song (so in [0, 1]).
+
+    Parameters
+    ----------
+    feats : dict
+        :func:`bar_features`'s output.
+    S : ndarray ``[bars, bars]``
+        :func:`self_similarity` of ``feats``.
+
+    Returns
+    -------
+    ndarray ``[bars, len(CUE_NAMES)]``
+    """
+    Sc = self_similarity(feats["chroma"], feats["timbre"], chroma_weight=1.0)
+    St = self_similarity(feats["chroma"], feats["timbre"], chroma_weight=0.0)
+    rs, re_ = repetition_cues(S)
+    cols = [novelty(S, 2), novelty(S, 4), novelty(S, 8), structure_novelty(S), rs, re_,
+            novelty(Sc, 4), novelty(St, 4),
+            _step(_z(feats["loudness"][:, None])[:, 0]),
+            _step(_z(feats["onsets"][:, None])[:, 0])]
+    X = np.stack(cols, axis=1)
+    X[0] = 0.0
+    top = X.max(axis=0)
+    return X / np.where(top > 1e-12, top, 1.0)
+
+
 def section_boundaries(nov: np.ndarray, *, min_section_bars: int = 4, grid: int = 4,
                        threshold: float = 0.35) -> np.ndarray:
     """Section starts (bar indices, beginning with 0) from a novelty curve.
@@ -416,6 +526,73 @@ def section_boundaries(nov: np.ndarray, *, min_section_bars: int = 4, grid: int 
         if q - out[-1] >= min_section_bars and n - q >= min_section_bars:
             out.append(q)
     return np.asarray(out, dtype=int)
+
+
+#: Weights of the boundary cues (:data:`CUE_NAMES` order) and the bias: a logistic
+#: regression of "a section starts at this bar" on the cues, fitted on the training set
+#: (``benchmarks/structure_train.py``, 40 pieces) and the constructed set's tuning half
+#: (12), with both the reference and the detected beats, positives weighted to balance the
+#: classes, L2 3e-3. Re-fit with ``python benchmarks/fit_sections.py``.
+CUE_WEIGHTS = np.array([0.871, 0.673, 0.529, 1.857, 0.731, 0.376, 0.703, 0.587, 1.499,
+                        1.272])
+CUE_BIAS = -4.434
+#: Boundary choice (:func:`pick_boundaries`), chosen by grid on the same pieces (mean
+#: boundary F at 3 s): a bar's score must exceed ``SECTION_THRESHOLD`` (logit), sections
+#: are at least ``SECTION_MIN_BARS`` long, and a section whose length is a whole number
+#: of 4-bar phrases earns ``GRID_BONUS``.
+SECTION_THRESHOLD = 0.25
+SECTION_MIN_BARS = 3
+GRID_BONUS = 0.5
+
+
+def pick_boundaries(score: np.ndarray, *, threshold: float = SECTION_THRESHOLD,
+                    min_section_bars: int = SECTION_MIN_BARS, grid: int = 4,
+                    grid_bonus: float = GRID_BONUS) -> np.ndarray:
+    """Section starts (bar indices, beginning with 0) that best explain a boundary score.
+
+    Dynamic programming over the bars: the chosen starts maximise the sum of
+    ``score[b] - threshold`` over the starts ``b`` (bar 0 excluded) plus ``grid_bonus``
+    for every section whose length is a multiple of ``grid`` bars, with every section at
+    least ``min_section_bars`` long. So a bar is a boundary where its evidence is above
+    the threshold, and a boundary whose evidence is close moves onto the phrase grid of
+    the section before it.
+
+    Parameters
+    ----------
+    score : ndarray ``[bars]``
+        Boundary evidence per bar (a logit: :data:`CUE_WEIGHTS` times
+        :func:`boundary_cues`, plus :data:`CUE_BIAS`).
+
+    Returns
+    -------
+    ndarray of int
+
+    Examples
+    --------
+    >>> s = np.full(16, -3.0); s[8] = 2.0; s[7] = 2.2     # bar 7 a little stronger
+    >>> pick_boundaries(s).tolist()                       # ... but 8 is on the grid
+    [0, 8]
+    """
+    n = len(score)
+    m = max(1, int(min_section_bars))
+    if n < 2 * m:
+        return np.zeros(1, int)
+    best = np.full(n + 1, -np.inf)
+    prev = np.full(n + 1, -1)
+    best[0] = 0.0
+    for j in range(m, n + 1):
+        i = np.arange(0, j - m + 1)
+        gain = 0.0 if j == n else float(score[j]) - threshold
+        v = best[i] + gain + np.where((j - i) % grid == 0, grid_bonus, 0.0)
+        k = int(np.argmax(v))
+        if np.isfinite(v[k]):
+            best[j], prev[j] = v[k], i[k]
+    out = []
+    j = int(prev[n])
+    while j > 0:
+        out.append(j)
+        j = int(prev[j])
+    return np.asarray([0] + out[::-1], dtype=int)
 
 
 def _pair_similarity(S: np.ndarray, a0: int, a1: int, b0: int, b1: int, lags: int = 1
@@ -501,9 +678,9 @@ def _choose_phrase_bars(nov: np.ndarray, bounds: np.ndarray, n_bars: int) -> int
 # --------------------------------------------------------------------------- entry
 
 def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
-                      phrase_bars: int | None = None, min_section_bars: int = 4,
-                      kernel_bars: int = 4, sf_weight: float = 0.25,
-                      threshold: float = 0.3,
+                      phrase_bars: int | None = None,
+                      min_section_bars: int = SECTION_MIN_BARS,
+                      threshold: float = SECTION_THRESHOLD,
                       features: OnsetFeatures | None = None) -> Structure:
     """Bars, phrases and labelled sections of a song, from its beats.
 
@@ -520,11 +697,9 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
         Bars per phrase (default: 4, or 8 when the song's novelty says so).
     min_section_bars : int
         Shortest section (bars).
-    kernel_bars : int
-        Half-width of the novelty kernel (bars).
-    sf_weight, threshold : float
-        Weight of the structure-feature novelty beside Foote's, and the boundary
-        threshold (share of the novelty's maximum), see :func:`section_boundaries`.
+    threshold : float
+        Boundary threshold on the fitted boundary score (a logit), see
+        :func:`pick_boundaries`.
     features : OnsetFeatures, optional
         The song's onset analysis, shared with the beat tracker (computed otherwise).
 
@@ -570,13 +745,11 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
         labels = ["A"]
         pb = phrase_bars or max(1, nb)
     else:
-        foote = novelty(S, kernel_bars)
-        sf = structure_novelty(S)
-        nov = foote / (foote.max() or 1.0) + sf_weight * sf / (sf.max() or 1.0)
-        bounds = section_boundaries(nov, min_section_bars=min_section_bars,
-                                    threshold=threshold)
+        nov = boundary_cues(feats, S) @ CUE_WEIGHTS + CUE_BIAS
+        bounds = pick_boundaries(nov, threshold=threshold,
+                                 min_section_bars=min_section_bars)
         labels = label_sections(S, bounds)
-        pb = phrase_bars or _choose_phrase_bars(nov, bounds, nb)
+        pb = phrase_bars or _choose_phrase_bars(1.0 / (1.0 + np.exp(-nov)), bounds, nb)
     bar_t = np.append(starts, end)
     sec_ends = np.append(bounds[1:], nb)
     sections = [Section(float(bar_t[a]), float(bar_t[b]), lab)

@@ -1,0 +1,182 @@
+"""Fit the section-boundary constants of ``audio/structure.py`` on the training pieces.
+
+Run (after ``python benchmarks/structure_train.py`` and ``python benchmarks/structure_set.py``)::
+
+    python benchmarks/fit_sections.py [--train DIR] [--set DIR] [--cache FILE]
+
+Pieces: every piece of the training set (``structure_train.py``, disjoint from the
+constructed set's sources) and the constructed set's *tuning* half (``split == "tune"``;
+the held-out half is never read). Each piece is analysed twice: with its reference beats and
+downbeats (from its JSON) and with the beats our default tracker detects, so the fit sees
+both exact and estimated bars.
+
+Per bar, :func:`dancegraph.audio.structure.boundary_cues` gives the cues of
+``CUE_NAMES``; the label is 1 at the bar nearest each reference section start (bar 0
+excluded). A logistic regression (positives weighted to balance the classes, L2 on the
+weights) gives ``CUE_WEIGHTS`` and ``CUE_BIAS``. Then the boundary choice of
+:func:`~dancegraph.audio.structure.pick_boundaries` (threshold, shortest section, grid bonus)
+is chosen by grid search on the mean boundary hit rate F at 3 s (``mir_eval.segment``,
+trim) over the same pieces and both beat sources. The script prints the constants to paste
+into ``audio/structure.py`` and the per-group F of the best few settings.
+
+The per-piece cues are cached in ``--cache`` (default: the dancegraph cache's
+``fit-sections/cues.pkl``); delete it after changing the cues or the beat tracker.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import pickle
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+import mir_eval  # noqa: E402
+from scipy.optimize import minimize  # noqa: E402
+
+from dancegraph._util import cache_dir  # noqa: E402
+from dancegraph.audio import structure as S  # noqa: E402
+from dancegraph.audio.beats import detect_beats  # noqa: E402
+from dancegraph.audio.io import load_audio  # noqa: E402
+from dancegraph.audio.onset import onset_features  # noqa: E402
+
+L2_GRID = (1e-3, 3e-3, 1e-2)
+THRESHOLDS = (-0.75, -0.5, -0.25, 0.0, 0.25, 0.5)
+MIN_BARS = (3, 4)
+GRID_BONUSES = (0.5, 0.75, 1.0, 1.5)
+
+
+class RefBeats:
+    """A piece's reference beats, downbeats and meter, as ``analyze_structure`` reads them."""
+
+    def __init__(self, truth: dict) -> None:
+        self.times = np.asarray(truth["beats"], float)
+        self.downbeats = np.asarray(truth["downbeats"], float)
+        self.meter = int(truth["meter"])
+        self.bpm = 60.0 / float(np.median(np.diff(self.times)))
+
+
+def piece_cues(y: np.ndarray, sr: int, beats, feats, truth: dict) -> dict:
+    """Bar cues, bar labels and what scoring needs, for one piece and one beat source."""
+    times = np.asarray(beats.times, float)
+    meter = int(beats.meter or 4)
+    first, starts, end = S.bar_grid(times, np.asarray(beats.downbeats, float), meter)
+    bf = S.bar_features(y, sr, times, first, end, meter, features=feats)
+    X = S.boundary_cues(bf, S.self_similarity(bf["chroma"], bf["timbre"]))
+    ref = np.array([s["start"] for s in truth["sections"]])
+    lab = np.zeros(len(starts))
+    bar = float(np.median(np.diff(starts))) if len(starts) > 1 else 1.0
+    for rb in ref[1:]:
+        k = int(np.argmin(np.abs(starts - rb)))
+        if abs(starts[k] - rb) < 1.5 * bar:
+            lab[k] = 1.0
+    return {"X": X, "y": lab, "bar_t": np.append(starts, end), "ref": ref,
+            "dur": float(truth["duration"])}
+
+
+def collect(train: Path, cset: Path) -> list[dict]:
+    """Cues of every training piece and every tuning-half piece, both beat sources."""
+    out = []
+    for folder, keep in ((train, None), (cset, "tune")):
+        for item in json.loads((folder / "index.json").read_text()):
+            if keep is not None and item["split"] != keep:
+                continue                      # the held-out half is never read
+            truth = json.loads((folder / f"{item['name']}.json").read_text())
+            y, sr = load_audio(folder / f"{item['name']}.wav")
+            feats = onset_features(y, sr, chroma=True)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                det = detect_beats(y, sr, features=feats)
+            for src, b in (("ref", RefBeats(truth)), ("det", det)):
+                d = piece_cues(y, sr, b, feats, truth)
+                d.update(name=item["name"], subset=item["subset"], split=item["split"],
+                         source=src)
+                out.append(d)
+            print(f"{item['name']}: {len(det.times)} beats", flush=True)
+    return out
+
+
+def fit_logistic(X: np.ndarray, y: np.ndarray, l2: float) -> tuple[np.ndarray, float]:
+    """Class-balanced logistic regression with an L2 penalty on the weights."""
+    Xb = np.hstack([X, np.ones((len(X), 1))])
+    sw = np.where(y > 0, (len(y) - y.sum()) / max(y.sum(), 1.0), 1.0)
+
+    def loss(w: np.ndarray) -> tuple[float, np.ndarray]:
+        p = 1.0 / (1.0 + np.exp(-(Xb @ w)))
+        ll = -np.sum(sw * (y * np.log(p + 1e-12) + (1 - y) * np.log(1 - p + 1e-12)))
+        g = Xb.T @ (sw * (p - y)) / sw.sum()
+        g[:-1] += 2 * l2 * w[:-1]
+        return ll / sw.sum() + l2 * float(np.sum(w[:-1] ** 2)), g
+
+    w = minimize(loss, np.zeros(Xb.shape[1]), jac=True, method="L-BFGS-B").x
+    return w[:-1], float(w[-1])
+
+
+def boundary_f(ref: np.ndarray, est: np.ndarray, dur: float, window: float = 3.0) -> float:
+    """mir_eval's boundary hit rate F (trim) of section starts ``est`` against ``ref``."""
+    def iv(b: np.ndarray) -> np.ndarray:
+        b = np.sort(b)
+        return np.array([[a, c] for a, c in zip(b, list(b[1:]) + [dur], strict=True)])
+
+    ri, ei = iv(ref), iv(est)
+    ri[0, 0] = ei[0, 0] = 0.0
+    ri[-1, 1] = ei[-1, 1] = max(ri[-1, 1], ei[-1, 1], dur)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return float(mir_eval.segment.detection(ri, ei, window=window, trim=True)[2])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--train", type=Path, default=None)
+    ap.add_argument("--set", type=Path, default=None)
+    ap.add_argument("--cache", type=Path, default=None)
+    args = ap.parse_args()
+    train = args.train or cache_dir("structure-train")
+    cset = args.set or cache_dir("structure-set")
+    cache = args.cache or cache_dir("fit-sections") / "cues.pkl"
+    if cache.exists():
+        pieces = pickle.loads(cache.read_bytes())
+    else:
+        pieces = collect(train, cset)
+        cache.write_bytes(pickle.dumps(pieces))
+    X = np.vstack([p["X"] for p in pieces])
+    y = np.concatenate([p["y"] for p in pieces])
+    print(f"{len(pieces)} piece analyses, {len(y)} bars, {int(y.sum())} boundaries")
+    groups = {}
+    for p in pieces:
+        groups.setdefault((p["source"], p["split"], p["subset"]), []).append(p)
+    results = []
+    for l2 in L2_GRID:
+        w, b = fit_logistic(X, y, l2)
+        for thr, mb, gb in itertools.product(THRESHOLDS, MIN_BARS, GRID_BONUSES):
+            fs = {}
+            for key, ps in groups.items():
+                fs[key] = [boundary_f(p["ref"], p["bar_t"][S.pick_boundaries(
+                    p["X"] @ w + b, threshold=thr, min_section_bars=mb, grid_bonus=gb)],
+                    p["dur"]) for p in ps]
+            mean = float(np.mean([f for v in fs.values() for f in v]))
+            results.append((mean, l2, thr, mb, gb, w, b,
+                            {k: float(np.mean(v)) for k, v in fs.items()}))
+    results.sort(key=lambda r: -r[0])
+    for mean, l2, thr, mb, gb, _, _, per in results[:8]:
+        print(f"F@3 {mean:.3f}  l2 {l2:g} threshold {thr:g} min_bars {mb} grid_bonus {gb:g}  "
+              + " ".join(f"{'/'.join(k)} {v:.3f}" for k, v in sorted(per.items())))
+    mean, l2, thr, mb, gb, w, b, _ = results[0]
+    print("\n# best (paste into src/dancegraph/audio/structure.py):")
+    print("CUE_NAMES =", S.CUE_NAMES)
+    print("CUE_WEIGHTS = np.array([" + ", ".join(f"{v:.3f}" for v in w) + "])")
+    print(f"CUE_BIAS = {b:.3f}")
+    print(f"SECTION_THRESHOLD = {thr}\nSECTION_MIN_BARS = {mb}\nGRID_BONUS = {gb}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
