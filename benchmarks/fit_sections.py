@@ -11,13 +11,16 @@ downbeats (from its JSON) and with the beats our default tracker detects, so the
 both exact and estimated bars.
 
 Per bar, :func:`dancegraph.audio.structure.boundary_cues` gives the cues of
-``CUE_NAMES``; the label is 1 at the bar nearest each reference section start (bar 0
-excluded). A logistic regression (positives weighted to balance the classes, L2 on the
-weights) gives ``CUE_WEIGHTS`` and ``CUE_BIAS``. Then the boundary choice of
-:func:`~dancegraph.audio.structure.pick_boundaries` (threshold, shortest section, grid bonus)
-is chosen by grid search on the mean boundary hit rate F at 3 s (``mir_eval.segment``,
-trim) over the same pieces and both beat sources. The script prints the constants to paste
-into ``audio/structure.py`` and the per-group F of the best few settings.
+``CUE_NAMES``, read beside the previous and the next bar's
+(:func:`~dancegraph.audio.structure.neighbour_cues`); the label is 1 at the bar nearest each
+reference section start (bar 0 excluded). A logistic regression (positives weighted to
+balance the classes, L2 on the weights) gives ``CUE_WEIGHTS`` and ``CUE_BIAS``. Then the L2
+weight and the boundary choice of :func:`~dancegraph.audio.structure.pick_boundaries`
+(threshold, shortest section, grid bonus) are chosen by grid search on the mean, over the
+same pieces and both beat sources, of the two §1 targets: the boundary hit rate F at 3 s
+(``mir_eval.segment``, trim) and the phrase-start F within one beat (the phrases
+``analyze_structure`` makes from those boundaries). The script prints the constants to
+paste into ``audio/structure.py`` and the per-group figures of the best few settings.
 
 The per-piece cues are cached in ``--cache`` (default: the dancegraph cache's
 ``fit-sections/cues.pkl``); delete it after changing the cues or the beat tracker.
@@ -78,7 +81,8 @@ def piece_cues(y: np.ndarray, sr: int, beats, feats, truth: dict) -> dict:
         if abs(starts[k] - rb) < 1.5 * bar:
             lab[k] = 1.0
     return {"X": X, "y": lab, "bar_t": np.append(starts, end), "ref": ref,
-            "dur": float(truth["duration"])}
+            "dur": float(truth["duration"]), "phrases": np.asarray(truth["phrases"], float),
+            "beat": float(np.median(np.diff(truth["beats"])))}
 
 
 def collect(train: Path, cset: Path) -> list[dict]:
@@ -133,6 +137,26 @@ def boundary_f(ref: np.ndarray, est: np.ndarray, dur: float, window: float = 3.0
         return float(mir_eval.segment.detection(ri, ei, window=window, trim=True)[2])
 
 
+def phrase_f(ref: np.ndarray, est: np.ndarray, beat: float) -> float:
+    """F of phrase starts within one beat interval (as ``benchmarks/structure.py``)."""
+    if len(ref) == 0 or len(est) == 0:
+        return 0.0
+    hits = len(mir_eval.util.match_events(np.sort(ref), np.sort(est), beat))
+    p, r = hits / len(est), hits / len(ref)
+    return 0.0 if p + r == 0 else 2 * p * r / (p + r)
+
+
+def score_piece(p: dict, w: np.ndarray, b: float, thr: float, mb: int, gb: float
+                ) -> tuple[float, float]:
+    """Boundary F at 3 s and phrase F of one piece under one setting."""
+    score = S.neighbour_cues(p["X"]) @ w + b
+    bd = S.pick_boundaries(score, threshold=thr, min_section_bars=mb, grid_bonus=gb)
+    n = len(score)
+    pb = S._choose_phrase_bars(1.0 / (1.0 + np.exp(-score)), bd, n)   # as analyze_structure
+    ph = p["bar_t"][[a for a, _ in S.phrase_grid(bd, n, pb)]]
+    return boundary_f(p["ref"], p["bar_t"][bd], p["dur"]), phrase_f(p["phrases"], ph, p["beat"])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--train", type=Path, default=None)
@@ -147,7 +171,7 @@ def main() -> int:
     else:
         pieces = collect(train, cset)
         cache.write_bytes(pickle.dumps(pieces))
-    X = np.vstack([p["X"] for p in pieces])
+    X = np.vstack([S.neighbour_cues(p["X"]) for p in pieces])
     y = np.concatenate([p["y"] for p in pieces])
     print(f"{len(pieces)} piece analyses, {len(y)} bars, {int(y.sum())} boundaries")
     groups = {}
@@ -157,22 +181,24 @@ def main() -> int:
     for l2 in L2_GRID:
         w, b = fit_logistic(X, y, l2)
         for thr, mb, gb in itertools.product(THRESHOLDS, MIN_BARS, GRID_BONUSES):
-            fs = {}
-            for key, ps in groups.items():
-                fs[key] = [boundary_f(p["ref"], p["bar_t"][S.pick_boundaries(
-                    p["X"] @ w + b, threshold=thr, min_section_bars=mb, grid_bonus=gb)],
-                    p["dur"]) for p in ps]
-            mean = float(np.mean([f for v in fs.values() for f in v]))
-            results.append((mean, l2, thr, mb, gb, w, b,
-                            {k: float(np.mean(v)) for k, v in fs.items()}))
+            per = {key: np.array([score_piece(p, w, b, thr, mb, gb) for p in ps])
+                   for key, ps in groups.items()}
+            allf = np.vstack(list(per.values()))
+            results.append((float(allf.mean()), l2, thr, mb, gb, w, b,
+                            {k: v.mean(axis=0) for k, v in per.items()},
+                            allf.mean(axis=0)))
     results.sort(key=lambda r: -r[0])
-    for mean, l2, thr, mb, gb, _, _, per in results[:8]:
-        print(f"F@3 {mean:.3f}  l2 {l2:g} threshold {thr:g} min_bars {mb} grid_bonus {gb:g}  "
-              + " ".join(f"{'/'.join(k)} {v:.3f}" for k, v in sorted(per.items())))
-    mean, l2, thr, mb, gb, w, b, _ = results[0]
+    for mean, l2, thr, mb, gb, _, _, per, both in results[:8]:
+        print(f"mean {mean:.3f} (F@3 {both[0]:.3f}, phrase {both[1]:.3f})  l2 {l2:g} "
+              f"threshold {thr:g} min_bars {mb} grid_bonus {gb:g}\n    "
+              + " ".join(f"{'/'.join(k)} {v[0]:.3f}/{v[1]:.3f}" for k, v in sorted(per.items())))
+    mean, l2, thr, mb, gb, w, b, _, _ = results[0]
     print("\n# best (paste into src/dancegraph/audio/structure.py):")
     print("CUE_NAMES =", S.CUE_NAMES)
-    print("CUE_WEIGHTS = np.array([" + ", ".join(f"{v:.3f}" for v in w) + "])")
+    rows = w.reshape(3, -1)
+    print("CUE_WEIGHTS = np.array([\n" + "".join(
+        "    [" + ", ".join(f"{v:.3f}" for v in r) + "],\n" for r in rows) + "])")
+    print(f"# L2 {l2:g}")
     print(f"CUE_BIAS = {b:.3f}")
     print(f"SECTION_THRESHOLD = {thr}\nSECTION_MIN_BARS = {mb}\nGRID_BONUS = {gb}")
     return 0

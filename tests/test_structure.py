@@ -152,3 +152,19 @@ def test_boundary_cues_are_scaled_per_song():
     top = int(np.argmax(X[:, CUE_NAMES.index("foote4")]))
     assert min(abs(top - b) for b in (8, 16, 24)) <= 1      # the 2-bar embedding blurs
     assert int(np.argmax(X[:, CUE_NAMES.index("loudness")])) in (8, 16)
+
+
+def test_neighbour_cues_and_the_fitted_score_shapes():
+    from dancegraph.audio.structure import CUE_NAMES, CUE_WEIGHTS, boundary_score, neighbour_cues
+
+    X = np.arange(12.0).reshape(4, 3)
+    N = neighbour_cues(X)
+    assert N.shape == (4, 9)
+    assert N[0, 3:6].tolist() == [0, 0, 0] and N[1, 3:6].tolist() == X[0].tolist()
+    assert N[3, 6:].tolist() == [0, 0, 0] and N[2, 6:].tolist() == X[3].tolist()
+    assert CUE_WEIGHTS.shape == (3, len(CUE_NAMES))
+    # a bar whose own cues all peak scores above one whose neighbour's do
+    Z = np.zeros((9, len(CUE_NAMES)))
+    Z[4] = 1.0
+    s = boundary_score(Z)
+    assert int(np.argmax(s)) == 4

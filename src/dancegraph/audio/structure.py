@@ -12,9 +12,10 @@ Map of the module:
   :func:`structure_novelty` — Serrà et al.'s structure-feature novelty;
   :func:`repetition_cues` — where a stripe of the time-lag matrix starts or ends;
 - :func:`boundary_cues` — per bar: Foote novelty at 2, 4 and 8 bars, structure features,
-  repetition start/end, chroma and timbre novelty, loudness and onset-density steps; the
-  boundary score is their weighted sum (:data:`CUE_WEIGHTS`, a logistic regression fitted
-  on the training set by ``benchmarks/fit_sections.py``);
+  repetition start/end, chroma and timbre novelty, loudness and onset-density steps;
+  :func:`boundary_score` — the bar's, the previous and the next bar's cues weighted by
+  :data:`CUE_WEIGHTS` (a logistic regression fitted on the training set by
+  ``benchmarks/fit_sections.py``);
 - :func:`pick_boundaries` — the section starts that maximise the score above a threshold,
   sections at least :data:`SECTION_MIN_BARS` long, with a bonus for whole 4-bar phrases
   (dynamic programming); :func:`section_boundaries` is the former peak picker on a plain
@@ -52,7 +53,8 @@ from .onset import OnsetFeatures, chromagram, log_spectrogram, onset_envelope
 
 __all__ = ["Section", "Structure", "analyze_structure", "bar_grid", "bar_features",
            "self_similarity", "novelty", "structure_novelty", "repetition_cues", "boundary_cues",
-           "CUE_NAMES", "CUE_WEIGHTS", "CUE_BIAS", "pick_boundaries",
+           "CUE_NAMES", "CUE_WEIGHTS", "CUE_BIAS", "neighbour_cues", "boundary_score",
+           "pick_boundaries",
            "section_boundaries",
            "label_sections", "phrase_grid", "MIN_BARS"]
 
@@ -528,21 +530,46 @@ def section_boundaries(nov: np.ndarray, *, min_section_bars: int = 4, grid: int 
     return np.asarray(out, dtype=int)
 
 
-#: Weights of the boundary cues (:data:`CUE_NAMES` order) and the bias: a logistic
-#: regression of "a section starts at this bar" on the cues, fitted on the training set
+def neighbour_cues(X: np.ndarray) -> np.ndarray:
+    """Each bar's cues beside those of the bar before and the bar after it.
+
+    The two-bar embedding of :func:`self_similarity` blurs a boundary over the bar before
+    it, so the score of a bar reads its neighbours' cues too (zeros beyond the ends).
+
+    Returns
+    -------
+    ndarray ``[bars, 3 * cues]``
+        Columns: the bar's cues, the previous bar's, the next bar's.
+    """
+    z = np.zeros((1, X.shape[1]))
+    return np.hstack([X, np.vstack([z, X[:-1]]), np.vstack([X[1:], z])])
+
+
+#: Weights of the boundary cues, rows: the bar's own :data:`CUE_NAMES` cues, the bar
+#: before's, the bar after's (:func:`neighbour_cues`); and the bias. A logistic regression
+#: of "a section starts at this bar" fitted on the training set
 #: (``benchmarks/structure_train.py``, 40 pieces) and the constructed set's tuning half
-#: (12), with both the reference and the detected beats, positives weighted to balance the
-#: classes, L2 3e-3. Re-fit with ``python benchmarks/fit_sections.py``.
-CUE_WEIGHTS = np.array([0.871, 0.673, 0.529, 1.857, 0.731, 0.376, 0.703, 0.587, 1.499,
-                        1.272])
-CUE_BIAS = -4.434
-#: Boundary choice (:func:`pick_boundaries`), chosen by grid on the same pieces (mean
-#: boundary F at 3 s): a bar's score must exceed ``SECTION_THRESHOLD`` (logit), sections
+#: (12), each with its reference and with its detected beats, positives weighted to balance
+#: the classes, L2 1e-3. Re-fit with ``python benchmarks/fit_sections.py``.
+CUE_WEIGHTS = np.array([
+    [1.345, 0.864, 0.590, 2.128, 1.896, 1.194, 1.147, 0.705, 1.869, 1.648],
+    [0.988, 0.214, 0.021, 1.891, -0.639, -1.367, -0.150, 0.724, -1.064, -0.855],
+    [0.085, -0.877, 0.583, -1.506, -0.838, 0.316, -0.646, -0.470, -0.639, -1.362],
+])
+CUE_BIAS = -5.241
+#: Boundary choice (:func:`pick_boundaries`), chosen with the L2 weight by grid on the same
+#: pieces (mean of boundary F at 3 s and phrase F): a bar's score must exceed
+#: ``SECTION_THRESHOLD`` (logit), sections
 #: are at least ``SECTION_MIN_BARS`` long, and a section whose length is a whole number
 #: of 4-bar phrases earns ``GRID_BONUS``.
 SECTION_THRESHOLD = 0.25
 SECTION_MIN_BARS = 3
-GRID_BONUS = 0.5
+GRID_BONUS = 0.75
+
+
+def boundary_score(X: np.ndarray) -> np.ndarray:
+    """The fitted boundary logit per bar from :func:`boundary_cues`'s matrix."""
+    return neighbour_cues(X) @ CUE_WEIGHTS.ravel() + CUE_BIAS
 
 
 def pick_boundaries(score: np.ndarray, *, threshold: float = SECTION_THRESHOLD,
@@ -560,8 +587,7 @@ def pick_boundaries(score: np.ndarray, *, threshold: float = SECTION_THRESHOLD,
     Parameters
     ----------
     score : ndarray ``[bars]``
-        Boundary evidence per bar (a logit: :data:`CUE_WEIGHTS` times
-        :func:`boundary_cues`, plus :data:`CUE_BIAS`).
+        Boundary evidence per bar (a logit, :func:`boundary_score`).
 
     Returns
     -------
@@ -745,7 +771,7 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
         labels = ["A"]
         pb = phrase_bars or max(1, nb)
     else:
-        nov = boundary_cues(feats, S) @ CUE_WEIGHTS + CUE_BIAS
+        nov = boundary_score(boundary_cues(feats, S))
         bounds = pick_boundaries(nov, threshold=threshold,
                                  min_section_bars=min_section_bars)
         labels = label_sections(S, bounds)
