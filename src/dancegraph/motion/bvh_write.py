@@ -19,7 +19,8 @@ from .._util import atomic_path
 from . import quat
 from .skeleton import Motion, Skeleton
 
-__all__ = ["format_bvh", "save_bvh", "write_channels", "file_channels", "hierarchy_order",
+__all__ = ["format_bvh", "save_bvh", "write_channels", "file_channels", "file_offsets",
+           "hierarchy_order",
            "channel_values", "y_to_z"]
 
 
@@ -59,6 +60,14 @@ def file_channels(motion: Motion) -> list[tuple[str, ...]]:
     has_kids = {int(p) for p in sk.parents[1:]}
     return [ch or (("Zrotation", "Xrotation", "Yrotation") if j in has_kids else ())
             for j, ch in enumerate(chans)]
+
+
+def file_offsets(sk: Skeleton) -> np.ndarray:
+    """Each joint's offset as ``dance.bvh`` writes it: in the file's unit
+    (``skeleton.unit`` metres per unit) and with the file's up axis."""
+    u = sk.unit if sk.unit > 0 else 1.0
+    offsets = sk.offsets / u
+    return y_to_z(offsets) if sk.up == "z" else offsets
 
 
 def hierarchy_order(sk: Skeleton) -> list[int]:
@@ -127,10 +136,7 @@ def _fmt(v: float) -> str:
 def format_bvh(motion: Motion) -> str:
     """The BVH text of ``motion`` (see :func:`save_bvh`)."""
     sk = motion.skeleton
-    u = sk.unit if sk.unit > 0 else 1.0
-    offsets = sk.offsets / u
-    if sk.up == "z":
-        offsets = y_to_z(offsets)
+    offsets = file_offsets(sk)
     chans = file_channels(motion)
     kids: list[list[int]] = [[] for _ in range(sk.n_joints)]
     for j in range(1, sk.n_joints):

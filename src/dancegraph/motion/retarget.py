@@ -33,6 +33,7 @@ from ..errors import LibraryError
 from . import quat
 from .joints import HUMANOID_ROLES, map_roles
 from .kinematics import forward_kinematics
+from .retarget_byname import chain_length
 from .skeleton import Motion, Skeleton
 
 __all__ = ["retarget_semantic", "leg_length", "ROLE_TREE", "twist_means"]
@@ -61,18 +62,9 @@ _PARENT_ROLE = {c: p for p, cs in ROLE_TREE.items() for c in cs}
 def leg_length(skeleton: Skeleton, roles: dict[str, int] | None = None) -> float | None:
     """Mean hip-to-ankle chain length of the rest pose (metres), or None without legs."""
     roles = map_roles(skeleton).joints if roles is None else roles
-    lengths = []
-    for side in ("left", "right"):
-        h, a = roles.get(f"{side}_hip"), roles.get(f"{side}_ankle")
-        if h is None or a is None:
-            continue
-        total, j = 0.0, a
-        while j != h and j > 0:
-            total += float(np.linalg.norm(skeleton.offsets[j]))
-            j = int(skeleton.parents[j])
-        if j == h and total > 0:
-            lengths.append(total)
-    return float(np.mean(lengths)) if lengths else None
+    pairs = [(roles.get(f"{side}_hip"), roles.get(f"{side}_ankle")) for side in ("left", "right")]
+    pairs = [(h, a) for h, a in pairs if h is not None and a is not None]
+    return chain_length(skeleton, pairs)
 
 
 def _below(role: str, roles: dict[str, int]) -> list[str]:

@@ -66,13 +66,21 @@ def leg_length(skeleton: Skeleton) -> float | None:
     >>> leg_length(read_asf("05.asf").skeleton)   # doctest: +SKIP
     0.8199...
     """
+    return chain_length(skeleton, _leg_joints(skeleton))
+
+
+def chain_length(skeleton: Skeleton, chains) -> float | None:
+    """Mean rest length (metres) of the joint chains given as ``(top, bottom)`` joint
+    pairs: the sum of the bone offsets from each ``bottom`` up to its ``top``. Pairs
+    whose ``bottom`` does not hang below ``top`` (or of length 0) are left out; None if
+    none is left."""
     lengths = []
-    for hip, ankle in _leg_joints(skeleton):
-        total, j = 0.0, ankle
-        while j != hip and j > 0:
+    for top, bottom in chains:
+        total, j = 0.0, bottom
+        while j != top and j > 0:
             total += float(np.linalg.norm(skeleton.offsets[j]))
             j = int(skeleton.parents[j])
-        if j == hip and total > 0:
+        if j == top and total > 0:
             lengths.append(total)
     return float(np.mean(lengths)) if lengths else None
 

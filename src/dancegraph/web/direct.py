@@ -33,7 +33,7 @@ import numpy as np
 
 from .._util import to_jsonable
 from ..errors import InputError
-from ..motion.bvh_write import channel_values, file_channels, hierarchy_order, y_to_z
+from ..motion.bvh_write import channel_values, file_channels, file_offsets, hierarchy_order
 from ..motion.skeleton import Motion
 from ..synth import edit as ed
 from ..synth.choreography import Choreography, Realised, realise_plan
@@ -55,10 +55,7 @@ def channel_layout(motion: Motion) -> list[dict[str, Any]]:
     """The joints with channels, in the BVH's column order: name, channels, offset
     (file units, the file's up axis), as ``dance.bvh`` writes them."""
     sk = motion.skeleton
-    u = sk.unit if sk.unit > 0 else 1.0
-    offsets = sk.offsets / u
-    if sk.up == "z":
-        offsets = y_to_z(offsets)
+    offsets = file_offsets(sk)
     chans = file_channels(motion)
     return [{"name": sk.names[j], "channels": list(chans[j]),
              "offset": [float(v) for v in offsets[j]]}
