@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import struct
 import subprocess
 import threading
@@ -329,6 +330,13 @@ def test_timeline_reroll_pin_candidates_undo_redo(page, web):
                            "!document.querySelector('#cand-menu').textContent.includes('finding')",
                            timeout=60_000)
     _shot(page, "timeline-candidates.png")
+    menu = page.text_content("#cand-menu")
+    n_listed = page.evaluate("document.querySelectorAll('#cand-menu button').length")
+    if n_listed:      # the heading says how many fit in all, and how many are listed
+        m = re.search(r"the best (\d+) of the (\d+) segments that fit|(\d+) segments? fits? there", menu)
+        assert m, menu
+        assert int(m.group(1) or m.group(3)) == n_listed, menu
+        assert m.group(2) is None or int(m.group(2)) > n_listed, menu
     page.click("#cand-btn")
     # undo twice: no request, back to the first plan's frames
     requests: list[str] = []

@@ -199,11 +199,13 @@ class DanceSession:
                   "hash": frames_hash(data), "plan": self.summary(v)}
         return pack(header, data)
 
-    def candidates(self, v: int, i: int) -> list[dict[str, Any]]:
-        """What fits at entry ``i`` of version ``v`` (:func:`dancegraph.synth.edit.candidates`)."""
+    def candidates(self, v: int, i: int) -> tuple[list[dict[str, Any]], int]:
+        """What fits at entry ``i`` of version ``v`` (:func:`dancegraph.synth.edit.candidates`),
+        the best ones listed, and how many fit in all."""
         plan = self._check(v)
         out = ed.candidates(plan, i, graph=self.graph)
-        return [{k: c[k] for k in ("segment", "clip", "kind", "sigma", "join")} for c in out]
+        listed = [{k: c[k] for k in ("segment", "clip", "kind", "sigma", "join")} for c in out]
+        return listed, int(out.total)
 
     # -- edits --------------------------------------------------------------------------
     def edit(self, base: int, op: str, args: dict[str, Any], *,

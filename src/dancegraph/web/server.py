@@ -224,8 +224,8 @@ class Handler(RequestHandler):
         if not re.fullmatch(r"\d{1,6}", q.get("i", "")):
             raise HTTPError(400, "field 'i' must be a segment index")
         v = self._version(q, session)
-        out = self.app.pool.run(None, lambda: session.candidates(v, int(q["i"])))
-        self._send_json({"version": v, "i": int(q["i"]), "candidates": out})
+        out, total = self.app.pool.run(None, lambda: session.candidates(v, int(q["i"])))
+        self._send_json({"version": v, "i": int(q["i"]), "candidates": out, "total": total})
 
     def get_job(self, job_id: str) -> None:
         self._send_json(self.app.job_status(job_id))

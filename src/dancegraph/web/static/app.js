@@ -67,14 +67,17 @@ async function showCandidates() {
   menu.innerHTML = '<li class="muted">finding what fits…</li>';
   menu.hidden = false;
   try {
-    const { candidates: list } = await candidates(i);
+    const { candidates: list, total } = await candidates(i);
     menu.innerHTML = '';
     const seg = plan().segments[i];
     if (list.length) {
       const head = document.createElement('li');
       head.className = 'muted';
       head.setAttribute('role', 'presentation');
-      head.textContent = `replace segment ${i} (${seg.clip}) with one that fits there ` +
+      const n = list.length;
+      const shown = total > n ? `the best ${n} of the ${total} segments that fit there` :
+        `${n} ${n === 1 ? 'segment fits' : 'segments fit'} there`;
+      head.textContent = `replace segment ${i} (${seg.clip}): ${shown} ` +
         '(σ: its time stretch to the beats, 1 = its own speed):';
       menu.appendChild(head);
     } else {
