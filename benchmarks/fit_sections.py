@@ -16,10 +16,13 @@ Per bar, :func:`dancegraph.audio.structure.boundary_cues` gives the cues of
 reference section start (bar 0 excluded). A logistic regression (positives weighted to
 balance the classes, L2 on the weights) gives ``CUE_WEIGHTS`` and ``CUE_BIAS``. Then the L2
 weight and the boundary choice of :func:`~dancegraph.audio.structure.pick_boundaries`
-(threshold, shortest section, grid bonus) are chosen by grid search on the mean, over the
-same pieces and both beat sources, of the two §1 targets: the boundary hit rate F at 3 s
-(``mir_eval.segment``, trim) and the phrase-start F within one beat (the phrases
-``analyze_structure`` makes from those boundaries). The script prints the constants to
+(threshold, shortest section in bars and in beats, grid penalty) are chosen by grid search on
+the mean of the two §1 targets, the boundary hit rate F at 3 s (``mir_eval.segment``, trim)
+and the phrase-start F within one beat (the phrases ``analyze_structure`` makes from those
+boundaries), averaged per group (beat source x split x subset: training MIDI, tuning MIDI,
+tuning recordings, each with reference and detected beats) and then over the six groups, so
+the 40 MIDI training pieces do not outweigh the four tuning recordings (the recordings
+medleys have no training counterpart). The script prints the constants to
 paste into ``audio/structure.py`` and the per-group figures of the best few settings.
 
 The per-piece cues are cached in ``--cache`` (default: the dancegraph cache's
@@ -51,9 +54,14 @@ from dancegraph.audio.io import load_audio  # noqa: E402
 from dancegraph.audio.onset import onset_features  # noqa: E402
 
 L2_GRID = (1e-3, 3e-3, 1e-2)
-THRESHOLDS = (-0.75, -0.5, -0.25, 0.0, 0.25, 0.5)
+#: A boundary needs at least even odds (logit >= 0 with the classes balanced): below that,
+#: the grid penalty alone puts a section every 4 bars, which fits the sets' 4- and 8-bar
+#: sections (the criterion then rises on the recordings) but would chop a song's 16-bar
+#: verse into four.
+THRESHOLDS = (0.0, 0.25, 0.5, 0.75)
 MIN_BARS = (3, 4)
-GRID_BONUSES = (0.5, 0.75, 1.0, 1.5)
+MIN_BEATS = (0, 12)
+GRID_PENALTIES = (0.0, 0.5, 1.0, 1.5, 2.0)
 
 
 class RefBeats:
@@ -82,7 +90,7 @@ def piece_cues(y: np.ndarray, sr: int, beats, feats, truth: dict) -> dict:
             lab[k] = 1.0
     return {"X": X, "y": lab, "bar_t": np.append(starts, end), "ref": ref,
             "dur": float(truth["duration"]), "phrases": np.asarray(truth["phrases"], float),
-            "beat": float(np.median(np.diff(truth["beats"])))}
+            "beat": float(np.median(np.diff(truth["beats"]))), "meter": meter}
 
 
 def collect(train: Path, cset: Path) -> list[dict]:
@@ -146,11 +154,12 @@ def phrase_f(ref: np.ndarray, est: np.ndarray, beat: float) -> float:
     return 0.0 if p + r == 0 else 2 * p * r / (p + r)
 
 
-def score_piece(p: dict, w: np.ndarray, b: float, thr: float, mb: int, gb: float
-                ) -> tuple[float, float]:
+def score_piece(p: dict, w: np.ndarray, b: float, thr: float, mb: int, mbeats: int,
+                gb: float) -> tuple[float, float]:
     """Boundary F at 3 s and phrase F of one piece under one setting."""
     score = S.neighbour_cues(p["X"]) @ w + b
-    bd = S.pick_boundaries(score, threshold=thr, min_section_bars=mb, grid_bonus=gb)
+    bd = S.pick_boundaries(score, threshold=thr, grid_penalty=gb,
+                           min_section_bars=max(mb, -(-mbeats // p["meter"])))
     n = len(score)
     pb = S._choose_phrase_bars(1.0 / (1.0 + np.exp(-score)), bd, n)   # as analyze_structure
     ph = p["bar_t"][[a for a, _ in S.phrase_grid(bd, n, pb)]]
@@ -180,17 +189,17 @@ def main() -> int:
     results = []
     for l2 in L2_GRID:
         w, b = fit_logistic(X, y, l2)
-        for thr, mb, gb in itertools.product(THRESHOLDS, MIN_BARS, GRID_BONUSES):
-            per = {key: np.array([score_piece(p, w, b, thr, mb, gb) for p in ps])
+        for thr, mb, mbeats, gb in itertools.product(THRESHOLDS, MIN_BARS, MIN_BEATS,
+                                                     GRID_PENALTIES):
+            per = {key: np.array([score_piece(p, w, b, thr, mb, mbeats, gb) for p in ps])
                    for key, ps in groups.items()}
-            allf = np.vstack(list(per.values()))
-            results.append((float(allf.mean()), l2, thr, mb, gb, w, b,
-                            {k: v.mean(axis=0) for k, v in per.items()},
-                            allf.mean(axis=0)))
+            means = {k: v.mean(axis=0) for k, v in per.items()}
+            both = np.mean(list(means.values()), axis=0)
+            results.append((float(both.mean()), l2, thr, (mb, mbeats), gb, w, b, means, both))
     results.sort(key=lambda r: -r[0])
     for mean, l2, thr, mb, gb, _, _, per, both in results[:8]:
         print(f"mean {mean:.3f} (F@3 {both[0]:.3f}, phrase {both[1]:.3f})  l2 {l2:g} "
-              f"threshold {thr:g} min_bars {mb} grid_bonus {gb:g}\n    "
+              f"threshold {thr:g} min_bars/beats {mb} grid_penalty {gb:g}\n    "
               + " ".join(f"{'/'.join(k)} {v[0]:.3f}/{v[1]:.3f}" for k, v in sorted(per.items())))
     mean, l2, thr, mb, gb, w, b, _, _ = results[0]
     print("\n# best (paste into src/dancegraph/audio/structure.py):")
@@ -200,7 +209,8 @@ def main() -> int:
         "    [" + ", ".join(f"{v:.3f}" for v in r) + "],\n" for r in rows) + "])")
     print(f"# L2 {l2:g}")
     print(f"CUE_BIAS = {b:.3f}")
-    print(f"SECTION_THRESHOLD = {thr}\nSECTION_MIN_BARS = {mb}\nGRID_BONUS = {gb}")
+    print(f"SECTION_THRESHOLD = {thr}\nSECTION_MIN_BARS = {mb[0]}\n"
+          f"SECTION_MIN_BEATS = {mb[1]}\nGRID_PENALTY = {gb}")
     return 0
 
 

@@ -125,12 +125,17 @@ def test_pick_boundaries_keeps_sections_long_enough_and_prefers_the_grid():
 
     s = np.full(24, -5.0)
     s[[8, 9, 16]] = 3.0                      # two strong bars one apart, and bar 16
-    b = pick_boundaries(s, threshold=0.0, min_section_bars=3, grid_bonus=0.5)
+    b = pick_boundaries(s, threshold=0.0, min_section_bars=3, grid_penalty=0.5)
     assert b.tolist() == [0, 8, 16]
     assert np.all(np.diff(np.append(b, 24)) >= 3)
     s[9] = 4.5                               # off the grid but clearly stronger
-    assert pick_boundaries(s, threshold=0.0, min_section_bars=3, grid_bonus=0.5).tolist() \
+    assert pick_boundaries(s, threshold=0.0, min_section_bars=3, grid_penalty=0.5).tolist() \
         == [0, 9, 16]
+    # the penalty never adds sections: a weak bar 4 inside an 8-bar section stays out
+    s = np.full(24, -5.0)
+    s[[8, 16]], s[12] = 3.0, -0.5
+    assert pick_boundaries(s, threshold=0.0, min_section_bars=4, grid_penalty=2.0).tolist() \
+        == [0, 8, 16]
     assert pick_boundaries(np.full(24, -5.0)).tolist() == [0]
     assert pick_boundaries(np.full(4, 5.0), min_section_bars=3).tolist() == [0]
 

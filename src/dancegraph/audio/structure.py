@@ -17,9 +17,9 @@ Map of the module:
   :data:`CUE_WEIGHTS` (a logistic regression fitted on the training set by
   ``benchmarks/fit_sections.py``);
 - :func:`pick_boundaries` — the section starts that maximise the score above a threshold,
-  sections at least :data:`SECTION_MIN_BARS` long, with a bonus for whole 4-bar phrases
-  (dynamic programming); :func:`section_boundaries` is the former peak picker on a plain
-  novelty curve;
+  sections at least :data:`SECTION_MIN_BARS` long, with a penalty for sections that are not
+  whole 4-bar phrases (dynamic programming); :func:`section_boundaries` is the former peak
+  picker on a plain novelty curve;
 - :func:`label_sections` — A, B, A, C …: a section takes the label of the most similar
   earlier one (mean similarity along the aligned diagonal, best of small lags) when that
   similarity stands out from the song's own similarity distribution;
@@ -550,21 +550,24 @@ def neighbour_cues(X: np.ndarray) -> np.ndarray:
 #: of "a section starts at this bar" fitted on the training set
 #: (``benchmarks/structure_train.py``, 40 pieces) and the constructed set's tuning half
 #: (12), each with its reference and with its detected beats, positives weighted to balance
-#: the classes, L2 1e-3. Re-fit with ``python benchmarks/fit_sections.py``.
+#: the classes, L2 3e-3. Re-fit with ``python benchmarks/fit_sections.py``.
 CUE_WEIGHTS = np.array([
-    [1.345, 0.864, 0.590, 2.128, 1.896, 1.194, 1.147, 0.705, 1.869, 1.648],
-    [0.988, 0.214, 0.021, 1.891, -0.639, -1.367, -0.150, 0.724, -1.064, -0.855],
-    [0.085, -0.877, 0.583, -1.506, -0.838, 0.316, -0.646, -0.470, -0.639, -1.362],
+    [0.960, 0.698, 0.502, 1.632, 1.040, 0.638, 0.722, 0.659, 1.337, 1.254],
+    [0.741, 0.324, 0.106, 1.310, -0.095, -0.656, 0.070, 0.576, -0.581, -0.566],
+    [-0.063, -0.492, 0.249, -0.936, -0.450, 0.215, -0.364, -0.365, -0.263, -0.819],
 ])
-CUE_BIAS = -5.241
+CUE_BIAS = -4.501
 #: Boundary choice (:func:`pick_boundaries`), chosen with the L2 weight by grid on the same
-#: pieces (mean of boundary F at 3 s and phrase F): a bar's score must exceed
-#: ``SECTION_THRESHOLD`` (logit), sections
-#: are at least ``SECTION_MIN_BARS`` long, and a section whose length is a whole number
-#: of 4-bar phrases earns ``GRID_BONUS``.
-SECTION_THRESHOLD = 0.25
+#: pieces (boundary F at 3 s and phrase F, averaged per group of pieces and beat source, then
+#: over the groups): a bar's score must exceed ``SECTION_THRESHOLD`` (logit; at least even
+#: odds), sections are at least ``SECTION_MIN_BARS`` long, and a section (but the last)
+#: whose length is not a whole number of 4-bar phrases costs ``GRID_PENALTY``.
+SECTION_THRESHOLD = 0.0
 SECTION_MIN_BARS = 3
-GRID_BONUS = 0.75
+#: ... and at least this many beats (the shortest section of the training pieces is 4 bars
+#: of 3/4), so a song tracked in 2/4 does not get 6-beat sections.
+SECTION_MIN_BEATS = 0
+GRID_PENALTY = 1.0
 
 
 def boundary_score(X: np.ndarray) -> np.ndarray:
@@ -574,15 +577,16 @@ def boundary_score(X: np.ndarray) -> np.ndarray:
 
 def pick_boundaries(score: np.ndarray, *, threshold: float = SECTION_THRESHOLD,
                     min_section_bars: int = SECTION_MIN_BARS, grid: int = 4,
-                    grid_bonus: float = GRID_BONUS) -> np.ndarray:
+                    grid_penalty: float = GRID_PENALTY) -> np.ndarray:
     """Section starts (bar indices, beginning with 0) that best explain a boundary score.
 
     Dynamic programming over the bars: the chosen starts maximise the sum of
-    ``score[b] - threshold`` over the starts ``b`` (bar 0 excluded) plus ``grid_bonus``
-    for every section whose length is a multiple of ``grid`` bars, with every section at
-    least ``min_section_bars`` long. So a bar is a boundary where its evidence is above
-    the threshold, and a boundary whose evidence is close moves onto the phrase grid of
-    the section before it.
+    ``score[b] - threshold`` over the starts ``b`` (bar 0 excluded) minus ``grid_penalty``
+    for every section but the last whose length is not a multiple of ``grid`` bars, with
+    every section at least ``min_section_bars`` long. So a bar is a boundary where its
+    evidence is above the threshold, and a boundary whose evidence is close to a grid
+    bar's moves onto the phrase grid of the section before it (the penalty never makes
+    more sections: splitting 8 bars into 4 + 4 costs nothing and gains nothing).
 
     Parameters
     ----------
@@ -596,7 +600,7 @@ def pick_boundaries(score: np.ndarray, *, threshold: float = SECTION_THRESHOLD,
     Examples
     --------
     >>> s = np.full(16, -3.0); s[8] = 2.0; s[7] = 2.2     # bar 7 a little stronger
-    >>> pick_boundaries(s).tolist()                       # ... but 8 is on the grid
+    >>> pick_boundaries(s, grid_penalty=1.0).tolist()     # ... but 8 is on the grid
     [0, 8]
     """
     n = len(score)
@@ -608,8 +612,11 @@ def pick_boundaries(score: np.ndarray, *, threshold: float = SECTION_THRESHOLD,
     best[0] = 0.0
     for j in range(m, n + 1):
         i = np.arange(0, j - m + 1)
-        gain = 0.0 if j == n else float(score[j]) - threshold
-        v = best[i] + gain + np.where((j - i) % grid == 0, grid_bonus, 0.0)
+        if j == n:
+            v = best[i]
+        else:
+            v = (best[i] + float(score[j]) - threshold
+                 - np.where((j - i) % grid != 0, grid_penalty, 0.0))
         k = int(np.argmax(v))
         if np.isfinite(v[k]):
             best[j], prev[j] = v[k], i[k]
@@ -705,7 +712,7 @@ def _choose_phrase_bars(nov: np.ndarray, bounds: np.ndarray, n_bars: int) -> int
 
 def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
                       phrase_bars: int | None = None,
-                      min_section_bars: int = SECTION_MIN_BARS,
+                      min_section_bars: int | None = None,
                       threshold: float = SECTION_THRESHOLD,
                       features: OnsetFeatures | None = None) -> Structure:
     """Bars, phrases and labelled sections of a song, from its beats.
@@ -721,8 +728,9 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
         the tempo octave is chosen before (:mod:`dancegraph.audio.beats`).
     phrase_bars : int, optional
         Bars per phrase (default: 4, or 8 when the song's novelty says so).
-    min_section_bars : int
-        Shortest section (bars).
+    min_section_bars : int, optional
+        Shortest section (bars); default :data:`SECTION_MIN_BARS`, and at least
+        :data:`SECTION_MIN_BEATS` beats (so 6 bars of 2/4, 4 of 3/4).
     threshold : float
         Boundary threshold on the fitted boundary score (a logit), see
         :func:`pick_boundaries`.
@@ -773,7 +781,8 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
     else:
         nov = boundary_score(boundary_cues(feats, S))
         bounds = pick_boundaries(nov, threshold=threshold,
-                                 min_section_bars=min_section_bars)
+                                 min_section_bars=min_section_bars or max(
+                                     SECTION_MIN_BARS, -(-SECTION_MIN_BEATS // meter)))
         labels = label_sections(S, bounds)
         pb = phrase_bars or _choose_phrase_bars(1.0 / (1.0 + np.exp(-nov)), bounds, nb)
     bar_t = np.append(starts, end)
