@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 from scipy.fft import dct
+from scipy.ndimage import gaussian_filter1d
 from scipy.signal import find_peaks
 
 from ..errors import InputError
@@ -375,8 +376,6 @@ def structure_novelty(S: np.ndarray, *, neighbours: float = 0.15, smooth: float 
     >>> int(np.argmax(c[4:12])) + 4, int(np.argmax(c[12:20])) + 12
     (8, 16)
     """
-    from scipy.ndimage import gaussian_filter1d
-
     n = S.shape[0]
     if n < 4:
         return np.zeros(n)
