@@ -333,7 +333,8 @@ def test_timeline_reroll_pin_candidates_undo_redo(page, web):
     menu = page.text_content("#cand-menu")
     n_listed = page.evaluate("document.querySelectorAll('#cand-menu button').length")
     if n_listed:      # the heading says how many fit in all, and how many are listed
-        m = re.search(r"the best (\d+) of the (\d+) segments that fit|(\d+) segments? fits? there", menu)
+        m = re.search(r"the best (\d+) of the (\d+) segments that fit"
+                      r"|(\d+) segments? fits? there", menu)
         assert m, menu
         assert int(m.group(1) or m.group(3)) == n_listed, menu
         assert m.group(2) is None or int(m.group(2)) > n_listed, menu
