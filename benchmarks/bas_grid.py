@@ -17,8 +17,9 @@ song.
 Per song it also prints, from the output frames, ``hit``: the share of the reference
 beats (up to the dance's end) with a motion beat within σ (``BAS_SIGMA`` = 0.05 s), and
 ``mb/beat``: motion beats per reference beat. With ``--causes`` a second table sorts the
-*detected* beats (the ones the dance was made on) by what the time map holds at them
-(from the realisation the rerank kept): a segment boundary (set ends, on the beat by
+*detected* beats of the ``before`` dances (the beats they were made on) by what the time
+map holds at them (from the realisation the rerank kept): a segment boundary (set ends,
+on the beat by
 construction), a kinematic beat of the source pinned there by
 :func:`dancegraph.synth.warp.beat_anchors`, or neither (then: a source kinematic beat
 within ``anchor_tolerance`` beat intervals on the map, i.e. refused by the σ window or
@@ -409,18 +410,18 @@ def main() -> int:
               f"{both(r, 'hit', '.2f')} | {both(r, 'mbpb', '.2f')} | "
               f"{' '.join(f'{x:.2f}' for x in r[last]['per_seed'])} |")
     if args.causes:
-        print(f"\nCauses ({last}; detected beats, means over seeds): share of beats at a "
+        print("\nCauses (before; detected beats, means over seeds): share of beats at a "
               "segment boundary (B), a pinned kinematic beat (K), neither (N: with a source "
               "kinematic beat in reach / none), with hit shares; off: motion beats > 2σ "
               "from every beat\n")
         print("| song | B (hit) | K (hit) | N (hit) | N in reach / none | off-beat mb |")
         print("|---|---:|---:|---:|---:|---:|")
         for r in rows:
-            c = r[last]
+            c = r["before"]
             print(f"| {r['song']} | {c['B']:.2f} ({c['B_hit']:.2f}) | {c['K']:.2f} "
                   f"({c['K_hit']:.2f}) | {c['N']:.2f} ({c['N_hit']:.2f}) | "
                   f"{c['N_reach']:.2f} / {c['N_none']:.2f} | {c['off']:.2f} |")
-        c = {k: np.mean([r[last][k] for r in rows]) for k in rows[0][last]
+        c = {k: np.mean([r["before"][k] for r in rows]) for k in rows[0]["before"]
              if k != "per_seed"}
         print(f"| mean | {c['B']:.2f} ({c['B_hit']:.2f}) | {c['K']:.2f} ({c['K_hit']:.2f}) | "
               f"{c['N']:.2f} ({c['N_hit']:.2f}) | {c['N_reach']:.2f} / {c['N_none']:.2f} | "

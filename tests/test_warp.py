@@ -7,9 +7,11 @@ import pytest
 from test_footlock import legs_skeleton
 from test_search import handmade_graph, shared_graph
 
+from dancegraph.examples import example_motion
 from dancegraph.graph.walk import assemble, random_walk
+from dancegraph.metrics.motion import BAS_SIGMA, motion_beats
 from dancegraph.motion import quat
-from dancegraph.motion.kinematics import root_yaw
+from dancegraph.motion.kinematics import forward_kinematics, root_yaw
 from dancegraph.motion.skeleton import Motion
 from dancegraph.synth.beam import SearchedPath
 from dancegraph.synth.params import SearchParams
@@ -19,6 +21,7 @@ from dancegraph.synth.warp import (
     Realisation,
     assemble_source,
     beat_anchors,
+    kinematic_beat_frames,
     realise,
     time_warp,
 )
@@ -117,3 +120,53 @@ def test_realise_plays_each_set_on_its_beats():
     snapped = realise(g, found, sets, times, 0.4, 120, 30.0, SearchParams(anchor_beats=False,
                                                                           snap=True))
     assert snapped.bounds[3] == pytest.approx(2.6)
+
+
+def _played_hits(src: Motion, frames: np.ndarray, times: np.ndarray, beats: np.ndarray,
+                 n_out: int, smooth: bool) -> np.ndarray:
+    """Per beat, whether the *played* motion (time-warped, read back from its frames)
+    has a speed minimum within BAS_SIGMA of it (benchmarks/bas_grid.py's hit share)."""
+    out = time_warp(src, frames, times, n_out, 30.0, smooth=smooth)
+    mb = motion_beats(forward_kinematics(out)[:, ~out.skeleton.end_sites], out.fps)
+    return np.array([np.min(np.abs(mb - b)) <= BAS_SIGMA for b in beats])
+
+
+def _jittered_steps():
+    """The warm-up clip (a step, so a speed minimum, every 0.5 s) and beats 4% slower with
+    every other beat 0.07 s late: a uniform stretch leaves half the minima > σ off."""
+    src = example_motion("warmup")
+    kb = kinematic_beat_frames(src)
+    n = src.n_frames
+    scale = 1.04
+    beats = scale * kb / src.fps + np.where(np.arange(len(kb)) % 2 == 1, 0.07, 0.0)
+    beats = beats[(kb > 3) & (kb < n - 4)]
+    offsets = np.array([0.0, n - 1.0])
+    bounds = scale * offsets / src.fps
+    n_out = int(bounds[-1] * 30.0) + 1
+    return src, offsets, bounds, beats, n_out
+
+
+def test_pinned_kinematic_beats_are_speed_minima_of_the_played_motion():
+    # What BAS reads is the written motion, not the plan: after beat_anchors the played
+    # motion's own speed minima sit on the beats.
+    src, offsets, bounds, beats, n_out = _jittered_steps()
+    frames, times = beat_anchors(src, offsets, bounds, np.array([0, 1]), beats,
+                                 sigma_min=0.8, sigma_max=1.25)
+    pinned = np.array([np.min(np.abs(times - b)) < 1e-9 for b in beats])
+    assert pinned.sum() >= len(beats) - 1 and pinned[1::2].sum() >= len(beats) // 2 - 1
+    # A rate step at a pinned minimum moves the smoothed minimum of the played speed by
+    # up to ~2 output frames (σ is 1.5 frames at 30 fps), less on the smooth map.
+    assert _played_hits(src, frames, times, beats, n_out, True)[pinned].mean() >= 0.9
+    assert _played_hits(src, frames, times, beats, n_out, False)[pinned].mean() >= 0.8
+
+
+def test_without_anchors_the_jittered_beats_are_missed():
+    # The companion: the same source stretched uniformly onto the same span misses the
+    # late beats, so the test above measures the anchoring, not the material.
+    src, offsets, bounds, beats, n_out = _jittered_steps()
+    hits = _played_hits(src, offsets, bounds, beats, n_out, False)
+    assert hits[::2].mean() >= 0.8 and hits[1::2].mean() <= 0.2
+    frames, times = beat_anchors(src, offsets, bounds, np.array([0, 1]), beats,
+                                 sigma_min=0.8, sigma_max=1.25, tolerance=0.0)
+    assert not any(np.min(np.abs(times - b)) < 1e-9 for b in beats[1::2])   # none moved
+    assert _played_hits(src, frames, times, beats, n_out, True)[1::2].mean() <= 0.2
