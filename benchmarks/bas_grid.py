@@ -19,8 +19,7 @@ beats (up to the dance's end) with a motion beat within σ (``BAS_SIGMA`` = 0.05
 ``mb/beat``: motion beats per reference beat. With ``--causes`` a second table sorts the
 *detected* beats of the ``before`` dances (the beats they were made on) by what the time
 map holds at them (from the realisation the rerank kept): a segment boundary (set ends,
-on the beat by
-construction), a kinematic beat of the source pinned there by
+on the beat by construction), a kinematic beat of the source pinned there by
 :func:`dancegraph.synth.warp.beat_anchors`, or neither (then: a source kinematic beat
 within ``anchor_tolerance`` beat intervals on the map, i.e. refused by the σ window or
 taken by another beat, or none in reach), each with its hit share, and the share of
