@@ -348,15 +348,27 @@ def plan_from_dance(dance, graph, *, beats, sets: list[BeatSet], seed: int, para
     path = [int(i) for i in dance.path]
     if len(rows) != len(path):
         raise InputError("the dance's report and path disagree")
-    places = path_places(graph, path)
+    # fresh blends the search played (--repeats vary) are transitions of the graph the
+    # dance was played on, numbered after this graph's segments: they become blend entries
+    played = getattr(dance, "played_graph", None) or graph
+    places = path_places(played, path)
+    n0 = len(graph.segments)
     entries = []
     origin = 0
     for seg, row, pl in zip(path, rows, places, strict=True):
-        entries.append(Entry(segment=seg, set=int(row["set"]), beat_start=int(row["beat_start"]),
-                             beat_end=int(row["beat_end"]), place=tuple(pl), origin=origin,
+        blend = None
+        if seg >= n0:
+            s = played.segments[seg]
+            r = played.blend.row(seg)
+            bl = played.blend
+            blend = Blend(int(s.source), int(s.target), float(bl.theta[r]), float(bl.x0[r]),
+                          float(bl.z0[r]), int(s.n_frames), int(bl.a0[r]), int(bl.b0[r]))
+        entries.append(Entry(segment=-1 if blend is not None else seg, set=int(row["set"]),
+                             beat_start=int(row["beat_start"]), beat_end=int(row["beat_end"]),
+                             place=tuple(pl), origin=origin, blend=blend,
                              t_start=float(row["t_start"]), t_end=float(row["t_end"]),
                              sigma=float(row["sigma"])))
-        origin += int(graph.segments[seg].n_frames)
+        origin += int(played.segments[seg].n_frames)
     if times is None:
         times = np.asarray(dance.report["beats"], dtype=np.float64)
     return Choreography(

@@ -272,6 +272,7 @@ class StyleRules:
         seg = self._seg_styles()
         opening = self.role.opening
         entries = plan.entries
+        fresh = getattr(plan, "fresh", None)
         of: dict[int, frozenset | None] = {}
         out = []
         for c, bi, ch, n in cands:
@@ -283,6 +284,9 @@ class StyleRules:
                 continue
             for d, _e in ch:
                 tags = seg.get(d)
+                ends = fresh.ends(d) if tags is None and fresh is not None else None
+                if ends is not None:      # a fresh blend: the styles of both its ends
+                    tags = seg.get(ends[0], frozenset()) & seg.get(ends[1], frozenset())
                 if tags is None:
                     tags = (frozenset(st for st in ok if d in entries[st]) if opening
                             else frozenset())

@@ -59,6 +59,7 @@ from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .beam import SearchedPath
 from .footlock import find_legs
+from .fresh import augmented_graph
 from .params import SearchParams
 from .plan import BeatSet, plan_beat_sets, set_intensity
 from .report import baseline_walk, dance_report, locked_motion, structure_report
@@ -97,6 +98,10 @@ class Dance:
         The motion before foot locking.
     sets : list of BeatSet
         The beat sets danced, when they follow the song's structure (else empty).
+    played_graph : MotionGraph or None
+        When ``--repeats vary`` played fresh blends (joins the graph does not hold,
+        :mod:`~dancegraph.synth.fresh`): the graph with them as transitions, numbered
+        after the graph's own segments (``path`` refers to it); else None.
     timings : dict
         Seconds spent in ``search``, ``warp``, ``foot_lock``, ``metrics`` and
         ``baseline``.
@@ -108,6 +113,7 @@ class Dance:
     unlocked: Motion | None = None
     timings: dict = field(default_factory=dict)
     sets: list = field(default_factory=list)
+    played_graph: Any = None
 
 
 # --------------------------------------------------------------------------- the dance
@@ -240,6 +246,10 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     lap, tail = _Laps(), float(duration - times[-1])
     found = _search_paths(graph, sets, plan, rng, times, tail, duration, p)
     lap("search")
+    searched = graph
+    if plan is not None and plan.fresh is not None:
+        # vary's fresh blends become transitions of the graph the dance is played on
+        graph = augmented_graph(graph, plan.fresh)
     n_out = max(1, int(round(duration * fps)))
     real = _rerank(graph, found, sets, times, tail, duration, n_out, fps, p)
     legs = find_legs(graph.skeleton)
@@ -255,10 +265,12 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     lap("metrics")
     if baseline:
         report["metrics"]["baseline_random_walk"] = baseline_walk(
-            graph, n_out, fps, times, sets, legs, lock_feet, np.random.default_rng(baseline_seed))
+            searched, n_out, fps, times, sets, legs, lock_feet,
+            np.random.default_rng(baseline_seed))
     lap("baseline")
     return Dance(motion=motion, report=report, path=real.path, unlocked=real.motion,
-                 timings=lap.timings, sets=list(plan.sets) if plan is not None else [])
+                 timings=lap.timings, sets=list(plan.sets) if plan is not None else [],
+                 played_graph=graph if graph is not searched else None)
 
 
 def dance_sets(graph, times: np.ndarray, strength: np.ndarray, downbeats: np.ndarray,

@@ -82,6 +82,9 @@ class StructuredPlan:
         Per set the rank in [0, 1] of the music energy its motion should have: its bars'
         rank (:func:`_bar_intensity`), for a set that a later section repeats the mean
         over it and its repeats (the motif is chosen once for all of them).
+    fresh : FreshJoins or None
+        The fresh blends ``vary``'s variations may play
+        (:class:`~dancegraph.synth.fresh.FreshJoins`, made by the search's first repeat).
     """
 
     sets: list[BeatSet]
@@ -96,6 +99,7 @@ class StructuredPlan:
     free: set[int] = field(default_factory=set)
     graph: object = None
     energy: list[float] = field(default_factory=list)
+    fresh: object = None
 
     def hops_to(self, tab: GraphTables, goals: tuple[int, ...], cap: float | None = None
                 ) -> np.ndarray:
@@ -120,7 +124,7 @@ class StructuredPlan:
             if cap is not None:
                 # a reversed edge leaves segment d (the original edge enters it): keep
                 # it only where d fits a set (or is a goal)
-                keep = np.asarray(tab.frames, dtype=np.float64) <= int(cap)
+                keep = np.asarray(tab.frames[:tab.n], dtype=np.float64) <= int(cap)
                 keep[list(key[0])] = True
                 rev = (diags(keep.astype(np.float64)) @ rev).tocsr()
                 rev.eliminate_zeros()
@@ -128,6 +132,12 @@ class StructuredPlan:
             if len(cache) > 4096:
                 cache.clear()
             cache[key] = hit
+        fresh = self.fresh
+        if fresh is not None and len(hit) < len(tab.frames):
+            # fresh blends (virtual segments after the graph's): one hop before their target
+            ext = [0.0 if v in key[0] else float(hit[fresh.target(v)]) + 1.0  # type: ignore
+                   for v in range(len(hit), len(tab.frames))]
+            hit = cache[key] = np.concatenate([hit, np.asarray(ext)])
         return hit
 
     def style_of(self, segment: int) -> str | None:

@@ -26,6 +26,7 @@ import math
 from collections.abc import Callable
 
 from .beam import Beam, FillQuery, Uniforms
+from .fresh import FreshJoins
 from .params import SearchParams
 from .pools import StyleRules, mirror_chain, mirror_map, style_pools
 from .routes import (
@@ -91,6 +92,9 @@ VARY_DEPTH = 6
 
 #: Cost per unit of rank between a set's music energy and its chain's motion energy.
 W_ENERGY = 4.0
+
+#: Whether ``vary``'s variations may join by fresh blends (:mod:`dancegraph.synth.fresh`).
+FRESH = True
 
 
 class StructuredFill(StyleRules):
@@ -255,6 +259,9 @@ class StructuredFill(StyleRules):
 
     def __call__(self, tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
                  u: Uniforms) -> list:
+        fj = self._fresh(tab)
+        if fj is not None:
+            tab = fj.tab          # the graph's tables with the fresh blends registered
         # style is a hard filter on every candidate (style before repeats and energy)
         cands = self._in_style(beams, self._candidates(tab, beams, q, p, u))
         plan = self.plan
@@ -333,6 +340,66 @@ class StructuredFill(StyleRules):
             routed.append((c + memo[key], bi, ch, n))
         return routed
 
+    def _fresh(self, tab: GraphTables) -> FreshJoins | None:
+        """The plan's fresh joins (``vary`` with :data:`FRESH` only; made on first use)."""
+        plan = self.plan
+        if plan.repeats != "vary" or not FRESH or plan.graph is None:
+            return None
+        if plan.fresh is None:
+            plan.fresh = FreshJoins(plan.graph, tab, _energy_ranks(plan, tab)[0])
+        return plan.fresh  # type: ignore[return-value]
+
+    def _fresh_heads(self, tab: GraphTables, last: int, b: int, hi: float, allowed
+                     ) -> list[tuple[tuple, int]]:
+        """Tiny chains from ``last`` (possibly none) joined to big action ``b`` by a fresh
+        blend, ``b`` included: ``(chain, frames)``, at most ``hi`` frames."""
+        fj = self.plan.fresh
+        if fj is None or last < 0:
+            return []
+        tails = [(ch, n) for ch, n in tiny_chains(tab, last, VARY_DEPTH - 2, allowed, set(), hi)
+                 if n + tab.frames[b] + fj.graph.blend_frames <= hi]  # type: ignore[attr-defined]
+        ends = [ch[-1][0] if ch else last for ch, _n in tails]
+        out = []
+        for (ch, n), v in zip(tails, fj.pairs([(e, b) for e in ends]),  # type: ignore
+                              strict=True):
+            if v is not None:
+                out.append((ch + ((v, -1), (b, -1)), n + tab.frames[v] + tab.frames[b]))
+        return out
+
+    def _into_next(self, tab: GraphTables, chains: list, goals: tuple, hi: float
+                   ) -> list[tuple[tuple, int]]:
+        """``chains`` (ending on a regular segment) closed by a fresh blend into one of
+        ``goals`` (the next set's motif's first segment, its big action), which the next
+        set then plays: ``(chain, frames)``, at most ``hi``."""
+        fj = self.plan.fresh
+        if fj is None or not goals:
+            return []
+        k = fj.graph.blend_frames  # type: ignore[attr-defined]
+        todo = [(ch, n, g) for ch, n in chains if ch and n + k <= hi for g in goals
+                if ch[-1][0] != g]
+        vs = fj.pairs([(ch[-1][0], g) for ch, _n, g in todo])  # type: ignore[attr-defined]
+        return [(ch + ((v, -1),), n + tab.frames[v])
+                for (ch, n, _g), v in zip(todo, vs, strict=True) if v is not None]
+
+    def _fresh_tails(self, tab: GraphTables, start: int, depth: int, hi: float, allowed
+                     ) -> list[tuple[tuple, int]]:
+        """Tiny chains after ``start`` that open with a fresh blend into a tiny segment
+        (then up to ``depth - 2`` graph edges): ``(chain, frames)``, at most ``hi``."""
+        fj = self.plan.fresh
+        if fj is None or start < 0 or depth < 2:
+            return []
+        out = []
+        for v, t in fj.out_of(start):  # type: ignore[attr-defined]
+            if allowed is not None and t not in allowed:
+                continue
+            n0 = tab.frames[v] + tab.frames[t]
+            if n0 > hi:
+                continue
+            head = ((v, -1), (t, -1))
+            for ch, n in tiny_chains(tab, t, depth - 2, allowed, set(), hi - n0):
+                out.append((head + ch, n0 + n))
+        return out
+
     @staticmethod
     def _lead_into_style(tab: GraphTables, cands: list, pool: frozenset, entries: frozenset
                          ) -> list:
@@ -363,11 +430,21 @@ class StructuredFill(StyleRules):
             var = self._variations(tab, beam, segs, lo, hi, q, p, pool)
             n_tiny = sum(1 for d in segs if not tab.big[d] and not tab.trans[d])
             changed = [v for v in var if v[3] < n_tiny and v[4]]
+            if not n_tiny and __import__('os').environ.get('ALTS', '1') == '1':
+                # a motif set of only its big action (and transitions): the motif, and
+                # variations keeping it whose ends let the next sets vary their tiny ones
+                fixed = self._same(tab, beam, segs, lo, hi, q, p, pool)
+                alts = sorted((v for v in var if v[4]), key=lambda x: x[0])[:8] or \
+                    ([] if fixed else sorted(var, key=lambda x: x[0])[:8])
+                return fixed + [(c, ch, n) for c, ch, n, _, _ in alts]
             if changed:
                 changed.sort(key=lambda x: x[0])
                 return [(c, ch, n) for c, ch, n, _, _ in changed[:8]]
             fixed = self._same(tab, beam, segs, lo, hi, q, p, pool)
-            return fixed or [(c, ch, n) for c, ch, n, _, _ in sorted(var)[:8]]
+            # else the variations that still join the next big action (reusing tiny
+            # ones), before those that do not
+            return fixed or [(c, ch, n) for c, ch, n, _, _ in
+                             sorted(var, key=lambda x: (not x[4], x[0]))[:8]]
         return self._same(tab, beam, segs, lo, hi, q, p, pool)
 
     def _same(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
@@ -401,7 +478,7 @@ class StructuredFill(StyleRules):
         actions of the motif reused, joins)``, ``joins`` telling whether the next
         repeated set whose motif holds a big action (:meth:`_next_big`) can still reach
         it from the chain's end (:meth:`_joins_next`); a chain that does not costs
-        :data:`W_MISS` more."""
+        :data:`W_MOTIF` more (it loses that big action)."""
         last = beam.last
         if last < 0:
             return []
@@ -413,24 +490,83 @@ class StructuredFill(StyleRules):
             hops = self.plan.hops_to(tab, (b,), hi)
             heads = connectors(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=VARY_DEPTH,
                                tiny_only=True)
+            heads = list(heads) + self._fresh_heads(tab, last, b, hi, allowed)
             for head, n1 in heads:
-                for post, n3 in tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1):
+                posts = tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1)
+                posts += self._fresh_tails(tab, b, 4, hi - n1, allowed)
+                for post, n3 in posts:
                     chains.append((head + post, n1 + n3))
-                    if len(chains) > 400:
+                    if len(chains) > 600:
                         break
         else:
             chains = [(ch, n) for ch, n in tiny_chains(tab, last, VARY_DEPTH, allowed, set(), hi)
                       if ch]
+            chains += self._fresh_tails(tab, last, VARY_DEPTH, hi, allowed)
         nxt = self._next_big(tab, beam)
+        fj = self.plan.fresh
+        into: tuple = ()
+        if fj is not None and nxt is not None and nxt[0] == self.i + 1:
+            into = tuple(dict.fromkeys(g for g in (nxt[2], nxt[1]) if not tab.trans[g]))
+            chains = chains + self._into_next(tab, chains, into, hi)
         out = []
         for chain, n in chains:
             if n < lo:
                 continue
+            end = chain[-1][0]
+            if not self._next_fillable(tab, q, end, allowed):
+                continue
             reused = sum(1 for d, _ in chain if d in tiny)
-            joins = nxt is None or self._reaches(tab, q, chain[-1][0], nxt, allowed)
-            c = chain_cost(tab, chain, n, q, p) + W_VARY * reused + (0.0 if joins else W_MISS)
+            if fj is not None and end >= fj.n0:  # type: ignore[attr-defined]
+                joins = fj.target(end) in into  # type: ignore[attr-defined]
+            else:
+                joins = nxt is None or self._reaches(tab, q, end, nxt, allowed)
+            c = chain_cost(tab, chain, n, q, p) + W_VARY * reused + (0.0 if joins else W_MOTIF)
             out.append((c, chain, n, reused, joins))
         return out
+
+    def _next_fillable(self, tab: GraphTables, q: FillQuery, end: int, allowed) -> bool:
+        """Whether the next set can be filled after a chain ending on ``end`` (a chain
+        of at most :data:`VARY_DEPTH` segments, one big action at most, within its σ
+        window; in this set's style unless the next set opens a section). A variation
+        that fails it could leave every beam path stuck. Cached on the plan."""
+        j = self.i + 1
+        if j >= len(self.plan.sets):
+            return True
+        if self.plan.roles[j].section != self.role.section:
+            allowed = None
+        cache = self.plan.__dict__.setdefault("_fillable", {})
+        key = (end, j, id(allowed))
+        hit = cache.get(key)
+        if hit is None:
+            t = self.plan.sets[j].length * tab.fps
+            lo, hi = t / q.sigma_hi, t / q.sigma_lo
+            hit = False
+            stack = [(end, 0, 0, False)]
+            seen = set()
+            while stack and not hit:
+                last, n, depth, big = stack.pop()
+                if depth >= VARY_DEPTH:
+                    continue
+                for d, _e in tab.succ[last]:
+                    if allowed is not None and d not in allowed and d < tab.n:
+                        continue
+                    b2 = big or tab.big[d]
+                    if big and tab.big[d]:
+                        continue
+                    m = n + tab.frames[d]
+                    if m > hi:
+                        continue
+                    if m >= lo:
+                        hit = True
+                        break
+                    st = (d, m, b2)
+                    if st not in seen:
+                        seen.add(st)
+                        stack.append((d, m, depth + 1, b2))
+            if len(cache) > 200_000:
+                cache.clear()
+            cache[key] = hit
+        return hit
 
     def _next_big(self, tab: GraphTables, beam: Beam) -> tuple[int, int, int] | None:
         """``(set, big action, first segment)``: the first of the repeated sets after this
@@ -483,15 +619,25 @@ class StructuredFill(StyleRules):
                 t = self.plan.sets[j].length * tab.fps
                 lo, hi = t / q.sigma_hi, t / q.sigma_lo
                 hit = False
-                for _head, n1 in connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
-                                            self.plan.hops_to(tab, (b,), hi),
-                                            depth=VARY_DEPTH, tiny_only=True, limit=24):
+                heads = list(connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
+                                        self.plan.hops_to(tab, (b,), hi),
+                                        depth=VARY_DEPTH, tiny_only=True, limit=24))
+                heads += self._fresh_heads(tab, end, b, hi, allowed)
+                for _head, n1 in heads:
                     if any(lo <= n1 + n3 for _p, n3 in
                            tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1)):
                         hit = True
                         break
             else:
                 hit = bool(self._joint(tab, q, end, self.i + 1, j, b, allowed))
+                fj = self.plan.fresh
+                if not hit and fj is not None and end < fj.n0:  # type: ignore[attr-defined]
+                    # or routes to a segment from which set j joins b by a fresh blend
+                    hi_j = self.plan.sets[j].length * tab.fps / q.sigma_lo
+                    k = fj.graph.blend_frames  # type: ignore[attr-defined]
+                    hit = any(self._joint(tab, q, end, self.i + 1, j, d, allowed)
+                              for d in fj.into(b)  # type: ignore[attr-defined]
+                              if tab.frames[d] + k + tab.frames[b] <= hi_j)
             if len(cache) > 200_000:
                 cache.clear()
             cache[key] = hit
