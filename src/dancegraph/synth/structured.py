@@ -60,7 +60,7 @@ REPEATS = ("same", "mirror", "vary", "off")
 #: be played), and to a chain before a repeat that does not lead into it.
 W_MOTIF = 10.0
 #: Cost per tiny action of the motif played again by a ``vary`` repeat.
-W_VARY = 3.0
+W_VARY = 2.0
 #: Cost per motif segment skipped by a repeat that joins its motif late.
 W_LATE = 1.0
 #: Cost per repeated set ahead whose motif a route skips (steering towards a later one),
@@ -349,6 +349,14 @@ class StructuredFill(StyleRules):
             plan.fresh = FreshJoins(plan.graph, tab, _energy_ranks(plan, tab)[0])
         return plan.fresh  # type: ignore[return-value]
 
+    def _one_style(self, a: int, b: int) -> bool:
+        """Whether a fresh blend from ``a`` into ``b`` stays inside one style (always,
+        without style pools): a blend never switches style."""
+        if not self.plan.pools:
+            return True
+        seg = self._seg_styles()
+        return bool(seg.get(a, frozenset()) & seg.get(b, frozenset()))
+
     def _fresh_heads(self, tab: GraphTables, last: int, b: int, hi: float, allowed
                      ) -> list[tuple[tuple, int]]:
         """Tiny chains from ``last`` (possibly none) joined to big action ``b`` by a fresh
@@ -357,7 +365,8 @@ class StructuredFill(StyleRules):
         if fj is None or last < 0:
             return []
         tails = [(ch, n) for ch, n in tiny_chains(tab, last, VARY_DEPTH - 2, allowed, set(), hi)
-                 if n + tab.frames[b] + fj.graph.blend_frames <= hi]  # type: ignore[attr-defined]
+                 if n + tab.frames[b] + fj.graph.blend_frames <= hi  # type: ignore[attr-defined]
+                 and self._one_style(ch[-1][0] if ch else last, b)]
         ends = [ch[-1][0] if ch else last for ch, _n in tails]
         out = []
         for (ch, n), v in zip(tails, fj.pairs([(e, b) for e in ends]),  # type: ignore
@@ -376,7 +385,7 @@ class StructuredFill(StyleRules):
             return []
         k = fj.graph.blend_frames  # type: ignore[attr-defined]
         todo = [(ch, n, g) for ch, n in chains if ch and n + k <= hi for g in goals
-                if ch[-1][0] != g]
+                if ch[-1][0] != g and self._one_style(ch[-1][0], g)]
         vs = fj.pairs([(ch[-1][0], g) for ch, _n, g in todo])  # type: ignore[attr-defined]
         return [(ch + ((v, -1),), n + tab.frames[v])
                 for (ch, n, _g), v in zip(todo, vs, strict=True) if v is not None]
@@ -390,7 +399,7 @@ class StructuredFill(StyleRules):
             return []
         out = []
         for v, t in fj.out_of(start):  # type: ignore[attr-defined]
-            if allowed is not None and t not in allowed:
+            if (allowed is not None and t not in allowed) or not self._one_style(start, t):
                 continue
             n0 = tab.frames[v] + tab.frames[t]
             if n0 > hi:
@@ -430,13 +439,6 @@ class StructuredFill(StyleRules):
             var = self._variations(tab, beam, segs, lo, hi, q, p, pool)
             n_tiny = sum(1 for d in segs if not tab.big[d] and not tab.trans[d])
             changed = [v for v in var if v[3] < n_tiny and v[4]]
-            if not n_tiny and __import__('os').environ.get('ALTS', '1') == '1':
-                # a motif set of only its big action (and transitions): the motif, and
-                # variations keeping it whose ends let the next sets vary their tiny ones
-                fixed = self._same(tab, beam, segs, lo, hi, q, p, pool)
-                alts = sorted((v for v in var if v[4]), key=lambda x: x[0])[:8] or \
-                    ([] if fixed else sorted(var, key=lambda x: x[0])[:8])
-                return fixed + [(c, ch, n) for c, ch, n, _, _ in alts]
             if changed:
                 changed.sort(key=lambda x: x[0])
                 return [(c, ch, n) for c, ch, n, _, _ in changed[:8]]
@@ -637,7 +639,8 @@ class StructuredFill(StyleRules):
                     k = fj.graph.blend_frames  # type: ignore[attr-defined]
                     hit = any(self._joint(tab, q, end, self.i + 1, j, d, allowed)
                               for d in fj.into(b)  # type: ignore[attr-defined]
-                              if tab.frames[d] + k + tab.frames[b] <= hi_j)
+                              if tab.frames[d] + k + tab.frames[b] <= hi_j
+                              and self._one_style(d, b))
             if len(cache) > 200_000:
                 cache.clear()
             cache[key] = hit
