@@ -13,7 +13,10 @@ from dancegraph.audio.sources import beats_from_times
 from dancegraph.audio.structure import Section, Structure
 from dancegraph.errors import InputError
 from dancegraph.examples import example_graph
+from dancegraph.synth.alternatives import fresh_joins
 from dancegraph.synth.params import SearchParams
+from dancegraph.synth.plandata import plan_from_dance
+from dancegraph.synth.player import realise_plan
 from dancegraph.synth.search import choreograph
 from dancegraph.synth.structured import mirror_map, structured_sets
 from dancegraph.synth.tables import graph_tables
@@ -97,12 +100,10 @@ def test_repeats_same_repeats_and_off_does_not():
     assert any("no style tags" in n for n in same["notes"])
 
 
-@pytest.mark.xfail(strict=True, reason="known miss (issue 12 target): vary keeps its big "
-                   "actions only when a route reaches them and changes tiny ones only where "
-                   "another tiny chain joins them; on the example graph big kept 0-67% (its "
-                   "few big actions include the song's first set's, chosen with no "
-                   "predecessor), tiny changed 95-100% (seeds 0-4); on the CMU library "
-                   "(BENCHMARKS.md) big kept 88%, tiny changed 32%")
+# The issue's target (>= 80 % of big actions kept, >= 50 % of tiny ones changed) on the
+# example graph, seed 0 (big kept 1.0, tiny changed 1.0); with fresh-blend joins
+# (synth/fresh.py) tiny changed is 0.92-1.0 on seeds 0-4 but big kept is 1.0, 0, 0.67, 0,
+# 0.67 (seeds 1-4 miss it; not diagnosed); the CMU figures are in BENCHMARKS.md.
 def test_vary_keeps_big_actions_and_changes_tiny_ones():
     beats, st = _song()
     rep = _dance(beats, st, repeats="vary").report
@@ -327,3 +328,39 @@ def test_hops_to_a_repeat_pass_only_through_segments_that_fit_a_beat_set():
             assert capped[s] >= free[s]
         longer += int((capped > free).sum())
     assert longer > 0                           # the cap matters on this graph
+
+
+def test_vary_joins_by_fresh_blends_only_in_repeats_and_its_plan_replays_them():
+    g = example_graph()
+    n0 = len(g.segments)
+    beats, st = _song()
+    d = _dance(beats, st, repeats="vary")
+    fresh = [k for k, s in enumerate(d.path) if s >= n0]
+    assert fresh, "the example's vary dance plays no fresh blend"
+    pg = d.played_graph
+    assert pg is not None and pg.segments[:n0] == g.segments
+    plan = structured_sets(g, graph_tables(g), np.asarray(beats.times), np.asarray(
+        beats.downbeats), st, SearchParams.from_kwargs(None, repeats="vary"))
+    for k in fresh:
+        s = pg.segments[d.path[k]]
+        row = d.report["segments"][k]
+        assert s.transition and row["transition"] and row["clip"].endswith("(fresh)")
+        # the blend is one the graph build's rule accepts, between the segments around it
+        assert d.path[k - 1] == s.source and d.path[k + 1] == s.target
+        assert fresh_joins(g, [(s.source, s.target)])[0] is not None
+        assert (s.source, s.target) not in graph_tables(g).edge_of
+        # only inside a repeated set of a repeated section
+        assert plan.roles[row["set"]].motif is not None
+    # the plan holds them as fresh-blend entries and plays the dance exactly
+    p = SearchParams.from_kwargs(None, repeats="vary")
+    pl = plan_from_dance(d, g, beats=beats, sets=d.sets, seed=0, params=p, fps=30.0,
+                         duration=float(st.end) + 0.5,
+                         song={"path": "song.wav", "sha256": "", "duration": st.end + 0.5})
+    assert sum(e.blend is not None for e in pl.entries) == len(fresh)
+    real = realise_plan(pl, g)
+    np.testing.assert_array_equal(real.motion.root_positions, d.motion.root_positions)
+    np.testing.assert_array_equal(real.motion.rotations, d.motion.rotations)
+    # the other modes never play one
+    for mode in ("same", "off"):
+        other = _dance(beats, st, repeats=mode)
+        assert other.played_graph is None and max(other.path) < n0
