@@ -158,6 +158,8 @@ class FreshJoins:
     def into(self, b: int) -> dict[int, int]:
         """Per tiny source ``d`` with a fresh join into ``b`` (not already an edge or a
         graph transition), the virtual segment playing it; the :data:`MAX_FRESH` closest."""
+        if not 0 <= b < self.n0:
+            return {}
         hit = self._into.get(b)
         if hit is None:
             hit = {}
@@ -175,6 +177,8 @@ class FreshJoins:
         """``(virtual segment, target)`` of the fresh joins out of ``a`` into tiny
         segments (not already an edge or a graph transition), the :data:`MAX_FRESH`
         closest first."""
+        if not 0 <= a < self.n0:
+            return []
         hit = self._out.get(a)
         if hit is None:
             hit = []

@@ -9,7 +9,8 @@ energy and style (issue 12; the default preset only).
 * :class:`StructuredFill` — the search's per-set filler: the style's segments only, and
   for a repeated set the motif of its first occurrence (``same``: the same chain;
   ``mirror``: its mirror image; ``vary``: its big action kept, the tiny ones around it
-  replaced), cheaper than anything else the set could play.
+  replaced, joined by graph edges or fresh blends), cheaper than anything else the set
+  could play.
 * :func:`filler_for`; :func:`~dancegraph.synth.structplan.repeat_notes` and
   :func:`~dancegraph.synth.structplan.chain_energy_rank` (in ``structplan``) and
   :class:`~dancegraph.synth.pools.StyleRules` (in ``pools``, the filler's style half)
@@ -116,7 +117,12 @@ class StructuredFill(StyleRules):
       follow the path's last segment, ``same``/``mirror`` join it late (a connector
       into a later segment of the motif's chain, :data:`W_LATE` per segment skipped);
       ``vary`` falls back to them when no other tiny chain joins the big actions (its
-      own, and the next repeated set's).
+      own, and the next repeated set's). ``vary``'s tiny chains may join by *fresh
+      blends* (:mod:`dancegraph.synth.fresh`: joins the graph does not hold, within its
+      transition threshold, inside one style): into the kept big action, out of it or
+      of the path's last segment into another tiny one, and at the set's end into the
+      next repeated set's motif; only variations play them, and only those from whose
+      end the next set can still be filled (:meth:`_next_fillable`).
     * the sets before a repeat steer towards its motif: every candidate costs
       :data:`W_ROUTE` per hop to the motif's first segment beyond what the sets left can
       play (:data:`HOPS_PER_SET` each; hops only through segments short enough for those
