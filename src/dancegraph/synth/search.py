@@ -215,11 +215,9 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
 
     Parameters
     ----------
-    beats : Beats
-        ``times`` (s), ``bpm``, ``downbeats`` and ``strength`` (both may be empty).
-    graph : MotionGraph
+    beats, graph : Beats (``times`` s, ``bpm``, ``downbeats``, ``strength``), MotionGraph
     rng : numpy.random.Generator
-        The only source of randomness (the search's draws and the baseline walk).
+        The only source of randomness (the search's draws, the baseline walk).
     duration, fps, music, envelope, lock_feet, baseline
         Seconds of music (default: last beat plus one interval); output frame rate; the
         music's name (report); onset envelope and its frame rate (set intensity); apply
@@ -246,31 +244,34 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
     lap, tail = _Laps(), float(duration - times[-1])
     found = _search_paths(graph, sets, plan, rng, times, tail, duration, p)
     lap("search")
-    searched = graph
-    if plan is not None and plan.fresh is not None:
-        # vary's fresh blends become transitions of the graph the dance is played on
-        graph = augmented_graph(graph, plan.fresh)
-    n_out = max(1, int(round(duration * fps)))
-    real = _rerank(graph, found, sets, times, tail, duration, n_out, fps, p)
+    played, n_out = _played_graph(graph, plan), max(1, int(round(duration * fps)))
+    real = _rerank(played, found, sets, times, tail, duration, n_out, fps, p)
     legs = find_legs(graph.skeleton)
     lap("warp")
     motion, contacts, pos_u = locked_motion(real.motion, legs, lock_feet)
     lap("foot_lock")
-    report = dance_report(graph, real, motion, legs, contacts, pos_u, sets, beats=beats,
+    report = dance_report(played, real, motion, legs, contacts, pos_u, sets, beats=beats,
                           times=times, downbeats=downbeats, duration=duration, music=music,
                           sigma_window=(p.sigma_min, p.sigma_max))
     if plan is not None:
-        plan.notes.extend(repeat_notes(plan, graph_tables(graph), real.segments))
-        report.update(structure_report(graph, plan, structure, motion, report, p))
+        plan.notes.extend(repeat_notes(plan, graph_tables(played), real.segments))
+        report.update(structure_report(played, plan, structure, motion, report, p))
     lap("metrics")
     if baseline:
         report["metrics"]["baseline_random_walk"] = baseline_walk(
-            searched, n_out, fps, times, sets, legs, lock_feet,
-            np.random.default_rng(baseline_seed))
+            graph, n_out, fps, times, sets, legs, lock_feet, np.random.default_rng(baseline_seed))
     lap("baseline")
     return Dance(motion=motion, report=report, path=real.path, unlocked=real.motion,
                  timings=lap.timings, sets=list(plan.sets) if plan is not None else [],
-                 played_graph=graph if graph is not searched else None)
+                 played_graph=None if played is graph else played)
+
+
+def _played_graph(graph, plan: StructuredPlan | None):
+    """The graph the dance is played on: with ``--repeats vary``'s fresh blends as
+    transitions (:func:`~dancegraph.synth.fresh.augmented_graph`), else ``graph``."""
+    if plan is None or plan.fresh is None:
+        return graph
+    return augmented_graph(graph, plan.fresh)
 
 
 def dance_sets(graph, times: np.ndarray, strength: np.ndarray, downbeats: np.ndarray,

@@ -27,7 +27,7 @@ import math
 from collections.abc import Callable
 
 from .beam import Beam, FillQuery, Uniforms
-from .fresh import FreshJoins
+from .fresh import VARY_DEPTH, FreshJoins, FreshRules
 from .params import SearchParams
 from .pools import StyleRules, mirror_chain, mirror_map, style_pools
 from .routes import (
@@ -86,11 +86,6 @@ JOINT_SETS = 3
 #: Cost of a chain from whose end no route into the next repeat's motif was found.
 W_MISS = 3.0
 
-
-#: Segments (transitions included) of a ``vary`` chain's tiny part, before and after
-#: its big action, at most.
-VARY_DEPTH = 6
-
 #: Cost per unit of rank between a set's music energy and its chain's motion energy.
 W_ENERGY = 4.0
 
@@ -98,7 +93,7 @@ W_ENERGY = 4.0
 FRESH = True
 
 
-class StructuredFill(StyleRules):
+class StructuredFill(StyleRules, FreshRules):
     """The search's filler of one beat set under the structure's constraints.
 
     Called as :func:`~dancegraph.synth.beam.fill` is (``(tab, beams, q, p, u)``) for set
@@ -355,65 +350,6 @@ class StructuredFill(StyleRules):
             plan.fresh = FreshJoins(plan.graph, tab, _energy_ranks(plan, tab)[0])
         return plan.fresh  # type: ignore[return-value]
 
-    def _one_style(self, a: int, b: int) -> bool:
-        """Whether a fresh blend from ``a`` into ``b`` stays inside one style (always,
-        without style pools): a blend never switches style."""
-        if not self.plan.pools:
-            return True
-        seg = self._seg_styles()
-        return bool(seg.get(a, frozenset()) & seg.get(b, frozenset()))
-
-    def _fresh_heads(self, tab: GraphTables, last: int, b: int, hi: float, allowed
-                     ) -> list[tuple[tuple, int]]:
-        """Tiny chains from ``last`` (possibly none) joined to big action ``b`` by a fresh
-        blend, ``b`` included: ``(chain, frames)``, at most ``hi`` frames."""
-        fj = self.plan.fresh
-        if fj is None or last < 0:
-            return []
-        tails = [(ch, n) for ch, n in tiny_chains(tab, last, VARY_DEPTH - 2, allowed, set(), hi)
-                 if n + tab.frames[b] + fj.graph.blend_frames <= hi  # type: ignore[attr-defined]
-                 and self._one_style(ch[-1][0] if ch else last, b)]
-        ends = [ch[-1][0] if ch else last for ch, _n in tails]
-        out = []
-        for (ch, n), v in zip(tails, fj.pairs([(e, b) for e in ends]),  # type: ignore
-                              strict=True):
-            if v is not None:
-                out.append((ch + ((v, -1), (b, -1)), n + tab.frames[v] + tab.frames[b]))
-        return out
-
-    def _into_next(self, tab: GraphTables, chains: list, goals: tuple, hi: float
-                   ) -> list[tuple[tuple, int]]:
-        """``chains`` (ending on a regular segment) closed by a fresh blend into one of
-        ``goals`` (the next set's motif's first segment, its big action), which the next
-        set then plays: ``(chain, frames)``, at most ``hi``."""
-        fj = self.plan.fresh
-        if fj is None or not goals:
-            return []
-        k = fj.graph.blend_frames  # type: ignore[attr-defined]
-        todo = [(ch, n, g) for ch, n in chains if ch and n + k <= hi for g in goals
-                if ch[-1][0] != g and self._one_style(ch[-1][0], g)]
-        vs = fj.pairs([(ch[-1][0], g) for ch, _n, g in todo])  # type: ignore[attr-defined]
-        return [(ch + ((v, -1),), n + tab.frames[v])
-                for (ch, n, _g), v in zip(todo, vs, strict=True) if v is not None]
-
-    def _fresh_tails(self, tab: GraphTables, start: int, depth: int, hi: float, allowed
-                     ) -> list[tuple[tuple, int]]:
-        """Tiny chains after ``start`` that open with a fresh blend into a tiny segment
-        (then up to ``depth - 2`` graph edges): ``(chain, frames)``, at most ``hi``."""
-        fj = self.plan.fresh
-        if fj is None or start < 0 or depth < 2:
-            return []
-        out = []
-        for v, t in fj.out_of(start):  # type: ignore[attr-defined]
-            if (allowed is not None and t not in allowed) or not self._one_style(start, t):
-                continue
-            n0 = tab.frames[v] + tab.frames[t]
-            if n0 > hi:
-                continue
-            head = ((v, -1), (t, -1))
-            for ch, n in tiny_chains(tab, t, depth - 2, allowed, set(), hi - n0):
-                out.append((head + ch, n0 + n))
-        return out
 
     @staticmethod
     def _lead_into_style(tab: GraphTables, cands: list, pool: frozenset, entries: frozenset
@@ -531,50 +467,6 @@ class StructuredFill(StyleRules):
             c = chain_cost(tab, chain, n, q, p) + W_VARY * reused + (0.0 if joins else W_MOTIF)
             out.append((c, chain, n, reused, joins))
         return out
-
-    def _next_fillable(self, tab: GraphTables, q: FillQuery, end: int, allowed) -> bool:
-        """Whether the next set can be filled after a chain ending on ``end`` (a chain
-        of at most :data:`VARY_DEPTH` segments, one big action at most, within its σ
-        window; in this set's style unless the next set opens a section). A variation
-        that fails it could leave every beam path stuck. Cached on the plan."""
-        j = self.i + 1
-        if j >= len(self.plan.sets):
-            return True
-        if self.plan.roles[j].section != self.role.section:
-            allowed = None
-        cache = self.plan.__dict__.setdefault("_fillable", {})
-        key = (end, j, id(allowed))
-        hit = cache.get(key)
-        if hit is None:
-            t = self.plan.sets[j].length * tab.fps
-            lo, hi = t / q.sigma_hi, t / q.sigma_lo
-            hit = False
-            stack = [(end, 0, 0, False)]
-            seen = set()
-            while stack and not hit:
-                last, n, depth, big = stack.pop()
-                if depth >= VARY_DEPTH:
-                    continue
-                for d, _e in tab.succ[last]:
-                    if allowed is not None and d not in allowed and d < tab.n:
-                        continue
-                    b2 = big or tab.big[d]
-                    if big and tab.big[d]:
-                        continue
-                    m = n + tab.frames[d]
-                    if m > hi:
-                        continue
-                    if m >= lo:
-                        hit = True
-                        break
-                    st = (d, m, b2)
-                    if st not in seen:
-                        seen.add(st)
-                        stack.append((d, m, depth + 1, b2))
-            if len(cache) > 200_000:
-                cache.clear()
-            cache[key] = hit
-        return hit
 
     def _next_big(self, tab: GraphTables, beam: Beam) -> tuple[int, int, int] | None:
         """``(set, big action, first segment)``: the first of the repeated sets after this
