@@ -15,6 +15,11 @@ within the graph's transition threshold).
   (:attr:`FreshJoins.tab`, the graph's tables extended), and the joins into and out of a
   segment (:meth:`FreshJoins.into`, :meth:`FreshJoins.out_of`), computed in batches and
   kept per graph.
+* :class:`FreshRules` — the variations' half that uses them (in
+  :class:`~dancegraph.synth.structured.StructuredFill`): tiny chains joined into the kept
+  big action, out of it or of the path's end into another tiny segment, and at a set's end
+  into the next repeat's motif, each inside one style; and the check that the next set
+  can still be filled after a variation.
 * :func:`augmented_graph` — the graph with the virtual segments as real transitions (edges
   ``source -> blend`` with the identity transform and ``blend -> target`` with the blend's),
   so that the realisation, the report and the plan play them as the graph's own.
