@@ -1,14 +1,22 @@
-"""Foot skating of whole dances locked with lock pieces of several lengths (issue 13).
+"""Foot skating of whole dances locked with lock pieces and windows of several lengths
+(issue 13).
 
 For the first ``--songs`` songs of ``benchmarks/dance.py`` (reference beats, seed 0, default
 preset) the unlocked dance (``choreograph(lock_feet=False)``) is locked with whole contact
-runs, with the old pieces (runs > 3 s cut on a 2 s grid), with 1 s pieces (runs > 1.5 s)
-and with today's lock (the mean over a window of +-LOCK_RUN in the run,
-:func:`~dancegraph.synth.footlock.slide_targets`); mean foot skating (m/s, contacts of the
-unlocked motion), the largest per-dance ratio after / before and the IK miss are printed.
-Run from the project root::
+runs, with the old pieces (runs > 3 s cut on a 2 s grid), with 1 s pieces (runs > 1.5 s),
+with the former window lock (the mean over the frames of the run within ±1.5 s,
+contacts of a ±1 s local floor: it looks 2.77 s around a frame), with a split second
+(local floor ±0.5 s, run window ±0.5 s less the contacts' 2 frames: 1.2 s), with the
+run window ±1 s on the ±1 s contacts (2.27 s) and with today's lock (each frame's own
+±1 s window finds its floor and bounds its run,
+:func:`~dancegraph.synth.footlock.slide_targets` with ``windows``: 1.27 s); mean foot
+skating (m/s, contacts of the unlocked motion), the largest per-dance ratio after /
+before, the dances over 0.5 and the IK miss are printed, then (``--jumps``) the contact
+frames of the shared CMU clips (at 30 fps) whose foot point is more than 10 cm above the
+clip's lowest height of that point, for the ±1 s and ±0.5 s local floors and for the frames
+today's lock counts in a run. Run from the project root::
 
-    PYTHONPATH=src python benchmarks/lock_pieces.py [--songs 8]
+    PYTHONPATH=src python benchmarks/lock_pieces.py [--songs 8] [--jumps]
 """
 
 from __future__ import annotations
@@ -23,16 +31,25 @@ from dance import CMU, songs
 from dancegraph.audio.beats import onset_envelope
 from dancegraph.audio.io import load_audio
 from dancegraph.metrics.motion import foot_skate
-from dancegraph.motion.contacts import Leg, contact_runs, find_legs, foot_contacts
-from dancegraph.motion.kinematics import forward_kinematics
+from dancegraph.motion.contacts import (
+    Leg,
+    contact_runs,
+    find_legs,
+    floor_radius,
+    foot_contacts,
+    foot_windows,
+)
+from dancegraph.motion.kinematics import forward_kinematics, resample
+from dancegraph.motion.library import load_library
 from dancegraph.pipeline import load_graph, song_beats
 from dancegraph.synth import footlock as fl
 from dancegraph.synth.params import preset
 from dancegraph.synth.search import choreograph
 
-#: The lock of today's foot locking is dancegraph.synth.footlock.slide_targets; the former
-#: lock, runs cut into pieces, lives here for the comparison only.
-LOCK_RUN = fl.LOCK_RUN
+#: The lock of today's foot locking is dancegraph.synth.footlock.slide_targets with each
+#: frame's own window; the former locks (runs cut into pieces, the ±1.5 s window of the
+#: run in the ±1 s contacts) live here for the comparison only.
+LOCK_RUN = 1.5
 _smoothstep = fl._smoothstep
 
 #: The former lock (:func:`lock_pieces`): longer runs locked piece by piece, cut on a grid
@@ -129,17 +146,36 @@ def lock_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
     return frames, target
 
 
+class Window:
+    """A window lock (:func:`fl.slide_targets`): ``half`` seconds each side, contacts of a
+    ``floor`` s local floor; ``own``: each frame judges its run against its own floor."""
+
+    def __init__(self, half: float, floor: float = 1.0, own: bool = False, less: int = 0):
+        self.half, self.floor, self.own, self.less = half, floor, own, less
+
+    def targets(self, pos, fps, legs, li, leg, ramp):
+        w = foot_windows(pos, fps, legs, floor_window=self.floor)
+        c = w.contacts()
+        if self.own:
+            return fl.slide_targets(pos, c, li, leg, ramp, w.radius, w)
+        if self.half == LOCK_RUN:
+            half = int(round(self.half * fps)) - 1          # the former lock_half
+        else:
+            half = floor_radius(fps, self.half) - self.less
+        return fl.slide_targets(pos, c, li, leg, ramp, half)
+
+
 def lock(m, pieces_of) -> tuple[float, float, float]:
-    """Skate before and after locking with ``pieces_of`` (None: :func:`fl.foot_lock`),
-    and the IK miss (m): the locked ankle's largest distance from its target."""
+    """Skate before and after locking with ``pieces_of`` (a :class:`Window` or a piece
+    rule), and the IK miss (m): the locked ankle's largest distance from its target."""
     pos, grot = forward_kinematics(m, return_rotations=True)
     legs = find_legs(m.skeleton)
     c = foot_contacts(pos, m.fps, legs)
     ramp = max(1, int(round(0.2 * m.fps)))
     out, aims = m, []
     for li, leg in enumerate(legs):
-        if pieces_of is None:
-            frames, target = fl.slide_targets(pos, c, li, leg, ramp, fl.lock_half(m.fps))
+        if isinstance(pieces_of, Window):
+            frames, target = pieces_of.targets(pos, m.fps, legs, li, leg, ramp)
         else:
             pieces = pieces_of(c[:, li, :].any(axis=1), m.fps)
             if not pieces:
@@ -153,16 +189,75 @@ def lock(m, pieces_of) -> tuple[float, float, float]:
     return foot_skate(pos, m.fps, legs, c), foot_skate(p2, m.fps, legs, c), miss
 
 
+def run_members(pos, fps, legs) -> np.ndarray:
+    """Frames (F, L) that today's lock counts in some contact frame's run (judged against
+    that frame's own floor)."""
+    w = foot_windows(pos, fps, legs)
+    c = w.contacts()
+    f = len(pos)
+    out = c.any(axis=2).copy()
+    for li in range(len(legs)):
+        mask = c[:, li, :].any(axis=1)
+        for sign in (1, -1):
+            run = mask
+            for k in range(1, w.radius + 1):
+                run = run & w.judged(sign * k)[:, li, :].any(axis=1)
+                t = np.flatnonzero(run) + sign * k
+                out[t[(t >= 0) & (t < f)], li] = True
+    return out
+
+
+def jumps() -> None:
+    """Contact frames more than 10 cm above the clip's floor, per local floor window."""
+    lib = load_library(CMU)
+    rows = {"±1 s floor (contacts, both)": 0, "±0.5 s floor (contacts, split)": 0,
+            "today's runs (±1 s own window)": 0}
+    total = {k: 0 for k in rows}
+    worst = {k: ("", 0) for k in rows}
+    for clip in lib.clips:
+        m = resample(clip, 30.0)
+        pos = forward_kinematics(m)
+        legs = find_legs(m.skeleton)
+        pts = [(li, k, getattr(leg, a)) for li, leg in enumerate(legs)
+               for k, a in enumerate(("ankle", "toe")) if getattr(leg, a) >= 0]
+        low = {k: min(pos[:, j, 1].min() for _, kk, j in pts if kk == k) for k in (0, 1)}
+        high = np.zeros((len(pos), len(legs), 2), bool)
+        for li, k, j in pts:
+            high[:, li, k] = pos[:, j, 1] > low[k] + 0.10
+        for name, cts in (("±1 s floor (contacts, both)", foot_contacts(pos, 30.0, legs)),
+                          ("±0.5 s floor (contacts, split)",
+                           foot_contacts(pos, 30.0, legs, floor_window=0.5))):
+            n = int((cts & high).sum())
+            rows[name] += n
+            total[name] += int(cts.sum())
+            if n > worst[name][1]:
+                worst[name] = (m.name, n)
+        mem = run_members(pos, 30.0, legs)
+        n = int((mem & high.all(axis=2)).sum())
+        rows["today's runs (±1 s own window)"] += n
+        total["today's runs (±1 s own window)"] += int(mem.sum())
+        if n > worst["today's runs (±1 s own window)"][1]:
+            worst["today's runs (±1 s own window)"] = (m.name, n)
+    print(f"{len(lib.clips)} CMU clips at 30 fps: contact frames > 10 cm above the clip's floor")
+    for k in rows:
+        print(f"| {k} | {rows[k]} of {total[k]} | worst {worst[k][0]}: {worst[k][1]} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--songs", type=int, default=8)
+    ap.add_argument("--jumps", action="store_true")
     args = ap.parse_args()
     conf = preset("default")
     graph = load_graph(CMU)
     ways = {"whole run": lambda mk, f: lock_pieces(mk, f, max_run=1e9),
             "3 s / 2 s (before)": lambda mk, f: lock_pieces(mk, f, max_run=3.0, piece=2.0),
-            f"{fl.LOCK_RUN:g} s / {LOCK_PIECE:g} s pieces (before)": lock_pieces,
-            f"window of ±{fl.LOCK_RUN:g} s in the run (now)": None}
+            f"{LOCK_RUN:g} s / {LOCK_PIECE:g} s pieces (before)": lock_pieces,
+            f"window of ±{LOCK_RUN:g} s in the run, ±1 s floor (before; 2.77 s)":
+                Window(LOCK_RUN),
+            "window ±1 s in the run, ±1 s floor (2.27 s)": Window(1.0),
+            "split: ±0.5 s floor, run ±0.5 s - 2 frames (1.2 s)": Window(0.5, 0.5, less=2),
+            "own ±1 s window: floor and run (now; 1.27 s)": Window(1.0, own=True)}
     rows = {k: [] for k in ["unlocked", *ways]}
     ratio = {k: [] for k in ways}
     misses = {k: [] for k in ways}
@@ -182,6 +277,14 @@ def main() -> None:
             ratio[k].append(after / before)
             misses[k].append(miss)
         rows["unlocked"].append(before)
+        # Today's lock is foot_lock itself (the dance's own lock).
+        now = fl.foot_lock(d.motion)[0]
+        legs = find_legs(d.motion.skeleton)
+        pos = forward_kinematics(d.motion)
+        p2 = forward_kinematics(now)
+        assert np.isclose(foot_skate(p2, d.motion.fps, legs, foot_contacts(pos, d.motion.fps,
+                                                                           legs)),
+                          rows["own ±1 s window: floor and run (now; 1.27 s)"][-1])
     print(f"load average {os.getloadavg()}; {args.songs} songs, mean foot skating (m/s), "
           "largest after / before, dances over 0.5, largest IK miss (cm)")
     for k, v in rows.items():
@@ -191,6 +294,8 @@ def main() -> None:
             r = np.array(ratio[k])
             print(f"| {k} | {np.mean(v):.4f} | {r.max():.3f} | {int((r > 0.5).sum())} | "
                   f"{100 * max(misses[k]):.2f} |")
+    if args.jumps:
+        jumps()
 
 
 if __name__ == "__main__":

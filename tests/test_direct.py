@@ -35,7 +35,7 @@ from dancegraph.synth.choreography import (
     save_plan,
 )
 from dancegraph.synth.edit import candidates, make_plan, pin, regenerate, replace, retime
-from dancegraph.synth.footlock import LOCK_RUN, find_legs, foot_contacts, foot_lock, lock_reach
+from dancegraph.synth.footlock import find_legs, foot_contacts, foot_lock, lock_reach
 from dancegraph.synth.player import chunk_maps, pchip_slopes
 from dancegraph.synth.tables import graph_tables
 
@@ -172,7 +172,7 @@ def _locality_violations(old, new, t0: float, t1: float, margin: float) -> list[
 def test_regenerate_is_local_on_the_shared_library(t0, t1, seed, tmp_path):
     """Issue 13's locality rule, checked at exactly the stated margin: with a seed other
     than the dance's, the frames inside the range change, and beyond
-    ``locality_margin`` (max(blend window, floor window + longest lock piece + easing,
+    ``locality_margin`` (max(blend window, foot-lock floor window + easing + 2 frames,
     one beat interval) + one source frame) of the changed sets' ends every joint's local
     rotation and the root path are byte-identical."""
     graph, plan, dance, real = _shared()
@@ -184,10 +184,10 @@ def test_regenerate_is_local_on_the_shared_library(t0, t1, seed, tmp_path):
     margin = locality_margin(r.plan, graph)
     blend = graph.blend_frames / graph.fps
     ibi = float(np.max(np.diff(new.beats)))
-    reach = FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND + 4.0 / fps
+    reach = FLOOR_WINDOW + LOCK_BLEND + 2.0 / fps
     assert margin == pytest.approx(max(blend, reach, ibi) + new.search_params.sigma_max
                                    / graph.fps + 1.0 / fps)
-    assert margin < 3.0                  # 2.93 s: 1 s + 1.5 s + 0.2 s + 4 frames + 3 frames
+    assert margin < 1.4                  # 1.367 s: 1 s + 0.2 s + 2 frames + 3 frames
     # Frames inside the range change (another seed, another take), in both motions.
     assert [e.segment for e in new.entries] != [e.segment for e in real.plan.entries]
     inside = slice(int(a * fps) + 1, int(b * fps) - 1)
@@ -270,8 +270,8 @@ def test_a_long_contact_run_is_locked_locally():
     edited = m.with_arrays(root_positions=rp)
     a, _ = foot_lock(m, legs=legs)
     b, _ = foot_lock(edited, legs=legs)
-    reach = int(np.ceil(lock_reach(fps) * fps))
-    assert reach == int(np.ceil((FLOOR_WINDOW + LOCK_RUN + LOCK_BLEND) * fps)) + 4
+    reach = int(round(lock_reach(fps) * fps))
+    assert reach == int(round((FLOOR_WINDOW + LOCK_BLEND) * fps)) + 2
     assert not np.array_equal(a.rotations[mid - 10:mid + 10], b.rotations[mid - 10:mid + 10])
     assert np.array_equal(a.rotations[:mid - reach], b.rotations[:mid - reach])
     assert np.array_equal(a.rotations[mid + 4 + reach:], b.rotations[mid + 4 + reach:])

@@ -1,16 +1,19 @@
-"""Foot locking is local: a locked frame depends only on the frames within lock_reach."""
+"""Foot locking is local: a locked frame depends only on the frames within lock_reach
+(its own ±1 s floor window, which also bounds its lock run, the easing and 2 frames)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from test_footlock import LEGS, standing
 
 from dancegraph.metrics.motion import foot_skate
-from dancegraph.motion.contacts import find_legs, foot_contacts
+from dancegraph.motion.contacts import contact_reach, find_legs, foot_contacts, foot_windows
 from dancegraph.motion.kinematics import forward_kinematics
 from dancegraph.synth.footlock import (
     foot_lock,
     foot_lock_range,
+    lock_frames,
     lock_half,
     lock_reach,
     slide_targets,
@@ -31,43 +34,60 @@ def drifting(f: int, fps: float, seed: int) -> object:
     return m.with_arrays(root_positions=root)
 
 
-def test_locked_frames_ignore_frames_beyond_the_reach():
+@pytest.mark.parametrize("what", ["slide", "dip"])
+def test_locked_frames_ignore_frames_beyond_the_reach(what):
+    """An edit (a 3 cm slide of the root, or an 8 cm dip that lowers the local floor) moves
+    no locked frame more than lock_frames (38 at 30 fps: 1 s + 0.2 s + 2 frames) away,
+    and does move frames just inside that bound."""
     fps = 30.0
     m = drifting(600, fps, seed=4)
     legs = find_legs(m.skeleton)
     assert legs == LEGS
     runs = foot_contacts(forward_kinematics(m), fps, legs)[:, 0, :].any(axis=1)
     assert runs[250:350].all()                           # the edit lands inside a long run
-    reach = int(np.ceil(lock_reach(fps) * fps))
+    reach = lock_frames(fps)
+    assert reach == round(lock_reach(fps) * fps) == 38
     a0, a1 = 290, 310
     root = m.root_positions.copy()
-    root[a0:a1, [0, 2]] += np.linspace(0.0, 0.03, a1 - a0)[:, None]   # a 3 cm slide
+    if what == "slide":
+        root[a0:a1, [0, 2]] += np.linspace(0.0, 0.03, a1 - a0)[:, None]
+    else:
+        root[a0:a1, 1] -= 0.08                     # the others 8 cm above its floor
     edited = m.with_arrays(root_positions=root)
     la, _ = foot_lock(m, legs=legs)
     lb, _ = foot_lock(edited, legs=legs)
     same = np.all(la.rotations == lb.rotations, axis=(1, 2))
     assert same[:a0 - reach].all() and same[a1 + reach:].all()
     assert not same[a0:a1].all()
-    # Frames just inside the reach of the edit do change (the bound is not vacuous).
-    assert not same[a0 - reach + 40:a0].all()
+    # Frames well beyond the old bounds' reach of 1.5 s... and just inside this one change.
+    assert not same[a0 - reach:a0 - reach + 12].all()
+    assert not same[a1 + reach - 12:a1 + reach].all()
 
 
-def test_foot_lock_range_is_foot_lock_to_the_bit():
+@pytest.mark.parametrize("windows", [False, True])
+def test_foot_lock_range_is_foot_lock_to_the_bit(windows):
     fps = 30.0
     m = drifting(500, fps, seed=5)
     legs = find_legs(m.skeleton)
     pos0, grot0 = forward_kinematics(m, return_rotations=True)
+    w_old = foot_windows(pos0, fps, legs) if windows else None
     c_old = foot_contacts(pos0, fps, legs)
-    old, _ = foot_lock(m, legs=legs, contacts=c_old, positions=pos0, grotations=grot0)
+    old, _ = foot_lock(m, legs=legs, contacts=c_old, positions=pos0, grotations=grot0,
+                       windows=w_old)
     rot = m.rotations.copy()
     rot[200:230] = rot[200:230][::-1]                   # change 1 s of frames
     edited = m.with_arrays(rotations=rot)
     pos, grot = forward_kinematics(edited, return_rotations=True)
+    w_new = foot_windows(pos, fps, legs) if windows else None
     c_new = foot_contacts(pos, fps, legs)
-    full, _ = foot_lock(edited, legs=legs, contacts=c_new, positions=pos, grotations=grot)
+    full, _ = foot_lock(edited, legs=legs, contacts=c_new, positions=pos, grotations=grot,
+                        windows=w_new)
+    reach = contact_reach(fps) if windows else int(round(2 * fps)) + 2
     part = foot_lock_range(edited, old, legs, c_new, c_old, pos, grot, (200, 230),
-                           reach=int(round(2 * fps)) + 2)
+                           reach=reach, windows=w_new)
     assert np.array_equal(part.rotations, full.rotations)
+    if windows:                                          # foot_lock's own detection
+        assert np.array_equal(foot_lock(edited, legs=legs)[0].rotations, full.rotations)
 
 
 def test_long_runs_glide_without_steps_and_short_runs_are_pinned():

@@ -2,6 +2,8 @@
 
 * :class:`Leg` and :func:`find_legs` -- the hip, knee, ankle and ball-of-foot joints;
 * :func:`foot_contacts` -- which foot points touch the floor on each frame;
+* :func:`foot_windows` -> :class:`FootWindows` -- the same test, each frame judging its
+  neighbours against its own floor window (what foot locking's lock window uses);
 * :func:`contact_runs` -- the runs of a contact mask;
 * :func:`horizontal_speed` -- the floor-plane speed the contacts are judged by.
 
@@ -18,7 +20,9 @@ near the floor and slow:
 * runs shorter than ``min_frames`` (default 3 frames) are dropped.
 
 Foot locking (:mod:`dancegraph.synth.footlock`) and the foot-skating metric
-(:mod:`dancegraph.metrics.motion`) both use these contacts.
+(:mod:`dancegraph.metrics.motion`) both use these contacts. A contact depends on the frames
+within the floor window and ``min_frames - 1`` more (the short-run filter; the speed's
+central difference looks one frame, which lies inside): :func:`contact_reach`.
 """
 
 from __future__ import annotations
@@ -36,6 +40,10 @@ __all__ = [
     "find_legs",
     "horizontal_speed",
     "foot_contacts",
+    "foot_windows",
+    "FootWindows",
+    "floor_radius",
+    "contact_reach",
     "contact_runs",
     "HEIGHT_TOL",
     "SPEED_TOL",
@@ -109,11 +117,137 @@ def horizontal_speed(points: np.ndarray, fps: float) -> np.ndarray:
     return np.linalg.norm(v, axis=-1)
 
 
+def floor_radius(fps: float, window: float = 1.0) -> int:
+    """Frames each side of a frame that its local floor (``±window`` seconds) covers.
+
+    Examples
+    --------
+    >>> floor_radius(30.0), floor_radius(30.0, 0.5), floor_radius(24.0)
+    (30, 15, 24)
+    """
+    return max(1, int(round(2 * window * fps)) + 1) // 2
+
+
+def contact_reach(fps: float, *, floor_window: float = 1.0, min_frames: int = 3) -> int:
+    """Frames around a frame that its contact (:func:`foot_contacts`) depends on: the floor
+    window and the short-run filter's ``min_frames - 1`` (the speed's central difference,
+    one frame, lies inside).
+
+    Examples
+    --------
+    >>> contact_reach(30.0)
+    32
+    """
+    return floor_radius(fps, floor_window) + max(0, min_frames - 1)
+
+
 def _local_floor(heights: np.ndarray, fps: float, window: float) -> np.ndarray:
     """Lowest of ``heights[F, K]`` over all K and within ±window seconds, per frame."""
     low = heights.min(axis=1)
     size = max(1, int(round(2 * window * fps)) + 1)
     return minimum_filter1d(low, size=size, mode="nearest")
+
+
+@dataclass(frozen=True)
+class FootWindows:
+    """The contact test of every foot point, each frame judging its neighbours against its
+    own local floor (:func:`foot_windows`).
+
+    Attributes
+    ----------
+    heights, speeds : ndarray, shape (F, L, 2)
+        Height (m) and horizontal speed (m/s) of each leg's ankle (``[..., 0]``) and ball
+        of the foot (``[..., 1]``; ``inf`` height where a leg has no toe joint).
+    floors : ndarray, shape (F, 2)
+        Each frame's local floor of the ankles and of the balls (0 where no leg has that
+        point).
+    height_tol, speed_tol : float
+    radius : int
+        Frames each side that a frame's floor window covers (:func:`floor_radius`).
+    """
+
+    heights: np.ndarray
+    speeds: np.ndarray
+    floors: np.ndarray
+    height_tol: float
+    speed_tol: float
+    radius: int
+
+    def judged(self, k: int) -> np.ndarray:
+        """``out[t]``: frame ``t + k``'s foot points are near the floor of frame ``t``'s
+        window and slow; false where ``t + k`` lies beyond the motion.
+
+        Returns
+        -------
+        ndarray of bool, shape (F, L, 2)
+            ``judged(0)`` is :func:`foot_contacts` before the short-run filter.
+        """
+        f = len(self.heights)
+        out = np.zeros(self.heights.shape, dtype=bool)
+        if abs(k) >= f:
+            return out
+        t = slice(max(0, -k), f - max(0, k))       # frames t with t + k inside
+        s = slice(max(0, k), f - max(0, -k))
+        near = (self.heights[s] - self.floors[t][:, None, :]) <= self.height_tol
+        out[t] = near & (self.speeds[s] <= self.speed_tol)
+        return out
+
+    def contacts(self, min_frames: int = 3) -> np.ndarray:
+        """:func:`foot_contacts`: each frame against its own floor, runs shorter than
+        ``min_frames`` dropped."""
+        raw = self.judged(0)
+        f = len(raw)
+        return _drop_short(raw.reshape(f, -1), min_frames).reshape(raw.shape)
+
+    def sliced(self, lo: int, hi: int) -> FootWindows:
+        """The frames ``lo:hi`` (each keeps its own floor, as found on the whole motion)."""
+        return FootWindows(self.heights[lo:hi], self.speeds[lo:hi], self.floors[lo:hi],
+                           self.height_tol, self.speed_tol, self.radius)
+
+
+def foot_windows(positions: np.ndarray, fps: float, legs: list[Leg], *,
+                 height_tol: float = HEIGHT_TOL, speed_tol: float = SPEED_TOL,
+                 floor_window: float = 1.0) -> FootWindows:
+    """The foot points' heights, speeds and local floors behind :func:`foot_contacts`.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+    fps : float
+    legs : list of Leg
+    height_tol, speed_tol, floor_window
+        As for :func:`foot_contacts`.
+
+    Returns
+    -------
+    FootWindows
+
+    Examples
+    --------
+    >>> pos = np.zeros((10, 4, 3)); pos[6:, 2:, 1] = 0.3   # a still foot, lifted at frame 6
+    >>> w = foot_windows(pos, 30.0, [Leg(0, 1, 2, 3)])
+    >>> bool(np.array_equal(w.contacts(), foot_contacts(pos, 30.0, [Leg(0, 1, 2, 3)])))
+    True
+    >>> w.judged(-6)[6:9, 0, 0].tolist()      # frames 0..2 seen from frames 6..8: down
+    [True, True, True]
+    """
+    f = positions.shape[0]
+    n = len(legs)
+    heights = np.full((f, n, 2), np.inf)
+    speeds = np.zeros((f, n, 2))
+    floors = np.zeros((f, 2))
+    for k, attr in enumerate(("ankle", "toe")):
+        idx = [getattr(leg, attr) for leg in legs]
+        have = [i for i in idx if i >= 0]
+        if not have or f == 0:
+            continue
+        h = positions[:, have, 1]
+        cols = [c for c, i in enumerate(idx) if i >= 0]
+        floors[:, k] = _local_floor(h, fps, floor_window)
+        heights[:, cols, k] = h
+        speeds[:, cols, k] = horizontal_speed(positions[:, have], fps)
+    return FootWindows(heights, speeds, floors, float(height_tol), float(speed_tol),
+                       floor_radius(fps, floor_window))
 
 
 def _drop_short(mask: np.ndarray, min_frames: int) -> np.ndarray:
@@ -167,21 +301,6 @@ def foot_contacts(positions: np.ndarray, fps: float, legs: list[Leg], *,
     >>> foot_contacts(pos, 30.0, [Leg(0, 1, 2, 3)])[:, 0, 0].tolist()
     [True, True, True, True, True, True, False, False, False, False]
     """
-    f = positions.shape[0]
-    out = np.zeros((f, len(legs), 2), dtype=bool)
-    if f == 0 or not legs:
-        return out
-    for k, attr in enumerate(("ankle", "toe")):
-        idx = [getattr(leg, attr) for leg in legs]
-        have = [i for i in idx if i >= 0]
-        if not have:
-            continue
-        h = positions[:, have, 1]
-        floor = _local_floor(h, fps, floor_window)
-        sp = horizontal_speed(positions[:, have], fps)
-        near = (h - floor[:, None]) <= height_tol
-        slow = sp <= speed_tol
-        cols = [c for c, i in enumerate(idx) if i >= 0]
-        out[:, cols, k] = near & slow
-    flat = out.reshape(f, -1)
-    return _drop_short(flat, min_frames).reshape(out.shape)
+    windows = foot_windows(positions, fps, legs, height_tol=height_tol, speed_tol=speed_tol,
+                           floor_window=floor_window)
+    return windows.contacts(min_frames)

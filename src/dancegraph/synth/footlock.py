@@ -8,13 +8,15 @@
 
 Contacts and legs come from :mod:`dancegraph.motion.contacts` (re-exported here).
 Foot locking moves the contact point of each contact frame (the ball and the ankle,
-weighed by their contacts nearby) to its mean horizontal position over the frames of the
-same run within :data:`LOCK_RUN` of it (:func:`slide_targets`): a run up to that long is
-pinned to one point, a longer one glides slowly with the foot's drift, and a lock point
-depends only on the frames near it. The correction is eased out over ``blend`` seconds
-(default 0.2 s, smoothstep) beside the run, and the legs are solved by two-bone IK (hip and
-knee rotations; the foot keeps its world orientation), so the toes follow the ankle
-rigidly.
+weighed by their contacts nearby) to its mean horizontal position over the frames of its
+run inside the frame's own floor window (±1 s, :func:`slide_targets`): the contact
+detector's local floor of that frame judges which neighbours are down, so one window
+serves both, and a lock point depends only on the frames within that second
+(:func:`lock_reach`: the window, the short-run filter's 2 frames and the easing). A run up
+to the window's half-width is pinned to one point, a longer one glides slowly with the
+foot's drift. The correction is eased out over ``blend`` seconds (default 0.2 s,
+smoothstep) beside the run, and the legs are solved by two-bone IK (hip and knee
+rotations; the foot keeps its world orientation), so the toes follow the ankle rigidly.
 """
 
 from __future__ import annotations
@@ -25,10 +27,14 @@ from ..motion import quat
 from ..motion.contacts import (
     HEIGHT_TOL,
     SPEED_TOL,
+    FootWindows,
     Leg,
+    contact_reach,
     contact_runs,
     find_legs,
+    floor_radius,
     foot_contacts,
+    foot_windows,
 )
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
@@ -37,15 +43,18 @@ __all__ = [
     "Leg",
     "find_legs",
     "foot_contacts",
+    "foot_windows",
+    "FootWindows",
     "contact_runs",
     "two_bone_ik",
     "foot_lock",
     "foot_lock_range",
     "lock_reach",
     "lock_half",
+    "lock_frames",
     "slide_targets",
     "POINT_SHARPNESS",
-    "LOCK_RUN",
+    "FLOOR_WINDOW",
     "HEIGHT_TOL",
     "SPEED_TOL",
 ]
@@ -147,44 +156,54 @@ def two_bone_ik(motion: Motion, leg: Leg, targets: np.ndarray, frames: np.ndarra
     return motion.with_arrays(rotations=rot)
 
 
-#: A contact frame is locked to the mean over the frames of its run less than this many
-#: seconds away (:func:`lock_half`), so a run up to this long is locked to one point and
-#: this bounds how far an edit moves a lock point (:func:`lock_reach`).
-LOCK_RUN = 1.5
-#: Frames beyond the contact detector's floor window that a contact depends on: the
-#: speed's central difference (1) and the short-run filter (2).
-CONTACT_FRAMES = 3
+#: Seconds each side of a frame that its local floor covers, and so its lock window (one
+#: window serves both: :func:`slide_targets`).
+FLOOR_WINDOW = 1.0
 
 
-def lock_reach(fps: float, *, floor_window: float = 1.0, blend: float = 0.2,
-               max_run: float = LOCK_RUN) -> float:
+def lock_frames(fps: float, *, floor_window: float = FLOOR_WINDOW, blend: float = 0.2) -> int:
+    """How far (frames) foot locking looks: the locked pose at a frame depends only on the
+    unlocked frames at most this many frames away (:func:`lock_reach` in seconds).
+
+    A contact frame's target depends on the frames of its own floor window
+    (:func:`~dancegraph.motion.contacts.floor_radius` frames each side: the heights; the
+    speeds one frame more) and on its own contact, which looks 2 frames further (the
+    short-run filter, :func:`~dancegraph.motion.contacts.contact_reach`); a frame eased
+    beside a run (``blend`` seconds) takes the correction of the run's edge frame.
+
+    Examples
+    --------
+    >>> lock_frames(30.0)
+    38
+    """
+    ramp = max(1, int(round(blend * fps)))
+    radius = floor_radius(fps, floor_window)
+    return ramp + max(contact_reach(fps, floor_window=floor_window), radius + 1)
+
+
+def lock_reach(fps: float, *, floor_window: float = FLOOR_WINDOW, blend: float = 0.2) -> float:
     """How far (s) foot locking looks: the locked pose at a frame depends only on the
-    unlocked frames within this many seconds of it.
-
-    A contact depends on the frames within the detector's ``floor_window`` (the local
-    floor) and :data:`CONTACT_FRAMES` more; a lock point on the frames of its run less than
-    ``max_run`` away (:func:`lock_half`, :func:`slide_targets`); the correction is eased
-    over ``blend`` seconds beside the run.
+    unlocked frames within this many seconds of it: the floor window, the easing and the
+    short-run filter's 2 frames (:func:`lock_frames`).
 
     Examples
     --------
     >>> round(lock_reach(30.0), 4)
-    2.8333
+    1.2667
     """
-    return (floor_window + blend + max_run) + (CONTACT_FRAMES + 1) / float(fps)
+    return lock_frames(fps, floor_window=floor_window, blend=blend) / float(fps)
 
 
-def lock_half(fps: float, max_run: float = LOCK_RUN) -> int:
+def lock_half(fps: float, floor_window: float = FLOOR_WINDOW) -> int:
     """Half-width (frames) of the window a locked frame's foot target averages over
-    (:func:`slide_targets`): the frames up to ``max_run`` seconds apart, as in a lock piece
-    of ``max_run`` seconds.
+    (:func:`slide_targets`): the frame's floor window.
 
     Examples
     --------
     >>> lock_half(30.0)
-    44
+    30
     """
-    return max(0, int(round(max_run * fps)) - 1)
+    return floor_radius(fps, floor_window)
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -199,19 +218,23 @@ POINT_SHARPNESS = 2.0
 
 
 def slide_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
-                  ramp: int, half: int) -> tuple[np.ndarray, np.ndarray]:
+                  ramp: int, half: int,
+                  windows: FootWindows | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The ankle targets that pin leg ``li``'s contact runs to the floor, frame by frame.
 
     On a contact frame the foot point is moved to its mean horizontal position over the
-    frames of the same run within ``half`` frames of it (a window centred on the frame,
-    clipped to the run): a run up to ``half + 1`` frames long is pinned to one point (its
-    mean), a longer one follows a slow glide whose total is the foot's drift less what
-    the window absorbs, with no step anywhere (cut pieces step from one lock point to the
-    next). The point is the ball and the ankle weighed by the share of their contacts in
-    the same window (:data:`POINT_SHARPNESS`). Beside a run the correction of its edge
-    frame is eased out over ``ramp`` frames (smoothstep); where two runs' easings overlap
-    they are averaged by weight. Each frame's window is summed in a fixed order, so a
-    frame's target depends on the frames within ``half + ramp`` of it only, to the bit.
+    frames of its run within ``half`` frames of it: with ``windows``
+    (:func:`~dancegraph.motion.contacts.foot_windows`), the neighbours that are down as
+    judged against the frame's own local floor, contiguous with it (so the window that
+    finds the floor also bounds the run); without, the frames of its run in ``contacts``
+    (for hand-made contacts). A run up to ``half + 1`` frames long is pinned to one point
+    (its mean), a longer one follows a slow glide whose total is the foot's drift less
+    what the window absorbs, with no step anywhere. The point is the ball and the ankle
+    weighed by the share of their contacts in the same window (:data:`POINT_SHARPNESS`).
+    Beside a run the correction of its edge frame is eased out over ``ramp`` frames
+    (smoothstep); where two runs' easings overlap they are averaged by weight. Each
+    frame's window is summed in a fixed order, so a frame's target depends on the frames
+    within ``half + ramp`` of it only (and on ``contacts`` within ``ramp``), to the bit.
 
     Returns
     -------
@@ -223,8 +246,6 @@ def slide_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg
     ankle = positions[:, leg.ankle]
     toe = positions[:, leg.toe] if leg.toe >= 0 else ankle
     mask = contacts[:, li, :].any(axis=1)
-    down_a = contacts[:, li, 0].astype(np.int64)
-    down_t = contacts[:, li, 1].astype(np.int64) if leg.toe >= 0 else np.zeros(f, np.int64)
     pa, pt = ankle[:, [0, 2]], toe[:, [0, 2]]
     ar = np.arange(f)
 
@@ -238,23 +259,35 @@ def slide_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg
             out[-k:] = x[:f + k]
         return out
 
-    # member[k][t]: frame t + k lies in t's run (every frame between them is a contact).
-    member = {0: mask}
+    def down(k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Ankle and ball of frame t + k down, for each frame t (its run's test)."""
+        if windows is not None:
+            j = windows.judged(k)[:, li, :]
+            return j[:, 0], (j[:, 1] if leg.toe >= 0 else np.zeros(f, bool))
+        a = shifted(contacts[:, li, 0], k, False)
+        t = shifted(contacts[:, li, 1], k, False) if leg.toe >= 0 else np.zeros(f, bool)
+        return a, t
+
+    # member[k][t]: frame t + k lies in t's run (every frame between them is down).
+    member, dn = {0: mask}, {0: tuple(d & mask for d in down(0))}
     for sign in (1, -1):
         run = mask
         for k in range(1, half + 1):
-            run = run & shifted(mask, sign * k, False)
-            member[sign * k] = run
+            da, dt = down(sign * k)
+            run = run & (da | dt)
+            member[sign * k], dn[sign * k] = run, (da, dt)
+    # Each frame's window summed in one fixed order (k = -half .. half).
     sa, st = np.zeros((f, 2)), np.zeros((f, 2))
     n, na, nt = np.zeros(f, np.int64), np.zeros(f, np.int64), np.zeros(f, np.int64)
     for k in range(-half, half + 1):
         m = member[k]
+        da, dt = dn[k]
         idx = np.clip(ar + k, 0, f - 1)
         sa += np.where(m[:, None], pa[idx], 0.0)
         st += np.where(m[:, None], pt[idx], 0.0)
         n += m
-        na += np.where(m, down_a[idx], 0)
-        nt += np.where(m, down_t[idx], 0)
+        na += m & da
+        nt += m & dt
     cnt = np.maximum(n, 1)[:, None]
     share = nt / np.maximum(na + nt, 1)
     a = np.clip(0.5 + POINT_SHARPNESS * (share - 0.5), 0.0, 1.0)[:, None]
@@ -283,6 +316,7 @@ def slide_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg
 def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
               contacts: np.ndarray | None = None, blend: float = 0.2,
               positions: np.ndarray | None = None, grotations: np.ndarray | None = None,
+              windows: FootWindows | None = None,
               **contact_params: float) -> tuple[Motion, np.ndarray]:
     """Remove foot sliding during contacts with two-bone IK, blended in and out.
 
@@ -292,13 +326,19 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
     legs : list of Leg, optional
         Default: :func:`find_legs` of the motion's skeleton.
     contacts : ndarray of bool, shape (F, len(legs), 2), optional
-        Default: :func:`foot_contacts` of the motion.
+        Default: :func:`foot_contacts` of the motion (with ``windows``).
     blend : float
         Seconds over which the correction eases in before and out after each run.
     positions, grotations : ndarray, optional
         ``forward_kinematics(motion, return_rotations=True)``, if already computed.
+    windows : FootWindows, optional
+        :func:`foot_windows` of the motion, which judge each frame's run in its own floor
+        window (:func:`slide_targets`). Found with the contacts when ``contacts`` is not
+        given; with given ``contacts`` and no ``windows`` the runs are those of
+        ``contacts`` (hand-made contacts).
     **contact_params
-        Passed to :func:`foot_contacts`.
+        Passed to :func:`foot_windows` and :func:`foot_contacts` (``floor_window``
+        also sets the lock window).
 
     Returns
     -------
@@ -323,15 +363,20 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
         legs = find_legs(motion.skeleton)
     if positions is None or grotations is None:
         positions, grotations = forward_kinematics(motion, return_rotations=True)
+    params = dict(contact_params)
+    min_frames = int(params.pop("min_frames", 3))
     if contacts is None:
-        contacts = foot_contacts(positions, motion.fps, legs, **contact_params)
+        if windows is None:
+            windows = foot_windows(positions, motion.fps, legs, **params)
+        contacts = windows.contacts(min_frames)
     if motion.n_frames == 0 or not legs:
         return motion, contacts
     ramp = max(1, int(round(blend * motion.fps)))
-    half = lock_half(motion.fps)
+    half = windows.radius if windows is not None else lock_half(
+        motion.fps, params.get("floor_window", FLOOR_WINDOW))
     out = motion
     for li, leg in enumerate(legs):
-        frames, target = slide_targets(positions, contacts, li, leg, ramp, half)
+        frames, target = slide_targets(positions, contacts, li, leg, ramp, half, windows)
         out = two_bone_ik(out, leg, target, frames, positions, grotations)
         # Later legs use the same FK; legs do not share joints, so this stays exact.
     return out, contacts
@@ -340,41 +385,50 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
 def foot_lock_range(unlocked: Motion, prev_locked: Motion | None, legs: list[Leg],
                     contacts: np.ndarray, prev_contacts: np.ndarray | None,
                     positions: np.ndarray, grotations: np.ndarray, changed: tuple[int, int],
-                    *, reach: int, blend: float = 0.2) -> Motion:
+                    *, reach: int, blend: float = 0.2,
+                    windows: FootWindows | None = None) -> Motion:
     """:func:`foot_lock` of ``unlocked``, solved again only where an edit can change it.
 
     ``prev_locked`` is the locked motion before the edit, which changed the unlocked
-    frames ``changed`` (and so the contacts up to ``reach`` frames around them). Only
-    the frames within :func:`lock_half` + easing of that window are solved again (a
-    frame's target depends on no frame farther away, to the bit); the others are copied.
-    Same targets, same per-frame IK: the same bytes as :func:`foot_lock` of the whole
-    motion with ``contacts`` (``prev_contacts`` is not needed and kept for callers).
-    Without ``prev_locked`` the whole motion is locked.
+    frames ``changed`` (and so the contacts up to ``reach`` frames around them:
+    :func:`~dancegraph.motion.contacts.contact_reach`). A frame's target depends on the
+    contacts within the easing (``blend``) of it and on the positions (and ``windows``)
+    within :func:`lock_half` + easing, to the bit, so only the frames that close to a
+    change are solved again (with ``windows``: :func:`lock_frames` of ``changed``); the
+    others are copied. Same targets, same per-frame IK: the same bytes as
+    :func:`foot_lock` of the whole motion with ``contacts`` and ``windows``
+    (``prev_contacts`` is not needed and kept for callers). Without ``prev_locked`` the
+    whole motion is locked.
     """
     f = unlocked.n_frames
     fps = unlocked.fps
     ramp = max(1, int(round(blend * fps)))
     c0, c1 = changed
+    half = windows.radius if windows is not None else lock_half(fps)
     if prev_locked is None:
-        lo, hi = 0, f
+        solve_lo, solve_hi = 0, f
         rot = unlocked.rotations.copy()
     else:
-        lo, hi = max(0, c0 - reach), min(f, c1 + reach)
         rot = prev_locked.rotations.copy()
         rot[c0:c1] = unlocked.rotations[c0:c1]
-    if hi <= lo and prev_locked is not None:
+        if windows is not None:
+            # Changed contacts (reach) and changed windows (half + the speed's frame),
+            # each taken by the frames eased beside them.
+            pad = max(reach, half + 1) + ramp
+        else:
+            pad = reach + half + ramp
+        solve_lo, solve_hi = max(0, c0 - pad), min(f, c1 + pad)
+    if solve_hi <= solve_lo and prev_locked is not None:
         return prev_locked.with_arrays(unlocked.root_positions.copy(), rot,
                                        translations=unlocked.translations)
-    # A frame's target depends on the contacts and positions within half + ramp frames.
-    half = lock_half(fps)
-    pad = half + ramp
-    solve_lo, solve_hi = max(0, lo - pad), min(f, hi + pad)
     rot[solve_lo:solve_hi] = unlocked.rotations[solve_lo:solve_hi]
     out = unlocked.with_arrays(rotations=rot)
-    ctx_lo, ctx_hi = max(0, solve_lo - pad), min(f, solve_hi + pad)
+    # A solved frame's target looks half + ramp frames around it.
+    ctx_lo, ctx_hi = max(0, solve_lo - half - ramp), min(f, solve_hi + half + ramp)
+    win = windows.sliced(ctx_lo, ctx_hi) if windows is not None else None
     for li, leg in enumerate(legs):
         frames, target = slide_targets(positions[ctx_lo:ctx_hi], contacts[ctx_lo:ctx_hi], li,
-                                       leg, ramp, half)
+                                       leg, ramp, half, win)
         frames = frames + ctx_lo
         keep = (frames >= solve_lo) & (frames < solve_hi)
         out = two_bone_ik(out, leg, target[keep], frames[keep], positions, grotations)

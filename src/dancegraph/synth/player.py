@@ -26,7 +26,7 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
 from ..motion import quat
-from ..motion.contacts import find_legs, foot_contacts
+from ..motion.contacts import contact_reach, find_legs, foot_windows
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .anchors import fill_anchors, world_frames
@@ -41,11 +41,12 @@ __all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "warp_plan"
            "pchip_slopes", "locality_margin", "locality_statement"]
 
 
-#: Foot locking's reach (frames at 30 fps scale with fps): the contact detector's floor
-#: window (1 s each side) plus the speed's central difference, and the easing (0.2 s).
+#: Foot locking's window (s each side): the contact detector's local floor and, the same
+#: window, the run a locked frame's target averages over
+#: (:func:`~dancegraph.synth.footlock.slide_targets`).
 FLOOR_WINDOW = 1.0
 
-
+#: Foot locking's easing (s) beside each contact run.
 LOCK_BLEND = 0.2
 
 
@@ -348,13 +349,14 @@ def realise_plan(plan: Choreography, graph, *, lock_feet: bool = True,
     contacts = None
     motion = unlocked
     if lock_feet and legs:
-        contacts = foot_contacts(pos, fps, legs)
-        reach = int(round(2 * FLOOR_WINDOW * fps)) + 2     # the contacts' reach (frames)
+        windows = foot_windows(pos, fps, legs, floor_window=FLOOR_WINDOW)
+        contacts = windows.contacts()
+        reach = contact_reach(fps, floor_window=FLOOR_WINDOW)   # the contacts' (frames)
         old = previous if previous is not None and previous.contacts is not None else None
         motion = foot_lock_range(unlocked, None if old is None else old.motion, legs, contacts,
                                  None if old is None else old.contacts, pos, grot,
                                  rng_out if old is not None else (0, n_out), reach=reach,
-                                 blend=LOCK_BLEND)
+                                 blend=LOCK_BLEND, windows=windows)
     timings["foot_lock"] = time.process_time() - t2
     bounds = entry_bounds(plan, graph, maps)
     plan = with_derived(plan, graph, bounds)
@@ -480,8 +482,9 @@ def locality_margin(plan: Choreography, graph, *, lock_feet: bool = True) -> flo
 
     ``max(blend window, foot locking's reach, one beat interval) + one source frame``:
     the blend window (``graph.blend_frames``) is where a join's frames come from; foot
-    locking's reach (:func:`~dancegraph.synth.footlock.lock_reach`: the contacts' ±1 s
-    floor window, the longest lock piece, the easing and 4 frames); the longest beat
+    locking's reach (:func:`~dancegraph.synth.footlock.lock_reach`: a frame's own ±1 s
+    window, which finds its floor and bounds its lock run, plus the easing, 0.2 s, and
+    the short-run filter's 2 frames: 1.267 s at 30 fps); the longest beat
     interval bounds how far the smooth time map's slopes look (the kept neighbours hold
     theirs, so in fact they look no further than the join); and the output frames next to
     a join sample the source frame across it (one source frame at the slowest play,
@@ -501,7 +504,8 @@ def locality_statement(plan: Choreography, graph, *, lock_feet: bool = True) -> 
         "margin_s": round(locality_margin(plan, graph, lock_feet=lock_feet), 4),
         "rule": "beyond margin_s seconds of the ends of the beat sets an edit changes, every "
                 "joint's local rotation and the root path are byte-identical",
-        "formula": "max(blend window, floor window + longest lock piece + easing + 4 frames, "
-                   "one beat interval) + one source frame at sigma_max + one output frame",
+        "formula": "max(blend window, foot-lock floor window + easing + 2 frames (the contacts' "
+                   "short-run filter), one beat interval) + one source frame at sigma_max + one "
+                   "output frame",
         "root": "byte-identical (the placement offset is absorbed inside the new segments)",
     }
