@@ -16,7 +16,9 @@ frames of the shared CMU clips (at 30 fps) whose foot point is more than 10 cm a
 clip's lowest height of that point, for the ±1 s and ±0.5 s local floors and for the frames
 today's lock counts in a run. Run from the project root::
 
-    PYTHONPATH=src python benchmarks/lock_pieces.py [--songs 8] [--jumps]
+    PYTHONPATH=src python benchmarks/lock_pieces.py [--songs 8] [--detected] [--seed 0] [--jumps]
+
+(``--detected``: also the dances on the detected beats, as ``benchmarks/dance.py``.)
 """
 
 from __future__ import annotations
@@ -208,7 +210,8 @@ def run_members(pos, fps, legs) -> np.ndarray:
 
 
 def jumps() -> None:
-    """Contact frames more than 10 cm above the clip's floor, per local floor window."""
+    """Feet in contact (per frame and leg) whose ankle and ball are both more than 10 cm
+    above the clip's lowest ankle and ball, per local floor window."""
     lib = load_library(CMU)
     rows = {"±1 s floor (contacts, both)": 0, "±0.5 s floor (contacts, split)": 0,
             "today's runs (±1 s own window)": 0}
@@ -224,16 +227,18 @@ def jumps() -> None:
         high = np.zeros((len(pos), len(legs), 2), bool)
         for li, k, j in pts:
             high[:, li, k] = pos[:, j, 1] > low[k] + 0.10
+        high = high.all(axis=2)               # the foot's lowest point 10 cm up
         for name, cts in (("±1 s floor (contacts, both)", foot_contacts(pos, 30.0, legs)),
                           ("±0.5 s floor (contacts, split)",
                            foot_contacts(pos, 30.0, legs, floor_window=0.5))):
+            cts = cts.any(axis=2)
             n = int((cts & high).sum())
             rows[name] += n
             total[name] += int(cts.sum())
             if n > worst[name][1]:
                 worst[name] = (m.name, n)
         mem = run_members(pos, 30.0, legs)
-        n = int((mem & high.all(axis=2)).sum())
+        n = int((mem & high).sum())
         rows["today's runs (±1 s own window)"] += n
         total["today's runs (±1 s own window)"] += int(mem.sum())
         if n > worst["today's runs (±1 s own window)"][1]:
@@ -247,6 +252,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--songs", type=int, default=8)
     ap.add_argument("--jumps", action="store_true")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--detected", action="store_true",
+                    help="also the dances on dancegraph's detected beats")
     args = ap.parse_args()
     conf = preset("default")
     graph = load_graph(CMU)
@@ -261,14 +269,17 @@ def main() -> None:
     rows = {k: [] for k in ["unlocked", *ways]}
     ratio = {k: [] for k in ways}
     misses = {k: [] for k in ways}
-    for audio, beats_file in songs()[:args.songs]:
+    cases = [(a, b) for a, b in songs()[:args.songs]]
+    if args.detected:
+        cases += [(a, None) for a, _ in songs()[:args.songs]]
+    for audio, beats_file in cases:
         y, sr = load_audio(audio)
         env = onset_envelope(y, sr)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             beats = song_beats(y, sr, beats_file=beats_file, envelope=env, audio_name=audio.name,
                                tracker=conf.tracker, tracker_params=conf.tracker_params)
-        d = choreograph(beats, graph, rng=np.random.default_rng(0), duration=len(y) / sr,
+        d = choreograph(beats, graph, rng=np.random.default_rng(args.seed), duration=len(y) / sr,
                         envelope=env, music=audio.name, params=conf.search, lock_feet=False,
                         baseline=False)
         for k, f in ways.items():
@@ -285,7 +296,7 @@ def main() -> None:
         assert np.isclose(foot_skate(p2, d.motion.fps, legs, foot_contacts(pos, d.motion.fps,
                                                                            legs)),
                           rows["own ±1 s window: floor and run (now; 1.27 s)"][-1])
-    print(f"load average {os.getloadavg()}; {args.songs} songs, mean foot skating (m/s), "
+    print(f"load average {os.getloadavg()}; {len(cases)} dances, mean foot skating (m/s), "
           "largest after / before, dances over 0.5, largest IK miss (cm)")
     for k, v in rows.items():
         if k == "unlocked":

@@ -22,11 +22,12 @@ changed run as an eased floor correction, see :func:`~dancegraph.synth.splice.sp
 and the kept neighbours hold the smooth time map's slope at the joins, so the unlocked
 motion and the root path are byte-identical beyond one source frame of the changed sets.
 The locked motion is byte-identical beyond
-:func:`~dancegraph.synth.player.locality_margin` (2.93 s at 30 fps): max(blend window,
-foot locking's reach, one beat interval) plus that frame, foot locking's reach being the
-contact detector's ±1 s floor window, the longest lock piece
-(:data:`~dancegraph.synth.footlock.LOCK_RUN`, 1.5 s: a longer contact run is locked piece
-by piece), the 0.2 s easing and 4 frames. The root path is never touched by foot locking.
+:func:`~dancegraph.synth.player.locality_margin` (1.367 s at 30 fps): max(blend window,
+foot locking's reach, one beat interval) plus that frame, foot locking's reach
+(:func:`~dancegraph.synth.footlock.lock_reach`) being a frame's own ±1 s window (it finds
+the frame's local floor and bounds the contact run its lock point averages), the 0.2 s
+easing and the contacts' short-run filter (2 frames). The root path is never touched by
+foot locking.
 """
 
 from __future__ import annotations
