@@ -269,6 +269,7 @@ def main() -> None:
     rows = {k: [] for k in ["unlocked", *ways]}
     ratio = {k: [] for k in ways}
     misses = {k: [] for k in ways}
+    names: list[str] = []
     cases = [(a, b) for a, b in songs()[:args.songs]]
     if args.detected:
         cases += [(a, None) for a, _ in songs()[:args.songs]]
@@ -288,6 +289,7 @@ def main() -> None:
             ratio[k].append(after / before)
             misses[k].append(miss)
         rows["unlocked"].append(before)
+        names.append(f"{audio.stem} {'reference' if beats_file else 'detected'}")
         # Today's lock is foot_lock itself (the dance's own lock).
         now = fl.foot_lock(d.motion)[0]
         legs = find_legs(d.motion.skeleton)
@@ -305,6 +307,9 @@ def main() -> None:
             r = np.array(ratio[k])
             print(f"| {k} | {np.mean(v):.4f} | {r.max():.3f} | {int((r > 0.5).sum())} | "
                   f"{100 * max(misses[k]):.2f} |")
+    for k in list(ways)[3:]:
+        over = [f"{n} {r:.3f}" for n, r in zip(names, ratio[k], strict=True) if r > 0.5]
+        print(f"over 0.5 with {k}: {', '.join(over) or 'none'}")
     if args.jumps:
         jumps()
 
