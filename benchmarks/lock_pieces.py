@@ -7,8 +7,9 @@ runs, with the old pieces (runs > 3 s cut on a 2 s grid), with 1 s pieces (runs 
 with the former window lock (the mean over the frames of the run within ±1.5 s,
 contacts of a ±1 s local floor: it looks 2.77 s around a frame), with a split second
 (local floor ±0.5 s, run window ±0.5 s less the contacts' 2 frames: 1.2 s), with the
-run window ±1 s on the ±1 s contacts (2.27 s) and with today's lock (each frame's own
-±1 s window finds its floor and bounds its run,
+run window ±1 s on the ±1 s contacts (2.27 s), with each frame's own ±1 s window judging
+its neighbours against that frame's floor, and with today's lock (the same, the
+neighbours judged against the lowest height over what both frames' windows cover,
 :func:`~dancegraph.synth.footlock.slide_targets` with ``windows``: 1.27 s); mean foot
 skating (m/s, contacts of the unlocked motion), the largest per-dance ratio after /
 before, the dances over 0.5 and the IK miss are printed, then (``--jumps``) the contact
@@ -34,6 +35,7 @@ from dancegraph.audio.beats import onset_envelope
 from dancegraph.audio.io import load_audio
 from dancegraph.metrics.motion import foot_skate
 from dancegraph.motion.contacts import (
+    FootWindows,
     Leg,
     contact_runs,
     find_legs,
@@ -148,16 +150,28 @@ def lock_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg,
     return frames, target
 
 
+class FrameFloor(FootWindows):
+    """Neighbours judged against the frame's own floor (not the overlap of both windows)."""
+
+    def overlap_floors(self, k: int) -> np.ndarray:
+        return self.floors
+
+
 class Window:
     """A window lock (:func:`fl.slide_targets`): ``half`` seconds each side, contacts of a
-    ``floor`` s local floor; ``own``: each frame judges its run against its own floor."""
+    ``floor`` s local floor; ``own``: each frame judges its run inside its own floor window
+    (:meth:`~dancegraph.motion.contacts.FootWindows.judged`)."""
 
-    def __init__(self, half: float, floor: float = 1.0, own: bool = False, less: int = 0):
+    def __init__(self, half: float, floor: float = 1.0, own: bool = False, less: int = 0,
+                 frame_floor: bool = False):
         self.half, self.floor, self.own, self.less = half, floor, own, less
+        self.frame_floor = frame_floor
 
     def targets(self, pos, fps, legs, li, leg, ramp):
         w = foot_windows(pos, fps, legs, floor_window=self.floor)
         c = w.contacts()
+        if self.frame_floor:
+            w = FrameFloor(w.heights, w.speeds, w.floors, w.height_tol, w.speed_tol, w.size)
         if self.own:
             return fl.slide_targets(pos, c, li, leg, ramp, w.radius, w)
         if self.half == LOCK_RUN:
@@ -192,8 +206,8 @@ def lock(m, pieces_of) -> tuple[float, float, float]:
 
 
 def run_members(pos, fps, legs) -> np.ndarray:
-    """Frames (F, L) that today's lock counts in some contact frame's run (judged against
-    that frame's own floor)."""
+    """Frames (F, L) that today's lock counts in some contact frame's run (judged inside
+    that frame's own floor window)."""
     w = foot_windows(pos, fps, legs)
     c = w.contacts()
     f = len(pos)
@@ -265,6 +279,8 @@ def main() -> None:
                 Window(LOCK_RUN),
             "window ±1 s in the run, ±1 s floor (2.27 s)": Window(1.0),
             "split: ±0.5 s floor, run ±0.5 s - 2 frames (1.2 s)": Window(0.5, 0.5, less=2),
+            "own ±1 s window, neighbours against the frame's floor (1.27 s)":
+                Window(1.0, own=True, frame_floor=True),
             "own ±1 s window: floor and run (now; 1.27 s)": Window(1.0, own=True)}
     rows = {k: [] for k in ["unlocked", *ways]}
     ratio = {k: [] for k in ways}

@@ -2,8 +2,8 @@
 
 * :class:`Leg` and :func:`find_legs` -- the hip, knee, ankle and ball-of-foot joints;
 * :func:`foot_contacts` -- which foot points touch the floor on each frame;
-* :func:`foot_windows` -> :class:`FootWindows` -- the same test, each frame judging its
-  neighbours against its own floor window (what foot locking's lock window uses);
+* :func:`foot_windows` -> :class:`FootWindows` -- the same test of a frame's neighbours
+  inside its own floor window (what foot locking's lock window uses);
 * :func:`contact_runs` -- the runs of a contact mask;
 * :func:`horizontal_speed` -- the floor-plane speed the contacts are judged by.
 
@@ -27,7 +27,7 @@ central difference looks one frame, which lies inside): :func:`contact_reach`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.ndimage import minimum_filter1d
@@ -150,8 +150,8 @@ def _local_floor(heights: np.ndarray, fps: float, window: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FootWindows:
-    """The contact test of every foot point, each frame judging its neighbours against its
-    own local floor (:func:`foot_windows`).
+    """The contact test of every foot point, each frame judging its neighbours inside its
+    own floor window (:func:`foot_windows`).
 
     Attributes
     ----------
@@ -162,8 +162,8 @@ class FootWindows:
         Each frame's local floor of the ankles and of the balls (0 where no leg has that
         point).
     height_tol, speed_tol : float
-    radius : int
-        Frames each side that a frame's floor window covers (:func:`floor_radius`).
+    size : int
+        Frames of a floor window (``[t - size // 2, t + size - 1 - size // 2]``).
     """
 
     heights: np.ndarray
@@ -171,11 +171,38 @@ class FootWindows:
     floors: np.ndarray
     height_tol: float
     speed_tol: float
-    radius: int
+    size: int
+    _floors: dict = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def radius(self) -> int:
+        """Frames each side that a frame's floor window covers (:func:`floor_radius`)."""
+        return self.size // 2
+
+    def overlap_floors(self, k: int) -> np.ndarray:
+        """``out[t]``: the lowest ankle and ball heights over the frames both frame ``t``'s
+        and frame ``t + k``'s floor windows cover, shape (F, 2) (``floors`` for 0)."""
+        if k == 0:
+            return self.floors
+        if k not in self._floors:
+            a = self.size // 2
+            n = max(1, self.size - abs(k))
+            start = k - a if k > 0 else -a          # the overlap's first frame, from t
+            f = len(self.heights)
+            low = self.heights.min(axis=1) if self.heights.shape[1] else np.zeros((f, 2))
+            low = np.where(np.isfinite(low), low, 0.0)
+            # out[t] = min(low[t + start : t + start + n]), ends as the floor's ("nearest").
+            pad = np.pad(low, ((n, n), (0, 0)), mode="edge")
+            run = minimum_filter1d(pad, size=n, axis=0, mode="nearest")
+            at = np.clip(n + np.arange(f) + start + n // 2, 0, len(pad) - 1)
+            self._floors[k] = run[at]
+        return self._floors[k]
 
     def judged(self, k: int) -> np.ndarray:
-        """``out[t]``: frame ``t + k``'s foot points are near the floor of frame ``t``'s
-        window and slow; false where ``t + k`` lies beyond the motion.
+        """``out[t]``: frame ``t + k``'s foot points are near the floor and slow, the floor
+        being the lowest height over the frames both frames' windows cover (what frame
+        ``t`` sees of ``t + k``'s own floor window); false where ``t + k`` lies beyond the
+        motion.
 
         Returns
         -------
@@ -188,7 +215,8 @@ class FootWindows:
             return out
         t = slice(max(0, -k), f - max(0, k))       # frames t with t + k inside
         s = slice(max(0, k), f - max(0, -k))
-        near = (self.heights[s] - self.floors[t][:, None, :]) <= self.height_tol
+        floor = self.overlap_floors(k)
+        near = (self.heights[s] - floor[t][:, None, :]) <= self.height_tol
         out[t] = near & (self.speeds[s] <= self.speed_tol)
         return out
 
@@ -200,9 +228,11 @@ class FootWindows:
         return _drop_short(raw.reshape(f, -1), min_frames).reshape(raw.shape)
 
     def sliced(self, lo: int, hi: int) -> FootWindows:
-        """The frames ``lo:hi`` (each keeps its own floor, as found on the whole motion)."""
+        """The frames ``lo:hi`` (each keeps its own floor, as found on the whole motion;
+        the overlaps' floors are those of the whole motion wherever both windows lie
+        inside the slice)."""
         return FootWindows(self.heights[lo:hi], self.speeds[lo:hi], self.floors[lo:hi],
-                           self.height_tol, self.speed_tol, self.radius)
+                           self.height_tol, self.speed_tol, self.size)
 
 
 def foot_windows(positions: np.ndarray, fps: float, legs: list[Leg], *,
@@ -247,7 +277,7 @@ def foot_windows(positions: np.ndarray, fps: float, legs: list[Leg], *,
         heights[:, cols, k] = h
         speeds[:, cols, k] = horizontal_speed(positions[:, have], fps)
     return FootWindows(heights, speeds, floors, float(height_tol), float(speed_tol),
-                       floor_radius(fps, floor_window))
+                       max(1, int(round(2 * floor_window * fps)) + 1))
 
 
 def _drop_short(mask: np.ndarray, min_frames: int) -> np.ndarray:

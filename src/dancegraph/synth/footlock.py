@@ -9,9 +9,10 @@
 Contacts and legs come from :mod:`dancegraph.motion.contacts` (re-exported here).
 Foot locking moves the contact point of each contact frame (the ball and the ankle,
 weighed by their contacts nearby) to its mean horizontal position over the frames of its
-run inside the frame's own floor window (±1 s, :func:`slide_targets`): the contact
-detector's local floor of that frame judges which neighbours are down, so one window
-serves both, and a lock point depends only on the frames within that second
+run inside the frame's own floor window (±1 s, :func:`slide_targets`): a neighbour is
+down when it is near the lowest height over what both frames' floor windows cover (the
+part of the neighbour's own local floor the frame sees) and slow, so one window finds the
+floor and bounds the run, and a lock point depends only on the frames within that second
 (:func:`lock_reach`: the window, the short-run filter's 2 frames and the easing). A run up
 to the window's half-width is pinned to one point, a longer one glides slowly with the
 foot's drift. The correction is eased out over ``blend`` seconds (default 0.2 s,
@@ -225,8 +226,9 @@ def slide_targets(positions: np.ndarray, contacts: np.ndarray, li: int, leg: Leg
     On a contact frame the foot point is moved to its mean horizontal position over the
     frames of its run within ``half`` frames of it: with ``windows``
     (:func:`~dancegraph.motion.contacts.foot_windows`), the neighbours that are down as
-    judged against the frame's own local floor, contiguous with it (so the window that
-    finds the floor also bounds the run); without, the frames of its run in ``contacts``
+    judged inside the frame's own floor window (:meth:`FootWindows.judged`: against the
+    lowest height over what both frames' windows cover), contiguous with it (so the window
+    that finds the floor also bounds the run); without, the frames of its run in ``contacts``
     (for hand-made contacts). A run up to ``half + 1`` frames long is pinned to one point
     (its mean), a longer one follows a slow glide whose total is the foot's drift less
     what the window absorbs, with no step anywhere. The point is the ball and the ankle
@@ -332,7 +334,7 @@ def foot_lock(motion: Motion, *, legs: list[Leg] | None = None,
     positions, grotations : ndarray, optional
         ``forward_kinematics(motion, return_rotations=True)``, if already computed.
     windows : FootWindows, optional
-        :func:`foot_windows` of the motion, which judge each frame's run in its own floor
+        :func:`foot_windows` of the motion, which judge each frame's run inside its floor
         window (:func:`slide_targets`). Found with the contacts when ``contacts`` is not
         given; with given ``contacts`` and no ``windows`` the runs are those of
         ``contacts`` (hand-made contacts).
