@@ -172,6 +172,7 @@ class FootWindows:
     height_tol: float
     speed_tol: float
     size: int
+    #: Memo of the overlaps' floors and of :meth:`judged` (one lock asks per leg).
     _floors: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -189,8 +190,10 @@ class FootWindows:
             n = max(1, self.size - abs(k))
             start = k - a if k > 0 else -a          # the overlap's first frame, from t
             f = len(self.heights)
-            low = self.heights.min(axis=1) if self.heights.shape[1] else np.zeros((f, 2))
-            low = np.where(np.isfinite(low), low, 0.0)
+            if "low" not in self._floors:
+                low = self.heights.min(axis=1) if self.heights.shape[1] else np.zeros((f, 2))
+                self._floors["low"] = np.where(np.isfinite(low), low, 0.0)
+            low = self._floors["low"]
             # out[t] = min(low[t + start : t + start + n]), ends as the floor's ("nearest").
             pad = np.pad(low, ((n, n), (0, 0)), mode="edge")
             run = minimum_filter1d(pad, size=n, axis=0, mode="nearest")
@@ -209,15 +212,19 @@ class FootWindows:
         ndarray of bool, shape (F, L, 2)
             ``judged(0)`` is :func:`foot_contacts` before the short-run filter.
         """
+        key = ("judged", k)
+        if key in self._floors:
+            return self._floors[key]
         f = len(self.heights)
         out = np.zeros(self.heights.shape, dtype=bool)
-        if abs(k) >= f:
-            return out
-        t = slice(max(0, -k), f - max(0, k))       # frames t with t + k inside
-        s = slice(max(0, k), f - max(0, -k))
-        floor = self.overlap_floors(k)
-        near = (self.heights[s] - floor[t][:, None, :]) <= self.height_tol
-        out[t] = near & (self.speeds[s] <= self.speed_tol)
+        if abs(k) < f:
+            t = slice(max(0, -k), f - max(0, k))       # frames t with t + k inside
+            s = slice(max(0, k), f - max(0, -k))
+            floor = self.overlap_floors(k)
+            near = (self.heights[s] - floor[t][:, None, :]) <= self.height_tol
+            out[t] = near & (self.speeds[s] <= self.speed_tol)
+        out.flags.writeable = False
+        self._floors[key] = out
         return out
 
     def contacts(self, min_frames: int = 3) -> np.ndarray:
