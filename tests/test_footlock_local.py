@@ -110,3 +110,39 @@ def test_long_runs_glide_without_steps_and_short_runs_are_pinned():
     frames, target = slide_targets(pos, c, 1, LEGS[1], 6, lock_half(fps))
     miss = np.linalg.norm(p2[frames, 8] - target, axis=1).max()
     assert miss < 1e-6
+
+
+@pytest.mark.parametrize("fps", [30.0, 25.0, 24.5])
+def test_windows_judge_a_neighbour_against_the_overlap_of_both_floor_windows(fps):
+    """FootWindows.judged(k)[t]: frame t + k is near the lowest height over the frames both
+    floor windows (t's and t + k's) cover, and slow; judged(0) + the short-run filter is
+    foot_contacts. Checked by brute force on noisy feet, also at the motion's ends and
+    for an even window (24.5 fps: 50 frames)."""
+    rng = np.random.default_rng(3)
+    f = 120
+    pos = forward_kinematics(standing(f, fps))
+    pos = pos + rng.normal(0.0, 0.03, size=pos.shape)
+    w = foot_windows(pos, fps, LEGS)
+    assert np.array_equal(w.contacts(), foot_contacts(pos, fps, LEGS))
+    a = w.size // 2
+    b = w.size - 1 - a
+    low = w.heights.min(axis=1)
+    for k in range(-a, a + 1):
+        got = w.judged(k)
+        for t in range(f):
+            s = t + k
+            if not 0 <= s < f:
+                assert not got[t].any()
+                continue
+            floor = low[max(0, t - a, s - a):min(f, t + b + 1, s + b + 1)].min(axis=0)
+            want = (w.heights[s] - floor <= w.height_tol) & (w.speeds[s] <= w.speed_tol)
+            assert np.array_equal(got[t], want), (k, t)
+    assert w.judged(5).any() and not w.judged(5).all()       # the test is not vacuous
+    # A slice keeps the whole motion's judgement wherever both windows lie inside it.
+    lo, hi = 10, 110
+    part = w.sliced(lo, hi)
+    for k in (-a, -3, 0, 7, a):
+        inner = slice(a + max(0, -k), hi - lo - b - max(0, k))
+        assert inner.start < inner.stop
+        assert np.array_equal(part.judged(k)[inner],
+                              w.judged(k)[lo + inner.start:lo + inner.stop])
