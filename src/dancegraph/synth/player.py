@@ -30,7 +30,7 @@ from ..motion.contacts import contact_reach, find_legs, foot_windows
 from ..motion.kinematics import forward_kinematics
 from ..motion.skeleton import Motion
 from .anchors import fill_anchors, world_frames
-from .footlock import foot_lock_range, lock_reach
+from .footlock import FLOOR_WINDOW, foot_lock_range, lock_reach
 from .joinskate import JOIN_RULE, join_note, join_skating
 from .plandata import Choreography, Entry, check_graph, chunks, entry_frames, entry_labels
 from .report import baseline_walk, dance_report
@@ -41,12 +41,10 @@ __all__ = ["FLOOR_WINDOW", "LOCK_BLEND", "Realised", "realise_plan", "warp_plan"
            "pchip_slopes", "locality_margin", "locality_statement"]
 
 
-#: Foot locking's window (s each side): the contact detector's local floor and, the same
-#: window, the run a locked frame's target averages over
-#: (:func:`~dancegraph.synth.footlock.slide_targets`).
-FLOOR_WINDOW = 1.0
-
-#: Foot locking's easing (s) beside each contact run.
+#: Foot locking's easing (s) beside each contact run. Its window, ``FLOOR_WINDOW``
+#: (:data:`dancegraph.synth.footlock.FLOOR_WINDOW`, 1 s each side: the contact
+#: detector's local floor and the run a locked frame's target averages over), is
+#: re-exported here.
 LOCK_BLEND = 0.2
 
 
