@@ -9,7 +9,8 @@ energy and style (issue 12; the default preset only).
 * :class:`StructuredFill` — the search's per-set filler: the style's segments only, and
   for a repeated set the motif of its first occurrence (``same``: the same chain;
   ``mirror``: its mirror image; ``vary``: its big action kept, the tiny ones around it
-  replaced), cheaper than anything else the set could play.
+  replaced, joined by graph edges or fresh blends), cheaper than anything else the set
+  could play.
 * :func:`filler_for`; :func:`~dancegraph.synth.structplan.repeat_notes` and
   :func:`~dancegraph.synth.structplan.chain_energy_rank` (in ``structplan``) and
   :class:`~dancegraph.synth.pools.StyleRules` (in ``pools``, the filler's style half)
@@ -26,6 +27,7 @@ import math
 from collections.abc import Callable
 
 from .beam import Beam, FillQuery, Uniforms
+from .fresh import VARY_DEPTH, FreshJoins, FreshRules
 from .params import SearchParams
 from .pools import StyleRules, mirror_chain, mirror_map, style_pools
 from .routes import (
@@ -59,7 +61,7 @@ REPEATS = ("same", "mirror", "vary", "off")
 #: be played), and to a chain before a repeat that does not lead into it.
 W_MOTIF = 10.0
 #: Cost per tiny action of the motif played again by a ``vary`` repeat.
-W_VARY = 3.0
+W_VARY = 2.0
 #: Cost per motif segment skipped by a repeat that joins its motif late.
 W_LATE = 1.0
 #: Cost per repeated set ahead whose motif a route skips (steering towards a later one),
@@ -84,16 +86,14 @@ JOINT_SETS = 3
 #: Cost of a chain from whose end no route into the next repeat's motif was found.
 W_MISS = 3.0
 
-
-#: Segments (transitions included) of a ``vary`` chain's tiny part, before and after
-#: its big action, at most.
-VARY_DEPTH = 6
-
 #: Cost per unit of rank between a set's music energy and its chain's motion energy.
 W_ENERGY = 4.0
 
+#: Whether ``vary``'s variations may join by fresh blends (:mod:`dancegraph.synth.fresh`).
+FRESH = True
 
-class StructuredFill(StyleRules):
+
+class StructuredFill(StyleRules, FreshRules):
     """The search's filler of one beat set under the structure's constraints.
 
     Called as :func:`~dancegraph.synth.beam.fill` is (``(tab, beams, q, p, u)``) for set
@@ -112,7 +112,12 @@ class StructuredFill(StyleRules):
       follow the path's last segment, ``same``/``mirror`` join it late (a connector
       into a later segment of the motif's chain, :data:`W_LATE` per segment skipped);
       ``vary`` falls back to them when no other tiny chain joins the big actions (its
-      own, and the next repeated set's).
+      own, and the next repeated set's). ``vary``'s tiny chains may join by *fresh
+      blends* (:mod:`dancegraph.synth.fresh`: joins the graph does not hold, within its
+      transition threshold, inside one style): into the kept big action, out of it or
+      of the path's last segment into another tiny one, and at the set's end into the
+      next repeated set's motif; only variations play them, and only those from whose
+      end the next set can still be filled (:meth:`_next_fillable`).
     * the sets before a repeat steer towards its motif: every candidate costs
       :data:`W_ROUTE` per hop to the motif's first segment beyond what the sets left can
       play (:data:`HOPS_PER_SET` each; hops only through segments short enough for those
@@ -255,6 +260,9 @@ class StructuredFill(StyleRules):
 
     def __call__(self, tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
                  u: Uniforms) -> list:
+        fj = self._fresh(tab)
+        if fj is not None:
+            tab = fj.tab          # the graph's tables with the fresh blends registered
         # style is a hard filter on every candidate (style before repeats and energy)
         cands = self._in_style(beams, self._candidates(tab, beams, q, p, u))
         plan = self.plan
@@ -333,6 +341,16 @@ class StructuredFill(StyleRules):
             routed.append((c + memo[key], bi, ch, n))
         return routed
 
+    def _fresh(self, tab: GraphTables) -> FreshJoins | None:
+        """The plan's fresh joins (``vary`` with :data:`FRESH` only; made on first use)."""
+        plan = self.plan
+        if plan.repeats != "vary" or not FRESH or plan.graph is None:
+            return None
+        if plan.fresh is None:
+            plan.fresh = FreshJoins(plan.graph, tab, _energy_ranks(plan, tab)[0])
+        return plan.fresh  # type: ignore[return-value]
+
+
     @staticmethod
     def _lead_into_style(tab: GraphTables, cands: list, pool: frozenset, entries: frozenset
                          ) -> list:
@@ -367,7 +385,10 @@ class StructuredFill(StyleRules):
                 changed.sort(key=lambda x: x[0])
                 return [(c, ch, n) for c, ch, n, _, _ in changed[:8]]
             fixed = self._same(tab, beam, segs, lo, hi, q, p, pool)
-            return fixed or [(c, ch, n) for c, ch, n, _, _ in sorted(var)[:8]]
+            # else the variations that still join the next big action (reusing tiny
+            # ones), before those that do not
+            return fixed or [(c, ch, n) for c, ch, n, _, _ in
+                             sorted(var, key=lambda x: (not x[4], x[0]))[:8]]
         return self._same(tab, beam, segs, lo, hi, q, p, pool)
 
     def _same(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
@@ -401,7 +422,7 @@ class StructuredFill(StyleRules):
         actions of the motif reused, joins)``, ``joins`` telling whether the next
         repeated set whose motif holds a big action (:meth:`_next_big`) can still reach
         it from the chain's end (:meth:`_joins_next`); a chain that does not costs
-        :data:`W_MISS` more."""
+        :data:`W_MOTIF` more (it loses that big action)."""
         last = beam.last
         if last < 0:
             return []
@@ -413,22 +434,37 @@ class StructuredFill(StyleRules):
             hops = self.plan.hops_to(tab, (b,), hi)
             heads = connectors(tab, last, {b: ((b, -1),)}, 0, hi, allowed, hops, depth=VARY_DEPTH,
                                tiny_only=True)
+            heads = list(heads) + self._fresh_heads(tab, last, b, hi, allowed)
             for head, n1 in heads:
-                for post, n3 in tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1):
+                posts = tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1)
+                posts += self._fresh_tails(tab, b, 4, hi - n1, allowed)
+                for post, n3 in posts:
                     chains.append((head + post, n1 + n3))
-                    if len(chains) > 400:
+                    if len(chains) > 600:
                         break
         else:
             chains = [(ch, n) for ch, n in tiny_chains(tab, last, VARY_DEPTH, allowed, set(), hi)
                       if ch]
+            chains += self._fresh_tails(tab, last, VARY_DEPTH, hi, allowed)
         nxt = self._next_big(tab, beam)
+        fj = self.plan.fresh
+        into: tuple = ()
+        if fj is not None and nxt is not None and nxt[0] == self.i + 1:
+            into = tuple(dict.fromkeys(g for g in (nxt[2], nxt[1]) if not tab.trans[g]))
+            chains = chains + self._into_next(tab, chains, into, hi)
         out = []
         for chain, n in chains:
             if n < lo:
                 continue
+            end = chain[-1][0]
+            if not self._next_fillable(tab, q, end, allowed):
+                continue
             reused = sum(1 for d, _ in chain if d in tiny)
-            joins = nxt is None or self._reaches(tab, q, chain[-1][0], nxt, allowed)
-            c = chain_cost(tab, chain, n, q, p) + W_VARY * reused + (0.0 if joins else W_MISS)
+            if fj is not None and end >= fj.n0:  # type: ignore[attr-defined]
+                joins = fj.target(end) in into  # type: ignore[attr-defined]
+            else:
+                joins = nxt is None or self._reaches(tab, q, end, nxt, allowed)
+            c = chain_cost(tab, chain, n, q, p) + W_VARY * reused + (0.0 if joins else W_MOTIF)
             out.append((c, chain, n, reused, joins))
         return out
 
@@ -483,15 +519,26 @@ class StructuredFill(StyleRules):
                 t = self.plan.sets[j].length * tab.fps
                 lo, hi = t / q.sigma_hi, t / q.sigma_lo
                 hit = False
-                for _head, n1 in connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
-                                            self.plan.hops_to(tab, (b,), hi),
-                                            depth=VARY_DEPTH, tiny_only=True, limit=24):
+                heads = list(connectors(tab, end, {b: ((b, -1),)}, 0, hi, allowed,
+                                        self.plan.hops_to(tab, (b,), hi),
+                                        depth=VARY_DEPTH, tiny_only=True, limit=24))
+                heads += self._fresh_heads(tab, end, b, hi, allowed)
+                for _head, n1 in heads:
                     if any(lo <= n1 + n3 for _p, n3 in
                            tiny_chains(tab, b, VARY_DEPTH - 1, allowed, set(), hi - n1)):
                         hit = True
                         break
             else:
                 hit = bool(self._joint(tab, q, end, self.i + 1, j, b, allowed))
+                fj = self.plan.fresh
+                if not hit and fj is not None and end < fj.n0:  # type: ignore[attr-defined]
+                    # or routes to a segment from which set j joins b by a fresh blend
+                    hi_j = self.plan.sets[j].length * tab.fps / q.sigma_lo
+                    k = fj.graph.blend_frames  # type: ignore[attr-defined]
+                    hit = any(self._joint(tab, q, end, self.i + 1, j, d, allowed)
+                              for d in fj.into(b)  # type: ignore[attr-defined]
+                              if tab.frames[d] + k + tab.frames[b] <= hi_j
+                              and self._one_style(d, b))
             if len(cache) > 200_000:
                 cache.clear()
             cache[key] = hit
