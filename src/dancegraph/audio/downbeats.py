@@ -1,12 +1,14 @@
 """Meter and downbeats from accents at the beats.
 
-* :func:`estimate_downbeats` — the bar length (2, 3 or 4 beats, 4 unless another is
-  clearly better) and its phase that maximise the contrast of bar-start evidence at the
-  beats (:func:`downbeat_evidence`).
-* :func:`downbeat_evidence` — per-beat evidence of a bar start: low-band onset strength,
-  low-band loudness of the beat interval, harmonic change of a chromagram, and the
-  beat-level novelty of a self-similarity matrix (section and phrase starts fall on
-  downbeats).
+* :func:`estimate_downbeats` — the bar length (2, 3 or 4 beats) and its phase: the
+  best-scoring (length, phase) candidate under weights fitted on a training set.
+* :func:`downbeat_cues` — per-beat bar-start cues: low-band onset strength, low-band
+  loudness of the beat interval, harmonic change of a chromagram, the beat-level novelty
+  of a self-similarity matrix (section and phrase starts fall on downbeats) and the
+  low-band flux just before the beat (an anticipation points away from the beat);
+  :func:`downbeat_evidence` — their weighted sum.
+* :func:`lag_similarity`, :func:`bar_candidates`, :func:`bar_weights` — the features
+  and fitted weights of the candidates (``benchmarks/fit_downbeats.py`` re-fits them).
 * :func:`beat_novelty` — Foote's checkerboard novelty over beat-synchronous chroma and
   timbre, at several kernel sizes.
 * :func:`_segment_means` — mean feature rows per beat interval.
@@ -32,10 +34,25 @@ from scipy.ndimage import maximum_filter1d
 
 from .onset import HIGH_SPLIT_HZ, LOW_SPLIT_HZ
 
-__all__ = ["estimate_downbeats", "downbeat_evidence", "beat_novelty"]
+__all__ = ["estimate_downbeats", "downbeat_evidence", "downbeat_cues", "beat_novelty",
+           "lag_similarity", "bar_candidates", "bar_weights", "CUE_NAMES", "CUE_WEIGHTS",
+           "METER_BIAS", "LAG_WEIGHTS"]
 
 #: Half-widths (beats) of the novelty kernels of :func:`beat_novelty`.
 NOVELTY_HALF_BEATS = (4, 8)
+#: The per-beat bar-start cues of :func:`downbeat_cues`, in order.
+CUE_NAMES = ("low_onset", "low_loudness", "harmonic_change", "novelty", "low_before")
+# The weights below were fitted by ``python benchmarks/fit_downbeats.py`` (a conditional
+# logit over the (bar length, phase) candidates of 40 training pieces of
+# benchmarks/structure_train.py and the constructed set's 12 tuning pieces, each with its
+# reference and its detected beats; L2 penalty 1 towards the previous hand-set rule: equal
+# cue weights 6, no lag term). Re-fit with that script; see BENCHMARKS.md ``## structure``.
+#: Weight of each cue's contrast (:data:`CUE_NAMES` order).
+CUE_WEIGHTS = (4.366, 2.929, 3.169, 8.169, -1.567)
+#: Log-prior of a bar length (4 is the reference).
+METER_BIAS = {2: -2.908, 3: -0.602, 4: 0.0}
+#: Weights of the lag similarity (chroma, timbre) of a bar length.
+LAG_WEIGHTS = (0.091, 0.285)
 
 
 def _segment_means(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -109,20 +126,24 @@ def beat_novelty(beat_chroma: np.ndarray, beat_timbre: np.ndarray,
     return out
 
 
-def downbeat_evidence(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
-                      beat_times: np.ndarray,
-                      chroma: tuple[np.ndarray, float] | None = None) -> np.ndarray:
-    """Per-beat evidence that a bar starts at the beat (the sum of four z-scored cues).
+def downbeat_cues(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
+                  beat_times: np.ndarray,
+                  chroma: tuple[np.ndarray, float] | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The per-beat bar-start cues of :data:`CUE_NAMES`, each z-scored over the song.
 
-    1. low-band onset: the low-band (< 200 Hz) spectral flux at the beat (maximum over
+    1. ``low_onset``: the low-band (< 200 Hz) spectral flux at the beat (maximum over
        ±2 frames) — kick drums and bass notes;
-    2. low-band loudness: the mean low-band log magnitude over the beat interval — a bass
+    2. ``low_loudness``: the mean low-band log magnitude over the beat interval — a bass
        note held from the bar's start;
-    3. harmonic change: the cosine distance between the mean chroma of the beat interval
-       and of the one before (each minus its mean) — chords change on the bar;
-    4. novelty: :func:`beat_novelty` of the beat-synchronous chroma and timbre (cepstral
-       coefficients 1–12 of the log spectrum and its mean) — phrases and sections start
-       on downbeats.
+    3. ``harmonic_change``: the cosine distance between the mean chroma of the beat
+       interval and of the one before (each minus its mean) — chords change on the bar;
+    4. ``novelty``: :func:`beat_novelty` of the beat-synchronous chroma and timbre
+       (cepstral coefficients 1–12 of the log spectrum and its mean) — phrases and
+       sections start on downbeats;
+    5. ``low_before``: the mean low-band flux over the half beat before the beat (its own
+       ±2 frames excluded) — a bass or kick pushed ahead of a beat (an anticipation)
+       counts against that beat being the bar's first.
 
     Parameters
     ----------
@@ -131,7 +152,12 @@ def downbeat_evidence(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, f
 
     Returns
     -------
-    ndarray ``[beats]``
+    cues : ndarray ``[len(CUE_NAMES), beats]``
+        The z-scored cues.
+    beat_chroma : ndarray ``[beats, 12]``
+        Mean chroma per beat interval.
+    beat_timbre : ndarray ``[beats, 13]``
+        Mean timbre per beat interval (cepstra 1–12 and the mean log magnitude).
     """
     beat_times = np.asarray(beat_times, dtype=float)
     nf = flux.shape[0]
@@ -141,6 +167,11 @@ def downbeat_evidence(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, f
     low_acc = maximum_filter1d(low, size=5, mode="nearest")[bf]
     seg = _segment_means(spec, np.append(bf, nf))
     low_loud = seg[:, lows].sum(axis=1)
+    period = float(np.median(np.diff(beat_times))) if len(beat_times) > 1 else 0.5
+    pre = np.clip(bf - max(1, int(round(0.5 * period * fps))), 0, nf - 1)
+    stop = np.maximum(bf - 2, pre + 1)
+    csum = np.concatenate([[0.0], np.cumsum(low, dtype=np.float64)])
+    low_before = (csum[np.minimum(stop, nf)] - csum[pre]) / (stop - pre)
     if chroma is None:
         sel = (centres >= 60) & (centres < HIGH_SPLIT_HZ)
         pc = np.round(12 * np.log2(centres[sel] / 440.0)).astype(int) % 12
@@ -152,27 +183,107 @@ def downbeat_evidence(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, f
     bc = _segment_means(cg, np.append(cb, len(cg)))
     cen = _unit_rows(bc - bc.mean(axis=1, keepdims=True))
     change = np.concatenate([[0.0], 1.0 - np.sum(cen[1:] * cen[:-1], axis=1)])
-    change[0] = np.median(change[1:])
+    if len(change) > 1:
+        change[0] = np.median(change[1:])
     timbre = np.hstack([dct(seg, type=2, norm="ortho", axis=1)[:, 1:13],
                         seg.mean(axis=1, keepdims=True)])
     nov = beat_novelty(bc, timbre)
-    return _z(low_acc) + _z(low_loud) + _z(change) + _z(nov)
+    cues = np.vstack([_z(c) for c in (low_acc, low_loud, change, nov, low_before)])
+    return cues, bc, timbre
+
+
+def downbeat_evidence(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
+                      beat_times: np.ndarray,
+                      chroma: tuple[np.ndarray, float] | None = None) -> np.ndarray:
+    """Per-beat evidence that a bar starts at the beat: :data:`CUE_WEIGHTS` times the
+    cues of :func:`downbeat_cues`.
+
+    Parameters
+    ----------
+    spec, flux, centres, fps, beat_times, chroma
+        As for :func:`estimate_downbeats`.
+
+    Returns
+    -------
+    ndarray ``[beats]``
+        Zero-mean evidence (a weighted sum of z-scores).
+    """
+    cues, _, _ = downbeat_cues(spec, flux, centres, fps, beat_times, chroma)
+    return np.asarray(CUE_WEIGHTS) @ cues
+
+
+def lag_similarity(beat_chroma: np.ndarray, beat_timbre: np.ndarray,
+                   max_lag: int = 12) -> np.ndarray:
+    """Mean cosine similarity of beat intervals ``L`` beats apart, ``L = 1 .. max_lag``.
+
+    Returns
+    -------
+    ndarray ``[max_lag, 2]``
+        Per lag: chroma (each row minus its mean) and timbre (z-scored per dimension)
+        similarity; 0 where the song has fewer than ``L + 3`` beats.
+    """
+    ch = _unit_rows(beat_chroma - beat_chroma.mean(axis=1, keepdims=True))
+    tb = beat_timbre - beat_timbre.mean(axis=0)
+    sd = tb.std(axis=0)
+    tb = _unit_rows(tb / np.where(sd > 1e-9, sd, 1.0))
+    out = np.zeros((max_lag, 2))
+    for lag in range(1, max_lag + 1):
+        if len(ch) > lag + 2:
+            out[lag - 1] = (np.mean(np.sum(ch[lag:] * ch[:-lag], axis=1)),
+                            np.mean(np.sum(tb[lag:] * tb[:-lag], axis=1)))
+    return out
+
+
+def bar_candidates(cues: np.ndarray, lags: np.ndarray, meters: tuple[int, ...] = (2, 3, 4)
+                   ) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """The features of every (bar length, phase) candidate, for :func:`bar_scores`.
+
+    Per candidate ``(m, k)`` (downbeats at beats ``k, k+m, ...``): the contrast of each
+    cue (its mean at those beats minus its mean at the others), indicators of ``m == 2``
+    and ``m == 3`` (the bar-length prior, 4 the reference), and the lag similarity of
+    ``m`` and ``2m`` beats (chroma, timbre) minus twice its mean over lags 2–8 (bars
+    repeat at their length). Candidates with fewer than ``2m`` beats are left out.
+
+    Returns
+    -------
+    candidates : list of (int, int)
+    features : ndarray ``[candidates, cues + 4]``
+    """
+    n = cues.shape[1]
+    base = lags[1:8].mean(axis=0)
+    cands, rows = [], []
+    for m in meters:
+        if n < 2 * m:
+            continue
+        lag_m = lags[m - 1] + lags[min(2 * m, len(lags)) - 1] - 2.0 * base
+        for k in range(m):
+            sel = np.zeros(n, dtype=bool)
+            sel[k::m] = True
+            con = cues[:, sel].mean(axis=1) - cues[:, ~sel].mean(axis=1)
+            cands.append((m, k))
+            rows.append(np.concatenate([con, [m == 2, m == 3], lag_m]))
+    return cands, np.array(rows, dtype=float).reshape(len(rows), cues.shape[0] + 4)
+
+
+def bar_weights() -> np.ndarray:
+    """The fitted weights of :func:`bar_candidates`' features, in their order."""
+    return np.concatenate([CUE_WEIGHTS, [METER_BIAS[2], METER_BIAS[3]], LAG_WEIGHTS])
 
 
 def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: float,
                        beat_times: np.ndarray, *, meters: tuple[int, ...] = (2, 3, 4),
-                       chroma: tuple[np.ndarray, float] | None = None,
-                       prefer: int = 4, margin: float = 1.3, min_gain: float = 0.2
+                       chroma: tuple[np.ndarray, float] | None = None
                        ) -> tuple[int, np.ndarray]:
-    """Bar length and downbeats from bar-start evidence at the beats.
+    """Bar length and downbeats from bar-start cues at the beats.
 
-    The evidence of every beat is :func:`downbeat_evidence` (low-band onset and
-    loudness, harmonic change, beat-level novelty). For each bar length ``m`` and phase
-    ``k`` the contrast is the mean evidence of beats ``k, k+m, ...`` minus that of the
-    others; the ``(m, k)`` with the largest contrast wins, with ``prefer`` (4) beats kept
-    unless another length's contrast is both ``margin`` times and ``min_gain`` larger.
-    The phase is one for the whole song (a bar-position Viterbi that lets the phase jump
-    scored lower on the tuning half of the constructed set, BENCHMARKS.md).
+    Every (bar length ``m``, phase ``k``) candidate gets the score ``w · x`` of its
+    features ``x`` (:func:`bar_candidates`: the contrast of each cue of
+    :func:`downbeat_cues` between the beats ``k, k+m, ...`` and the others, a bar-length
+    prior and the lag similarity of ``m`` beats) with the weights ``w`` of
+    :func:`bar_weights`, fitted as a conditional logit over the candidates on a
+    training set (``benchmarks/fit_downbeats.py``, BENCHMARKS.md ``## structure``); the
+    best candidate wins. The phase is one for the whole song (a bar-position Viterbi
+    that lets the phase jump scored lower on the tuning half of the constructed set).
 
     Parameters
     ----------
@@ -189,9 +300,6 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     chroma : (ndarray ``[frames, 12]``, fps), optional
         A chromagram (:func:`~dancegraph.audio.onset.chromagram`); default: one folded
         from ``spec`` (coarser at low frequencies).
-    prefer, margin, min_gain : int, float, float
-        The preferred bar length and how much clearer another must be to replace it
-        (most music is in 4; a 2-beat answer for a 4-beat bar doubles the downbeats).
 
     Returns
     -------
@@ -215,24 +323,9 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     n = len(beat_times)
     if n < 4 or flux.shape[0] == 0:
         return 0, np.zeros(0)
-    acc = downbeat_evidence(spec, flux, centres, fps, beat_times, chroma)
-    best: dict[int, tuple[float, int]] = {}
-    for m in meters:
-        if n < 2 * m:
-            continue
-        scores = []
-        for k in range(m):
-            sel = np.zeros(n, dtype=bool)
-            sel[k::m] = True
-            scores.append(acc[sel].mean() - acc[~sel].mean())
-        k = int(np.argmax(scores))
-        best[m] = (float(scores[k]), k)
-    if not best:
+    cues, bc, timbre = downbeat_cues(spec, flux, centres, fps, beat_times, chroma)
+    cands, x = bar_candidates(cues, lag_similarity(bc, timbre), tuple(meters))
+    if not cands:
         return 0, np.zeros(0)
-    pref = prefer if prefer in best else max(best)
-    meter = pref
-    for m, (sc, _) in best.items():
-        if m != pref and sc > margin * best[meter][0] and sc > best[meter][0] + min_gain:
-            meter = m
-    k = best[meter][1]
+    meter, k = cands[int(np.argmax(x @ bar_weights()))]
     return meter, beat_times[k::meter].copy()
