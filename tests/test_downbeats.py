@@ -5,7 +5,19 @@ from __future__ import annotations
 import numpy as np
 from structgen import SR, song
 
-from dancegraph.audio.downbeats import beat_novelty, downbeat_evidence, estimate_downbeats
+from dancegraph.audio.beats import detect_beats
+from dancegraph.audio.downbeats import (
+    CUE_NAMES,
+    CUE_WEIGHTS,
+    METER_BIAS,
+    bar_candidates,
+    bar_weights,
+    beat_novelty,
+    downbeat_cues,
+    downbeat_evidence,
+    estimate_downbeats,
+    lag_similarity,
+)
 from dancegraph.audio.onset import onset_features
 
 
@@ -40,3 +52,81 @@ def test_too_few_beats_give_no_meter():
     f, beats = _features([("A", 4)])
     meter, down = estimate_downbeats(f.spec, f.flux, f.centres, f.fps, beats[:3])
     assert meter == 0 and len(down) == 0
+
+
+def click_and_bass(meter, bars=16, bpm=110.0, sr=SR):
+    """A click on every beat and a bass note held from every downbeat, whose pitch
+    changes bar by bar; returns the audio, the beat times and the downbeat times."""
+    beat = 60.0 / bpm
+    n = int((bars * meter + 1) * beat * sr)
+    y = np.zeros(n)
+    t_click = np.arange(int(0.02 * sr)) / sr
+    click = np.sin(2 * np.pi * 3000.0 * t_click) * np.exp(-t_click / 0.004) * 0.5
+    roots = [55.0, 73.4, 61.7, 82.4]                        # A1 D2 B1 E2, one per bar
+    times = np.arange(bars * meter) * beat + 0.25
+    for i, t0 in enumerate(times):
+        a = int(t0 * sr)
+        y[a:a + len(click)] += click
+        if i % meter == 0:
+            f0 = roots[(i // meter) % len(roots)]
+            m = int(meter * beat * sr * 0.95)
+            tt = np.arange(m) / sr
+            y[a:a + m] += 0.6 * np.sin(2 * np.pi * f0 * tt) * np.exp(-tt / (meter * beat))
+    return y.astype(np.float32), times, times[::meter]
+
+
+def test_click_and_bass_tracks_in_3_and_4_give_their_meter_and_bar_lines():
+    for meter in (3, 4):
+        y, times, down = click_and_bass(meter)
+        f = onset_features(y, SR, chroma=True)
+        for skip in (0, 1, 2):                       # whatever beat the list starts on
+            m, est = estimate_downbeats(f.spec, f.flux, f.centres, f.fps, times[skip:],
+                                        chroma=f.chroma)
+            assert m == meter
+            assert set(np.round(est, 6)) <= set(np.round(down, 6))
+            assert len(est) >= len(times[skip:]) // meter
+        b = detect_beats(y, SR)                      # end to end, detected beats
+        assert b.meter == meter
+        hit = np.min(np.abs(b.downbeats[:, None] - down[None, :]), axis=1) < 0.07
+        assert hit.mean() > 0.9
+
+
+def test_fitted_weights_load_and_match_the_candidate_features():
+    w = bar_weights()
+    assert len(CUE_WEIGHTS) == len(CUE_NAMES) == 5
+    assert w.shape == (len(CUE_NAMES) + 4,) and np.all(np.isfinite(w))
+    assert METER_BIAS[4] == 0.0 and METER_BIAS[2] < METER_BIAS[3] < 0
+    f, beats = _features([("A", 8), ("B", 8)])
+    cues, bc, tb = downbeat_cues(f.spec, f.flux, f.centres, f.fps, beats, chroma=f.chroma)
+    assert cues.shape == (len(CUE_NAMES), len(beats))
+    np.testing.assert_allclose(cues.mean(axis=1), 0.0, atol=1e-6)
+    cands, x = bar_candidates(cues, lag_similarity(bc, tb))
+    assert cands == [(m, k) for m in (2, 3, 4) for k in range(m)]
+    assert x.shape == (9, w.size)
+    ev = downbeat_evidence(f.spec, f.flux, f.centres, f.fps, beats, chroma=f.chroma)
+    np.testing.assert_allclose(ev, np.asarray(CUE_WEIGHTS) @ cues)
+
+
+def test_the_fit_script_recovers_a_weight_that_separates_a_cue():
+    """benchmarks/fit_downbeats.fit on constructed examples: one cue marks the right
+    candidate, so its fitted weight rises above the prior's."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import fit_downbeats as fd
+
+    rng = np.random.default_rng(0)
+    exs = []
+    for _ in range(20):
+        cues = rng.standard_normal((len(CUE_NAMES), 64))
+        k = int(rng.integers(4))
+        cues[4, k::4] += 2.0                          # the anticipation cue marks the bars
+        cues = (cues - cues.mean(axis=1, keepdims=True)) / cues.std(axis=1, keepdims=True)
+        cands, x = bar_candidates(cues, np.zeros((12, 2)))
+        fs = np.array([1.0 if c == (4, k) else 0.0 for c in cands])
+        exs.append({"name": "x", "x": x, "f": fs, "cands": cands})
+    w = fd.fit(exs, lam=0.1)
+    assert w[4] > fd.W0[4] + 1.0
+    assert sum(fd.choose(e, w)[1] == 1.0 for e in exs) > sum(
+        fd.choose(e, fd.W0)[1] == 1.0 for e in exs) + 5
