@@ -2,14 +2,15 @@
 
 Run (after ``python benchmarks/structure_train.py`` and ``python benchmarks/structure_set.py``)::
 
-    python benchmarks/fit_downbeats.py [--train DIR] [--set DIR] [--cache FILE] [--lam 1]
-                                       [--loo]
+    python benchmarks/fit_downbeats.py [--train DIR [--train DIR2 ...]] [--set DIR]
+                                       [--cache FILE] [--lam 1] [--loo]
 
-Material: every piece of the training set (``structure_train.py``, disjoint from the
-constructed set's sources) and the constructed set's *tuning* half (``split == "tune"``);
-the held-out half is never read. Each piece contributes twice: with its reference beats
-and with the beats our default tracker detects (automatic tempo octave), so the weights
-see both clean and real beat grids.
+Material: every piece of the training sets (``structure_train.py``, disjoint from the
+constructed set's sources; the constants in the code were fitted on two, the default seed
+and ``--seed 720261216``, 80 pieces, each ``--train``) and the constructed set's *tuning*
+half (``split == "tune"``); the held-out half is never read. Each piece contributes
+twice: with its reference beats and with the beats our default tracker detects
+(automatic tempo octave), so the weights see both clean and real beat grids.
 
 Model: for every (bar length ``m``, phase ``k``) candidate
 (:func:`~dancegraph.audio.downbeats.bar_candidates`: cue contrasts, bar-length indicators,
@@ -19,8 +20,9 @@ candidate's downbeat F-measure (mir_eval, ±70 ms) against the reference downbea
 example weighted by its best ``F`` (examples whose best ``F`` is below 0.3 — beats no bar
 choice can fix — are left out), with an L2 penalty ``lam/2 |w - w0|²`` towards ``w0``,
 the previous hand-set rule (equal cue weights 6, meter priors -1.5 / -1.0 for 2 / 3, no
-lag and anticipation term). Prints the constants to paste into ``audio/downbeats.py``
-and, with ``--loo``, leave-one-piece-out downbeat F of the training and tuning pieces.
+lag term, the two low-band cues added since at 0); ``lam`` = :data:`LAM`. Prints the
+constants to paste into ``audio/downbeats.py`` and, with ``--loo``, leave-one-piece-out
+downbeat F of the training and tuning pieces.
 """
 
 from __future__ import annotations
@@ -55,12 +57,17 @@ from dancegraph.audio.onset import chromagram, onset_features  # noqa: E402
 W0 = np.concatenate([[6.0] * 4 + [0.0] * (len(CUE_NAMES) - 4), [-1.5, -1.0], [0.0, 0.0]])
 TAU = 0.05
 MIN_F = 0.3
+#: The L2 penalty adopted (the most regularised of 1, 3, 10 within one paired standard
+#: error of the best leave-one-piece-out downbeat F, BENCHMARKS.md ``## structure``).
+LAM = 3.0
+#: The second training set's seed (``structure_train.py --seed``).
+SEED2 = 720261216
 
 
-def examples(train: Path, set_dir: Path) -> list[dict]:
+def examples(trains: list[Path], set_dir: Path) -> list[dict]:
     """Per piece and beat source: the candidates, their features and downbeat F."""
     out = []
-    pieces = [(train, d) for d in json.loads((train / "index.json").read_text())]
+    pieces = [(t, d) for t in trains for d in json.loads((t / "index.json").read_text())]
     pieces += [(set_dir, d) for d in json.loads((set_dir / "index.json").read_text())
                if d["split"] == "tune"]
     for root, d in pieces:
@@ -76,13 +83,13 @@ def examples(train: Path, set_dir: Path) -> list[dict]:
             cues, bc, tb = downbeat_cues(f.spec, f.flux, f.centres, f.fps, times, chroma)
             cands, x = bar_candidates(cues, lag_similarity(bc, tb))
             fs = np.array([mir_eval.beat.f_measure(ref_down, times[k::m]) for m, k in cands])
-            out.append({"name": d["name"], "split": d["split"], "src": src, "meter":
-                        truth["meter"], "cands": cands, "x": x, "f": fs})
+            out.append({"name": f"{root.name}/{d['name']}", "split": d["split"], "src": src,
+                        "meter": truth["meter"], "cands": cands, "x": x, "f": fs})
         print(f"{d['name']}: {len(det)} beats", file=sys.stderr, flush=True)
     return out
 
 
-def fit(exs: list[dict], lam: float = 1.0, w0: np.ndarray = W0) -> np.ndarray:
+def fit(exs: list[dict], lam: float = LAM, w0: np.ndarray = W0) -> np.ndarray:
     """The weights minimising the weighted cross-entropy + ``lam/2 |w - w0|²``."""
     data = []
     for e in exs:
@@ -112,21 +119,22 @@ def choose(e: dict, w: np.ndarray) -> tuple[int, float]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--train", type=Path, default=None, help="structure_train.py output")
+    ap.add_argument("--train", type=Path, action="append", default=None,
+                    help="a structure_train.py output (repeatable)")
     ap.add_argument("--set", type=Path, default=None, help="structure_set.py output")
     ap.add_argument("--cache", type=Path, default=None,
                     help="pickle of the examples (written if absent, read if present)")
-    ap.add_argument("--lam", type=float, default=1.0)
+    ap.add_argument("--lam", type=float, default=LAM)
     ap.add_argument("--loo", action="store_true", help="leave-one-piece-out scores")
     args = ap.parse_args()
     from dancegraph._util import cache_dir
 
-    train = args.train or cache_dir("structure-train")
+    trains = args.train or [cache_dir("structure-train")]
     set_dir = args.set or cache_dir("structure-set")
     if args.cache is not None and args.cache.exists():
         exs = pickle.loads(args.cache.read_bytes())
     else:
-        exs = examples(train, set_dir)
+        exs = examples(trains, set_dir)
         if args.cache is not None:
             args.cache.write_bytes(pickle.dumps(exs))
     w = fit(exs, args.lam)

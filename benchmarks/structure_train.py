@@ -2,7 +2,7 @@
 
 Run::
 
-    python benchmarks/structure_train.py [--out DIR] [--n 40]
+    python benchmarks/structure_train.py [--out DIR] [--n 40] [--seed TRAIN_SEED]
 
 The constructed set of :mod:`structure_set` (its tuning and held-out halves) is the
 evaluation; this set is what the downbeat, meter, phrase and section estimators may be
@@ -20,7 +20,9 @@ and, half the time, another program; FluidSynth with FluidR3_GM), but from other
 No shared file (MIDI or recording) is used. The seed (:data:`TRAIN_SEED`) differs from the
 constructed set's. Writes ``DIR/<piece>.wav``, ``DIR/<piece>.json`` (the same ground-truth
 keys as the constructed set, ``split`` = ``"train"``) and ``DIR/index.json``; default
-``DIR``: the dancegraph cache's ``structure-train``. Needs what :mod:`structure_set` needs.
+``DIR``: the dancegraph cache's ``structure-train``. ``--seed`` draws another set from the
+same scores (e.g. a second training set for model selection; the pieces' names are the
+same, so write it to another ``DIR``). Needs what :mod:`structure_set` needs.
 """
 
 from __future__ import annotations
@@ -106,7 +108,8 @@ def corpus_scores(tmp: Path, *, n_chorales: int, n_others: int) -> list[dict]:
     return out
 
 
-def build(out: Path, n: int, *, n_chorales: int = 40, n_others: int = 30) -> list[dict]:
+def build(out: Path, n: int, *, n_chorales: int = 40, n_others: int = 30,
+          seed: int = TRAIN_SEED) -> list[dict]:
     """Make ``n`` training pieces in ``out``; return the index."""
     import soundfile as sf
 
@@ -114,7 +117,7 @@ def build(out: Path, n: int, *, n_chorales: int = 40, n_others: int = 30) -> lis
         raise SystemExit("structure_train: needs fluidsynth and fluid-soundfont-gm "
                          "(apt-get install fluidsynth fluid-soundfont-gm)")
     out.mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(TRAIN_SEED)
+    rng = np.random.default_rng(seed)
     index = []
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
@@ -138,9 +141,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--n", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=TRAIN_SEED)
     args = ap.parse_args()
     out = args.out or default_dir()
-    index = build(out, args.n)
+    index = build(out, args.n, seed=args.seed)
     for row in index:
         print(f"{row['name']}: {row['form']:6s} {row['duration']:6.1f} s")
     print(f"wrote {len(index)} pieces to {out}")

@@ -93,7 +93,7 @@ def test_click_and_bass_tracks_in_3_and_4_give_their_meter_and_bar_lines():
 
 def test_fitted_weights_load_and_match_the_candidate_features():
     w = bar_weights()
-    assert len(CUE_WEIGHTS) == len(CUE_NAMES) == 5
+    assert len(CUE_WEIGHTS) == len(CUE_NAMES) == 6
     assert w.shape == (len(CUE_NAMES) + 4,) and np.all(np.isfinite(w))
     assert METER_BIAS[4] == 0.0 and METER_BIAS[2] < METER_BIAS[3] < 0
     f, beats = _features([("A", 8), ("B", 8)])

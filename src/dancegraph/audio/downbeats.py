@@ -4,8 +4,8 @@
   best-scoring (length, phase) candidate under weights fitted on a training set.
 * :func:`downbeat_cues` — per-beat bar-start cues: low-band onset strength, low-band
   loudness of the beat interval, harmonic change of a chromagram, the beat-level novelty
-  of a self-similarity matrix (section and phrase starts fall on downbeats) and the
-  low-band flux just before the beat (an anticipation points away from the beat);
+  of a self-similarity matrix (section and phrase starts fall on downbeats), the
+  low-band flux just before the beat and the rise of low-band loudness;
   :func:`downbeat_evidence` — their weighted sum.
 * :func:`lag_similarity`, :func:`bar_candidates`, :func:`bar_weights` — the features
   and fitted weights of the candidates (``benchmarks/fit_downbeats.py`` re-fits them).
@@ -41,18 +41,20 @@ __all__ = ["estimate_downbeats", "downbeat_evidence", "downbeat_cues", "beat_nov
 #: Half-widths (beats) of the novelty kernels of :func:`beat_novelty`.
 NOVELTY_HALF_BEATS = (4, 8)
 #: The per-beat bar-start cues of :func:`downbeat_cues`, in order.
-CUE_NAMES = ("low_onset", "low_loudness", "harmonic_change", "novelty", "low_before")
-# The weights below were fitted by ``python benchmarks/fit_downbeats.py`` (a conditional
-# logit over the (bar length, phase) candidates of 40 training pieces of
-# benchmarks/structure_train.py and the constructed set's 12 tuning pieces, each with its
-# reference and its detected beats; L2 penalty 1 towards the previous hand-set rule: equal
-# cue weights 6, no lag term). Re-fit with that script; see BENCHMARKS.md ``## structure``.
+CUE_NAMES = ("low_onset", "low_loudness", "harmonic_change", "novelty", "low_before",
+             "low_rise")
+# The weights below were fitted by ``python benchmarks/fit_downbeats.py --train A --train B``
+# (a conditional logit over the (bar length, phase) candidates of the 80 training pieces of
+# benchmarks/structure_train.py, default seed and --seed 720261216, and the constructed
+# set's 12 tuning pieces, each with its reference and its detected beats; L2 penalty 3
+# towards the previous hand-set rule: equal cue weights 6, no lag term). Re-fit with that
+# script; the fit and its checks are in BENCHMARKS.md ``## structure``.
 #: Weight of each cue's contrast (:data:`CUE_NAMES` order).
-CUE_WEIGHTS = (4.366, 2.929, 3.169, 8.169, -1.567)
+CUE_WEIGHTS = (4.847, 4.175, 4.025, 6.631, -0.660, -2.317)
 #: Log-prior of a bar length (4 is the reference).
-METER_BIAS = {2: -2.908, 3: -0.602, 4: 0.0}
+METER_BIAS = {2: -2.600, 3: -0.497, 4: 0.0}
 #: Weights of the lag similarity (chroma, timbre) of a bar length.
-LAG_WEIGHTS = (0.091, 0.285)
+LAG_WEIGHTS = (0.017, 0.167)
 
 
 def _segment_means(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -142,8 +144,13 @@ def downbeat_cues(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: 
        (cepstral coefficients 1–12 of the log spectrum and its mean) — phrases and
        sections start on downbeats;
     5. ``low_before``: the mean low-band flux over the half beat before the beat (its own
-       ±2 frames excluded) — a bass or kick pushed ahead of a beat (an anticipation)
-       counts against that beat being the bar's first.
+       ±2 frames excluded) — a bass or kick pushed ahead of a beat (an anticipation);
+    6. ``low_rise``: the low-band loudness of the beat interval minus that of the one
+       before (0 for the first beat).
+
+    The signs and sizes of their effects are the fitted :data:`CUE_WEIGHTS` (``low_before``
+    and ``low_rise`` came out negative: a beat after a low-band push or after a loud bass
+    interval is less often the bar's first in the training pieces).
 
     Parameters
     ----------
@@ -188,7 +195,8 @@ def downbeat_cues(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, fps: 
     timbre = np.hstack([dct(seg, type=2, norm="ortho", axis=1)[:, 1:13],
                         seg.mean(axis=1, keepdims=True)])
     nov = beat_novelty(bc, timbre)
-    cues = np.vstack([_z(c) for c in (low_acc, low_loud, change, nov, low_before)])
+    low_rise = np.concatenate([[0.0], np.diff(low_loud)])
+    cues = np.vstack([_z(c) for c in (low_acc, low_loud, change, nov, low_before, low_rise)])
     return cues, bc, timbre
 
 
