@@ -304,7 +304,8 @@ def estimate_downbeats(spec: np.ndarray, flux: np.ndarray, centres: np.ndarray, 
     beat_times : ndarray
         Beat times (s).
     meters : tuple of int
-        Candidate bar lengths (beats).
+        Candidate bar lengths (beats); lengths other than 2 and 3 get the prior of 4 (the
+        fit saw 2, 3 and 4 only).
     chroma : (ndarray ``[frames, 12]``, fps), optional
         A chromagram (:func:`~dancegraph.audio.onset.chromagram`); default: one folded
         from ``spec`` (coarser at low frequencies).
