@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from conftest import require_module
 from structgen import SR, song
 
 from dancegraph.audio.beats import detect_beats
@@ -113,6 +114,7 @@ def test_the_fit_script_recovers_a_weight_that_separates_a_cue():
     import sys
     from pathlib import Path
 
+    require_module("mir_eval")                      # the fit script's (bench extra) import
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     import fit_downbeats as fd
 
