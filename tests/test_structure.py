@@ -11,13 +11,17 @@ import pytest
 from conftest import MUSIC, require_path
 from structgen import SR, GridBeats, song
 
+from dancegraph.audio.beats import detect_beats
+from dancegraph.audio.demo import demo_song, demo_song_beats
 from dancegraph.audio.structure import (
     analyze_structure,
     bar_grid,
+    bar_periods,
     label_sections,
     novelty,
     phrase_grid,
     section_boundaries,
+    tempo_boundaries,
 )
 
 
@@ -173,3 +177,30 @@ def test_neighbour_cues_and_the_fitted_score_shapes():
     Z[4] = 1.0
     s = boundary_score(Z)
     assert int(np.argmax(s)) == 4
+
+
+def test_a_change_of_tempo_opens_a_section():
+    """The demo song: the same drums, bass and chords, 6 bars at 100 bpm then 8 at 128.
+    The sound alone does not tell the two apart; the tempo change does (with its exact
+    beats and end to end with detected beats)."""
+    y, sr = demo_song()
+    beats, downs = demo_song_beats()
+    exact = GridBeats(beats)
+    exact.downbeats, exact.meter = downs, 4
+    for b in (exact, detect_beats(y, sr)):
+        st = analyze_structure(y, sr, b)
+        starts = [s.start for s in st.sections]
+        assert len(starts) == 2, starts
+        assert starts[1] == pytest.approx(0.5 + 6 * 2.4, abs=0.1)
+        assert st.sections[0].label != st.sections[1].label
+
+
+def test_tempo_boundaries_need_a_real_change():
+    steady = 60.0 / 120.0 * np.array([1.0, 1.03, 0.97, 1.02] * 5)     # ±3 % jitter
+    assert tempo_boundaries(steady).tolist() == []
+    step = np.array([0.5] * 8 + [0.5 / 1.15] * 8)                    # +15 % at bar 8
+    assert tempo_boundaries(step).tolist() == [8]
+    assert tempo_boundaries(step, step=1.2).tolist() == []           # the threshold holds
+    # a pickup and a short last bar do not count as tempo changes
+    b = np.arange(33) * 0.5
+    assert tempo_boundaries(bar_periods(b, np.arange(0, 33, 4), b[-1] + 0.5)).tolist() == []

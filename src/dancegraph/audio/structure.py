@@ -55,7 +55,7 @@ from .onset import OnsetFeatures, chromagram, log_spectrogram, onset_envelope
 __all__ = ["Section", "Structure", "analyze_structure", "bar_grid", "bar_features",
            "self_similarity", "novelty", "structure_novelty", "repetition_cues", "boundary_cues",
            "CUE_NAMES", "CUE_WEIGHTS", "CUE_BIAS", "neighbour_cues", "boundary_score",
-           "pick_boundaries",
+           "pick_boundaries", "bar_periods", "tempo_steps", "tempo_boundaries", "TEMPO_STEP",
            "section_boundaries",
            "label_sections", "phrase_grid", "MIN_BARS"]
 
@@ -569,6 +569,66 @@ SECTION_MIN_BEATS = 0
 GRID_PENALTY = 1.0
 
 
+#: A change of tempo by more than this factor between the bars before and after a bar
+#: line (the mean beat period over up to :data:`TEMPO_BARS` bars on each side, at least
+#: two) opens a section there, whatever the sound says: a song that changes tempo changes
+#: section, and the fitted cues (chroma, timbre, loudness) do not see tempo. The
+#: constructed and training sets' sections of one piece differ in tempo by at most ±3 %
+#: each, so the rule does not fire between them.
+TEMPO_STEP = 1.1
+TEMPO_BARS = 4
+#: The boundary logit given to a tempo change (far above :data:`SECTION_THRESHOLD`).
+TEMPO_LOGIT = 10.0
+
+
+def bar_periods(beats: np.ndarray, first_beat: np.ndarray, end: float) -> np.ndarray:
+    """Mean beat period (s) inside each bar of :func:`bar_grid` (a pickup or a last bar
+    that is not whole counts its own beats)."""
+    beats = np.asarray(beats, dtype=float)
+    first = np.asarray(first_beat, dtype=int)
+    t = np.append(beats[first], end)
+    counts = np.diff(np.append(first, len(beats)))
+    return np.diff(t) / np.maximum(counts, 1)
+
+
+def tempo_steps(periods: np.ndarray, *, bars: int = TEMPO_BARS) -> np.ndarray:
+    """Per bar line, ``|log|`` of the mean beat period after it over the mean before it.
+
+    ``periods`` is :func:`bar_periods`; each side's mean is over up to ``bars`` bars and
+    needs at least two (0 otherwise).
+
+    Examples
+    --------
+    >>> p = np.array([0.6] * 6 + [60 / 128] * 8)        # 6 bars at 100 bpm, then 128
+    >>> np.round(tempo_steps(p), 2)[4:9].tolist()
+    [0.12, 0.18, 0.25, 0.19, 0.13]
+    """
+    d = np.asarray(periods, dtype=float)
+    out = np.zeros(len(d))
+    for b in range(2, len(d) - 1):
+        before, after = d[max(0, b - bars):b], d[b:b + bars]
+        if before.mean() > 0 and after.mean() > 0:
+            out[b] = abs(float(np.log(after.mean() / before.mean())))
+    return out
+
+
+def tempo_boundaries(periods: np.ndarray, *, step: float = TEMPO_STEP) -> np.ndarray:
+    """Bars (indices) where the tempo changes by more than ``step``: :func:`tempo_steps`
+    above ``log(step)`` and the largest of its neighbours.
+
+    Examples
+    --------
+    >>> tempo_boundaries(np.array([0.6] * 6 + [60 / 128] * 8)).tolist()
+    [6]
+    >>> tempo_boundaries(np.array([0.6, 0.61, 0.59, 0.62] * 4)).tolist()   # steady
+    []
+    """
+    s = tempo_steps(periods)
+    left = np.concatenate([[0.0], s[:-1]])
+    right = np.concatenate([s[1:], [0.0]])
+    return np.flatnonzero((s > np.log(step)) & (s >= left) & (s > right))
+
+
 def boundary_score(X: np.ndarray) -> np.ndarray:
     """The fitted boundary logit per bar from :func:`boundary_cues`'s matrix."""
     return neighbour_cues(X) @ CUE_WEIGHTS.ravel() + CUE_BIAS
@@ -779,6 +839,8 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
         pb = phrase_bars or max(1, nb)
     else:
         nov = boundary_score(boundary_cues(feats, S))
+        steps = tempo_boundaries(bar_periods(times, first, end))
+        nov[steps] = np.maximum(nov[steps], TEMPO_LOGIT)
         bounds = pick_boundaries(nov, threshold=threshold,
                                  min_section_bars=min_section_bars or max(
                                      SECTION_MIN_BARS, -(-SECTION_MIN_BEATS // meter)))
