@@ -91,6 +91,10 @@ W_ENERGY = 4.0
 
 #: Whether ``vary``'s variations may join by fresh blends (:mod:`dancegraph.synth.fresh`).
 FRESH = True
+#: Whether a ``mirror`` repeat may enter its (mirrored) motif by a fresh blend: from the
+#: path's end into the motif's first segment (or a later one, joined late), and at the
+#: end of the set before it (:meth:`StructuredFill._mirror_into`).
+MIRROR_FRESH = True
 
 
 class StructuredFill(StyleRules, FreshRules):
@@ -342,9 +346,12 @@ class StructuredFill(StyleRules, FreshRules):
         return routed
 
     def _fresh(self, tab: GraphTables) -> FreshJoins | None:
-        """The plan's fresh joins (``vary`` with :data:`FRESH` only; made on first use)."""
+        """The plan's fresh joins (``vary`` with :data:`FRESH`, ``mirror`` with
+        :data:`MIRROR_FRESH`; made on first use)."""
         plan = self.plan
-        if plan.repeats != "vary" or not FRESH or plan.graph is None:
+        on = FRESH if plan.repeats == "vary" else (
+            MIRROR_FRESH if plan.repeats == "mirror" else False)
+        if not on or plan.graph is None:
             return None
         if plan.fresh is None:
             plan.fresh = FreshJoins(plan.graph, tab, _energy_ranks(plan, tab)[0])
@@ -398,11 +405,12 @@ class StructuredFill(StyleRules, FreshRules):
         exact = link_chain(tab, beam.last, segs)
         if exact is not None and lo <= n_motif <= hi:
             return [(chain_cost(tab, exact, n_motif, q, p), exact, n_motif)]
+        fresh = self._fresh_entries(tab, beam, segs, lo, hi, q, p)
         if beam.last < 0 or len(segs) < 2:
-            return []
+            return fresh
         full = link_chain(tab, -1, segs)
         if full is None:
-            return []
+            return fresh
         goals = {segs[k]: full[k:] for k in range(1, len(segs))}
         skipped = {segs[k]: k for k in range(len(segs) - 1, 0, -1)}
         hops = self.plan.hops_to(tab, tuple(goals), hi)
@@ -410,8 +418,36 @@ class StructuredFill(StyleRules, FreshRules):
         for ch, n in connectors(tab, beam.last, goals, lo, hi, pool, hops, depth=3):
             k = len(segs) - sum(1 for d, _ in ch if d in skipped)
             out.append((chain_cost(tab, ch, n, q, p) + W_LATE * max(k, 1), ch, n))
+        out += fresh
         out.sort(key=lambda x: x[0])
         return out[:8]
+
+    def _fresh_entries(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
+                       q: FillQuery, p: SearchParams) -> list[tuple[float, tuple, int]]:
+        """``mirror`` only (with :data:`MIRROR_FRESH`): the motif entered from the path's
+        end by a fresh blend into its first segment, or into its k-th (joined late,
+        :data:`W_LATE` per segment skipped), the rest played by graph edges and fitting
+        the set: ``(cost, chain, frames)``."""
+        fj = self.plan.fresh
+        last = beam.last
+        if (self.plan.repeats != "mirror" or fj is None or last < 0
+                or last >= fj.n0 or tab.trans[last]):  # type: ignore[attr-defined]
+            return []
+        ks = [k for k in range(len(segs)) if not tab.trans[segs[k]]
+              and self._one_style(last, segs[k])]
+        vs = fj.pairs([(last, segs[k]) for k in ks])  # type: ignore[attr-defined]
+        out = []
+        for k, v in zip(ks, vs, strict=True):
+            if v is None:
+                continue
+            rest = link_chain(tab, v, segs[k:])
+            if rest is None:
+                continue
+            ch = ((v, -1),) + rest
+            n = sum(tab.frames[d] for d, _ in ch)
+            if lo <= n <= hi:
+                out.append((chain_cost(tab, ch, n, q, p) + W_LATE * k, ch, n))
+        return out
 
     def _variations(self, tab: GraphTables, beam: Beam, segs: tuple, lo: float, hi: float,
                     q: FillQuery, p: SearchParams, allowed
