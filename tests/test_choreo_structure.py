@@ -364,3 +364,59 @@ def test_vary_joins_by_fresh_blends_only_in_repeats_and_its_plan_replays_them():
     for mode in ("same", "off"):
         other = _dance(beats, st, repeats=mode)
         assert other.played_graph is None and max(other.path) < n0
+
+
+@pytest.fixture(scope="module")
+def mirrored_cmu_graph():
+    """The shared CMU library doubled with its mirror images (``graph build --mirror``)."""
+    from conftest import CMU, require_path
+
+    from dancegraph.graph.build import build_graph
+    from dancegraph.motion.library import load_library, with_mirrors
+    return build_graph(with_mirrors(load_library(require_path(CMU))), fps=30.0, cache=False)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_mirror_enters_its_motif_by_a_fresh_blend_and_its_plan_replays_it(
+        mirrored_cmu_graph, seed, monkeypatch):
+    """Where no graph edge reaches the mirrored motif, ``--repeats mirror`` enters it by a
+    fresh blend the graph build's rule accepts (within its threshold, not an edge),
+    played in a repeated set or at the end of the set before one, into a segment of the
+    motif that follows; the plan holds them as fresh-blend entries; without
+    MIRROR_FRESH none."""
+    import dancegraph.synth.structured as structured
+
+    g = mirrored_cmu_graph
+    n0 = len(g.segments)
+    beats, st = _song("ABA", ibi=0.6)
+    d = _dance(beats, st, graph=g, seed=seed, repeats="mirror")
+    fresh = [k for k, s in enumerate(d.path) if s >= n0]
+    assert fresh, "no fresh blend in this mirror dance"
+    assert d.report["metrics"]["motif_repeat"] <= 0.5
+    pg = d.played_graph
+    assert pg is not None and pg.segments[:n0] == g.segments
+    plan = structured_sets(g, graph_tables(g), np.asarray(beats.times), np.asarray(
+        beats.downbeats), st, SearchParams.from_kwargs(None, repeats="mirror"))
+    rows = d.report["segments"]
+    for k in fresh:
+        s = pg.segments[d.path[k]]
+        assert s.transition and rows[k]["clip"].endswith("(fresh)")
+        assert d.path[k - 1] == s.source and d.path[k + 1] == s.target
+        assert fresh_joins(g, [(s.source, s.target)])[0] is not None
+        assert (s.source, s.target) not in graph_tables(g).edge_of
+        # in a repeated set, or closing the set before one (its target opens the repeat)
+        i = rows[k]["set"]
+        assert plan.roles[i].motif is not None or (
+            plan.roles[i + 1].motif is not None and rows[k + 1]["set"] == i + 1)
+    p = SearchParams.from_kwargs(None, repeats="mirror")
+    pl = plan_from_dance(d, g, beats=beats, sets=d.sets, seed=seed, params=p, fps=30.0,
+                         duration=float(st.end) + 0.5,
+                         song={"path": "song.wav", "sha256": "", "duration": st.end + 0.5})
+    assert sum(e.blend is not None for e in pl.entries) == len(fresh)
+    # (the replay's motion is not compared: on this graph a mirror dance's plan replays
+    # it only approximately with or without fresh blends, a known gap outside this test)
+    assert [e.segment for e in pl.entries if e.blend is None] == [
+        s for s in d.path if s < n0]
+    monkeypatch.setattr(structured, "MIRROR_FRESH", False)
+    off = _dance(beats, st, graph=g, seed=seed, repeats="mirror")
+    assert off.played_graph is None and max(off.path) < n0
