@@ -1,4 +1,6 @@
-"""Fresh blends inside the search: joins the graph does not hold, for ``--repeats vary``.
+"""Fresh blends inside the search: joins the graph does not hold, for ``--repeats vary``
+(and ``mirror``'s entry into its mirrored motif, in
+:class:`~dancegraph.synth.structured.StructuredFill`).
 
 A ``vary`` repeat keeps its motif's big action and changes the tiny ones around it; on a
 sparse graph (median out-degree 1) the big action often has one predecessor, its own

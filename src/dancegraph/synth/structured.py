@@ -123,7 +123,10 @@ class StructuredFill(StyleRules, FreshRules):
       transition threshold, inside one style): into the kept big action, out of it or
       of the path's last segment into another tiny one, and at the set's end into the
       next repeated set's motif; only variations play them, and only those from whose
-      end the next set can still be filled (:meth:`_next_fillable`).
+      end the next set can still be filled (:meth:`_next_fillable`). ``mirror`` may
+      enter its mirrored motif by a fresh blend too (:data:`MIRROR_FRESH`): from the
+      path's end into the motif (:meth:`_fresh_entries`), or closing the set before it
+      (:meth:`_mirror_into`).
     * the sets before a repeat steer towards its motif: every candidate costs
       :data:`W_ROUTE` per hop to the motif's first segment beyond what the sets left can
       play (:data:`HOPS_PER_SET` each; hops only through segments short enough for those
