@@ -4,6 +4,7 @@ Run (after ``python benchmarks/structure_train.py`` and ``python benchmarks/stru
 
     python benchmarks/fit_downbeats.py [--train DIR [--train DIR2 ...]] [--set DIR]
                                        [--cache FILE] [--lam 1] [--loo]
+                                       [--choose [--data ../shared/data]]
 
 Material: every piece of the training sets (``structure_train.py``, disjoint from the
 constructed set's sources; the constants in the code were fitted on two, the default seed
@@ -23,6 +24,18 @@ the previous hand-set rule (equal cue weights 6, meter priors -1.5 / -1.0 for 2 
 lag term, the two low-band cues added since at 0); ``lam`` = :data:`LAM`. Prints the
 constants to paste into ``audio/downbeats.py`` and, with ``--loo``, leave-one-piece-out
 downbeat F of the training and tuning pieces.
+
+``--choose`` runs the model choice instead (the rule fixed before comparing: of every
+cue set of :data:`CUE_SETS` and L2 penalty of :data:`LAMS`, the most regularised model —
+largest ``lam``, then fewest features — whose leave-one-piece-out downbeat F over the
+fitting pieces (detected beats) is within one paired standard error of the best one's).
+Besides the estimator's cues it tries candidate cues computed here
+(:func:`extra_features`): ``kick`` (40–120 Hz onset) and ``snare`` (1–4 kHz onset)
+contrasts, ``hpre`` (the harmonic change of half-beat-early windows: an anticipated
+chord), and the bar-position alternations ``backbeat`` and ``kickalt`` (snare-band resp.
+kick-band onset at the bar's even beats minus its odd ones, 0 for 3-beat bars: snare on 2
+and 4 marks the phase). With ``--data`` the shared MIDI renders and annotated recordings
+are scored as a **check only** (never fitted or chosen on).
 """
 
 from __future__ import annotations
@@ -41,12 +54,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 import mir_eval  # noqa: E402
+from scipy.ndimage import maximum_filter1d  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
-from dancegraph.audio.beats import detect_beats  # noqa: E402
+from dancegraph.audio.beats import detect_beats, read_beats_file  # noqa: E402
 from dancegraph.audio.downbeats import (  # noqa: E402
     CUE_NAMES,
+    _segment_means,
+    _unit_rows,
+    _z,
     bar_candidates,
+    bar_weights,
     downbeat_cues,
     lag_similarity,
 )
@@ -62,6 +80,74 @@ MIN_F = 0.3
 LAM = 3.0
 #: The second training set's seed (``structure_train.py --seed``).
 SEED2 = 720261216
+#: The third (drum-kit, ``--pop``) training set's seed.
+SEED3 = 720261217
+#: Candidate features of :func:`extra_features`, in their column order.
+EXTRA_NAMES = ("kick", "snare", "hpre", "backbeat", "kickalt")
+#: Cue sets compared by ``--choose`` (the estimator's cues plus these extras).
+CUE_SETS = ((), ("hpre",), ("kick", "snare"), ("kick", "snare", "backbeat"),
+            ("kick", "snare", "backbeat", "kickalt"), ("kick", "snare", "backbeat", "hpre"))
+#: L2 penalties compared by ``--choose``.
+LAMS = (1.0, 3.0, 10.0)
+
+
+def _band_onset(flux: np.ndarray, centres: np.ndarray, bf: np.ndarray, lo: float,
+                hi: float) -> np.ndarray:
+    sel = (centres >= lo) & (centres < hi)
+    return maximum_filter1d(flux[:, sel].sum(axis=1), size=5, mode="nearest")[bf]
+
+
+def _alternation(row: np.ndarray, m: int, k: int) -> float:
+    """``row`` at the bar's odd positions minus its even ones (0 for odd ``m``)."""
+    if m % 2:
+        return 0.0
+    pos = (np.arange(len(row)) - k) % m
+    return float(row[pos % 2 == 1].mean() - row[pos % 2 == 0].mean())
+
+
+def extra_features(f, times: np.ndarray, chroma: tuple[np.ndarray, float],
+                   cands: list[tuple[int, int]]) -> np.ndarray:
+    """The :data:`EXTRA_NAMES` columns of every candidate (see the module docstring)."""
+    nf = f.flux.shape[0]
+    bf = np.clip(np.round(times * f.fps).astype(int), 0, nf - 1)
+    kick = _z(_band_onset(f.flux, f.centres, bf, 40.0, 120.0))
+    snare = _z(_band_onset(f.flux, f.centres, bf, 1000.0, 4000.0))
+    cg, cfps = chroma
+    per = float(np.median(np.diff(times)))
+    cb = np.clip(np.round((times - 0.5 * per) * cfps).astype(int), 0, len(cg) - 1)
+    bc = _segment_means(cg, np.append(cb, len(cg)))
+    cen = _unit_rows(bc - bc.mean(axis=1, keepdims=True))
+    hpre = np.concatenate([[0.0], 1.0 - np.sum(cen[1:] * cen[:-1], axis=1)])
+    hpre[0] = np.median(hpre[1:])
+    hpre = _z(hpre)
+    rows = []
+    for m, k in cands:
+        sel = np.zeros(len(times), dtype=bool)
+        sel[k::m] = True
+        con = [c[sel].mean() - c[~sel].mean() for c in (kick, snare, hpre)]
+        rows.append(con + [_alternation(snare, m, k), _alternation(kick, m, k)])
+    return np.array(rows, dtype=float).reshape(len(cands), len(EXTRA_NAMES))
+
+
+def _piece_examples(name: str, split: str, y: np.ndarray, sr: int, ref_beats: np.ndarray,
+                    ref_down: np.ndarray, meter: int) -> list[dict]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        f = onset_features(y, sr)
+        det = detect_beats(y, sr, features=f).times
+    chroma = chromagram(y, sr)
+    out = []
+    for src, times in (("detected", det), ("reference", ref_beats)):
+        if len(times) < 8:
+            continue
+        cues, bc, tb = downbeat_cues(f.spec, f.flux, f.centres, f.fps, times, chroma)
+        cands, x = bar_candidates(cues, lag_similarity(bc, tb))
+        fs = np.array([mir_eval.beat.f_measure(ref_down, times[k::m]) for m, k in cands])
+        out.append({"name": name, "split": split, "src": src, "meter": meter,
+                    "cands": cands, "x": x, "f": fs,
+                    "extra": extra_features(f, times, chroma, cands)})
+    print(f"{name}: {len(det)} beats", file=sys.stderr, flush=True)
+    return out
 
 
 def examples(trains: list[Path], set_dir: Path) -> list[dict]:
@@ -73,42 +159,134 @@ def examples(trains: list[Path], set_dir: Path) -> list[dict]:
     for root, d in pieces:
         truth = json.loads((root / f"{d['name']}.json").read_text())
         y, sr = load_audio(root / f"{d['name']}.wav")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            f = onset_features(y, sr)
-            det = detect_beats(y, sr, features=f).times
-        chroma = chromagram(y, sr)
-        ref_down = np.asarray(truth["downbeats"])
-        for src, times in (("detected", det), ("reference", np.asarray(truth["beats"]))):
-            cues, bc, tb = downbeat_cues(f.spec, f.flux, f.centres, f.fps, times, chroma)
-            cands, x = bar_candidates(cues, lag_similarity(bc, tb))
-            fs = np.array([mir_eval.beat.f_measure(ref_down, times[k::m]) for m, k in cands])
-            out.append({"name": f"{root.name}/{d['name']}", "split": d["split"], "src": src,
-                        "meter": truth["meter"], "cands": cands, "x": x, "f": fs})
-        print(f"{d['name']}: {len(det)} beats", file=sys.stderr, flush=True)
+        split = d["split"] if d["split"] != "train" else f"train:{root.name}"
+        out += _piece_examples(f"{root.name}/{d['name']}", split, y, sr,
+                               np.asarray(truth["beats"]), np.asarray(truth["downbeats"]),
+                               truth["meter"])
     return out
+
+
+def check_examples(data: Path) -> list[dict]:
+    """The shared MIDI renders and annotated recordings (a check: never fitted on)."""
+    out = []
+    for w in sorted((data / "music" / "midi").glob("*.wav")):
+        y, sr = load_audio(w)
+        out += _piece_examples(w.stem, "shared MIDI", y, sr,
+                               read_beats_file(w.with_suffix(".beats")),
+                               read_beats_file(w.with_suffix(".downbeats")), 0)
+    for orig in sorted((data / "music" / "annotated").glob("*.beats.orig")):
+        stem = orig.name[: -len(".beats.orig")]
+        audio = [p for p in orig.parent.glob(stem + ".*") if p.suffix in (".wav", ".flac")]
+        rows = np.loadtxt(orig, ndmin=2)
+        if not audio or rows.shape[1] < 2:
+            continue
+        y, sr = load_audio(audio[0])
+        out += _piece_examples(stem, "annotated", y, sr, rows[:, 0],
+                               rows[rows[:, 1] == 1, 0], int(rows[:, 1].max()))
+    return out
+
+
+def with_extras(exs: list[dict], extras: tuple[str, ...]) -> list[dict]:
+    """The examples with the ``extras`` columns appended to their features."""
+    cols = [EXTRA_NAMES.index(n) for n in extras]
+    return [{**e, "x": np.hstack([e["x"], e["extra"][:, cols]])} for e in exs]
+
+
+def _pack(exs: list[dict]) -> tuple[np.ndarray, ...]:
+    data = [e for e in exs if len(e["f"]) and e["f"].max() >= MIN_F]
+    nc = max(len(e["f"]) for e in data)
+    nx = data[0]["x"].shape[1]
+    X, Q = np.zeros((len(data), nc, nx)), np.zeros((len(data), nc))
+    M, W = np.zeros((len(data), nc), dtype=bool), np.zeros(len(data))
+    for i, e in enumerate(data):
+        c = len(e["f"])
+        X[i, :c], M[i, :c] = e["x"], True
+        q = np.exp((e["f"] - e["f"].max()) / TAU)
+        Q[i, :c], W[i] = q / q.sum(), float(e["f"].max())
+    return X, Q, M, W, np.array([e["name"] for e in data])
+
+
+def _fit_packed(X: np.ndarray, Q: np.ndarray, M: np.ndarray, W: np.ndarray, lam: float,
+                w0: np.ndarray) -> np.ndarray:
+    def obj(w: np.ndarray) -> tuple[float, np.ndarray]:
+        s = np.where(M, X @ w, -np.inf)
+        s = s - s.max(axis=1, keepdims=True)
+        p = np.exp(s)
+        p /= p.sum(axis=1, keepdims=True)
+        lp = np.where(M, np.log(p + 1e-300), 0.0)
+        loss = 0.5 * lam * float((w - w0) @ (w - w0)) - float(np.sum(W[:, None] * Q * lp))
+        grad = lam * (w - w0) - np.einsum("n,nc,ncx->x", W, Q - p, X)
+        return loss, grad
+
+    return minimize(obj, w0.copy(), jac=True, method="L-BFGS-B").x
 
 
 def fit(exs: list[dict], lam: float = LAM, w0: np.ndarray = W0) -> np.ndarray:
     """The weights minimising the weighted cross-entropy + ``lam/2 |w - w0|²``."""
-    data = []
-    for e in exs:
-        if len(e["f"]) == 0 or e["f"].max() < MIN_F:
-            continue
-        q = np.exp((e["f"] - e["f"].max()) / TAU)
-        data.append((e["x"], q / q.sum(), float(e["f"].max())))
+    X, Q, M, W, _ = _pack(exs)
+    return _fit_packed(X, Q, M, W, lam, w0)
 
-    def obj(w: np.ndarray) -> tuple[float, np.ndarray]:
-        loss, grad = 0.5 * lam * float((w - w0) @ (w - w0)), lam * (w - w0)
-        for x, q, wt in data:
-            s = x @ w
-            s = s - s.max()
-            p = np.exp(s) / np.exp(s).sum()
-            loss -= wt * float(q @ np.log(p + 1e-300))
-            grad = grad - wt * (x.T @ (q - p))
-        return loss, grad
 
-    return minimize(obj, w0.copy(), jac=True, method="L-BFGS-B").x
+def loo_scores(exs: list[dict], lam: float, w0: np.ndarray) -> dict[str, float]:
+    """Leave-one-piece-out downbeat F (detected beats) of every piece."""
+    X, Q, M, W, names = _pack(exs)
+    out = {}
+    for name in sorted({e["name"] for e in exs}):
+        keep = names != name
+        w = _fit_packed(X[keep], Q[keep], M[keep], W[keep], lam, w0)
+        for e in exs:
+            if e["name"] == name and e["src"] == "detected":
+                out[name] = choose(e, w)[1]
+    return out
+
+
+def model_choice(exs: list[dict], chk: list[dict]) -> None:
+    """Print the ``--choose`` table (module docstring) and the chosen model."""
+    models = []
+    for extras in CUE_SETS:
+        ex = with_extras(exs, extras)
+        ck = with_extras(chk, extras)
+        w0 = np.concatenate([W0, np.zeros(len(extras))])
+        for lam in LAMS:
+            w = fit(ex, lam, w0)
+            models.append({"extras": extras, "lam": lam, "w": w, "loo": loo_scores(ex, lam, w0),
+                           "exs": ex, "chk": ck})
+            print(f"fitted {'+'.join(extras) or 'estimator cues'} lam {lam}", file=sys.stderr,
+                  flush=True)
+    names = sorted(models[0]["loo"])
+    best = max(models, key=lambda m: np.mean([m["loo"][n] for n in names]))
+    splits = sorted({e["split"] for e in exs})
+    csplits = sorted({e["split"] for e in chk})
+    print("| extra cues | L2 | LOO F | Δ to best (paired SE) | "
+          + " | ".join(f"{s} (LOO)" for s in splits)
+          + "".join(f" | {s} (check)" for s in csplits) + " |")
+    print("|---|---:|---:|---:|" + "---:|" * (len(splits) + len(csplits)))
+    ok = []
+    for m in models:
+        d = np.array([m["loo"][n] - best["loo"][n] for n in names])
+        se = float(d.std(ddof=1) / np.sqrt(len(d)))
+        if d.mean() >= -se:
+            ok.append(m)
+        per = [np.mean([m["loo"][e["name"]] for e in m["exs"]
+                        if e["split"] == s and e["src"] == "detected"]) for s in splits]
+        ck = [np.mean([choose(e, m["w"])[1] for e in m["chk"]
+                       if e["split"] == s and e["src"] == "detected"]) for s in csplits]
+        print(f"| {'+'.join(m['extras']) or '—'} | {m['lam']:g} | "
+              f"{np.mean([m['loo'][n] for n in names]):.3f} | {d.mean():+.3f} ({se:.3f}) | "
+              + " | ".join(f"{v:.3f}" for v in per)
+              + "".join(f" | {v:.3f}" for v in ck) + " |")
+    pick = max(ok, key=lambda m: (m["lam"], -len(m["extras"])))
+    print(f"chosen: extra cues {pick['extras'] or 'none'}, lam {pick['lam']:g}; weights "
+          + ", ".join(f"{v:.3f}" for v in pick["w"]))
+    w = bar_weights()
+    for s in csplits:
+        now = [choose(e, w)[1] for e in chk if e["split"] == s and e["src"] == "detected"]
+        got = [choose(e, pick["w"])[1] for e in pick["chk"]
+               if e["split"] == s and e["src"] == "detected"]
+        print(f"check {s}: the code's weights {np.mean(now):.3f} -> chosen {np.mean(got):.3f}")
+    for s in splits:
+        now = [choose(e, w)[1] for e in exs if e["split"] == s and e["src"] == "detected"]
+        print(f"{s}: the code's weights (in sample) {np.mean(now):.3f}")
 
 
 def choose(e: dict, w: np.ndarray) -> tuple[int, float]:
@@ -126,6 +304,11 @@ def main() -> int:
                     help="pickle of the examples (written if absent, read if present)")
     ap.add_argument("--lam", type=float, default=LAM)
     ap.add_argument("--loo", action="store_true", help="leave-one-piece-out scores")
+    ap.add_argument("--choose", action="store_true",
+                    help="the model choice over CUE_SETS x LAMS (module docstring)")
+    ap.add_argument("--data", type=Path, default=None,
+                    help="shared data folder: score its MIDI renders and annotated songs "
+                         "as a check (with --choose)")
     args = ap.parse_args()
     from dancegraph._util import cache_dir
 
@@ -137,6 +320,10 @@ def main() -> int:
         exs = examples(trains, set_dir)
         if args.cache is not None:
             args.cache.write_bytes(pickle.dumps(exs))
+    if args.choose:
+        chk = check_examples(args.data) if args.data is not None else []
+        model_choice(exs, chk)
+        return 0
     w = fit(exs, args.lam)
     nc = len(CUE_NAMES)
     print("CUE_WEIGHTS = (" + ", ".join(f"{v:.3f}" for v in w[:nc]) + ")  # "
@@ -145,13 +332,14 @@ def main() -> int:
     print(f"LAG_WEIGHTS = ({w[nc + 2]:.3f}, {w[nc + 3]:.3f})")
     rows = [("fitted (in sample)", lambda e: w), ("prior w0", lambda e: W0)]
     if args.loo:
-        loo = {}
-        for name in sorted({e["name"] for e in exs}):
-            loo[name] = fit([e for e in exs if e["name"] != name], args.lam)
+        X, Q, M, W, names = _pack(exs)
+        loo = {name: _fit_packed(X[names != name], Q[names != name], M[names != name],
+                                 W[names != name], args.lam, W0)
+               for name in sorted({e["name"] for e in exs})}
         rows.append(("leave one piece out", lambda e: loo[e["name"]]))
     for label, wf in rows:
         parts = []
-        for split in ("train", "tune"):
+        for split in sorted({e["split"] for e in exs}):
             sel = [e for e in exs if e["split"] == split and e["src"] == "detected"]
             got = [choose(e, wf(e)) for e in sel]
             m3 = [m == 3 for (m, _), e in zip(got, sel, strict=True) if e["meter"] == 3]
