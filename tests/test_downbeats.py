@@ -132,3 +132,87 @@ def test_the_fit_script_recovers_a_weight_that_separates_a_cue():
     assert w[4] > fd.W0[4] + 1.0
     assert sum(fd.choose(e, w)[1] == 1.0 for e in exs) > sum(
         fd.choose(e, fd.W0)[1] == 1.0 for e in exs) + 5
+
+
+def drum_groove(bars=16, bpm=112.0, sr=SR, seed=0):
+    """A rock groove: kick on beats 1 and 3, a noisy snare on the backbeat (2 and 4),
+    closed hi-hat on the eighths, and a bass note from every downbeat whose pitch changes
+    bar by bar; velocities humanised. Returns the audio, beat times and downbeat times."""
+    rng = np.random.default_rng(seed)
+    beat = 60.0 / bpm
+    n = int((bars * 4 + 1) * beat * sr)
+    y = np.zeros(n)
+
+    def hit(t0, sound, gain):
+        a = int(t0 * sr)
+        m = min(len(sound), n - a)
+        y[a:a + m] += gain * rng.uniform(0.8, 1.0) * sound[:m]
+
+    tk = np.arange(int(0.15 * sr)) / sr
+    kick = np.sin(2 * np.pi * (50.0 + 60.0 * np.exp(-tk / 0.02)) * tk) * np.exp(-tk / 0.06)
+    noise = rng.standard_normal(int(0.12 * sr))
+    ts = np.arange(len(noise)) / sr
+    snare = np.diff(noise, prepend=0.0) * np.exp(-ts / 0.04)          # bright noise burst
+    hat = np.diff(np.diff(noise[: int(0.04 * sr)], prepend=0.0), prepend=0.0) \
+        * np.exp(-ts[: int(0.04 * sr)] / 0.01)
+    roots = [55.0, 73.4, 61.7, 82.4]
+    times = np.arange(bars * 4) * beat + 0.2
+    for i, t0 in enumerate(times):
+        hit(t0, kick if i % 2 == 0 else snare, 0.8 if i % 2 == 0 else 0.5)
+        hit(t0, hat, 0.1)
+        hit(t0 + beat / 2, hat, 0.1)
+        if i % 4 == 0:
+            tt = np.arange(int(4 * beat * sr * 0.95)) / sr
+            f0 = roots[(i // 4) % len(roots)]
+            hit(t0, 0.4 * np.sin(2 * np.pi * f0 * tt) * np.exp(-tt / (2 * beat)), 1.0)
+    return y.astype(np.float32), times, times[::4]
+
+
+def test_a_drum_groove_with_its_backbeat_gives_4_4_and_the_bar_lines():
+    """The snare's loud bright onsets on 2 and 4 do not pull the bar onto the backbeat:
+    kick and bass mark beat 1, whatever beat the list starts on."""
+    y, times, down = drum_groove()
+    f = onset_features(y, SR, chroma=True)
+    for skip in (0, 1, 2, 3):
+        m, est = estimate_downbeats(f.spec, f.flux, f.centres, f.fps, times[skip:],
+                                    chroma=f.chroma)
+        assert m == 4
+        assert set(np.round(est, 6)) <= set(np.round(down, 6))
+    b = detect_beats(y, SR)                                       # end to end
+    assert b.meter == 4
+    hit = np.min(np.abs(b.downbeats[:, None] - down[None, :]), axis=1) < 0.07
+    assert hit.mean() > 0.9
+
+
+def test_the_pop_arrangement_puts_the_backbeat_and_the_anticipations_where_it_says():
+    """benchmarks/structure_train.arrange: the rock groove's snare on beats 2 and 4, the
+    kick on 1, a crash on the first downbeat; with anticipations, the accompaniment's
+    downbeat notes (but the first) start half a beat early."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import structure_train as st
+
+    score = np.array([[b * 4.0, b * 4.0 + 4.0, 0, 60 + (b % 2) * 5, 80] for b in range(4)]
+                     + [[b * 4.0, b * 4.0 + 4.0, 0, 48 + (b % 2) * 5, 80] for b in range(4)])
+    for anticipate in (False, True):
+        out = st.arrange(score, 4, 4, ("rock", "rock"), anticipate, {3}, True,
+                         np.random.default_rng(1))
+        drums = out[out[:, 2] == st.DRUM_CH]
+        snare = drums[drums[:, 3] == 38, 0]
+        assert set(snare[snare < 12] % 4) == {1.0, 3.0}           # bars 1-3: backbeat
+        assert set(drums[drums[:, 3] == 36, 0] % 4) >= {0.0}
+        assert np.any((drums[:, 3] == 49) & (drums[:, 0] == 0.0))
+        assert np.any(drums[:, 0] >= 14.0) and np.all(drums[:, 1] <= 16.2)   # the fill
+        bass = out[out[:, 2] == st.BASS_CH]
+        starts = set(np.round(bass[:, 0], 3))
+        if anticipate:
+            assert {3.5, 7.5, 11.5} <= starts and not {4.0, 8.0, 12.0} & starts
+            assert 0.0 in starts                                   # the section's first
+            pushed = bass[np.isclose(bass[:, 0], 3.5), 3]
+            assert pushed[0] % 12 == (48 + 5) % 12                  # the next bar's root
+        else:
+            assert {0.0, 4.0, 8.0, 12.0} <= starts
+        np.testing.assert_array_equal(out[out[:, 2] == 0], score[np.argsort(score[:, 0],
+                                                                         kind="stable")])
