@@ -267,8 +267,8 @@ def choreograph(beats, graph, *, rng: np.random.Generator, duration: float | Non
 
 
 def _played_graph(graph, plan: StructuredPlan | None):
-    """The graph the dance is played on: with ``--repeats vary``'s fresh blends as
-    transitions (:func:`~dancegraph.synth.fresh.augmented_graph`), else ``graph``."""
+    """The graph the dance is played on: with the fresh blends of ``--repeats vary`` and
+    ``mirror`` as transitions (:func:`~dancegraph.synth.fresh.augmented_graph`), else ``graph``."""
     if plan is None or plan.fresh is None:
         return graph
     return augmented_graph(graph, plan.fresh)
