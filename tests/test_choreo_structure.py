@@ -413,8 +413,13 @@ def test_mirror_enters_its_motif_by_a_fresh_blend_and_its_plan_replays_it(
                          duration=float(st.end) + 0.5,
                          song={"path": "song.wav", "sha256": "", "duration": st.end + 0.5})
     assert sum(e.blend is not None for e in pl.entries) == len(fresh)
-    # (the replay's motion is not compared: on this graph a mirror dance's plan replays
-    # it only approximately with or without fresh blends, a known gap outside this test)
+    # the plan replays the dance: the same rotations (a quaternion and its negative are
+    # one rotation: the mirrored clips' quaternions may come back with the other sign)
+    # and root path, to float noise
+    r = realise_plan(pl, g)
+    q0, q1 = d.motion.rotations, r.motion.rotations
+    assert np.minimum(np.abs(q0 - q1).max(-1), np.abs(q0 + q1).max(-1)).max() < 1e-9
+    np.testing.assert_allclose(r.motion.root_positions, d.motion.root_positions, atol=1e-9)
     assert [e.segment for e in pl.entries if e.blend is None] == [
         s for s in d.path if s < n0]
     monkeypatch.setattr(structured, "MIRROR_FRESH", False)
