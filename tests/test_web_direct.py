@@ -338,6 +338,9 @@ def test_timeline_reroll_pin_candidates_undo_redo(page, web):
         assert m, menu
         assert int(m.group(1) or m.group(3)) == n_listed, menu
         assert m.group(2) is None or int(m.group(2)) > n_listed, menu
+        # each says where in its clip it plays from (several may come from one clip)
+        items = page.eval_on_selector_all("#cand-menu button", "els => els.map(e => e.textContent)")
+        assert all(re.search(r" \d+\.\d–\d+\.\d s \(", t) for t in items), items
     page.click("#cand-btn")
     # undo twice: no request, back to the first plan's frames
     requests: list[str] = []

@@ -204,7 +204,13 @@ class DanceSession:
         the best ones listed, and how many fit in all."""
         plan = self._check(v)
         out = ed.candidates(plan, i, graph=self.graph)
-        listed = [{k: c[k] for k in ("segment", "clip", "kind", "sigma", "join")} for c in out]
+        g = self.graph
+        listed = []
+        for c in out:
+            item = {k: c[k] for k in ("segment", "clip", "kind", "sigma", "join")}
+            seg = g.segments[int(c["segment"])]      # where in its clip it plays from
+            item["clip_time"] = [round(seg.start / g.fps, 2), round(seg.stop / g.fps, 2)]
+            listed.append(item)
         return listed, int(out.total)
 
     # -- edits --------------------------------------------------------------------------

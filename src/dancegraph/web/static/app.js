@@ -89,7 +89,8 @@ async function showCandidates() {
       const b = document.createElement('button');
       b.type = 'button';
       b.setAttribute('role', 'menuitem');
-      b.textContent = `${c.clip} (${KIND_NAMES[c.kind] || c.kind}) · σ ${Number(c.sigma).toFixed(2)}`
+      const at = c.clip_time ? ` ${c.clip_time[0].toFixed(1)}–${c.clip_time[1].toFixed(1)} s` : '';
+      b.textContent = `${c.clip}${at} (${KIND_NAMES[c.kind] || c.kind}) · σ ${Number(c.sigma).toFixed(2)}`
         + ` · ${c.join === 'edge' ? 'joins along the graph' : 'joins through a fresh blend'}`;
       b.addEventListener('click', async () => {
         menu.hidden = true;
