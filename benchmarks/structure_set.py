@@ -173,6 +173,29 @@ def render(midi: Path, wav: Path) -> np.ndarray:
     return y.mean(axis=1)
 
 
+def place_section(audio: np.ndarray, y: np.ndarray, t: float, bpm: float, n_bars: int,
+                  bar_beats: float, meter: int, label: str, beats: list, downs: list,
+                  phrases: list, sections: list) -> tuple[np.ndarray, float]:
+    """Mix a rendered section ``y`` into ``audio`` at ``t`` s (its release tail overlaps
+    what follows) and append its beats, downbeats, 4-bar phrase starts and span to the
+    ground-truth lists; return the audio and the section's end (s)."""
+    sec = n_bars * bar_beats * 60.0 / bpm
+    n0 = int(round(t * SR))
+    need = n0 + len(y)
+    if need > len(audio):
+        audio = np.concatenate([audio, np.zeros(need - len(audio), np.float32)])
+    audio[n0:n0 + len(y)] += y
+    beat = 60.0 / bpm
+    for i in range(int(round(n_bars * bar_beats))):
+        beats.append(t + i * beat)
+        if i % meter == 0:
+            downs.append(t + i * beat)
+    for p in range(0, n_bars, 4):
+        phrases.append(t + p * meter * beat)
+    sections.append({"start": t, "end": t + sec, "label": label})
+    return audio, t + sec
+
+
 def midi_piece(k: int, rng: np.random.Generator, scores: list[dict], tmp: Path) -> tuple:
     """One piece of the midi subset: audio and ground truth."""
     meter = int(rng.choice([3, 4], p=[0.25, 0.75]))
@@ -202,22 +225,8 @@ def midi_piece(k: int, rng: np.random.Generator, scores: list[dict], tmp: Path) 
         mid, wav = tmp / f"p{k}_{occ}.mid", tmp / f"p{k}_{occ}.wav"
         write_midi(notes, progs, bpm, mid)
         y = render(mid, wav) * gain
-        sec = n_bars * sc["bar_beats"] * 60.0 / bpm
-        n0 = int(round(t * SR))
-        need = n0 + len(y)
-        if need > len(audio):
-            audio = np.concatenate([audio, np.zeros(need - len(audio), np.float32)])
-        audio[n0:n0 + len(y)] += y
-        beat = 60.0 / bpm * (4.0 / 4.0)
-        nb = int(round(n_bars * sc["bar_beats"]))
-        for i in range(nb):
-            beats.append(t + i * beat)
-            if i % meter == 0:
-                downs.append(t + i * beat)
-        for p in range(0, n_bars, 4):
-            phrases.append(t + p * meter * beat)
-        sections.append({"start": t, "end": t + sec, "label": lab})
-        t += sec
+        audio, t = place_section(audio, y, t, bpm, n_bars, sc["bar_beats"], meter, lab,
+                                 beats, downs, phrases, sections)
     audio = audio[: int(round((t + 1.0) * SR))]
     return audio, {"beats": beats, "downbeats": downs, "meter": meter, "phrases": phrases,
                    "sections": sections, "form": form, "bpm": bpm0,

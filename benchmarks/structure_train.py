@@ -294,22 +294,8 @@ def pop_piece(k: int, rng: np.random.Generator, scores: list[dict], tmp: Path) -
         mid, wav = tmp / f"p{k}_{occ}.mid", tmp / f"p{k}_{occ}.wav"
         ss.write_midi(notes, progs, bpm, mid)
         y = ss.render(mid, wav) * gain
-        sec = n_bars * sc["bar_beats"] * 60.0 / bpm
-        n0 = int(round(t * ss.SR))
-        need = n0 + len(y)
-        if need > len(audio):
-            audio = np.concatenate([audio, np.zeros(need - len(audio), np.float32)])
-        audio[n0:n0 + len(y)] += y
-        beat = 60.0 / bpm
-        nb = int(round(n_bars * sc["bar_beats"]))
-        for i in range(nb):
-            beats.append(t + i * beat)
-            if i % meter == 0:
-                downs.append(t + i * beat)
-        for p in range(0, n_bars, 4):
-            phrases.append(t + p * meter * beat)
-        sections.append({"start": t, "end": t + sec, "label": lab})
-        t += sec
+        audio, t = ss.place_section(audio, y, t, bpm, n_bars, sc["bar_beats"], meter, lab,
+                                    beats, downs, phrases, sections)
     audio = audio[: int(round((t + 1.0) * ss.SR))]
     return audio, {"beats": beats, "downbeats": downs, "meter": meter, "phrases": phrases,
                    "sections": sections, "form": form, "bpm": bpm0, "grooves": groove,
