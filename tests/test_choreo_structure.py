@@ -384,7 +384,7 @@ def test_mirror_enters_its_motif_by_a_fresh_blend_and_its_plan_replays_it(
     played in a repeated set or at the end of the set before one, into a segment of the
     motif that follows; the plan holds them as fresh-blend entries; without
     MIRROR_FRESH none."""
-    import dancegraph.synth.structured as structured
+    import dancegraph.synth.mirrorfill as mirrorfill
 
     g = mirrored_cmu_graph
     n0 = len(g.segments)
@@ -422,6 +422,6 @@ def test_mirror_enters_its_motif_by_a_fresh_blend_and_its_plan_replays_it(
     np.testing.assert_allclose(r.motion.root_positions, d.motion.root_positions, atol=1e-9)
     assert [e.segment for e in pl.entries if e.blend is None] == [
         s for s in d.path if s < n0]
-    monkeypatch.setattr(structured, "MIRROR_FRESH", False)
+    monkeypatch.setattr(mirrorfill, "MIRROR_FRESH", False)
     off = _dance(beats, st, graph=g, seed=seed, repeats="mirror")
     assert off.played_graph is None and max(off.path) < n0
