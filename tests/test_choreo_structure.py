@@ -425,3 +425,39 @@ def test_mirror_enters_its_motif_by_a_fresh_blend_and_its_plan_replays_it(
     monkeypatch.setattr(mirrorfill, "MIRROR_FRESH", False)
     off = _dance(beats, st, graph=g, seed=seed, repeats="mirror")
     assert off.played_graph is None and max(off.path) < n0
+
+
+@pytest.mark.parametrize("pickup,tail", [(2, 2), (1, 1), (0, 0)])
+def test_a_waltz_with_a_pickup_keeps_bar_sets_and_repeats_its_motif(pickup, tail):
+    """3/4 with a pickup before the first bar line and a last bar that is not whole:
+    the pickup and the tail are one set each, every other set is 3 or 6 beats from a
+    bar line, and the repeated A (which has no pickup) plays the first A's sets."""
+    ibi, meter = 0.6, 3
+    n = pickup + 16 * meter + tail                 # A: pickup + 8 bars, A: 8 bars
+    times = 0.5 + ibi * np.arange(n + 1)
+    bar_idx = np.arange(pickup, n + 1, meter)
+    bar_idx = bar_idx[bar_idx < n]
+    down = times[bar_idx]
+    b1 = float(times[pickup + 8 * meter])
+    end = float(times[-1])
+    sections = [Section(float(times[0]), b1, "A"), Section(b1, end, "A")]
+    starts = [0] + [pickup + k * 4 * meter for k in range(1, 4)]
+    phrases = [(float(times[a]), float(times[b])) for a, b in zip(starts, starts[1:] + [n],
+                                                                   strict=True)]
+    bars = np.concatenate([[times[0]], down[1:]]) if pickup else down
+    st = Structure(bpm=60 / ibi, meter=meter, beats=times, downbeats=down, bars=bars,
+                   end=end, phrases=phrases, sections=sections, phrase_bars=4,
+                   bar_energy=np.zeros(len(bars)), ssm=np.zeros((len(bars), len(bars))))
+    plan = structured_sets(example_graph(), graph_tables(example_graph()), times, down, st,
+                           SearchParams())
+    sets = [(s.start, s.stop) for s in plan.sets]
+    assert sets[0][0] == 0 and sets[-1][1] == n
+    inner = [(a, b) for a, b in sets
+             if not (a == 0 and b == pickup) and not (b == n and a == n - tail)]
+    assert all(b - a in (3, 6) and (a - pickup) % meter == 0 for a, b in inner), sets
+    if pickup:
+        assert sets[0] == (0, pickup)
+    if tail:
+        assert sets[-1] == (n - tail, n)
+    rep = [r.motif for r in plan.roles if r.section == 1 and r.motif is not None]
+    assert len(rep) >= 3, (sets, [r.motif for r in plan.roles])

@@ -179,6 +179,18 @@ def _three_last(spans: list[tuple[int, int]], t: np.ndarray, min_seconds: float
     return out
 
 
+def _first_down(times: np.ndarray, downbeats, a: int, b: int) -> int:
+    """The beat index of the first downbeat in beats ``[a, b)`` (``a`` if none)."""
+    down = np.asarray(downbeats, dtype=float)
+    if len(down) == 0:
+        return a
+    ibi = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
+    for k in range(a, b):
+        if np.min(np.abs(down - times[k])) <= 0.25 * ibi:
+            return k
+    return a
+
+
 def _plan_span(t: np.ndarray, a: int, b: int, set_seconds: float, downbeats, sizes,
                switch_penalty: float, min_seconds: float) -> list[tuple[int, int]]:
     sub = t[a:b + 1]
@@ -208,15 +220,19 @@ def _bar_intensity(sets: list[tuple[int, int]], times: np.ndarray, structure) ->
 
 def _copy_repeats(spans: list[tuple[int, int]], sections: list[tuple[int, int, str]],
                   cuts: list[int], times: np.ndarray, plan_span: Callable,
-                  min_seconds: float) -> list[tuple[int, int]]:
+                  min_seconds: float, anchors: list[int] | None = None
+                  ) -> list[tuple[int, int]]:
     """The beat sets with each repeated section planned as its first occurrence.
 
     Over the overlap of a repeat with its first occurrence, the repeat's sets take the
     first occurrence's offsets and sizes (so that each set of the motif is played again
     by one set of the repeat, warped to its beats), as long as a set crosses none of the
     repeat's phrase boundaries and stays playable; the rest is planned phrase by phrase.
-    A section whose sets cross its own boundaries keeps its plan.
+    A section whose sets cross its own boundaries keeps its plan. Offsets count from each
+    section's ``anchors`` (its first bar line: a pickup before it is not part of the
+    motif, and a repeat's own pickup is one set of its own); default the section starts.
     """
+    anchors = anchors or [a for a, _, _ in sections]
     first_of: dict[str, int] = {}
     for i, (_, _, lab) in enumerate(sections):
         first_of.setdefault(lab, i)
@@ -235,10 +251,17 @@ def _copy_repeats(spans: list[tuple[int, int]], sections: list[tuple[int, int, s
         first = inside(out, sa, sb)
         if first is None:
             continue
+        fa, qa = anchors[src], anchors[sec]
+        first = [(a0, b0) for a0, b0 in first if a0 >= fa]
+        if not first or first[0][0] != fa:
+            continue
+        head = [(ra, qa)] if qa > ra else []
+        if head and times[qa] - times[ra] < min_seconds - 1e-9:
+            continue
         inner = [c for c in cuts if ra < c < rb]
         copy: list[tuple[int, int]] = []
         for a0, b0 in first:
-            a, b = ra + a0 - sa, ra + b0 - sa
+            a, b = qa + a0 - fa, qa + b0 - fa
             if b > rb or any(a < c < b for c in inner) or times[b] - times[a] < min_seconds - 1e-9:
                 break
             copy.append((a, b))
@@ -250,7 +273,7 @@ def _copy_repeats(spans: list[tuple[int, int]], sections: list[tuple[int, int, s
                     for s in plan_span(x, y)]
         except (InputError, SearchError):
             continue
-        out = sorted([s for s in out if not ra <= s[0] < rb] + copy + rest)
+        out = sorted([s for s in out if not ra <= s[0] < rb] + head + copy + rest)
     return out
 
 
@@ -299,6 +322,22 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
                                     p.switch_penalty, min_seconds)
                 break
             except (InputError, SearchError):
+                # bars that do not fill the span: a pickup before its first bar line and
+                # what is left after its last whole bar are one set each, the bars between
+                # them sets of the meter's sizes
+                d = _first_down(times, downbeats, a, b) if sizes != tuple(p.set_sizes) else a
+                d = d if d < a + min(sizes) else a
+                e = d + (b - d) // min(sizes) * min(sizes)
+                ends = [(x, y) for x, y in ((a, d), (e, b)) if y > x]
+                if (ends and e > d and all(times[y] - times[x] >= min_seconds - 1e-9
+                                           for x, y in ends)):
+                    try:
+                        spans += ([(a, d)] if d > a else []) + _plan_span(
+                            times, d, e, set_seconds, downbeats, sizes, p.switch_penalty,
+                            min_seconds) + ([(e, b)] if b > e else [])
+                        break
+                    except (InputError, SearchError):
+                        pass
                 if sizes != tuple(p.set_sizes):
                     try:
                         spans += _plan_span(times, a, b, set_seconds, downbeats,
@@ -320,10 +359,15 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
         a = sec_start_beat[i]
         b = sec_start_beat[i + 1] if i + 1 < len(sec_start_beat) else len(times) - 1
         sections.append((a, b, s.label))
+    # each section's first bar line (a pickup before it is not part of a motif)
+    anchors = []
+    for a, b, _ in sections:
+        d = _first_down(times, downbeats, a, b)
+        anchors.append(d if d - a < int(structure.meter or 4) else a)
     if p.repeats != "off":
         spans = _copy_repeats(spans, sections, cuts, times, lambda x, y: _plan_span(
             times, x, y, set_seconds, downbeats, sizes, p.switch_penalty, min_seconds),
-            min_seconds)
+            min_seconds, anchors)
     z = _bar_intensity(spans, times, structure)
     set_section = [int(np.clip(np.searchsorted(sec_start_beat, a, side="right") - 1, 0,
                                len(sections) - 1)) for a, _ in spans]
@@ -363,7 +407,7 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
     by_offset: dict[tuple[int, int, int], int] = {}
     for i, (a, b) in enumerate(spans):
         sec = set_section[i]
-        by_offset[(sec, a - sections[sec][0], b - a)] = i
+        by_offset[(sec, a - anchors[sec], b - a)] = i
     roles = []
     for i, (a, b) in enumerate(spans):
         sec = set_section[i]
@@ -371,7 +415,7 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
         src = first_of[lab]
         motif = None
         if repeats != "off" and src != sec:
-            motif = by_offset.get((src, a - sections[sec][0], b - a))
+            motif = by_offset.get((src, a - anchors[sec], b - a))
         roles.append(SetRole(section=sec, opening=a == sections[sec][0], motif=motif,
                              style=label_style.get(lab)))
     want = [float(x) for x in z]
