@@ -177,57 +177,39 @@ def block_span(plan: Choreography, graph, k: int) -> tuple[int, int]:
     return lo, hi
 
 
-def _in_joins(graph, tab, prev: Entry | None, ds: list[int]) -> dict[int, list[_Join]]:
-    """Per segment of ``ds`` the ways in from the kept entry ``prev``."""
+def _joins(graph, tab, kept: Entry | None, ds: list[int], *, into: bool
+           ) -> dict[int, list[_Join]]:
+    """Per segment of ``ds`` the ways to join the kept entry: from ``kept`` into it
+    (``into``: ``kept`` is the entry before) or from it into ``kept`` (the entry after).
+    A graph edge, a graph transition between, or a fresh blend; with no kept entry, the
+    dance's start (a regular segment with a way on) or its end."""
     out: dict[int, list[_Join]] = {d: [] for d in ds}
-    if prev is None:
+    if kept is None:
         for d in ds:
-            if not tab.trans[d] and tab.succ[d]:
+            if not into:
+                out[d].append(_Join("end"))
+            elif not tab.trans[d] and tab.succ[d]:
                 out[d].append(_Join("start"))
         return out
-    if prev.blend is not None:
-        if prev.blend.target in out:
-            out[prev.blend.target].append(_Join("edge"))
+    if kept.blend is not None:
+        end = kept.blend.target if into else kept.blend.source
+        if end in out:
+            out[end].append(_Join("edge"))
         return out
-    p = prev.segment
-    for d, _e in tab.succ[p]:
+    k = kept.segment
+    near = tab.succ if into else tab.pred          # from k's side towards the candidates
+    for d, _e in near[k]:
         if d in out:
             out[d].append(_Join("edge"))
-        if tab.trans[d] and not tab.trans[p]:
-            for r, _e2 in tab.succ[d]:
+        if tab.trans[d] and not tab.trans[k]:
+            for r, _e2 in near[d]:
                 if r in out and not tab.trans[r]:
                     out[r].append(_Join("transition", transition=d))
-    if not tab.trans[p]:
+    if not tab.trans[k]:
         reg = [d for d in ds if not tab.trans[d]]
-        for d, fb in zip(reg, fresh_joins(graph, [(p, d) for d in reg]), strict=True):
-            if fb is not None and (p, d) not in tab.edge_of:
-                out[d].append(_Join("fresh blend", blend=fb[0], distance=fb[1]))
-    return out
-
-
-def _out_joins(graph, tab, nxt: Entry | None, ds: list[int]) -> dict[int, list[_Join]]:
-    """Per segment of ``ds`` the ways into the kept entry ``nxt``."""
-    out: dict[int, list[_Join]] = {d: [] for d in ds}
-    if nxt is None:
-        for d in ds:
-            out[d].append(_Join("end"))
-        return out
-    if nxt.blend is not None:
-        if nxt.blend.source in out:
-            out[nxt.blend.source].append(_Join("edge"))
-        return out
-    n = nxt.segment
-    for d, _e in tab.pred[n]:
-        if d in out:
-            out[d].append(_Join("edge"))
-        if tab.trans[d] and not tab.trans[n]:
-            for r, _e2 in tab.pred[d]:
-                if r in out and not tab.trans[r]:
-                    out[r].append(_Join("transition", transition=d))
-    if not tab.trans[n]:
-        reg = [d for d in ds if not tab.trans[d]]
-        for d, fb in zip(reg, fresh_joins(graph, [(d, n) for d in reg]), strict=True):
-            if fb is not None and (d, n) not in tab.edge_of:
+        pairs = [(k, d) if into else (d, k) for d in reg]
+        for d, pair, fb in zip(reg, pairs, fresh_joins(graph, pairs), strict=True):
+            if fb is not None and pair not in tab.edge_of:
                 out[d].append(_Join("fresh blend", blend=fb[0], distance=fb[1]))
     return out
 
@@ -289,8 +271,8 @@ def list_candidates(plan: Choreography, i: int, *, graph, limit: int | None = MA
           <= length_e * graph.fps / s_lo]
     if g_e[0] < 0:
         ds = [d for d in ds if not tab.big[d] and not tab.trans[d]]
-    ins = _in_joins(graph, tab, prev, ds)
-    outs = _out_joins(graph, tab, nxt, ds)
+    ins = _joins(graph, tab, prev, ds, into=True)
+    outs = _joins(graph, tab, nxt, ds, into=False)
     thr_w = p.w_transition
     found = []
     for d in ds:

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import InputError, SearchError
 
-__all__ = ["BeatSet", "RARE_COST", "plan_beat_sets", "set_intensity"]
+__all__ = ["BeatSet", "RARE_COST", "plan_beat_sets", "set_intensity", "on_downbeats"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,25 @@ class BeatSet:
 #: with fewer of them fills every set (with sizes {1, 2, 4} an odd number of intervals
 #: needs a 1-beat set, which a fast song cannot fill).
 RARE_COST = 1.0e6
+
+
+def on_downbeats(times: np.ndarray, downbeats: np.ndarray | None) -> np.ndarray:
+    """Which beats fall on a downbeat: within a quarter of the local beat interval
+    (the interval to the next beat; the last beat's is its previous one's).
+
+    Examples
+    --------
+    >>> t = np.arange(8) * 0.5
+    >>> on_downbeats(t, t[1::4]).astype(int).tolist()
+    [0, 1, 0, 0, 0, 1, 0, 0]
+    """
+    t = np.asarray(times, dtype=np.float64)
+    db = np.asarray(downbeats if downbeats is not None else [], dtype=np.float64)
+    if len(db) == 0 or len(t) < 2:
+        return np.zeros(len(t), dtype=bool)
+    ibi = np.diff(t)
+    local = np.concatenate([ibi, ibi[-1:]])
+    return np.abs(t[:, None] - db[None, :]).min(axis=1) <= 0.25 * local
 
 
 def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarray | None = None,
@@ -106,7 +125,7 @@ def plan_beat_sets(times: np.ndarray, *, set_seconds: float, downbeats: np.ndarr
         db = np.asarray(downbeats, dtype=np.float64)
         ibi = np.diff(t)
         local = np.concatenate([ibi, ibi[-1:]])
-        near = np.abs(t[:, None] - db[None, :]).min(axis=1) <= 0.25 * local
+        near = on_downbeats(t, db)
         inside = (t >= db.min() - 0.25 * local) & (t <= db.max() + local * big)
         allowed_big = near | ~inside
     found = _plan(t, set_seconds, sizes, allowed_big, switch_penalty, min_seconds)

@@ -28,7 +28,7 @@ from scipy.sparse.csgraph import dijkstra
 from ..errors import InputError, SearchError
 from ..motion.style import clip_styles
 from .params import SearchParams
-from .plan import BeatSet, plan_beat_sets
+from .plan import BeatSet, on_downbeats, plan_beat_sets
 from .pools import mirror_map, style_pools
 from .tables import GraphTables
 
@@ -179,16 +179,11 @@ def _three_last(spans: list[tuple[int, int]], t: np.ndarray, min_seconds: float
     return out
 
 
-def _first_down(times: np.ndarray, downbeats, a: int, b: int) -> int:
-    """The beat index of the first downbeat in beats ``[a, b)`` (``a`` if none)."""
-    down = np.asarray(downbeats, dtype=float)
-    if len(down) == 0:
-        return a
-    ibi = float(np.median(np.diff(times))) if len(times) > 1 else 1.0
-    for k in range(a, b):
-        if np.min(np.abs(down - times[k])) <= 0.25 * ibi:
-            return k
-    return a
+def _first_down(on_down: np.ndarray, a: int, b: int) -> int:
+    """The first beat in ``[a, b)`` on a downbeat (``on_down``:
+    :func:`~dancegraph.synth.plan.on_downbeats`), or ``a`` if none is."""
+    k = np.flatnonzero(on_down[a:b])
+    return a + int(k[0]) if len(k) else a
 
 
 def _plan_span(t: np.ndarray, a: int, b: int, set_seconds: float, downbeats, sizes,
@@ -311,6 +306,7 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
     if int(structure.meter) == 3:
         sizes = (3, 6)
     cuts = _spans(times, structure)
+    on_down = on_downbeats(times, downbeats)
     spans: list[tuple[int, int]] = []
     k = 0
     while k < len(cuts) - 1:
@@ -325,7 +321,7 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
                 # bars that do not fill the span: a pickup before its first bar line and
                 # what is left after its last whole bar are one set each, the bars between
                 # them sets of the meter's sizes
-                d = _first_down(times, downbeats, a, b) if sizes != tuple(p.set_sizes) else a
+                d = _first_down(on_down, a, b) if sizes != tuple(p.set_sizes) else a
                 d = d if d < a + min(sizes) else a
                 e = d + (b - d) // min(sizes) * min(sizes)
                 ends = [(x, y) for x, y in ((a, d), (e, b)) if y > x]
@@ -362,7 +358,7 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
     # each section's first bar line (a pickup before it is not part of a motif)
     anchors = []
     for a, b, _ in sections:
-        d = _first_down(times, downbeats, a, b)
+        d = _first_down(on_down, a, b)
         anchors.append(d if d - a < int(structure.meter or 4) else a)
     if p.repeats != "off":
         spans = _copy_repeats(spans, sections, cuts, times, lambda x, y: _plan_span(
