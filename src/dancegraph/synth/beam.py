@@ -494,13 +494,14 @@ def _miss_penalty(points, refs, inv2w: float) -> float:
 
 
 def lead_in(tab: GraphTables, first: int, length: float, sigma_max: float, bias: float,
-            u: Uniforms) -> tuple | None:
+            u: Uniforms, allowed: frozenset | None = None) -> tuple | None:
     """The calm start: one or two tiny actions leading into segment ``first``.
 
     Searched backwards along the edges into ``first`` (its natural predecessor in
     its clip among them), so the start does not constrain the dance; the chain must
     play at σ in ``[1, sigma_max]`` over ``length`` seconds (never faster than
-    captured). Chains are ranked by ``|log σ|`` and drawn rank-biased.
+    captured). Chains are ranked by ``|log σ|`` and drawn rank-biased. With
+    ``allowed`` (a style's segments) every segment of the chain is one of them.
 
     Returns
     -------
@@ -512,14 +513,14 @@ def lead_in(tab: GraphTables, first: int, length: float, sigma_max: float, bias:
     lo, hi = target / sigma_max, target
     cands = []
     for p2, _e2 in tab.pred[first]:
-        if tab.big[p2]:
+        if tab.big[p2] or (allowed is not None and p2 not in allowed):
             continue
         n2 = tab.frames[p2]
         if lo <= n2 <= hi:
             cands.append((abs(math.log(target / n2)), ((p2, -1),)))
         for p1, e1 in tab.pred[p2]:
             n = n2 + tab.frames[p1]
-            if not tab.big[p1] and lo <= n <= hi:
+            if not tab.big[p1] and lo <= n <= hi and (allowed is None or p1 in allowed):
                 cands.append((abs(math.log(target / n)), ((p1, -1), (p2, e1))))
     if not cands:
         return None

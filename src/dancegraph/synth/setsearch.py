@@ -102,9 +102,26 @@ def _fill_set(tab: GraphTables, beams: list[Beam], prev: tuple | None, i: int, s
     return cands, beams
 
 
+def _style_of(plan: StructuredPlan | None, seg: int, entering: bool = False
+              ) -> frozenset | None:
+    """The segments of the styles whose pool holds ``seg`` (with ``entering``, and the
+    transitions entering those styles); None: any segment — no style pools, or ``seg`` is
+    in none of them, as in a set filled from the whole graph."""
+    if plan is None or not plan.pools:
+        return None
+    hit = [st for st, pool in plan.pools.items() if seg in pool]
+    if not hit:
+        return None
+    return frozenset().union(*(plan.pools[st] | (plan.entries.get(st, frozenset())
+                                                 if entering else frozenset())
+                               for st in hit))
+
+
 def _unwind(tab: GraphTables, beam: Beam, lead_seconds: float, settled: bool,
-            p: SearchParams, u: Uniforms) -> SearchedPath:
-    """A complete beam path as its chains, with the calm start drawn before them.
+            p: SearchParams, u: Uniforms, plan: StructuredPlan | None = None) -> SearchedPath:
+    """A complete beam path as its chains, with the calm start drawn before them (in the
+    style of the first segment, or a transition entering it, as a section's first set may;
+    none before a first segment that is itself such a transition).
 
     Returns
     -------
@@ -121,7 +138,10 @@ def _unwind(tab: GraphTables, beam: Beam, lead_seconds: float, settled: bool,
     lead = None
     if p.calm_ends and lead_seconds >= p.lead_min and chains:
         first = chains[0][0][0]
-        lead = lead_in(tab, first, lead_seconds, p.lead_sigma_max, p.rank_bias, u)
+        allowed = _style_of(plan, first, entering=True)
+        if allowed is None and plan is not None and plan.pools and tab.trans[first]:
+            allowed = frozenset()      # a transition entering a style: nothing of it precedes
+        lead = lead_in(tab, first, lead_seconds, p.lead_sigma_max, p.rank_bias, u, allowed)
         if lead:
             chains[0] = ((first, tab.edge_of[(lead[-1][0], first)]),) + chains[0][1:]
     settle = chains.pop() if settled else None
@@ -253,10 +273,17 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
                               "end; sets around it were searched freely")
     settled = False
     if p.calm_ends and tail >= p.lead_min:
+        # the settle keeps to the style of each beam path's last segment
+        keep = [_style_of(plan, b.last) for b in beams]
+        union = None if any(k is None for k in keep) else frozenset().union(*keep)
         cands = fill(tab, beams, FillQuery(tail, 1.0, p.lead_sigma_max, 0.0, 0.02,
-                                           tiny_only=True), p, u)
+                                           tiny_only=True, allowed=union), p, u)
+        cands = [c for c in cands if keep[c[1]] is None or all(d in keep[c[1]] for d, _ in c[2])]
         if cands:
             beams = select(cands, beams, p.beam, p.repeat_window)
             settled = True
-    return [_unwind(tab, b, lead_in, settled, p, u)
+        elif plan is not None and any(k is not None for k in keep):
+            plan.notes.append(f"the {tail:.1f} s after the last beat: no chain of tiny actions "
+                              "in the style fits them; the last pose is held")
+    return [_unwind(tab, b, lead_in, settled, p, u, plan)
             for b in sorted(beams, key=lambda b: b.cost)[:max(1, int(n_paths))]]
