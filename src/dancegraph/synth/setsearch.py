@@ -276,13 +276,13 @@ def search_path(graph, sets: list[BeatSet], *, rng: np.random.Generator,
         # the settle keeps to the style of each beam path's last segment
         keep = [_style_of(plan, b.last) for b in beams]
         union = None if any(k is None for k in keep) else frozenset().union(*keep)
-        cands = fill(tab, beams, FillQuery(tail, 1.0, p.lead_sigma_max, 0.0, 0.02,
-                                           tiny_only=True, allowed=union), p, u)
+        q = FillQuery(tail, 1.0, p.lead_sigma_max, 0.0, 0.02, tiny_only=True)
+        cands = fill(tab, beams, dataclasses.replace(q, allowed=union), p, u)
         cands = [c for c in cands if keep[c[1]] is None or all(d in keep[c[1]] for d, _ in c[2])]
         if cands:
             beams = select(cands, beams, p.beam, p.repeat_window)
             settled = True
-        elif plan is not None and any(k is not None for k in keep):
+        elif plan is not None and plan.pools and fill(tab, beams, q, p, u):
             plan.notes.append(f"the {tail:.1f} s after the last beat: no chain of tiny actions "
                               "in the style fits them; the last pose is held")
     return [_unwind(tab, b, lead_in, settled, p, u, plan)
