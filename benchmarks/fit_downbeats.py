@@ -82,6 +82,9 @@ LAM = 3.0
 SEED2 = 720261216
 #: The third (drum-kit, ``--pop``) training set's seed.
 SEED3 = 720261217
+#: Onset bands (Hz) kept per example for the probes of ``downbeat_probes.py``: kick,
+#: low-mid, mid, snare, cymbals.
+BANDS = ((40, 120), (120, 400), (400, 1000), (1000, 4000), (4000, 12000))
 #: Candidate features of :func:`extra_features`, in their column order.
 EXTRA_NAMES = ("kick", "snare", "hpre", "backbeat", "kickalt")
 #: Cue sets compared by ``--choose`` (the estimator's cues plus these extras).
@@ -94,6 +97,8 @@ LAMS = (1.0, 3.0, 10.0)
 def _band_onset(flux: np.ndarray, centres: np.ndarray, bf: np.ndarray, lo: float,
                 hi: float) -> np.ndarray:
     sel = (centres >= lo) & (centres < hi)
+    if not sel.any():
+        return np.zeros(len(bf))
     return maximum_filter1d(flux[:, sel].sum(axis=1), size=5, mode="nearest")[bf]
 
 
@@ -143,8 +148,11 @@ def _piece_examples(name: str, split: str, y: np.ndarray, sr: int, ref_beats: np
         cues, bc, tb = downbeat_cues(f.spec, f.flux, f.centres, f.fps, times, chroma)
         cands, x = bar_candidates(cues, lag_similarity(bc, tb))
         fs = np.array([mir_eval.beat.f_measure(ref_down, times[k::m]) for m, k in cands])
+        bf = np.clip(np.round(times * f.fps).astype(int), 0, f.flux.shape[0] - 1)
         out.append({"name": name, "split": split, "src": src, "meter": meter,
-                    "cands": cands, "x": x, "f": fs,
+                    "cands": cands, "x": x, "f": fs, "cues": cues,
+                    "bands": np.array([_band_onset(f.flux, f.centres, bf, lo, hi)
+                                       for lo, hi in BANDS]),
                     "extra": extra_features(f, times, chroma, cands)})
     print(f"{name}: {len(det)} beats", file=sys.stderr, flush=True)
     return out
