@@ -187,6 +187,11 @@ def main() -> int:
               f"{fa:.3f} vs random walk {fw:.3f} (x{fa / fw:.2f}), Bailando {ba:.3f} vs "
               f"{bw:.3f} (x{ba / bw:.2f})")
         print("targets: " + ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in ok.items()))
+        ratio = [(r[4]["foot_skate"] / r[4]["foot_skate_before"], f"{r[0]} {r[1]}")
+                 for r in rows if r[4]["foot_skate_before"] > 0]
+        over = sorted((x for x in ratio if x[0] > 0.5), reverse=True)
+        print(f"skate after / before: {len(over)} of {len(ratio)} dances over 0.5, worst "
+              f"{max(ratio)[0]:.3f}" + "".join(f"; {n} {x:.3f}" for x, n in over))
     for stem, source, msg in failures:
         print(f"\nFAILED {stem} ({source}): {msg}")
 
