@@ -12,18 +12,20 @@ motion, :func:`~dancegraph.metrics.motion.foot_skate`) are split by where they l
 * ``free``: a contact frame the lock does not target (none expected).
 
 Printed per dance: before -> after, the ratio, each class's share of the skating left,
-the share of the skating before that falls on blend (transition) frames, ``net``: the
-foot points' net horizontal displacement over the contact runs longer than 2 x
-:func:`~dancegraph.synth.footlock.lock_frames` as a share of their path in contact before
-locking (a lock whose point depends on the frames within ``lock_frames`` only cannot undo
-a net displacement: far inside a long run it must follow the foot, so this is a floor of
-what any ±1 s lock leaves), the largest horizontal IK miss, the largest per-frame joint
-jump (m) before and after locking, and the ratio of a whole-run lock (each contact run
-pinned to one point, :func:`lock_pieces.lock_targets`; not local: it looks the whole run)
-and of the window lock before issue 13's 1 s (the mean over the run within ±1.5 s, contacts
-of a ±1 s floor: it looks 2.77 s around a frame, ``lock_pieces.Window(1.5)``). ``on blends``:
-the share of the skating before locking, and of the skating left, on the frames of blend
-(transition) segments.
+``on blends``: the share of the skating before locking, and of the skating left, on the
+frames of blend (transition) segments; ``net``: the foot points' net horizontal
+displacement over the contact runs longer than 2 x
+:func:`~dancegraph.synth.footlock.lock_frames`, as a share of their path in contact
+before locking; ``floor``: the skating those runs' contact samples would keep moving at
+their net speed, as a ratio to the skating before. A lock whose point depends only on the
+frames within ``lock_frames`` cannot undo a net displacement (far inside a long run it
+must follow the foot), so but for the few centimetres its window can hold at either end
+of a run, ``floor`` is a floor of what any such lock leaves. Then the largest horizontal
+IK miss, the largest per-frame joint jump (m) before and after locking, and the ratios of
+the window lock before issue 13's 1 s (the mean over the run within ±1.5 s, contacts of a
+±1 s floor: it looks 2.77 s around a frame, ``lock_pieces.Window(1.5)``) and of a
+whole-run lock (each contact run pinned to one point, :func:`lock_pieces.lock_targets`;
+not local: it looks the whole run).
 Run from the project root::
 
     PYTHONPATH=src python benchmarks/skate_sources.py [--seed 0] [--only gtzan_rock,...]
@@ -70,7 +72,7 @@ def sources(unlocked, report: dict) -> dict:
         if s["transition"]:
             tr[int(round(s["t_start"] * fps)):int(round(s["t_end"] * fps))] = True
     left = dict.fromkeys(CLASSES, 0.0)
-    before_sum = before_tr = after_tr = net = path = 0.0
+    before_sum = before_tr = after_tr = net = path = floor = 0.0
     miss = 0.0
     whole = locked
     for li, leg in enumerate(legs):
@@ -100,6 +102,8 @@ def sources(unlocked, report: dict) -> dict:
                 if e - s > 2 * reach:
                     p = pos[s:e, j][:, [0, 2]]
                     net += np.linalg.norm(p[-1] - p[0])
+                    # The point's contact samples in the run moving at its net speed.
+                    floor += np.linalg.norm(p[-1] - p[0]) * fps * c[s:e].sum() / (e - s)
                     path += np.linalg.norm(np.diff(p, axis=0), axis=-1).sum()
         f2, t2 = lock_targets(pos, contacts, li, leg, runs, ramp)
         whole = fl.two_bone_ik(whole if li else unlocked, leg, t2, f2, pos, grot)
@@ -112,6 +116,7 @@ def sources(unlocked, report: dict) -> dict:
             "transition_before": before_tr / before_sum if before_sum else 0.0,
             "transition_after": after_tr / total,
             "net": net / path if path else 0.0, "ik_miss": miss,
+            "floor": floor / before_sum if before_sum else 0.0,
             "jump_before": float(np.linalg.norm(np.diff(pos, axis=0), axis=-1).max()),
             "jump_after": float(np.linalg.norm(np.diff(after, axis=0), axis=-1).max()),
             "whole_run_ratio": w / b if b else 0.0,
@@ -129,10 +134,10 @@ def main() -> None:
     only = [s for s in args.only.split(",") if s]
     print(f"seed {args.seed}\n")
     print("| song | beats | before → after | ratio | left: pinned / glide / edge / free | "
-          "on blends: before / left | net (long runs) | IK miss (cm) | "
+          "on blends: before / left | net (long runs) | floor | IK miss (cm) | "
           "max jump before / after (m) | "
           "ratio: ±1.5 s window / whole run |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     misses: list[float] = []
     w15: list[float] = []
     whole: list[float] = []
@@ -161,7 +166,7 @@ def main() -> None:
             print(f"| {audio.stem} | {source} | {r['before']:.4f} → {r['after']:.4f} | "
                   f"{r['ratio']:.3f} | " + " / ".join(f"{sh[k]:.2f}" for k in CLASSES)
                   + f" | {r['transition_before']:.2f} / {r['transition_after']:.2f} | "
-                  f"{r['net']:.2f} | "
+                  f"{r['net']:.2f} | {r['floor']:.2f} | "
                   f"{100 * r['ik_miss']:.2f} | {r['jump_before']:.3f} / {r['jump_after']:.3f}"
                   f" | {r['window_15_ratio']:.3f} / {r['whole_run_ratio']:.3f} |")
     print(f"\n{len(misses)} dances over 0.5" + (f" (worst {max(misses):.3f})" if misses else "")
