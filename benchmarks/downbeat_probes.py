@@ -158,8 +158,8 @@ def main() -> int:
         print(f"\nRefits on {', '.join(fit_splits)}" + (f"; {held} external" if held else "")
               + " (LOO F over the fitting pieces; Δ to the best with its paired SE)\n")
         print("| probe | L2 | " + " | ".join(f"{x} (LOO)" for x in fit_splits) + " | LOO F | "
-              "Δ (SE) | " + " | ".join(f"{x} (external)" for x in [held] if x)
-              + " | ".join(f"{x} (check)" for x in cols) + " |")
+              "Δ (SE) | " + " | ".join([f"{x} (external)" for x in [held] if x]
+                                       + [f"{x} (check)" for x in cols]) + " |")
         print("|---|---:|" + "---:|" * (len(fit_splits) + 2 + bool(held) + len(cols)))
         rows = []
         for name, feat in probes.items():
