@@ -101,15 +101,65 @@ def test_repeats_same_repeats_and_off_does_not():
 
 
 # The issue's target (>= 80 % of big actions kept, >= 50 % of tiny ones changed) on the
-# example graph, seed 0 (big kept 1.0, tiny changed 1.0); with fresh-blend joins
-# (synth/fresh.py) tiny changed is 0.92-1.0 on seeds 0-4 but big kept is 1.0, 0, 0.67, 0,
-# 0.67 (seeds 1-4 miss it; not diagnosed); the CMU figures are in BENCHMARKS.md.
-def test_vary_keeps_big_actions_and_changes_tiny_ones():
+# example graph, seeds 0-4 (big kept 1.0 on each, tiny changed 0.89-1.0). It used to hold
+# on seed 0 only (big kept 1.0, 0, 0.67, 0, 0.67), for two reasons: (1) the dance started
+# on a segment it could never come back to (chill 86-101 or finale 191-208: with sets of
+# 0.8-1.25 s and one big action per set their only ways in pass through a run of three
+# or four big actions, and no fresh blend is within the threshold), so no repeat could keep
+# that big action; ``vary`` now draws its start from the part of the graph the dance can
+# return to (StructuredPlan.core_starts); (2) whether a repeated set can still keep the
+# next set's big action was cached without the set asking, so a chain of one set was
+# believed to lead into it because a chain two sets earlier could. The CMU figures are in
+# BENCHMARKS.md.
+@pytest.mark.parametrize("seed", range(5))
+def test_vary_keeps_big_actions_and_changes_tiny_ones(seed):
     beats, st = _song()
-    rep = _dance(beats, st, repeats="vary").report
+    rep = _dance(beats, st, repeats="vary", seed=seed).report
     m = rep["metrics"]
     assert m["big_kept"] is not None and m["big_kept"] >= 0.8
     assert m["tiny_changed"] is not None and m["tiny_changed"] >= 0.5
+
+
+def _seg(graph, clip: str, start: int) -> int:
+    return next(s.index for s in graph.segments
+                if graph.clip_names[s.clip] == clip and s.start == start and not s.transition)
+
+
+def test_core_starts_leave_out_what_the_dance_cannot_come_back_to():
+    """The example's chill 86-101 (entered only from chill 64-86, itself only from the run
+    of big actions party 81-135) and finale 191-208 (the end of the run finale 139-208)
+    cannot be played again once left, with 1 s sets; chill 188-212 can."""
+    g = example_graph()
+    tab = graph_tables(g)
+    beats, st = _song()
+    plan = structured_sets(g, tab, np.asarray(beats.times), st.downbeats, st,
+                           SearchParams.from_kwargs(None, repeats="vary"))
+    t = 1.0 * tab.fps
+    core = plan.core_starts(tab, t / 1.25, t / 0.8)
+    assert _seg(g, "chill", 86) not in core and _seg(g, "finale", 191) not in core
+    assert _seg(g, "chill", 188) in core and _seg(g, "groove", 76) in core
+    assert plan.core_starts(tab, t / 1.25, t / 0.8) is core        # cached
+
+
+def test_whether_a_set_can_join_a_later_big_action_depends_on_the_set_asking():
+    """From groove->finale (132-142), set 35 can still route into set 36's big action
+    (finale 218-235, then finale->chill into chill 188-212), but set 36 cannot start it
+    after set 35 ends there (51 frames where 37.5 fit); the answers were once cached as
+    one."""
+    from dancegraph.synth.beam import FillQuery
+    from dancegraph.synth.structured import StructuredFill
+
+    g = example_graph()
+    tab = graph_tables(g)
+    beats, st = _song()
+    plan = structured_sets(g, tab, np.asarray(beats.times), st.downbeats, st,
+                           SearchParams.from_kwargs(None, repeats="vary"))
+    end = next(s.index for s in g.segments if s.transition and s.source == _seg(g, "groove", 122)
+               and s.target == _seg(g, "finale", 218))
+    big = _seg(g, "chill", 188)
+    q = FillQuery(1.0, 0.8, 1.25, 0.5, 2.0)
+    assert StructuredFill(plan, 34)._joins_next(tab, q, end, (36, big), None)
+    assert not StructuredFill(plan, 35)._joins_next(tab, q, end, (36, big), None)
 
 
 def test_mirror_without_mirrored_clips_falls_back_to_same_with_a_note():

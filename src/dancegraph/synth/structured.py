@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import replace
 
 from . import mirrorfill
 from .beam import Beam, FillQuery, Uniforms
@@ -265,6 +266,12 @@ class StructuredFill(StyleRules, FreshRules, MirrorRules):
 
     def __call__(self, tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
                  u: Uniforms) -> list:
+        if q.starts and self.plan.repeats == "vary" and any(
+                r.motif is not None for r in self.plan.roles):
+            # start where the dance can come back to: a repeat keeps its big actions
+            t = q.length * tab.fps
+            core = self.plan.core_starts(tab, t / q.sigma_hi, t / q.sigma_lo)
+            q = replace(q, starts=[s for s in q.starts if s[0] in core] or q.starts)
         fj = self._fresh(tab)
         if fj is not None:
             tab = fj.tab          # the graph's tables with the fresh blends registered
@@ -523,7 +530,8 @@ class StructuredFill(StyleRules, FreshRules, MirrorRules):
             h = float(self.plan.hops_to(tab, (b,), self._cap(tab, q, self.i + 1, j + 1))[end])
             return h <= HOPS_PER_SET * (j - self.i - 1) + 2
         cache = self.plan.__dict__.setdefault("_joins", {})
-        key = (end, b, j, id(allowed))
+        # the answer depends on the sets between (this one's end to set j), not only on j
+        key = (end, b, self.i, j, id(allowed))
         hit = cache.get(key)
         if hit is None:
             if j == self.i + 1:
