@@ -147,7 +147,12 @@ class StructuredPlan:
         of the graph of set ends (set end -> the end of a chain after it). A start
         outside it (a clip's opening, say, that only a run of big actions enters) is
         never reached again, so a repeat could not keep its big action; empty when no
-        such part exists. Cached per window."""
+        such part exists. Cached per window.
+
+        Not yet used by the search: restricting ``vary``'s start to it fixes the example
+        graph (tests/test_choreo_structure.py) but, with one set's window, regresses the
+        CMU library's energy correlation, and over every set length of a plan it costs
+        up to minutes per dance."""
         cache = self.__dict__.setdefault("_core", {})
         key = (int(lo), int(hi))
         hit = cache.get(key)
@@ -555,7 +560,7 @@ def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[s
     notes = []
     m = plan.mirror or {}
     for sec, idx in by_sec.items():
-        exact = kept = fallback = 0
+        exact = kept = fallback = with_big = 0
         for i in idx:
             a = per_set.get(plan.roles[i].motif, [])
             if plan.repeats == "mirror":
@@ -564,6 +569,7 @@ def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[s
             if a == b:
                 exact += 1
             bigs = [d for d in a if tab.big[d]]
+            with_big += bool(bigs)
             if bigs and all(d in b for d in bigs):
                 kept += 1
             if plan.repeats == "vary" and a == b and any(
@@ -574,7 +580,8 @@ def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[s
                 f"{plan.roles[plan.roles[idx[0]].motif].section}: {exact} of {len(idx)} "
                 f"beat sets play the motif exactly")
         if plan.repeats == "vary":
-            text += (f", {kept} keep its big actions; {fallback} fall back to the motif as is "
+            text += (f"; of the {with_big} whose motif holds a big action, {kept} keep it"
+                     f"; {fallback} fall back to the motif as is "
                      "(repeats=same: no other tiny chain joins the big actions around them)")
         notes.append(text)
     return notes

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import replace
 
 from . import mirrorfill
 from .beam import Beam, FillQuery, Uniforms
@@ -266,12 +265,6 @@ class StructuredFill(StyleRules, FreshRules, MirrorRules):
 
     def __call__(self, tab: GraphTables, beams: list[Beam], q: FillQuery, p: SearchParams,
                  u: Uniforms) -> list:
-        if q.starts and self.plan.repeats == "vary" and any(
-                r.motif is not None for r in self.plan.roles):
-            # start where the dance can come back to: a repeat keeps its big actions
-            t = q.length * tab.fps
-            core = self.plan.core_starts(tab, t / q.sigma_hi, t / q.sigma_lo)
-            q = replace(q, starts=[s for s in q.starts if s[0] in core] or q.starts)
         fj = self._fresh(tab)
         if fj is not None:
             tab = fj.tab          # the graph's tables with the fresh blends registered
