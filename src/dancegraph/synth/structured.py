@@ -523,7 +523,8 @@ class StructuredFill(StyleRules, FreshRules, MirrorRules):
             h = float(self.plan.hops_to(tab, (b,), self._cap(tab, q, self.i + 1, j + 1))[end])
             return h <= HOPS_PER_SET * (j - self.i - 1) + 2
         cache = self.plan.__dict__.setdefault("_joins", {})
-        key = (end, b, j, id(allowed))
+        # the answer depends on the sets between (this one's end to set j), not only on j
+        key = (end, b, self.i, j, id(allowed))
         hit = cache.get(key)
         if hit is None:
             if j == self.i + 1:
