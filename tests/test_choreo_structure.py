@@ -8,17 +8,20 @@ import json
 
 import numpy as np
 import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from dancegraph.audio.sources import beats_from_times
 from dancegraph.audio.structure import Section, Structure
 from dancegraph.errors import InputError
 from dancegraph.examples import example_graph
 from dancegraph.synth.alternatives import fresh_joins
+from dancegraph.synth.beam import FillQuery
 from dancegraph.synth.params import SearchParams
 from dancegraph.synth.plandata import plan_from_dance
 from dancegraph.synth.player import realise_plan
 from dancegraph.synth.search import choreograph
-from dancegraph.synth.structured import mirror_map, structured_sets
+from dancegraph.synth.structured import StructuredFill, mirror_map, structured_sets
 from dancegraph.synth.tables import graph_tables
 
 IBI = 0.5
@@ -108,7 +111,7 @@ def test_repeats_same_repeats_and_off_does_not():
 # of three or four big actions, and no fresh blend is within the threshold; see
 # test_core_starts_leave_out_what_the_dance_cannot_come_back_to), so no repeat, not even
 # ``same``, can play it; the report's note counts the sets that lose it. Drawing vary's
-# start from StructuredPlan.core_starts passes all five seeds but is not enabled (see its
+# start from _core_starts (below) passes all five seeds but is not enabled (see its
 # docstring). Seed 1 used to lose two reachable big actions too (big kept 0): the join
 # check was cached without the set asking (test_whether_a_set_can_join_...).
 # The CMU figures are in BENCHMARKS.md.
@@ -126,20 +129,61 @@ def _seg(graph, clip: str, start: int) -> int:
                 if graph.clip_names[s.clip] == clip and s.start == start and not s.transition)
 
 
+def _core_starts(tab, lo: float, hi: float) -> frozenset:
+    """The segments a dance may start on and come back to: the first segments of chains
+    (``lo``-``hi`` frames, at most one big action, along the graph's edges) that lead from
+    one set end to another inside the largest strongly connected part of the graph of set
+    ends (set end -> the end of a chain after it). A start outside it (a clip's opening,
+    say, that only a run of big actions enters) is never reached again, so a repeat
+    could not keep its big action. (Drawing vary's start from it passes all five seeds
+    on the example graph, but with one set's window it regresses the CMU library's
+    energy correlation 0.485 -> 0.420, and over every set length it costs minutes per
+    dance: BENCHMARKS.md, varyseed; so the search does not use it.)"""
+    n = tab.n
+    ends: list[set[int]] = []
+    firsts: list[dict[int, set[int]]] = []
+    for s in range(n):
+        e: set[int] = set()
+        f: dict[int, set[int]] = {}
+        stack = [(0, s, 0, -1)]
+        seen = set()
+        while stack:
+            m0, cur, nb, first = stack.pop()
+            for d, _e in tab.succ[cur]:
+                m, b = m0 + tab.frames[d], nb + tab.big[d]
+                if m > hi or b > 1:
+                    continue
+                h = d if first < 0 else first
+                if m >= lo:
+                    e.add(d)
+                    f.setdefault(d, set()).add(h)
+                st = (m, d, b, h)
+                if st not in seen:
+                    seen.add(st)
+                    stack.append(st)
+        ends.append(e)
+        firsts.append(f)
+    src = [s for s in range(n) for _d in ends[s]]
+    dst = [d for s in range(n) for d in ends[s]]
+    if not src:
+        return frozenset()
+    _k, lab = connected_components(csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n)),
+                                   directed=True, connection="strong")
+    big = int(np.argmax(np.bincount(lab)))
+    return frozenset(h for s in range(n) if lab[s] == big
+                     for d, hs in firsts[s].items() if lab[d] == big for h in hs)
+
+
 def test_core_starts_leave_out_what_the_dance_cannot_come_back_to():
     """The example's chill 86-101 (entered only from chill 64-86, itself only from the run
     of big actions party 81-135) and finale 191-208 (the end of the run finale 139-208)
     cannot be played again once left, with 1 s sets; chill 188-212 can."""
     g = example_graph()
     tab = graph_tables(g)
-    beats, st = _song()
-    plan = structured_sets(g, tab, np.asarray(beats.times), st.downbeats, st,
-                           SearchParams.from_kwargs(None, repeats="vary"))
     t = 1.0 * tab.fps
-    core = plan.core_starts(tab, t / 1.25, t / 0.8)
+    core = _core_starts(tab, t / 1.25, t / 0.8)
     assert _seg(g, "chill", 86) not in core and _seg(g, "finale", 191) not in core
     assert _seg(g, "chill", 188) in core and _seg(g, "groove", 76) in core
-    assert plan.core_starts(tab, t / 1.25, t / 0.8) is core        # cached
 
 
 def test_whether_a_set_can_join_a_later_big_action_depends_on_the_set_asking():
@@ -147,9 +191,6 @@ def test_whether_a_set_can_join_a_later_big_action_depends_on_the_set_asking():
     (finale 218-235, then finale->chill into chill 188-212), but set 36 cannot start it
     after set 35 ends there (51 frames where 37.5 fit); the answers were once cached as
     one."""
-    from dancegraph.synth.beam import FillQuery
-    from dancegraph.synth.structured import StructuredFill
-
     g = example_graph()
     tab = graph_tables(g)
     beats, st = _song()

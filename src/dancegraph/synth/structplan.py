@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.sparse import csr_matrix, diags
-from scipy.sparse.csgraph import connected_components, dijkstra
+from scipy.sparse.csgraph import dijkstra
 
 from ..errors import InputError, SearchError
 from ..motion.style import clip_styles
@@ -138,60 +138,6 @@ class StructuredPlan:
             ext = [0.0 if v in key[0] else float(hit[fresh.target(v)]) + 1.0  # type: ignore
                    for v in range(len(hit), len(tab.frames))]
             hit = cache[key] = np.concatenate([hit, np.asarray(ext)])
-        return hit
-
-    def core_starts(self, tab: GraphTables, lo: float, hi: float) -> frozenset:
-        """The segments a dance may start on and come back to: the first segments of
-        chains (``lo``-``hi`` frames, at most one big action, along the graph's edges)
-        that lead from one set end to another inside the largest strongly connected part
-        of the graph of set ends (set end -> the end of a chain after it). A start
-        outside it (a clip's opening, say, that only a run of big actions enters) is
-        never reached again, so a repeat could not keep its big action; empty when no
-        such part exists. Cached per window.
-
-        Not yet used by the search: restricting ``vary``'s start to it fixes the example
-        graph (tests/test_choreo_structure.py) but, with one set's window, regresses the
-        CMU library's energy correlation, and over every set length of a plan it costs
-        up to minutes per dance."""
-        cache = self.__dict__.setdefault("_core", {})
-        key = (int(lo), int(hi))
-        hit = cache.get(key)
-        if hit is None:
-            n = tab.n
-            ends: list[set[int]] = []
-            firsts: list[dict[int, set[int]]] = []
-            for s in range(n):
-                e: set[int] = set()
-                f: dict[int, set[int]] = {}
-                stack = [(0, s, 0, -1)]
-                seen = set()
-                while stack:
-                    m0, cur, nb, first = stack.pop()
-                    for d, _e in tab.succ[cur]:
-                        m, b = m0 + tab.frames[d], nb + tab.big[d]
-                        if m > hi or b > 1:
-                            continue
-                        h = d if first < 0 else first
-                        if m >= lo:
-                            e.add(d)
-                            f.setdefault(d, set()).add(h)
-                        st = (m, d, b, h)
-                        if st not in seen:
-                            seen.add(st)
-                            stack.append(st)
-                ends.append(e)
-                firsts.append(f)
-            src = [s for s in range(n) for _d in ends[s]]
-            dst = [d for s in range(n) for d in ends[s]]
-            hit = frozenset()
-            if src:
-                _k, lab = connected_components(
-                    csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n)),
-                    directed=True, connection="strong")
-                big = int(np.argmax(np.bincount(lab)))
-                hit = frozenset(h for s in range(n) if lab[s] == big
-                                for d, hs in firsts[s].items() if lab[d] == big for h in hs)
-            cache[key] = hit
         return hit
 
     def style_of(self, segment: int) -> str | None:
