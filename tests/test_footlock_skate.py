@@ -36,6 +36,16 @@ def _dance():
                        baseline=False)
 
 
+@functools.cache
+def _unlocked():
+    """The dance, its unlocked motion, legs, joint positions and the metric's contacts."""
+    d = _dance()
+    un = d.unlocked
+    legs = find_legs(un.skeleton)
+    pos = forward_kinematics(un)
+    return d, un, legs, pos, foot_contacts(pos, un.fps, legs)
+
+
 def lock_gaps(unlocked, locked, contacts, tol: float = 0.01) -> tuple[int, float]:
     """Contact frames (leg, frame) the lock of ``locked`` leaves unlocked, and the largest
     horizontal distance (m) of a locked ankle from its target on the others.
@@ -60,11 +70,7 @@ def lock_gaps(unlocked, locked, contacts, tol: float = 0.01) -> tuple[int, float
 
 
 def test_every_contact_the_metric_counts_is_locked_and_reached():
-    d = _dance()
-    un = d.unlocked
-    legs = find_legs(un.skeleton)
-    pos = forward_kinematics(un)
-    contacts = foot_contacts(pos, un.fps, legs)
+    d, un, legs, pos, contacts = _unlocked()
     m = d.report["metrics"]
     assert np.isclose(foot_skate(pos, un.fps, legs, contacts), m["foot_skate_before"])
     assert np.isclose(foot_skate(forward_kinematics(d.motion), un.fps, legs, contacts),
@@ -76,11 +82,7 @@ def test_every_contact_the_metric_counts_is_locked_and_reached():
 
 
 def test_the_check_sees_a_lock_that_leaves_short_runs_out():
-    d = _dance()
-    un = d.unlocked
-    legs = find_legs(un.skeleton)
-    pos = forward_kinematics(un)
-    contacts = foot_contacts(pos, un.fps, legs)
+    d, un, legs, _pos, contacts = _unlocked()
     # A broken lock: runs of a leg's contacts shorter than 20 frames are not locked.
     thin = contacts.copy()
     dropped = 0
