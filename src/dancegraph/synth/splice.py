@@ -239,6 +239,15 @@ def splice(plan: Choreography, graph, lo: int, hi: int, new: list[Entry]) -> Cho
         elif nxt.anchors and nxt.anchors[0][0] == nxt.origin and lo > 0:
             nxt = dataclasses.replace(nxt, anchors=nxt.anchors[1:])
         entries[hi] = nxt
+        if nxt.anchors is None and nxt.origin != origin:
+            # No anchors to keep (a retimed plan): the kept entries of the chunk continue
+            # the new entries' numbering, or their frames would overlap the new ones'.
+            shift, expect, k = origin - nxt.origin, nxt.origin, hi
+            while k < len(entries) and entries[k].anchors is None \
+                    and entries[k].origin == expect:
+                expect += entry_frames(graph, entries[k])
+                entries[k] = dataclasses.replace(entries[k], origin=entries[k].origin + shift)
+                k += 1
     return plan.replace(entries=tuple(entries[:lo] + out + entries[hi:]))
 
 
