@@ -330,9 +330,15 @@ def test_retime_keeps_the_segments():
     assert kept >= 0.7 * len(new.sets)   # the others: re-searched sets grown to join
     r = realise_plan(new, graph)
     assert r.motion.n_frames == round(40.0 * 1.02 * 30)
-    sig = [e.sigma for e in r.plan.entries if e.set >= 0]
-    old = [e.sigma for e in real.plan.entries if e.set >= 0]
-    assert np.mean(sig) > np.mean(old)
+    # the kept sets play their segments slower (the sets searched again pick their own σ)
+    before, after = [], []
+    for n in range(len(new.sets)):
+        was = [e for e in real.plan.entries if e.set == n]
+        now = [e for e in r.plan.entries if e.set == n]
+        if [e.segment for e in was] == [e.segment for e in now]:
+            before += [e.sigma for e in was]
+            after += [e.sigma for e in now]
+    assert np.mean(after) > np.mean(before)
 
 
 def test_retime_to_half_tempo_searches_the_merged_sets_again():

@@ -1,5 +1,6 @@
 """``--style`` holds before the first beat and after the last: the calm start and the
-settle keep to the style (issue 12: every non-transition segment from the style's clips).
+settle keep to the style (issue 12: every non-transition segment from the style's clips);
+and a re-roll keeps the style of the section it re-rolls.
 
 Before the fix the settle of every ``--style calm`` dance below played ``party`` or
 ``groove`` (party clips) after the last beat: the settle and the calm start were searched
@@ -18,6 +19,8 @@ from dancegraph.audio.sources import beats_from_times
 from dancegraph.audio.structure import Section
 from dancegraph.examples import example_graph
 from dancegraph.synth.beam import Uniforms, lead_in
+from dancegraph.synth.edit import make_plan, regenerate
+from dancegraph.synth.research import segment_styles
 from dancegraph.synth.search import choreograph
 from dancegraph.synth.tables import graph_tables
 
@@ -86,3 +89,28 @@ def test_lead_in_keeps_to_the_allowed_segments():
                        frozenset()) is None
         seen += 1
     assert seen >= 3
+
+
+def _section_styles(plan, graph, tags, a: float, b: float) -> set:
+    return {tags[e.segment] for e in plan.entries
+            if e.segment >= 0 and not graph.segments[e.segment].transition
+            and a <= plan.beats[e.beat_start] < b - 1e-6}
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_re_roll_inside_a_section_keeps_its_style(tmp_path, seed):
+    """Without a style asked for, re-rolling part of a section of a default dance (one
+    style per section) plays the section's style; before, 5 of these 16 re-rolls put
+    calm clips into a party section."""
+    g = _tagged_graph(tmp_path, {"warmup": "calm", "chill": "calm", "groove": "party",
+                                 "party": "party", "finale": ["party", "calm"]})
+    tags = segment_styles(g)
+    beats, st = _song()
+    plan, _ = make_plan(beats, g, seed=seed, duration=float(st.end) + 0.5, structure=st,
+                        baseline=False)
+    for sec in st.sections:
+        before = _section_styles(plan, g, tags, sec.start, sec.end)
+        assert len(before) == 1
+        for r in range(4):
+            new = regenerate(plan, sec.start + 3, sec.start + 6, seed=r, graph=g)
+            assert _section_styles(new, g, tags, sec.start, sec.end) == before

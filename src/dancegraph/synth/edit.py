@@ -145,7 +145,9 @@ def regenerate(plan: Choreography, t0: float, t1: float, *, seed: int, graph,
         The search's seed (a new seed gives another take).
     graph : MotionGraph
     style : str, optional
-        Only segments of this style (the library's style tags).
+        Only segments of this style (the library's style tags). Default: the one style
+        the range played, if it played one (a section of a default dance does), else, or
+        where that style cannot fill the range, the whole graph.
 
     Returns
     -------
@@ -197,37 +199,69 @@ def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, gra
     """
     all_sets = plan.beat_sets()
     pinned_sets = {e.set for e in plan.entries if e.pinned}
+    tags = segment_styles(graph) if style is None else None
     for r, run in enumerate(runs):
         run = _covering_run(plan, graph, list(run), pinned_sets)
-        for attempt in range(GROW_LIMIT + 1):
-            lo, hi, lead, settle = _run_span(plan, run)
-            prev = plan.entries[lo - 1] if lo > 0 else None
-            nxt = plan.entries[hi] if hi < len(plan.entries) else None
-            old = tuple(e.segment for e in plan.entries[lo:hi])
-            grown = None if attempt == GROW_LIMIT else _grow(plan, graph, run, pinned_sets,
-                                                             forward=attempt % 2 == 0)
-            # A re-roll avoids the segments the range played while the run can still
-            # grow; the last try allows them.
-            avoids = (old,) if avoid_old and grown is not None else \
-                ((old, ()) if avoid_old else ((),))
-            options = None
-            for avoid in avoids:
-                try:
-                    options = search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
-                                         nxt, seed=int(seed) * 1000003 + r + 7919 * attempt,
-                                         style=style, lead=lead, settle=settle, avoid=avoid)
-                    break
-                except SearchError as exc:
-                    if grown is None and avoid is avoids[-1]:
-                        raise exc from None
-            if options is not None:
-                break
-            run = grown
+        # Without a style asked for, the range keeps the one style it played (a
+        # section's), and is searched on the whole graph only where that style cannot
+        # fill it (however far the run grows).
+        lo, hi, _, _ = _run_span(plan, run)
+        kept = style if tags is None else _played_style(plan, graph, tags, lo, hi)
+        try:
+            options, lo, hi, old = _search_growing(plan, graph, run, all_sets, pinned_sets,
+                                                   seed=int(seed) * 1000003 + r, style=kept,
+                                                   avoid_old=avoid_old)
+        except SearchError:
+            if kept is style:
+                raise
+            options, lo, hi, old = _search_growing(plan, graph, run, all_sets, pinned_sets,
+                                                   seed=int(seed) * 1000003 + r, style=style,
+                                                   avoid_old=avoid_old)
         if style is not None:
             options = [[dataclasses.replace(e, style=style) for e in o] for o in options]
         best = choose_option(plan, graph, lo, hi, options, old if avoid_old else None)
         plan = splice(plan, graph, lo, hi, best)
     return plan
+
+
+def _search_growing(plan: Choreography, graph, run: list[int], all_sets, pinned_sets: set[int],
+                    *, seed: int, style: str | None, avoid_old: bool
+                    ) -> tuple[list[list[Entry]], int, int, tuple[int, ...]]:
+    """The options for ``run`` (:func:`search_run`), the run growing by a set at a time
+    (up to :data:`GROW_LIMIT` times) while no chain joins its kept neighbours; with the
+    entry range ``lo:hi`` searched and the segments it played. Raises the last SearchError
+    when the run cannot grow more."""
+    for attempt in range(GROW_LIMIT + 1):
+        lo, hi, lead, settle = _run_span(plan, run)
+        prev = plan.entries[lo - 1] if lo > 0 else None
+        nxt = plan.entries[hi] if hi < len(plan.entries) else None
+        old = tuple(e.segment for e in plan.entries[lo:hi])
+        grown = None if attempt == GROW_LIMIT else _grow(plan, graph, run, pinned_sets,
+                                                         forward=attempt % 2 == 0)
+        # A re-roll avoids the segments the range played while the run can still
+        # grow; the last try allows them.
+        avoids = (old,) if avoid_old and grown is not None else \
+            ((old, ()) if avoid_old else ((),))
+        for avoid in avoids:
+            try:
+                options = search_run(graph, plan, [all_sets[i] for i in run], run[0], prev,
+                                     nxt, seed=seed + 7919 * attempt, style=style, lead=lead,
+                                     settle=settle, avoid=avoid)
+                return options, lo, hi, old
+            except SearchError as exc:
+                if grown is None and avoid is avoids[-1]:
+                    raise exc from None
+        run = grown
+    raise AssertionError("unreachable: the last attempt raises")
+
+
+def _played_style(plan: Choreography, graph, tags: list, lo: int, hi: int) -> str | None:
+    """The one style tag the regular segments of entries ``lo:hi`` play (None: none, or
+    several)."""
+    played = {tags[e.segment] for e in plan.entries[lo:hi]
+              if e.segment >= 0 and not graph.segments[e.segment].transition}
+    played.discard(None)
+    return next(iter(played)) if len(played) == 1 else None
 
 
 def _opens_with_transition(plan: Choreography, graph, i: int) -> bool:
