@@ -51,3 +51,22 @@ def test_the_check_sees_entries_whose_frames_overlap():
     entries[k:] = [dataclasses.replace(e, origin=e.origin - back) for e in entries[k:]]
     broken = realise_plan(new.replace(entries=tuple(entries)), graph).plan
     assert _odd(broken)
+
+
+def test_a_retime_whose_runs_cannot_join_searches_on_to_the_end():
+    """8 % slower: no chain joined beat set 14's run to the kept segment after it (a
+    SearchError before); the run is searched on to the end of the dance, with a note, and
+    every entry is played."""
+    graph, _plan, _dance, real = _shared()
+    new = retime(real.plan, np.asarray(real.plan.beats) * 1.08, graph=graph,
+                 duration=40.0 * 1.08)
+    assert any("searched again up to the end" in n for n in new.notes)
+    r = realise_plan(new, graph)
+    assert r.motion.n_frames == round(40.0 * 1.08 * 30)
+    assert _odd(r.plan) == []
+    p = new.search_params
+    for a, b, _z in new.sets:          # every set's chain fits the sigma window as planned
+        segs = [e for e in new.entries if e.set >= 0 and e.beat_start == a]
+        frames = sum(entry_frames(graph, e) for e in segs)
+        assert p.sigma_min - 1e-6 <= (new.beats[b] - new.beats[a]) * graph.fps / frames \
+            <= p.sigma_max + 1e-6

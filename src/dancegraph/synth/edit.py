@@ -200,28 +200,54 @@ def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, gra
     all_sets = plan.beat_sets()
     pinned_sets = {e.set for e in plan.entries if e.pinned}
     tags = segment_styles(graph) if style is None else None
+    done_to = -1
     for r, run in enumerate(runs):
-        run = _covering_run(plan, graph, list(run), pinned_sets)
-        # Without a style asked for, the range keeps the one style it played (a
-        # section's), and is searched on the whole graph only where that style cannot
-        # fill it (however far the run grows).
-        lo, hi, _, _ = _run_span(plan, run)
-        kept = style if tags is None else _played_style(plan, graph, tags, lo, hi)
+        run = [n for n in run if n > done_to]
+        if not run:
+            continue
+        run = _covering_run(plan, graph, run, pinned_sets)
         try:
-            options, lo, hi, old = _search_growing(plan, graph, run, all_sets, pinned_sets,
-                                                   seed=int(seed) * 1000003 + r, style=kept,
-                                                   avoid_old=avoid_old)
+            options, lo, hi, old = _search_styled(plan, graph, run, all_sets, pinned_sets,
+                                                  seed=int(seed) * 1000003 + r, style=style,
+                                                  tags=tags, avoid_old=avoid_old)
         except SearchError:
-            if kept is style:
+            # A retime (the whole plan re-warped, nothing to keep but the segments) searches
+            # on to the next pinned set, or the end, rather than fail.
+            stop = min((n for n in pinned_sets if n > run[-1]), default=len(all_sets))
+            if avoid_old or stop - 1 <= run[-1]:
                 raise
-            options, lo, hi, old = _search_growing(plan, graph, run, all_sets, pinned_sets,
-                                                   seed=int(seed) * 1000003 + r, style=style,
-                                                   avoid_old=avoid_old)
+            run = list(range(run[0], stop))
+            options, lo, hi, old = _search_styled(plan, graph, run, all_sets, pinned_sets,
+                                                  seed=int(seed) * 1000003 + r, style=style,
+                                                  tags=tags, avoid_old=avoid_old)
+            done_to = run[-1]
+            plan = plan.replace(notes=tuple(plan.notes) + (
+                f"retime: no chain joined beat sets {run[0]}-{run[-1]} to the kept segments "
+                "after them; they were searched again up to "
+                + ("the end" if stop == len(all_sets) else f"the pinned set {stop}"),))
         if style is not None:
             options = [[dataclasses.replace(e, style=style) for e in o] for o in options]
         best = choose_option(plan, graph, lo, hi, options, old if avoid_old else None)
         plan = splice(plan, graph, lo, hi, best)
     return plan
+
+
+def _search_styled(plan: Choreography, graph, run: list[int], all_sets, pinned_sets: set[int],
+                   *, seed: int, style: str | None, tags: list | None, avoid_old: bool
+                   ) -> tuple[list[list[Entry]], int, int, tuple[int, ...]]:
+    """:func:`_search_growing` in ``style``; without one (``tags`` given), in the one style
+    the range played (a section's), and on the whole graph only where that style cannot
+    fill it however far the run grows."""
+    lo, hi, _, _ = _run_span(plan, run)
+    kept = style if tags is None else _played_style(plan, graph, tags, lo, hi)
+    try:
+        return _search_growing(plan, graph, run, all_sets, pinned_sets, seed=seed,
+                               style=kept, avoid_old=avoid_old)
+    except SearchError:
+        if kept is style:
+            raise
+        return _search_growing(plan, graph, run, all_sets, pinned_sets, seed=seed,
+                               style=style, avoid_old=avoid_old)
 
 
 def _search_growing(plan: Choreography, graph, run: list[int], all_sets, pinned_sets: set[int],
