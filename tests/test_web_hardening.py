@@ -247,7 +247,8 @@ def test_listening_beyond_loopback_needs_the_access_token(tmp_path):
         assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
         jar = {"Cookie": cookie.split(";", 1)[0]}
         assert c.request("GET", "/api/songs", headers=jar)[0] == 200
-        assert c.request("GET", f"/api/songs?token={token[:-1]}x")[0] == 403
+        wrong = token[:-1] + ("y" if token.endswith("x") else "x")    # one character off
+        assert c.request("GET", f"/api/songs?token={wrong}")[0] == 403
         # the Host check stays on: IP literals and --allow-host names only
         for host, code in ((f"192.168.1.20:{port}", 200), (f"dance.lan:{port}", 200),
                            (f"evil.example:{port}", 421), ("[fe80::1]", 200)):
