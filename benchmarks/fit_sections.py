@@ -43,9 +43,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import mir_eval  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
+from structure import ReferenceBeats  # noqa: E402
 
 from dancegraph._util import cache_dir  # noqa: E402
 from dancegraph.audio import structure as S  # noqa: E402
@@ -62,16 +64,6 @@ THRESHOLDS = (0.0, 0.25, 0.5, 0.75)
 MIN_BARS = (3, 4)
 MIN_BEATS = (0, 12)
 GRID_PENALTIES = (0.0, 0.5, 1.0, 1.5, 2.0)
-
-
-class RefBeats:
-    """A piece's reference beats, downbeats and meter, as ``analyze_structure`` reads them."""
-
-    def __init__(self, truth: dict) -> None:
-        self.times = np.asarray(truth["beats"], float)
-        self.downbeats = np.asarray(truth["downbeats"], float)
-        self.meter = int(truth["meter"])
-        self.bpm = 60.0 / float(np.median(np.diff(self.times)))
 
 
 def piece_cues(y: np.ndarray, sr: int, beats, feats, truth: dict) -> dict:
@@ -106,7 +98,7 @@ def collect(train: Path, cset: Path) -> list[dict]:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 det = detect_beats(y, sr, features=feats)
-            for src, b in (("ref", RefBeats(truth)), ("det", det)):
+            for src, b in (("ref", ReferenceBeats(truth)), ("det", det)):
                 d = piece_cues(y, sr, b, feats, truth)
                 d.update(name=item["name"], subset=item["subset"], split=item["split"],
                          source=src)

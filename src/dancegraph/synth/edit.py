@@ -185,7 +185,8 @@ GROW_LIMIT = 6
 
 
 def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, graph,
-                    style: str | None = None, avoid_old: bool = True) -> Choreography:
+                    style: str | None = None, avoid_old: bool = True,
+                    search_on: bool = False) -> Choreography:
     """Search runs of consecutive beat sets again (the body of :func:`regenerate`).
 
     Each run is widened to whole entries (:func:`_run_span`), searched from the last
@@ -194,8 +195,10 @@ def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, gra
     :data:`GROW_LIMIT` times. Among the complete paths found, one that plays other
     segments than the range did and leaves the smallest placement offset is spliced in.
     With ``avoid_old`` (a re-roll) the search first avoids the segments the range
-    played. The kept entries' anchors are kept when present (:func:`regenerate` fills them
-    first, for a byte-exact locality); a plan without anchors (:func:`retime`) works too.
+    played. With ``search_on`` (:func:`retime`) a run that still cannot be joined is
+    searched on to the next pinned set or the end, with a note, instead of failing. The
+    kept entries' anchors are kept when present (:func:`regenerate` fills them first, for a
+    byte-exact locality); a plan without anchors (:func:`retime`) works too.
     """
     all_sets = plan.beat_sets()
     pinned_sets = {e.set for e in plan.entries if e.pinned}
@@ -211,10 +214,10 @@ def regenerate_runs(plan: Choreography, runs: list[list[int]], *, seed: int, gra
                                                   seed=int(seed) * 1000003 + r, style=style,
                                                   tags=tags, avoid_old=avoid_old)
         except SearchError:
-            # A retime (the whole plan re-warped, nothing to keep but the segments) searches
-            # on to the next pinned set, or the end, rather than fail.
+            # With search_on (a retime: the whole plan re-warped, nothing to keep but the
+            # segments) the run is searched on to the next pinned set, or the end.
             stop = min((n for n in pinned_sets if n > run[-1]), default=len(all_sets))
-            if avoid_old or stop - 1 <= run[-1]:
+            if not search_on or stop - 1 <= run[-1]:
                 raise
             run = list(range(run[0], stop))
             options, lo, hi, old = _search_styled(plan, graph, run, all_sets, pinned_sets,
@@ -494,7 +497,7 @@ def retime(plan: Choreography, beats: np.ndarray, *, graph, seed: int | None = N
         # No anchors to keep (the whole plan is re-warped): the runs are searched on the
         # plan as it is, and its anchors are computed when it is realised.
         out = regenerate_runs(out, runs, seed=int(plan.seed if seed is None else seed),
-                              graph=graph, avoid_old=False)
+                              graph=graph, avoid_old=False, search_on=True)
     return out
 
 

@@ -37,9 +37,19 @@ def segment_styles(graph) -> list[str | None]:
 
 
 def style_tables(tab: GraphTables, graph, style: str | None) -> GraphTables:
-    """``tab`` restricted to segments of ``style`` (transitions between them kept)."""
+    """``tab`` restricted to segments of ``style`` (transitions between them kept); cached
+    on ``tab`` (the graph's tables, :func:`graph_tables`), since an edit searches its runs
+    in one style many times."""
     if style is None:
         return tab
+    cache = tab.__dict__.setdefault("_style_tables", {})
+    hit = cache.get(style)
+    if hit is None:
+        hit = cache[style] = _restricted(tab, graph, style)
+    return hit
+
+
+def _restricted(tab: GraphTables, graph, style: str) -> GraphTables:
     tags = segment_styles(graph)
     known = sorted({t for t in tags if t})
     if not known:
@@ -52,6 +62,7 @@ def style_tables(tab: GraphTables, graph, style: str | None) -> GraphTables:
           for i, t in enumerate(tags)]
     new = object.__new__(GraphTables)
     new.__dict__.update(tab.__dict__)
+    new.__dict__.pop("_style_tables", None)          # the cache is the full tables' own
     new.succ = [[(d, e) for d, e in tab.succ[i] if ok[d]] for i in range(tab.n)]
     new.all_starts = [(i, -1) for i, _ in tab.all_starts if ok[i]]
     return new
