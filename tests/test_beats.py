@@ -310,6 +310,20 @@ def test_read_beats_file_columns_comments_and_junk(tmp_path):
         read_beats_file(p)
 
 
+@pytest.mark.parametrize("text, line, what", [
+    ("0.5\n1.0\n0.8\n2.0\n", 3, "must increase"),      # unsorted
+    ("0.5\n0.5\n1.0\n", 2, "must increase"),            # duplicate (a zero interval)
+    ("-1\n0.5\n1.0\n", 1, "negative"),                   # before the song starts
+])
+def test_read_beats_file_refuses_times_out_of_order(tmp_path, text, line, what):
+    # Such a file used to be read as given: `structure --beats` then warned
+    # "divide by zero" (duplicate) or built bars on beats that go backwards.
+    p = tmp_path / "x.beats"
+    p.write_text(text)
+    with pytest.raises(InputError, match=rf"x\.beats:{line}: .*{what}"):
+        read_beats_file(p)
+
+
 def _shared_files():
     music = require_path(MUSIC)
     out = []

@@ -311,8 +311,8 @@ def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
     Raises
     ------
     InputError
-        Missing file, or a line whose first field is not a finite number (with its
-        line number).
+        Missing file, or a line whose first field is not a finite number, is negative,
+        or does not come after the previous time (with its line number).
 
     Examples
     --------
@@ -340,6 +340,11 @@ def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
                              line=i) from None
         if not np.isfinite(v):
             raise InputError(f"time is not finite: {tok!r}", path=p, line=i)
+        if v < 0:
+            raise InputError(f"time is negative: {tok!r}", path=p, line=i)
+        if out and v <= out[-1]:
+            raise InputError(f"times must increase: {tok!r} after {out[-1]:g}", path=p,
+                             line=i)
         out.append(v)
     return np.asarray(out, dtype=float)
 
