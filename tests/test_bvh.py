@@ -130,7 +130,8 @@ def test_channel_orders_and_layouts_match_reference(sample):
 
 
 @pytest.mark.parametrize("variant", ["tabs", "crlf", "blank_tail", "brace_same_line",
-                                     "dot_number", "bom", "root_rotation_first"])
+                                     "dot_number", "bom", "root_rotation_first",
+                                     "blank_between_frames"])
 def test_format_variants_read_the_same(tmp_path, sample, variant):
     path, data = sample
     text = path.read_text()
@@ -140,6 +141,9 @@ def test_format_variants_read_the_same(tmp_path, sample, variant):
         text = text.replace("\n", "\r\n")
     elif variant == "blank_tail":
         text += "\n\n   \n"
+    elif variant == "blank_between_frames":   # was "Frames: 40 but more frame lines follow"
+        head, _, rows = text.partition("Frame Time: 0.0083333\n")
+        text = head + "Frame Time: 0.0083333\n\n" + "\n \n".join(rows.split("\n"))
     elif variant == "brace_same_line":
         text = text.replace("ROOT Hips\n{", "ROOT Hips {").replace("}\n}\nMOTION", "}}\nMOTION")
     elif variant == "dot_number":
@@ -386,6 +390,11 @@ def test_bad_data_line_numbers(sample, tmp_path):
     with pytest.raises(InputError) as info:
         read_bvh(bad)
     assert lines_of(text)[info.value.line - 1].split()[1] == "abc"
+    spaced = text.replace("\n", "\n\n")          # blank lines move the bad line
+    bad.write_text(spaced)
+    with pytest.raises(InputError) as info:
+        read_bvh(bad)
+    assert lines_of(spaced)[info.value.line - 1].split()[1] == "abc"
 
 
 @pytest.mark.parametrize("content", [b"", b"\n\n  \n", b"\x00\x17\x8f\xff" * 100,

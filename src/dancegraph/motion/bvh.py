@@ -231,26 +231,27 @@ def _motion_header(lines: list[str], first: int, path: str) -> tuple[int, float,
     return n, ft, i
 
 
-def _locate_bad(rows: list[str], start: int, width: int, path: str,
+def _locate_bad(rows: list[str], linenos: list[int], width: int, path: str,
                 allow_nan: bool = False) -> None:
-    """Raise an InputError naming the first bad data line."""
-    for k, line in enumerate(rows):
+    """Raise an InputError naming the first bad data line (``linenos``: each row's)."""
+    for k, (at, line) in enumerate(zip(linenos, rows, strict=True)):
         tok = line.split()
         if len(tok) != width:
             raise InputError(f"frame {k + 1} has {len(tok)} values, expected {width} channels",
-                             path=path, line=start + k + 1)
+                             path=path, line=at)
         for t in tok:
             try:
                 v = float(t)
             except ValueError:
                 raise InputError(f"frame {k + 1}: not a number: {t[:40]!r}", path=path,
-                                 line=start + k + 1) from None
+                                 line=at) from None
             if not math.isfinite(v) and not (allow_nan and math.isnan(v)):
                 raise InputError(f"frame {k + 1}: NaN or infinite value {t!r}", path=path,
-                                 line=start + k + 1)
+                                 line=at)
     if allow_nan:
         return
-    raise InputError("malformed MOTION data", path=path, line=start + 1)  # pragma: no cover
+    raise InputError("malformed MOTION data", path=path,
+                     line=linenos[0] if linenos else 1)  # pragma: no cover
 
 
 def _euler_quats(angles: np.ndarray, axes: np.ndarray) -> np.ndarray:
@@ -317,16 +318,17 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
             rate = float(round(rate))
     else:
         rate = float(fps)
-    rows = lines[start:]
-    while rows and not rows[-1].strip():
-        rows.pop()
+    # Blank lines between frames are whitespace, not frames; keep each row's line number.
+    numbered = [(start_line + k, r) for k, r in enumerate(lines[start:]) if r.strip()]
+    rows = [r for _, r in numbered]
+    linenos = [k for k, _ in numbered]
     width = sum(len(c) for c in channels)
     if len(rows) < n:
         raise InputError(f"truncated MOTION section: Frames: {n} but {len(rows)} frame lines",
-                         path=path, line=start_line + len(rows))
+                         path=path, line=linenos[-1] + 1 if linenos else start_line)
     if len(rows) > n:
         raise InputError(f"Frames: {n} but more frame lines follow", path=path,
-                         line=start_line + n)
+                         line=linenos[n])
     if n and width:
         data = None
         try:
@@ -335,12 +337,12 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
             pass
         if data is None or data.shape != (n, width) or not (
                 np.isfinite(data).all() or (allow_nan and not np.isinf(data).any())):
-            _locate_bad(rows, start_line - 1, width, path, allow_nan)
+            _locate_bad(rows, linenos, width, path, allow_nan)
             if data is None or data.shape != (n, width):
                 raise InputError("malformed MOTION data", path=path, line=start_line)
     else:
         if width == 0 and any(r.strip() for r in rows):
-            _locate_bad(rows, start_line - 1, width, path)
+            _locate_bad(rows, linenos, width, path)
         data = np.zeros((n, width))
     return _build(names, parents, offsets, channels, data, rate, unit, up, path, name)
 
