@@ -436,3 +436,21 @@ def test_implausible_frame_time_is_located_error(tmp_path, frame_time):
     with pytest.raises(InputError, match=rf"^{re.escape(str(path))}:{line}: implausible Frame"):
         read_bvh(path)
     assert read_bvh(path, fps=30).fps == 30.0     # fps= still overrides it
+
+
+@pytest.mark.parametrize("old, new, pattern", [
+    ("Frames: 40", "Frames: 40.0", "Frames: not a whole number: '40.0'"),
+    ("Frames: 40", "Frames: -40", "Frames: negative"),
+    ("Frame Time: 0.0083333", "Frame Time: 0,0083333", "bad Frame Time '0,0083333'"),
+    ("Frame Time: 0.0083333", "Frametime 0.0083333", "expected 'Frame Time:'"),
+])
+def test_motion_header_errors_name_their_line(sample, tmp_path, old, new, pattern):
+    # The Frames:/Frame Time: errors used to count lines from MOTION (line 2 for a bad
+    # Frames:), and a Frame Time that is not a number was reported as 'nan'.
+    path, _ = sample
+    text = path.read_text()
+    bad = tmp_path / "bad.bvh"
+    bad.write_text(text.replace(old, new))
+    with pytest.raises(InputError, match=re.escape(pattern)) as info:
+        read_bvh(bad)
+    assert lines_of(text)[info.value.line - 1] == old

@@ -201,34 +201,38 @@ def _parse_hierarchy(tk: _Tokens):
     return names, parents, np.array(offsets, dtype=np.float64), channels
 
 
-def _motion_header(lines: list[str], first: int, path: str) -> tuple[int, float, int]:
-    """Parse ``Frames:`` and ``Frame Time:``; returns (frames, frame time, data start)."""
+def _motion_header(lines: list[str], first: int, path: str,
+                   base: int) -> tuple[int, float, int, str]:
+    """Parse ``Frames:`` and ``Frame Time:``; returns (frames, frame time, data start, the
+    Frame Time text). ``base`` is the file's line number of ``lines[0]``."""
     vals: dict[str, str] = {}
+    at: dict[str, int] = {}
     i = first
     for key, pattern in (("Frames:", _FRAMES_RE), ("Frame Time:", _FRAME_TIME_RE)):
         while i < len(lines) and not lines[i].strip():
             i += 1
         if i >= len(lines):
             raise InputError(f"truncated MOTION section: no {key!r} line", path=path,
-                             line=len(lines))
+                             line=base + len(lines) - 1)
         s = lines[i].strip()
         hit = pattern.match(s)
         if hit is None:
-            raise InputError(f"expected {key!r}, found {s[:40]!r}", path=path, line=i + 1)
+            raise InputError(f"expected {key!r}, found {s[:40]!r}", path=path, line=base + i)
         vals[key] = hit.group(1)
+        at[key] = base + i
         i += 1
     try:
         n = int(vals["Frames:"])
     except ValueError:
         raise InputError(f"Frames: not a whole number: {vals['Frames:'][:40]!r}", path=path,
-                         line=first + 1) from None
+                         line=at["Frames:"]) from None
     try:
         ft = float(vals["Frame Time:"])
     except ValueError:
         ft = float("nan")
     if n < 0:
-        raise InputError("Frames: negative", path=path, line=first + 1)
-    return n, ft, i
+        raise InputError("Frames: negative", path=path, line=at["Frames:"])
+    return n, ft, i, vals["Frame Time:"].strip()[:40]
 
 
 def _locate_bad(rows: list[str], linenos: list[int], width: int, path: str,
@@ -300,18 +304,18 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
     except RecursionError:
         raise InputError("HIERARCHY nested too deeply", path=path, line=1) from None
     lines = text[m.end():].split("\n")
-    n, ft, start = _motion_header(lines, 1, path)
+    n, ft, start, ft_text = _motion_header(lines, 1, path, motion_line)
     start_line = motion_line + start
     if fps is None:
         if not (ft > 0 and math.isfinite(ft)):
-            raise InputError(f"bad Frame Time {ft!r} (pass fps= to override)", path=path,
+            raise InputError(f"bad Frame Time {ft_text!r} (pass fps= to override)", path=path,
                              line=start_line - 1)
         rate = 1.0 / ft
         if not math.isfinite(rate):
-            raise InputError(f"bad Frame Time {ft!r} (pass fps= to override)", path=path,
+            raise InputError(f"bad Frame Time {ft_text!r} (pass fps= to override)", path=path,
                              line=start_line - 1)
         if not _MIN_FPS <= rate <= _MAX_FPS:
-            raise InputError(f"implausible Frame Time {ft!r} ({rate:.3g} fps, outside "
+            raise InputError(f"implausible Frame Time {ft_text!r} ({rate:.3g} fps, outside "
                              f"{_MIN_FPS:g}-{_MAX_FPS:g}; pass fps= to override)", path=path,
                              line=start_line - 1)
         if abs(rate - round(rate)) <= 1e-4 * rate:
