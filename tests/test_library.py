@@ -206,6 +206,16 @@ def test_unknown_clip_warns_and_library_json_overrides(tmp_path):
     ('{"fps": 1e-300}', "top level: fps must be a positive number"),
     ('{"clips": [{"fps": 60}]}', r'clips\[0\]: expected an object with a "file"'),
     ('[1, 2]', "expected an object"),
+    # These were ignored without a word (a misspelt key, the second entry winning, a
+    # BVH-only option on an AMC clip, an empty style tag).
+    ('{"fps": 60, "clip": []}', "top level: unknown key 'clip'"),
+    ('{"clips": [{"file": "05_03.amc", "frame_rate": 60}]}', "unknown key 'frame_rate'"),
+    ('{"clips": [{"file": "05_03.amc", "fps": 60}, {"file": "05_03.AMC", "fps": 30}]}',
+     r"clips\[1\] \(05_03\.AMC\): the clip is listed twice"),
+    ('{"clips": [{"file": "05_03.amc", "unit": "cm"}]}', "unit is for BVH and FBX clips"),
+    ('{"clips": [{"file": "05_03.amc", "up": "z"}]}', "up is for BVH and FBX clips"),
+    ('{"clips": [{"file": "05_03.amc", "style": ""}]}', "style must be a tag"),
+    ('{"clips": [{"file": "05_03.amc", "style": []}]}', "style must be a tag"),
 ])
 def test_bad_library_json(tmp_path, text, match):
     src = require_path(CMU)

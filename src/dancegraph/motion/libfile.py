@@ -19,6 +19,10 @@ from .units import UNIT_NAMES, UNITS
 __all__ = ["read_library_json", "clip_sha256", "registry_fps", "reference_key"]
 
 
+_TOP_KEYS = frozenset({"reference", "fps", "clips"})
+_CLIP_KEYS = frozenset({"file", "fps", "skeleton", "unit", "up", "style", "mirror"})
+
+
 def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str | None]:
     """Per-clip entries of ``library.json`` by lower-case file name, a default fps and the
     reference skeleton."""
@@ -41,6 +45,10 @@ def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str 
                              f"{MIN_FPS:g}-{MAX_FPS:g}), got {value!r}", path=path)
         return float(value)
 
+    extra = sorted(set(doc) - _TOP_KEYS)
+    if extra:
+        raise InputError(f"top level: unknown key {extra[0]!r} (known: "
+                         f"{', '.join(sorted(_TOP_KEYS))})", path=path)
     default = _fps(doc["fps"], "top level") if "fps" in doc else None
     reference = doc.get("reference")
     if reference is not None and not isinstance(reference, str):
@@ -53,6 +61,20 @@ def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str 
         if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
             raise InputError(f'clips[{k}]: expected an object with a "file" name', path=path)
         where = f"clips[{k}] ({entry['file']})"
+        extra = sorted(set(entry) - _CLIP_KEYS)
+        if extra:
+            raise InputError(f"{where}: unknown key {extra[0]!r} (known: "
+                             f"{', '.join(sorted(_CLIP_KEYS))})", path=path)
+        if entry["file"].lower() in out:
+            raise InputError(f"{where}: the clip is listed twice", path=path)
+        is_amc = entry["file"].lower().endswith(".amc")
+        for key in ("unit", "up"):
+            if key in entry and is_amc:
+                raise InputError(f"{where}: {key} is for BVH and FBX clips (an AMC clip's "
+                                 "unit and axes come from its ASF skeleton)", path=path)
+        if "skeleton" in entry and not is_amc:
+            raise InputError(f"{where}: skeleton (the ASF file) is for AMC clips only",
+                             path=path)
         e: dict = {"file": entry["file"]}
         if "fps" in entry:
             e["fps"] = _fps(entry["fps"], where)
@@ -78,8 +100,10 @@ def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str 
         if "style" in entry:
             st = entry["style"]
             st = [st] if isinstance(st, str) else st
-            if not isinstance(st, list) or not all(isinstance(t, str) for t in st):
-                raise InputError(f"{where}: style must be a tag or a list of tags", path=path)
+            if not isinstance(st, list) or not st or \
+                    not all(isinstance(t, str) and t.strip() for t in st):
+                raise InputError(f"{where}: style must be a tag or a list of tags (not empty)",
+                                 path=path)
             e["style"] = tuple(st)
         if "mirror" in entry:
             if not isinstance(entry["mirror"], bool):

@@ -24,7 +24,9 @@ rest-pose difference, as between two CMU subjects), others by semantic joints
   unit or a unit name: m, cm, mm, inch, cmu), ``up`` (BVH: ``"y"`` or ``"z"``),
   ``style`` (a tag or a list of tags) and ``mirror`` (true when the clip may also be used
   mirrored). Style and mirror are kept on the library (:attr:`Library.styles`,
-  :attr:`Library.mirror`) for the stages that use them.
+  :attr:`Library.mirror`) for the stages that use them. An unknown key, a clip listed
+  twice, or an option of the other format (``unit``/``up`` on an AMC clip, ``skeleton``
+  on a BVH one) is an error.
 
 Frame rates, first match wins:
 
