@@ -64,6 +64,20 @@ def test_convert_rejects_other_outputs_and_bad_inputs(tmp_path, capsys):
     assert not (tmp_path / "y.bvh").exists()
 
 
+def test_options_of_the_other_format_are_refused(tmp_path, capsys):
+    # --asf with a BVH was ignored without a word (--unit/--up with an AMC already failed).
+    daz = require_path(MOCAP / "bvh" / "cmu_60_10_daz.bvh")
+    asf = require_path(CMU / "60.asf")
+    assert main(["convert", str(daz), str(tmp_path / "y.bvh"), "--asf", str(asf)]) == 2
+    err = capsys.readouterr().err
+    assert f"{daz}: asf= applies to AMC files" in err and err.count("\n") == 1
+    assert not (tmp_path / "y.bvh").exists()
+    assert main(["info", str(daz), "--asf", str(asf)]) == 2
+    assert "applies to AMC files" in capsys.readouterr().err
+    assert main(["info", str(require_path(CMU / "60_10.amc")), "--up", "z"]) == 2
+    assert "applies to BVH files" in capsys.readouterr().err
+
+
 def test_info_text_and_json(capsys):
     amc = require_path(CMU / "60_10.amc")
     assert main(["info", str(amc), "--fps", "60"]) == 0

@@ -92,6 +92,9 @@ def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | N
         raise InputError("no such file" if not p.exists() else "not a file", path=p)
     ext = p.suffix.lower()
     if ext == ".bvh":
+        if asf is not None:
+            raise InputError("asf= applies to AMC files (a BVH holds its own skeleton)",
+                             path=p)
         return read_bvh(p, fps=fps, unit=unit, up=up, allow_nan=allow_nan)
     if ext == ".amc":
         if unit is not None and unit != "auto":
