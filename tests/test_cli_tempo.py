@@ -97,6 +97,10 @@ def test_bad_beats_file_and_missing_input(tmp_path, capsys):
     assert main(["stretch", str(src), str(out), "--rate", "1.1", "--beats-in", str(bad),
                  "--beats-out", str(tmp_path / "b.out")]) == 2
     assert "bad.beats:2:" in capsys.readouterr().err
+    bad.write_text("0.5\n1.0\n9.0\n")      # past the 2 s song: was mapped on past its end
+    assert main(["stretch", str(src), str(out), "--rate", "1.1", "--beats-in", str(bad),
+                 "--beats-out", str(tmp_path / "b.out")]) == 2
+    assert "bad.beats:3: time 9.0 s is after the end of the song" in capsys.readouterr().err
     assert main(["stretch", str(tmp_path / "nope.wav"), str(out), "--rate", "1.1"]) == 2
     assert "no such audio file" in capsys.readouterr().err
     assert not out.exists()

@@ -90,6 +90,21 @@ def test_beats_file_with_downbeats_sibling(tmp_path, demo):
         song_beats(y, sr, beats_file=tmp_path / "missing.beats")
 
 
+def test_beats_file_past_the_end_of_the_song_is_refused(tmp_path):
+    # dance --beats FILE with times past the song's end used to drop them without a
+    # word (the report kept 3 of 5 beats) while its bpm still counted them (2.4 bpm).
+    song = require_path(MUSIC / "annotated" / "gtzan_disco.00000.wav")
+    y, sr = load_audio(song)
+    ref = np.loadtxt(song.with_suffix(".beats"))
+    path = tmp_path / "other.beats"
+    path.write_text("".join(f"{t}\n" for t in ref) + "# a longer song's\n50.0\n")
+    with pytest.raises(InputError, match=rf"other\.beats:{len(ref) + 2}: time 50\.0 s is "
+                       r"after the end of the song \(17\.096 s\)"):
+        song_beats(y, sr, beats_file=path)
+    path.write_text("".join(f"{t}\n" for t in ref) + f"{len(y) / sr:.6f}\n")  # at the end
+    assert len(song_beats(y, sr, beats_file=path).times) == len(ref) + 1
+
+
 def test_beats_from_times_edge_cases():
     b = beats_from_times([2.0], [], [1.0], "file")
     assert b.bpm == 0.0 and b.tempo_curve.tolist() == [0.0]

@@ -293,7 +293,11 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
                       octave=shift)
 
 
-def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
+END_TOLERANCE = 1e-3
+"""Seconds a beat file's time may lie after the song's end (rounding)."""
+
+
+def read_beats_file(path: str | os.PathLike[str], *, end: float | None = None) -> np.ndarray:
     """Read beat times: one time in seconds per line (extra columns ignored).
 
     Blank lines and lines starting with ``#`` are skipped.
@@ -302,6 +306,8 @@ def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
     ----------
     path : path-like
         A text file.
+    end : float, optional
+        The song's duration (s): a time after it (by more than 1 ms) is an error.
 
     Returns
     -------
@@ -312,7 +318,8 @@ def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
     ------
     InputError
         Missing file, or a line whose first field is not a finite number, is negative,
-        or does not come after the previous time (with its line number).
+        or does not come after the previous time, or comes after ``end`` (with its line
+        number).
 
     Examples
     --------
@@ -345,6 +352,9 @@ def read_beats_file(path: str | os.PathLike[str]) -> np.ndarray:
         if out and v <= out[-1]:
             raise InputError(f"times must increase: {tok!r} after {out[-1]:g}", path=p,
                              line=i)
+        if end is not None and v > end + END_TOLERANCE:
+            raise InputError(f"time {tok} s is after the end of the song ({end:.3f} s): "
+                             "the beats of another song?", path=p, line=i)
         out.append(v)
     return np.asarray(out, dtype=float)
 

@@ -101,17 +101,19 @@ def strength_at(times: np.ndarray, envelope: Envelope) -> np.ndarray:
     return vals / top if top > 0 else vals
 
 
-def beats_from_file(path: str | os.PathLike[str], envelope: Envelope) -> Beats:
+def beats_from_file(path: str | os.PathLike[str], envelope: Envelope, *,
+                    end: float | None = None) -> Beats:
     """Beats read from a beats file (:func:`~dancegraph.audio.beats.read_beats_file`).
 
     A sibling file with the suffix ``.downbeats`` (``song.beats`` → ``song.downbeats``)
     supplies downbeats when present; strength comes from ``envelope``
-    (:func:`strength_at`). ``method`` is ``"file"``.
+    (:func:`strength_at`). ``method`` is ``"file"``. ``end``: the song's duration (s), no
+    time may lie after it.
     """
-    times = read_beats_file(path)
+    times = read_beats_file(path, end=end)
     p = Path(path)
     sib = p.with_suffix(".downbeats")
-    down = read_beats_file(sib) if (sib != p and sib.is_file()) else np.zeros(0)
+    down = read_beats_file(sib, end=end) if (sib != p and sib.is_file()) else np.zeros(0)
     return beats_from_times(times, down, strength_at(times, envelope), "file")
 
 
@@ -193,7 +195,8 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     Raises
     ------
     InputError
-        No beats (the message suggests ``--bpm``), or a bad ``bpm``.
+        No beats (the message suggests ``--bpm``), a bad ``bpm``, or a beats file with a
+        time after the end of the song.
 
     Examples
     --------
@@ -208,8 +211,10 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     if envelope is None:
         envelope = features.onset  # type: ignore[union-attr]
     if beats_file is not None or bpm is not None:
-        given = beats_from_file(beats_file, envelope) if beats_file is not None else \
-            grid_beats(bpm, len(samples) / float(sr), envelope, audio_name=audio_name)
+        duration = len(samples) / float(sr)
+        given = beats_from_file(beats_file, envelope, end=duration) \
+            if beats_file is not None else \
+            grid_beats(bpm, duration, envelope, audio_name=audio_name)
         shift = {"half": -1, "double": 1}.get(octave, 0) if isinstance(octave, str) \
             else octave
         return shift_octave(given, shift, envelope)

@@ -58,9 +58,9 @@ def run_stretch(args: argparse.Namespace) -> int:
     if Path(args.input).resolve() == out.resolve():
         raise InputError("OUT must differ from IN", path=out)
     edits = [parse_edit(e) for e in args.edit] if args.edit else []
-    beats = read_beats_file(args.beats_in) if args.beats_in else None
 
     y, sr = load_audio(args.input, mono=False)
+    beats = read_beats_file(args.beats_in, end=y.shape[0] / sr) if args.beats_in else None
     if y.ndim == 2 and y.shape[1] == 1:
         y = y[:, 0]
     if args.rate is not None:
