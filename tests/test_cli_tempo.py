@@ -76,6 +76,7 @@ def test_refuses_to_overwrite_without_force(tmp_path, capsys):
     (["--edit", "1-30:1.1"], "1-30:1.1: outside the song"),
     (["--edit", "oops"], "tempo edit 'oops'"),
     (["--rate", "1.1", "--beats-out", "x.beats"], "--beats-out needs --beats-in"),
+    (["--rate", "1.1", "--beats-in", "x.beats"], "--beats-in needs --beats-out"),  # was ignored
 ])
 def test_errors_are_one_line(tmp_path, capsys, args, message):
     src = tmp_path / "in.wav"

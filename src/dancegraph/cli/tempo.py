@@ -48,6 +48,8 @@ def run_stretch(args: argparse.Namespace) -> int:
 
     if args.beats_out and not args.beats_in:
         raise InputError("--beats-out needs --beats-in (the beats to map)")
+    if args.beats_in and not args.beats_out:
+        raise InputError("--beats-in needs --beats-out (the file for the mapped beats)")
     out = Path(args.output)
     if out.suffix.lower() not in AUDIO_EXTENSIONS:   # before the work, not after it
         raise InputError(f"unsupported audio extension {out.suffix.lower() or '(none)'!r} "
