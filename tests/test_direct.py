@@ -448,6 +448,16 @@ def test_cli_dance_plan_edit(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "segment" in err
     assert not (tmp_path / "bad").exists()
+    # Beats past the end of the song (another song's): refused at their line. They were
+    # retimed onto, failing with "beat set N (past the end) cannot be filled".
+    times = example_beats().times
+    other = tmp_path / "other.beats"
+    other.write_text("".join(f"{t:.6f}\n" for t in times) + f"{times[-1] + 30:.6f}\n")
+    assert main(["edit", str(d / "plan.json"), "--library", str(gfile), "-o",
+                 str(tmp_path / "bad"), "--beats", str(other)]) == 2
+    err = capsys.readouterr().err
+    assert f"other.beats:{len(times) + 1}: time" in err and "after the end of the song" in err
+    assert not (tmp_path / "bad").exists()
     # A changed song is refused.
     save_audio(song, np.zeros(22050, dtype=np.float32), 22050, force=True)
     assert main(["dance", "--plan", str(d / "plan.json"), "--library", str(gfile),

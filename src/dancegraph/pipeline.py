@@ -394,7 +394,7 @@ def run_edit(plan_path: str | os.PathLike, out_dir: str | os.PathLike, *,
     new_seed = int(plan.seed + 1 if seed is None else seed)
     step(0.1, "editing the plan")
     if beats_file is not None:
-        times = read_beats_file(beats_file)
+        times = read_beats_file(beats_file, end=float(plan.song.get("duration") or 0) or None)
         plan = ed.retime(plan, times, graph=graph, seed=new_seed)
     elif edits:
         samples, sr = load_audio(music)
