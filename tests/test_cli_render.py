@@ -84,6 +84,12 @@ def test_render_command_bad_inputs(inputs, capsys):
     missing = inputs["dir"] / "missing.bvh"
     assert main(["render", str(missing), "--music", str(inputs["song"]), "-o", str(out)]) == 2
     assert not out.exists()
+    capsys.readouterr()
+    empty = save_bvh(inputs["motion"][:0], inputs["dir"] / "empty.bvh")   # Frames: 0
+    assert main(["render", str(empty), "--music", str(inputs["song"]), "-o", str(out)]) == 2
+    err = capsys.readouterr().err     # it said "the motion has no frames", naming no file
+    assert f"{empty}: the motion has no frames" in err and err.count("\n") == 1
+    assert not out.exists()
 
 
 def test_report_beats_formats(tmp_path):

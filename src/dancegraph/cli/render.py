@@ -88,11 +88,14 @@ def report_beats(path: str | Path) -> dict[str, Any]:
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from .._util import StageProgress, check_writable
+    from ..errors import InputError
     from ..motion.io import load_motion
     from ..render.video import render
 
     check_writable(args.output, args.force)
     motion = load_motion(args.motion, fps=args.motion_fps)
+    if motion.n_frames < 1:
+        raise InputError("the motion has no frames (Frames: 0)", path=args.motion)
     beats = report_beats(args.report) if args.report else None
     bars = StageProgress()
     frames: dict[str, Any] = {"n": 0, "n0": 0, "t0": None}
