@@ -20,7 +20,9 @@ from conftest import CMU, require_path
 
 from dancegraph.errors import InputError, LibraryError
 from dancegraph.graph.store import library_report, load_graph
+from dancegraph.motion.bvh import save_bvh
 from dancegraph.motion.check import check_library
+from dancegraph.motion.io import load_motion
 from dancegraph.motion.library import STRICT_ENV, LibraryWarning, load_library
 
 GOOD = ("05_02.amc", "05_03.amc")
@@ -111,6 +113,23 @@ def test_a_missing_or_broken_skeleton_leaves_out_its_clips(tmp_path):
             pytest.raises(LibraryError, match=r"no usable clips: 2 clip file\(s\) cannot be "
                           r"read \(05_02\.amc: skeleton 05\.asf:\d+: unsupported dof"):
         load_library(folder)
+
+
+def test_a_clip_without_frames_is_listed_as_unusable(tmp_path):
+    # A BVH with "Frames: 0" (a skeleton without motion) vanished from the graph without a
+    # word: no warning, not in Library.skipped; library check called it suspicious.
+    folder = tmp_path / "lib"
+    folder.mkdir()
+    _copy(folder)
+    save_bvh(load_motion(folder / "05_03.amc")[:0], folder / "still.bvh")
+    with pytest.warns(LibraryWarning, match=r"still\.bvh: the clip has no frames; .*left out"):
+        lib = load_library(folder)
+    assert lib.names == ["05_02", "05_03"]
+    assert [(f.name, why) for f, why in lib.skipped] == [
+        ("still.bvh", "still.bvh: the clip has no frames")]
+    with pytest.raises(LibraryError, match=r"still\.bvh: the clip has no frames$"):
+        load_library(folder, strict=True)
+    assert [f for f, _ in check_library(folder).unusable] == ["still.bvh"]
 
 
 def test_library_check_lists_the_broken_clips_as_unusable(broken):

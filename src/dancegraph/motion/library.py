@@ -448,6 +448,8 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                 if fps is None:
                     src = "header"
                 key = path.name
+            if motion.n_frames == 0:     # a skeleton without motion (BVH "Frames: 0")
+                raise LibraryError("the clip has no frames", path=path)
         except (InputError, LibraryError) as exc:
             if strict:
                 raise
