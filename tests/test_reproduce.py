@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import subprocess
 import sys
 
@@ -117,3 +118,25 @@ def test_cli_refuses_existing_tables_before_loading_the_graph(tmp_path):
     assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
     assert "table3.csv" in lines[0] and "no-such-library" not in lines[0]
     assert (out / "table3.csv").read_text() == "old\n"
+
+
+@pytest.mark.parametrize("how", ["--music", "DANCEGRAPH_MUSIC"])
+def test_a_music_folder_without_the_songs_is_refused(tmp_path, how):
+    """A misspelt --music (or DANCEGRAPH_MUSIC) was replaced by synthesised songs without
+    a word on the command line; it is refused before the graph is loaded."""
+    wrong = tmp_path / "musik"
+    (wrong / "annotated").mkdir(parents=True)
+    out = tmp_path / "paper"
+    argv = [sys.executable, "-m", "dancegraph", "reproduce-paper", str(out),
+            "--library", str(tmp_path / "no-such-library")]
+    env = {k: v for k, v in os.environ.items() if k != "DANCEGRAPH_MUSIC"}
+    if how == "--music":
+        argv += ["--music", str(wrong)]
+    else:
+        env["DANCEGRAPH_MUSIC"] = str(wrong)
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=120, env=env,
+                       stdin=subprocess.DEVNULL)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith(f"dancegraph: error: {wrong}: {how}: not the shared music")
+    assert not out.exists()

@@ -25,18 +25,28 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dances per song and preset for Table 4, seeds 0..N-1 (default 30)")
     p.add_argument("--music", metavar="DIR",
                    help="the shared music folder (default: DANCEGRAPH_MUSIC, else "
-                   "../shared/data/music when it exists, else synthesised songs)")
+                   "../shared/data/music when it exists, else synthesised songs); a "
+                   "folder given here or in DANCEGRAPH_MUSIC must hold the songs")
     p.add_argument("--library", metavar="DIR|GRAPH", help="library folder or graph file")
     add_force(p)
     p.set_defaults(func=cmd_reproduce)
 
 
 def _music_dir(arg: str | None) -> Path | None:
-    if arg:
-        return Path(arg)
+    from ..errors import InputError
+
     env = os.environ.get("DANCEGRAPH_MUSIC")
-    if env:
-        return Path(env)
+    given, where = (arg, "--music") if arg else (env, "DANCEGRAPH_MUSIC")
+    if given:
+        # A folder asked for by name must hold the songs: it is not replaced by the
+        # synthesised ones (a misspelt --music gave synthetic tables).
+        ann = Path(given) / "annotated"
+        if not (ann.is_dir() and any(ann.glob("tutorial_easy_pop*"))
+                and any(ann.glob("gtzan_disco*"))):
+            raise InputError(f"{where}: not the shared music folder (it needs annotated/ "
+                             "with the tutorial pop song and the GTZAN disco excerpt)",
+                             path=given)
+        return Path(given)
     guess = Path("..") / "shared" / "data" / "music"
     return guess if guess.is_dir() else None
 
@@ -48,6 +58,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     check_output_dir(args.output)   # before the graph is loaded (or built)
     check_tables(args.output, force=args.force)
+    music = _music_dir(args.music)
 
     def show(fraction: float, message: str) -> None:
         if sys.stderr.isatty():
@@ -55,7 +66,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                   flush=True)
 
     graph = load_graph(args.library)
-    res = reproduce_paper(args.output, graph, music_dir=_music_dir(args.music),
+    res = reproduce_paper(args.output, graph, music_dir=music,
                           sequences=args.sequences, force=args.force, progress=show)
     if sys.stderr.isatty():
         print(file=sys.stderr)
