@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import errno
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from dancegraph import __version__
+from dancegraph.audio.beats import write_beats_file
+from dancegraph.audio.io import save_audio
 from dancegraph.cli import build_parser, main
+from dancegraph.examples import example_beats, example_graph, example_song
 
 
 def _subcommands(parser) -> list[list[str]]:
@@ -54,3 +59,25 @@ def test_error_is_one_line_and_exit_2(tmp_path):
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert str(bad) in proc.stderr
+
+
+def test_a_folder_the_system_refuses_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    """An output folder the pre-flight checks pass but the system refuses to make (root
+    may "write" in /proc; a read-only mount) was a FileNotFoundError traceback."""
+    song = save_audio(tmp_path / "song.wav", *example_song())
+    beats = write_beats_file(tmp_path / "song.beats", example_beats().times)
+    graph = example_graph().save(tmp_path / "ex.graph")
+    out = tmp_path / "out"
+    real = Path.mkdir
+
+    def refuse(self, *args, **kwargs):
+        if self == out:
+            raise OSError(errno.EROFS, "Read-only file system", str(self))
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "mkdir", refuse)
+    assert main(["dance", str(song), "--library", str(graph), "--beats", str(beats),
+                 "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"dancegraph: error: {out}: Read-only file system\n"
+    assert not out.exists()

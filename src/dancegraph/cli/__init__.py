@@ -9,7 +9,8 @@ arguments, call the library and print; they hold no logic of their own.
 
 Every :class:`~dancegraph.errors.DanceGraphError` is printed as one line on
 stderr and the process exits with status 2; so is a usage error (an unknown option, a
-value out of range), checked before any work.
+value out of range), checked before any work, and so is an :class:`OSError` the system
+raises on a file (naming it) that the checks before the work could not foresee.
 """
 
 from __future__ import annotations
@@ -85,6 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
+    except OSError as exc:       # the system refused a file (a folder /proc will not hold,
+        where = f"{exc.filename}: " if exc.filename else ""       # a full disk ...)
+        print(f"dancegraph: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     return int(status or 0)
 
 
