@@ -13,6 +13,7 @@ from conftest import MUSIC, require_path
 
 from dancegraph.audio.beats import read_beats_file
 from dancegraph.cli import main
+from dancegraph.examples import example_graph
 
 SR = 22050
 
@@ -136,3 +137,22 @@ def test_eval_beats_on_shared_midi(tmp_path, capsys):
     obj = json.loads(capsys.readouterr().out)
     assert obj["mean"]["f_measure"] > 0.9
     assert all("downbeat_f_measure" in f for f in obj["files"])
+
+
+@pytest.mark.parametrize("cmd", ["beats", "structure", "graph plot"])
+def test_a_plot_in_a_format_matplotlib_cannot_write_is_refused_first(tmp_path, capsys, cmd):
+    # `beats --plot beats.txt` tracked the beats, then failed with matplotlib's ValueError
+    # traceback ("Format 'txt' is not supported"), exit 1.
+    song = tmp_path / "song.wav"
+    kick_song(song, seconds=4.0)
+    out = tmp_path / "plot.txt"
+    if cmd == "graph plot":
+        argv = ["graph", "plot", str(example_graph().save(tmp_path / "ex.graph")), "-o",
+                str(out)]
+    else:
+        argv = [cmd, str(song), "--plot", str(out)]
+    assert main(argv) == 2
+    cap = capsys.readouterr()
+    assert cap.err == f"dancegraph: error: {out}: cannot write a plot as '.txt' (use .png, " \
+        ".pdf or .svg)\n"
+    assert cap.out == "" and not out.exists()

@@ -96,9 +96,13 @@ def cmd_beats(args: argparse.Namespace) -> int:
     from ..metrics.beats import TRIM_NOTE, beat_scores
 
     path = Path(args.audio)
-    for out in (args.output, args.plot, args.click):
+    for out in (args.output, args.click):
         if out:
             check_writable(out, force=args.force)
+    if args.plot:
+        from ..render.plots import check_plot_path
+
+        check_plot_path(args.plot, force=args.force)
     tracker, tracker_params = tracker_choice(args)
     ref = read_beats_file(args.ref) if args.ref else None
     y, sr, beats, seconds = _track(path, tracker or "default", tracker_params,

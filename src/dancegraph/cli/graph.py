@@ -140,9 +140,9 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     """``dancegraph graph plot lib.graph -o graph.png``."""
     from ..graph.build import MotionGraph
-    from ..render.plots import plot_graph
+    from ..render.plots import check_plot_path, plot_graph
 
-    check_writable(args.output, args.force)
+    check_plot_path(args.output, args.force)
     out = plot_graph(MotionGraph.load(args.graph), args.output, force=args.force)
     print(f"wrote {out}")
     return 0

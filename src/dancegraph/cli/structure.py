@@ -28,14 +28,15 @@ def cmd_structure(args: argparse.Namespace) -> int:
     """``dancegraph structure AUDIO [--json] [--plot PNG] [--beats FILE]``."""
     import warnings
 
-    from .._util import check_writable
     from ..audio.io import load_audio
     from ..audio.structure import analyze_structure
     from ..errors import InputError
     from ..pipeline import song_beats
 
     if args.plot:
-        check_writable(Path(args.plot), args.force)
+        from ..render.plots import check_plot_path
+
+        check_plot_path(args.plot, args.force)
     y, sr = load_audio(args.audio)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -13,11 +13,41 @@ import numpy as np
 from .._util import atomic_path, check_writable
 from ..audio.beats import Beats
 from ..audio.paper import paper_volume
+from ..errors import InputError
 from ..graph.build import graph_windows
 from ..graph.distance import pairwise_distances
 from ..graph.model import MotionGraph
 
-__all__ = ["plot_graph", "plot_beats", "plot_structure"]
+__all__ = ["plot_graph", "plot_beats", "plot_structure", "check_plot_path"]
+
+
+def check_plot_path(path: str | os.PathLike[str], force: bool = False) -> Path:
+    """Refuse an image file matplotlib cannot write (by its extension) or must not
+    overwrite, before any work (:func:`~dancegraph._util.check_writable`).
+
+    Raises
+    ------
+    InputError
+        The extension is not an image format of matplotlib's (``.png``, ``.pdf``, ``.svg``,
+        ``.jpg`` ...), or the path cannot be written.
+    OutputExistsError
+        ``path`` exists and ``force`` is false.
+
+    Examples
+    --------
+    >>> check_plot_path("beats.txt")
+    Traceback (most recent call last):
+    dancegraph.errors.InputError: beats.txt: cannot write a plot as '.txt' (use .png, .pdf or .svg)
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    p = Path(path)
+    ext = p.suffix.lstrip(".").lower()
+    if ext and ext not in FigureCanvasAgg(Figure()).get_supported_filetypes():
+        raise InputError(f"cannot write a plot as {p.suffix!r} (use .png, .pdf or .svg)",
+                         path=p, remedy="output_path")
+    return check_writable(p, force)
 
 
 def _pyplot():
@@ -218,6 +248,7 @@ def plot_graph(graph: MotionGraph, path: str | os.PathLike[str], *, force: bool 
 
 def _save(fig, path: Path, *, force: bool, dpi: int) -> None:
     """Lay out ``fig`` and write it atomically, in the format of the file's extension."""
+    check_plot_path(path, force)
     fig.tight_layout()
     with atomic_path(path, force=force) as tmp:
         fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")
