@@ -156,3 +156,42 @@ def test_a_plot_in_a_format_matplotlib_cannot_write_is_refused_first(tmp_path, c
     assert cap.err == f"dancegraph: error: {out}: cannot write a plot as '.txt' (use .png, " \
         ".pdf or .svg)\n"
     assert cap.out == "" and not out.exists()
+
+
+@pytest.mark.parametrize("extra, message", [
+    # -o was written, then the click failed on its extension: exit 2 with an output left
+    (["-o", "{d}/b.txt", "--click", "{d}/c.txt"], "{d}/c.txt: unsupported audio extension"),
+    (["-o", "{d}/b.txt", "--click", "{d}/b.txt"], "{d}/b.txt: given as both -o and --click"),
+    (["-o", "{d}/b.txt", "--plot", "{d}/b.txt"], "{d}/b.txt: given as both -o and --plot"),
+    # --force replaced the song with its click track
+    (["--click", "{song}", "--force"], "{song}: --click would overwrite the input AUDIO"),
+])
+def test_beats_outputs_are_checked_against_each_other_first(tmp_path, capsys, extra, message):
+    song = tmp_path / "song.wav"
+    kick_song(song, seconds=4.0)
+    before = song.read_bytes()
+    fill = {"d": str(tmp_path), "song": str(song)}
+    assert main(["beats", str(song), *[a.format(**fill) for a in extra]]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"dancegraph: error: {message.format(**fill)}") and \
+        err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["song.wav"]
+    assert song.read_bytes() == before
+
+
+def test_stretch_and_structure_outputs_are_not_their_inputs(tmp_path, capsys):
+    song = tmp_path / "song.wav"
+    times = kick_song(song, seconds=4.0)
+    beats = tmp_path / "song.beats"
+    beats.write_text("".join(f"{t:.4f}\n" for t in times))
+    before = beats.read_bytes()
+    assert main(["stretch", str(song), str(tmp_path / "x.wav"), "--rate", "1.1",
+                 "--beats-in", str(beats), "--beats-out", str(beats), "--force"]) == 2
+    assert "--beats-out would overwrite the input --beats-in" in capsys.readouterr().err
+    assert main(["stretch", str(song), str(tmp_path / "x.wav"), "--rate", "1.1",
+                 "--beats-in", str(beats), "--beats-out", str(tmp_path / "x.wav")]) == 2
+    assert "given as both OUT and --beats-out" in capsys.readouterr().err
+    assert main(["structure", str(song), "--beats", str(beats), "--plot", str(beats),
+                 "--force"]) == 2
+    assert "--plot would overwrite the input --beats" in capsys.readouterr().err
+    assert beats.read_bytes() == before and not (tmp_path / "x.wav").exists()

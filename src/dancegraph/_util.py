@@ -21,6 +21,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "cache_dir",
+    "check_distinct",
     "check_output_dir",
     "check_writable",
     "progress",
@@ -60,6 +61,48 @@ def check_writable(path: str | os.PathLike[str], force: bool = False) -> Path:
         raise OutputExistsError("already exists (use --force to overwrite)", path=p)
     _check_creatable(p.parent, p)
     return p
+
+
+def check_distinct(outputs: dict[str, str | os.PathLike[str] | None],
+                   inputs: dict[str, str | os.PathLike[str] | None] | None = None) -> None:
+    """Refuse one file given for two outputs, or an output that is an input.
+
+    Parameters
+    ----------
+    outputs, inputs : dict
+        Option name (``"-o"``, ``"--plot"``, ``"AUDIO"`` ...) to path; None is not given.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the two options (``--force`` does not lift this: one output
+        would overwrite the other, or the input it is made from).
+
+    Examples
+    --------
+    >>> check_distinct({"-o": "b.txt", "--plot": "b.txt"})
+    Traceback (most recent call last):
+    dancegraph.errors.InputError: b.txt: given as both -o and --plot
+    >>> check_distinct({"--click": "song.wav"}, {"AUDIO": "song.wav"})
+    Traceback (most recent call last):
+    dancegraph.errors.InputError: song.wav: --click would overwrite the input AUDIO
+    """
+    seen: dict[Path, str] = {}
+    for name, path in (inputs or {}).items():
+        if path is not None:
+            seen.setdefault(Path(path).resolve(), f"in:{name}")
+    for name, path in outputs.items():
+        if path is None:
+            continue
+        key = Path(path).resolve()
+        other = seen.get(key)
+        if other is not None and other.startswith("in:"):
+            raise InputError(f"{name} would overwrite the input {other[3:]}", path=path,
+                             remedy="output_path")
+        if other is not None:
+            raise InputError(f"given as both {other} and {name}", path=path,
+                             remedy="output_path")
+        seen[key] = name
 
 
 def check_output_dir(path: str | os.PathLike[str]) -> Path:

@@ -91,11 +91,18 @@ def click_track(samples, sr: int, beats, *, gain: float = 0.5):
 
 def cmd_beats(args: argparse.Namespace) -> int:
     """``dancegraph beats``."""
-    from .._util import check_writable
+    from .._util import check_distinct, check_writable
     from ..audio.beats import read_beats_file, write_beats_file
+    from ..audio.io import AUDIO_EXTENSIONS
+    from ..errors import InputError
     from ..metrics.beats import TRIM_NOTE, beat_scores
 
     path = Path(args.audio)
+    check_distinct({"-o": args.output, "--plot": args.plot, "--click": args.click},
+                   {"AUDIO": args.audio, "--ref": args.ref})
+    if args.click and Path(args.click).suffix.lower() not in AUDIO_EXTENSIONS:
+        raise InputError(f"unsupported audio extension {Path(args.click).suffix.lower()!r} "
+                         f"(use {', '.join(AUDIO_EXTENSIONS)})", path=args.click)
     for out in (args.output, args.click):
         if out:
             check_writable(out, force=args.force)

@@ -28,11 +28,13 @@ def cmd_structure(args: argparse.Namespace) -> int:
     """``dancegraph structure AUDIO [--json] [--plot PNG] [--beats FILE]``."""
     import warnings
 
+    from .._util import check_distinct
     from ..audio.io import load_audio
     from ..audio.structure import analyze_structure
     from ..errors import InputError
     from ..pipeline import song_beats
 
+    check_distinct({"--plot": args.plot}, {"AUDIO": args.audio, "--beats": args.beats})
     if args.plot:
         from ..render.plots import check_plot_path
 

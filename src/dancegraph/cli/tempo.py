@@ -40,7 +40,7 @@ def run_stretch(args: argparse.Namespace) -> int:
     """``dancegraph stretch``: load, stretch or edit, save audio (and mapped beats)."""
     from pathlib import Path
 
-    from .._util import check_writable
+    from .._util import check_distinct, check_writable
     from ..audio.beats import read_beats_file, write_beats_file
     from ..audio.io import AUDIO_EXTENSIONS, load_audio, save_audio
     from ..audio.tsm import TimeMap, edit_tempo, parse_edit, stretch
@@ -54,11 +54,13 @@ def run_stretch(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in AUDIO_EXTENSIONS:   # before the work, not after it
         raise InputError(f"unsupported audio extension {out.suffix.lower() or '(none)'!r} "
                          f"(use {', '.join(AUDIO_EXTENSIONS)})", path=out)
+    if Path(args.input).resolve() == out.resolve():
+        raise InputError("OUT must differ from IN", path=out)
+    check_distinct({"OUT": out, "--beats-out": args.beats_out},
+                   {"IN": args.input, "--beats-in": args.beats_in})
     check_writable(out, args.force)
     if args.beats_out:
         check_writable(args.beats_out, args.force)
-    if Path(args.input).resolve() == out.resolve():
-        raise InputError("OUT must differ from IN", path=out)
     edits = [parse_edit(e) for e in args.edit] if args.edit else []
 
     y, sr = load_audio(args.input, mono=False)
