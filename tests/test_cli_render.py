@@ -92,6 +92,25 @@ def test_render_command_bad_inputs(inputs, capsys):
     assert not out.exists()
 
 
+def test_render_command_refuses_other_extensions_and_its_inputs(inputs, capsys):
+    # -o out.gif wrote an MP4 named out.gif; -o SONG --force replaced the song by the video.
+    require_tool("ffmpeg")
+    song_bytes = inputs["song"].read_bytes()
+    base = ["render", str(inputs["bvh"]), "--music", str(inputs["song"])]
+    gif = inputs["dir"] / "out.gif"
+    assert main([*base, "-o", str(gif)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"dancegraph: error: {gif}: unsupported video extension '.gif'")
+    assert main([*base, "-o", str(inputs["song"]), "--force"]) == 2
+    assert "-o would overwrite the input --music" in capsys.readouterr().err
+    assert main([*base, "-o", str(inputs["bvh"]), "--force"]) == 2
+    assert "-o would overwrite the input MOTION" in capsys.readouterr().err
+    assert inputs["song"].read_bytes() == song_bytes and not gif.exists()
+    mkv = inputs["dir"] / "out.mkv"
+    assert main([*base, "-o", str(mkv), "--size", "128x96"]) == 0
+    assert ffprobe(mkv)["format"]["format_name"].startswith("matroska")
+
+
 def test_report_beats_formats(tmp_path):
     p = tmp_path / "r.json"
     p.write_text(json.dumps({"beats": {"times": [1.0, 0.5], "downbeats": [0.5]}}))

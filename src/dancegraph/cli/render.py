@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("motion", help="the dance: a .bvh (or .amc) file")
     p.add_argument("--music", required=True, help="the song (wav, flac, mp3, ...)")
-    p.add_argument("-o", "--output", required=True, help="output video (.mp4)")
+    p.add_argument("-o", "--output", required=True,
+                   help="output video (.mp4; .m4v, .mov or .mkv also work)")
     p.add_argument("--report", help="report.json of `dancegraph dance`: its beats are used "
                                     "(else the beats are tracked in the song)")
     p.add_argument("--size", default="1280x720", type=_parse_size,
@@ -87,11 +88,14 @@ def report_beats(path: str | Path) -> dict[str, Any]:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from .._util import StageProgress, check_writable
+    from .._util import StageProgress, check_distinct, check_writable
     from ..errors import InputError
     from ..motion.io import load_motion
-    from ..render.video import render
+    from ..render.video import check_video_path, render
 
+    check_distinct({"-o": args.output},
+                   {"MOTION": args.motion, "--music": args.music, "--report": args.report})
+    check_video_path(args.output)
     check_writable(args.output, args.force)
     motion = load_motion(args.motion, fps=args.motion_fps)
     if motion.n_frames < 1:

@@ -28,9 +28,12 @@ from ..motion.kinematics import resample
 from ..motion.skeleton import Motion
 from .raster import Scene
 
-__all__ = ["render", "find_ffmpeg", "render_frames", "ffmpeg_command"]
+__all__ = ["render", "find_ffmpeg", "render_frames", "ffmpeg_command", "check_video_path",
+           "VIDEO_EXTENSIONS"]
 
 _FORMATS = {".mp4": "mp4", ".m4v": "mp4", ".mov": "mov", ".mkv": "matroska"}
+VIDEO_EXTENSIONS = tuple(_FORMATS)
+"""The video files :func:`render` writes (another extension is refused)."""
 
 
 def find_ffmpeg() -> str:
@@ -137,6 +140,16 @@ def _set_pipe_size(pipe: Any, nbytes: int) -> None:
         fcntl.fcntl(pipe.fileno(), 1031, nbytes)  # F_SETPIPE_SZ (Linux)
 
 
+def check_video_path(path: str | os.PathLike[str]) -> Path:
+    """Refuse a video file name whose extension :func:`render` does not write (an
+    ``out.gif`` or ``out.avi`` was an MP4 under that name)."""
+    p = Path(path)
+    if p.suffix.lower() not in VIDEO_EXTENSIONS:
+        raise InputError(f"unsupported video extension {p.suffix.lower() or '(none)'!r} "
+                         f"(use {', '.join(VIDEO_EXTENSIONS)})", path=p, remedy="output_path")
+    return p
+
+
 def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
            out_path: str | os.PathLike[str], *, beats: Any = None,
            size: tuple[int, int] = (1280, 720), fps: float = 30, force: bool = False,
@@ -178,7 +191,8 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
     ToolMissingError
         No ffmpeg (see :func:`find_ffmpeg`).
     InputError
-        Bad size/fps, an empty motion, a missing or undecodable song.
+        Bad size/fps, an extension other than :data:`VIDEO_EXTENSIONS`, an empty
+        motion, a missing or undecodable song.
 
     Examples
     --------
@@ -191,6 +205,7 @@ def render(motion: Motion, audio_path: str | os.PathLike[str] | None,
     ('dance.mp4', True)
     """
     out = Path(out_path)
+    check_video_path(out)
     check_writable(out, force)
     try:
         w, h = (int(size[0]), int(size[1]))
