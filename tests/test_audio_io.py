@@ -134,6 +134,43 @@ def test_truncated_file_is_an_input_error_or_shorter(tmp_path):
         assert len(y) < 2 * 22050
 
 
+def test_truncated_wav_and_empty_files_are_refused(tmp_path):
+    # A WAV cut to a third of its declared data was read as its first third (beats, dance
+    # and stretch went on with 2.7 s of an 8 s song); a WAV or Ogg holding no samples was
+    # "silent" (exit 0, no beats).
+    full = tmp_path / "full.wav"
+    sf.write(full, tone(22050, 8.0), 22050, subtype="PCM_16")
+    data = full.read_bytes()
+    cut = tmp_path / "cut.wav"
+    cut.write_bytes(data[: len(data) // 3])
+    with pytest.raises(InputError, match=r"cut\.wav: truncated WAV file: its header declares "
+                       r"352800 bytes of audio, the file holds 117570 \(33%\)"):
+        load_audio(cut)
+    head = tmp_path / "head.wav"
+    head.write_bytes(data[:44])
+    with pytest.raises(InputError, match=r"head\.wav: holds no audio samples"):
+        load_audio(head)
+    ogg = tmp_path / "full.ogg"
+    sf.write(ogg, tone(22050, 8.0), 22050, format="OGG", subtype="VORBIS")
+    short = tmp_path / "cut.ogg"
+    short.write_bytes(ogg.read_bytes()[:2000])
+    try:
+        y, _ = load_audio(short)
+    except InputError as exc:
+        assert "cut.ogg" in str(exc)
+    else:
+        assert 0 < len(y) < 8 * 22050
+    # A WAV streamed to a pipe never gets its sizes (0xFFFFFFFF): not a truncation.
+    piped = tmp_path / "piped.wav"
+    k = data.index(b"data")
+    piped.write_bytes(data[:4] + b"\xff" * 4 + data[8:k + 4] + b"\xff" * 4 + data[k + 8:])
+    np.testing.assert_array_equal(load_audio(piped)[0], load_audio(full)[0])
+    # A file as long as declared, or a sample short of it (a sloppy writer), loads.
+    assert len(load_audio(full)[0]) == 8 * 22050
+    (tmp_path / "sloppy.wav").write_bytes(data[:-2])
+    assert len(load_audio(tmp_path / "sloppy.wav")[0]) == 8 * 22050 - 1
+
+
 def test_save_audio(tmp_path):
     x = tone(16000)
     p = save_audio(tmp_path / "o.wav", x * 3, 16000)     # clipped to ±1

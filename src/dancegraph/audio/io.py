@@ -46,6 +46,30 @@ def resample_audio(samples: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
     return out.astype(np.float32)
 
 
+_STREAMED_SIZES = (0, 0x7FFFFFFF, 0xFFFFFFFF)
+"""``data`` chunk sizes a WAV writer leaves when it cannot seek back (not a truncation)."""
+
+
+def _wav_truncation(p: Path) -> tuple[int, int] | None:
+    """(declared, present) bytes of a RIFF WAV's ``data`` chunk when the file ends more
+    than 1 KiB before the size its header declares; None otherwise (not RIFF, complete,
+    or a streamed file whose size was never written)."""
+    with open(p, "rb") as f:
+        head = f.read(1 << 16)
+    if head[:4] != b"RIFF" or head[8:12] != b"WAVE":
+        return None
+    i = 12
+    while i + 8 <= len(head):
+        size = int.from_bytes(head[i + 4:i + 8], "little")
+        if head[i:i + 4] == b"data":
+            have = p.stat().st_size - (i + 8)
+            if size in _STREAMED_SIZES or size - have <= 1024:
+                return None
+            return size, max(have, 0)
+        i += 8 + size + (size & 1)
+    return None
+
+
 def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
                mono: bool = True) -> tuple[np.ndarray, int]:
     """Read an audio file.
@@ -69,7 +93,8 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     Raises
     ------
     InputError
-        The file is missing, not audio, corrupt, or holds NaN/inf samples.
+        The file is missing, not audio, corrupt, holds no samples or NaN/inf samples, or
+        is a WAV file cut short of the audio its header declares.
 
     Examples
     --------
@@ -92,6 +117,12 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     except Exception as exc:  # soundfile raises LibsndfileError, RuntimeError, TypeError...
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"cannot decode audio ({reason})", path=p) from None
+    if data.shape[0] == 0:
+        raise InputError("holds no audio samples (an empty or truncated file)", path=p)
+    cut = _wav_truncation(p)
+    if cut is not None:
+        raise InputError(f"truncated WAV file: its header declares {cut[0]} bytes of "
+                         f"audio, the file holds {cut[1]} ({cut[1] / cut[0]:.0%})", path=p)
     if data.size and not np.all(np.isfinite(data)):
         raise InputError("audio holds NaN or infinite samples", path=p)
     out = data.mean(axis=1) if mono else data
