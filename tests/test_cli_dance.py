@@ -55,6 +55,36 @@ def test_dance_errors_are_one_line(tmp_path, graph_file, capsys):
                  str(tmp_path / "o")]) == 2
 
 
+def test_options_that_would_be_ignored_are_refused(tmp_path, graph_file, capsys):
+    # `dance --plan P --seed 4 --style salsa` played the plan as it was (seed and style
+    # unused), and `--tracker paper --cutoff 100 --beats F` danced to the file's beats.
+    require_path(SONG)
+    out = tmp_path / "d"
+    assert main(["dance", str(SONG), "--library", str(graph_file), "-o", str(out),
+                 "--beats", str(BEATS)]) == 0
+    capsys.readouterr()
+    plan = str(out / "plan.json")
+    for extra, named in ((["--seed", "4", "--style", "salsa"], "--seed, --style"),
+                         (["--bpm", "100"], "--bpm"), (["--param", "beam=4"], "--param"),
+                         (["--tracker", "paper"], "--tracker")):
+        assert main(["dance", "--plan", plan, "--library", str(graph_file), "-o",
+                     str(tmp_path / "p"), *extra]) == 2
+        err = capsys.readouterr().err
+        assert err == (f"dancegraph: error: --plan plays the plan as it was made: {named} "
+                       "cannot change it (use `dancegraph edit PLAN.json`, or dance the song "
+                       "again)\n")
+    for extra, named in ((["--beats", str(BEATS), "--tracker", "paper", "--cutoff", "100"],
+                          "--tracker, --cutoff: no beats are tracked with --beats"),
+                         (["--bpm", "120", "--tracker", "default"],
+                          "--tracker: no beats are tracked with --bpm")):
+        assert main(["dance", str(SONG), "--library", str(graph_file), "-o",
+                     str(tmp_path / "t"), *extra]) == 2
+        assert capsys.readouterr().err == f"dancegraph: error: {named}\n"
+    assert not (tmp_path / "p").exists() and not (tmp_path / "t").exists()
+    assert main(["dance", "--plan", plan, "--library", str(graph_file), "-o",
+                 str(tmp_path / "p")]) == 0
+
+
 def test_dance_with_bpm_and_edit(tmp_path, graph_file, capsys):
     require_path(SONG)
     out = tmp_path / "e"

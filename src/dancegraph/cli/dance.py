@@ -183,16 +183,33 @@ def cmd_dance(args: argparse.Namespace) -> int:
         for text in args.edit:
             parse_edit(text)
     params = search_params(args)
+    tracking = [o for o, v in (("--tracker", args.tracker), ("--order", args.order),
+                               ("--cutoff", args.cutoff), ("--zero-phase", args.zero_phase))
+                if v is not None]
     if args.plan is not None:
         from ..pipeline import run_plan
 
         if args.audio is not None:
             raise InputError("give AUDIO or --plan, not both (the plan names its song)")
+        ignored = [o for o, v in (
+            ("--seed", args.seed != 0), ("--beats", args.beats is not None),
+            ("--bpm", args.bpm is not None), ("--edit", bool(args.edit)),
+            ("--preset", args.preset != "default"), ("--foot-lock", args.foot_lock is not None),
+            ("--style", args.style is not None), ("--repeats", args.repeats is not None),
+            ("--tempo-octave", args.tempo_octave is not None), ("--param", bool(args.param)))
+            if v] + tracking
+        if ignored:
+            raise InputError(f"--plan plays the plan as it was made: {', '.join(ignored)} "
+                             "cannot change it (use `dancegraph edit PLAN.json`, or dance "
+                             "the song again)")
         print(summary(run_plan(args.plan, args.output, library=args.library, video=args.video,
                                force=args.force)))
         return 0
     if args.audio is None:
         raise InputError("give the song AUDIO (or --plan PLAN.json)")
+    if tracking and (args.beats is not None or args.bpm is not None):
+        raise InputError(f"{', '.join(tracking)}: no beats are tracked with "
+                         f"{'--beats' if args.beats is not None else '--bpm'}")
     options = dance_options(args)
     from ..pipeline import run_dance
 
