@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 
 import numpy as np
@@ -73,6 +74,11 @@ def test_find_songs_folders_files_beats_and_name_clash(tmp_path, songs_dir):
     beats = {s.name: s.beats for s in songs}
     assert beats["madmom"] == songs_dir / "madmom.beats"
     assert beats["loop"] is None
+    # A file given again (by name, in its folder, by another path) was danced twice,
+    # into loop/ and loop-2/.
+    again = find_songs([songs_dir, songs_dir / "loop.wav",
+                        os.path.relpath(songs_dir / "loop.wav")])
+    assert [s.name for s in again] == ["loop", "madmom", "short"]
     with pytest.raises(InputError, match="not an audio file"):
         find_songs([other / "notes.txt"])
     with pytest.raises(InputError, match="no such file"):

@@ -132,7 +132,8 @@ def find_songs(inputs: Iterable[str | os.PathLike[str]]) -> list[Song]:
 
     Folder names are the file names without suffix, made unique in the order given
     (``song``, ``song-2``, ...; compared without case, for case-insensitive file
-    systems). ``NAME.beats`` beside ``NAME.ext`` becomes the song's ``beats``.
+    systems). ``NAME.beats`` beside ``NAME.ext`` becomes the song's ``beats``. A file
+    given more than once (by name and in its folder, say) is one song.
 
     Raises
     ------
@@ -164,8 +165,12 @@ def find_songs(inputs: Iterable[str | os.PathLike[str]]) -> list[Song]:
     if not files:
         raise InputError("batch: no songs given")
     used: set[str] = set()
+    seen: set[Path] = set()
     songs = []
     for f in files:
+        if f.resolve() in seen:        # the same file given twice (as a file and in its
+            continue                   # folder): one song, danced once
+        seen.add(f.resolve())
         name, k = f.stem, 1
         while name.lower() in used:
             k += 1
