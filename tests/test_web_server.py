@@ -549,6 +549,19 @@ def test_serve_command_rejects_bad_limits(capsys):
     assert "--jobs" in capsys.readouterr().err
 
 
+def test_serve_refuses_a_graph_or_library_that_is_not_there(tmp_path, capsys):
+    """`serve --graph typo.graph` (or --library) started serving, and every dance then
+    failed; it is refused before the server starts."""
+    from dancegraph.cli import main
+
+    missing = tmp_path / "typo.graph"
+    assert main(["serve", "--graph", str(missing), "--port", "0", "--no-video"]) == 2
+    assert capsys.readouterr().err == \
+        f"dancegraph: error: {missing}: --graph: no such graph file\n"
+    assert main(["serve", "--library", str(tmp_path / "lib"), "--port", "0"]) == 2
+    assert "--library: no such library folder or graph file" in capsys.readouterr().err
+
+
 def test_serve_workers_is_renamed_jobs(capsys):
     """Issue 15: --workers means Dask workers; the web app's concurrency is --jobs."""
     from dancegraph.cli import main

@@ -89,6 +89,11 @@ def _serve(args: argparse.Namespace) -> int:
                          "--audio-cache-mb not negative")
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port must be in 0-65535, got {args.port}")
+    # the graph loads on first use: a path that is not there would only fail every dance
+    if args.graph is not None and not Path(args.graph).is_file():
+        raise InputError("--graph: no such graph file", path=args.graph)
+    if args.library is not None and not Path(args.library).exists():
+        raise InputError("--library: no such library folder or graph file", path=args.library)
     if args.install_assets and assets.missing_assets():
         try:
             out = assets.install_assets()
