@@ -171,6 +171,21 @@ def test_truncated_wav_and_empty_files_are_refused(tmp_path):
     assert len(load_audio(tmp_path / "sloppy.wav")[0]) == 8 * 22050 - 1
 
 
+@pytest.mark.parametrize("sr, channels, message", [
+    (96000, 1, "MP3 cannot hold 96000 Hz audio"),
+    (22050, 6, "MP3 holds at most 2 channels, the audio has 6"),
+])
+def test_an_mp3_its_format_cannot_hold_is_an_input_error(tmp_path, sr, channels, message):
+    # It was libsndfile's LibsndfileError traceback, after the stretch's work.
+    x = np.tile(tone(sr, 0.5)[:, None], (1, channels))
+    out = tmp_path / "x.mp3"
+    with pytest.raises(InputError, match=rf"x\.mp3: {message}.*write \.wav"):
+        save_audio(out, x, sr)
+    assert list(tmp_path.iterdir()) == []
+    save_audio(tmp_path / "x.flac", x, sr)            # FLAC holds it
+    assert sf.info(tmp_path / "x.flac").channels == channels
+
+
 def test_save_audio(tmp_path):
     x = tone(16000)
     p = save_audio(tmp_path / "o.wav", x * 3, 16000)     # clipped to ±1

@@ -107,6 +107,18 @@ def test_bad_beats_file_and_missing_input(tmp_path, capsys):
     assert not out.exists()
 
 
+def test_an_output_its_format_cannot_hold_is_refused_before_the_stretch(tmp_path, capsys):
+    # stretch IN6ch.wav OUT.mp3 stretched, then failed with a LibsndfileError traceback.
+    src = tmp_path / "six.wav"
+    sf.write(src, np.zeros((22050, 6), np.float32) + 0.1, 22050)
+    out = tmp_path / "six.mp3"
+    assert main(["stretch", str(src), str(out), "--rate", "1.1"]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"dancegraph: error: {out}: MP3 holds at most 2 channels, the audio has "
+                   "6; write .wav, .flac or .ogg\n")
+    assert not out.exists()
+
+
 def test_rate_or_edit_is_required(tmp_path, capsys):
     assert main(["stretch", "a.wav", "b.wav"]) == 2
     assert main(["stretch", "a.wav", "b.wav", "--rate", "1.1", "--edit", "1-2:1.1"]) == 2

@@ -11,7 +11,8 @@ import numpy as np
 from .._util import atomic_path
 from ..errors import InputError
 
-__all__ = ["load_audio", "save_audio", "resample_audio", "AUDIO_EXTENSIONS"]
+__all__ = ["load_audio", "save_audio", "resample_audio", "check_audio_output",
+           "AUDIO_EXTENSIONS", "MP3_RATES"]
 
 AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
 
@@ -163,7 +164,8 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
     OutputExistsError
         ``path`` exists and ``force`` is false.
     InputError
-        Unknown extension.
+        Unknown extension, audio the format cannot hold (:func:`check_audio_output`), or
+        the encoder failing.
 
     Examples
     --------
@@ -180,14 +182,68 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
     import soundfile as sf
 
     p = Path(path)
+    data = np.clip(np.nan_to_num(np.asarray(samples, dtype=np.float32)), -1.0, 1.0)
+    check_audio_output(p, int(sr), 1 if data.ndim == 1 else int(data.shape[1]))
+    fmt, subtype = _FORMATS[p.suffix.lower()]
+    with atomic_path(p, force=force) as tmp:
+        try:
+            sf.write(str(tmp), data, int(sr), format=fmt, subtype=subtype)
+        except (sf.LibsndfileError, RuntimeError, ValueError, TypeError) as exc:
+            reason = str(exc).splitlines()[-1] if str(exc) else type(exc).__name__
+            raise InputError(f"cannot write audio ({reason})", path=p) from None
+    return p
+
+
+_FORMATS = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
+            ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}
+MP3_RATES = (8000, 11025, 12000, 16000, 22050, 24000, 32000, 44100, 48000)
+"""The sample rates an MP3 file holds (MPEG-1, 2 and 2.5)."""
+
+
+def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1) -> Path:
+    """Refuse an audio output its format cannot hold, before the work that makes it.
+
+    Parameters
+    ----------
+    path : path-like
+        Output file; the format follows the extension (``.wav``, ``.flac``, ``.ogg``,
+        ``.mp3``).
+    sr : int
+        Sample rate of the audio to write (Hz).
+    channels : int
+        Its channel count.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    InputError
+        An unknown extension, or an MP3 of more than 2 channels or of a rate not in
+        :data:`MP3_RATES`, or a FLAC of more than 8 channels.
+
+    Examples
+    --------
+    >>> check_audio_output("song.mp3", 44100, channels=6)
+    Traceback (most recent call last):
+    dancegraph.errors.InputError: song.mp3: MP3 holds at most 2 channels, the audio has 6;
+    write .wav, .flac or .ogg
+    """
+    p = Path(path)
     ext = p.suffix.lower()
-    formats = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
-               ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}
-    if ext not in formats:
+    if ext not in _FORMATS:
         raise InputError(f"unsupported audio extension {ext!r} (use .wav, .flac, .ogg, .mp3)",
                          path=p)
-    fmt, subtype = formats[ext]
-    data = np.clip(np.nan_to_num(np.asarray(samples, dtype=np.float32)), -1.0, 1.0)
-    with atomic_path(p, force=force) as tmp:
-        sf.write(str(tmp), data, int(sr), format=fmt, subtype=subtype)
+    if ext == ".mp3" and channels > 2:
+        raise InputError(f"MP3 holds at most 2 channels, the audio has {channels}; write "
+                         ".wav, .flac or .ogg", path=p)
+    if ext == ".mp3" and int(sr) not in MP3_RATES:
+        raise InputError(f"MP3 cannot hold {int(sr)} Hz audio (its rates: "
+                         f"{', '.join(map(str, MP3_RATES))}); write .wav, .flac or .ogg",
+                         path=p)
+    if ext == ".flac" and channels > 8:
+        raise InputError(f"FLAC holds at most 8 channels, the audio has {channels}; write "
+                         ".wav or .ogg", path=p)
     return p

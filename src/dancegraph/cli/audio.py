@@ -114,6 +114,10 @@ def cmd_beats(args: argparse.Namespace) -> int:
     ref = read_beats_file(args.ref) if args.ref else None
     y, sr, beats, seconds = _track(path, tracker or "default", tracker_params,
                                    args.tempo_octave)
+    if args.click:
+        from ..audio.io import check_audio_output
+
+        check_audio_output(args.click, sr)          # before -o is written
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:
         write_beats_file(args.output, beats.times, force=args.force)

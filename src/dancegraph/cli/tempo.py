@@ -42,7 +42,7 @@ def run_stretch(args: argparse.Namespace) -> int:
 
     from .._util import check_distinct, check_writable
     from ..audio.beats import read_beats_file, write_beats_file
-    from ..audio.io import AUDIO_EXTENSIONS, load_audio, save_audio
+    from ..audio.io import AUDIO_EXTENSIONS, check_audio_output, load_audio, save_audio
     from ..audio.tsm import TimeMap, edit_tempo, parse_edit, stretch
     from ..errors import InputError
 
@@ -64,6 +64,7 @@ def run_stretch(args: argparse.Namespace) -> int:
     edits = [parse_edit(e) for e in args.edit] if args.edit else []
 
     y, sr = load_audio(args.input, mono=False)
+    check_audio_output(out, sr, 1 if y.ndim == 1 else y.shape[1])   # before the stretching
     beats = read_beats_file(args.beats_in, end=y.shape[0] / sr) if args.beats_in else None
     if y.ndim == 2 and y.shape[1] == 1:
         y = y[:, 0]
