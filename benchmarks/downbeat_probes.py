@@ -3,7 +3,8 @@
 Run (after ``structure_train.py`` x3 and ``structure_set.py``, as for ``fit_downbeats.py``)::
 
     python benchmarks/downbeat_probes.py --train /tmp/strain --train /tmp/strain2 \\
-        --train /tmp/strain3 --set /tmp/sset --data ../shared/data [--cache FILE]
+        --train /tmp/strain3 --set /tmp/sset --data ../shared/data [--cache FILE] \\
+        [--only base,flat] [--no-rule]
 
 Material and scoring as in :mod:`fit_downbeats` (the conditional logit over the (bar
 length, phase) candidates, each piece with its detected and its reference beats, soft
@@ -22,6 +23,10 @@ renders and annotated recordings are a **check** (never fitted or chosen on). Pr
   and five band onsets): a learnt template per meter (snare on 2 and 4, oom-pah-pah, a
   push on the bar's last beat), refitted.
 * ``gated``: the band alternations times the drum gate, refitted.
+* ``flat`` / ``flat1``: a snare cue meant to tell a backbeat from a tonal accent, the
+  spectral flatness of the 1–6 kHz onset at each beat (``fit_downbeats.snare_flatness``):
+  its contrast at the downbeats and its backbeat alternation (``flat1``: the contrast
+  only), refitted.
 
 The refits run twice: on every training set and the tuning half, and on the material of
 the code's fit (``--external``, the drum-kit set, left out and scored as an external set).
@@ -108,6 +113,18 @@ def profile(e: dict) -> np.ndarray:
     return out
 
 
+def flat(e: dict) -> np.ndarray:
+    """Per candidate, the contrast of the snare-flatness cue (``fit_downbeats.snare_flatness``,
+    z-scored) at its downbeats, and its backbeat alternation (0 for 3-beat bars)."""
+    row = _z(e["flat"])
+    out = []
+    for m, k in e["cands"]:
+        sel = np.zeros(len(row), dtype=bool)
+        sel[k::m] = True
+        out.append([row[sel].mean() - row[~sel].mean(), _alternation(row, m, k)])
+    return np.array(out, dtype=float).reshape(len(e["cands"]), 2)
+
+
 def _mean_f(exs: list[dict], split: str, w) -> float:
     sel = [e for e in exs if e["split"] == split and e["src"] == "detected"]
     return float(np.mean([choose(e, w(e))[1] for e in sel])) if sel else float("nan")
@@ -122,6 +139,9 @@ def main() -> int:
     ap.add_argument("--external", default="train:strain3",
                     help="a split left out of the second round of refits and scored as "
                          "external (default: the drum-kit set, which the code's fit leaves out)")
+    ap.add_argument("--only", default="",
+                    help="comma-separated probes to refit (default: all)")
+    ap.add_argument("--no-rule", action="store_true", help="skip the rule table")
     args = ap.parse_args()
     if args.cache is not None and args.cache.exists():
         exs = pickle.loads(args.cache.read_bytes())
@@ -137,7 +157,7 @@ def main() -> int:
           + " | LOO F | " + " | ".join(f"{s} (check)" for s in cols) + " |")
     print("|---|---:|" + "---:|" * (len(splits) + 1 + len(cols)))
     w = bar_weights()
-    for gate in (0.0, 0.5):
+    for gate in () if args.no_rule else (0.0, 0.5):
         for b in (0.0, 2.0, 5.0, 10.0):
             def rule(e, b=b, gate=gate):
                 on = b if drum_gate(e) >= gate else 0.0
@@ -152,7 +172,10 @@ def main() -> int:
             print(f"| rule: backbeat B={b:g}, gate ≥ {gate:g} (no fit, in sample) | — | "
                   + " | ".join(parts) + " |", flush=True)
     probes = {"base": None, "period": periodicity,
-              "gated": lambda e: alternations(e) * drum_gate(e), "profile": profile}
+              "gated": lambda e: alternations(e) * drum_gate(e), "profile": profile,
+              "flat": flat, "flat1": lambda e: flat(e)[:, :1]}
+    if args.only:
+        probes = {k: v for k, v in probes.items() if k in args.only.split(",")}
     for held in (None, args.external):
         fit_splits = [x for x in splits if x != held]
         print(f"\nRefits on {', '.join(fit_splits)}" + (f"; {held} external" if held else "")

@@ -102,6 +102,27 @@ def _band_onset(flux: np.ndarray, centres: np.ndarray, bf: np.ndarray, lo: float
     return maximum_filter1d(flux[:, sel].sum(axis=1), size=5, mode="nearest")[bf]
 
 
+def snare_flatness(y: np.ndarray, sr: int, times: np.ndarray) -> np.ndarray:
+    """Per beat, the spectral flatness of the 1–6 kHz onset (``downbeat_probes``' ``flat``).
+
+    A fine STFT (2048 samples, 10 ms hop); the positive log-magnitude flux of each
+    frame in 1–6 kHz; its geometric over its arithmetic mean (1 for white noise, near 0
+    for a few partials), the maximum over ±1 frame of the beat. A snare's or clap's
+    attack is noise-like across the band, a pitched instrument's attack is not: the cue
+    tells a backbeat from an accent of a tonal instrument, which the band energy cannot.
+    """
+    from scipy.signal import stft
+
+    mono = y.mean(axis=1) if y.ndim > 1 else y
+    hop = max(1, int(round(sr / 100)))
+    freqs, _, z = stft(mono, sr, nperseg=2048, noverlap=2048 - hop)
+    mag = np.log1p(100.0 * np.abs(z.T[:, (freqs >= 1000) & (freqs < 6000)]))
+    g = np.maximum(np.diff(mag, axis=0, prepend=mag[:1]), 0.0) + 1e-4
+    flat = np.exp(np.log(g).mean(axis=1)) / g.mean(axis=1)
+    bf = np.clip(np.round(np.asarray(times) * sr / hop).astype(int), 0, len(flat) - 1)
+    return maximum_filter1d(flat, size=3, mode="nearest")[bf]
+
+
 def _alternation(row: np.ndarray, m: int, k: int) -> float:
     """``row`` at the bar's odd positions minus its even ones (0 for odd ``m``)."""
     if m % 2:
@@ -153,6 +174,7 @@ def _piece_examples(name: str, split: str, y: np.ndarray, sr: int, ref_beats: np
                     "cands": cands, "x": x, "f": fs, "cues": cues,
                     "bands": np.array([_band_onset(f.flux, f.centres, bf, lo, hi)
                                        for lo, hi in BANDS]),
+                    "flat": snare_flatness(y, sr, times),
                     "extra": extra_features(f, times, chroma, cands)})
     print(f"{name}: {len(det)} beats", file=sys.stderr, flush=True)
     return out
