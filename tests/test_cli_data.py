@@ -40,6 +40,11 @@ def test_fetch_errors_are_one_line(tmp_path, capsys):
     assert err.startswith("dancegraph: error: 05_03.amc:") and "\n" not in err
     assert main(["fetch", "--clips", "77_01", "--dest", str(tmp_path / "lib")]) == 2
     assert "unknown CMU clip '77_01'" in capsys.readouterr().err
+    # --clips "" imported the whole library (37 files, 40 MB)
+    assert main(["fetch", "--from-dir", str(src), "--clips", "", "--dest",
+                 str(tmp_path / "all")]) == 2
+    assert "no clip names given" in capsys.readouterr().err
+    assert not (tmp_path / "all").exists()
 
 
 def test_fetch_over_http_cli(tmp_path, capsys):

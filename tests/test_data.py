@@ -53,6 +53,9 @@ def test_registry_lookup():
     assert data.registry_entry("61_01.amc") is None
     assert [x.file for x in data.select_entries(["60_10.amc"])] == ["60.asf", "60_10.amc"]
     assert len(data.select_entries(["60"])) == 16
+    for empty in ([], [""], [" ", ""]):      # was [] here and the whole library in the CLI
+        with pytest.raises(InputError, match="no clip names given"):
+            data.select_entries(empty)
     with pytest.raises(InputError, match="99_01"):
         data.select_entries(["99_01"])
 

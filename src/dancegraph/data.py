@@ -174,7 +174,7 @@ def select_entries(clips: Iterable[str] | None = None) -> list[RegistryEntry]:
     Raises
     ------
     InputError
-        For a name the registry does not know.
+        For a name the registry does not know, or no names at all.
 
     Examples
     --------
@@ -201,6 +201,8 @@ def select_entries(clips: Iterable[str] | None = None) -> list[RegistryEntry]:
             skel = registry_entry(e.skeleton)
             if skel is not None:
                 chosen[skel.file] = skel
+    if not chosen:       # an empty --clips "" is not "every clip"
+        raise InputError("no clip names given (clips look like 05_02, or a subject like 60)")
     return sorted(chosen.values(), key=lambda e: e.file)
 
 

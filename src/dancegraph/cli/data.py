@@ -62,7 +62,7 @@ def _fetch(args: argparse.Namespace) -> int:
 
     if args.dest is not None:
         check_output_dir(args.dest)
-    clips = args.clips.split(",") if args.clips else None
+    clips = args.clips.split(",") if args.clips is not None else None
     result = data.fetch(args.dest, base_url=args.base_url or data.DEFAULT_BASE_URL,
                         from_dir=args.from_dir, force=args.force, clips=clips,
                         timeout=args.timeout)
