@@ -80,6 +80,18 @@ def test_options_that_would_be_ignored_are_refused(tmp_path, graph_file, capsys)
         assert main(["dance", str(SONG), "--library", str(graph_file), "-o",
                      str(tmp_path / "t"), *extra]) == 2
         assert capsys.readouterr().err == f"dancegraph: error: {named}\n"
+    # --style "" or "," danced every style, as without --style; edit --style without
+    # --regenerate was unused
+    assert main(["dance", str(SONG), "--library", str(graph_file), "-o", str(tmp_path / "t"),
+                 "--beats", str(BEATS), "--style", ","]) == 2
+    assert capsys.readouterr().err == \
+        "dancegraph: error: --style ',': no style named (e.g. --style salsa)\n"
+    assert main(["edit", plan, "--library", str(graph_file), "-o", str(tmp_path / "t"),
+                 "--pin", "1", "--style", "salsa"]) == 2
+    assert "--style applies to --regenerate" in capsys.readouterr().err
+    assert main(["edit", plan, "--library", str(graph_file), "-o", str(tmp_path / "t"),
+                 "--regenerate", "2-4", "--style", " "]) == 2
+    assert "--style: no style named" in capsys.readouterr().err
     assert not (tmp_path / "p").exists() and not (tmp_path / "t").exists()
     assert main(["dance", "--plan", plan, "--library", str(graph_file), "-o",
                  str(tmp_path / "p")]) == 0

@@ -42,6 +42,8 @@ def search_params(args: argparse.Namespace) -> SearchParams:
     changes: dict[str, Any] = {}
     if style is not None:
         changes["style"] = tuple(x.strip() for x in style.split(",") if x.strip())
+        if not changes["style"]:         # was every style, as without --style
+            raise InputError(f"--style {style!r}: no style named (e.g. --style salsa)")
     if repeats is not None:
         changes["repeats"] = repeats
     return SearchParams.from_kwargs(params, **changes) if changes else params

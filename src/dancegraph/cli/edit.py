@@ -111,6 +111,11 @@ def cmd_edit(args: argparse.Namespace) -> int:
             or args.edit):
         raise InputError("nothing to edit: give --regenerate, --pin, --unpin, --replace, "
                          "--beats or --edit")
+    if args.style is not None and not args.style.strip():
+        raise InputError("--style: no style named (e.g. --style salsa)")
+    if args.style is not None and not args.regenerate:
+        raise InputError("--style applies to --regenerate (the style of the re-searched "
+                         "parts)")
     check_output_dir(args.output)
     if args.edit:
         from ..audio.tsm import parse_edit
