@@ -226,6 +226,17 @@ def test_bad_library_json(tmp_path, text, match):
         load_library(tmp_path)
 
 
+def test_library_json_saved_with_a_byte_order_mark_is_read(tmp_path):
+    # Notepad's UTF-8 starts with a BOM: it was "invalid JSON: Unexpected UTF-8 BOM".
+    src = require_path(CMU)
+    shutil.copyfile(src / "05.asf", tmp_path / "05.asf")
+    _cut_amc(src / "05_03.amc", tmp_path / "05_03.amc", 20)
+    (tmp_path / "library.json").write_bytes(
+        b"\xef\xbb\xbf" + json.dumps({"clips": [{"file": "05_03.amc", "fps": 60}]}).encode())
+    lib = load_library(tmp_path)
+    assert lib.clip("05_03").fps == 60.0 and lib.fps_sources == ["library.json"]
+
+
 def test_renamed_bone_is_retargeted_semantically_and_a_legless_skeleton_refused(tmp_path):
     src = require_path(CMU)
     for name in ("05.asf", "60.asf"):

@@ -30,7 +30,7 @@ def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str 
     if not path.is_file():
         return {}, None, None
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8-sig"))   # a BOM (Notepad) is fine
     except json.JSONDecodeError as exc:
         raise InputError(f"invalid JSON: {exc.msg}", path=path, line=exc.lineno) from None
     except (OSError, UnicodeDecodeError) as exc:
