@@ -297,6 +297,8 @@ def test_read_beats_file_columns_comments_and_junk(tmp_path):
     p = tmp_path / "x.beats"
     p.write_text("# header\n0.5 1\n\n1.0\t2\n1.5,3\n")
     np.testing.assert_allclose(read_beats_file(p), [0.5, 1.0, 1.5])
+    p.write_bytes(b"\xef\xbb\xbf0.5\r\n1.0\r\n")   # Notepad: a BOM and CRLF (the BOM was
+    np.testing.assert_allclose(read_beats_file(p), [0.5, 1.0])   # "got '\\ufeff0.5'")
     p.write_text("0.5\nabc\n")
     with pytest.raises(InputError, match=r"x\.beats:2:"):
         read_beats_file(p)

@@ -331,7 +331,7 @@ def read_beats_file(path: str | os.PathLike[str], *, end: float | None = None) -
     if not p.is_file():
         raise InputError("no such beats file", path=p)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_text(encoding="utf-8-sig")      # a BOM (Notepad) is fine
     except UnicodeDecodeError:
         raise InputError("not a text file", path=p) from None
     out: list[float] = []
