@@ -81,3 +81,13 @@ def test_a_folder_the_system_refuses_is_one_line_and_exit_2(tmp_path, monkeypatc
     err = capsys.readouterr().err
     assert err == f"dancegraph: error: {out}: Read-only file system\n"
     assert not out.exists()
+
+
+@pytest.mark.parametrize("command", [["graph", "build"], ["batch"]])
+def test_the_default_library_help_names_the_embedded_fallback(command, capsys):
+    """Without DANCEGRAPH_LIBRARY or a fetched library, graph build and batch use the
+    embedded subset; their help said only "DANCEGRAPH_LIBRARY, else the fetched copy"."""
+    with pytest.raises(SystemExit):
+        main([*command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "DANCEGRAPH_LIBRARY, the" in text and "else the embedded one" in text

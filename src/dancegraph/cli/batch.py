@@ -44,8 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("songs", nargs="+", metavar="SONG_OR_DIR", help="songs or folders of songs")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     p.add_argument("--library", metavar="DIR|GRAPH",
-                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY or the "
-                   "fetched library); loaded once and shared with every worker")
+                   help="library folder or graph file (default: DANCEGRAPH_LIBRARY, the "
+                   "fetched library, else the embedded one); loaded once and shared with "
+                   "every worker")
     add_seed(p, help="random seed of every song (default 0)")
     p.add_argument("--video", action="store_true", help="also render each dance.mp4")
     for flags, dest, kwargs in PASS_THROUGH:

@@ -33,8 +33,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       description="Load LIBRARY (a folder of ASF/AMC or BVH clips), segment "
                       "it at key poses, compute transitions and write one graph file.")
     p.add_argument("library", nargs="?", default=None,
-                   help="library folder (default: DANCEGRAPH_LIBRARY, else the copy fetched "
-                   "by `dancegraph fetch`)")
+                   help="library folder (default: DANCEGRAPH_LIBRARY, the copy fetched "
+                   "by `dancegraph fetch`, else the embedded one)")
     p.add_argument("-o", "--output", required=True, help="output graph file (e.g. lib.graph)")
     p.add_argument("--fps", type=number_arg(0, MAX_FPS, unit="fps"), default=BuildParams.fps,
                    help=f"graph frame rate, at most {MAX_FPS:g} (default {BuildParams.fps:g})")
