@@ -91,6 +91,9 @@ def test_structure_json_and_beats_agree_on_a_shared_song(tmp_path):
                                    capture_output=True, text=True, check=True).stdout)
     assert set(st) >= {"bpm", "meter", "beats", "downbeats", "phrases", "sections"}
     assert np.allclose(st["beats"], bt["beats"], atol=1e-3)
+    # the last section and phrase end with the 30 s song (they ended at 30.26 s, a beat
+    # after the last beat)
+    assert st["sections"][-1]["end"] == st["phrases"][-1]["end"] == 30.0
     assert np.allclose(st["downbeats"], bt["downbeats"], atol=1e-3)
     png = tmp_path / "s.png"
     subprocess.run(run + ["structure", str(song_path), "--plot", str(png)], check=True,

@@ -846,7 +846,8 @@ def analyze_structure(samples: np.ndarray, sr: int, beats: Any, *,
                                      SECTION_MIN_BARS, -(-SECTION_MIN_BEATS // meter)))
         labels = label_sections(S, bounds)
         pb = phrase_bars or _choose_phrase_bars(1.0 / (1.0 + np.exp(-nov)), bounds, nb)
-    bar_t = np.append(starts, end)
+    # the last bar ends a beat after the last beat, or where the song does if sooner
+    bar_t = np.append(starts, max(min(end, len(samples) / float(sr)), float(starts[-1])))
     sec_ends = np.append(bounds[1:], nb)
     sections = [Section(float(bar_t[a]), float(bar_t[b]), lab)
                 for a, b, lab in zip(bounds, sec_ends, labels, strict=True)]
