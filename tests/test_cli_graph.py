@@ -113,6 +113,22 @@ def test_bad_input_is_one_line(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_outputs_of_another_format_are_refused(tmp_path, capsys):
+    # graph build -o lib.bvh wrote an npz archive named .bvh (which a library folder then
+    # reads as a broken clip); graph walk -o walk.txt wrote a BVH named .txt
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["graph", "build", str(empty), "-o", str(tmp_path / "lib.bvh")]) == 2
+    assert capsys.readouterr().err == \
+        f"dancegraph: error: {tmp_path / 'lib.bvh'}: output must be a .graph or .npz file\n"
+    junk = tmp_path / "junk.graph"
+    junk.write_text("hello")
+    assert main(["graph", "walk", str(junk), "-o", str(tmp_path / "walk.txt")]) == 2
+    assert capsys.readouterr().err == \
+        f"dancegraph: error: {tmp_path / 'walk.txt'}: output must be a .bvh file\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty", "junk.graph"]
+
+
 def test_build_with_reference_skeleton(tmp_path, capsys):
     from dancegraph.graph.build import MotionGraph
     from dancegraph.motion.io import load_motion

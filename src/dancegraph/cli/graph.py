@@ -21,6 +21,9 @@ __all__ = ["register", "MAX_FPS", "MAX_WALK_SECONDS"]
 MAX_WALK_SECONDS = 3600.0
 """Longest ``graph walk --seconds`` (an hour)."""
 
+GRAPH_EXTENSIONS = (".graph", ".npz")
+"""File names ``graph build -o`` writes (a graph is an npz archive)."""
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this module's subcommands to the top-level parser."""
@@ -98,6 +101,9 @@ def cmd_build(args: argparse.Namespace) -> int:
     params = BuildParams.from_strings(args.param, BuildParams(fps=args.fps))
     if args.exact:
         params = params.replace(exact=True)
+    if Path(args.output).suffix.lower() not in GRAPH_EXTENSIONS:   # an archive, not a clip
+        raise InputError(f"output must be a {' or '.join(GRAPH_EXTENSIONS)} file",
+                         path=args.output)
     check_writable(args.output, args.force)
     check_backend(args.workers, args.scheduler)
     with warnings.catch_warnings(record=True) as caught:
@@ -158,6 +164,8 @@ def cmd_walk(args: argparse.Namespace) -> int:
 
     if not 0 < args.seconds <= MAX_WALK_SECONDS:
         raise InputError(f"--seconds must be in (0, {MAX_WALK_SECONDS:g}], got {args.seconds}")
+    if Path(args.output).suffix.lower() != ".bvh":
+        raise InputError("output must be a .bvh file", path=args.output)
     check_writable(args.output, args.force)
     graph = MotionGraph.load(args.graph)
     n = max(1, int(round(args.seconds * graph.fps)))
