@@ -89,6 +89,18 @@ def test_find_songs_folders_files_beats_and_name_clash(tmp_path, songs_dir):
         find_songs([empty])
 
 
+def test_a_song_without_beats_is_told_the_batch_remedy(tmp_path):
+    # The row said "give the tempo with --bpm B (or beat times with --beats FILE)", options
+    # batch does not have; batch reads NAME.beats beside the song.
+    song = save_audio(tmp_path / "quiet.wav", np.zeros(22050 * 3, np.float32), 22050)
+    res = run_batch([song], tmp_path / "out", graph=example_graph())
+    (row,) = res.rows
+    assert row["status"] == "failed"
+    assert row["error"] == (f"{song}: no beats detected (silent, too short, or no steady "
+                            "pulse); put its beat times in quiet.beats beside it (one time "
+                            "in seconds per line)")
+
+
 def test_batch_in_process_resume_force(tmp_path, songs_dir):
     graph = example_graph()
     out = tmp_path / "out"

@@ -236,13 +236,27 @@ def dance_song(task: _Task, graph: Any) -> dict[str, Any]:
                            fps=task.fps, **dict(task.options))
         row = _row(task.song, "done", time.perf_counter() - t0, result["report"])
     except (DanceGraphError, OSError) as exc:
-        return _row(task.song, "failed", time.perf_counter() - t0, error=_one_line(exc))
+        return _row(task.song, "failed", time.perf_counter() - t0,
+                    error=_batch_remedy(_one_line(exc), task.song))
     except Exception as exc:   # a bug in one song must not stop the others; keep its type
         return _row(task.song, "failed", time.perf_counter() - t0,
                     error=_one_line(exc, internal=True))
     atomic_write_text(folder / DONE_MARKER, json.dumps(row, indent=1) + "\n", force=True)
     (folder / STARTED_MARKER).unlink(missing_ok=True)
     return row
+
+
+_DANCE_REMEDY = "; give the tempo with --bpm B (or beat times with --beats FILE)"
+"""The end of song_beats' no-beats message: options of ``dance``, not of ``batch``."""
+
+
+def _batch_remedy(text: str, song: Song) -> str:
+    """``text`` with dance's remedy for a song without beats made batch's: a beats file
+    beside the song (batch has no --bpm or --beats)."""
+    if not text.endswith(_DANCE_REMEDY):
+        return text
+    return (text[:-len(_DANCE_REMEDY)] + f"; put its beat times in "
+            f"{song.path.with_suffix('.beats').name} beside it (one time in seconds per line)")
 
 
 def _one_line(exc: BaseException, internal: bool = False) -> str:
