@@ -16,6 +16,22 @@ first, unblended) and end up to ``r`` frames before B's start node (B's remainin
 frames follow, aligned), at the shift with the smallest window distance; the transition
 segment then has ``k + pre + post`` frames. Nodes and regular segments do not move.
 
+Foot plants (``plant_feet``, the default; Kovar, Gleicher & Pighin's blending with
+constraints, Kovar, Schreiner & Gleicher's footskate cleanup): a foot in contact on the
+same blend frame in both windows (:func:`dancegraph.motion.contacts.foot_contacts` of the
+clips) is planted, but the best-fit alignment seldom puts its two positions on one spot,
+so the linear root blend slides it from A's spot to B's by up to ~13 cm in a third of a
+second. :func:`plant_shift` finds that displacement ``d`` (horizontal, the mean over the
+planted foot points, weighted by the blend weight's increments ``β(i) − β(i−1)``, which
+drive the slide; frames without a planted foot count as wanting no shift) and the
+transition's alignment becomes ``T(θ, x0 − dx, z0 − dz)``. Blending A with B so placed is
+the linear root blend offset by ``−β(i)·d``: the planted foot stays put, the body carries
+the difference, and B (its lead-in frames after a refined blend and every segment after
+it: the stored edge transform is the shifted one) continues from where the body is. The
+window distance (and so the threshold and the refinement's choice) is still the one of
+the best-fit alignment: it measures how alike the two poses are, the shift only where B
+is put down.
+
 A blend is rejected when its largest per-frame joint step exceeds twice the largest of
 its two source windows plus 2 cm (slerping nearly opposite joint rotations can swing a
 limb through the body in one frame although the joint positions matched).
@@ -27,7 +43,9 @@ References
 ----------
 .. [1] L. Kovar, M. Gleicher, F. Pighin, "Motion graphs", ACM Trans. Graphics
    (SIGGRAPH) 21(3), 2002
-   (transitions, blending, local minima).
+   (transitions, blending, local minima; blending with constraints).
+.. [2] L. Kovar, J. Schreiner, M. Gleicher, "Footskate cleanup for motion capture
+   editing", Proc. ACM SIGGRAPH/Eurographics Symposium on Computer Animation, 2002.
 """
 
 from __future__ import annotations
@@ -35,15 +53,95 @@ from __future__ import annotations
 import numpy as np
 
 from ..motion import quat
+from ..motion.contacts import Leg
 from . import distance as dist
 
-__all__ = ["blend_weights"]
+__all__ = ["blend_weights", "plant_shift", "foot_points"]
 
 
 def blend_weights(k: int) -> np.ndarray:
     """Ease-in/out weight of the target, ``β(i) = 3u² − 2u³`` with ``u = (i+1)/k``."""
     u = (np.arange(k) + 1.0) / k
     return 3 * u * u - 2 * u ** 3
+
+
+def foot_points(legs: list[Leg]) -> np.ndarray:
+    """The foot points of ``legs`` as ``[L, 2]`` joint indices: ankle, ball (-1: none)."""
+    return np.array([[leg.ankle, leg.toe] for leg in legs], dtype=np.int64).reshape(-1, 2)
+
+
+def plant_shift(positions: np.ndarray, contacts: np.ndarray, feet: np.ndarray,
+                a0: np.ndarray, b0: np.ndarray, theta: np.ndarray, x0: np.ndarray,
+                z0: np.ndarray, k: int) -> np.ndarray:
+    """The horizontal displacement ``d`` of the feet planted through ``T`` blends.
+
+    Frame ``i`` of a blend takes A's frame ``a0+i`` and B's frame ``b0+i`` (aligned by
+    ``T(θ, x0, z0)``). A foot point in contact on both is planted there; its
+    displacement is its aligned B position minus its A position. A leg's displacement on
+    a frame is the mean over its planted points, the frame's the mean over its planted
+    legs. ``d`` is the sum of the frames' displacements weighted by
+    ``β(i) − β(i−1)`` (which sum to 1; a frame with no planted foot adds nothing), the
+    least-squares shift that cancels the slide ``(β(i) − β(i−1))·(pB − pA)`` the linear
+    blend gives the foot, with the frames without a plant asking for none. The caller
+    aligns B by ``T(θ, x0 − d_x, z0 − d_z)`` (see the module docstring).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, J, 3)
+        World joint positions of the concatenated clip frames.
+    contacts : ndarray of bool, shape (F, L, 2)
+        Their foot contacts (:func:`dancegraph.motion.contacts.foot_contacts`, per clip).
+    feet : ndarray of int, shape (L, 2)
+        :func:`foot_points` of the legs.
+    a0, b0, theta, x0, z0 : ndarray, shape (T,)
+    k : int
+
+    Returns
+    -------
+    ndarray, shape (T, 2)
+        ``(d_x, d_z)`` in metres (zeros where no foot is planted).
+
+    Examples
+    --------
+    A foot standing at x = 0 in A and at x = 0.1 in B (after the alignment): the whole
+    0.1 m is the shift.
+
+    >>> pos = np.zeros((20, 2, 3)); pos[10:, 1, 0] = 0.1
+    >>> con = np.ones((20, 1, 2), bool)
+    >>> plant_shift(pos, con, np.array([[1, -1]]), np.array([0]), np.array([10]),
+    ...             np.zeros(1), np.zeros(1), np.zeros(1), 10).round(6).tolist()
+    [[0.1, 0.0]]
+    """
+    n_tr = len(a0)
+    out = np.zeros((n_tr, 2))
+    feet = np.asarray(feet, dtype=np.int64).reshape(-1, 2)
+    n_legs = len(feet)
+    if not n_tr or not n_legs:
+        return out
+    idx = np.arange(k)
+    ia = np.asarray(a0)[:, None] + idx                          # [T, k]
+    ib = np.asarray(b0)[:, None] + idx
+    cols = feet.ravel()
+    have = cols >= 0
+    jj = np.where(have, cols, 0)
+    pa = np.asarray(positions[ia[..., None], jj], dtype=np.float64)[..., [0, 2]]  # [T,k,P,2]
+    pb = np.asarray(positions[ib[..., None], jj], dtype=np.float64)[..., [0, 2]]
+    c, s = np.cos(theta)[:, None, None], np.sin(theta)[:, None, None]
+    bx = c * pb[..., 0] + s * pb[..., 1] + np.asarray(x0)[:, None, None]
+    bz = -s * pb[..., 0] + c * pb[..., 1] + np.asarray(z0)[:, None, None]
+    delta = np.stack([bx, bz], axis=-1) - pa                     # [T, k, P, 2]
+    flat = np.asarray(contacts, dtype=bool).reshape(len(contacts), -1)
+    both = flat[ia] & flat[ib] & have                            # [T, k, P]
+    both = both.reshape(n_tr, k, n_legs, 2)
+    delta = delta.reshape(n_tr, k, n_legs, 2, 2)
+    n_pts = both.sum(axis=-1)                                    # [T, k, L]
+    leg_d = (delta * both[..., None]).sum(axis=3) / np.maximum(n_pts, 1)[..., None]
+    planted = n_pts > 0
+    n_leg = planted.sum(axis=-1)                                 # [T, k]
+    frame_d = (leg_d * planted[..., None]).sum(axis=2) / np.maximum(n_leg, 1)[..., None]
+    beta = blend_weights(k)
+    w = np.diff(np.concatenate([[0.0], beta]))                   # sums to 1
+    return (frame_d * (w[None, :, None] * (n_leg > 0)[..., None])).sum(axis=1)
 
 
 def _blend(root: np.ndarray, rot: np.ndarray, a0: np.ndarray, b0: np.ndarray,

@@ -159,9 +159,11 @@ def read_graph(path: str | Path, cls: type[MotionGraph]) -> MotionGraph:
         tr = data["translations"]
         if tr.shape != (len(data["root_positions"]), len(tj), 3):
             raise ValueError(f"translations {tr.shape} do not fit {len(tj)} track joints")
+        params = dict(meta["params"])
+        params.setdefault("plant_feet", False)     # written before plant_feet: plain blends
         return cls(float(meta["fps"]), sk, names, data["clip_fps"], data["clip_offsets"],
                    data["root_positions"], data["rotations"], segs, edges, blend, stats,
-                   meta["params"], meta["library"], tj, tr if tj else None)
+                   params, meta["library"], tj, tr if tj else None)
     except (KeyError, IndexError, TypeError, ValueError) as exc:
         raise InputError(f"damaged motion graph ({type(exc).__name__}: {exc}); rebuild it",
                          path=p) from None

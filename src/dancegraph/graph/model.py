@@ -29,10 +29,11 @@ from typing import Any
 import numpy as np
 from scipy.sparse import csr_array
 
-from ..motion.kinematics import transform_floor
+from ..motion.contacts import find_legs, foot_contacts
+from ..motion.kinematics import forward_kinematics, transform_floor
 from ..motion.skeleton import Motion, Skeleton
 from . import fileformat
-from .blend import _blend, _blend_tracks
+from .blend import _blend, _blend_tracks, foot_points, plant_shift
 from .elements import Blends, Edges, Segment, adjacency, csgraph
 from .params import BuildParams
 
@@ -52,7 +53,8 @@ class MotionGraph:
     ``distance_threshold`` (m², the transition cut), ``scc_fraction`` (regular-segment
     frames kept by the pruning / all segmented frames), ``library_fraction`` (kept /
     all clip frames at graph fps, the clips' ends and unsegmentable tails included),
-    ``transitions_before_pruning``, ``transitions_rejected_jumpy``, ``build_seconds``
+    ``transitions_before_pruning``, ``transitions_rejected_jumpy``, ``plant_shift_p50`` /
+    ``plant_shift_p95`` (m, the kept transitions' planted-foot shifts), ``build_seconds``
     and the per-stage times.
 
     ``translation_joints`` / ``translations`` are the clips' per-joint translation tracks
@@ -187,6 +189,44 @@ class MotionGraph:
                                      after.translations])
         return Motion(self.skeleton, self.fps, rp, rot, name=s.label,
                       translation_joints=self.translation_joints, translations=tr)
+
+    @cached_property
+    def _plant_data(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The foot points' positions ``[F, P, 3]`` and contacts ``[F, L, 2]`` of every
+        clip frame (each clip's own :func:`~dancegraph.motion.contacts.foot_contacts`, as
+        the build finds them), and the legs' point columns ``[L, 2]`` (-1: none)."""
+        legs = find_legs(self.skeleton)
+        if not legs:
+            return None
+        feet = foot_points(legs)
+        cols = feet[feet >= 0]
+        local = np.full(feet.shape, -1, dtype=np.int64)
+        local[feet >= 0] = np.arange(len(cols))
+        pos, con = [], []
+        for c in range(len(self.clip_names)):
+            p = forward_kinematics(self.clip_motion(c))
+            con.append(foot_contacts(p, self.fps, legs))
+            pos.append(p[:, cols])
+        return np.concatenate(pos), np.concatenate(con), local
+
+    def plant_alignment(self, a0: np.ndarray, b0: np.ndarray, theta: np.ndarray,
+                        x0: np.ndarray, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(x0, z0)`` of blends of this graph's frames (A from ``a0``, B from ``b0``,
+        ``k`` frames, best-fit alignment ``T(θ, x0, z0)``) moved as the build moves its
+        transitions' so the feet planted through the blend stay put
+        (:func:`~dancegraph.graph.blend.plant_shift`); unchanged when the graph was
+        built without ``plant_feet``. For the blends made after the build (fresh joins).
+        """
+        x0 = np.asarray(x0, dtype=np.float64)
+        z0 = np.asarray(z0, dtype=np.float64)
+        data = self._plant_data if self.params.get("plant_feet", False) else None
+        if data is None or not len(x0):
+            return x0, z0
+        pos, con, feet = data
+        d = plant_shift(pos, con, feet, np.asarray(a0, dtype=np.int64),
+                        np.asarray(b0, dtype=np.int64), np.asarray(theta, dtype=np.float64),
+                        x0, z0, self.blend_frames)
+        return x0 - d[:, 0], z0 - d[:, 1]
 
     def segment_arrays(self) -> dict[str, np.ndarray]:
         """Per-segment arrays: ``clip``, ``n_frames``, ``big``, ``transition``, ``energy``."""

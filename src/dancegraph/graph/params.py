@@ -78,6 +78,11 @@ class BuildParams(Params):
         those (recall of the exact build's transitions >= 0.98, docs/SCALING.md).
     neighbours : int
         Start nodes compared per end node on the default path, ``>= 1`` (64).
+    plant_feet : bool
+        True (the default): a foot planted on both sides of a transition stays put
+        through the blend, the body carrying the difference and the target continuing
+        from there (:func:`dancegraph.graph.blend.plant_shift`); False: the plain
+        best-fit alignment, whose linear root blend slides such a foot.
     """
 
     kind = "build"
@@ -96,6 +101,7 @@ class BuildParams(Params):
     refine: int = 0
     exact: bool = False
     neighbours: int = 64
+    plant_feet: bool = True
 
     def __post_init__(self) -> None:
         self.number("fps", 0, MAX_FPS, lo_open=True)
@@ -114,6 +120,7 @@ class BuildParams(Params):
         self.number("refine", 0, integer=True)
         self.flag("exact")
         self.number("neighbours", 1, integer=True)
+        self.flag("plant_feet")
 
     @property
     def k(self) -> int:

@@ -39,13 +39,14 @@ from scipy.sparse.csgraph import connected_components
 from .._util import progress as progress_bar
 from ..distributed import Backend, InProcess
 from ..errors import InputError, LibraryError
+from ..motion.contacts import find_legs, foot_contacts
 from ..motion.kinematics import forward_kinematics, resample
 from ..motion.skeleton import Motion, Skeleton
 from ..motion.style import MIRROR_SUFFIX, base_clip
 from . import distance as dist
 from . import segment as seg
 from . import tasks
-from .blend import _blend, _blend_tracks, _refine, _smooth_blends
+from .blend import _blend, _blend_tracks, _refine, _smooth_blends, foot_points, plant_shift
 from .candidates import Candidates, NodeTable, candidate_transitions, clip_blocks
 from .descriptor import NeighbourSearch, hip_joints, window_facing
 from .elements import Blends, Edges, Segment, adjacency, csgraph
@@ -148,6 +149,10 @@ class Segmented:
     translations : ndarray, optional
         Their local offsets, ``[F, K, 3]`` concatenated like ``root`` (a clip without a
         track for a joint holds the skeleton's offset); None without tracks.
+    contacts : ndarray of bool, optional
+        The foot contacts of every frame, ``[F, L, 2]`` (each clip's own
+        :func:`~dancegraph.motion.contacts.foot_contacts`, legs of
+        :func:`~dancegraph.motion.contacts.find_legs`); None without ``plant_feet``.
     """
 
     names: list[str]
@@ -163,6 +168,7 @@ class Segmented:
     skipped: list[str]
     translation_joints: tuple[int, ...] = ()
     translations: np.ndarray | None = None
+    contacts: np.ndarray | None = None
 
     def global_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """Start and end node of every segment as indices into the concatenated frames."""
@@ -224,6 +230,8 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
     short: list[str] = []
     tracked = tuple(sorted({int(j) for m in clips for j in m.translation_joints}))
     tracks: list[np.ndarray] = []
+    legs = find_legs(skeleton) if params.plant_feet else []
+    contacts: list[np.ndarray] = []
     cut: dict[str, tuple[np.ndarray, int]] = {}     # clip name -> (nodes, frames)
     for m in progress_bar(clips, total=len(clips), desc="segment",
                           enable=None if progress else False):
@@ -263,6 +271,8 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
         rots.append(r.rotations)
         if tracked:
             tracks.append(_track_of(r, tracked))
+        if legs:
+            contacts.append(foot_contacts(pos, fps, legs))
         if store is None:
             pos_all.append(pos.astype(dtype, copy=False))
         else:
@@ -287,7 +297,8 @@ def segment_library(skeleton: Skeleton, clips: list[Motion], params: BuildParams
                      positions, NodeTable(rows[:, 0], rows[:, 1], rows[:, 2]),
                      energy, seg.energy_threshold(energy, params.big_percentile),
                      np.concatenate(jerk_parts), short, tracked,
-                     np.concatenate(tracks) if tracked else None)
+                     np.concatenate(tracks) if tracked else None,
+                     np.concatenate(contacts) if legs else None)
 
 
 def _track_of(m: Motion, joints: tuple[int, ...]) -> np.ndarray:
@@ -369,7 +380,9 @@ class Transitions:
     ``src``/``dst`` are regular segments (rows of the node table), ``distance``,
     ``theta``, ``x0``, ``z0`` the (refined) alignment, ``pre``/``post`` the refinement
     shifts, ``a0``/``b0`` the first blended frames (global), ``energy`` the blend's mean
-    joint speed (m/s); ``rejected`` counts the jumpy blends dropped.
+    joint speed (m/s), ``shift`` the length (m) of the planted-foot shift folded into
+    ``x0``/``z0`` (:func:`~dancegraph.graph.blend.plant_shift`; 0 without ``plant_feet``);
+    ``rejected`` counts the jumpy blends dropped.
     """
 
     src: np.ndarray
@@ -383,6 +396,7 @@ class Transitions:
     a0: np.ndarray
     b0: np.ndarray
     energy: np.ndarray
+    shift: np.ndarray
     rejected: int = 0
 
     def __len__(self) -> int:
@@ -430,7 +444,7 @@ def blend_and_reject(lib: Segmented, cand: Candidates, windows: tuple[dist.Windo
     if not parts:
         e = np.zeros(0, np.int64)
         z = np.zeros(0)
-        return Transitions(e, e, z, z, z, z, e, e, e, e, z)
+        return Transitions(e, e, z, z, z, z, e, e, e, e, z, z)
     tr = Transitions(**{f.name: np.concatenate([getattr(t, f.name) for t, _ in parts])
                         for f in fields(Transitions) if f.name != "rejected"})
     smooth = np.concatenate([m for _, m in parts])
@@ -457,9 +471,16 @@ def blend_block(lib: Segmented, windows: tuple[dist.Windows, dist.Windows], src:
                                                x0, z0)
     a0 = glob_end[src] + pre               # blend covers A frames e+pre .. e+pre+k-1
     b0 = glob_start[dst] - post - k        # and B frames s-post-k .. s-post-1
+    if lib.contacts is not None and n_tr:  # keep the planted feet still (graph.blend)
+        d = plant_shift(lib.positions, lib.contacts, foot_points(find_legs(skeleton)),
+                        a0, b0, theta, x0, z0, k)
+        x0, z0 = x0 - d[:, 0], z0 - d[:, 1]
+        shift = np.linalg.norm(d, axis=1)
+    else:
+        shift = np.zeros(n_tr)
     if not n_tr:
         return Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0,
-                           np.zeros(n_tr)), np.zeros(0, bool)
+                           np.zeros(n_tr), shift), np.zeros(0, bool)
     brp, brot = _blend(lib.root, lib.rotations, a0, b0, theta, x0, z0, k)
     btr = (None if lib.translations is None else
            _blend_tracks(lib.translations, a0, b0, k).reshape(-1, *lib.translations.shape[1:]))
@@ -468,7 +489,8 @@ def blend_block(lib: Segmented, windows: tuple[dist.Windows, dist.Windows], src:
                 translations=btr)
     bpos = forward_kinematics(bm).reshape(n_tr, k, skeleton.n_joints, 3)
     bsp = np.linalg.norm(np.gradient(bpos, axis=1), axis=-1)[..., body_joints(skeleton)] * fps
-    tr = Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0, bsp.mean(axis=(1, 2)))
+    tr = Transitions(src, dst, td, theta, x0, z0, pre, post, a0, b0, bsp.mean(axis=(1, 2)),
+                     shift)
     return tr, _smooth_blends(lib.positions, bpos, a0, b0, theta, x0, z0, k)
 
 
@@ -582,6 +604,8 @@ def assemble(skeleton: Skeleton, lib: Segmented, cand: Candidates, tr: Transitio
         "segments_before_pruning": int(n),
         "transitions_before_pruning": int(len(tr)),
         "transitions_rejected_jumpy": tr.rejected,
+        "plant_shift_p50": float(np.percentile(tr.shift[kept_tr], 50)) if len(kept_tr) else 0.0,
+        "plant_shift_p95": float(np.percentile(tr.shift[kept_tr], 95)) if len(kept_tr) else 0.0,
         "nodes_compared": int(n),
         "pairs_compared": int(cand.pairs),
         "distance_block": int(params.block),

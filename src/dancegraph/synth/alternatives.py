@@ -146,6 +146,8 @@ def fresh_joins(graph, pairs: Sequence[tuple[int, int]]) -> list[tuple[Blend, fl
     ia = np.array([e_of[pairs[n][0]] for n in ok], dtype=np.int64)
     ib = np.array([s_of[pairs[n][1]] for n in ok], dtype=np.int64)
     d, th, x0, z0 = align_pairs(we, ws, ia, ib)
+    x0, z0 = graph.plant_alignment(np.array([f[0] for f in frames]),
+                                   np.array([f[1] for f in frames]), th, x0, z0)
     for m, n in enumerate(ok):
         if float(d[m]) <= thr:
             a0, b0 = frames[m]

@@ -97,6 +97,8 @@ def fresh_blends(graph, sources: list[int], target: int, *, slack: float = 1.0
     wa = prepare_windows(np.stack([pos[frames[i][0]] for i in ok]), jw)
     wb = prepare_windows(pos[frames[ok[0]][1]][None], jw)
     d, th, x0, z0 = align_pairs(wa, wb, np.arange(len(ok)), np.zeros(len(ok), dtype=np.int64))
+    x0, z0 = graph.plant_alignment(np.array([frames[i][0] for i in ok]),
+                                   np.array([frames[i][1] for i in ok]), th, x0, z0)
     limit = float(graph.stats.get("distance_threshold", math.inf)) * slack
     for n, i in enumerate(ok):
         if float(d[n]) <= limit:
