@@ -139,10 +139,20 @@ def test_derived_fields_are_recomputed_with_a_warning(tmp_path):
 
 
 def _changed_span(new) -> tuple[float, float]:
-    """Start and end (s) of the beat sets an edit changed (entries without anchors)."""
+    """Start and end (s) of the beat sets an edit changed (entries without anchors); from
+    the dance's start (to its end) when the edit redrew the calm start (the settle), as a
+    run grown into the first (last) set does."""
     changed_sets = sorted({e.set for e in new.entries if e.anchors is None and e.set >= 0})
     assert changed_sets
-    return new.beats[new.sets[changed_sets[0]][0]], new.beats[new.sets[changed_sets[-1]][1]]
+    in_sets = [i for i, e in enumerate(new.entries) if e.set >= 0]
+    redrawn = [i for i, e in enumerate(new.entries) if e.anchors is None and e.set < 0]
+    a = new.beats[new.sets[changed_sets[0]][0]]
+    b = new.beats[new.sets[changed_sets[-1]][1]]
+    if any(i < in_sets[0] for i in redrawn):
+        a = 0.0
+    if any(i > in_sets[-1] for i in redrawn):
+        b = new.n_frames / new.fps
+    return a, b
 
 
 def _beyond(t0: float, t1: float, margin: float, fps: float, n: int) -> tuple[int, int]:
@@ -194,7 +204,7 @@ def test_regenerate_is_local_on_the_shared_library(t0, t1, seed, tmp_path):
     assert not np.array_equal(r.unlocked.rotations[inside], real.unlocked.rotations[inside])
     assert not np.array_equal(r.motion.rotations[inside], real.motion.rotations[inside])
     lo, hi = _beyond(a, b, margin, fps, new.n_frames)
-    assert lo > 0 and hi < new.n_frames        # there is something beyond the margin
+    assert lo > 0 or hi < new.n_frames         # there is something beyond the margin
     assert _locality_violations(real, r, a, b, margin) == []
     # The unlocked motion (the warp, the placement, FK) keeps every byte beyond one
     # source frame of the changed sets: the kept neighbours hold the time map's slope.
