@@ -40,7 +40,7 @@ class BlockContext:
     ----------
     folder : str
         The build's scratch folder (windows ``end.*``/``start.*``, positions, root,
-        rotations).
+        rotations, translation tracks and foot contacts when present).
     specs : dict
         ``name -> (path, dtype, shape)`` of the raw per-frame arrays.
     params : BuildParams
@@ -97,11 +97,11 @@ def share_library(lib: Any, windows: tuple[dist.Windows, dist.Windows], folder: 
 
     Returns the context, the windows as the workers see them (memory maps of
     ``folder``; the in-process caller uses these too, so both compute on the same
-    arrays) and a :class:`~dancegraph.graph.stages.Segmented` whose positions, root and
-    rotations are those memory maps.
+    arrays) and a :class:`~dancegraph.graph.stages.Segmented` whose positions, root,
+    rotations (tracks, contacts) are those memory maps.
     """
     specs = {name: _save_raw(getattr(lib, name), Path(folder), name)
-             for name in ("positions", "root", "rotations", "translations")
+             for name in ("positions", "root", "rotations", "translations", "contacts")
              if getattr(lib, name) is not None}
     views = tuple(save_windows(w, folder, side) for w, side in zip(windows, ("end", "start"),
                                                                    strict=True))
@@ -128,7 +128,7 @@ def blend_task(item: tuple[np.ndarray, np.ndarray], ctx: BlockContext) -> Any:
     a = _opened(ctx)
     view = stages.Segmented([], [], ctx.offsets, a["root"], a["rotations"], a["positions"],
                             ctx.nodes, np.zeros(0), 0.0, np.zeros(0), [],
-                            ctx.translation_joints, a.get("translations"))
+                            ctx.translation_joints, a.get("translations"), a.get("contacts"))
     src, dst = item
     return stages.blend_block(view, (a["end"], a["start"]), src, dst, ctx.skeleton,
                               ctx.params, ctx.joint_weights)
