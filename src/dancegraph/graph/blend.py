@@ -17,20 +17,26 @@ frames follow, aligned), at the shift with the smallest window distance; the tra
 segment then has ``k + pre + post`` frames. Nodes and regular segments do not move.
 
 Foot plants (``plant_feet``, the default; Kovar, Gleicher & Pighin's blending with
-constraints, Kovar, Schreiner & Gleicher's footskate cleanup): a foot in contact on the
-same blend frame in both windows (:func:`dancegraph.motion.contacts.foot_contacts` of the
-clips) is planted, but the best-fit alignment seldom puts its two positions on one spot,
-so the linear root blend slides it from A's spot to B's by up to ~13 cm in a third of a
-second. :func:`plant_shift` finds that displacement ``d`` (horizontal, the mean over the
-planted foot points, weighted by the blend weight's increments ``β(i) − β(i−1)``, which
-drive the slide; frames without a planted foot count as wanting no shift) and the
-transition's alignment becomes ``T(θ, x0 − dx, z0 − dz)``. Blending A with B so placed is
-the linear root blend offset by ``−β(i)·d``: the planted foot stays put, the body carries
-the difference, and B (its lead-in frames after a refined blend and every segment after
-it: the stored edge transform is the shifted one) continues from where the body is. The
-window distance (and so the threshold and the refinement's choice) is still the one of
-the best-fit alignment: it measures how alike the two poses are, the shift only where B
-is put down.
+constraints, Kovar, Schreiner & Gleicher's footskate cleanup): a leg in contact through
+the whole blend in both windows (:func:`dancegraph.motion.contacts.foot_contacts` of the
+clips) and down for :data:`PLANT_HOLD` (0.5 s) before and after it is *planted
+through*. The best-fit alignment seldom puts that foot's two positions on one spot, so
+the linear root blend slides it from A's spot to B's (up to ~15 cm in a third of a
+second). :func:`plant_shift` finds that displacement ``d`` (horizontal, weighted by the
+blend weight's increments ``β(i) − β(i−1)``, which drive the slide; the mean over the
+planted legs) and the transition's alignment becomes ``T(θ, x0 − dx, z0 − dz)``. Blending
+A with B so placed is the linear root blend offset by ``−β(i)·d``: the planted foot stays
+put, the body carries the difference, and B (its lead-in frames after a refined blend and
+every segment after it: the stored edge transform is the shifted one) continues from
+where the body is. The window distance (so the threshold and the refinement's choice)
+stays that of the best-fit alignment: it measures how alike the two poses are; the shift
+only decides where B is put down.
+
+Why only feet held that long: the shift moves the whole body, which moves the dance's
+kinematic beats (measured on the same searched paths: shifting every foot in contact on
+both sides costs ~0.02 of Beat Align Score). Foot locking pins a short contact run to one
+point by itself; what a local lock cannot undo is the glide that blends add to the long
+runs of calm dances, and those are the runs held through a blend and 0.5 s either side.
 
 A blend is rejected when its largest per-frame joint step exceeds twice the largest of
 its two source windows plus 2 cm (slerping nearly opposite joint rotations can swing a
@@ -56,7 +62,7 @@ from ..motion import quat
 from ..motion.contacts import Leg
 from . import distance as dist
 
-__all__ = ["blend_weights", "plant_shift", "foot_points"]
+__all__ = ["blend_weights", "plant_shift", "foot_points", "hold_frames", "PLANT_HOLD"]
 
 
 def blend_weights(k: int) -> np.ndarray:
@@ -70,20 +76,26 @@ def foot_points(legs: list[Leg]) -> np.ndarray:
     return np.array([[leg.ankle, leg.toe] for leg in legs], dtype=np.int64).reshape(-1, 2)
 
 
+PLANT_HOLD = 0.5
+"""Seconds a foot must stay down before and after a blend for the blend to keep it put."""
+
+
 def plant_shift(positions: np.ndarray, contacts: np.ndarray, feet: np.ndarray,
                 a0: np.ndarray, b0: np.ndarray, theta: np.ndarray, x0: np.ndarray,
-                z0: np.ndarray, k: int) -> np.ndarray:
+                z0: np.ndarray, k: int, *, clips: np.ndarray | None = None,
+                hold: int = 0) -> np.ndarray:
     """The horizontal displacement ``d`` of the feet planted through ``T`` blends.
 
     Frame ``i`` of a blend takes A's frame ``a0+i`` and B's frame ``b0+i`` (aligned by
-    ``T(θ, x0, z0)``). A foot point in contact on both is planted there; its
-    displacement is its aligned B position minus its A position. A leg's displacement on
-    a frame is the mean over its planted points, the frame's the mean over its planted
-    legs. ``d`` is the sum of the frames' displacements weighted by
-    ``β(i) − β(i−1)`` (which sum to 1; a frame with no planted foot adds nothing), the
-    least-squares shift that cancels the slide ``(β(i) − β(i−1))·(pB − pA)`` the linear
-    blend gives the foot, with the frames without a plant asking for none. The caller
-    aligns B by ``T(θ, x0 − d_x, z0 − d_z)`` (see the module docstring).
+    ``T(θ, x0, z0)``). A leg is *planted through* the blend when one of its foot points
+    is in contact on both frames, on every blended frame, and the leg is down (either
+    point in contact) on the ``hold`` frames of A before the blend and on the ``hold``
+    frames of B after it. Its displacement on a frame is the mean over its points in
+    contact on both of (aligned B position − A position); ``d`` is the mean over the
+    planted legs of their displacements weighted by ``β(i) − β(i−1)`` (which sum to 1):
+    the least-squares shift cancelling the slide ``(β(i) − β(i−1))·(pB − pA)`` the
+    linear root blend gives the foot. The caller aligns B by ``T(θ, x0 − d_x, z0 − d_z)``
+    (see the module docstring).
 
     Parameters
     ----------
@@ -92,14 +104,19 @@ def plant_shift(positions: np.ndarray, contacts: np.ndarray, feet: np.ndarray,
     contacts : ndarray of bool, shape (F, L, 2)
         Their foot contacts (:func:`dancegraph.motion.contacts.foot_contacts`, per clip).
     feet : ndarray of int, shape (L, 2)
-        :func:`foot_points` of the legs.
+        :func:`foot_points` of the legs (joint indices into ``positions``).
     a0, b0, theta, x0, z0 : ndarray, shape (T,)
     k : int
+    clips : ndarray of int, shape (F,), optional
+        Each frame's clip: the ``hold`` frames must lie in A's (B's) clip. Default: one
+        clip.
+    hold : int
+        Frames (``>= 0``) the leg must be down before and after the blend.
 
     Returns
     -------
     ndarray, shape (T, 2)
-        ``(d_x, d_z)`` in metres (zeros where no foot is planted).
+        ``(d_x, d_z)`` in metres (zeros where no leg is planted through).
 
     Examples
     --------
@@ -118,9 +135,9 @@ def plant_shift(positions: np.ndarray, contacts: np.ndarray, feet: np.ndarray,
     n_legs = len(feet)
     if not n_tr or not n_legs:
         return out
+    a0, b0 = np.asarray(a0, dtype=np.int64), np.asarray(b0, dtype=np.int64)
     idx = np.arange(k)
-    ia = np.asarray(a0)[:, None] + idx                          # [T, k]
-    ib = np.asarray(b0)[:, None] + idx
+    ia, ib = a0[:, None] + idx, b0[:, None] + idx                # [T, k]
     cols = feet.ravel()
     have = cols >= 0
     jj = np.where(have, cols, 0)
@@ -129,19 +146,39 @@ def plant_shift(positions: np.ndarray, contacts: np.ndarray, feet: np.ndarray,
     c, s = np.cos(theta)[:, None, None], np.sin(theta)[:, None, None]
     bx = c * pb[..., 0] + s * pb[..., 1] + np.asarray(x0)[:, None, None]
     bz = -s * pb[..., 0] + c * pb[..., 1] + np.asarray(z0)[:, None, None]
-    delta = np.stack([bx, bz], axis=-1) - pa                     # [T, k, P, 2]
-    flat = np.asarray(contacts, dtype=bool).reshape(len(contacts), -1)
-    both = flat[ia] & flat[ib] & have                            # [T, k, P]
-    both = both.reshape(n_tr, k, n_legs, 2)
-    delta = delta.reshape(n_tr, k, n_legs, 2, 2)
+    delta = (np.stack([bx, bz], axis=-1) - pa).reshape(n_tr, k, n_legs, 2, 2)
+    n_f = len(contacts)
+    flat = np.asarray(contacts, dtype=bool).reshape(n_f, -1)
+    both = (flat[ia] & flat[ib] & have).reshape(n_tr, k, n_legs, 2)
     n_pts = both.sum(axis=-1)                                    # [T, k, L]
     leg_d = (delta * both[..., None]).sum(axis=3) / np.maximum(n_pts, 1)[..., None]
-    planted = n_pts > 0
-    n_leg = planted.sum(axis=-1)                                 # [T, k]
-    frame_d = (leg_d * planted[..., None]).sum(axis=2) / np.maximum(n_leg, 1)[..., None]
+    planted = (n_pts > 0).all(axis=1)                            # [T, L]
+    if hold > 0:
+        down = flat.reshape(n_f, n_legs, 2).any(axis=-1)         # [F, L]
+        clip = np.zeros(n_f, np.int64) if clips is None else np.asarray(clips)
+        for first, side in ((a0 - hold, a0), (b0 + k, b0)):
+            fr = first[:, None] + np.arange(hold)                # [T, hold]
+            inside = (fr >= 0) & (fr < n_f)
+            fr = np.clip(fr, 0, n_f - 1)
+            same = inside & (clip[fr] == clip[side][:, None])
+            planted &= (down[fr] & same[..., None]).all(axis=1)
     beta = blend_weights(k)
     w = np.diff(np.concatenate([[0.0], beta]))                   # sums to 1
-    return (frame_d * (w[None, :, None] * (n_leg > 0)[..., None])).sum(axis=1)
+    leg_shift = (leg_d * w[None, :, None, None]).sum(axis=1)     # [T, L, 2]
+    n_planted = planted.sum(axis=1)
+    out = (leg_shift * planted[..., None]).sum(axis=1) / np.maximum(n_planted, 1)[:, None]
+    return out
+
+
+def hold_frames(fps: float) -> int:
+    """:data:`PLANT_HOLD` in frames at ``fps``.
+
+    Examples
+    --------
+    >>> hold_frames(30.0)
+    15
+    """
+    return int(round(PLANT_HOLD * fps))
 
 
 def _blend(root: np.ndarray, rot: np.ndarray, a0: np.ndarray, b0: np.ndarray,

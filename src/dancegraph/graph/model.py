@@ -33,7 +33,7 @@ from ..motion.contacts import find_legs, foot_contacts
 from ..motion.kinematics import forward_kinematics, transform_floor
 from ..motion.skeleton import Motion, Skeleton
 from . import fileformat
-from .blend import _blend, _blend_tracks, foot_points, plant_shift
+from .blend import _blend, _blend_tracks, foot_points, hold_frames, plant_shift
 from .elements import Blends, Edges, Segment, adjacency, csgraph
 from .params import BuildParams
 
@@ -53,8 +53,9 @@ class MotionGraph:
     ``distance_threshold`` (m², the transition cut), ``scc_fraction`` (regular-segment
     frames kept by the pruning / all segmented frames), ``library_fraction`` (kept /
     all clip frames at graph fps, the clips' ends and unsegmentable tails included),
-    ``transitions_before_pruning``, ``transitions_rejected_jumpy``, ``plant_shift_p50`` /
-    ``plant_shift_p95`` (m, the kept transitions' planted-foot shifts), ``build_seconds``
+    ``transitions_before_pruning``, ``transitions_rejected_jumpy``, ``plant_shifted``
+    (the share of the transitions whose planted feet the blend keeps still),
+    ``plant_shift_p50`` / ``plant_shift_p95`` (m, those shifts), ``build_seconds``
     and the per-stage times.
 
     ``translation_joints`` / ``translations`` are the clips' per-joint translation tracks
@@ -223,9 +224,12 @@ class MotionGraph:
         if data is None or not len(x0):
             return x0, z0
         pos, con, feet = data
+        off = np.asarray(self.clip_offsets, dtype=np.int64)
         d = plant_shift(pos, con, feet, np.asarray(a0, dtype=np.int64),
                         np.asarray(b0, dtype=np.int64), np.asarray(theta, dtype=np.float64),
-                        x0, z0, self.blend_frames)
+                        x0, z0, self.blend_frames,
+                        clips=np.repeat(np.arange(len(off) - 1), np.diff(off)),
+                        hold=hold_frames(self.fps))
         return x0 - d[:, 0], z0 - d[:, 1]
 
     def segment_arrays(self) -> dict[str, np.ndarray]:

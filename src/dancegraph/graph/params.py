@@ -79,10 +79,10 @@ class BuildParams(Params):
     neighbours : int
         Start nodes compared per end node on the default path, ``>= 1`` (64).
     plant_feet : bool
-        True (the default): a foot planted on both sides of a transition stays put
-        through the blend, the body carrying the difference and the target continuing
-        from there (:func:`dancegraph.graph.blend.plant_shift`); False: the plain
-        best-fit alignment, whose linear root blend slides such a foot.
+        True (the default): a foot planted through a transition (and down 0.5 s either
+        side of it) stays put through the blend, the body carrying the difference and
+        the target continuing from there (:func:`dancegraph.graph.blend.plant_shift`);
+        False: the plain best-fit alignment, whose linear root blend slides such a foot.
     """
 
     kind = "build"

@@ -46,7 +46,15 @@ from ..motion.style import MIRROR_SUFFIX, base_clip
 from . import distance as dist
 from . import segment as seg
 from . import tasks
-from .blend import _blend, _blend_tracks, _refine, _smooth_blends, foot_points, plant_shift
+from .blend import (
+    _blend,
+    _blend_tracks,
+    _refine,
+    _smooth_blends,
+    foot_points,
+    hold_frames,
+    plant_shift,
+)
 from .candidates import Candidates, NodeTable, candidate_transitions, clip_blocks
 from .descriptor import NeighbourSearch, hip_joints, window_facing
 from .elements import Blends, Edges, Segment, adjacency, csgraph
@@ -472,8 +480,9 @@ def blend_block(lib: Segmented, windows: tuple[dist.Windows, dist.Windows], src:
     a0 = glob_end[src] + pre               # blend covers A frames e+pre .. e+pre+k-1
     b0 = glob_start[dst] - post - k        # and B frames s-post-k .. s-post-1
     if lib.contacts is not None and n_tr:  # keep the planted feet still (graph.blend)
+        clips = np.repeat(np.arange(len(lib.offsets) - 1), np.diff(lib.offsets))
         d = plant_shift(lib.positions, lib.contacts, foot_points(find_legs(skeleton)),
-                        a0, b0, theta, x0, z0, k)
+                        a0, b0, theta, x0, z0, k, clips=clips, hold=hold_frames(fps))
         x0, z0 = x0 - d[:, 0], z0 - d[:, 1]
         shift = np.linalg.norm(d, axis=1)
     else:
@@ -552,6 +561,15 @@ def prune(nodes: NodeTable, tr: Transitions, threshold: float) -> Pruned:
 
 # -- 5. assemble -------------------------------------------------------------------------
 
+def _shift_stats(shift: np.ndarray) -> dict[str, float]:
+    """``plant_shifted``: the share of the transitions whose feet the blend keeps planted;
+    ``plant_shift_p50`` / ``plant_shift_p95``: their shifts' percentiles (m)."""
+    moved = shift[shift > 0]
+    return {"plant_shifted": float(len(moved) / len(shift)) if len(shift) else 0.0,
+            "plant_shift_p50": float(np.percentile(moved, 50)) if len(moved) else 0.0,
+            "plant_shift_p95": float(np.percentile(moved, 95)) if len(moved) else 0.0}
+
+
 def assemble(skeleton: Skeleton, lib: Segmented, cand: Candidates, tr: Transitions,
              pruned: Pruned, params: BuildParams, ident: dict[str, Any]) -> MotionGraph:
     """The :class:`MotionGraph` of the kept part: segments, edges, blends, stats.
@@ -604,8 +622,7 @@ def assemble(skeleton: Skeleton, lib: Segmented, cand: Candidates, tr: Transitio
         "segments_before_pruning": int(n),
         "transitions_before_pruning": int(len(tr)),
         "transitions_rejected_jumpy": tr.rejected,
-        "plant_shift_p50": float(np.percentile(tr.shift[kept_tr], 50)) if len(kept_tr) else 0.0,
-        "plant_shift_p95": float(np.percentile(tr.shift[kept_tr], 95)) if len(kept_tr) else 0.0,
+        **_shift_stats(tr.shift[kept_tr]),
         "nodes_compared": int(n),
         "pairs_compared": int(cand.pairs),
         "distance_block": int(params.block),
