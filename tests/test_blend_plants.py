@@ -10,13 +10,16 @@ unchanged, and no target starts with a root jump.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from conftest import CMU, require_path
 
-from dancegraph.examples import example_skeleton
+from dancegraph.examples import example_graph, example_skeleton
 from dancegraph.graph.blend import _blend, _smooth_blends, foot_points, plant_shift
 from dancegraph.graph.build import build_graph
+from dancegraph.graph.model import MotionGraph
 from dancegraph.graph.walk import assemble
 from dancegraph.motion import quat
 from dancegraph.motion.contacts import find_legs, foot_contacts
@@ -241,3 +244,24 @@ def _plain_alignment(plain, plant) -> tuple[np.ndarray, np.ndarray]:
     xz = np.array([at.get((int(a), int(b)), (float(x), float(z))) for a, b, x, z in zip(
         plant.blend.a0, plant.blend.b0, plant.blend.x0, plant.blend.z0, strict=True)])
     return xz[:, 0], xz[:, 1]
+
+
+def test_a_graph_file_from_before_plant_feet_reads_as_plain(tmp_path):
+    """A file written before ``plant_feet`` existed holds plain alignments: it says so."""
+    path = example_graph().save(tmp_path / "g.graph")
+    with np.load(path) as z:
+        data = {k: z[k] for k in z.files}
+    meta = json.loads(bytes(data["meta"]).decode())
+    assert meta["params"]["plant_feet"] is True
+    assert MotionGraph.load(path).build_params.plant_feet
+    del meta["params"]["plant_feet"]
+    data["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    old = tmp_path / "old.graph"
+    with open(old, "wb") as f:
+        np.savez(f, **data)
+    g = MotionGraph.load(old)
+    assert not g.build_params.plant_feet
+    # its fresh joins are left plain too
+    x0, z0 = g.plant_alignment(g.blend.a0[:3], g.blend.b0[:3], g.blend.theta[:3],
+                               g.blend.x0[:3], g.blend.z0[:3])
+    np.testing.assert_array_equal(x0, g.blend.x0[:3])
