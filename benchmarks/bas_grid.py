@@ -361,13 +361,16 @@ def main() -> int:
     ap.add_argument("--after", default=[], nargs="*",
                     help="one configuration per argument: 'after', 'after2', ...")
     ap.add_argument("--causes", action="store_true", help="the table of missed-beat causes")
+    ap.add_argument("--plant-feet", action="store_true",
+                    help="the graph built with plant_feet (blends that keep planted feet "
+                         "still; off by default)")
     args = ap.parse_args()
     configs = {"before": overrides(args.before)}
     for k, text in enumerate(args.after):
         configs["after" if k == 0 else f"after{k + 1}"] = overrides(text)
     words = [w for w in args.match.split(",") if w]
     t0 = time.perf_counter()
-    graph = load_graph(CMU)
+    graph = load_graph(CMU, params={"plant_feet": True} if args.plant_feet else None)
     print(f"graph loaded in {time.perf_counter() - t0:.1f} s; configs {configs}",
           file=sys.stderr)
     seeds = range(args.seed, args.seed + max(1, args.seeds))

@@ -74,7 +74,7 @@ def main() -> None:
     lib = load_library(CMU)
     if args.hold >= 0:
         stages.hold_frames = lambda fps: args.hold         # the build's hold only
-    plant = build_graph(lib, cache=False)
+    plant = build_graph(lib, cache=False, plant_feet=True)
     plain = build_graph(lib, cache=False, plant_feet=False)
     legs = find_legs(plant.skeleton)
     rows: list[list[tuple[float, ...]]] = []

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from conftest import CMU, require_path
 
-from dancegraph.examples import example_graph, example_skeleton
+from dancegraph.examples import example_library, example_skeleton
 from dancegraph.graph.blend import _blend, _smooth_blends, foot_points, plant_shift
 from dancegraph.graph.build import build_graph
 from dancegraph.graph.model import MotionGraph
@@ -208,7 +208,7 @@ def _blend_skate(graph, sample: np.ndarray) -> tuple[dict, dict]:
 
 def test_blend_frames_skate_less_on_the_shared_library():
     lib = load_library(require_path(CMU))
-    plant = build_graph(lib, cache=False)
+    plant = build_graph(lib, cache=False, plant_feet=True)
     plain = build_graph(lib, cache=False, plant_feet=False)
     assert plant.build_params.plant_feet and not plain.build_params.plant_feet
     st = plant.stats
@@ -248,7 +248,8 @@ def _plain_alignment(plain, plant) -> tuple[np.ndarray, np.ndarray]:
 
 def test_a_graph_file_from_before_plant_feet_reads_as_plain(tmp_path):
     """A file written before ``plant_feet`` existed holds plain alignments: it says so."""
-    path = example_graph().save(tmp_path / "g.graph")
+    path = build_graph(example_library(), fps=30.0, cache=False,
+                       plant_feet=True).save(tmp_path / "g.graph")
     with np.load(path) as z:
         data = {k: z[k] for k in z.files}
     meta = json.loads(bytes(data["meta"]).decode())

@@ -57,7 +57,7 @@ def test_defaults_are_the_documented_ones():
     assert p.blend_seconds == pytest.approx(1 / 3) and p.k == 10 and p.min_gap == 10
     assert (p.weights, p.threshold, p.threshold_percentile) == (None, None, 5.0)
     assert (p.max_out, p.big_percentile, p.block, p.refine) == (4, 50.0, 256, 0)
-    assert (p.exact, p.neighbours, p.plant_feet) == (False, 64, True)
+    assert (p.exact, p.neighbours, p.plant_feet) == (False, 64, False)
     assert BuildParams(blend_seconds=0.01).k == 2        # at least two blended frames
 
 

@@ -16,10 +16,11 @@ first, unblended) and end up to ``r`` frames before B's start node (B's remainin
 frames follow, aligned), at the shift with the smallest window distance; the transition
 segment then has ``k + pre + post`` frames. Nodes and regular segments do not move.
 
-Foot plants (``plant_feet``, the default; Kovar, Gleicher & Pighin's blending with
-constraints, Kovar, Schreiner & Gleicher's footskate cleanup): a leg in contact through
-the whole blend in both windows (:func:`dancegraph.motion.contacts.foot_contacts` of the
-clips) and down for :data:`PLANT_HOLD` (0.5 s) before and after it is *planted
+Foot plants (``plant_feet``, a build parameter, off by default; Kovar, Gleicher &
+Pighin's blending with constraints, Kovar, Schreiner & Gleicher's footskate cleanup): a
+leg in contact through the whole blend in both windows
+(:func:`dancegraph.motion.contacts.foot_contacts` of the clips) and down for
+:data:`PLANT_HOLD` (0.5 s) before and after it is *planted
 through*. The best-fit alignment seldom puts that foot's two positions on one spot, so
 the linear root blend slides it from A's spot to B's (up to ~15 cm in a third of a
 second). :func:`plant_shift` finds that displacement ``d`` (horizontal, weighted by the
@@ -37,6 +38,10 @@ kinematic beats (measured on the same searched paths: shifting every foot in con
 both sides costs ~0.02 of Beat Align Score). Foot locking pins a short contact run to one
 point by itself; what a local lock cannot undo is the glide that blends add to the long
 runs of calm dances, and those are the runs held through a blend and 0.5 s either side.
+Why off by default: even so, on the fastest shared song (boogi_marabi, 150 bpm) the dance's
+Beat Align Score against its beats falls relative to a control grid (ratio 1.55 → 1.42 over
+seeds 0–14, lower on 12 of 15), which breaks issue 12's end-to-end target there
+(BENCHMARKS.md, ``### Blends that keep planted feet still``).
 
 A blend is rejected when its largest per-frame joint step exceeds twice the largest of
 its two source windows plus 2 cm (slerping nearly opposite joint rotations can swing a

@@ -79,10 +79,13 @@ class BuildParams(Params):
     neighbours : int
         Start nodes compared per end node on the default path, ``>= 1`` (64).
     plant_feet : bool
-        True (the default): a foot planted through a transition (and down 0.5 s either
-        side of it) stays put through the blend, the body carrying the difference and
-        the target continuing from there (:func:`dancegraph.graph.blend.plant_shift`);
-        False: the plain best-fit alignment, whose linear root blend slides such a foot.
+        True: a foot planted through a transition (and down 0.5 s either side of it)
+        stays put through the blend, the body carrying the difference and the target
+        continuing from there (:func:`dancegraph.graph.blend.plant_shift`). False (the
+        default): the plain best-fit alignment, whose linear root blend slides such a
+        foot (foot locking then takes most of it out). Opt-in: it halves the skating
+        left on blend frames but lowers the Beat Align Score of fast dances
+        (BENCHMARKS.md, ``### Blends that keep planted feet still``).
     """
 
     kind = "build"
@@ -101,7 +104,7 @@ class BuildParams(Params):
     refine: int = 0
     exact: bool = False
     neighbours: int = 64
-    plant_feet: bool = True
+    plant_feet: bool = False
 
     def __post_init__(self) -> None:
         self.number("fps", 0, MAX_FPS, lo_open=True)
