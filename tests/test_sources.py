@@ -144,3 +144,23 @@ def test_shared_song_detection_matches_the_tracker():
     b = detect_beats(y, sr)
     np.testing.assert_array_equal(a.times, b.times)
     np.testing.assert_array_equal(a.downbeats, b.downbeats)
+
+
+def test_bpm_grid_keeps_its_phase_and_length_past_one_loud_transient():
+    """A song ending on a hit far louder than its beats (QA: ``dance --bpm 120`` on such a
+    click track got one beat and failed): the grid still starts at the first click, on
+    the clicks' phase, and runs to the end; an off-beat pickup before the first click does
+    not move the phase either."""
+    sr = 22050
+    y = np.zeros(8 * sr, np.float32)
+    clicks = 0.7 + 0.5 * np.arange(14)
+    for t in clicks:
+        y[int(t * sr):int(t * sr) + 200] = 0.1
+    rng = np.random.default_rng(0)
+    y[int(7.85 * sr):int(7.95 * sr)] = rng.uniform(-1, 1, int(0.1 * sr))   # the final hit
+    y[int(0.45 * sr):int(0.45 * sr) + 200] = 0.08                         # a pickup
+    b = song_beats(y, sr, bpm=120)
+    on = b.times[(b.times > 0.6) & (b.times < 7.5)]
+    assert len(on) == 14
+    assert np.max(np.abs(on - clicks)) < 0.03
+    assert b.times[0] == pytest.approx(0.7, abs=0.03)   # the pickup is not a grid beat

@@ -119,16 +119,28 @@ def beats_from_file(path: str | os.PathLike[str], envelope: Envelope, *,
 
 def grid_beats(bpm: float, duration: float, envelope: Envelope, *,
                audio_name: str = "the song") -> Beats:
-    """A steady grid at ``bpm`` from the first strong onset to ``duration`` (s).
+    """A steady grid at ``bpm`` from the song's first onset to ``duration`` (s).
 
-    The grid starts at the first onset-envelope peak reaching half the envelope's
-    maximum; downbeats fall every four beats. ``method`` is ``"grid"``.
+    The grid's phase is the one whose beats catch the most onset strength over the whole
+    song (the envelope, capped at the typical strong peak, summed at the grid's frames,
+    every frame of one period tried). The grid starts at its first beat no earlier than
+    a quarter of a period before the first onset peak reaching half the typical strong
+    peak (the 90th percentile of the peaks), so one loud transient (a final hit, a clap)
+    neither moves the phase nor cuts the grid short, and a pickup before the first beat
+    does not become one. Downbeats fall every four beats. ``method`` is ``"grid"``.
 
     Raises
     ------
     InputError
         ``bpm`` outside :data:`~dancegraph.limits.BPM_RANGE` (20–400), or an envelope
         without onsets.
+
+    Examples
+    --------
+    >>> env = np.zeros(500); env[np.arange(35, 500, 25)] = 1.0; env[490] = 50.0
+    >>> b = grid_beats(120, 10.0, (env, 50.0))
+    >>> b.times[:3].tolist(), len(b.times)
+    ([0.7, 1.2, 1.7], 19)
     """
     if not in_range(bpm, BPM_RANGE):
         raise InputError(f"--bpm must be between {BPM_RANGE[0]:g} and {BPM_RANGE[1]:g}, "
@@ -138,9 +150,22 @@ def grid_beats(bpm: float, duration: float, envelope: Envelope, *,
     if not len(env) or env.max() <= 0:
         raise InputError(f"{audio_name}: no onsets to start a --bpm grid from (silent?)")
     peaks = np.flatnonzero((env[1:-1] >= env[:-2]) & (env[1:-1] >= env[2:])) + 1
-    strong = peaks[env[peaks] >= 0.5 * env.max()] if len(peaks) else np.zeros(0, int)
-    t0 = float(strong[0] / efps) if len(strong) else float(np.argmax(env) / efps)
+    peaks = peaks[env[peaks] > 0]
+    if len(peaks):
+        typical = float(np.percentile(env[peaks], 90))
+        first = float(peaks[env[peaks] >= 0.5 * typical][0] / efps)
+    else:
+        typical, first = float(env.max()), float(np.argmax(env) / efps)
+    capped = np.minimum(env, typical)                 # a loud transient counts as one onset
     period = 60.0 / float(bpm)
+    step = max(1, int(round(period * efps)))
+    span = np.arange(0.0, len(env) / efps, period)
+    phases = np.arange(step) / efps
+    frames = np.round((phases[:, None] + span[None, :]) * efps).astype(np.int64)
+    score = np.where(frames < len(env), capped[np.minimum(frames, len(env) - 1)], 0.0).sum(1)
+    phase = float(phases[int(np.argmax(score))])
+    t0 = phase + period * np.ceil((first - 0.25 * period - phase) / period)
+    t0 = max(t0, phase)
     times = t0 + period * np.arange(int(np.floor((duration - t0) / period)) + 1)
     times = times[times <= duration]
     return beats_from_times(times, times[::4], strength_at(times, envelope), "grid")
