@@ -468,6 +468,20 @@ def test_cli_dance_plan_edit(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"other.beats:{len(times) + 1}: time" in err and "after the end of the song" in err
     assert not (tmp_path / "bad").exists()
+    # Edits that would change nothing are refused (they wrote the same dance, no word):
+    # unpinning a segment that is not pinned, a --seed with nothing searched.
+    for extra, words in ((["--unpin", "0"], "segment 0 is not pinned (pinned: none)"),
+                         (["--pin", "1", "--seed", "3"], "--seed applies to --regenerate")):
+        assert main(["edit", str(d / "plan.json"), "--library", str(gfile), "-o",
+                     str(tmp_path / "bad"), *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err, err
+        assert not (tmp_path / "bad").exists()
+    # A plan saved with a byte-order mark (a Windows editor) reads as the plan.
+    bom = tmp_path / "bom.json"
+    bom.write_bytes(b"\xef\xbb\xbf" + (d / "plan.json").read_bytes())
+    assert main(["plan", str(bom), "--library", str(gfile)]) == 0
+    assert "segment" in capsys.readouterr().out
     # A changed song is refused.
     save_audio(song, np.zeros(22050, dtype=np.float32), 22050, force=True)
     assert main(["dance", "--plan", str(d / "plan.json"), "--library", str(gfile),

@@ -113,6 +113,9 @@ def cmd_edit(args: argparse.Namespace) -> int:
                          "--beats or --edit")
     if args.style is not None and not args.style.strip():
         raise InputError("--style: no style named (e.g. --style salsa)")
+    if args.seed is not None and not (args.regenerate or args.beats or args.edit):
+        raise InputError("--seed applies to --regenerate and to a retime (--beats/--edit): "
+                         "nothing else is searched")
     if args.style is not None and not args.regenerate:
         raise InputError("--style applies to --regenerate (the style of the re-searched "
                          "parts)")

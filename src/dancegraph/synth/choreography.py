@@ -216,7 +216,7 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
     """
     p = Path(path)
     try:
-        data = json.loads(p.read_text("utf-8"))
+        data = json.loads(p.read_text("utf-8-sig"))        # a byte-order mark is no error
     except FileNotFoundError:
         raise InputError("no such file", path=p) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:

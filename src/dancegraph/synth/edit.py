@@ -113,7 +113,21 @@ def pin(plan: Choreography, *indices: int) -> Choreography:
 
 
 def unpin(plan: Choreography, *indices: int) -> Choreography:
-    """The plan with entries ``indices`` unpinned."""
+    """The plan with entries ``indices`` unpinned.
+
+    Raises
+    ------
+    InputError
+        An index out of range, or an entry that is not pinned (unpinning it would change
+        nothing; the message lists the pinned ones).
+    """
+    for i in indices:
+        k = _check_index(plan, i)
+        if not plan.entries[k].pinned:
+            pinned = [j for j, e in enumerate(plan.entries) if e.pinned]
+            raise InputError(f"segment {i} is not pinned (pinned: "
+                             f"{', '.join(map(str, pinned[:12])) or 'none'}"
+                             f"{', ...' if len(pinned) > 12 else ''})")
     return _set_pins(plan, indices, False)
 
 
