@@ -187,3 +187,20 @@ def test_library_check_errors(tmp_path, capsys):
     assert main(["library", "check", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "bad.bvh" in err and err.count("\n") == 1
+
+
+def test_library_check_names_the_subfolders_it_does_not_read(capsys):
+    """The shared ``mocap/bvh`` folder holds one clip and a ``bandai_namco/`` subfolder of
+    clips: a library is one folder, so ``library check`` says the subfolder is not read
+    (it listed one clip and nothing else)."""
+    folder = require_path(MOCAP / "bvh")
+    n = len(list((folder / "bandai_namco").glob("*.bvh")))
+    assert main(["library", "check", str(folder)]) in (0, 1)
+    out = capsys.readouterr().out
+    assert f"bandai_namco/: NOT READ ({n} clip file(s) in a subfolder" in out
+    assert main(["library", "check", str(folder), "--json"]) in (0, 1)
+    got = json.loads(capsys.readouterr().out)
+    assert got["subfolders_not_read"] == [{"folder": "bandai_namco", "clip_files": n}]
+    assert [c["file"] for c in got["clips"]] == ["cmu_60_10_daz.bvh"]
+    assert main(["library", "check", str(folder / "bandai_namco"), "--json"]) in (0, 1)
+    assert json.loads(capsys.readouterr().out)["subfolders_not_read"] == []

@@ -269,6 +269,9 @@ def cmd_library_check(args: argparse.Namespace) -> int:
               + (f"; {len(report.unusable)} unusable" if report.unusable else ""))
         for name, error in report.unusable:
             print(f"  {name}: UNUSABLE (cannot be read; left out of the library): {error}")
+        for name, n in report.subfolders:
+            print(f"  {name}/: NOT READ ({n} clip file(s) in a subfolder; a library is one "
+                  f"folder: check or use {Path(report.folder) / name} on its own)")
         for c in report.clips:
             flag = "ok" if c.usable else "SUSPICIOUS"
             h = f"{c.height_m:.2f} m" if c.height_m is not None else "?"

@@ -29,7 +29,7 @@ import numpy as np
 from . import quat
 from .joints import HUMANOID_ROLES, map_roles
 from .kinematics import forward_kinematics
-from .library import Library, load_library
+from .library import CLIP_EXTENSIONS, Library, load_library
 from .retarget_byname import rest_corrections
 from .skeleton import Motion
 from .units import standing_height
@@ -95,6 +95,9 @@ class LibraryCheck:
     """Why ``reference`` is the reference (:attr:`Library.reference_rule`)."""
     unusable: list[tuple[str, str]] = field(default_factory=list)
     """Clip files that cannot be read: (file name, its one-line error)."""
+    subfolders: list[tuple[str, int]] = field(default_factory=list)
+    """Subfolders holding motion clip files, which a library does not read (a library is
+    one folder): (folder name, clip files below it)."""
 
     @property
     def status(self) -> int:
@@ -102,12 +105,15 @@ class LibraryCheck:
         return 0 if all(c.usable for c in self.clips) and not self.unusable else 1
 
     def to_json(self) -> dict:
-        """A JSON-ready dict: folder, reference, status, one object per clip, and the
-        unreadable clip files (``unusable``: file and error)."""
+        """A JSON-ready dict: folder, reference, status, one object per clip, the
+        unreadable clip files (``unusable``: file and error) and the subfolders with clips
+        that are not read (``subfolders_not_read``: folder and clip files)."""
         return {"folder": self.folder, "reference": self.reference,
                 "reference_rule": self.reference_rule, "status": self.status,
                 "clips": [c.to_json() for c in self.clips],
-                "unusable": [{"file": f, "error": e} for f, e in self.unusable]}
+                "unusable": [{"file": f, "error": e} for f, e in self.unusable],
+                "subfolders_not_read": [{"folder": d, "clip_files": n}
+                                        for d, n in self.subfolders]}
 
 
 def _contact_share(motion: Motion, pos: np.ndarray, feet: list[int]) -> float:
@@ -234,4 +240,18 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
             suspicious=sus, notes=notes))
     return LibraryCheck(folder=str(Path(folder)), reference=lib.reference, clips=out,
                         library=lib, unusable=[(f.name, why) for f, why in lib.skipped],
-                        reference_rule=lib.reference_rule)
+                        reference_rule=lib.reference_rule,
+                        subfolders=_clip_subfolders(Path(folder).expanduser()))
+
+
+def _clip_subfolders(root: Path) -> list[tuple[str, int]]:
+    """Each (non-hidden) subfolder of ``root`` with motion clip files below it, and how
+    many."""
+    out = []
+    for d in sorted((p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")),
+                    key=lambda p: p.name):
+        n = sum(1 for f in d.rglob("*") if f.is_file() and not f.name.startswith(".")
+                and f.suffix.lower() in CLIP_EXTENSIONS)
+        if n:
+            out.append((d.name, n))
+    return out

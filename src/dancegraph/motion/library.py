@@ -95,7 +95,8 @@ LOADER_VERSION = 3
 semantic retargeting; 3: retargeting by name corrects rest-pose differences); caches of
 loaded libraries should include it."""
 
-_CLIP_EXTENSIONS = (".amc", ".bvh", ".fbx")
+CLIP_EXTENSIONS = (".amc", ".bvh", ".fbx")
+"""The file extensions of motion clips a library folder reads."""
 
 
 
@@ -219,7 +220,7 @@ class Library:
 
     def clip(self, name: str) -> Motion:
         """The clip called ``name`` (file stem or file name)."""
-        stem = Path(name).stem if name.lower().endswith(_CLIP_EXTENSIONS) else name
+        stem = Path(name).stem if name.lower().endswith(CLIP_EXTENSIONS) else name
         for m in self.clips:
             if m.name == stem:
                 return m
@@ -373,7 +374,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     # (``.05_02.amc.x1y2.part.amc``) must not become clips.
     listing = sorted((p for p in root.iterdir() if p.is_file() and not p.name.startswith(".")),
                      key=lambda p: p.name)
-    files = [p for p in listing if p.suffix.lower() in _CLIP_EXTENSIONS]
+    files = [p for p in listing if p.suffix.lower() in CLIP_EXTENSIONS]
     if not files:
         raise LibraryError(f"{root}: no motion clips (.amc, .bvh or .fbx files) in this "
                            "folder")
