@@ -143,8 +143,9 @@ def beats_in_song(beats, duration: float | None) -> tuple[np.ndarray, np.ndarray
     strength = strength[inside] if len(strength) == len(inside) else np.zeros(0)
     if len(times) < 2:
         raise InputError(
-            f"the music is shorter than two beats ({len(times)} beat(s) in {duration:.2f} s); "
-            "nothing to dance to (give a longer song, --beats or --bpm)")
+            f"a dance needs two beats or more: {len(times)} beat(s) in {duration:.2f} s of "
+            "music (a song shorter than two beats, or too few beats given); give a longer "
+            "song, --beats or --bpm")
     if np.any(np.diff(times) <= 0):
         raise InputError("beat times must be strictly increasing")
     return times, strength, duration
