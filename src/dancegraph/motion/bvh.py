@@ -56,6 +56,8 @@ _CHANNEL_FIX = {c.lower(): c for c in _CHANNELS}
 _MOTION_RE = re.compile(r"^[ \t]*MOTION[ \t]*\r?$", re.M)
 _FRAMES_RE = re.compile(r"frames\s*:\s*(.*)$", re.I)
 _FRAME_TIME_RE = re.compile(r"frame\s+time\s*:\s*(.*)$", re.I)
+#: How a user overrides a clip's frame rate, in error messages.
+_FPS_HOW = 'override it: --fps, fps= or "fps" in library.json'
 _MIN_FPS, _MAX_FPS = 0.01, 10000.0   # plausible frame rates of a Frame Time
 
 
@@ -308,15 +310,15 @@ def parse_bvh(text: str, *, path: str = "<bvh>", fps: float | None = None,
     start_line = motion_line + start
     if fps is None:
         if not (ft > 0 and math.isfinite(ft)):
-            raise InputError(f"bad Frame Time {ft_text!r} (pass fps= to override)", path=path,
+            raise InputError(f"bad Frame Time {ft_text!r} ({_FPS_HOW})", path=path,
                              line=start_line - 1)
         rate = 1.0 / ft
         if not math.isfinite(rate):
-            raise InputError(f"bad Frame Time {ft_text!r} (pass fps= to override)", path=path,
+            raise InputError(f"bad Frame Time {ft_text!r} ({_FPS_HOW})", path=path,
                              line=start_line - 1)
         if not _MIN_FPS <= rate <= _MAX_FPS:
             raise InputError(f"implausible Frame Time {ft_text!r} ({rate:.3g} fps, outside "
-                             f"{_MIN_FPS:g}-{_MAX_FPS:g}; pass fps= to override)", path=path,
+                             f"{_MIN_FPS:g}-{_MAX_FPS:g}; {_FPS_HOW})", path=path,
                              line=start_line - 1)
         if abs(rate - round(rate)) <= 1e-4 * rate:
             rate = float(round(rate))

@@ -38,7 +38,8 @@ def find_asf(amc: str | os.PathLike[str]) -> Path:
     others = sorted(p.parent.glob("*.asf")) + sorted(p.parent.glob("*.ASF"))
     if len(others) == 1:
         return others[0]
-    raise InputError(f"no skeleton {subject}.asf beside the AMC file (pass asf=...)", path=p)
+    raise InputError(f"no skeleton {subject}.asf beside the AMC file (give it: --asf FILE, "
+                     'asf= or "skeleton" in library.json)', path=p)
 
 
 def load_motion(path: str | os.PathLike[str], *, asf: str | os.PathLike[str] | None = None,
