@@ -117,9 +117,11 @@ def test_eval_beats_json_csv_and_skips(tmp_path, capsys):
                                                             "MEAN"]
     assert main(["eval-beats", str(d), "--csv", str(csv_path)]) == 2   # exists
     capsys.readouterr()
-    assert main(["eval-beats", str(d), "--method", "paper"]) == 0
+    assert main(["eval-beats", str(d), "--tracker", "paper"]) == 0
     out = capsys.readouterr().out
-    assert "MEAN" in out and "skipped" in out and "5 s" in out
+    assert "MEAN" in out and "skipped" in out and "5 s" in out and "method paper" in out
+    assert main(["eval-beats", str(d), "--method", "paper"]) == 0      # its old name
+    assert "method paper" in capsys.readouterr().out
     assert main(["eval-beats", str(tmp_path / "nowhere")]) == 2
     empty = tmp_path / "empty"
     empty.mkdir()

@@ -36,8 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "NAME.beats beside it (and NAME.downbeats, if present). Beats "
                        "before 5 s are trimmed (mir_eval standard).")
     e.add_argument("dirs", metavar="DIR", nargs="+", help="folders to scan")
-    e.add_argument("--method", choices=("default", "paper"), default="default",
-                   help="beat tracker (default: %(default)s)")
+    e.add_argument("--tracker", "--method", dest="method", choices=("default", "paper"),
+                   default="default", help="beat tracker (default: %(default)s; --method is "
+                   "its old name)")
     e.add_argument("--json", action="store_true", help="print the results as JSON")
     e.add_argument("--csv", metavar="FILE", help="also write one row per file as CSV")
     add_force(e)
