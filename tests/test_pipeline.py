@@ -137,3 +137,27 @@ def test_pipeline_re_exports_the_audio_helpers():
     assert pipeline.demo_song_beats is demo.demo_song_beats
     assert pipeline.song_beats is sources.song_beats
     assert pipeline.DEMO_SECTIONS == demo.DEMO_SECTIONS
+
+
+def test_a_failing_video_says_the_dance_is_written_and_how_to_make_the_video(
+        tmp_path, graph_file, monkeypatch):
+    """ffmpeg failing at the end of ``dance --video`` (after dance.bvh, report.json and
+    plan.json are written): the error keeps its type and says what was written and the
+    render command that makes the video from it (QA: a rerun needed --force, unexplained)."""
+    require_path(SONG)
+    from dancegraph.errors import DanceGraphError
+
+    def broken(*_a, **_k):
+        raise DanceGraphError("ffmpeg failed writing dance.mp4: Conversion failed!")
+
+    monkeypatch.setattr(pipeline, "find_ffmpeg", lambda: "ffmpeg")
+    monkeypatch.setattr(pipeline, "render", broken)
+    out = tmp_path / "out"
+    with pytest.raises(DanceGraphError) as info:
+        run_dance(SONG, out, library=graph_file, seed=2, beats_file=BEATS, video=True)
+    msg = str(info.value)
+    assert type(info.value) is DanceGraphError and "Conversion failed!" in msg
+    assert f"dance.bvh, report.json and plan.json are written in {out}" in msg
+    assert f"dancegraph render {out / 'dance.bvh'} --music {SONG} -o {out / 'dance.mp4'}" in msg
+    assert all((out / n).is_file() for n in ("dance.bvh", "report.json", "plan.json"))
+    assert not (out / "dance.mp4").exists()

@@ -14,6 +14,7 @@ Every output is written atomically and none is overwritten without ``force``.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -32,7 +33,7 @@ from .audio.sources import beats_from_times, map_beats, song_beats
 from .audio.structure import analyze_structure
 from .audio.tsm import edit_tempo
 from .data import sha256_file
-from .errors import InputError, ToolMissingError
+from .errors import DanceGraphError, InputError, ToolMissingError
 from .graph.store import library_report, load_graph
 from .motion.bvh import save_bvh
 from .render.video import find_ffmpeg, render
@@ -230,10 +231,11 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         result["audio"] = edited_path
     if video:
         step(0.85, "rendering the video")
-        render(dance.motion, music_path, video_path, beats=np.asarray(dance.report["beats"]),
-               fps=fps, force=force,
-               sections=(dance.report.get("structure") or {}).get("sections"),
-               on_progress=(lambda f, m="": step(0.85 + 0.15 * float(f), m)))
+        with _video_last(out, music_path):
+            render(dance.motion, music_path, video_path,
+                   beats=np.asarray(dance.report["beats"]), fps=fps, force=force,
+                   sections=(dance.report.get("structure") or {}).get("sections"),
+                   on_progress=(lambda f, m="": step(0.85 + 0.15 * float(f), m)))
         result["video"] = video_path
     step(1.0, "done")
     return result
@@ -298,6 +300,22 @@ def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLi
 # --------------------------------------------------------------------------- plans
 
 
+@contextlib.contextmanager
+def _video_last(out: Path, music: Path):
+    """A failing video render (the last output) says that the dance itself was written
+    and how to make the video from it, keeping the error's type and file."""
+    try:
+        yield
+    except DanceGraphError as exc:
+        how = (f" (dance.bvh, report.json and plan.json are written in {out}; make the "
+               f"video from them with: dancegraph render {out / 'dance.bvh'} --music "
+               f"{music} -o {out / 'dance.mp4'})")
+        new = type(exc)(exc.reason + how, path=exc.path, line=exc.line)
+        if "remedy" in exc.__dict__:
+            new.remedy = exc.remedy
+        raise new from exc
+
+
 def _write_plan_outputs(real, graph, out: Path, *, force: bool, video: bool,
                         music_path: Path, step) -> dict[str, Any]:
     """dance.bvh, report.json and plan.json of a realised plan (+ dance.mp4)."""
@@ -312,8 +330,9 @@ def _write_plan_outputs(real, graph, out: Path, *, force: bool, video: bool,
                               "report": report, "plan": real.plan}
     if video:
         step(0.85, "rendering the video")
-        render(real.motion, music_path, out / "dance.mp4", beats=np.asarray(real.plan.beats),
-               fps=real.plan.fps, force=force)
+        with _video_last(out, music_path):
+            render(real.motion, music_path, out / "dance.mp4",
+                   beats=np.asarray(real.plan.beats), fps=real.plan.fps, force=force)
         result["video"] = out / "dance.mp4"
     return result
 
