@@ -273,8 +273,18 @@ def test_empty_and_missing(tmp_path):
     with pytest.raises(LibraryError, match="no motion clips"):
         load_library(tmp_path)
     shutil.copyfile(require_path(CMU) / "05.asf", tmp_path / "05.asf")
-    with pytest.raises(LibraryError, match="no motion clips"):
+    with pytest.raises(LibraryError, match="no motion clips") as info:
         load_library(tmp_path)
+    assert "subfolders" not in str(info.value)
+    # clips only in subfolders (CMU's subjects/NN/ layout): the error names them
+    for sub in ("subjects/05", "subjects/60", "extra"):
+        (tmp_path / sub).mkdir(parents=True)
+    _cut_amc(CMU / "60_10.amc", tmp_path / "subjects" / "60" / "60_10.amc", 10)
+    _cut_amc(CMU / "60_10.amc", tmp_path / "subjects" / "05" / "05_01.amc", 10)
+    with pytest.raises(LibraryError, match=r"no motion clips .* in this folder; 2 are in its "
+                       r"subfolders \(subjects/\): a library is one folder, give one of them"):
+        load_library(tmp_path)
+    shutil.rmtree(tmp_path / "subjects")
     with pytest.raises(LibraryError, match="not found"):
         load_library(tmp_path / "nope")
     _cut_amc(CMU / "60_10.amc", tmp_path / "60_10.amc", 10)

@@ -29,7 +29,7 @@ import numpy as np
 from . import quat
 from .joints import HUMANOID_ROLES, map_roles
 from .kinematics import forward_kinematics
-from .library import CLIP_EXTENSIONS, Library, load_library
+from .library import Library, clip_subfolders, load_library
 from .retarget_byname import rest_corrections
 from .skeleton import Motion
 from .units import standing_height
@@ -241,17 +241,5 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
     return LibraryCheck(folder=str(Path(folder)), reference=lib.reference, clips=out,
                         library=lib, unusable=[(f.name, why) for f, why in lib.skipped],
                         reference_rule=lib.reference_rule,
-                        subfolders=_clip_subfolders(Path(folder).expanduser()))
+                        subfolders=clip_subfolders(Path(folder).expanduser()))
 
-
-def _clip_subfolders(root: Path) -> list[tuple[str, int]]:
-    """Each (non-hidden) subfolder of ``root`` with motion clip files below it, and how
-    many."""
-    out = []
-    for d in sorted((p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")),
-                    key=lambda p: p.name):
-        n = sum(1 for f in d.rglob("*") if f.is_file() and not f.name.startswith(".")
-                and f.suffix.lower() in CLIP_EXTENSIONS)
-        if n:
-            out.append((d.name, n))
-    return out

@@ -83,7 +83,7 @@ from .style import MIRROR_SUFFIX
 __all__ = ["Library", "LibraryWarning", "ClipSource", "load_library", "retarget",
            "with_mirrors", "MIRROR_SUFFIX", "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS",
            "LOADER_VERSION", "STRICT_ENV", "strict_library", "skipped_message",
-           "report_skipped"]
+           "report_skipped", "clip_subfolders", "CLIP_EXTENSIONS"]
 
 DEFAULT_FPS = 120.0
 """Frame rate assumed for an AMC clip nobody describes (CMU's usual capture rate)."""
@@ -376,8 +376,13 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                      key=lambda p: p.name)
     files = [p for p in listing if p.suffix.lower() in CLIP_EXTENSIONS]
     if not files:
+        below = clip_subfolders(root)
+        where = (f"; {sum(n for _, n in below)} are in its subfolders ("
+                 + ", ".join(f"{d}/" for d, _ in below[:4]) + (", ..." if len(below) > 4
+                                                               else "")
+                 + "): a library is one folder, give one of them") if below else ""
         raise LibraryError(f"{root}: no motion clips (.amc, .bvh or .fbx files) in this "
-                           "folder")
+                           f"folder{where}")
     by_lower = {p.name.lower(): p for p in listing}
     meta, default_fps, json_reference = read_library_json(root)
     unknown = sorted(set(meta) - set(by_lower))
@@ -530,6 +535,38 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                    warnings=messages, clip_frames=frames, styles=styles, mirror=mirror,
                    sources=sources, retargeting=how, skipped=skipped,
                    reference_rule=ref_rule)
+
+
+def clip_subfolders(root: Path) -> list[tuple[str, int]]:
+    """Each (non-hidden) subfolder of ``root`` with motion clip files below it (at any
+    depth), and how many: the clips a library of ``root`` does not read. The walk stops
+    after 100 000 entries (the counts are then lower bounds).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp()); (d / "sub" / "deeper").mkdir(parents=True)
+    >>> _ = (d / "sub" / "deeper" / "a.bvh").write_text(""); _ = (d / "b.bvh").write_text("")
+    >>> clip_subfolders(d)
+    [('sub', 1)]
+    """
+    out = []
+    budget = 100_000          # entries looked at in all: a home folder given by mistake
+    for d in sorted((p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")),
+                    key=lambda p: p.name):
+        n = 0
+        for _dirpath, dirs, names in os.walk(d):
+            dirs[:] = [x for x in dirs if not x.startswith(".")]
+            budget -= len(names) + len(dirs)
+            n += sum(1 for f in names if not f.startswith(".")
+                     and os.path.splitext(f)[1].lower() in CLIP_EXTENSIONS)
+            if budget <= 0:
+                break
+        if n:
+            out.append((d.name, n))
+        if budget <= 0:
+            break
+    return out
 
 
 def _choose_reference(clips: list[Motion], sources: list[str],
