@@ -160,6 +160,13 @@ def test_failure_is_a_row_and_the_others_go_on(tmp_path, songs_dir, graph_file, 
     assert status == 2
     text = capsys.readouterr().out
     assert "3 songs: 1 danced, 0 already done, 2 failed" in text
+    # each failure names its song once (the error of the broken file names it already)
+    lines = [line for line in text.splitlines() if line.startswith("failed: ")]
+    assert len(lines) == 2, lines
+    for name in ("broken.wav", "c.wav"):
+        song = str(d / name)
+        assert any(line.startswith(f"failed: {song}: ") for line in lines), lines
+        assert not any(line.startswith(f"failed: {song}: {song}:") for line in lines), lines
     rows = {r["folder"]: r for r in _read_summary(out / "summary.csv")}
     assert rows["a"]["status"] == "done"
     assert rows["broken"]["status"] == "failed" and "broken.wav" in rows["broken"]["error"]

@@ -83,6 +83,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
     print(f"{len(result.rows)} songs: {done} danced, {skipped} already done, {failed} failed; "
           f"wrote {result.summary}")
     for r in result.rows:
-        if r["status"] == "failed":
-            print(f"failed: {r['song']}: {r['error']}")
+        if r["status"] == "failed":      # an error naming the song's file already says it
+            err = r["error"]
+            print(f"failed: {err}" if err.startswith(r["song"] + ":")
+                  else f"failed: {r['song']}: {err}")
     return 2 if failed else 0
