@@ -12,9 +12,30 @@ from .._util import atomic_path
 from ..errors import InputError
 
 __all__ = ["load_audio", "save_audio", "resample_audio", "check_audio_output",
-           "AUDIO_EXTENSIONS", "MP3_RATES"]
+           "check_audio_extension", "AUDIO_EXTENSIONS", "MP3_RATES"]
 
-AUDIO_EXTENSIONS = (".wav", ".flac", ".ogg", ".mp3")
+_FORMATS = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
+            ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}
+AUDIO_EXTENSIONS = tuple(_FORMATS)
+"""The audio files :func:`save_audio` writes (soundfile format and subtype each)."""
+
+
+def check_audio_extension(path: str | os.PathLike[str]) -> Path:
+    """Refuse an audio output whose extension :func:`save_audio` does not write.
+
+    Examples
+    --------
+    >>> check_audio_extension("click.txt")
+    Traceback (most recent call last):
+    dancegraph.errors.InputError: click.txt: unsupported audio extension '.txt'
+    (use .wav, .flac, .ogg, .mp3)
+    """
+    p = Path(path)
+    ext = p.suffix.lower()
+    if ext not in _FORMATS:
+        raise InputError(f"unsupported audio extension {ext or '(none)'!r} "
+                         f"(use {', '.join(AUDIO_EXTENSIONS)})", path=p)
+    return p
 
 
 def resample_audio(samples: np.ndarray, sr_in: int, sr_out: int) -> np.ndarray:
@@ -194,8 +215,6 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
     return p
 
 
-_FORMATS = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
-            ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}
 MP3_RATES = (8000, 11025, 12000, 16000, 22050, 24000, 32000, 44100, 48000)
 """The sample rates an MP3 file holds (MPEG-1, 2 and 2.5)."""
 
@@ -231,11 +250,8 @@ def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1)
     dancegraph.errors.InputError: song.mp3: MP3 holds at most 2 channels, the audio has 6;
     write .wav, .flac or .ogg
     """
-    p = Path(path)
+    p = check_audio_extension(path)
     ext = p.suffix.lower()
-    if ext not in _FORMATS:
-        raise InputError(f"unsupported audio extension {ext!r} (use .wav, .flac, .ogg, .mp3)",
-                         path=p)
     if ext == ".mp3" and channels > 2:
         raise InputError(f"MP3 holds at most 2 channels, the audio has {channels}; write "
                          ".wav, .flac or .ogg", path=p)

@@ -94,16 +94,14 @@ def cmd_beats(args: argparse.Namespace) -> int:
     """``dancegraph beats``."""
     from .._util import check_distinct, check_writable
     from ..audio.beats import read_beats_file, write_beats_file
-    from ..audio.io import AUDIO_EXTENSIONS
-    from ..errors import InputError
+    from ..audio.io import check_audio_extension, check_audio_output
     from ..metrics.beats import TRIM_NOTE, beat_scores
 
     path = Path(args.audio)
     check_distinct({"-o": args.output, "--plot": args.plot, "--click": args.click},
                    {"AUDIO": args.audio, "--ref": args.ref})
-    if args.click and Path(args.click).suffix.lower() not in AUDIO_EXTENSIONS:
-        raise InputError(f"unsupported audio extension {Path(args.click).suffix.lower()!r} "
-                         f"(use {', '.join(AUDIO_EXTENSIONS)})", path=args.click)
+    if args.click:
+        check_audio_extension(args.click)
     for out in (args.output, args.click):
         if out:
             check_writable(out, force=args.force)
@@ -116,8 +114,6 @@ def cmd_beats(args: argparse.Namespace) -> int:
     y, sr, beats, seconds = _track(path, tracker or "default", tracker_params,
                                    args.tempo_octave)
     if args.click:
-        from ..audio.io import check_audio_output
-
         check_audio_output(args.click, sr)          # before -o is written
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:

@@ -38,11 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run_stretch(args: argparse.Namespace) -> int:
     """``dancegraph stretch``: load, stretch or edit, save audio (and mapped beats)."""
-    from pathlib import Path
-
     from .._util import check_distinct, check_writable
     from ..audio.beats import read_beats_file, write_beats_file
-    from ..audio.io import AUDIO_EXTENSIONS, check_audio_output, load_audio, save_audio
+    from ..audio.io import check_audio_extension, check_audio_output, load_audio, save_audio
     from ..audio.tsm import TimeMap, edit_tempo, parse_edit, stretch
     from ..errors import InputError
 
@@ -50,12 +48,7 @@ def run_stretch(args: argparse.Namespace) -> int:
         raise InputError("--beats-out needs --beats-in (the beats to map)")
     if args.beats_in and not args.beats_out:
         raise InputError("--beats-in needs --beats-out (the file for the mapped beats)")
-    out = Path(args.output)
-    if out.suffix.lower() not in AUDIO_EXTENSIONS:   # before the work, not after it
-        raise InputError(f"unsupported audio extension {out.suffix.lower() or '(none)'!r} "
-                         f"(use {', '.join(AUDIO_EXTENSIONS)})", path=out)
-    if Path(args.input).resolve() == out.resolve():
-        raise InputError("OUT must differ from IN", path=out)
+    out = check_audio_extension(args.output)        # before the work, not after it
     check_distinct({"OUT": out, "--beats-out": args.beats_out},
                    {"IN": args.input, "--beats-in": args.beats_in})
     check_writable(out, args.force)

@@ -242,4 +242,3 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
                         library=lib, unusable=[(f.name, why) for f, why in lib.skipped],
                         reference_rule=lib.reference_rule,
                         subfolders=clip_subfolders(Path(folder).expanduser()))
-
