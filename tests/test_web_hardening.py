@@ -815,3 +815,11 @@ def test_search_parameters_go_through_search_params(client, fake):
     status, cfg = client.json("GET", "/api/config")
     assert cfg["search_params"]["beam"] == SearchParams().beam
     assert cfg["limits"]["tempo_rate"] == [0.25, 4.0]
+
+
+@pytest.mark.parametrize("field, value", [("preset", ["paper"]), ("preset", {"a": 1}),
+                                          ("source", ["grid"]), ("tracker", ["paper"])])
+def test_a_beats_field_of_the_wrong_type_is_400_naming_it(client, field, value):
+    # {"preset": ["paper"]} was a 500 'internal error: TypeError' (a list is unhashable)
+    status, body = client.json("POST", "/api/dance", {"song": "demo", field: value})
+    assert status == 400 and field in body["error"], body

@@ -107,7 +107,7 @@ class BeatsChoice:
     def parse(cls, obj: Mapping[str, Any]) -> BeatsChoice:
         """Check a request's beats fields (HTTP 400 naming the bad one)."""
         name = obj.get("preset") or "default"
-        if name not in PRESETS:
+        if not isinstance(name, str) or name not in PRESETS:
             raise HTTPError(400, f"field 'preset': unknown preset {name!r} (use "
                                  f"{' or '.join(PRESETS)})")
         source = obj.get("source") or "detected"
