@@ -112,6 +112,11 @@ def test_search_params_messages_and_parsing():
         SearchParams.from_kwargs(w_beats=2)
     with pytest.raises(InputError, match=r"^search parameter beam=0: must be >= 1$"):
         SearchParams(beam=0)
+    # a huge beam was accepted and the search grew without bound (the web app's cancel
+    # could not stop it): it is refused up front
+    with pytest.raises(InputError, match=r"^search parameter beam=100000: must be <= 1024$"):
+        SearchParams(beam=100_000)
+    assert SearchParams(beam=1024).beam == 1024
     with pytest.raises(InputError, match=r"search parameter beam='x': expected int"):
         SearchParams.from_strings(["beam=x"])
     p = SearchParams.from_strings(["set_sizes=2,4", "snap=false", "set_seconds=none",

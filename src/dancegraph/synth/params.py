@@ -29,7 +29,12 @@ from .._params import Params
 from ..errors import InputError
 from ..limits import SIGMA_WINDOW
 
-__all__ = ["SearchParams", "Preset", "PRESETS", "PAPER_SEARCH", "DISTORTIONS", "preset"]
+__all__ = ["SearchParams", "Preset", "PRESETS", "PAPER_SEARCH", "DISTORTIONS", "BEAM_MAX",
+           "preset"]
+
+#: The widest beam accepted: the search's time and memory grow with it (1024 paths take
+#: about twice the default's time on a 17 s song; 10**5 grew past 2 GB in a minute).
+BEAM_MAX = 1024
 
 #: The repeats modes of :attr:`SearchParams.repeats`.
 REPEAT_MODES = ("same", "mirror", "vary", "off")
@@ -58,7 +63,7 @@ class SearchParams(Params):
         Fastest and slowest playback of a beat set, σ = played / natural length
         (``0 < sigma_min <= 1 <= sigma_max``).
     beam : int
-        Partial paths kept after each set (>= 1).
+        Partial paths kept after each set (1 to :data:`BEAM_MAX`).
     branch : int
         Completions and continuations drawn per partial chain (>= 1).
     frontier : int
@@ -178,6 +183,7 @@ class SearchParams(Params):
             self.number(hi_name, 1)
         for name in ("beam", "branch", "frontier", "max_chain", "rerank"):
             self.number(name, 1, integer=True)
+        self.number("beam", 1, BEAM_MAX, integer=True)
         self.number("repeat_window", 0, integer=True)
         self.number("rank_bias", 0, 1, lo_open=True)
         for name in ("w_sigma", "w_repeat", "w_intensity", "w_transition", "w_beat",
