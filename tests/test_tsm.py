@@ -256,6 +256,13 @@ def test_edit_errors_name_the_edit():
         edit_tempo(y, sr, ["10-11:1.1"])
     with pytest.raises(InputError, match="tempo edit"):
         edit_tempo(y, sr, ["nonsense"])
+    # an edit to the song's end as the messages write it (to the ms, rounded up) is the
+    # end: 'tempo edit 16.096-17.096:2: outside the song (0-17.096 s)' was refused
+    z = np.zeros(2 * sr + 5, np.float32)            # 2.000625 s, written 2.001
+    out, tmap = edit_tempo(z, sr, [f"1-{z.size / sr:.3f}:2"])
+    assert abs(tmap.duration_edited - (1 + 1.000625 / 2)) < 1e-9
+    with pytest.raises(InputError, match="outside the song"):
+        edit_tempo(z, sr, ["1-2.002:2"])
     # touching edits and an empty list are fine
     out, tmap = edit_tempo(y, sr, ["1-5:0.9", "5-10:1.1"])
     assert out.size == round(tmap.duration_edited * sr)

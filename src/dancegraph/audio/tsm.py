@@ -527,7 +527,7 @@ def edit_tempo(samples: np.ndarray, sr: int, edits: Iterable[TempoEdit | str], *
     n = x2.shape[0]
     duration = n / sr_i
     parsed = [e if isinstance(e, TempoEdit) else parse_edit(e) for e in edits]
-    slack = 0.5 / sr_i
+    slack = max(0.5 / sr_i, 0.0005)  # an end written to the ms (as messages show it)
     for e in parsed:
         if e.start < 0 or e.end > duration + slack or e.start >= duration:
             raise InputError(f"tempo edit {e}: outside the song (0-{duration:.3f} s)")
