@@ -823,3 +823,10 @@ def test_a_beats_field_of_the_wrong_type_is_400_naming_it(client, field, value):
     # {"preset": ["paper"]} was a 500 'internal error: TypeError' (a list is unhashable)
     status, body = client.json("POST", "/api/dance", {"song": "demo", field: value})
     assert status == 400 and field in body["error"], body
+
+
+def test_an_unknown_query_parameter_is_named_once(client):
+    # it said "unknown analysis parameter parameter 'zz'"
+    status, body = client.json("GET", "/api/songs/demo/analysis?zz=1")
+    assert status == 400, body
+    assert body["error"].startswith("unknown analysis parameter 'zz' (valid: beats_file,")

@@ -181,7 +181,7 @@ class Handler(RequestHandler):
         self._send_file(self.app.songs.get(song_id).path)
 
     def get_song_analysis(self, song_id: str) -> None:
-        query = self._query(BEATS_FIELDS, "analysis parameter")
+        query = self._query(BEATS_FIELDS, "analysis")
         self._send_json(self.app.songs.analysis(song_id, BeatsChoice.parse(query)))
 
     def _query(self, fields: tuple[str, ...], kind: str) -> dict[str, str]:
@@ -209,18 +209,18 @@ class Handler(RequestHandler):
 
     def get_plan(self, dance_id: str) -> None:
         session = self.app.sessions.get(dance_id)
-        self._send_json(session.summary(self._version(self._query(("v",), "plan parameter"),
+        self._send_json(session.summary(self._version(self._query(("v",), "plan"),
                                                       session)))
 
     def get_motion(self, dance_id: str) -> None:
         session = self.app.sessions.get(dance_id)
-        v = self._version(self._query(("v",), "motion parameter"), session)
+        v = self._version(self._query(("v",), "motion"), session)
         body = self.app.pool.run(None, lambda: session.motion(v))
         self._send(body, 200, "application/octet-stream", {"Cache-Control": "no-store"})
 
     def get_candidates(self, dance_id: str) -> None:
         session = self.app.sessions.get(dance_id)
-        q = self._query(("v", "i"), "candidates parameter")
+        q = self._query(("v", "i"), "candidates")
         if not re.fullmatch(r"\d{1,6}", q.get("i", "")):
             raise HTTPError(400, "field 'i' must be a segment index")
         v = self._version(q, session)
