@@ -830,3 +830,23 @@ def test_an_unknown_query_parameter_is_named_once(client):
     status, body = client.json("GET", "/api/songs/demo/analysis?zz=1")
     assert status == 400, body
     assert body["error"].startswith("unknown analysis parameter 'zz' (valid: beats_file,")
+
+
+@pytest.mark.parametrize("request_bytes, status", [
+    (b"PUT /api/dance HTTP/1.1\r\nHost: localhost\r\nContent-Length: 0\r\n\r\n", 405),
+    (b"OPTIONS /api/dance HTTP/1.1\r\nHost: localhost\r\n\r\n", 405),
+    (b"PATCH /api/nowhere HTTP/1.1\r\nHost: localhost\r\n\r\n", 404),
+    (b"BREW /api/dance HTTP/1.1\r\nHost: localhost\r\n\r\n", 501),
+    (b"GET /" + b"a" * 70000 + b" HTTP/1.1\r\nHost: localhost\r\n\r\n", 414),
+    (b"GET /api/config HTTP/1.1\r\nHost: localhost\r\n" + b"X-A: b\r\n" * 200 + b"\r\n", 431),
+])
+def test_requests_refused_before_routing_get_a_json_error(server, request_bytes, status):
+    # PUT/OPTIONS/PATCH were 501 'Unsupported method' and these an HTML error page
+    with socket.create_connection(("127.0.0.1", server.server_address[1]), timeout=10) as s:
+        s.sendall(request_bytes)
+        data = b""
+        while chunk := s.recv(65536):
+            data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    assert head.split(b"\r\n")[0].split(b" ")[1] == str(status).encode(), head
+    assert b"application/json" in head and "error" in json.loads(body), data[:300]

@@ -352,6 +352,34 @@ class RequestHandler(BaseHTTPRequestHandler):
         self._head_only = False
         self._dispatch("delete")
 
+    def do_PUT(self) -> None:  # noqa: N802
+        self._head_only = False
+        self._dispatch("put")    # no route takes it: 405 naming the methods that do
+
+    do_PATCH = do_PUT
+    do_OPTIONS = do_PUT          # no CORS preflight is ever granted
+
+    def send_error(self, code: int, message: str | None = None,
+                   explain: str | None = None) -> None:
+        """Errors found before a request reaches :meth:`_dispatch` (a bad request line,
+        too many headers, a URI too long, a method without a ``do_`` handler) answered
+        as ``{"error": message}`` JSON like every other error, not the base class's
+        HTML page."""
+        self.close_connection = True
+        text = message or self.responses.get(code, ("error",))[0]
+        self.log_error("code %d, message %s", code, text)
+        body = json.dumps({"error": text}).encode("utf-8")
+        try:
+            self.send_response(code, message)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self._common_headers()
+            self.end_headers()
+            if self.command != "HEAD" and code >= 200 and code not in (204, 304):
+                self.wfile.write(body)
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            pass
+
     # -- checks -------------------------------------------------------------------------
     def _host_name(self) -> str:
         got = (self.headers.get("Host") or "").strip().lower()
