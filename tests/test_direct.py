@@ -106,6 +106,9 @@ def test_plan_json_round_trip(tmp_path):
     (lambda d: d["segments"][2].update(set=999), r"segments\[2\]: field 'set'"),
     (lambda d: d["sets"].pop(), "field 'sets' must cover"),
     (lambda d: d["beats"].update(times=[1.0, 0.5]), "field 'beats.times'"),
+    # a hand-made -5 (or 0) played a one-frame dance with every metric 0, exit 0
+    (lambda d: d["song"].update(duration=-5), "field 'song.duration' must be positive"),
+    (lambda d: d["song"].update(duration=0), "field 'song.duration' must be positive"),
 ])
 def test_plan_validation_names_the_bad_field(change, message):
     graph, plan, _ = _example()

@@ -97,6 +97,9 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
     song = _need(data, "song", dict, where)
     for k, kind in (("path", str), ("sha256", str), ("duration", float)):
         _need(song, k, kind, f"{where}: song")
+    if not song["duration"] > 0:
+        raise InputError(f"{where}: field 'song.duration' must be positive (seconds), "
+                         f"got {song['duration']!r}")
     beats = _need(data, "beats", dict, where)
     times = _need(beats, "times", list, f"{where}: beats")
     if len(times) < 2 or not all(isinstance(t, (int, float)) for t in times) or \
