@@ -109,6 +109,11 @@ def test_plan_json_round_trip(tmp_path):
     # a hand-made -5 (or 0) played a one-frame dance with every metric 0, exit 0
     (lambda d: d["song"].update(duration=-5), "field 'song.duration' must be positive"),
     (lambda d: d["song"].update(duration=0), "field 'song.duration' must be positive"),
+    # a beat at -1 s (or past the song's end) was played: 'filled 94%', exit 0
+    (lambda d: d["beats"]["times"].__setitem__(0, -1.0), "'beats.times' must lie in the song"),
+    (lambda d: d["beats"]["times"].__setitem__(-1, d["song"]["duration"] + 5),
+     "'beats.times' must lie in the song"),
+    (lambda d: d["beats"]["times"].__setitem__(-1, float("inf")), "'beats.times' must lie"),
 ])
 def test_plan_validation_names_the_bad_field(change, message):
     graph, plan, _ = _example()

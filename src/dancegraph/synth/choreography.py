@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from .._util import atomic_write_text
+from ..audio.beats import END_TOLERANCE
 from ..errors import InputError
 from .anchors import fill_anchors
 from .params import SearchParams
@@ -105,6 +106,10 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
     if len(times) < 2 or not all(isinstance(t, (int, float)) for t in times) or \
             any(b <= a for a, b in zip(times, times[1:], strict=False)):
         raise InputError(f"{where}: field 'beats.times' must be at least two increasing times")
+    if any(isinstance(t, bool) or not math.isfinite(t) for t in times) or times[0] < 0 or \
+            times[-1] > song["duration"] + END_TOLERANCE:
+        raise InputError(f"{where}: field 'beats.times' must lie in the song "
+                         f"(0-{song['duration']:.3f} s)")
     graph = _need(data, "graph", dict, where)
     _need(graph, "key", str, f"{where}: graph")
     _need(graph, "format", int, f"{where}: graph")
