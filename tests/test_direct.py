@@ -114,6 +114,13 @@ def test_plan_json_round_trip(tmp_path):
     (lambda d: d["beats"]["times"].__setitem__(-1, d["song"]["duration"] + 5),
      "'beats.times' must lie in the song"),
     (lambda d: d["beats"]["times"].__setitem__(-1, float("inf")), "'beats.times' must lie"),
+    # these were tracebacks (ValueError: could not convert string to float)
+    (lambda d: d["beats"].update(bpm="fast"), "field 'beats.bpm'"),
+    (lambda d: d["beats"].update(downbeats=["a"]), "field 'beats.downbeats'"),
+    (lambda d: d["sets"][0].__setitem__(2, "x"), r"field 'sets\[0\]'"),
+    (lambda d: d["segments"][1].update(drift=["a"] * 7), r"segments\[1\]: field 'drift'"),
+    (lambda d: d["segments"][1].update(place=[0, float("nan"), 0]),
+     r"segments\[1\]: field 'place'"),
 ])
 def test_plan_validation_names_the_bad_field(change, message):
     graph, plan, _ = _example()

@@ -85,6 +85,10 @@ def _need(d: Any, key: str, kind, where: str):
     return v
 
 
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
     """Validate and read ``plan.json``'s content (one-line InputError naming the field)."""
     if not isinstance(data, dict):
@@ -110,6 +114,11 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
             times[-1] > song["duration"] + END_TOLERANCE:
         raise InputError(f"{where}: field 'beats.times' must lie in the song "
                          f"(0-{song['duration']:.3f} s)")
+    downbeats = beats.get("downbeats", [])
+    if not isinstance(downbeats, list) or not all(_finite(t) for t in downbeats):
+        raise InputError(f"{where}: field 'beats.downbeats' must be a list of times")
+    if not _finite(beats.get("bpm", 0.0)):
+        raise InputError(f"{where}: field 'beats.bpm' must be a number")
     graph = _need(data, "graph", dict, where)
     _need(graph, "key", str, f"{where}: graph")
     _need(graph, "format", int, f"{where}: graph")
@@ -128,7 +137,7 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
     prev = 0
     for i, s in enumerate(sets_raw):
         if (not isinstance(s, list) or len(s) != 3 or not all(isinstance(v, int) for v in s[:2])
-                or s[0] != prev or not s[0] < s[1] <= len(times) - 1):
+                or not _finite(s[2]) or s[0] != prev or not s[0] < s[1] <= len(times) - 1):
             raise InputError(f"{where}: field 'sets[{i}]' must be [start, stop, intensity] "
                              f"continuing the previous set (start {prev})")
         sets.append((int(s[0]), int(s[1]), float(s[2])))
@@ -147,13 +156,13 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
         if not -1 <= st < len(sets):
             raise InputError(f"{w}: field 'set' is {st}, not a beat set (-1..{len(sets) - 1})")
         pl = _need(d, "place", list, w)
-        if len(pl) != 3 or not all(isinstance(v, (int, float)) for v in pl):
+        if len(pl) != 3 or not all(map(_finite, pl)):
             raise InputError(f"{w}: field 'place' must be [theta, x, z]")
         anchors = d.get("anchors")
         if anchors is not None:
             if not isinstance(anchors, list) or not all(
-                    isinstance(a, list) and len(a) == 2 and all(
-                        isinstance(v, (int, float)) for v in a) for a in anchors):
+                    isinstance(a, list) and len(a) == 2 and all(map(_finite, a))
+                    for a in anchors):
                 raise InputError(f"{w}: field 'anchors' must be a list of [frame, time]")
             anchors = tuple((float(a[0]), float(a[1])) for a in anchors)
         blend = d.get("blend")
@@ -172,7 +181,7 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
             blend = None
         drift = d.get("drift")
         if drift is not None:
-            if not isinstance(drift, list) or len(drift) != 7:
+            if not isinstance(drift, list) or len(drift) != 7 or not all(map(_finite, drift)):
                 raise InputError(f"{w}: field 'drift' must be 7 numbers")
             drift = tuple(float(v) for v in drift)
         slopes = []
@@ -203,7 +212,7 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
         song={"path": song["path"], "sha256": song["sha256"],
               "duration": float(song["duration"])},
         beats=tuple(float(t) for t in times), beats_source=str(beats.get("source", "")),
-        downbeats=tuple(float(t) for t in beats.get("downbeats", [])),
+        downbeats=tuple(float(t) for t in downbeats),
         bpm=float(beats.get("bpm", 0.0)), tempo_edits=tuple(data.get("tempo_edits", [])),
         graph={"key": graph["key"], "format": graph["format"]}, params=p.as_dict(),
         seed=int(seed), fps=float(fps), sets=tuple(sets), entries=tuple(entries),
