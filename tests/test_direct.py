@@ -121,6 +121,11 @@ def test_plan_json_round_trip(tmp_path):
     (lambda d: d["segments"][1].update(drift=["a"] * 7), r"segments\[1\]: field 'drift'"),
     (lambda d: d["segments"][1].update(place=[0, float("nan"), 0]),
      r"segments\[1\]: field 'place'"),
+    # segments cut, repeated or out of order: 'filled 19%' (exit 0) or a scipy traceback
+    (lambda d: d.update(segments=d["segments"][:3]), "does not fill every beat set"),
+    (lambda d: d["segments"].append(next(x for x in d["segments"] if x["set"] == 0)),
+     "must fill the beat sets in order"),
+    (lambda d: d.update(segments=d["segments"][::-1]), "must fill the beat sets in order"),
 ])
 def test_plan_validation_names_the_bad_field(change, message):
     graph, plan, _ = _example()

@@ -208,6 +208,19 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
         if e.set >= 0 and (e.beat_start, e.beat_end) != sets[e.set][:2]:
             raise InputError(f"{where}: segments[{i}]: field 'beat_start'/'beat_end' "
                              f"({e.beat_start}-{e.beat_end}) disagree with set {e.set}")
+    # the sets' segments in order, each set filled; the calm start and settle (set -1)
+    # only before the first set and after the last
+    placed = [i for i, e in enumerate(entries) if e.set >= 0]
+    for i in range(placed[0] if placed else 0, placed[-1] + 1 if placed else 0):
+        prev_set = entries[i - 1].set if i > 0 else 0
+        if entries[i].set < 0 or not prev_set <= entries[i].set <= prev_set + 1 or \
+                (i == placed[0] and entries[i].set != 0):
+            raise InputError(f"{where}: segments[{i}]: field 'set' is {entries[i].set}: the "
+                             "segments must fill the beat sets in order, each set at least once")
+    if sets and (not placed or entries[placed[-1]].set != len(sets) - 1):
+        raise InputError(f"{where}: field 'segments' does not fill every beat set (the last "
+                         f"filled is {entries[placed[-1]].set if placed else 'none'} of "
+                         f"0..{len(sets) - 1})")
     return Choreography(
         song={"path": song["path"], "sha256": song["sha256"],
               "duration": float(song["duration"])},
