@@ -136,6 +136,21 @@ def test_plan_validation_names_the_bad_field(change, message):
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("blend", [{"k": 0}, {"a0": 10**9}, {"target": -5}])
+def test_a_fresh_blend_that_does_not_fit_the_graph_is_refused(tmp_path, blend):
+    # k 0 was a ZeroDivisionError traceback, a0 past the graph an IndexError
+    graph, plan, _ = _example()
+    data = plan_json(realise_plan(plan, graph).plan, graph)
+    i = next(k for k, d in enumerate(data["segments"]) if d["set"] >= 0)
+    data["segments"][i].update(segment=-1, blend={"source": 0, "target": 1, "theta": 0.0,
+                                                  "x0": 0.0, "z0": 0.0, "k": 5, "a0": 0,
+                                                  "b0": 10, **blend})
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=rf"segments\[{i}\]: field 'blend' does not fit"):
+        load_plan(path, graph)
+
+
 def test_a_plan_for_another_graph_is_refused(tmp_path):
     graph, plan, _ = _example()
     other = plan.replace(graph={"key": "0" * 32, "format": plan.graph["format"]})

@@ -258,6 +258,14 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
             if e.blend is None and not 0 <= e.segment < len(graph.segments):
                 raise InputError(f"{p}: segments[{i}]: field 'segment' is {e.segment}, not a "
                                  f"segment of the graph (0..{len(graph.segments) - 1})")
+            b, n = e.blend, len(graph.root_positions)
+            if b is not None and not (
+                    b.k >= 1 and 0 <= b.a0 <= n - b.k and 0 <= b.b0 <= n - b.k
+                    and 0 <= b.source < len(graph.segments)
+                    and 0 <= b.target < len(graph.segments)):
+                raise InputError(f"{p}: segments[{i}]: field 'blend' does not fit the graph "
+                                 f"(source and target in 0..{len(graph.segments) - 1}, k >= 1, "
+                                 f"a0 and b0 + k within its {n} frames)")
         if all(e.anchors is not None for e in plan.entries):
             bounds = entry_bounds(plan, graph, chunk_maps(plan, graph))
             fresh = with_derived(plan, graph, bounds)
