@@ -151,6 +151,18 @@ def test_a_fresh_blend_that_does_not_fit_the_graph_is_refused(tmp_path, blend):
         load_plan(path, graph)
 
 
+def test_anchors_whose_times_do_not_increase_are_refused(tmp_path):
+    # a scipy traceback ('`x` must be strictly increasing sequence') in dance --plan
+    graph, plan, _ = _example()
+    data = plan_json(realise_plan(plan, graph).plan, graph)
+    i = max(k for k, d in enumerate(data["segments"]) if d["anchors"])
+    data["segments"][i]["anchors"] = [[0.0, 0.0]]
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=rf"segments\[{i}\]: field 'anchors': the times"):
+        load_plan(path, graph)
+
+
 def test_a_plan_for_another_graph_is_refused(tmp_path):
     graph, plan, _ = _example()
     other = plan.replace(graph={"key": "0" * 32, "format": plan.graph["format"]})

@@ -267,6 +267,14 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
                                  f"(source and target in 0..{len(graph.segments) - 1}, k >= 1, "
                                  f"a0 and b0 + k within its {n} frames)")
         if all(e.anchors is not None for e in plan.entries):
+            for idx in chunks(plan, graph):  # a time map's anchors: times must increase
+                last = -math.inf
+                for i in idx:
+                    for _, t in plan.entries[i].anchors:
+                        if not t > last:
+                            raise InputError(f"{p}: segments[{i}]: field 'anchors': the "
+                                             "times must increase through the plan")
+                        last = t
             bounds = entry_bounds(plan, graph, chunk_maps(plan, graph))
             fresh = with_derived(plan, graph, bounds)
             bad = [i for i, (a, b) in enumerate(zip(plan.entries, fresh.entries, strict=True))
