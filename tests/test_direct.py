@@ -163,6 +163,20 @@ def test_anchors_whose_times_do_not_increase_are_refused(tmp_path):
         load_plan(path, graph)
 
 
+def test_a_segment_naming_another_clip_is_refused(tmp_path):
+    # the clip was ignored: a plan edited to name clip '99_99' played segment 65's clip
+    graph, plan, _ = _example()
+    data = plan_json(realise_plan(plan, graph).plan, graph)
+    data["segments"][2]["clip"] = "99_99"
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=r"segments\[2\]: field 'clip' is '99_99', but segm"):
+        load_plan(path, graph)
+    del data["segments"][2]["clip"]         # a label only: without it the plan reads
+    path.write_text(json.dumps(data))
+    assert load_plan(path, graph).entries[2].segment == data["segments"][2]["segment"]
+
+
 def test_a_plan_for_another_graph_is_refused(tmp_path):
     graph, plan, _ = _example()
     other = plan.replace(graph={"key": "0" * 32, "format": plan.graph["format"]})

@@ -41,6 +41,7 @@ from .plandata import (
     check_song,
     chunks,
     entry_frames,
+    entry_labels,
     graph_identity,
     plan_from_dance,
     plan_json,
@@ -266,6 +267,11 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
                 raise InputError(f"{p}: segments[{i}]: field 'blend' does not fit the graph "
                                  f"(source and target in 0..{len(graph.segments) - 1}, k >= 1, "
                                  f"a0 and b0 + k within its {n} frames)")
+            clip = data["segments"][i].get("clip")
+            if clip is not None and clip != entry_labels(graph, e)["clip"]:
+                raise InputError(f"{p}: segments[{i}]: field 'clip' is {clip!r}, but segment "
+                                 f"{e.segment} plays {entry_labels(graph, e)['clip']!r} (the "
+                                 "segment number decides: see `dancegraph plan --candidates`)")
         if all(e.anchors is not None for e in plan.entries):
             for idx in chunks(plan, graph):  # a time map's anchors: times must increase
                 last = -math.inf
