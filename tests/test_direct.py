@@ -182,6 +182,11 @@ def test_a_plan_for_another_graph_is_refused(tmp_path):
     other = plan.replace(graph={"key": "0" * 32, "format": plan.graph["format"]})
     with pytest.raises(InputError, match="another motion graph"):
         realise_plan(other, graph)
+    # from a file (edit, dance --plan) the message names it and the option to use
+    path = save_plan(other, graph, tmp_path / "plan.json")
+    with pytest.raises(InputError, match=rf"^{path}: the plan was made with another motion "
+                                         r"graph .*\(--library DIR\)$"):
+        load_plan(path, graph)
 
 
 def test_derived_fields_are_recomputed_with_a_warning(tmp_path):

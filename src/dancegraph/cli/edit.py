@@ -69,7 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("plan", metavar="PLAN.json", help="the plan to edit")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR", help="output folder")
     p.add_argument("--library", metavar="DIR|GRAPH",
-                   help="library folder or graph file (default: the plan's, as for dance)")
+                   help="library folder or graph file: the one the plan was made with "
+                        "(default: as for dance)")
     p.add_argument("--regenerate", action="append", default=[], type=_range,
                    metavar="START-END", help="re-search the beat sets overlapping this range "
                    "(seconds; repeatable; pinned segments are kept)")

@@ -254,7 +254,10 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
         raise InputError(f"not a plan (bad JSON: {exc})", path=p) from None
     plan = plan_from_json(data, where=str(p))
     if graph is not None:
-        check_graph(plan, graph)
+        try:
+            check_graph(plan, graph)
+        except InputError as exc:  # name the plan, and the option that gives the library
+            raise InputError(f"{exc.reason} (--library DIR)", path=p) from None
         for i, e in enumerate(plan.entries):
             if e.blend is None and not 0 <= e.segment < len(graph.segments):
                 raise InputError(f"{p}: segments[{i}]: field 'segment' is {e.segment}, not a "
