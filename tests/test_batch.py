@@ -185,6 +185,10 @@ def test_cli_backend_options_and_missing_dask(tmp_path, songs_dir, graph_file, c
             str(graph_file)]
     assert main(argv + ["--workers", "0"]) == 2
     assert "--workers must be a whole number >= 1" in capsys.readouterr().err
+    # it tried to start 100000 worker processes (the batch hung, the machine with it)
+    assert main(argv + ["--workers", "100000"]) == 2
+    assert "--workers 100000: more worker processes than this machine runs (at most " \
+        f"{distributed.max_local_workers()}, 4 per CPU)" in capsys.readouterr().err
     assert main(argv + ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "not allowed with" in capsys.readouterr().err
     monkeypatch.setattr(distributed, "have_dask", lambda: False)

@@ -40,6 +40,7 @@ __all__ = [
     "SINGLE_THREADED_ENV",
     "QUIET_CLUSTER_CONFIG",
     "have_dask",
+    "max_local_workers",
     "check_backend",
     "open_backend",
     "Backend",
@@ -88,6 +89,13 @@ def have_dask() -> bool:
     return True
 
 
+def max_local_workers() -> int:
+    """The most worker processes ``--workers`` may start on this machine: 4 per CPU, at
+    least 8 (each is an interpreter with numpy and dancegraph; ``--workers 100000`` tried
+    to start them all)."""
+    return max(8, 4 * (os.cpu_count() or 1))
+
+
 def check_backend(workers: int = 1, scheduler: str | None = None) -> None:
     """Refuse a bad ``workers``/``scheduler`` pair with a one-line error.
 
@@ -116,6 +124,11 @@ def check_backend(workers: int = 1, scheduler: str | None = None) -> None:
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise InputError(f"--workers must be a whole number >= 1, got {workers!r}")
+    limit = max_local_workers()
+    if workers > limit:
+        raise InputError(f"--workers {workers}: more worker processes than this machine "
+                         f"runs (at most {limit}, 4 per CPU); for more, start a Dask "
+                         "cluster and give --scheduler ADDRESS")
     if scheduler is not None:
         if workers > 1:
             raise InputError("give --workers N or --scheduler ADDRESS, not both "
