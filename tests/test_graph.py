@@ -513,3 +513,29 @@ def test_one_cache_for_build_graph_and_load_graph(tmp_path, monkeypatch):
         ident, BuildParams(threshold_percentile=10.0, max_out=3))
     assert graph_key(ident, BuildParams()) != graph_key({**ident, "sha256": ["0" * 64] * 3},
                                                         BuildParams())
+
+
+def test_a_graph_names_the_folder_it_was_asked_for_not_a_relative_or_first_one(
+        tmp_path, monkeypatch):
+    # a graph built from "lib" (relative) kept "lib": run elsewhere, the report said
+    # 'the library folder lib' and its library.json (the styles) was looked up in the
+    # cwd; a copy of the library found the cached graph naming the first folder
+    from dancegraph.motion.bvh import save_bvh
+    from dancegraph.motion.style import clip_styles
+
+    folder = tmp_path / "lib"
+    folder.mkdir()
+    for s in range(3):
+        save_bvh(dance_clip(dancer(), 8.0, s, f"c{s}", fps=30.0), folder / f"c{s}.bvh")
+    (folder / "library.json").write_text('{"clips": [{"file": "c0.bvh", "style": "party"}]}')
+    monkeypatch.chdir(tmp_path)
+    g1 = load_graph("lib", params={"threshold_percentile": 10.0})
+    monkeypatch.chdir(tmp_path.parent)
+    assert g1.library["folder"] == str(folder.resolve())
+    assert clip_styles(g1.clip_names, g1.library)["c0"] == ("party",)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    for f in folder.iterdir():
+        (copy / f.name).write_bytes(f.read_bytes())
+    g2 = load_graph(copy, params={"threshold_percentile": 10.0})     # the cached graph
+    assert g2.segments == g1.segments and g2.library["folder"] == str(copy.resolve())

@@ -75,7 +75,8 @@ def library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any]
     if hasattr(library, "clips"):
         clips = list(library.clips)
         skeleton = getattr(library, "skeleton", None) or (clips[0].skeleton if clips else None)
-        ident = {"folder": str(getattr(library, "folder", "")),
+        folder = str(getattr(library, "folder", "") or "")
+        ident = {"folder": str(Path(folder).resolve()) if folder else "",  # not the cwd's
                  "files": [Path(f).name for f in getattr(library, "files", [])],
                  "sha256": list(getattr(library, "sha256", [])),
                  "skeleton_files": _as_list(getattr(library, "skeleton_files", [])),
@@ -282,6 +283,9 @@ def load_graph(library: str | os.PathLike[str] | None = None, *, fps: float | No
                     cached.unlink(missing_ok=True)
                 else:   # the clips left out are said again (or refused, when strict)
                     report_skipped(graph.library.get("skipped", ()), folder)
+                    # the folder asked for, not the one that built the cached graph (a
+                    # copy, or a relative path): its library.json gives the styles
+                    graph.library = {**graph.library, "folder": str(Path(folder).resolve())}
                     return graph
     graph = build_cached(load_library(folder, progress=progress), p, progress=progress)
     atomic_write_text(note, json.dumps(graph.library, sort_keys=True, default=json_default),
