@@ -850,3 +850,10 @@ def test_requests_refused_before_routing_get_a_json_error(server, request_bytes,
     head, _, body = data.partition(b"\r\n\r\n")
     assert head.split(b"\r\n")[0].split(b" ")[1] == str(status).encode(), head
     assert b"application/json" in head and "error" in json.loads(body), data[:300]
+
+
+def test_a_tempo_region_after_the_song_says_so(client):
+    # it said 'select a region of at least 0.25 s' for 40-45 s of the 30.5 s demo song
+    status, body = client.json("POST", "/api/songs/demo/tempo",
+                               {"start": 40, "end": 45, "rate": 1.2})
+    assert status == 400 and body["error"] == "the region starts after the song's end (30.50 s)"

@@ -460,6 +460,9 @@ class SongStore:
         song = self.get(song_id)
         if not (math.isfinite(start) and math.isfinite(end)) or not 0 <= start < end:
             raise HTTPError(400, "the region needs 0 <= start < end (seconds)")
+        if start >= song.duration:
+            raise HTTPError(400, f"the region starts after the song's end "
+                                 f"({song.duration:.2f} s)")
         end = min(end, song.duration)
         if end - start < MIN_EDIT_SECONDS:
             raise HTTPError(400, f"select a region of at least {MIN_EDIT_SECONDS:g} s")
