@@ -857,3 +857,12 @@ def test_a_tempo_region_after_the_song_says_so(client):
     status, body = client.json("POST", "/api/songs/demo/tempo",
                                {"start": 40, "end": 45, "rate": 1.2})
     assert status == 400 and body["error"] == "the region starts after the song's end (30.50 s)"
+
+
+def test_a_body_that_takes_no_keys_says_so(client, fake):
+    # 'unknown video request parameter 'x' (valid: )'
+    _, up = client.upload(_wav_bytes(3.0))
+    _, d = client.json("POST", "/api/dance", {"song": up["song"]["id"]})
+    client.wait(d["job"])
+    status, body = client.json("POST", f"/api/jobs/{d['job']}/video", {"x": 1})
+    assert status == 400 and body["error"] == "unknown video request parameter 'x' (it takes none)"

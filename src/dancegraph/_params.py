@@ -67,7 +67,8 @@ def unknown_name_error(kind: str, name: str, valid: Iterable[str]) -> InputError
     """
     valid = sorted(valid)
     near = difflib.get_close_matches(name, valid, n=1, cutoff=0.6)
-    hint = f" (did you mean {near[0]!r}?)" if near else f" (valid: {', '.join(valid)})"
+    hint = f" (did you mean {near[0]!r}?)" if near else \
+        f" (valid: {', '.join(valid)})" if valid else " (it takes none)"
     return InputError(f"unknown {kind} parameter {name!r}{hint}")
 
 
