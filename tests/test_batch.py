@@ -87,6 +87,13 @@ def test_find_songs_folders_files_beats_and_name_clash(tmp_path, songs_dir):
     empty.mkdir()
     with pytest.raises(InputError, match="no audio files"):
         find_songs([empty])
+    # '..wav' was danced into OUTDIR itself (folder '.'), 'summary.csv.wav' into a folder
+    # named like the summary (it failed: 'summary.csv: exists and was not written by a batch')
+    odd = tmp_path / "odd"
+    odd.mkdir()
+    for name in ("..wav", "summary.csv.wav", "...wav"):
+        shutil.copy(songs_dir / "loop.wav", odd / name)
+    assert sorted(s.name for s in find_songs([odd])) == [".-2", "..-2", "summary.csv-2"]
 
 
 def test_a_song_without_beats_is_told_the_batch_remedy(tmp_path):

@@ -132,8 +132,9 @@ def find_songs(inputs: Iterable[str | os.PathLike[str]]) -> list[Song]:
 
     Folder names are the file names without suffix, made unique in the order given
     (``song``, ``song-2``, ...; compared without case, for case-insensitive file
-    systems). ``NAME.beats`` beside ``NAME.ext`` becomes the song's ``beats``. A file
-    given more than once (by name and in its folder, say) is one song.
+    systems; never ``.``, ``..`` or ``summary.csv``). ``NAME.beats`` beside ``NAME.ext``
+    becomes the song's ``beats``. A file given more than once (by name and in its folder,
+    say) is one song.
 
     Raises
     ------
@@ -164,7 +165,7 @@ def find_songs(inputs: Iterable[str | os.PathLike[str]]) -> list[Song]:
             raise InputError("no such file or folder", path=p)
     if not files:
         raise InputError("batch: no songs given")
-    used: set[str] = set()
+    used: set[str] = {".", "..", "summary.csv"}   # OUTDIR itself, its parent, the summary
     seen: set[Path] = set()
     songs = []
     for f in files:
