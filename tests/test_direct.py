@@ -177,6 +177,15 @@ def test_a_segment_naming_another_clip_is_refused(tmp_path):
     assert load_plan(path, graph).entries[2].segment == data["segments"][2]["segment"]
 
 
+def test_a_folder_given_as_the_plan_names_its_plan_json(tmp_path):
+    # 'not a plan (bad JSON: [Errno 21] Is a directory: ...)' for `dancegraph plan OUT/`
+    graph, plan, _ = _example()
+    save_plan(plan, graph, tmp_path / "plan.json")
+    with pytest.raises(InputError, match=rf"^{tmp_path}: is a folder, not a plan; give "
+                                         rf"{tmp_path / 'plan.json'}$"):
+        load_plan(tmp_path)
+
+
 def test_a_plan_for_another_graph_is_refused(tmp_path):
     graph, plan, _ = _example()
     other = plan.replace(graph={"key": "0" * 32, "format": plan.graph["format"]})

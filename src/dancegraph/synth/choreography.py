@@ -250,6 +250,10 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
         data = json.loads(p.read_text("utf-8-sig"))        # a byte-order mark is no error
     except FileNotFoundError:
         raise InputError("no such file", path=p) from None
+    except IsADirectoryError:  # `dancegraph plan OUT/`
+        inside = p / "plan.json"
+        raise InputError("is a folder, not a plan"
+                         + (f"; give {inside}" if inside.is_file() else ""), path=p) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"not a plan (bad JSON: {exc})", path=p) from None
     plan = plan_from_json(data, where=str(p))
