@@ -156,7 +156,8 @@ def extra_features(f, times: np.ndarray, chroma: tuple[np.ndarray, float],
 
 
 def _piece_examples(name: str, split: str, y: np.ndarray, sr: int, ref_beats: np.ndarray,
-                    ref_down: np.ndarray, meter: int) -> list[dict]:
+                    ref_down: np.ndarray, meter: int, group: str | None = None
+                    ) -> list[dict]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         f = onset_features(y, sr)
@@ -170,7 +171,8 @@ def _piece_examples(name: str, split: str, y: np.ndarray, sr: int, ref_beats: np
         cands, x = bar_candidates(cues, lag_similarity(bc, tb))
         fs = np.array([mir_eval.beat.f_measure(ref_down, times[k::m]) for m, k in cands])
         bf = np.clip(np.round(times * f.fps).astype(int), 0, f.flux.shape[0] - 1)
-        out.append({"name": name, "split": split, "src": src, "meter": meter,
+        out.append({"name": name, "group": group or name, "split": split, "src": src,
+                    "meter": meter,
                     "cands": cands, "x": x, "f": fs, "cues": cues,
                     "bands": np.array([_band_onset(f.flux, f.centres, bf, lo, hi)
                                        for lo, hi in BANDS]),
@@ -190,9 +192,10 @@ def examples(trains: list[Path], set_dir: Path) -> list[dict]:
         truth = json.loads((root / f"{d['name']}.json").read_text())
         y, sr = load_audio(root / f"{d['name']}.wav")
         split = d["split"] if d["split"] != "train" else f"train:{root.name}"
+        song = truth.get("song")      # excerpts of one song (midi_train.py) go together
         out += _piece_examples(f"{root.name}/{d['name']}", split, y, sr,
                                np.asarray(truth["beats"]), np.asarray(truth["downbeats"]),
-                               truth["meter"])
+                               truth["meter"], f"{root.name}/{song}" if song else None)
     return out
 
 
@@ -257,17 +260,32 @@ def fit(exs: list[dict], lam: float = LAM, w0: np.ndarray = W0) -> np.ndarray:
     return _fit_packed(X, Q, M, W, lam, w0)
 
 
+def _group(e: dict) -> str:
+    return e.get("group", e["name"])
+
+
 def loo_scores(exs: list[dict], lam: float, w0: np.ndarray) -> dict[str, float]:
-    """Leave-one-piece-out downbeat F (detected beats) of every piece."""
-    X, Q, M, W, names = _pack(exs)
+    """Leave-one-piece-out downbeat F (detected beats) of every piece (the excerpts of one
+    song, ``midi_train.py``, are left out together)."""
+    X, Q, M, W, _names = _pack(exs)
+    groups = np.array([_group(e) for e in exs if len(e["f"]) and e["f"].max() >= MIN_F])
     out = {}
-    for name in sorted({e["name"] for e in exs}):
-        keep = names != name
+    for g in sorted({_group(e) for e in exs}):
+        keep = groups != g
         w = _fit_packed(X[keep], Q[keep], M[keep], W[keep], lam, w0)
         for e in exs:
-            if e["name"] == name and e["src"] == "detected":
-                out[name] = choose(e, w)[1]
+            if _group(e) == g and e["src"] == "detected":
+                out[e["name"]] = choose(e, w)[1]
     return out
+
+
+def group_means(loo: dict[str, float], exs: list[dict]) -> dict[str, float]:
+    """Per-piece scores averaged per group (the independent units of the paired SE)."""
+    by: dict[str, list[float]] = {}
+    for e in exs:
+        if e["src"] == "detected" and e["name"] in loo:
+            by.setdefault(_group(e), []).append(loo[e["name"]])
+    return {g: float(np.mean(v)) for g, v in by.items()}
 
 
 def model_choice(exs: list[dict], chk: list[dict]) -> None:
@@ -284,7 +302,10 @@ def model_choice(exs: list[dict], chk: list[dict]) -> None:
             print(f"fitted {'+'.join(extras) or 'estimator cues'} lam {lam}", file=sys.stderr,
                   flush=True)
     names = sorted(models[0]["loo"])
-    best = max(models, key=lambda m: np.mean([m["loo"][n] for n in names]))
+    for m in models:
+        m["by_group"] = group_means(m["loo"], m["exs"])
+    groups = sorted(models[0]["by_group"])
+    best = max(models, key=lambda m: np.mean([m["by_group"][g] for g in groups]))
     splits = sorted({e["split"] for e in exs})
     csplits = sorted({e["split"] for e in chk})
     print("| extra cues | L2 | LOO F | Δ to best (paired SE) | "
@@ -293,7 +314,7 @@ def model_choice(exs: list[dict], chk: list[dict]) -> None:
     print("|---|---:|---:|---:|" + "---:|" * (len(splits) + len(csplits)))
     ok = []
     for m in models:
-        d = np.array([m["loo"][n] - best["loo"][n] for n in names])
+        d = np.array([m["by_group"][g] - best["by_group"][g] for g in groups])
         se = float(d.std(ddof=1) / np.sqrt(len(d)))
         if d.mean() >= -se:
             ok.append(m)
@@ -362,11 +383,12 @@ def main() -> int:
     print(f"LAG_WEIGHTS = ({w[nc + 2]:.3f}, {w[nc + 3]:.3f})")
     rows = [("fitted (in sample)", lambda e: w), ("prior w0", lambda e: W0)]
     if args.loo:
-        X, Q, M, W, names = _pack(exs)
-        loo = {name: _fit_packed(X[names != name], Q[names != name], M[names != name],
-                                 W[names != name], args.lam, W0)
-               for name in sorted({e["name"] for e in exs})}
-        rows.append(("leave one piece out", lambda e: loo[e["name"]]))
+        X, Q, M, W, _names = _pack(exs)
+        groups = np.array([_group(e) for e in exs if len(e["f"]) and e["f"].max() >= MIN_F])
+        loo = {g: _fit_packed(X[groups != g], Q[groups != g], M[groups != g],
+                              W[groups != g], args.lam, W0)
+               for g in sorted({_group(e) for e in exs})}
+        rows.append(("leave one piece out", lambda e: loo[_group(e)]))
     for label, wf in rows:
         parts = []
         for split in sorted({e["split"] for e in exs}):
