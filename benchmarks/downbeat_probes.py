@@ -52,7 +52,15 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from fit_downbeats import W0, check_examples, choose, examples, fit, loo_scores  # noqa: E402
+from fit_downbeats import (  # noqa: E402
+    W0,
+    check_examples,
+    choose,
+    examples,
+    fit,
+    group_means,
+    loo_scores,
+)
 
 from dancegraph.audio.downbeats import _z, bar_weights  # noqa: E402
 
@@ -199,10 +207,12 @@ def main() -> int:
                 out = [_mean_f(ext, x, lambda e, wf=wf: wf) for x in [held] + cols if x]
                 rows.append((name, lam, per, loo, out))
                 print(f"{name} L2 {lam:g} done", file=sys.stderr, flush=True)
-        names = sorted(rows[0][3])
-        best = max(rows, key=lambda r: np.mean([r[3][n] for n in names]))
-        for name, lam, per, loo, out in rows:
-            d = np.array([loo[n] - best[3][n] for n in names])
+        fit_all = [e for e in exs if e["split"] in fit_splits]
+        by = [group_means(r[3], fit_all) for r in rows]      # a song's excerpts: one unit
+        groups = sorted(by[0])
+        bi = max(range(len(rows)), key=lambda i: np.mean([by[i][g] for g in groups]))
+        for i, (name, lam, per, loo, out) in enumerate(rows):
+            d = np.array([by[i][g] - by[bi][g] for g in groups])
             se = float(d.std(ddof=1) / np.sqrt(len(d)))
             print(f"| {name} | {lam:g} | " + " | ".join(f"{v:.3f}" for v in per)
                   + f" | {np.mean(list(loo.values())):.3f} | {d.mean():+.3f} ({se:.3f}) | "
