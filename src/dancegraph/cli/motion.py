@@ -271,7 +271,12 @@ def cmd_library_check(args: argparse.Namespace) -> int:
             print(f"  {name}: UNUSABLE (cannot be read; left out of the library): {error}")
         for name, n in report.subfolders:
             print(f"  {name}/: NOT READ ({n} clip file(s) in a subfolder; a library is one "
-                  f"folder: check or use {Path(report.folder) / name} on its own)")
+                  f"folder: check or use {Path(report.folder) / name} on its own, or add "
+                  '"recursive": true to its library.json)')
+        for name, n in report.subfolders_read:
+            print(f"  {name}/: read ({n} clip file(s); recursive library)")
+        for name, why in report.not_read:
+            print(f"  {name}/: NOT READ ({why})")
         for c in report.clips:
             flag = "ok" if c.usable else "SUSPICIOUS"
             h = f"{c.height_m:.2f} m" if c.height_m is not None else "?"

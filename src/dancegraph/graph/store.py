@@ -40,7 +40,7 @@ from ..data import (
 from ..distributed import Backend
 from ..errors import InputError, LibraryError
 from ..motion.embedded import load as load_library  # a library folder, or the embedded one
-from ..motion.library import LOADER_VERSION, report_skipped
+from ..motion.library import LOADER_VERSION, library_listing, report_skipped
 from ..motion.skeleton import Motion, Skeleton
 from . import stages
 from .fileformat import FORMAT_VERSION, json_default, write_graph
@@ -76,7 +76,8 @@ def library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any]
         clips = list(library.clips)
         skeleton = getattr(library, "skeleton", None) or (clips[0].skeleton if clips else None)
         ident = {"folder": str(getattr(library, "folder", "")),
-                 "files": [Path(f).name for f in getattr(library, "files", [])],
+                 "files": list(getattr(library, "file_keys", None)
+                               or [Path(f).name for f in getattr(library, "files", [])]),
                  "sha256": list(getattr(library, "sha256", [])),
                  "skeleton_files": _as_list(getattr(library, "skeleton_files", [])),
                  "fps": [float(m.fps) for m in clips]}
@@ -206,14 +207,14 @@ def _folder_index(folder: Path) -> Path:
     """The cache's note of a library folder's identity, named by its files' contents.
 
     Hashes the package version and every file of the folder that the loader reads
-    (non-hidden, not recursive) by name and sha256, so a note is found again only
-    while those files are unchanged.
+    (non-hidden; those of its subfolders too when its ``library.json`` says
+    ``"recursive": true``: :func:`dancegraph.motion.library.library_listing`) by relative
+    path and sha256, so a note is found again only while those files are unchanged.
     """
     h = hashlib.sha256(f"dancegraph {__version__} loader {LOADER_VERSION} code "
                        f"{code_fingerprint()}\n".encode())
-    for f in sorted((p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".")),
-                    key=lambda p: p.name):
-        h.update(f.name.encode() + b"\0" + sha256_file(f).encode() + b"\n")
+    for rel, f in library_listing(folder):
+        h.update(rel.encode() + b"\0" + sha256_file(f).encode() + b"\n")
     return cache_dir("graphs") / f"{h.hexdigest()[:32]}.library.json"
 
 

@@ -16,6 +16,11 @@ Glitches repaired or cut and parts too short to keep are listed as notes (the cl
 still usable). A clip file that cannot be read at all is listed as unusable with its
 one-line error (:attr:`LibraryCheck.unusable`; the library loads without it, unless
 strict).
+
+The subfolders: a library without ``"recursive": true`` does not read them, and those
+holding clip files are listed as not read (:attr:`LibraryCheck.subfolders`); a recursive
+one lists each subfolder read with its clip files (:attr:`LibraryCheck.subfolders_read`)
+and any folder link it did not follow again (:attr:`LibraryCheck.not_read`).
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import numpy as np
 from . import quat
 from .joints import HUMANOID_ROLES, map_roles
 from .kinematics import forward_kinematics
-from .library import Library, clip_subfolders, load_library
+from .library import CLIP_EXTENSIONS, Library, clip_subfolders, load_library
 from .retarget_byname import rest_corrections
 from .skeleton import Motion
 from .units import standing_height
@@ -96,8 +101,15 @@ class LibraryCheck:
     unusable: list[tuple[str, str]] = field(default_factory=list)
     """Clip files that cannot be read: (file name, its one-line error)."""
     subfolders: list[tuple[str, int]] = field(default_factory=list)
-    """Subfolders holding motion clip files, which a library does not read (a library is
-    one folder): (folder name, clip files below it)."""
+    """Subfolders holding motion clip files, which a library without ``"recursive":
+    true`` does not read: (folder name, clip files below it). Empty when recursive."""
+    recursive: bool = False
+    """The library reads its subfolders (``library.json``'s ``"recursive": true``)."""
+    subfolders_read: list[tuple[str, int]] = field(default_factory=list)
+    """Recursive: each subfolder holding clip files, by relative path, and how many clip
+    files directly in it (usable or not)."""
+    not_read: list[tuple[str, str]] = field(default_factory=list)
+    """Recursive: subfolders not read and why (:attr:`Library.not_read`)."""
 
     @property
     def status(self) -> int:
@@ -106,12 +118,20 @@ class LibraryCheck:
 
     def to_json(self) -> dict:
         """A JSON-ready dict: folder, reference, status, one object per clip, the
-        unreadable clip files (``unusable``: file and error) and the subfolders with clips
-        that are not read (``subfolders_not_read``: folder and clip files)."""
+        unreadable clip files (``unusable``: file and error), ``recursive``, the
+        subfolders with clips that are not read (``subfolders_not_read``: folder and
+        clip files; empty when recursive), and when recursive the subfolders read
+        (``subfolders_read``: folder and clip files) and the folder links not followed
+        (``links_not_followed``: folder and why)."""
         return {"folder": self.folder, "reference": self.reference,
                 "reference_rule": self.reference_rule, "status": self.status,
                 "clips": [c.to_json() for c in self.clips],
                 "unusable": [{"file": f, "error": e} for f, e in self.unusable],
+                "recursive": self.recursive,
+                "subfolders_read": [{"folder": d, "clip_files": n}
+                                    for d, n in self.subfolders_read],
+                "links_not_followed": [{"folder": d, "why": why}
+                                       for d, why in self.not_read],
                 "subfolders_not_read": [{"folder": d, "clip_files": n}
                                         for d, n in self.subfolders]}
 
@@ -176,6 +196,10 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
         message names the file).
     """
     lib = load_library(folder, skeleton=skeleton, on_warning=lambda _m: None, strict=strict)
+
+    def name_of(f: Path) -> str:      # the relative path when recursive, else the name
+        return f.relative_to(lib.folder).as_posix() if lib.recursive else f.name
+
     out = []
     for src in lib.sources:
         m = src.motion
@@ -226,7 +250,8 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
             notes.append(f"varying translation on {', '.join(translation[:3])} (kept as a "
                        "translation track, carried to the reference skeleton)")
         out.append(ClipCheck(
-            clip=src.file.stem, file=src.file.name, format=src.format, skeleton=src.skeleton,
+            clip=src.file.stem, file=name_of(src.file), format=src.format,
+            skeleton=src.skeleton,
             joints=sk.n_joints - ends, roles_mapped=rm.describe(), roles_unmapped=missing,
             unit_m=sk.unit, unit_rule=sk.unit_rule or ("the ASF's units section"
                                                       if src.format == "amc" else ""),
@@ -238,7 +263,18 @@ def check_library(folder: str | os.PathLike[str], *, skeleton: str | None = None
             repaired=[list(r) for r in g.repaired], cut=[list(c) for c in g.cut],
             pieces=[list(p) for p in g.pieces], retargeting=", ".join(how),
             suspicious=sus, notes=notes))
+    per_folder: dict[str, int] = {}
+    if lib.recursive:
+        for f in sorted({s.file for s in lib.sources} | {f for f, _ in lib.skipped},
+                        key=lambda f: f.relative_to(lib.folder).parts):
+            sub = f.parent.relative_to(lib.folder).as_posix()
+            if sub != "." and f.suffix.lower() in CLIP_EXTENSIONS:
+                per_folder[sub] = per_folder.get(sub, 0) + 1
     return LibraryCheck(folder=str(Path(folder)), reference=lib.reference, clips=out,
-                        library=lib, unusable=[(f.name, why) for f, why in lib.skipped],
-                        reference_rule=lib.reference_rule,
-                        subfolders=clip_subfolders(Path(folder).expanduser()))
+                        library=lib, unusable=[(name_of(f), why) for f, why in lib.skipped],
+                        reference_rule=lib.reference_rule, recursive=lib.recursive,
+                        subfolders=[] if lib.recursive
+                        else clip_subfolders(Path(folder).expanduser()),
+                        subfolders_read=sorted(per_folder.items(),
+                                               key=lambda x: x[0].split("/")),
+                        not_read=list(lib.not_read))

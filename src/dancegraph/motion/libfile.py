@@ -8,27 +8,79 @@ from __future__ import annotations
 
 import json
 import math
+import posixpath
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 from ..data import registry_by_sha256, registry_entry, sha256_file
 from ..errors import InputError, LibraryError
 from .io import MAX_FPS, MIN_FPS
 from .units import UNIT_NAMES, UNITS
 
-__all__ = ["read_library_json", "clip_sha256", "registry_fps", "reference_key"]
+__all__ = ["read_library_json", "LibraryJson", "clip_sha256", "registry_fps", "reference_key",
+           "entry_key", "json_says_recursive"]
 
 
-_TOP_KEYS = frozenset({"reference", "fps", "clips"})
+_TOP_KEYS = frozenset({"reference", "fps", "clips", "recursive"})
 _CLIP_KEYS = frozenset({"file", "fps", "skeleton", "unit", "up", "style", "mirror"})
 
 
-def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str | None]:
-    """Per-clip entries of ``library.json`` by lower-case file name, a default fps and the
-    reference skeleton."""
+class LibraryJson(NamedTuple):
+    """What a folder's ``library.json`` says (all empty when there is none)."""
+
+    clips: dict[str, dict]
+    """Per-clip entries by :func:`entry_key` of their ``"file"`` (a lower-case file name or
+    a relative path ``"60/60_10.amc"``); each keeps its ``"file"`` as written."""
+    fps: float | None
+    """The frame rate of every clip not given one."""
+    reference: str | None
+    """The reference skeleton."""
+    recursive: bool
+    """Clips are read from the subfolders too."""
+
+
+def entry_key(name: str) -> str:
+    """How a file named in ``library.json`` is matched: lower case, ``/`` separators, no
+    ``./`` (``"Sub\\X.amc"`` → ``"sub/x.amc"``).
+
+    Examples
+    --------
+    >>> entry_key("./60/60_10.AMC"), entry_key("05_01.amc")
+    ('60/60_10.amc', '05_01.amc')
+    """
+    return posixpath.normpath(name.replace("\\", "/")).lower()
+
+
+def json_says_recursive(folder: Path) -> bool:
+    """Whether ``folder/library.json`` says ``"recursive": true``, without checking the
+    rest of the file (False when it is missing or unreadable: the loader then reports
+    what is wrong with it)."""
+    try:
+        doc = json.loads((folder / "library.json").read_text(encoding="utf-8-sig"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("recursive") is True
+
+
+def read_library_json(folder: Path) -> LibraryJson:
+    """What ``folder/library.json`` says, checked.
+
+    Returns
+    -------
+    LibraryJson
+        Per-clip entries by :func:`entry_key`, a default fps, the reference skeleton and
+        the recursive flag.
+
+    Raises
+    ------
+    InputError
+        Malformed JSON, an unknown key, a clip listed twice, an option of the other
+        format, a value of the wrong type; the message names the file.
+    """
     path = folder / "library.json"
     if not path.is_file():
-        return {}, None, None
+        return LibraryJson({}, None, None, False)
     try:
         doc = json.loads(path.read_text(encoding="utf-8-sig"))   # a BOM (Notepad) is fine
     except json.JSONDecodeError as exc:
@@ -53,6 +105,9 @@ def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str 
     reference = doc.get("reference")
     if reference is not None and not isinstance(reference, str):
         raise InputError('"reference" must be a skeleton file name', path=path)
+    recursive = doc.get("recursive", False)
+    if not isinstance(recursive, bool):
+        raise InputError(f'"recursive" must be true or false, got {recursive!r}', path=path)
     clips = doc.get("clips", [])
     if not isinstance(clips, list):
         raise InputError('"clips" must be a list', path=path)
@@ -65,7 +120,7 @@ def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str 
         if extra:
             raise InputError(f"{where}: unknown key {extra[0]!r} (known: "
                              f"{', '.join(sorted(_CLIP_KEYS))})", path=path)
-        if entry["file"].lower() in out:
+        if entry_key(entry["file"]) in out:
             raise InputError(f"{where}: the clip is listed twice", path=path)
         is_amc = entry["file"].lower().endswith(".amc")
         for key in ("unit", "up"):
@@ -109,8 +164,8 @@ def read_library_json(folder: Path) -> tuple[dict[str, dict], float | None, str 
             if not isinstance(entry["mirror"], bool):
                 raise InputError(f"{where}: mirror must be true or false", path=path)
             e["mirror"] = entry["mirror"]
-        out[entry["file"].lower()] = e
-    return out, default, reference
+        out[entry_key(entry["file"])] = e
+    return LibraryJson(out, default, reference, recursive)
 
 
 def clip_sha256(path: Path) -> str:
@@ -132,10 +187,33 @@ def registry_fps(name: str, digest: str) -> float | None:
 
 def reference_key(skeleton: str, keys: Sequence[str]) -> str | None:
     """The key of ``keys`` naming skeleton file ``skeleton`` (case-insensitive, with or
-    without its ``.asf``/``.bvh`` extension), or None."""
+    without its ``.asf``/``.bvh`` extension), or None.
+
+    A key may be a relative path (``"60/60.asf"``, in a recursive library): it is named
+    by that path or, when no other key has the same file name, by its file name alone.
+
+    Raises
+    ------
+    LibraryError
+        When ``skeleton`` is a file name that several keys in different subfolders have.
+
+    Examples
+    --------
+    >>> reference_key("60", ["05/05.asf", "60/60.asf"]), reference_key("x", ["05.asf"])
+    ('60/60.asf', None)
+    """
     low = {k.lower(): k for k in keys}
-    s = skeleton.lower()
-    for cand in (s, f"{s}.asf", f"{s}.bvh"):
+    s = entry_key(skeleton)
+    cands = (s, f"{s}.asf", f"{s}.bvh")
+    for cand in cands:
         if cand in low:
             return low[cand]
+    if "/" not in s:
+        for cand in cands:
+            hits = [k for k in keys if posixpath.basename(k.lower()) == cand]
+            if len(hits) > 1:
+                raise LibraryError(f"reference skeleton {skeleton!r} is ambiguous: "
+                                   f"{', '.join(hits)} (give its relative path)")
+            if hits:
+                return hits[0]
     return None

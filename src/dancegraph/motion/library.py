@@ -20,6 +20,8 @@ rest-pose difference, as between two CMU subjects), others by semantic joints
 
 * ``reference``: the reference skeleton (as the ``skeleton`` argument);
 * ``fps``: the frame rate of every clip not given one;
+* ``recursive``: true to read the clips of the subfolders too (default false: only the
+  clips directly in the folder), see below;
 * per clip: ``fps``, ``skeleton`` (AMC: its ASF file), ``unit`` (BVH: metres per file
   unit or a unit name: m, cm, mm, inch, cmu), ``up`` (BVH: ``"y"`` or ``"z"``),
   ``style`` (a tag or a list of tags) and ``mirror`` (true when the clip may also be used
@@ -35,6 +37,19 @@ Frame rates, first match wins:
    name): subject 05 is 120 fps, subject 60 is 60 fps;
 3. for BVH files, the ``Frame Time`` of the header;
 4. otherwise 120 fps (CMU's usual rate), with a :class:`LibraryWarning` naming the clip.
+
+A recursive library (``"recursive": true``) reads the clips of the folder and of all its
+subfolders, at any depth, in the order of their relative paths (hidden files and folders
+skipped; a link to a folder already read, as a symlink loop, is not followed again and is
+listed in :attr:`Library.not_read`). An AMC clip pairs with the ASF skeleton of its own
+folder (a ``skeleton`` entry names a file of the clip's folder, or a path relative to the
+library folder). Clips are still named by their file stems, so two clip files of one stem
+(``a/x.bvh`` and ``b/x.bvh``) are an error naming both. A ``clips`` entry is keyed by the
+file's relative path (``"60/60_10.amc"``) or by its bare file name when no other file of
+the library has that name. Only the library folder's own ``library.json`` is read: one in
+a subfolder is an error (its frame rates or styles would otherwise be lost without a word;
+move its entries into the top one, keyed by relative path). Without ``recursive`` a
+subfolder's clips are not read (``dancegraph library check`` lists them).
 
 A clip file that cannot be read (a truncated or garbled AMC, its skeleton file missing or
 broken, an unreadable file) is left out with a :class:`LibraryWarning` naming the clip and
@@ -65,7 +80,14 @@ from .asfamc import load_amc, read_asf
 from .glitch import GlitchReport, clean
 from .io import load_motion
 from .joints import HUMANOID_ROLES, map_roles
-from .libfile import clip_sha256, read_library_json, reference_key, registry_fps
+from .libfile import (
+    clip_sha256,
+    entry_key,
+    json_says_recursive,
+    read_library_json,
+    reference_key,
+    registry_fps,
+)
 from .libskip import (
     STRICT_ENV,
     LibraryWarning,
@@ -83,7 +105,7 @@ from .style import MIRROR_SUFFIX
 __all__ = ["Library", "LibraryWarning", "ClipSource", "load_library", "retarget",
            "with_mirrors", "MIRROR_SUFFIX", "leg_length", "DEFAULT_FPS", "MIN_CLIP_SECONDS",
            "LOADER_VERSION", "STRICT_ENV", "strict_library", "skipped_message",
-           "report_skipped", "clip_subfolders", "CLIP_EXTENSIONS"]
+           "report_skipped", "clip_subfolders", "CLIP_EXTENSIONS", "library_listing"]
 
 DEFAULT_FPS = 120.0
 """Frame rate assumed for an AMC clip nobody describes (CMU's usual capture rate)."""
@@ -179,6 +201,11 @@ class Library:
     skipped : list of (Path, str)
         The clip files left out because they cannot be read, each with its one-line
         error naming the file (and line).
+    recursive : bool
+        The clips were read from the subfolders too (``library.json``'s ``recursive``).
+    not_read : list of (str, str)
+        Subfolders of a recursive library not read, by relative path, with why (a link to
+        a folder already read, as a symlink loop).
     """
 
     skeleton: Skeleton
@@ -199,6 +226,8 @@ class Library:
     retargeting: list[str] = field(default_factory=list)
     skipped: list[tuple[Path, str]] = field(default_factory=list)
     reference_rule: str = ""
+    recursive: bool = False
+    not_read: list[tuple[str, str]] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.clips)
@@ -218,6 +247,14 @@ class Library:
         """Total duration over all clips, seconds."""
         return float(sum(m.duration for m in self.clips))
 
+    @property
+    def file_keys(self) -> list[str]:
+        """Per clip, its file as the library names it: the relative path from the folder
+        (``"60/60_10.amc"``) in a recursive library, else the file name."""
+        if not self.recursive:
+            return [f.name for f in self.files]
+        return [_relative(f, self.folder) for f in self.files]
+
     def clip(self, name: str) -> Motion:
         """The clip called ``name`` (file stem or file name)."""
         stem = Path(name).stem if name.lower().endswith(CLIP_EXTENSIONS) else name
@@ -235,14 +272,14 @@ class Library:
         the same fingerprint; changing any file, rate or the reference changes it.
         """
         payload = {
-            "clips": [[f.name, h, m.fps] for f, h, m in zip(self.files, self.sha256,
-                                                          self.clips, strict=True)],
+            "clips": [[f, h, m.fps] for f, h, m in zip(self.file_keys, self.sha256,
+                                                     self.clips, strict=True)],
             "loader": LOADER_VERSION,
             "pieces": [[m.name, a, b] for m, (a, b) in zip(self.clips, self.clip_frames,
                                                          strict=False)
                        if "#" in m.name],
-            "repaired": [[c.file.name, c.glitches.repaired] for c in self.sources
-                         if c.glitches.repaired],
+            "repaired": [[_relative(c.file, self.folder) if self.recursive else c.file.name,
+                          c.glitches.repaired] for c in self.sources if c.glitches.repaired],
             "skeletons": sorted(self.skeleton_files.items()),
             "reference": self.reference,
             "skeleton": [list(self.skeleton.names), self.skeleton.parents.tolist(),
@@ -316,8 +353,10 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     ----------
     folder : path-like
         A folder of ``.amc`` clips (each with ``<subject>.asf`` beside it, or the
-        skeleton named in ``library.json``) and/or ``.bvh`` clips of any skeleton. Not
-        recursive; hidden files (names starting with ``.``) are ignored.
+        skeleton named in ``library.json``) and/or ``.bvh`` clips of any skeleton. Its
+        subfolders are read too when its ``library.json`` says ``"recursive": true``
+        (see the module's notes); hidden files and folders (names starting with ``.``)
+        are ignored.
     skeleton : str or Skeleton, optional
         The reference skeleton: a skeleton file of the folder (``"05.asf"``), a
         subject (``"05"``), a BVH clip (``"x.bvh"``), a path to an ASF or BVH file, or
@@ -342,18 +381,19 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     Returns
     -------
     Library
-        Clips sorted by file name (a cut clip's parts ``NAME#1``, ``NAME#2`` in order),
-        all on the reference skeleton.
+        Clips sorted by file name (recursive: by relative path; a cut clip's parts
+        ``NAME#1``, ``NAME#2`` in order), all on the reference skeleton.
 
     Raises
     ------
     LibraryError
         If the folder is missing or holds no readable clips, or a clip's skeleton lacks
-        the hips and legs needed to retarget it; in strict mode, if an AMC clip's
-        skeleton file is missing.
+        the hips and legs needed to retarget it, or (recursive) two clip files have one
+        stem; in strict mode, if an AMC clip's skeleton file is missing.
     InputError
-        For a malformed ``library.json``; in strict mode, for a malformed clip or
-        skeleton.
+        For a malformed ``library.json`` or an entry of it that matches no file (or,
+        by bare name, several); (recursive) for a ``library.json`` in a subfolder; in
+        strict mode, for a malformed clip or skeleton.
 
     Warns
     -----
@@ -370,25 +410,29 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
     root = Path(folder).expanduser()
     if not root.is_dir():
         raise LibraryError(f"{root}: library folder not found")
-    # Hidden files are skipped: editors' backups and interrupted downloads
-    # (``.05_02.amc.x1y2.part.amc``) must not become clips.
-    listing = sorted((p for p in root.iterdir() if p.is_file() and not p.name.startswith(".")),
-                     key=lambda p: p.name)
+    recursive = json_says_recursive(root)
+    listing, not_read = _listing(root, recursive)
     files = [p for p in listing if p.suffix.lower() in CLIP_EXTENSIONS]
     if not files:
-        below = clip_subfolders(root)
+        below = [] if recursive else clip_subfolders(root)
         where = (f"; {sum(n for _, n in below)} are in its subfolders ("
                  + ", ".join(f"{d}/" for d, _ in below[:4]) + (", ..." if len(below) > 4
                                                                else "")
-                 + "): a library is one folder, give one of them") if below else ""
+                 + "): a library is one folder, give one of them, or read them all with "
+                 f'"recursive": true in {root / "library.json"}') if below else ""
         raise LibraryError(f"{root}: no motion clips (.amc, .bvh or .fbx files) in this "
-                           f"folder{where}")
-    by_lower = {p.name.lower(): p for p in listing}
-    meta, default_fps, json_reference = read_library_json(root)
-    unknown = sorted(set(meta) - set(by_lower))
-    if unknown:
-        raise InputError(f"lists clips that are not in the folder: {', '.join(unknown)}",
-                         path=root / "library.json")
+                           f"folder{' or its subfolders' if recursive else ''}{where}")
+    rel = {p: _relative(p, root) for p in listing}
+    if recursive:
+        _refuse_nested_json(root, listing, rel)
+        _refuse_same_stems(root, files, rel)
+    lj = read_library_json(root)
+    meta, default_fps, json_reference = lj.clips, lj.fps, lj.reference
+    entries = _match_entries(root, meta, listing, rel, recursive)
+    by_rel = {rel[p].lower(): p for p in listing}
+    in_folder: dict[Path, dict[str, Path]] = {}
+    for p in listing:
+        in_folder.setdefault(p.parent, {})[p.name.lower()] = p
 
     asfs: dict[str, object] = {}
     skeleton_files: dict[str, str] = {}
@@ -414,7 +458,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
 
     for path in _progress(files, total=len(files), desc="loading library", unit="clip",
                           enable=None if progress else False):
-        entry = meta.get(path.name.lower(), {})
+        entry = entries.get(path, {})
         is_amc = path.suffix.lower() == ".amc"
         try:
             digest = clip_sha256(path)
@@ -430,11 +474,12 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                 if guessed:
                     fps, src = DEFAULT_FPS, "default"
                 asf_name = entry.get("skeleton") or f"{path.stem.split('_')[0]}.asf"
-                asf_path = by_lower.get(asf_name.lower())
+                asf_path = (by_rel.get(entry_key(asf_name)) if "/" in entry_key(asf_name)
+                            else in_folder[path.parent].get(asf_name.lower()))
                 if asf_path is None:
-                    raise LibraryError(f"skeleton file {asf_name} not found in {root}",
-                                       path=path)
-                key = asf_path.name
+                    raise LibraryError(f"skeleton file {asf_name} not found in "
+                                       f"{path.parent}", path=path)
+                key = rel[asf_path]
                 if key not in asfs:
                     try:
                         asfs[key] = read_asf(asf_path)
@@ -453,7 +498,7 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                                      allow_nan=repair)
                 if fps is None:
                     src = "header"
-                key = path.name
+                key = rel[path]
             if motion.n_frames == 0:     # a skeleton without motion (BVH "Frames: 0")
                 raise LibraryError("the clip has no frames", path=path)
         except (InputError, LibraryError) as exc:
@@ -534,12 +579,173 @@ def load_library(folder: str | os.PathLike[str], *, skeleton: str | Skeleton | N
                    reference=ref_key, scales=scales, fps_sources=fps_sources,
                    warnings=messages, clip_frames=frames, styles=styles, mirror=mirror,
                    sources=sources, retargeting=how, skipped=skipped,
-                   reference_rule=ref_rule)
+                   reference_rule=ref_rule, recursive=recursive, not_read=not_read)
+
+
+def _relative(path: Path, root: Path) -> str:
+    """``path`` relative to ``root`` with ``/`` separators (its name when outside)."""
+    try:
+        return path.relative_to(root).as_posix()
+    except ValueError:
+        return path.name
+
+
+def _listing(root: Path, recursive: bool) -> tuple[list[Path], list[tuple[str, str]]]:
+    """The non-hidden files the loader looks at, and the subfolders it does not read.
+
+    Flat: the files directly in ``root``, by name. Recursive: the files of ``root`` and of
+    every non-hidden subfolder at any depth, by relative path; a folder reached a second
+    time (a symlink loop, two links to one folder) is not read again but listed, with why.
+    """
+    if not recursive:
+        # Hidden files are skipped: editors' backups and interrupted downloads
+        # (``.05_02.amc.x1y2.part.amc``) must not become clips.
+        return sorted((p for p in root.iterdir() if p.is_file()
+                       and not p.name.startswith(".")), key=lambda p: p.name), []
+    files: list[Path] = []
+    not_read: list[tuple[str, str]] = []
+    seen: dict[tuple[int, int], Path] = {}
+    links: list[Path] = []
+
+    def refuse(exc: OSError) -> None:
+        raise LibraryError(f"{exc.filename}: cannot read the folder: "
+                           f"{exc.strerror or exc}") from None
+
+    def walk(top: Path) -> None:
+        for dirpath, dirs, names in os.walk(top, onerror=refuse):
+            d = Path(dirpath)
+            st = d.stat()
+            first = seen.setdefault((st.st_dev, st.st_ino), d)
+            if first != d:                  # a bind mount or the like: read once
+                not_read.append((_relative(d, root), f"the folder {_where(first)}, read "
+                                 "already"))
+                dirs[:] = []
+                continue
+            real = []
+            for x in sorted(dirs):
+                if x.startswith("."):
+                    continue
+                (links if (d / x).is_symlink() else real).append(d / x)
+            dirs[:] = [x.name for x in real]
+            files.extend(d / n for n in names if not n.startswith(".") and (d / n).is_file())
+
+    def _where(first: Path) -> str:
+        return "the library folder" if first == root else _relative(first, root)
+
+    # The real folders first, then the links (in path order), so a folder reached both
+    # ways is read under its own path and a link into it (or a loop) is not followed.
+    walk(root)
+    while links:
+        links.sort(key=lambda p: p.relative_to(root).parts)
+        link = links.pop(0)
+        try:
+            st = link.stat()
+        except OSError:                   # a broken link: nothing to read
+            continue
+        first = seen.get((st.st_dev, st.st_ino))
+        if first is not None:
+            not_read.append((_relative(link, root), f"a link to {_where(first)}, read "
+                             "already"))
+            continue
+        walk(link)
+    files.sort(key=lambda p: p.relative_to(root).parts)
+    not_read.sort(key=lambda x: x[0].split("/"))
+    return files, not_read
+
+
+def library_listing(folder: str | os.PathLike[str]) -> list[tuple[str, Path]]:
+    """Every file a library folder's loading looks at: its relative path and its path.
+
+    The files directly in the folder, and with ``"recursive": true`` in its
+    ``library.json`` those of all its subfolders, as :func:`load_library` lists them
+    (hidden ones skipped). A cache keyed by these files' contents sees every change
+    the loaded library can depend on.
+
+    Parameters
+    ----------
+    folder : path-like
+        A library folder.
+
+    Returns
+    -------
+    list of (str, Path)
+        In :func:`load_library`'s order (by name, or by relative path when recursive).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp()); (d / "sub").mkdir()
+    >>> _ = (d / "sub" / "a.bvh").write_text(""); _ = (d / "b.bvh").write_text("")
+    >>> [r for r, _ in library_listing(d)]
+    ['b.bvh']
+    >>> _ = (d / "library.json").write_text('{"recursive": true}')
+    >>> [r for r, _ in library_listing(d)]
+    ['b.bvh', 'library.json', 'sub/a.bvh']
+    """
+    root = Path(folder).expanduser()
+    files, _ = _listing(root, json_says_recursive(root))
+    return [(_relative(p, root), p) for p in files]
+
+
+def _refuse_nested_json(root: Path, listing: list[Path], rel: dict[Path, str]) -> None:
+    """A ``library.json`` in a subfolder of a recursive library is an error (not read,
+    its frame rates and styles would be lost without a word)."""
+    nested = [p for p in listing if p.name.lower() == "library.json" and p.parent != root]
+    if nested:
+        more = f" (and {len(nested) - 1} more)" if len(nested) > 1 else ""
+        raise InputError(f"a recursive library reads only {root / 'library.json'}; this one "
+                         f"in a subfolder is not read{more}: move its entries into the top "
+                         f'one, keyed by relative path ("{rel[nested[0]].rsplit("/", 1)[0]}/'
+                         f'CLIP"), and remove it', path=nested[0])
+
+
+def _refuse_same_stems(root: Path, files: list[Path], rel: dict[Path, str]) -> None:
+    """Two clip files of one stem are an error naming both (clips are named by stem)."""
+    first: dict[str, Path] = {}
+    for p in files:
+        other = first.setdefault(p.stem, p)
+        if other is not p:
+            raise LibraryError(f"{root}: two clip files are named {p.stem}: {rel[other]} and "
+                               f"{rel[p]} (a clip is named by its file stem; rename one)")
+
+
+def _match_entries(root: Path, meta: dict[str, dict], listing: list[Path],
+                   rel: dict[Path, str], recursive: bool) -> dict[Path, dict]:
+    """``library.json``'s per-clip entries by the file each names: by relative path, or
+    by a file name that only one file of the library has."""
+    path = root / "library.json"
+    by_rel = {rel[p].lower(): p for p in listing}
+    by_name: dict[str, list[Path]] = {}
+    for p in listing:
+        by_name.setdefault(p.name.lower(), []).append(p)
+    out: dict[Path, dict] = {}
+    unknown = []
+    for key, e in meta.items():
+        hits = [by_rel[key]] if key in by_rel else ([] if "/" in key else by_name.get(key, []))
+        if not hits:
+            unknown.append(key)
+            continue
+        if len(hits) > 1:
+            raise InputError(f"clip {e['file']}: {len(hits)} files have this name ("
+                             f"{', '.join(rel[h] for h in hits[:3])}"
+                             f"{', ...' if len(hits) > 3 else ''}): key it by its relative "
+                             "path", path=path)
+        if hits[0] in out:
+            raise InputError(f"clip {e['file']}: listed twice (also as "
+                             f"{out[hits[0]]['file']})", path=path)
+        out[hits[0]] = e
+    if unknown:
+        hint = ("" if recursive or not any("/" in k for k in unknown) else
+                ' (clips in subfolders are read with "recursive": true)')
+        raise InputError(f"lists clips that are not in the folder: "
+                         f"{', '.join(sorted(unknown))}{hint}", path=path)
+    return out
 
 
 def clip_subfolders(root: Path) -> list[tuple[str, int]]:
     """Each (non-hidden) subfolder of ``root`` with motion clip files below it (at any
-    depth), and how many: the clips a library of ``root`` does not read. The walk stops
+    depth), and how many: the clips a library of ``root`` does not read unless it is
+    recursive. The walk stops
     after 100 000 entries (the counts are then lower bounds).
 
     Examples
