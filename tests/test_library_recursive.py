@@ -328,10 +328,11 @@ def test_load_graph_sees_recursive_and_a_new_clip_in_a_subfolder(tmp_path, monke
     added = load_graph(root, params=P)
     assert added.clip_names == ["05_02", "05_03", "60_10", "60_11"]
     # unchanged now: read back from the cache without parsing a clip
-    monkeypatch.setattr(store, "load_library", lambda *a, **k: pytest.fail("parsed"))
-    assert load_graph(root, params=P).clip_names == added.clip_names
+    with monkeypatch.context() as m:
+        m.setattr(store, "load_library", lambda *a, **k: pytest.fail("parsed"))
+        assert load_graph(root, params=P).clip_names == added.clip_names
     # a clip changed deep in a subfolder is seen too: another note, another graph
-    monkeypatch.undo()
+    assert str(cache_dir("graphs")).startswith(str(root.parent.parent))  # the tmp cache
     note = store._folder_index(root)
     graphs = sorted(cache_dir("graphs").glob("*.graph"))
     _cut_amc(CMU / "60_11.amc", root / "60" / "60_11.amc", 300)
