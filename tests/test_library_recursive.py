@@ -24,6 +24,7 @@ from dancegraph.graph.params import BuildParams
 from dancegraph.graph.store import graph_key, library_inputs, load_graph
 from dancegraph.motion.check import check_library
 from dancegraph.motion.library import library_listing, load_library, with_mirrors
+from dancegraph.motion.style import library_json_styles
 
 RECURSIVE = {"recursive": True}
 
@@ -199,6 +200,8 @@ def test_entries_by_relative_path_or_unique_name(tree):
     assert lib.styles == [(), ("modern",), ("salsa",)] and lib.mirror == [False, True, False]
     # a skeleton given by its path from the library folder
     assert lib.clip_skeletons == ["60/60.asf", "05/05.asf", "60/60.asf"]
+    # the graph's style tags (read from library.json by stem) see the keyed entries
+    assert library_json_styles(tree) == {"60_10": ("salsa",), "05_10": ("modern",)}
     # a bare skeleton name is looked for in the clip's own folder
     _json(tree, {"recursive": True, "clips": [{"file": "60_10.amc", "skeleton": "05.asf"}]})
     with pytest.raises(LibraryError, match=r"60_10\.amc: skeleton file 05\.asf not found in "
