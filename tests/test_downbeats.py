@@ -216,3 +216,65 @@ def test_the_pop_arrangement_puts_the_backbeat_and_the_anticipations_where_it_sa
             assert {0.0, 4.0, 8.0, 12.0} <= starts
         np.testing.assert_array_equal(out[out[:, 2] == 0], score[np.argsort(score[:, 0],
                                                                          kind="stable")])
+
+
+def test_midi_train_grid_is_the_shared_renders_beats_and_downbeats():
+    """benchmarks/midi_train.midi_grid: beats and bar lines from a MIDI file's tempo map and
+    time signature equal the shared renders' exact annotations (a 3/4 piece and a tempo
+    ramp among them), once shifted by the render's window start."""
+    import sys
+    from pathlib import Path
+
+    from conftest import MUSIC, require_path
+
+    require_module("mido")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import midi_train as mt
+
+    midi = require_path(MUSIC / "midi")
+    for stem, start, meter in (("openmsx_boogi_marabi_redfarn", 0.0, 3),
+                               ("openmsx_midnight_snow_run", 25.0, 4),
+                               ("openmsx_city_blues_redfarn", 0.0, 4)):
+        beats, downs, m, first = mt.midi_grid(require_path(midi / f"{stem}.mid"))
+        ref = next(midi.glob(f"{stem}_*.beats"))
+        assert m == meter and first >= 0.0
+        for got, path in ((beats, ref), (downs, ref.with_suffix(".downbeats"))):
+            want = np.loadtxt(path)
+            got = np.asarray(mt._window(got, start, want[-1] + 1e-3))
+            np.testing.assert_allclose(got[got >= want[0] - 1e-6], want, atol=1e-5)
+
+
+def test_fit_leaves_a_songs_excerpts_out_together():
+    """fit_downbeats.loo_scores: the excerpts of one song (one ``group``) are left out
+    together, so a song cannot be fitted on its own other excerpts."""
+    import sys
+    from pathlib import Path
+
+    require_module("mir_eval")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import fit_downbeats as fd
+
+    rng = np.random.default_rng(1)
+
+    def excerpt(name, group, k):
+        cues = rng.standard_normal((len(CUE_NAMES), 64))
+        cues[5, k::4] += 3.0                       # only this song's cue marks its bars
+        cues = (cues - cues.mean(axis=1, keepdims=True)) / cues.std(axis=1, keepdims=True)
+        cands, x = bar_candidates(cues, np.zeros((12, 2)))
+        fs = np.array([1.0 if c == (4, k) else 0.0 for c in cands])
+        return {"name": name, "group": group, "src": "detected", "x": x, "f": fs,
+                "cands": cands}
+
+    # one song whose excerpts all follow a rule (low_rise marks beat 1) no other piece has
+    exs = [excerpt(f"s~{i}", "s", int(rng.integers(4))) for i in range(6)]
+    exs += [excerpt(f"o{i}", f"o{i}", int(rng.integers(4))) for i in range(4)]
+    for e in exs[6:]:
+        e["x"][:, 5] = 0.0                         # the other pieces do not show the cue
+    alone = fd.loo_scores([{**e, "group": e["name"]} for e in exs], 0.01, fd.W0)
+    grouped = fd.loo_scores(exs, 0.01, fd.W0)
+    assert set(grouped) == {e["name"] for e in exs}
+    # fitted on its siblings the song's cue is learnt; left out together, it is not
+    assert np.mean([alone[f"s~{i}"] for i in range(6)]) > np.mean(
+        [grouped[f"s~{i}"] for i in range(6)])
+    means = fd.group_means(grouped, exs)
+    assert set(means) == {"s", "o0", "o1", "o2", "o3"}
