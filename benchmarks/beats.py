@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.metadata as _md
+import json
 import sys
 import time
 import warnings
@@ -185,6 +186,34 @@ def stretch_items(files: list, cache: Path, rates=(0.8, 1.25)) -> list:
     return items
 
 
+def _madmom_on_arrays():
+    """madmom's beats and downbeats on (samples, sr), through a temporary WAV file."""
+    import tempfile
+
+    import soundfile as sf
+
+    beats, downs = madmom_tracker(), madmom_downbeats()
+
+    def run(y: np.ndarray, sr: int):
+        with tempfile.TemporaryDirectory() as tmp:
+            f = Path(tmp) / "x.wav"
+            sf.write(str(f), np.asarray(y, dtype=np.float32), sr)
+            return beats(f), downs(f)
+    return run
+
+
+def set_items(root: Path) -> list:
+    """(name, samples, sr, beats, downbeats) of a generated set with exact truth
+    (``midi_train.py``, ``structure_train.py``: ``index.json`` and ``NAME.json``)."""
+    items = []
+    for d in json.loads((root / "index.json").read_text()):
+        truth = json.loads((root / f"{d['name']}.json").read_text())
+        y, sr = load_audio(root / f"{d['name']}.wav")
+        items.append((d["name"], y, sr, np.asarray(truth["beats"]),
+                      np.asarray(truth["downbeats"])))
+    return items
+
+
 def score_items(items: list, trackers: dict) -> dict:
     """Mean F, AMLt, CMLt, downbeat F and median CPU seconds of each tracker."""
     out = {}
@@ -311,6 +340,9 @@ def main() -> int:
                     help="skip the main table (with --pseudo / --stretch)")
     ap.add_argument("--cache", default="/tmp/dancegraph-beats-bench",
                     help="folder for madmom's reference beats and stretched audio")
+    ap.add_argument("--set", type=Path, action="append", default=[],
+                    help="also score a generated set with exact beats and downbeats "
+                         "(midi_train.py or structure_train.py output; repeatable)")
     args = ap.parse_args()
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
@@ -339,6 +371,14 @@ def main() -> int:
         print_set(f"Time-stretched: {len(items)} files (the {len(files)} shared files x "
                   f"WSOLA rates 0.8 and 1.25, references mapped to t / rate); "
                   f"{TRIM_NOTE}.", items, res)
+    for root in args.set:
+        items = set_items(root)
+        trackers = _array_trackers()
+        if not args.no_madmom:
+            trackers["madmom RNN+DBN"] = _madmom_on_arrays()
+        res = score_items(items, trackers)
+        print_set(f"Generated set {root.name}: {len(items)} pieces with exact beats and "
+                  f"downbeats from their MIDI files; {TRIM_NOTE}.", items, res)
     return 0
 
 
