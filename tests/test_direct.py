@@ -194,7 +194,7 @@ def test_a_plan_for_another_graph_is_refused(tmp_path):
     # from a file (edit, dance --plan) the message names it and the option to use
     path = save_plan(other, graph, tmp_path / "plan.json")
     with pytest.raises(InputError, match=rf"^{path}: the plan was made with another motion "
-                                         r"graph .*\(--library DIR\)$"):
+                                         r"graph .*\(--library DIR or a graph file\)$"):
         load_plan(path, graph)
 
 
