@@ -121,6 +121,10 @@ def test_plan_json_round_trip(tmp_path):
     (lambda d: d["segments"][1].update(drift=["a"] * 7), r"segments\[1\]: field 'drift'"),
     (lambda d: d["segments"][1].update(place=[0, float("nan"), 0]),
      r"segments\[1\]: field 'place'"),
+    # kept without a look: a hand-edited ["garbage"] was written back into the next plan
+    (lambda d: d.update(tempo_edits=["garbage"]), r"field 'tempo_edits\[0\]': tempo edit"),
+    (lambda d: d.update(tempo_edits=[{"a": 1}]), r"field 'tempo_edits\[0\]'"),
+    (lambda d: d.update(tempo_edits="2-4:1.2"), "field 'tempo_edits' must be a list"),
     # segments cut, repeated or out of order: 'filled 19%' (exit 0) or a scipy traceback
     (lambda d: d.update(segments=d["segments"][:3]), "does not fill every beat set"),
     (lambda d: d["segments"].append(next(x for x in d["segments"] if x["set"] == 0)),

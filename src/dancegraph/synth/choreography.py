@@ -28,6 +28,7 @@ from typing import Any
 
 from .._util import atomic_write_text
 from ..audio.beats import END_TOLERANCE
+from ..audio.tsm import parse_edit
 from ..errors import InputError
 from .anchors import fill_anchors
 from .params import SearchParams
@@ -120,6 +121,14 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
         raise InputError(f"{where}: field 'beats.downbeats' must be a list of times")
     if not _finite(beats.get("bpm", 0.0)):
         raise InputError(f"{where}: field 'beats.bpm' must be a number")
+    edits = data.get("tempo_edits", [])
+    if not isinstance(edits, list):
+        raise InputError(f"{where}: field 'tempo_edits' must be a list of START-END:RATE")
+    for k, text in enumerate(edits):
+        try:
+            parse_edit(text if isinstance(text, str) else repr(text))
+        except InputError as exc:
+            raise InputError(f"{where}: field 'tempo_edits[{k}]': {exc}") from None
     graph = _need(data, "graph", dict, where)
     _need(graph, "key", str, f"{where}: graph")
     _need(graph, "format", int, f"{where}: graph")
@@ -227,7 +236,7 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
               "duration": float(song["duration"])},
         beats=tuple(float(t) for t in times), beats_source=str(beats.get("source", "")),
         downbeats=tuple(float(t) for t in downbeats),
-        bpm=float(beats.get("bpm", 0.0)), tempo_edits=tuple(data.get("tempo_edits", [])),
+        bpm=float(beats.get("bpm", 0.0)), tempo_edits=tuple(edits),
         graph={"key": graph["key"], "format": graph["format"]}, params=p.as_dict(),
         seed=int(seed), fps=float(fps), sets=tuple(sets), entries=tuple(entries),
         music=str(data.get("music", "")), notes=tuple(data.get("notes", [])))
