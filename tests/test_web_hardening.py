@@ -866,3 +866,30 @@ def test_a_body_that_takes_no_keys_says_so(client, fake):
     client.wait(d["job"])
     status, body = client.json("POST", f"/api/jobs/{d['job']}/video", {"x": 1})
     assert status == 400 and body["error"] == "unknown video request parameter 'x' (it takes none)"
+
+
+def test_a_dance_error_about_the_uploaded_beats_names_the_upload(tmp_path):
+    # the job's error gave the server's own path: '/…/web/run-…/beats/bt-….beats: time
+    # 17.097 s is after the end of the song'
+    from dancegraph.errors import InputError
+    from dancegraph.web.server import ServerConfig
+
+    def dance_fn(audio, out_dir, *, beats_file=None, **kw):
+        raise InputError("time 9 s is after the end of the song", path=beats_file)
+
+    cfg = ServerConfig(port=0, graph=object(), video=False, work_dir=tmp_path / "work")
+    srv = _serve(cfg, dance_fn=dance_fn)
+    try:
+        c = Client(srv.server_address[1], srv.app.csrf_token)
+        _, up = c.upload(_wav_bytes(3.0))
+        status, _, body = c.request("POST", "/api/beats", b"0.5\n1.0\n9.0\n",
+                                    {"X-Filename": "other song.beats"})
+        assert status == 201, body
+        bf = json.loads(body)["id"]
+        _, d = c.json("POST", "/api/dance", {"song": up["song"]["id"], "source": "file",
+                                             "beats_file": bf})
+        st = c.wait(d["job"])
+        assert st["status"] == "error"
+        assert st["error"] == "other song.beats: time 9 s is after the end of the song", st
+    finally:
+        _stop(srv)

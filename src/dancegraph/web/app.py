@@ -323,6 +323,8 @@ class DanceApp:
         names = {str(song.path): song.name}
         if song.source is not None:
             names[str(song.source.path)] = song.source.name
+        if "beats_file" in extra:  # an error about the uploaded beats names it as the page did
+            names[str(extra["beats_file"])] = self.songs.beats_files.name(choice.beats_file)
 
         def work(folder: Path, progress: Callable[[float, str], None]) -> dict[str, Any]:
             job = self.jobs.get(folder.name)

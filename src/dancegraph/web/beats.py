@@ -260,6 +260,12 @@ class BeatsFiles:
                 old.unlink(missing_ok=True)
         return info
 
+    def name(self, fid: str | None) -> str:
+        """The name the page gave upload ``fid`` (its file name; ``fid`` when unknown)."""
+        with self._lock:
+            item = self._files.get(fid or "")
+        return item[1] if item is not None else str(fid)
+
     def path(self, fid: str | None) -> Path:
         """The file of upload ``fid`` (HTTP 404 when unknown or expired)."""
         with self._lock:
