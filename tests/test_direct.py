@@ -198,7 +198,9 @@ def test_a_plan_for_another_graph_is_refused(tmp_path):
     # from a file (edit, dance --plan) the message names it and the option to use
     path = save_plan(other, graph, tmp_path / "plan.json")
     with pytest.raises(InputError, match=rf"^{path}: the plan was made with another motion "
-                                         r"graph .*\(--library DIR or a graph file\)$"):
+                                         r"graph .*dancegraph version made it; use the "
+                                         r"library \(or graph file\) the plan was made with "
+                                         r"\(--library\)$"):
         load_plan(path, graph)
 
 

@@ -270,7 +270,7 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
         try:
             check_graph(plan, graph)
         except InputError as exc:  # name the plan, and the option that gives the library
-            raise InputError(f"{exc.reason} (--library DIR or a graph file)", path=p) from None
+            raise InputError(f"{exc.reason} (--library)", path=p) from None
         for i, e in enumerate(plan.entries):
             if e.blend is None and not 0 <= e.segment < len(graph.segments):
                 raise InputError(f"{p}: segments[{i}]: field 'segment' is {e.segment}, not a "

@@ -254,7 +254,9 @@ def check_graph(plan: Choreography, graph) -> None:
         raise InputError(
             f"the plan was made with another motion graph (key {want.get('key')}, format "
             f"{want.get('format')}); this library's graph is {have['key']} (format "
-            f"{have['format']}): use the library the plan was made with")
+            f"{have['format']}): another library, other build options or another "
+            "dancegraph version made it; use the library (or graph file) the plan was made "
+            "with")
 
 
 def _sha256(path: Path) -> str:
