@@ -374,6 +374,9 @@ def test_fetch_fallback_never_replaces_a_named_library(tmp_path, monkeypatch):
     monkeypatch.delenv("DANCEGRAPH_LIBRARY")
     with pytest.raises(LibraryError, match="library folder not found"):
         data.find_or_fetch_library(tmp_path / "nope", base_url="http://127.0.0.1:9")
+    # dance --library lib.graph (a typo, or not built yet) said 'library folder not found'
+    with pytest.raises(LibraryError, match=r"lib\.graph: graph file not found$"):
+        data.find_library(tmp_path / "lib.graph")
 
 
 def test_failed_fetch_fallback_says_what_to_do(monkeypatch):

@@ -497,7 +497,8 @@ def find_library(explicit: str | os.PathLike[str] | None = None, *,
     if explicit is not None and str(explicit) != "":
         p = Path(explicit).expanduser()
         if not p.is_dir():
-            raise LibraryError(f"{p}: library folder not found")
+            what = "graph file" if p.suffix.lower() in (".graph", ".npz") else "library folder"
+            raise LibraryError(f"{p}: {what} not found")
         return p
     env = os.environ.get("DANCEGRAPH_LIBRARY")
     if env:
