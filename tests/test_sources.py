@@ -164,3 +164,11 @@ def test_bpm_grid_keeps_its_phase_and_length_past_one_loud_transient():
     assert len(on) == 14
     assert np.max(np.abs(on - clicks)) < 0.03
     assert b.times[0] == pytest.approx(0.7, abs=0.03)   # the pickup is not a grid beat
+
+
+def test_no_beats_in_a_silent_song_carries_the_bpm_remedy():
+    # the error had no remedy key, so the web page's dance error could not point at its
+    # bpm field (the analysis of the same song did)
+    with pytest.raises(InputError, match="no beats detected") as err:
+        song_beats(np.zeros(22050 * 5, np.float32), 22050, audio_name="quiet.wav")
+    assert err.value.remedy == "bpm"

@@ -250,5 +250,5 @@ def song_beats(samples: np.ndarray, sr: int, *, beats_file: str | os.PathLike | 
     if require and len(beats.times) < 2:
         raise InputError(
             f"{audio_name}: no beats detected (silent, too short, or no steady pulse); "
-            "give the tempo with --bpm B (or beat times with --beats FILE)")
+            "give the tempo with --bpm B (or beat times with --beats FILE)", remedy="bpm")
     return beats
