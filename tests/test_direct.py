@@ -582,3 +582,18 @@ def test_synth_modules_are_short_and_choreograph_is_one_screen():
     tree = ast.parse((root / "search.py").read_text("utf-8"))
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "choreograph")
     assert fn.end_lineno - fn.lineno + 1 < 60
+
+
+def test_a_moved_song_says_how_to_point_the_plan_at_it(tmp_path):
+    # 'the plan's song is missing' and no way on: the plan names its song by path
+    from dancegraph.synth.plandata import _sha256, check_song
+
+    graph, plan, _ = _example()
+    song = save_audio(tmp_path / "a.wav", *example_song())
+    plan = plan.replace(song={"path": str(song), "sha256": _sha256(song),
+                              "duration": plan.duration})
+    moved = song.rename(tmp_path / "b.wav")
+    with pytest.raises(InputError, match=r"a\.wav: the plan's song is missing \(moved\? put it "
+                                         r"back, or set the plan\.json's song\.path"):
+        check_song(plan)
+    assert check_song(plan.replace(song={**plan.song, "path": str(moved)})) == moved

@@ -271,7 +271,8 @@ def check_song(plan: Choreography, path: str | Path | None = None) -> Path:
     """The plan's song file, refusing one whose content changed (one-line InputError)."""
     p = Path(path if path is not None else plan.song["path"])
     if not p.is_file():
-        raise InputError("the plan's song is missing", path=p)
+        raise InputError("the plan's song is missing (moved? put it back, or set the "
+                         "plan.json's song.path to where it is now)", path=p)
     if _sha256(p) != plan.song.get("sha256"):
         raise InputError("the song changed since the plan was made (sha256 differs); "
                          "make a new dance", path=p)
