@@ -560,6 +560,13 @@ def test_serve_refuses_a_graph_or_library_that_is_not_there(tmp_path, capsys):
         f"dancegraph: error: {missing}: --graph: no such graph file\n"
     assert main(["serve", "--library", str(tmp_path / "lib"), "--port", "0"]) == 2
     assert "--library: no such library folder or graph file" in capsys.readouterr().err
+    # a file that is not a graph (a dance.bvh) also started serving, every dance then
+    # failing with 'not a dancegraph motion graph'
+    bvh = tmp_path / "dance.bvh"
+    bvh.write_text("HIERARCHY\n")
+    assert main(["serve", "--graph", str(bvh), "--port", "0", "--no-video"]) == 2
+    assert capsys.readouterr().err == \
+        f"dancegraph: error: {bvh}: not a dancegraph motion graph (not an npz archive)\n"
 
 
 def test_serve_workers_is_renamed_jobs(capsys):

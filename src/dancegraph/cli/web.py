@@ -92,6 +92,11 @@ def _serve(args: argparse.Namespace) -> int:
     # the graph loads on first use: a path that is not there would only fail every dance
     if args.graph is not None and not Path(args.graph).is_file():
         raise InputError("--graph: no such graph file", path=args.graph)
+    graph = args.graph
+    if graph is not None:  # read now: a file that is not a graph would fail every dance
+        from ..graph.model import MotionGraph
+
+        graph = MotionGraph.load(graph)
     if args.library is not None and not Path(args.library).exists():
         raise InputError("--library: no such library folder or graph file", path=args.library)
     if args.install_assets and assets.missing_assets():
@@ -101,7 +106,7 @@ def _serve(args: argparse.Namespace) -> int:
             raise ToolMissingError(str(exc)) from None
         print(f"dancegraph: installed three {assets.three_version()} into {out}", flush=True)
     config = ServerConfig(host=args.host, port=args.port, library=args.library,
-                          graph=args.graph, songs_dir=args.songs,
+                          graph=graph, songs_dir=args.songs,
                           allow_hosts=tuple(args.allow_host),
                           max_upload_mb=args.max_upload_mb, max_duration=args.max_duration,
                           jobs=args.jobs, max_pending=args.max_pending,
