@@ -567,6 +567,9 @@ def test_serve_refuses_a_graph_or_library_that_is_not_there(tmp_path, capsys):
     assert main(["serve", "--graph", str(bvh), "--port", "0", "--no-video"]) == 2
     assert capsys.readouterr().err == \
         f"dancegraph: error: {bvh}: not a dancegraph motion graph (not an npz archive)\n"
+    assert main(["serve", "--library", str(bvh), "--port", "0", "--no-video"]) == 2
+    assert capsys.readouterr().err == \
+        f"dancegraph: error: {bvh}: not a dancegraph motion graph (not an npz archive)\n"
 
 
 def test_serve_workers_is_renamed_jobs(capsys):

@@ -93,6 +93,8 @@ def _serve(args: argparse.Namespace) -> int:
     if args.graph is not None and not Path(args.graph).is_file():
         raise InputError("--graph: no such graph file", path=args.graph)
     graph = args.graph
+    if graph is None and args.library is not None and Path(args.library).is_file():
+        graph = args.library                 # --library lib.graph
     if graph is not None:  # read now: a file that is not a graph would fail every dance
         from ..graph.model import MotionGraph
 
