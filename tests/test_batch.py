@@ -22,7 +22,7 @@ from dancegraph.batch import (
     run_batch,
 )
 from dancegraph.cli import main
-from dancegraph.errors import InputError, ToolMissingError
+from dancegraph.errors import InputError, OutputExistsError, ToolMissingError
 from dancegraph.examples import example_graph, example_song
 
 MADMOM = MUSIC / "annotated" / "madmom_sample.wav"
@@ -264,3 +264,19 @@ def test_two_worker_cluster_gives_the_in_process_bytes(tmp_path, songs_dir):
     assert len(_outputs(tmp_path / "local")) == 6
     strip = [{k: r[k] for k in SUMMARY_COLUMNS if k != "seconds"} for r in local.rows]
     assert [{k: r[k] for k in SUMMARY_COLUMNS if k != "seconds"} for r in res.rows] == strip
+
+
+def test_a_summary_csv_the_batch_did_not_write_is_kept(tmp_path, songs_dir):
+    # OUTDIR/summary.csv of the user's own was replaced without --force (a song folder of
+    # theirs was refused)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.csv").write_text("my notes\n")
+    with pytest.raises(OutputExistsError, match=r"summary\.csv: exists and was not written "
+                                                r"by a batch; use --force to replace it"):
+        run_batch([songs_dir / "short.wav"], out, graph=example_graph())
+    assert (out / "summary.csv").read_text() == "my notes\n" and not (out / "short").exists()
+    res = run_batch([songs_dir / "short.wav"], out, graph=example_graph(), force=True)
+    assert res.rows[0]["status"] == "done"
+    again = run_batch([songs_dir / "short.wav"], out, graph=example_graph())  # its own: fine
+    assert again.rows[0]["status"] == "skipped"

@@ -281,6 +281,15 @@ def _finished_row(song: Song, folder: Path) -> dict[str, Any] | None:
 # --------------------------------------------------------------------------- the batch
 
 
+def _is_summary(path: Path) -> bool:
+    """Whether ``path`` is a ``summary.csv`` a batch wrote (its header is the columns)."""
+    try:
+        with open(path, encoding="utf-8", newline="") as f:
+            return f.readline().rstrip("\r\n") == ",".join(SUMMARY_COLUMNS)
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
 def write_summary(path: Path, rows: Sequence[Mapping[str, Any]]) -> Path:
     """Write ``summary.csv`` (columns :data:`SUMMARY_COLUMNS`, empty cells for n/a)."""
     buf = io.StringIO()
@@ -360,6 +369,10 @@ def run_batch(songs: Sequence[Song] | Iterable[str | os.PathLike[str]],
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError("the batch output must be a folder", path=out)
+    summary = out / "summary.csv"
+    if not force and (summary.is_dir() or (summary.exists() and not _is_summary(summary))):
+        raise OutputExistsError(f"{summary}: exists and was not written by a batch; use "
+                                "--force to replace it")
     out.mkdir(parents=True, exist_ok=True)
     options = dict(options or {})
     for bad in ("graph", "library", "seed", "beats_file", "video", "force", "fps",
@@ -379,7 +392,6 @@ def run_batch(songs: Sequence[Song] | Iterable[str | os.PathLike[str]],
                                                                else seed),
                               video=bool(video), force=bool(force), fps=float(fps),
                               options=options)))
-    summary = out / "summary.csv"
     result = BatchResult(rows=[], summary=summary)
     if todo:
         if graph is None:
