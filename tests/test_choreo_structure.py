@@ -553,3 +553,13 @@ def test_a_waltz_with_a_pickup_keeps_bar_sets_and_repeats_its_motif(pickup, tail
         assert sets[-1] == (n - tail, n)
     rep = [r.motif for r in plan.roles if r.section == 1 and r.motif is not None]
     assert len(rep) >= 3, (sets, [r.motif for r in plan.roles])
+
+
+def test_a_library_json_with_a_byte_order_mark_gives_its_styles(tmp_path):
+    # the library read it (Notepad's BOM), then every dance failed: 'library.json:1:
+    # invalid JSON: Unexpected UTF-8 BOM (decode using utf-8-sig)'
+    from dancegraph.motion.style import library_json_styles
+
+    (tmp_path / "library.json").write_bytes(
+        b'\xef\xbb\xbf{"clips": [{"file": "Walk.fbx", "style": "Stroll"}]}')
+    assert library_json_styles(tmp_path) == {"walk": ("stroll",)}

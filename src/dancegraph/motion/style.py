@@ -102,7 +102,7 @@ def library_json_styles(folder: str | Path) -> dict[str, tuple[str, ...]]:
     if not path.is_file():
         return {}
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8-sig"))   # a BOM (Notepad) is fine
     except json.JSONDecodeError as exc:
         raise InputError(f"invalid JSON: {exc.msg}", path=path, line=exc.lineno) from None
     except (OSError, UnicodeDecodeError) as exc:
