@@ -539,3 +539,13 @@ def test_a_graph_names_the_folder_it_was_asked_for_not_a_relative_or_first_one(
         (copy / f.name).write_bytes(f.read_bytes())
     g2 = load_graph(copy, params={"threshold_percentile": 10.0})     # the cached graph
     assert g2.segments == g1.segments and g2.library["folder"] == str(copy.resolve())
+    # a copy with its own library.json: another folder note, the same graph key; its
+    # styles were looked up in the first folder
+    other = tmp_path / "other"
+    other.mkdir()
+    for f in folder.glob("*.bvh"):
+        (other / f.name).write_bytes(f.read_bytes())
+    (other / "library.json").write_text('{"clips": [{"file": "c0.bvh", "style": "calm"}]}')
+    g3 = load_graph(other, params={"threshold_percentile": 10.0})
+    assert g3.segments == g1.segments and g3.library["folder"] == str(other.resolve())
+    assert clip_styles(g3.clip_names, g3.library)["c0"] == ("calm",)

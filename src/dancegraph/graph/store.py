@@ -194,9 +194,12 @@ def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
     path = cache_path(graph_key(ident, params)) if cache else None
     if path is not None and path.exists():
         try:
-            return MotionGraph.load(path)
+            graph = MotionGraph.load(path)
         except InputError:            # damaged or of another format: build it again
             path.unlink(missing_ok=True)
+        else:   # the folder not keyed: this library's, not the one that first built it
+            graph.library = {**graph.library, "folder": ident.get("folder", "")}
+            return graph
     graph = stages.build_stages(skeleton, clips, ident, params, progress=progress,
                                 backend=backend)
     if path is not None:
