@@ -893,3 +893,26 @@ def test_a_dance_error_about_the_uploaded_beats_names_the_upload(tmp_path):
         assert st["error"] == "other song.beats: time 9 s is after the end of the song", st
     finally:
         _stop(srv)
+
+
+def test_a_songs_file_that_does_not_decode_leaves_the_list_working(tmp_path, fake):
+    # one junk .wav in --songs made GET /api/songs a 422 'cannot decode junk.wav (...)':
+    # the page had no songs at all
+    from dancegraph.web.server import ServerConfig
+
+    songs = tmp_path / "songs"
+    songs.mkdir()
+    (songs / "good.wav").write_bytes(_wav_bytes(3.0))
+    (songs / "junk.wav").write_bytes(b"junk")
+    cfg = ServerConfig(port=0, graph=object(), video=False, songs_dir=songs,
+                       work_dir=tmp_path / "work")
+    srv = _serve(cfg, dance_fn=fake)
+    try:
+        c = Client(srv.server_address[1], srv.app.csrf_token)
+        status, body = c.json("GET", "/api/songs")
+        assert status == 200, body
+        assert [s["name"] for s in body["songs"]] == ["demo song (synthesised)", "good.wav"]
+        assert [u["name"] for u in body["unreadable"]] == ["junk.wav"]
+        assert "cannot decode junk.wav" in body["unreadable"][0]["error"]
+    finally:
+        _stop(srv)

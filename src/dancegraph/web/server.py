@@ -10,6 +10,7 @@ header, see :mod:`dancegraph.web.handler`)::
 
     GET    /api/config                  limits, versions, the request token, MP4 export
     GET    /api/songs                   [{id, name, duration, sr, kind, edits, source}]
+                                        (and unreadable: the --songs files that do not decode)
     POST   /api/upload                  raw audio bytes as the body (X-Filename: name)
     GET    /api/songs/<id>/audio        the song as 16-bit WAV (Range requests supported)
     GET    /api/songs/<id>/analysis     waveform peaks, beats, downbeats, bpm, sections
@@ -175,7 +176,9 @@ class Handler(RequestHandler):
                          "search_params": SearchParams().as_dict()})
 
     def get_songs(self) -> None:
-        self._send_json({"songs": [s.info() for s in self.app.songs.list()]})
+        songs = [s.info() for s in self.app.songs.list()]
+        bad = [{"name": k, "error": v} for k, v in sorted(self.app.songs.unreadable.items())]
+        self._send_json({"songs": songs, **({"unreadable": bad} if bad else {})})
 
     def get_song_audio(self, song_id: str) -> None:
         self._send_file(self.app.songs.get(song_id).path)

@@ -205,6 +205,8 @@ class SongStore:
         self._lock = threading.Lock()
         self.audio_cache: BytesLRU[str, tuple[np.ndarray, int]] = BytesLRU(
             int(config.audio_cache_mb * 1024 * 1024), size=lambda v: v[0].nbytes)
+        #: ``--songs`` files that do not decode: name -> why (listed by ``/api/songs``)
+        self.unreadable: dict[str, str] = {}
         self._scan_songs_dir()
 
     # -- listing ------------------------------------------------------------------------
@@ -235,14 +237,19 @@ class SongStore:
             return self._songs.setdefault("demo", song)
 
     def list(self) -> list[Song]:
-        """Every song offered, demo first."""
+        """Every song offered, demo first; a ``--songs`` file that does not decode is left
+        out of the list and named in :attr:`unreadable` (it made the whole list a 422)."""
         out = [self._demo()] if self.config.demo else []
         with self._lock:
             out += sorted((s for s in self._songs.values() if s.id != "demo"),
                           key=lambda s: (s.kind != "library", s.created))
+        kept = []
         for s in out:
-            self._describe(s)
-        return out
+            try:
+                kept.append(self._describe(s))
+            except HTTPError as exc:
+                self.unreadable[s.name] = exc.message
+        return kept
 
     def get(self, song_id: str) -> Song:
         """The song ``song_id`` (HTTP 404 if unknown or expired); marks it used."""
