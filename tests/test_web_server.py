@@ -570,6 +570,10 @@ def test_serve_refuses_a_graph_or_library_that_is_not_there(tmp_path, capsys):
     assert main(["serve", "--library", str(bvh), "--port", "0", "--no-video"]) == 2
     assert capsys.readouterr().err == \
         f"dancegraph: error: {bvh}: not a dancegraph motion graph (not an npz archive)\n"
+    # --songs naming one song said 'songs folder not found' of a file that is there
+    assert main(["serve", "--songs", str(bvh), "--port", "0", "--no-video"]) == 2
+    assert capsys.readouterr().err == \
+        f"dancegraph: error: {bvh}: is a file: --songs takes a folder of songs\n"
 
 
 def test_serve_workers_is_renamed_jobs(capsys):

@@ -216,7 +216,8 @@ class SongStore:
             return
         d = Path(d)
         if not d.is_dir():
-            raise InputError("songs folder not found", path=d)
+            raise InputError("is a file: --songs takes a folder of songs" if d.is_file()
+                             else "songs folder not found", path=d)
         for p in sorted(d.rglob("*")):
             if p.is_file() and p.suffix.lower() in AUDIO_EXTENSIONS:
                 sid = "lib-" + secrets.token_hex(6)
