@@ -916,3 +916,26 @@ def test_a_songs_file_that_does_not_decode_leaves_the_list_working(tmp_path, fak
         assert "cannot decode junk.wav" in body["unreadable"][0]["error"]
     finally:
         _stop(srv)
+
+
+def test_the_page_sets_no_data_as_markup():
+    """Names from the user's library (style tags, clip names) reach the page; no script of
+    the page may put a value into ``innerHTML`` / ``outerHTML`` / ``insertAdjacentHTML``
+    (a style tag ``<img onerror=...>`` in library.json ran as script in the style menu):
+    every markup assignment is a constant string."""
+    import re
+
+    from dancegraph.web import server
+
+    static = Path(server.__file__).resolve().parent / "static"
+    bad = []
+    for js in sorted(static.glob("*.js")):
+        text = js.read_text("utf-8")
+        for m in re.finditer(r"(innerHTML|outerHTML)\s*\+?=|insertAdjacentHTML\(", text):
+            stmt = text[m.end():text.find(";", m.end())]
+            # a constant: only quoted literals without interpolation, joined by +
+            parts = re.sub(r"'[^'\n]*'|\"[^\"\n]*\"", "", stmt)
+            if "${" in stmt or re.sub(r"[\s+]", "", parts):
+                line = text.count("\n", 0, m.start()) + 1
+                bad.append(f"{js.name}:{line}: {stmt.strip()[:60]}")
+    assert not bad, bad

@@ -35,8 +35,8 @@ function refreshControls() {
   const sel = $('style-select');
   if (sel.dataset.styles !== styles.join(',')) {
     sel.dataset.styles = styles.join(',');
-    sel.innerHTML = '<option value="">any</option>' +
-      styles.map((x) => `<option value="${x}">${x}</option>`).join('');
+    // the names come from the library's library.json: set as text, never as markup
+    sel.replaceChildren(new Option('any', ''), ...styles.map((x) => new Option(x, x)));
     sel.title = styles.length ? '' : 'the library has no style tags';
   }
   const seg = p && direct.selected !== null ? p.segments[direct.selected] : null;
