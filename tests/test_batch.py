@@ -280,3 +280,19 @@ def test_a_summary_csv_the_batch_did_not_write_is_kept(tmp_path, songs_dir):
     assert res.rows[0]["status"] == "done"
     again = run_batch([songs_dir / "short.wav"], out, graph=example_graph())  # its own: fine
     assert again.rows[0]["status"] == "skipped"
+
+
+def test_an_unknown_style_is_refused_before_any_song(tmp_path, songs_dir, graph_file, capsys):
+    """``batch --style nope`` failed every song, one by one after its beat tracking; it is
+    refused once, naming the library's styles, before any song is danced."""
+    out = tmp_path / "o"
+    argv = ["batch", str(songs_dir), "-o", str(out), "--library", str(graph_file),
+            "--style", "nope"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown style 'nope': the library's styles are" in err
+    assert len(err.splitlines()) == 1
+    assert not (out / "summary.csv").exists() and not any(out.glob("*/dance.bvh"))
+    with pytest.raises(InputError, match="unknown style 'nope'"):
+        run_batch([songs_dir / "short.wav"], tmp_path / "p", graph=example_graph(),
+                  options={"style": ("nope",)})

@@ -457,6 +457,18 @@ def test_dance_with_search_parameters(client):
     assert bvhs[0].startswith(b"HIERARCHY") and bvhs[0] != bvhs[1]
 
 
+def test_an_unknown_style_is_400_naming_the_librarys(client):
+    """An unknown style was a 202 and then a failed job; with the library loaded (the
+    page asks for its styles first) it is refused at once, naming the library's styles."""
+    status, body = client.json("GET", "/api/styles")
+    assert status == 200
+    status, body = client.json("POST", "/api/dance",
+                               {"song": "demo", "params": {"style": ["nope"]}})
+    assert status == 400, body
+    assert "unknown style 'nope': the library's styles are" in body["error"]
+    assert "field 'params'" in body["error"]
+
+
 def test_twenty_concurrent_dances(client, excerpts, tmp_path):
     """20 dance requests at once -> 20 complete, correct, independent results."""
     from dancegraph.audio.io import load_audio

@@ -37,7 +37,7 @@ from ._util import atomic_write_text
 from .audio.io import AUDIO_EXTENSIONS
 from .distributed import Backend, open_backend
 from .errors import DanceGraphError, InputError, OutputExistsError
-from .pipeline import load_graph, run_dance
+from .pipeline import check_style_option, load_graph, run_dance
 
 __all__ = [
     "Song",
@@ -396,6 +396,7 @@ def run_batch(songs: Sequence[Song] | Iterable[str | os.PathLike[str]],
     if todo:
         if graph is None:
             graph = load_graph(library, fps=fps, progress=bool(progress))
+        check_style_option(graph, options)   # an unknown --style: once, before any song
         if backend is None:
             with open_backend(workers, scheduler) as b:
                 _dance_all(b, graph, todo, rows, summary, progress)

@@ -42,9 +42,11 @@ from .synth.choreography import check_song, load_plan, plan_report, realise_plan
 from .synth.edit import make_plan
 from .synth.params import SearchParams
 from .synth.params import preset as preset_named
+from .synth.structplan import check_styles
 
 __all__ = [
     "run_dance",
+    "check_style_option",
     "run_demo",
     "run_plan",
     "run_edit",
@@ -239,6 +241,23 @@ def run_dance(audio_path: str | os.PathLike, out_dir: str | os.PathLike, *,
         result["video"] = video_path
     step(1.0, "done")
     return result
+
+
+def check_style_option(graph: Any, options: Mapping[str, Any]) -> None:
+    """Refuse, before any work, a ``style`` in :func:`run_dance`'s keyword arguments
+    (single or in ``params``) that the graph's library does not have (the InputError
+    names the library's styles).
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_graph
+    >>> check_style_option(example_graph(), {"params": {"beam": 8}})   # no style: nothing
+    """
+    base = options.get("params")
+    wanted = options.get("style", base.get("style") if isinstance(base, Mapping)
+                         else getattr(base, "style", None))
+    if wanted:
+        check_styles(graph, (wanted,) if isinstance(wanted, str) else wanted)
 
 
 def run_demo(music: str | os.PathLike | None = None, *, library: str | os.PathLike | None = None,

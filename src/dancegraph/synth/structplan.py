@@ -32,7 +32,8 @@ from .plan import BeatSet, on_downbeats, plan_beat_sets
 from .pools import mirror_map, style_pools
 from .tables import GraphTables
 
-__all__ = ["SetRole", "StructuredPlan", "structured_sets", "chain_energy_rank", "repeat_notes"]
+__all__ = ["SetRole", "StructuredPlan", "structured_sets", "chain_energy_rank", "repeat_notes",
+           "library_styles", "check_styles"]
 
 
 @dataclass(frozen=True)
@@ -272,6 +273,40 @@ def _copy_repeats(spans: list[tuple[int, int]], sections: list[tuple[int, int, s
     return out
 
 
+def library_styles(graph, styles: dict[str, tuple[str, ...]] | None = None) -> list[str]:
+    """The style tags a dance with ``graph`` can use, sorted: those of the clips that kept a
+    segment in the pruned graph (:func:`~dancegraph.motion.style.clip_styles`, given or
+    read from the graph's library)."""
+    if styles is None:
+        styles = clip_styles(graph.clip_names, getattr(graph, "library", None))
+    present = {graph.clip_names[s.clip] for s in graph.segments if not s.transition}
+    return sorted({t for name, tags in styles.items() if name in present for t in tags})
+
+
+def check_styles(graph, wanted, styles: dict[str, tuple[str, ...]] | None = None
+                 ) -> list[str]:
+    """The wanted styles (``--style``), normalised; an unknown one is an InputError
+    naming the library's styles, so a batch or a server can refuse before any work.
+
+    Examples
+    --------
+    >>> from dancegraph.examples import example_graph
+    >>> try:
+    ...     check_styles(example_graph(), ("nope",))
+    ... except InputError as exc:
+    ...     print(exc)
+    unknown style 'nope': the library's styles are none (its clips carry no style tags)
+    """
+    names = [s.strip().lower() for s in (wanted or ()) if s.strip()]
+    have = library_styles(graph, styles)
+    unknown = [s for s in names if s not in have]
+    if unknown:
+        raise InputError(
+            f"unknown style {unknown[0]!r}: the library's styles are "
+            + (", ".join(have) if have else "none (its clips carry no style tags)"))
+    return names
+
+
 def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.ndarray,
                     structure, p: SearchParams) -> StructuredPlan:
     """The beat sets of a dance that follows ``structure``, and their roles.
@@ -370,16 +405,9 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
 
     # styles: the wanted ones (or all the library has), one per section label
     styles = clip_styles(graph.clip_names, getattr(graph, "library", None))
-    # only clips that kept a segment in the pruned graph offer their styles
-    present = {graph.clip_names[s.clip] for s in graph.segments if not s.transition}
-    have = sorted({t for name, tags in styles.items() if name in present for t in tags})
-    wanted = [s.strip().lower() for s in p.style if s.strip()]
+    have = library_styles(graph, styles)
+    wanted = check_styles(graph, p.style, styles)
     pools: dict[str, frozenset] = {}
-    unknown = [s for s in wanted if s not in have]
-    if unknown:
-        raise InputError(
-            f"unknown style {unknown[0]!r}: the library's styles are "
-            + (", ".join(have) if have else "none (its clips carry no style tags)"))
     if not have:
         notes.append("the library's clips carry no style tags: the dance is untagged")
     else:

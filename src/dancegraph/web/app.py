@@ -256,6 +256,10 @@ class DanceApp:
                 self._graph = g
             return self._graph
 
+    def loaded_graph(self) -> Any:
+        """The motion graph if it is loaded already, else None (without waiting)."""
+        return self._graph
+
     def warm_up(self) -> threading.Thread:
         """Load or build the motion graph in the background, so the first dance is quick.
 

@@ -65,6 +65,7 @@ from ..errors import DanceGraphError, InputError
 from ..limits import BPM_RANGE, MIN_EDIT_SECONDS, RATE_RANGE
 from ..synth.edit import segment_styles
 from ..synth.params import REPEAT_MODES, SearchParams
+from ..synth.structplan import check_styles
 from . import assets
 from .app import DANCE_FIELDS, DanceApp, ServerConfig
 from .beats import BEATS_FIELDS, BeatsChoice
@@ -275,6 +276,12 @@ class Handler(RequestHandler):
             params = SearchParams.from_kwargs(raw)
         except InputError as exc:
             raise HTTPError(400, str(exc)) from None
+        graph = self.app.loaded_graph()
+        if params.style and graph is not None:   # (not loaded yet: the job says it)
+            try:
+                check_styles(graph, params.style)
+            except InputError as exc:
+                raise HTTPError(400, f"field 'params': {exc}") from None
         choice = BeatsChoice.parse({k: body.get(k) for k in BEATS_FIELDS})
         job = self.app.start_dance(song_id, seed=_seed(body.get("seed", 0)), params=params,
                                    beats=choice)
