@@ -105,6 +105,19 @@ def test_beats_file_past_the_end_of_the_song_is_refused(tmp_path):
     assert len(song_beats(y, sr, beats_file=path).times) == len(ref) + 1
 
 
+def test_a_beats_file_of_onsets_not_beats_is_refused(tmp_path):
+    # a file of 17000 times on a 600 s song (onsets or frames: 1700 bpm) was taken as
+    # beats, and the structure analysis of a beats x beats matrix took 1.5 GB and failed
+    y = np.zeros(10 * 8000, dtype=np.float32)
+    path = tmp_path / "onsets.beats"
+    path.write_text("".join(f"{t:.3f}\n" for t in np.arange(0.0, 9.9, 0.05)))   # 1200 bpm
+    with pytest.raises(InputError, match=r"onsets\.beats: the beats run at 1200 bpm "
+                       r"\(median interval 50 ms\), faster than the 400 bpm"):
+        song_beats(y, 8000, beats_file=path)
+    path.write_text("".join(f"{t:.3f}\n" for t in np.arange(0.0, 9.9, 0.16)))   # 375 bpm
+    assert len(song_beats(y, 8000, beats_file=path).times) == 62
+
+
 def test_beats_from_times_edge_cases():
     b = beats_from_times([2.0], [], [1.0], "file")
     assert b.bpm == 0.0 and b.tempo_curve.tolist() == [0.0]

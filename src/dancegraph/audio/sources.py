@@ -111,6 +111,13 @@ def beats_from_file(path: str | os.PathLike[str], envelope: Envelope, *,
     time may lie after it.
     """
     times = read_beats_file(path, end=end)
+    if len(times) > 2:
+        bpm = 60.0 / float(np.median(np.diff(times)))
+        if bpm > BPM_RANGE[1]:     # onsets or frames, not beats (and beats² of memory)
+            raise InputError(f"the beats run at {bpm:.0f} bpm (median interval "
+                             f"{60.0 / bpm * 1000:.0f} ms), faster than the "
+                             f"{BPM_RANGE[1]:.0f} bpm a dance follows: give one time per "
+                             "beat", path=path)
     p = Path(path)
     sib = p.with_suffix(".downbeats")
     down = read_beats_file(sib, end=end) if (sib != p and sib.is_file()) else np.zeros(0)
