@@ -111,7 +111,9 @@ class Choreography:
     downbeats : tuple of float
     bpm : float
     tempo_edits : tuple of str
-        ``START-END:RATE`` edits applied to the original song (already in ``song``).
+        ``START-END:RATE`` edits in the order they were applied (already in ``song``),
+        each in the seconds of the song it was applied to: the first in the original
+        song's, an edit of an edited plan (``edit --edit``) in the edited song's.
     graph : dict
         ``key`` (:func:`~dancegraph.graph.store.graph_key`) and ``format``
         (the graph file-format version).
