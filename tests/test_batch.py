@@ -296,3 +296,22 @@ def test_an_unknown_style_is_refused_before_any_song(tmp_path, songs_dir, graph_
     with pytest.raises(InputError, match="unknown style 'nope'"):
         run_batch([songs_dir / "short.wav"], tmp_path / "p", graph=example_graph(),
                   options={"style": ("nope",)})
+
+
+def test_a_broken_link_or_a_pipe_in_the_folder_is_a_failed_row(tmp_path, songs_dir,
+                                                               graph_file):
+    """A broken symlink ``b.wav`` in a songs folder was left out of the batch without a
+    word, and a pipe ``p.wav`` reported as 'no such file'; each is now a song whose row
+    says why it cannot be read, while the others are danced."""
+    d = tmp_path / "songs"
+    d.mkdir()
+    shutil.copy(songs_dir / "short.wav", d / "a.wav")
+    (d / "b.wav").symlink_to(tmp_path / "gone.wav")
+    os.mkfifo(d / "p.wav")
+    out = tmp_path / "out"
+    res = run_batch([d], out, library=graph_file)
+    rows = {r["folder"]: r for r in res.rows}
+    assert rows["a"]["status"] == "done"
+    assert rows["b"]["status"] == "failed" and "a broken link (to " in rows["b"]["error"]
+    assert rows["p"]["status"] == "failed" and "not a regular file" in rows["p"]["error"]
+    assert not (out / "b").exists() and not (out / "p").exists()

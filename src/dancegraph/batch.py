@@ -124,7 +124,18 @@ class BatchResult:
 
 
 def _is_audio(p: Path) -> bool:
-    return p.is_file() and p.suffix.lower() in AUDIO_EXTENSIONS
+    # not only regular files: a broken link or a pipe named song.wav is a song that
+    # fails with its reason (:func:`_not_readable`), not one that vanishes from the batch
+    return p.suffix.lower() in AUDIO_EXTENSIONS and not p.is_dir()
+
+
+def _not_readable(p: Path) -> str | None:
+    """Why ``p`` cannot be read as a song file, or None (a regular file)."""
+    if p.is_file():
+        return None
+    if p.is_symlink() and not p.exists():
+        return f"a broken link (to {os.readlink(p)})"
+    return "not a regular file (a pipe, socket or device)" if p.exists() else "no such file"
 
 
 def find_songs(inputs: Iterable[str | os.PathLike[str]]) -> list[Song]:
@@ -224,6 +235,9 @@ def dance_song(task: _Task, graph: Any) -> dict[str, Any]:
     t0 = time.perf_counter()
     folder = task.folder
     try:
+        why = _not_readable(Path(task.song.path))
+        if why is not None:
+            raise InputError(why, path=task.song.path)
         fresh = not folder.exists() or (folder.is_dir() and not any(folder.iterdir()))
         ours = (folder / STARTED_MARKER).is_file()
         if not (fresh or ours or task.force):
