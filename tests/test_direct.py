@@ -121,6 +121,9 @@ def test_plan_json_round_trip(tmp_path):
     (lambda d: d["segments"][1].update(drift=["a"] * 7), r"segments\[1\]: field 'drift'"),
     (lambda d: d["segments"][1].update(place=[0, float("nan"), 0]),
      r"segments\[1\]: field 'place'"),
+    # 1e308 overflowed in the placement and crashed while writing the report's JSON
+    (lambda d: d["segments"][1].update(place=[0, 1e308, 0]),
+     r"segments\[1\]: field 'place' must be \[theta, x, z\] within ±1e\+06"),
     # kept without a look: a hand-edited ["garbage"] was written back into the next plan
     (lambda d: d.update(tempo_edits=["garbage"]), r"field 'tempo_edits\[0\]': tempo edit"),
     (lambda d: d.update(tempo_edits=[{"a": 1}]), r"field 'tempo_edits\[0\]'"),

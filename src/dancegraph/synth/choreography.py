@@ -64,6 +64,9 @@ __all__ = ["PLAN_FORMAT", "PLAN_VERSION", "FLOOR_WINDOW", "LOCK_BLEND", "Blend",
            "plan_from_dance", "realise_plan", "plan_report", "locality_margin", "fill_anchors",
            "plan_json", "plan_from_json", "load_plan", "save_plan", "entry_frames", "chunks"]
 
+#: The largest |theta|, |x| or |z| of a segment's ``place`` (rad, m) a plan may hold.
+PLACE_LIMIT = 1.0e6
+
 
 def save_plan(plan: Choreography, graph, path: str | Path, *, force: bool = False) -> Path:
     """Write ``plan.json`` atomically (OutputExistsError without ``force``)."""
@@ -168,6 +171,9 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
         pl = _need(d, "place", list, w)
         if len(pl) != 3 or not all(map(_finite, pl)):
             raise InputError(f"{w}: field 'place' must be [theta, x, z]")
+        if max(abs(float(v)) for v in pl) > PLACE_LIMIT:   # overflowed later (1e308)
+            raise InputError(f"{w}: field 'place' must be [theta, x, z] within "
+                             f"±{PLACE_LIMIT:g} (radians, metres)")
         anchors = d.get("anchors")
         if anchors is not None:
             if not isinstance(anchors, list) or not all(
