@@ -239,6 +239,17 @@ def test_silence_gives_zero_beats_and_a_warning():
     assert len(b.times) == 0
 
 
+@pytest.mark.parametrize("method", ["default", "paper"])
+def test_a_dc_offset_alone_is_silence(method):
+    # a loud constant (a DC offset, no sound) once gave 33 beats of strength 0
+    with pytest.warns(UserWarning, match="silent"):
+        b = detect_beats(np.full(SR * 20, 0.3, dtype=np.float32), SR, method=method)
+    assert len(b.times) == 0
+    y, _ = click_track(120, 8.0)
+    b = detect_beats(y + 0.3, SR)                 # an offset under music changes nothing
+    assert b.bpm == pytest.approx(120, rel=0.02)
+
+
 def test_short_audio():
     y, _ = click_track(120, 1.8)
     with warnings.catch_warnings():

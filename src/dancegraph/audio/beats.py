@@ -219,8 +219,8 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     Returns
     -------
     Beats
-        Zero beats (and a ``UserWarning``) for silent audio or audio too short to hold
-        two beats.
+        Zero beats (and a ``UserWarning``) for silent audio (a constant DC offset
+        counts as silence) or audio too short to hold two beats.
 
     Raises
     ------
@@ -260,9 +260,10 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     p = _tracker_params(method, params, kwargs)
     if features is not None and isinstance(p, TrackerParams):
         _check_features(features, y, sr, p)
-    if y.size == 0 or float(np.sqrt(np.mean(y.astype(np.float64) ** 2))) < SILENCE_RMS:
-        warnings.warn("audio is silent (RMS below -70 dBFS): no beats", UserWarning,
-                      stacklevel=2)
+    # the RMS around the mean: a constant (DC offset) holds no beats however loud it is
+    if y.size == 0 or float(np.std(y.astype(np.float64))) < SILENCE_RMS:
+        warnings.warn("audio is silent (RMS below -70 dBFS, DC offset removed): no beats",
+                      UserWarning, stacklevel=2)
         return make_beats([], [], [], method=method)
     dur = y.size / float(sr)
     if dur < 1.0:
