@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import soundfile as sf
@@ -9,6 +14,8 @@ from conftest import MUSIC, require_path
 
 from dancegraph.audio.io import AUDIO_EXTENSIONS, load_audio, resample_audio, save_audio
 from dancegraph.errors import InputError, OutputExistsError
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 
 def tone(sr: int, seconds: float = 0.5, f: float = 440.0, amp: float = 0.5) -> np.ndarray:
@@ -201,6 +208,20 @@ def test_save_audio(tmp_path):
         y, _ = load_audio(q, mono=False)
         assert y.shape[1] == 2
     assert set(AUDIO_EXTENSIONS) == {".wav", ".flac", ".ogg", ".mp3"}
+
+
+def test_a_long_ogg_is_written_without_crashing(tmp_path):
+    # one write of a 75 s OGG overflowed libvorbis's stack: `stretch song.wav out.ogg`
+    # of any song over about a minute died with SIGSEGV; a subprocess, so a crash fails
+    code = ("import sys, numpy as np; from dancegraph.audio.io import save_audio; "
+            "y = np.random.default_rng(0).uniform(-0.3, 0.3, 44100 * 75).astype('float32'); "
+            "save_audio(sys.argv[1], y, 44100)")
+    out = tmp_path / "long.ogg"
+    run = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True,
+                         text=True, timeout=600, env={**os.environ, "PYTHONPATH": SRC})
+    assert run.returncode == 0, run.stderr[-500:] or f"exit status {run.returncode}"
+    info = sf.info(out)
+    assert info.samplerate == 44100 and info.frames == 44100 * 75
 
 
 def test_shared_music_loads():

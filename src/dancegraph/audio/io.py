@@ -156,6 +156,10 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     return np.ascontiguousarray(out, dtype=np.float32), int(file_sr)
 
 
+_WRITE_BLOCK = 1 << 16
+"""Frames per write call of :func:`save_audio`."""
+
+
 def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
                force: bool = False) -> Path:
     """Write ``samples`` (``[N]`` or ``[N, C]``, float) atomically.
@@ -208,7 +212,12 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
     fmt, subtype = _FORMATS[p.suffix.lower()]
     with atomic_path(p, force=force) as tmp:
         try:
-            sf.write(str(tmp), data, int(sr), format=fmt, subtype=subtype)
+            # in blocks: libvorbis copies one write onto the stack (alloca), so an OGG of
+            # more than about a minute written in one call crashes the process (SIGSEGV)
+            with sf.SoundFile(str(tmp), "w", int(sr), 1 if data.ndim == 1 else
+                              int(data.shape[1]), subtype=subtype, format=fmt) as fh:
+                for i in range(0, max(len(data), 1), _WRITE_BLOCK):
+                    fh.write(data[i:i + _WRITE_BLOCK])
         except (sf.LibsndfileError, RuntimeError, ValueError, TypeError) as exc:
             reason = str(exc).splitlines()[-1] if str(exc) else type(exc).__name__
             raise InputError(f"cannot write audio ({reason})", path=p) from None
