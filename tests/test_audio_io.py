@@ -224,6 +224,21 @@ def test_a_long_ogg_is_written_without_crashing(tmp_path):
     assert info.samplerate == 44100 and info.frames == 44100 * 75
 
 
+def test_an_ogg_over_200_khz_is_refused_not_a_crash(tmp_path):
+    # libvorbis dies with SIGSEGV on a rate over 200 kHz: `stretch a_384k.wav out.ogg`
+    # crashed after the stretching; now exit 2 and a one-line error, before the work
+    sf.write(tmp_path / "in.wav", tone(384000, 0.5), 384000)
+    out = tmp_path / "out.ogg"
+    run = subprocess.run([sys.executable, "-m", "dancegraph", "stretch", str(tmp_path / "in.wav"),
+                          str(out), "--rate", "1.1"], capture_output=True, text=True,
+                         timeout=600, env={**os.environ, "PYTHONPATH": SRC})
+    assert run.returncode == 2, f"exit status {run.returncode}"
+    assert "out.ogg: OGG Vorbis holds at most 200000 Hz, the audio has 384000 Hz" in run.stderr
+    assert "Traceback" not in run.stderr and not out.exists()
+    save_audio(tmp_path / "ok.ogg", tone(200000, 0.5), 200000)     # the limit itself holds
+    assert sf.info(tmp_path / "ok.ogg").samplerate == 200000
+
+
 def test_shared_music_loads():
     music = require_path(MUSIC)
     f = music / "annotated" / "tutorial_easy_pop_Shampoo.flac"

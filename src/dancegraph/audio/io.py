@@ -12,7 +12,7 @@ from .._util import atomic_path
 from ..errors import InputError
 
 __all__ = ["load_audio", "save_audio", "resample_audio", "check_audio_output",
-           "check_audio_extension", "AUDIO_EXTENSIONS", "MP3_RATES"]
+           "check_audio_extension", "AUDIO_EXTENSIONS", "MP3_RATES", "OGG_MAX_RATE"]
 
 _FORMATS = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
             ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}
@@ -228,6 +228,10 @@ MP3_RATES = (8000, 11025, 12000, 16000, 22050, 24000, 32000, 44100, 48000)
 """The sample rates an MP3 file holds (MPEG-1, 2 and 2.5)."""
 
 
+OGG_MAX_RATE = 200000
+"""The highest sample rate an OGG Vorbis file holds (Hz)."""
+
+
 def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1) -> Path:
     """Refuse an audio output its format cannot hold, before the work that makes it.
 
@@ -250,7 +254,8 @@ def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1)
     ------
     InputError
         An unknown extension, or an MP3 of more than 2 channels or of a rate not in
-        :data:`MP3_RATES`, or a FLAC of more than 8 channels.
+        :data:`MP3_RATES`, an OGG of a rate over :data:`OGG_MAX_RATE`, or a FLAC of
+        more than 8 channels.
 
     Examples
     --------
@@ -268,6 +273,10 @@ def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1)
         raise InputError(f"MP3 cannot hold {int(sr)} Hz audio (its rates: "
                          f"{', '.join(map(str, MP3_RATES))}); write .wav, .flac or .ogg",
                          path=p)
+    if ext == ".ogg" and int(sr) > OGG_MAX_RATE:
+        # libvorbis crashes the process (SIGSEGV) on a higher rate
+        raise InputError(f"OGG Vorbis holds at most {OGG_MAX_RATE} Hz, the audio has "
+                         f"{int(sr)} Hz; write .wav or .flac", path=p)
     if ext == ".flac" and channels > 8:
         raise InputError(f"FLAC holds at most 8 channels, the audio has {channels}; write "
                          ".wav or .ogg", path=p)
