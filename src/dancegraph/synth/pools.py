@@ -22,7 +22,6 @@ from ..errors import InputError
 from ..motion.style import MIRROR_SUFFIX, base_clip
 from .beam import Beam, FillQuery, Uniforms, fill
 from .params import SearchParams
-from .routes import beam_history
 from .tables import GraphTables
 
 __all__ = ["style_pools", "mirror_map", "mirror_chain", "StyleRules"]
@@ -213,13 +212,12 @@ class StyleRules:
             return every
         seg = self._seg_styles()
         cur = every
+        node = beam.node          # the chain k sets back (beam_history(beam, k)), walked once
         for k in range(self.i):
             j = self.i - 1 - k
-            if plan.roles[j].section != role.section:
+            if plan.roles[j].section != role.section or node is None:
                 break
-            chain = beam_history(beam, k)
-            if chain is None:
-                break
+            chain, node = node[1], node[0]
             for d, _e in reversed(chain):
                 tags = seg.get(d)
                 if tags is None:          # an entering transition, or relaxed material
