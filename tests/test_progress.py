@@ -71,3 +71,23 @@ def _report(d):
     p = d / "report.json"
     p.write_text('{"beats": [0.5, 1.0, 1.5]}')
     return p
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_an_error_on_a_terminal_starts_a_line_of_its_own(tmp_path, monkeypatch):
+    # it ran on after the stage's bar: "finding the beats: 0.0 sdancegraph: error: ..."
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    term = _Terminal()
+    monkeypatch.setattr("sys.stderr", term)
+    silent = tmp_path / "silent.wav"
+    save_audio(silent, np.zeros(4 * 22050, np.float32), 22050)
+    assert main(["dance", str(silent), "-o", str(tmp_path / "o")]) == 2
+    text = term.getvalue()
+    assert "finding the beats: " in text           # the bars were drawn
+    lines = re.split(r"[\r\n]", text)
+    errors = [ln for ln in lines if "dancegraph: error:" in ln]
+    assert errors and all(ln.startswith("dancegraph: error: ") for ln in errors), lines

@@ -139,6 +139,13 @@ def _progress(args: argparse.Namespace):
     return bars if bars.enable else None
 
 
+def _close(bars) -> None:
+    """End the stage under way's bar line, so an error (or a note) starts a line of its
+    own instead of running on after ``finding the beats: 0.0 s``."""
+    if bars is not None:
+        bars.close()
+
+
 def _notes(result: dict[str, Any]) -> None:
     for note in result["report"].get("notes") or ():
         _say(f"note: {note}")
@@ -215,10 +222,14 @@ def cmd_dance(args: argparse.Namespace) -> int:
     options = dance_options(args)
     from ..pipeline import run_dance
 
-    result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
-                       beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
-                       video=args.video, force=args.force, on_progress=_progress(args),
-                       params=params, **options)
+    bars = _progress(args)
+    try:
+        result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
+                           beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
+                           video=args.video, force=args.force, on_progress=bars,
+                           params=params, **options)
+    finally:
+        _close(bars)
     _notes(result)
     print(summary(result))
     return 0
@@ -231,9 +242,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     options = dance_options(args)
     from ..pipeline import run_demo
 
-    result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
-                      seed=args.seed, on_progress=_progress(args), notify=_say, params=params,
-                      **options)
+    bars = _progress(args)
+    try:
+        result = run_demo(args.music, library=args.library, out_dir=args.output,
+                          force=args.force, seed=args.seed, on_progress=bars, notify=_say,
+                          params=params, **options)
+    finally:
+        _close(bars)
     _notes(result)
     print(summary(result))
     print(f"music: {result['music']}")

@@ -112,8 +112,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
                 frames["t0"], frames["n0"] = time.perf_counter(), frames["n"]
 
     t0 = time.perf_counter()
-    out = render(motion, args.music, args.output, beats=beats, size=args.size,
-                 fps=args.fps, force=args.force, on_progress=on_progress)
+    try:
+        out = render(motion, args.music, args.output, beats=beats, size=args.size,
+                     fps=args.fps, force=args.force, on_progress=on_progress)
+    finally:
+        bars.close()          # an error starts a line of its own, not the bar's
     t1 = time.perf_counter()
     print(out)
     n = frames["n"]
