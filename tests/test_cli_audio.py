@@ -197,3 +197,22 @@ def test_stretch_and_structure_outputs_are_not_their_inputs(tmp_path, capsys):
                  "--force"]) == 2
     assert "--plot would overwrite the input --beats" in capsys.readouterr().err
     assert beats.read_bytes() == before and not (tmp_path / "x.wav").exists()
+
+
+def test_structure_analyses_the_song_once(tmp_path, capsys, monkeypatch):
+    # `structure` ran the spectrogram and chromagram twice (for the beats, then again for
+    # the sections): a 10-minute song took 10 s instead of 4; now one analysis, as `dance`
+    import dancegraph.audio.onset as onset
+
+    song = tmp_path / "song.wav"
+    kick_song(song, seconds=20.0)
+    calls = []
+    real = onset._stft_mag
+    monkeypatch.setattr(onset, "_stft_mag", lambda *a: calls.append(a[1:]) or real(*a))
+    y, sr = sf.read(song, dtype="float32")
+    onset.onset_features(y, sr, chroma=True)
+    once = len(calls)
+    calls.clear()
+    assert main(["structure", str(song), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["sections"]
+    assert len(calls) == once, calls

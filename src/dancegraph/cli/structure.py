@@ -30,6 +30,7 @@ def cmd_structure(args: argparse.Namespace) -> int:
 
     from .._util import check_distinct
     from ..audio.io import load_audio
+    from ..audio.onset import onset_features
     from ..audio.structure import analyze_structure
     from ..errors import InputError
     from ..pipeline import song_beats
@@ -40,15 +41,17 @@ def cmd_structure(args: argparse.Namespace) -> int:
 
         check_plot_path(args.plot, args.force)
     y, sr = load_audio(args.audio)
+    # one onset analysis (with its chromagram) for the beats and the sections, as `dance`
+    features = onset_features(y, sr, chroma=True)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         beats = song_beats(y, sr, beats_file=args.beats, audio_name=str(args.audio),
-                           tempo_octave=args.tempo_octave, require=False)
+                           tempo_octave=args.tempo_octave, require=False, features=features)
     for w in caught:
         warn(f"{args.audio}: {w.message}")
     if len(beats.times) < 2:
         raise InputError("no beats found (give --beats FILE)", path=args.audio)
-    st = analyze_structure(y, sr, beats)
+    st = analyze_structure(y, sr, beats, features=features)
     for note in st.notes:
         warn(f"{args.audio}: {note}")
     if args.json:
