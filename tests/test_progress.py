@@ -91,3 +91,26 @@ def test_an_error_on_a_terminal_starts_a_line_of_its_own(tmp_path, monkeypatch):
     lines = re.split(r"[\r\n]", text)
     errors = [ln for ln in lines if "dancegraph: error:" in ln]
     assert errors and all(ln.startswith("dancegraph: error: ") for ln in errors), lines
+
+
+def test_beats_and_structure_show_their_stages_on_a_terminal(tmp_path, monkeypatch, capsys):
+    # a 30-minute song took 15 s (`beats`) and 26 s (`structure`) with nothing on screen
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    song = tmp_path / "song.wav"
+    y = np.zeros(22050 * 8, np.float32)
+    y[(np.arange(16) * 0.5 * 22050).astype(int)] = 1.0           # clicks at 120 bpm
+    save_audio(song, y, 22050)
+    for argv, stages in ((["beats", str(song)], ["reading the song", "finding the beats"]),
+                         (["structure", str(song)], ["reading the song", "finding the beats",
+                                                     "finding the sections"])):
+        term = _Terminal()
+        monkeypatch.setattr("sys.stderr", term)
+        assert main(argv) == 0
+        for stage in stages:
+            assert f"{stage}: " in term.getvalue()
+        assert "finding" not in capsys.readouterr().out         # stdout stays clean
+        monkeypatch.setenv("DANCEGRAPH_NO_PROGRESS", "1")
+        term = _Terminal()
+        monkeypatch.setattr("sys.stderr", term)
+        assert main(argv) == 0 and "finding" not in term.getvalue()
+        monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS")

@@ -47,19 +47,28 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _track(path: Path, method: str, params: dict | None = None,
            tempo_octave: str | None = None):
-    """Load and track one file, relaying warnings; returns (samples, sr, beats, seconds)."""
+    """Load and track one file, relaying warnings; returns (samples, sr, beats, seconds).
+
+    On a terminal a bar line per stage (reading, finding the beats) shows the work."""
     import time
     import warnings
 
+    from .._util import StageProgress
     from ..audio.beats import detect_beats
     from ..audio.io import load_audio
 
+    bars = StageProgress()
     t0 = time.perf_counter()
-    y, sr = load_audio(path)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        beats = detect_beats(y, sr, method=method, tempo_octave=tempo_octave,
-                             **(params or {}))
+    try:
+        bars(0.0, "reading the song")
+        y, sr = load_audio(path)
+        bars(0.3, "finding the beats")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            beats = detect_beats(y, sr, method=method, tempo_octave=tempo_octave,
+                                 **(params or {}))
+    finally:
+        bars.close()
     seconds = time.perf_counter() - t0
     for w in caught:
         warn(f"{path}: {w.message}")

@@ -28,7 +28,7 @@ def cmd_structure(args: argparse.Namespace) -> int:
     """``dancegraph structure AUDIO [--json] [--plot PNG] [--beats FILE]``."""
     import warnings
 
-    from .._util import check_distinct
+    from .._util import StageProgress, check_distinct
     from ..audio.io import load_audio
     from ..audio.onset import onset_features
     from ..audio.structure import analyze_structure
@@ -40,18 +40,28 @@ def cmd_structure(args: argparse.Namespace) -> int:
         from ..render.plots import check_plot_path
 
         check_plot_path(args.plot, args.force)
-    y, sr = load_audio(args.audio)
-    # one onset analysis (with its chromagram) for the beats and the sections, as `dance`
-    features = onset_features(y, sr, chroma=True)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        beats = song_beats(y, sr, beats_file=args.beats, audio_name=str(args.audio),
-                           tempo_octave=args.tempo_octave, require=False, features=features)
+    bars = StageProgress()          # a bar line per stage, on a terminal only
+    st = None
+    try:
+        bars(0.0, "reading the song")
+        y, sr = load_audio(args.audio)
+        bars(0.2, "finding the beats")
+        # one onset analysis (with its chromagram) for the beats and the sections
+        features = onset_features(y, sr, chroma=True)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            beats = song_beats(y, sr, beats_file=args.beats, audio_name=str(args.audio),
+                               tempo_octave=args.tempo_octave, require=False,
+                               features=features)
+        if len(beats.times) >= 2:
+            bars(0.7, "finding the sections")
+            st = analyze_structure(y, sr, beats, features=features)
+    finally:
+        bars.close()
     for w in caught:
         warn(f"{args.audio}: {w.message}")
-    if len(beats.times) < 2:
+    if st is None:
         raise InputError("no beats found (give --beats FILE)", path=args.audio)
-    st = analyze_structure(y, sr, beats, features=features)
     for note in st.notes:
         warn(f"{args.audio}: {note}")
     if args.json:
