@@ -239,6 +239,24 @@ def test_an_ogg_over_200_khz_is_refused_not_a_crash(tmp_path):
     assert sf.info(tmp_path / "ok.ogg").samplerate == 200000
 
 
+def test_channels_that_cancel_in_the_mono_mix_are_an_input_error(tmp_path):
+    # a stereo song with one channel's polarity inverted mixed to silence: `beats` said
+    # "audio is silent" of a loud file and `dance` found no beats; now it says why
+    x = tone(22050, 4.0)
+    p = tmp_path / "inverted.wav"
+    sf.write(p, np.stack([x, -x], axis=1), 22050)
+    with pytest.raises(InputError, match=r"inverted\.wav: its channels cancel out when "
+                       r"mixed to mono .*polarity is inverted"):
+        load_audio(p)
+    assert load_audio(p, mono=False)[0].shape == (len(x), 2)     # the channels load
+    quiet = tmp_path / "quiet.wav"                               # a quiet file is not that
+    sf.write(quiet, np.stack([x, -x], axis=1) * 1e-4, 22050, subtype="FLOAT")
+    assert len(load_audio(quiet)[0]) == len(x)
+    partial = tmp_path / "partial.wav"                           # nor a mix that keeps sound
+    sf.write(partial, np.stack([x, -0.5 * x], axis=1), 22050)
+    assert len(load_audio(partial)[0]) == len(x)
+
+
 def test_shared_music_loads():
     music = require_path(MUSIC)
     f = music / "annotated" / "tutorial_easy_pop_Shampoo.flac"

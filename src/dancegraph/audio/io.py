@@ -92,6 +92,14 @@ def _wav_truncation(p: Path) -> tuple[int, int] | None:
     return None
 
 
+_QUIET_RMS = 3e-4
+"""The RMS (about -70 dBFS) below which a mono mix counts as silence."""
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x, dtype=np.float64))))
+
+
 def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
                mono: bool = True) -> tuple[np.ndarray, int]:
     """Read an audio file.
@@ -115,8 +123,9 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     Raises
     ------
     InputError
-        The file is missing, not audio, corrupt, holds no samples or NaN/inf samples, or
-        is a WAV file cut short of the audio its header declares.
+        The file is missing, not audio, corrupt, holds no samples or NaN/inf samples, is
+        a WAV file cut short of the audio its header declares, or (``mono``) its channels
+        cancel out in the mix (a channel of inverted polarity).
 
     Examples
     --------
@@ -148,6 +157,14 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     if data.size and not np.all(np.isfinite(data)):
         raise InputError("audio holds NaN or infinite samples", path=p)
     out = data.mean(axis=1) if mono else data
+    if mono and data.shape[1] > 1 and _rms(out) < _QUIET_RMS:
+        loud = max(_rms(data[:, c]) for c in range(data.shape[1]))
+        if loud > 10 * _QUIET_RMS:
+            # a channel of inverted polarity: the mix is silence, the song is not
+            raise InputError(f"its channels cancel out when mixed to mono (a channel at "
+                             f"{20 * np.log10(loud):.0f} dBFS, the mix below -70 dBFS: one "
+                             "channel's polarity is inverted); mix it to mono yourself, "
+                             "e.g. ffmpeg -af 'pan=mono|c0=c0-c1'", path=p)
     if sr is not None and int(sr) != int(file_sr):
         if int(sr) <= 0:
             raise InputError(f"sample rate must be positive, got {sr}")
