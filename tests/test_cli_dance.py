@@ -115,6 +115,21 @@ def test_demo_command(tmp_path, graph_file, capsys, monkeypatch):
     assert (out / "report.json").is_file()
 
 
+def test_demo_of_a_song_without_beats_names_options_it_has(tmp_path, capsys, monkeypatch):
+    # demo said "give the tempo with --bpm B (or ... --beats FILE)": demo has neither
+    from dancegraph.examples import example_graph
+
+    monkeypatch.setenv("DANCEGRAPH_FFMPEG", str(tmp_path / "no-ffmpeg"))
+    lib = example_graph().save(tmp_path / "example.graph")
+    silent = tmp_path / "silent.wav"
+    save_audio(silent, np.zeros(4 * 22050, np.float32), 22050)
+    assert main(["demo", "--music", str(silent), "--library", str(lib), "-o",
+                 str(tmp_path / "demo")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no beats detected" in err
+    assert f"`dancegraph dance {silent} --bpm B`" in err
+
+
 def _click_song(path, seconds: float = 6.0, period: float = 0.5, sr: int = 22050):
     y = np.zeros(int(seconds * sr), np.float32)
     for t in 0.4 + period * np.arange(int((seconds - 0.4) / period)):

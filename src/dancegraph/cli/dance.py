@@ -240,6 +240,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     check_output_dir(args.output)
     params = search_params(args)
     options = dance_options(args)
+    from ..batch import _DANCE_REMEDY
+    from ..errors import DanceGraphError
     from ..pipeline import run_demo
 
     bars = _progress(args)
@@ -247,6 +249,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
         result = run_demo(args.music, library=args.library, out_dir=args.output,
                           force=args.force, seed=args.seed, on_progress=bars, notify=_say,
                           params=params, **options)
+    except DanceGraphError as exc:
+        if not exc.reason.endswith(_DANCE_REMEDY):
+            raise
+        # dance's remedy names --bpm and --beats, which demo does not have
+        new = type(exc)(exc.reason[:-len(_DANCE_REMEDY)] + "; give the tempo with "
+                        f"`dancegraph dance {args.music} --bpm B` (or beat times with "
+                        "--beats FILE)", path=exc.path, line=exc.line)
+        if "remedy" in exc.__dict__:
+            new.remedy = exc.remedy
+        raise new from None
     finally:
         _close(bars)
     _notes(result)
