@@ -128,6 +128,24 @@ def test_eval_beats_json_csv_and_skips(tmp_path, capsys):
     assert main(["eval-beats", str(empty)]) == 2
 
 
+def test_eval_beats_refuses_reference_beats_after_the_song(tmp_path, capsys):
+    # a 6 s song with a .beats file of a longer song was scored (F 0, in the mean) in silence
+    d = tmp_path / "set"
+    d.mkdir()
+    ref = kick_song(d / "a.wav", seconds=15.0)
+    (d / "a.beats").write_text("".join(f"{t:.4f}\n" for t in ref))
+    kick_song(d / "b.wav", seconds=6.0)
+    (d / "b.beats").write_text("".join(f"{t:.4f}\n" for t in ref))   # a's beats
+    assert main(["eval-beats", str(d)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert f"{d / 'b.beats'}:" in err and "after the end of the song (6.000 s)" in err
+    (d / "b.beats").write_text("".join(f"{t:.4f}\n" for t in ref if t <= 6.0))
+    (d / "b.downbeats").write_text("0.25\n2.25\n9.0\n")
+    assert main(["eval-beats", str(d)]) == 2
+    assert "b.downbeats:3: time 9.0 s is after the end" in capsys.readouterr().err
+
+
 def test_eval_beats_on_shared_midi(tmp_path, capsys):
     midi = require_path(MUSIC / "midi")
     d = tmp_path / "m"

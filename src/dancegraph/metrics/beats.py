@@ -255,9 +255,10 @@ def evaluate_beats(files: Iterable[str | os.PathLike[str]], method: str = "defau
     """
     rows: list[dict[str, Any]] = []
     for f in map(Path, files):
-        ref = read_beats_file(f.with_suffix(".beats"))
         t0 = time.perf_counter()
         y, sr = load_audio(f)
+        # a reference beat after the song's end is another song's annotation (or a typo)
+        ref = read_beats_file(f.with_suffix(".beats"), end=len(y) / sr)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             beats = detect_beats(y, sr, method=method)
@@ -271,8 +272,8 @@ def evaluate_beats(files: Iterable[str | os.PathLike[str]], method: str = "defau
                                "bpm": round(beats.bpm, 2), "seconds": round(seconds, 4)}
         dbf = f.with_suffix(".downbeats")
         if dbf.is_file():
-            row["downbeat_f_measure"] = downbeat_f_measure(read_beats_file(dbf),
-                                                           beats.downbeats)
+            row["downbeat_f_measure"] = downbeat_f_measure(
+                read_beats_file(dbf, end=len(y) / sr), beats.downbeats)
         row["skipped"] = (None if s["n_reference"] else
                           "no reference beat after the 5 s trim")
         rows.append(row)
