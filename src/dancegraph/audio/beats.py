@@ -260,15 +260,19 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     p = _tracker_params(method, params, kwargs)
     if features is not None and isinstance(p, TrackerParams):
         _check_features(features, y, sr, p)
-    # the RMS around the mean: a constant (DC offset) holds no beats however loud it is
-    if y.size == 0 or float(np.std(y.astype(np.float64))) < SILENCE_RMS:
-        warnings.warn("audio is silent (RMS below -70 dBFS, DC offset removed): no beats",
-                      UserWarning, stacklevel=2)
+    if y.size == 0 or float(np.sqrt(np.mean(y.astype(np.float64) ** 2))) < SILENCE_RMS:
+        warnings.warn("audio is silent (RMS below -70 dBFS): no beats", UserWarning,
+                      stacklevel=2)
         return make_beats([], [], [], method=method)
     dur = y.size / float(sr)
     if dur < 1.0:
         warnings.warn(f"audio is {dur:.2f} s long: too short to hold two beats (need 1 s)",
                       UserWarning, stacklevel=2)
+        return make_beats([], [], [], method=method)
+    if float(np.std(y.astype(np.float64))) < SILENCE_RMS:
+        # a constant (a DC offset) holds no beats however loud it is
+        warnings.warn(f"audio is silent: a constant {float(np.mean(y)):+.3f} (a DC offset, "
+                      "no sound): no beats", UserWarning, stacklevel=2)
         return make_beats([], [], [], method=method)
     if isinstance(p, PaperParams):
         times, curve, strength = paper_beats(y, int(sr), **p.as_dict())
