@@ -153,7 +153,7 @@ class StructuredFill(StyleRules, FreshRules, MirrorRules):
         src = self.plan.roles[j].motif
         if src is None or src >= self.i:
             return None
-        chain = beam_history(beam, self.i - 1 - src)
+        chain = self._played(beam, src)
         if not chain:
             return None
         segs = tuple(d for d, _ in chain)
@@ -164,6 +164,27 @@ class StructuredFill(StyleRules, FreshRules, MirrorRules):
                 cache[key] = self._mirrored(segs)
             segs = cache[key] or segs
         return segs
+
+    def _played(self, beam: Beam, src: int) -> tuple | None:
+        """The chain beam path ``beam`` played in set ``src`` (``beam_history``), cached
+        on the plan by node: a path's node for set ``src`` is its parent's, so each step
+        of the search looks one node back instead of walking back to ``src``, which
+        grows with the song (a repeat 20 minutes after its first occurrence)."""
+        memo = self.plan.__dict__.setdefault("_played", {})
+        node = beam.node
+        hit = memo.get((id(node), src))
+        if hit is not None and hit[0] is node:
+            return hit[1]
+        parent = None if node is None else node[0]
+        up = memo.get((id(parent), src)) if self.i - 1 > src else None
+        if up is not None and up[0] is parent:
+            chain = up[1]
+        else:
+            chain = beam_history(beam, self.i - 1 - src)
+        if len(memo) > 200_000:
+            memo.clear()
+        memo[(id(node), src)] = (node, chain)        # the node kept: its id stays its own
+        return chain
 
     def _goals(self, tab: GraphTables, beam: Beam) -> list[tuple[int, int, int]]:
         """Where the sets before a repeat steer beam path ``beam``: per repeated set
