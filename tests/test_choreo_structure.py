@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import types
 
 import numpy as np
 import pytest
@@ -16,10 +17,11 @@ from dancegraph.audio.structure import Section, Structure
 from dancegraph.errors import InputError
 from dancegraph.examples import example_graph
 from dancegraph.synth.alternatives import fresh_joins
-from dancegraph.synth.beam import FillQuery
+from dancegraph.synth.beam import Beam, FillQuery
 from dancegraph.synth.params import SearchParams
 from dancegraph.synth.plandata import plan_from_dance
 from dancegraph.synth.player import realise_plan
+from dancegraph.synth.routes import beam_history
 from dancegraph.synth.search import choreograph
 from dancegraph.synth.structured import StructuredFill, mirror_map, structured_sets
 from dancegraph.synth.tables import graph_tables
@@ -553,3 +555,23 @@ def test_a_waltz_with_a_pickup_keeps_bar_sets_and_repeats_its_motif(pickup, tail
         assert sets[-1] == (n - tail, n)
     rep = [r.motif for r in plan.roles if r.section == 1 and r.motif is not None]
     assert len(rep) >= 3, (sets, [r.motif for r in plan.roles])
+
+
+def test_a_repeats_motif_lookup_is_the_beam_history_without_the_walk():
+    # the sets before a repeat walked every beam's history back to the repeat's first
+    # occurrence (quadratic in the song's length); StructuredFill._played looks one node
+    # back through a memo and must give beam_history's chain, on any path and any root
+    rng = np.random.default_rng(3)
+    plan = types.SimpleNamespace()
+    paths = [None, None]          # two paths from a shared root; a re-search starts at None
+    for i in range(40):
+        fill = StructuredFill.__new__(StructuredFill)
+        fill.plan, fill.i = plan, i
+        for k, node in enumerate(paths):
+            beam = Beam(0.0, 0, node, ())
+            for src in rng.choice(max(i, 1), size=min(i, 5), replace=False):
+                assert fill._played(beam, int(src)) == beam_history(beam, i - 1 - int(src))
+            chain = ((int(rng.integers(100)), k),)
+            paths[k] = (node, chain)
+        if i % 7 == 6:            # a path pruned, and a new one from another's node
+            paths[1] = paths[0]
