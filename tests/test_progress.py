@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import re
+import threading
 
 import numpy as np
 from conftest import require_tool
@@ -114,3 +115,24 @@ def test_beats_and_structure_show_their_stages_on_a_terminal(tmp_path, monkeypat
         monkeypatch.setattr("sys.stderr", term)
         assert main(argv) == 0 and "finding" not in term.getvalue()
         monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS")
+
+
+def test_a_stage_clock_runs_while_the_stage_works():
+    # a stage drew "choreographing: 0.0 s" once and nothing more until it ended (a minute
+    # on a 30-minute song: it looked hung); its clock is now redrawn while it works
+    out = io.StringIO()
+    bars = StageProgress(enable=True, file=out)
+    bars.tick = 0.02
+    bars(0.5, "choreographing")
+    moved = re.compile(r"choreographing: (?!0\.0 s)\d+\.\d s")
+    for _ in range(500):                     # wait for a redraw (at most ~10 s)
+        if moved.search(out.getvalue()):
+            break
+        threading.Event().wait(0.02)
+    assert moved.search(out.getvalue())
+    bars(1.0, "done")
+    assert bars._ticker is None and out.getvalue().endswith("\n")
+    text = out.getvalue()
+    bars.tick = 0.01
+    threading.Event().wait(0.1)
+    assert out.getvalue() == text            # nothing drawn after the stage closed

@@ -8,6 +8,7 @@ import os
 import re
 import sys
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TypeVar
@@ -424,6 +425,9 @@ class StageProgress:
 
     _COUNT = re.compile(r"(\D+?) (\d+)/(\d+)")
 
+    tick: float = 0.5
+    """Seconds between redraws of a stage's clock (a stage reports nothing until it ends)."""
+
     def __init__(self, enable: bool | None = None, file=None) -> None:
         if enable is None:
             enable = sys.stderr.isatty() and not os.environ.get("DANCEGRAPH_NO_PROGRESS")
@@ -432,6 +436,12 @@ class StageProgress:
         self.stages: list[str] = []
         self._bar = None
         self._counting: int | None = None       # the total of the counted stage under way
+        self._ticker: tuple[threading.Thread, threading.Event] | None = None
+
+    def _tick(self, bar, stop: threading.Event) -> None:
+        while not stop.wait(self.tick):
+            if self._bar is bar:
+                bar.refresh()
 
     def __call__(self, fraction: float, message: str) -> None:
         m = self._COUNT.fullmatch(message.strip())
@@ -460,10 +470,21 @@ class StageProgress:
 
             self._bar = tqdm(total=None, desc=message, file=self.file, leave=True,
                              bar_format="{desc}: {elapsed_s:.1f} s", dynamic_ncols=True)
+            # the stage's clock runs on while it works (else "choreographing: 0.0 s" for
+            # the minute a long song takes)
+            stop = threading.Event()
+            ticker = threading.Thread(target=self._tick, args=(self._bar, stop), daemon=True)
+            self._ticker = (ticker, stop)
+            ticker.start()
 
     def close(self) -> None:
         """Close the current stage's bar (its line stays, with the time taken)."""
         self._counting = None
+        if self._ticker is not None:             # stopped before the bar's last draw
+            ticker, stop = self._ticker
+            self._ticker = None
+            stop.set()
+            ticker.join()
         if self._bar is not None:
             if self._bar.total:
                 self._bar.n = self._bar.total
