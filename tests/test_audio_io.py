@@ -257,6 +257,15 @@ def test_channels_that_cancel_in_the_mono_mix_are_an_input_error(tmp_path):
     assert len(load_audio(partial)[0]) == len(x)
 
 
+def test_a_folder_is_not_called_missing(tmp_path):
+    # `dancegraph beats songs.wav/` (a folder) said "no such audio file"
+    (tmp_path / "songs.wav").mkdir()
+    with pytest.raises(InputError, match=r"songs\.wav: is a folder, not an audio file"):
+        load_audio(tmp_path / "songs.wav")
+    with pytest.raises(InputError, match="no such audio file"):
+        load_audio(tmp_path / "missing.wav")
+
+
 def test_shared_music_loads():
     music = require_path(MUSIC)
     f = music / "annotated" / "tutorial_easy_pop_Shampoo.flac"

@@ -141,6 +141,8 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     import soundfile as sf
 
     p = Path(path)
+    if p.is_dir():
+        raise InputError("is a folder, not an audio file", path=p)
     if not p.is_file():
         raise InputError("no such audio file", path=p)
     try:
