@@ -136,3 +136,23 @@ def test_a_stage_clock_runs_while_the_stage_works():
     bars.tick = 0.01
     threading.Event().wait(0.1)
     assert out.getvalue() == text            # nothing drawn after the stage closed
+
+
+def test_plots_and_the_click_track_show_their_stages(tmp_path, monkeypatch, capsys):
+    # `beats --plot --click` of a 30-minute song spent 30 s after the beats with nothing
+    # on screen (15 s to plot, 15 s to encode an OGG click track)
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    song = tmp_path / "song.wav"
+    y = np.zeros(22050 * 8, np.float32)
+    y[(np.arange(16) * 0.5 * 22050).astype(int)] = 1.0
+    save_audio(song, y, 22050)
+    for argv, stages in (
+            (["beats", str(song), "--plot", str(tmp_path / "b.png"), "--click",
+              str(tmp_path / "c.wav")], ["plotting", "writing the click track"]),
+            (["structure", str(song), "--plot", str(tmp_path / "s.png")], ["plotting"])):
+        term = _Terminal()
+        monkeypatch.setattr("sys.stderr", term)
+        assert main(argv) == 0
+        for stage in stages:
+            assert f"{stage}: " in term.getvalue()
+    capsys.readouterr()

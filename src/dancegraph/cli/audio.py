@@ -101,7 +101,7 @@ def click_track(samples, sr: int, beats, *, gain: float = 0.5):
 
 def cmd_beats(args: argparse.Namespace) -> int:
     """``dancegraph beats``."""
-    from .._util import check_distinct, check_writable
+    from .._util import StageProgress, check_distinct, check_writable
     from ..audio.beats import read_beats_file, write_beats_file
     from ..audio.io import check_audio_extension, check_audio_output
     from ..metrics.beats import TRIM_NOTE, beat_scores
@@ -127,16 +127,22 @@ def cmd_beats(args: argparse.Namespace) -> int:
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:
         write_beats_file(args.output, beats.times, force=args.force)
-    if args.plot:
-        from ..render.plots import plot_beats
+    bars = StageProgress()          # 15 s each for a 30-minute song: shown on a terminal
+    try:
+        if args.plot:
+            from ..render.plots import plot_beats
 
-        plot_beats(y, sr, beats, args.plot, reference=ref, force=args.force,
-                   title=f"{path.name}: {len(beats.times)} beats, {beats.bpm:.1f} bpm "
-                   f"({beats.method})")
-    if args.click:
-        from ..audio.io import save_audio
+            bars(0.8, "plotting")
+            plot_beats(y, sr, beats, args.plot, reference=ref, force=args.force,
+                       title=f"{path.name}: {len(beats.times)} beats, {beats.bpm:.1f} bpm "
+                       f"({beats.method})")
+        if args.click:
+            from ..audio.io import save_audio
 
-        save_audio(args.click, click_track(y, sr, beats), sr, force=args.force)
+            bars(0.9, "writing the click track")
+            save_audio(args.click, click_track(y, sr, beats), sr, force=args.force)
+    finally:
+        bars.close()
     if args.json:
         obj = {"file": str(path), "method": beats.method, "bpm": round(beats.bpm, 3),
                "meter": beats.meter, "tempo_octave": beats.octave,

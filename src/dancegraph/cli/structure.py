@@ -75,5 +75,11 @@ def cmd_structure(args: argparse.Namespace) -> int:
     if args.plot:
         from ..render.plots import plot_structure
 
-        plot_structure(y, sr, st, args.plot, force=args.force, title=Path(args.audio).name)
+        bars = StageProgress()
+        try:
+            bars(0.9, "plotting")
+            plot_structure(y, sr, st, args.plot, force=args.force,
+                           title=Path(args.audio).name)
+        finally:
+            bars.close()
     return 0
