@@ -441,7 +441,10 @@ class StageProgress:
     def _tick(self, bar, stop: threading.Event) -> None:
         while not stop.wait(self.tick):
             if self._bar is bar:
-                bar.refresh()
+                try:
+                    bar.refresh()
+                except (OSError, ValueError):      # the terminal went away: stop drawing
+                    return
 
     def __call__(self, fraction: float, message: str) -> None:
         m = self._COUNT.fullmatch(message.strip())
