@@ -22,7 +22,7 @@ from dancegraph.batch import (
     run_batch,
 )
 from dancegraph.cli import main
-from dancegraph.errors import InputError, ToolMissingError
+from dancegraph.errors import InputError, OutputExistsError, ToolMissingError
 from dancegraph.examples import example_graph, example_song
 
 MADMOM = MUSIC / "annotated" / "madmom_sample.wav"
@@ -87,6 +87,13 @@ def test_find_songs_folders_files_beats_and_name_clash(tmp_path, songs_dir):
     empty.mkdir()
     with pytest.raises(InputError, match="no audio files"):
         find_songs([empty])
+    # '..wav' was danced into OUTDIR itself (folder '.'), 'summary.csv.wav' into a folder
+    # named like the summary (it failed: 'summary.csv: exists and was not written by a batch')
+    odd = tmp_path / "odd"
+    odd.mkdir()
+    for name in ("..wav", "summary.csv.wav", "...wav"):
+        shutil.copy(songs_dir / "loop.wav", odd / name)
+    assert sorted(s.name for s in find_songs([odd])) == [".-2", "..-2", "summary.csv-2"]
 
 
 def test_a_song_without_beats_is_told_the_batch_remedy(tmp_path):
@@ -185,6 +192,10 @@ def test_cli_backend_options_and_missing_dask(tmp_path, songs_dir, graph_file, c
             str(graph_file)]
     assert main(argv + ["--workers", "0"]) == 2
     assert "--workers must be a whole number >= 1" in capsys.readouterr().err
+    # it tried to start 100000 worker processes (the batch hung, the machine with it)
+    assert main(argv + ["--workers", "100000"]) == 2
+    assert "--workers 100000: more worker processes than this machine runs (at most " \
+        f"{distributed.max_local_workers()}, 4 per CPU)" in capsys.readouterr().err
     assert main(argv + ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"]) == 2
     assert "not allowed with" in capsys.readouterr().err
     monkeypatch.setattr(distributed, "have_dask", lambda: False)
@@ -253,3 +264,19 @@ def test_two_worker_cluster_gives_the_in_process_bytes(tmp_path, songs_dir):
     assert len(_outputs(tmp_path / "local")) == 6
     strip = [{k: r[k] for k in SUMMARY_COLUMNS if k != "seconds"} for r in local.rows]
     assert [{k: r[k] for k in SUMMARY_COLUMNS if k != "seconds"} for r in res.rows] == strip
+
+
+def test_a_summary_csv_the_batch_did_not_write_is_kept(tmp_path, songs_dir):
+    # OUTDIR/summary.csv of the user's own was replaced without --force (a song folder of
+    # theirs was refused)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.csv").write_text("my notes\n")
+    with pytest.raises(OutputExistsError, match=r"summary\.csv: exists and was not written "
+                                                r"by a batch; use --force to replace it"):
+        run_batch([songs_dir / "short.wav"], out, graph=example_graph())
+    assert (out / "summary.csv").read_text() == "my notes\n" and not (out / "short").exists()
+    res = run_batch([songs_dir / "short.wav"], out, graph=example_graph(), force=True)
+    assert res.rows[0]["status"] == "done"
+    again = run_batch([songs_dir / "short.wav"], out, graph=example_graph())  # its own: fine
+    assert again.rows[0]["status"] == "skipped"

@@ -575,3 +575,13 @@ def test_a_repeats_motif_lookup_is_the_beam_history_without_the_walk():
             paths[k] = (node, chain)
         if i % 7 == 6:            # a path pruned, and a new one from another's node
             paths[1] = paths[0]
+
+
+def test_a_library_json_with_a_byte_order_mark_gives_its_styles(tmp_path):
+    # the library read it (Notepad's BOM), then every dance failed: 'library.json:1:
+    # invalid JSON: Unexpected UTF-8 BOM (decode using utf-8-sig)'
+    from dancegraph.motion.style import library_json_styles
+
+    (tmp_path / "library.json").write_bytes(
+        b'\xef\xbb\xbf{"clips": [{"file": "Walk.fbx", "style": "Stroll"}]}')
+    assert library_json_styles(tmp_path) == {"walk": ("stroll",)}

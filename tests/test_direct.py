@@ -106,6 +106,30 @@ def test_plan_json_round_trip(tmp_path):
     (lambda d: d["segments"][2].update(set=999), r"segments\[2\]: field 'set'"),
     (lambda d: d["sets"].pop(), "field 'sets' must cover"),
     (lambda d: d["beats"].update(times=[1.0, 0.5]), "field 'beats.times'"),
+    # a hand-made -5 (or 0) played a one-frame dance with every metric 0, exit 0
+    (lambda d: d["song"].update(duration=-5), "field 'song.duration' must be positive"),
+    (lambda d: d["song"].update(duration=0), "field 'song.duration' must be positive"),
+    # a beat at -1 s (or past the song's end) was played: 'filled 94%', exit 0
+    (lambda d: d["beats"]["times"].__setitem__(0, -1.0), "'beats.times' must lie in the song"),
+    (lambda d: d["beats"]["times"].__setitem__(-1, d["song"]["duration"] + 5),
+     "'beats.times' must lie in the song"),
+    (lambda d: d["beats"]["times"].__setitem__(-1, float("inf")), "'beats.times' must lie"),
+    # these were tracebacks (ValueError: could not convert string to float)
+    (lambda d: d["beats"].update(bpm="fast"), "field 'beats.bpm'"),
+    (lambda d: d["beats"].update(downbeats=["a"]), "field 'beats.downbeats'"),
+    (lambda d: d["sets"][0].__setitem__(2, "x"), r"field 'sets\[0\]'"),
+    (lambda d: d["segments"][1].update(drift=["a"] * 7), r"segments\[1\]: field 'drift'"),
+    (lambda d: d["segments"][1].update(place=[0, float("nan"), 0]),
+     r"segments\[1\]: field 'place'"),
+    # kept without a look: a hand-edited ["garbage"] was written back into the next plan
+    (lambda d: d.update(tempo_edits=["garbage"]), r"field 'tempo_edits\[0\]': tempo edit"),
+    (lambda d: d.update(tempo_edits=[{"a": 1}]), r"field 'tempo_edits\[0\]'"),
+    (lambda d: d.update(tempo_edits="2-4:1.2"), "field 'tempo_edits' must be a list"),
+    # segments cut, repeated or out of order: 'filled 19%' (exit 0) or a scipy traceback
+    (lambda d: d.update(segments=d["segments"][:3]), "does not fill every beat set"),
+    (lambda d: d["segments"].append(next(x for x in d["segments"] if x["set"] == 0)),
+     "must fill the beat sets in order"),
+    (lambda d: d.update(segments=d["segments"][::-1]), "must fill the beat sets in order"),
 ])
 def test_plan_validation_names_the_bad_field(change, message):
     graph, plan, _ = _example()
@@ -116,11 +140,68 @@ def test_plan_validation_names_the_bad_field(change, message):
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("blend", [{"k": 0}, {"a0": 10**9}, {"target": -5}])
+def test_a_fresh_blend_that_does_not_fit_the_graph_is_refused(tmp_path, blend):
+    # k 0 was a ZeroDivisionError traceback, a0 past the graph an IndexError
+    graph, plan, _ = _example()
+    data = plan_json(realise_plan(plan, graph).plan, graph)
+    i = next(k for k, d in enumerate(data["segments"]) if d["set"] >= 0)
+    data["segments"][i].update(segment=-1, blend={"source": 0, "target": 1, "theta": 0.0,
+                                                  "x0": 0.0, "z0": 0.0, "k": 5, "a0": 0,
+                                                  "b0": 10, **blend})
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=rf"segments\[{i}\]: field 'blend' does not fit"):
+        load_plan(path, graph)
+
+
+def test_anchors_whose_times_do_not_increase_are_refused(tmp_path):
+    # a scipy traceback ('`x` must be strictly increasing sequence') in dance --plan
+    graph, plan, _ = _example()
+    data = plan_json(realise_plan(plan, graph).plan, graph)
+    i = max(k for k, d in enumerate(data["segments"]) if d["anchors"])
+    data["segments"][i]["anchors"] = [[0.0, 0.0]]
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=rf"segments\[{i}\]: field 'anchors': the times"):
+        load_plan(path, graph)
+
+
+def test_a_segment_naming_another_clip_is_refused(tmp_path):
+    # the clip was ignored: a plan edited to name clip '99_99' played segment 65's clip
+    graph, plan, _ = _example()
+    data = plan_json(realise_plan(plan, graph).plan, graph)
+    data["segments"][2]["clip"] = "99_99"
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(InputError, match=r"segments\[2\]: field 'clip' is '99_99', but segm"):
+        load_plan(path, graph)
+    del data["segments"][2]["clip"]         # a label only: without it the plan reads
+    path.write_text(json.dumps(data))
+    assert load_plan(path, graph).entries[2].segment == data["segments"][2]["segment"]
+
+
+def test_a_folder_given_as_the_plan_names_its_plan_json(tmp_path):
+    # 'not a plan (bad JSON: [Errno 21] Is a directory: ...)' for `dancegraph plan OUT/`
+    graph, plan, _ = _example()
+    save_plan(plan, graph, tmp_path / "plan.json")
+    with pytest.raises(InputError, match=rf"^{tmp_path}: is a folder, not a plan; give "
+                                         rf"{tmp_path / 'plan.json'}$"):
+        load_plan(tmp_path)
+
+
 def test_a_plan_for_another_graph_is_refused(tmp_path):
     graph, plan, _ = _example()
     other = plan.replace(graph={"key": "0" * 32, "format": plan.graph["format"]})
     with pytest.raises(InputError, match="another motion graph"):
         realise_plan(other, graph)
+    # from a file (edit, dance --plan) the message names it and the option to use
+    path = save_plan(other, graph, tmp_path / "plan.json")
+    with pytest.raises(InputError, match=rf"^{path}: the plan was made with another motion "
+                                         r"graph .*dancegraph version made it; use the "
+                                         r"library \(or graph file\) the plan was made with "
+                                         r"\(--library\)$"):
+        load_plan(path, graph)
 
 
 def test_derived_fields_are_recomputed_with_a_warning(tmp_path):
@@ -501,3 +582,18 @@ def test_synth_modules_are_short_and_choreograph_is_one_screen():
     tree = ast.parse((root / "search.py").read_text("utf-8"))
     fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "choreograph")
     assert fn.end_lineno - fn.lineno + 1 < 60
+
+
+def test_a_moved_song_says_how_to_point_the_plan_at_it(tmp_path):
+    # 'the plan's song is missing' and no way on: the plan names its song by path
+    from dancegraph.synth.plandata import _sha256, check_song
+
+    graph, plan, _ = _example()
+    song = save_audio(tmp_path / "a.wav", *example_song())
+    plan = plan.replace(song={"path": str(song), "sha256": _sha256(song),
+                              "duration": plan.duration})
+    moved = song.rename(tmp_path / "b.wav")
+    with pytest.raises(InputError, match=r"a\.wav: the plan's song is missing \(moved\? put it "
+                                         r"back, or set the plan\.json's song\.path"):
+        check_song(plan)
+    assert check_song(plan.replace(song={**plan.song, "path": str(moved)})) == moved

@@ -815,3 +815,127 @@ def test_search_parameters_go_through_search_params(client, fake):
     status, cfg = client.json("GET", "/api/config")
     assert cfg["search_params"]["beam"] == SearchParams().beam
     assert cfg["limits"]["tempo_rate"] == [0.25, 4.0]
+
+
+@pytest.mark.parametrize("field, value", [("preset", ["paper"]), ("preset", {"a": 1}),
+                                          ("source", ["grid"]), ("tracker", ["paper"])])
+def test_a_beats_field_of_the_wrong_type_is_400_naming_it(client, field, value):
+    # {"preset": ["paper"]} was a 500 'internal error: TypeError' (a list is unhashable)
+    status, body = client.json("POST", "/api/dance", {"song": "demo", field: value})
+    assert status == 400 and field in body["error"], body
+
+
+def test_an_unknown_query_parameter_is_named_once(client):
+    # it said "unknown analysis parameter parameter 'zz'"
+    status, body = client.json("GET", "/api/songs/demo/analysis?zz=1")
+    assert status == 400, body
+    assert body["error"].startswith("unknown analysis parameter 'zz' (valid: beats_file,")
+
+
+@pytest.mark.parametrize("request_bytes, status", [
+    (b"PUT /api/dance HTTP/1.1\r\nHost: localhost\r\nContent-Length: 0\r\n\r\n", 405),
+    (b"OPTIONS /api/dance HTTP/1.1\r\nHost: localhost\r\n\r\n", 405),
+    (b"PATCH /api/nowhere HTTP/1.1\r\nHost: localhost\r\n\r\n", 404),
+    (b"BREW /api/dance HTTP/1.1\r\nHost: localhost\r\n\r\n", 501),
+    (b"GET /" + b"a" * 70000 + b" HTTP/1.1\r\nHost: localhost\r\n\r\n", 414),
+    (b"GET /api/config HTTP/1.1\r\nHost: localhost\r\n" + b"X-A: b\r\n" * 200 + b"\r\n", 431),
+])
+def test_requests_refused_before_routing_get_a_json_error(server, request_bytes, status):
+    # PUT/OPTIONS/PATCH were 501 'Unsupported method' and these an HTML error page
+    with socket.create_connection(("127.0.0.1", server.server_address[1]), timeout=10) as s:
+        s.sendall(request_bytes)
+        data = b""
+        while chunk := s.recv(65536):
+            data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    assert head.split(b"\r\n")[0].split(b" ")[1] == str(status).encode(), head
+    assert b"application/json" in head and "error" in json.loads(body), data[:300]
+
+
+def test_a_tempo_region_after_the_song_says_so(client):
+    # it said 'select a region of at least 0.25 s' for 40-45 s of the 30.5 s demo song
+    status, body = client.json("POST", "/api/songs/demo/tempo",
+                               {"start": 40, "end": 45, "rate": 1.2})
+    assert status == 400 and body["error"] == "the region starts after the song's end (30.50 s)"
+
+
+def test_a_body_that_takes_no_keys_says_so(client, fake):
+    # 'unknown video request parameter 'x' (valid: )'
+    _, up = client.upload(_wav_bytes(3.0))
+    _, d = client.json("POST", "/api/dance", {"song": up["song"]["id"]})
+    client.wait(d["job"])
+    status, body = client.json("POST", f"/api/jobs/{d['job']}/video", {"x": 1})
+    assert status == 400 and body["error"] == "unknown video request parameter 'x' (it takes none)"
+
+
+def test_a_dance_error_about_the_uploaded_beats_names_the_upload(tmp_path):
+    # the job's error gave the server's own path: '/…/web/run-…/beats/bt-….beats: time
+    # 17.097 s is after the end of the song'
+    from dancegraph.errors import InputError
+    from dancegraph.web.server import ServerConfig
+
+    def dance_fn(audio, out_dir, *, beats_file=None, **kw):
+        raise InputError("time 9 s is after the end of the song", path=beats_file)
+
+    cfg = ServerConfig(port=0, graph=object(), video=False, work_dir=tmp_path / "work")
+    srv = _serve(cfg, dance_fn=dance_fn)
+    try:
+        c = Client(srv.server_address[1], srv.app.csrf_token)
+        _, up = c.upload(_wav_bytes(3.0))
+        status, _, body = c.request("POST", "/api/beats", b"0.5\n1.0\n9.0\n",
+                                    {"X-Filename": "other song.beats"})
+        assert status == 201, body
+        bf = json.loads(body)["id"]
+        _, d = c.json("POST", "/api/dance", {"song": up["song"]["id"], "source": "file",
+                                             "beats_file": bf})
+        st = c.wait(d["job"])
+        assert st["status"] == "error"
+        assert st["error"] == "other song.beats: time 9 s is after the end of the song", st
+    finally:
+        _stop(srv)
+
+
+def test_a_songs_file_that_does_not_decode_leaves_the_list_working(tmp_path, fake):
+    # one junk .wav in --songs made GET /api/songs a 422 'cannot decode junk.wav (...)':
+    # the page had no songs at all
+    from dancegraph.web.server import ServerConfig
+
+    songs = tmp_path / "songs"
+    songs.mkdir()
+    (songs / "good.wav").write_bytes(_wav_bytes(3.0))
+    (songs / "junk.wav").write_bytes(b"junk")
+    cfg = ServerConfig(port=0, graph=object(), video=False, songs_dir=songs,
+                       work_dir=tmp_path / "work")
+    srv = _serve(cfg, dance_fn=fake)
+    try:
+        c = Client(srv.server_address[1], srv.app.csrf_token)
+        status, body = c.json("GET", "/api/songs")
+        assert status == 200, body
+        assert [s["name"] for s in body["songs"]] == ["demo song (synthesised)", "good.wav"]
+        assert [u["name"] for u in body["unreadable"]] == ["junk.wav"]
+        assert "cannot decode junk.wav" in body["unreadable"][0]["error"]
+    finally:
+        _stop(srv)
+
+
+def test_the_page_sets_no_data_as_markup():
+    """Names from the user's library (style tags, clip names) reach the page; no script of
+    the page may put a value into ``innerHTML`` / ``outerHTML`` / ``insertAdjacentHTML``
+    (a style tag ``<img onerror=...>`` in library.json ran as script in the style menu):
+    every markup assignment is a constant string."""
+    import re
+
+    from dancegraph.web import server
+
+    static = Path(server.__file__).resolve().parent / "static"
+    bad = []
+    for js in sorted(static.glob("*.js")):
+        text = js.read_text("utf-8")
+        for m in re.finditer(r"(innerHTML|outerHTML)\s*\+?=|insertAdjacentHTML\(", text):
+            stmt = text[m.end():text.find(";", m.end())]
+            # a constant: only quoted literals without interpolation, joined by +
+            parts = re.sub(r"'[^'\n]*'|\"[^\"\n]*\"", "", stmt)
+            if "${" in stmt or re.sub(r"[\s+]", "", parts):
+                line = text.count("\n", 0, m.start()) + 1
+                bad.append(f"{js.name}:{line}: {stmt.strip()[:60]}")
+    assert not bad, bad

@@ -75,7 +75,8 @@ def library_inputs(library: Any) -> tuple[Skeleton, list[Motion], dict[str, Any]
     if hasattr(library, "clips"):
         clips = list(library.clips)
         skeleton = getattr(library, "skeleton", None) or (clips[0].skeleton if clips else None)
-        ident = {"folder": str(getattr(library, "folder", "")),
+        folder = str(getattr(library, "folder", "") or "")
+        ident = {"folder": str(Path(folder).resolve()) if folder else "",  # not the cwd's
                  "files": list(getattr(library, "file_keys", None)
                                or [Path(f).name for f in getattr(library, "files", [])]),
                  "sha256": list(getattr(library, "sha256", [])),
@@ -193,9 +194,12 @@ def build_cached(library: Any, params: BuildParams, *, cache: bool = True,
     path = cache_path(graph_key(ident, params)) if cache else None
     if path is not None and path.exists():
         try:
-            return MotionGraph.load(path)
+            graph = MotionGraph.load(path)
         except InputError:            # damaged or of another format: build it again
             path.unlink(missing_ok=True)
+        else:   # the folder not keyed: this library's, not the one that first built it
+            graph.library = {**graph.library, "folder": ident.get("folder", "")}
+            return graph
     graph = stages.build_stages(skeleton, clips, ident, params, progress=progress,
                                 backend=backend)
     if path is not None:
@@ -283,6 +287,9 @@ def load_graph(library: str | os.PathLike[str] | None = None, *, fps: float | No
                     cached.unlink(missing_ok=True)
                 else:   # the clips left out are said again (or refused, when strict)
                     report_skipped(graph.library.get("skipped", ()), folder)
+                    # the folder asked for, not the one that built the cached graph (a
+                    # copy, or a relative path): its library.json gives the styles
+                    graph.library = {**graph.library, "folder": str(Path(folder).resolve())}
                     return graph
     graph = build_cached(load_library(folder, progress=progress), p, progress=progress)
     atomic_write_text(note, json.dumps(graph.library, sort_keys=True, default=json_default),

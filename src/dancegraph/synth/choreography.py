@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from .._util import atomic_write_text
+from ..audio.beats import END_TOLERANCE
+from ..audio.tsm import parse_edit
 from ..errors import InputError
 from .anchors import fill_anchors
 from .params import SearchParams
@@ -40,6 +42,7 @@ from .plandata import (
     check_song,
     chunks,
     entry_frames,
+    entry_labels,
     graph_identity,
     plan_from_dance,
     plan_json,
@@ -84,6 +87,10 @@ def _need(d: Any, key: str, kind, where: str):
     return v
 
 
+def _finite(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
     """Validate and read ``plan.json``'s content (one-line InputError naming the field)."""
     if not isinstance(data, dict):
@@ -97,11 +104,31 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
     song = _need(data, "song", dict, where)
     for k, kind in (("path", str), ("sha256", str), ("duration", float)):
         _need(song, k, kind, f"{where}: song")
+    if not song["duration"] > 0:
+        raise InputError(f"{where}: field 'song.duration' must be positive (seconds), "
+                         f"got {song['duration']!r}")
     beats = _need(data, "beats", dict, where)
     times = _need(beats, "times", list, f"{where}: beats")
     if len(times) < 2 or not all(isinstance(t, (int, float)) for t in times) or \
             any(b <= a for a, b in zip(times, times[1:], strict=False)):
         raise InputError(f"{where}: field 'beats.times' must be at least two increasing times")
+    if any(isinstance(t, bool) or not math.isfinite(t) for t in times) or times[0] < 0 or \
+            times[-1] > song["duration"] + END_TOLERANCE:
+        raise InputError(f"{where}: field 'beats.times' must lie in the song "
+                         f"(0-{song['duration']:.3f} s)")
+    downbeats = beats.get("downbeats", [])
+    if not isinstance(downbeats, list) or not all(_finite(t) for t in downbeats):
+        raise InputError(f"{where}: field 'beats.downbeats' must be a list of times")
+    if not _finite(beats.get("bpm", 0.0)):
+        raise InputError(f"{where}: field 'beats.bpm' must be a number")
+    edits = data.get("tempo_edits", [])
+    if not isinstance(edits, list):
+        raise InputError(f"{where}: field 'tempo_edits' must be a list of START-END:RATE")
+    for k, text in enumerate(edits):
+        try:
+            parse_edit(text if isinstance(text, str) else repr(text))
+        except InputError as exc:
+            raise InputError(f"{where}: field 'tempo_edits[{k}]': {exc}") from None
     graph = _need(data, "graph", dict, where)
     _need(graph, "key", str, f"{where}: graph")
     _need(graph, "format", int, f"{where}: graph")
@@ -120,7 +147,7 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
     prev = 0
     for i, s in enumerate(sets_raw):
         if (not isinstance(s, list) or len(s) != 3 or not all(isinstance(v, int) for v in s[:2])
-                or s[0] != prev or not s[0] < s[1] <= len(times) - 1):
+                or not _finite(s[2]) or s[0] != prev or not s[0] < s[1] <= len(times) - 1):
             raise InputError(f"{where}: field 'sets[{i}]' must be [start, stop, intensity] "
                              f"continuing the previous set (start {prev})")
         sets.append((int(s[0]), int(s[1]), float(s[2])))
@@ -139,13 +166,13 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
         if not -1 <= st < len(sets):
             raise InputError(f"{w}: field 'set' is {st}, not a beat set (-1..{len(sets) - 1})")
         pl = _need(d, "place", list, w)
-        if len(pl) != 3 or not all(isinstance(v, (int, float)) for v in pl):
+        if len(pl) != 3 or not all(map(_finite, pl)):
             raise InputError(f"{w}: field 'place' must be [theta, x, z]")
         anchors = d.get("anchors")
         if anchors is not None:
             if not isinstance(anchors, list) or not all(
-                    isinstance(a, list) and len(a) == 2 and all(
-                        isinstance(v, (int, float)) for v in a) for a in anchors):
+                    isinstance(a, list) and len(a) == 2 and all(map(_finite, a))
+                    for a in anchors):
                 raise InputError(f"{w}: field 'anchors' must be a list of [frame, time]")
             anchors = tuple((float(a[0]), float(a[1])) for a in anchors)
         blend = d.get("blend")
@@ -164,7 +191,7 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
             blend = None
         drift = d.get("drift")
         if drift is not None:
-            if not isinstance(drift, list) or len(drift) != 7:
+            if not isinstance(drift, list) or len(drift) != 7 or not all(map(_finite, drift)):
                 raise InputError(f"{w}: field 'drift' must be 7 numbers")
             drift = tuple(float(v) for v in drift)
         slopes = []
@@ -191,12 +218,25 @@ def plan_from_json(data: Any, *, where: str = "plan.json") -> Choreography:
         if e.set >= 0 and (e.beat_start, e.beat_end) != sets[e.set][:2]:
             raise InputError(f"{where}: segments[{i}]: field 'beat_start'/'beat_end' "
                              f"({e.beat_start}-{e.beat_end}) disagree with set {e.set}")
+    # the sets' segments in order, each set filled; the calm start and settle (set -1)
+    # only before the first set and after the last
+    placed = [i for i, e in enumerate(entries) if e.set >= 0]
+    for i in range(placed[0] if placed else 0, placed[-1] + 1 if placed else 0):
+        prev_set = entries[i - 1].set if i > 0 else 0
+        if entries[i].set < 0 or not prev_set <= entries[i].set <= prev_set + 1 or \
+                (i == placed[0] and entries[i].set != 0):
+            raise InputError(f"{where}: segments[{i}]: field 'set' is {entries[i].set}: the "
+                             "segments must fill the beat sets in order, each set at least once")
+    if sets and (not placed or entries[placed[-1]].set != len(sets) - 1):
+        raise InputError(f"{where}: field 'segments' does not fill every beat set (the last "
+                         f"filled is {entries[placed[-1]].set if placed else 'none'} of "
+                         f"0..{len(sets) - 1})")
     return Choreography(
         song={"path": song["path"], "sha256": song["sha256"],
               "duration": float(song["duration"])},
         beats=tuple(float(t) for t in times), beats_source=str(beats.get("source", "")),
-        downbeats=tuple(float(t) for t in beats.get("downbeats", [])),
-        bpm=float(beats.get("bpm", 0.0)), tempo_edits=tuple(data.get("tempo_edits", [])),
+        downbeats=tuple(float(t) for t in downbeats),
+        bpm=float(beats.get("bpm", 0.0)), tempo_edits=tuple(edits),
         graph={"key": graph["key"], "format": graph["format"]}, params=p.as_dict(),
         seed=int(seed), fps=float(fps), sets=tuple(sets), entries=tuple(entries),
         music=str(data.get("music", "")), notes=tuple(data.get("notes", [])))
@@ -219,16 +259,44 @@ def load_plan(path: str | Path, graph=None) -> Choreography:
         data = json.loads(p.read_text("utf-8-sig"))        # a byte-order mark is no error
     except FileNotFoundError:
         raise InputError("no such file", path=p) from None
+    except IsADirectoryError:  # `dancegraph plan OUT/`
+        inside = p / "plan.json"
+        raise InputError("is a folder, not a plan"
+                         + (f"; give {inside}" if inside.is_file() else ""), path=p) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"not a plan (bad JSON: {exc})", path=p) from None
     plan = plan_from_json(data, where=str(p))
     if graph is not None:
-        check_graph(plan, graph)
+        try:
+            check_graph(plan, graph)
+        except InputError as exc:  # name the plan, and the option that gives the library
+            raise InputError(f"{exc.reason} (--library)", path=p) from None
         for i, e in enumerate(plan.entries):
             if e.blend is None and not 0 <= e.segment < len(graph.segments):
                 raise InputError(f"{p}: segments[{i}]: field 'segment' is {e.segment}, not a "
                                  f"segment of the graph (0..{len(graph.segments) - 1})")
+            b, n = e.blend, len(graph.root_positions)
+            if b is not None and not (
+                    b.k >= 1 and 0 <= b.a0 <= n - b.k and 0 <= b.b0 <= n - b.k
+                    and 0 <= b.source < len(graph.segments)
+                    and 0 <= b.target < len(graph.segments)):
+                raise InputError(f"{p}: segments[{i}]: field 'blend' does not fit the graph "
+                                 f"(source and target in 0..{len(graph.segments) - 1}, k >= 1, "
+                                 f"a0 and b0 + k within its {n} frames)")
+            clip = data["segments"][i].get("clip")
+            if clip is not None and clip != entry_labels(graph, e)["clip"]:
+                raise InputError(f"{p}: segments[{i}]: field 'clip' is {clip!r}, but segment "
+                                 f"{e.segment} plays {entry_labels(graph, e)['clip']!r} (the "
+                                 "segment number decides: see `dancegraph plan --candidates`)")
         if all(e.anchors is not None for e in plan.entries):
+            for idx in chunks(plan, graph):  # a time map's anchors: times must increase
+                last = -math.inf
+                for i in idx:
+                    for _, t in plan.entries[i].anchors:
+                        if not t > last:
+                            raise InputError(f"{p}: segments[{i}]: field 'anchors': the "
+                                             "times must increase through the plan")
+                        last = t
             bounds = entry_bounds(plan, graph, chunk_maps(plan, graph))
             fresh = with_derived(plan, graph, bounds)
             bad = [i for i, (a, b) in enumerate(zip(plan.entries, fresh.entries, strict=True))

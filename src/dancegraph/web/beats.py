@@ -107,7 +107,7 @@ class BeatsChoice:
     def parse(cls, obj: Mapping[str, Any]) -> BeatsChoice:
         """Check a request's beats fields (HTTP 400 naming the bad one)."""
         name = obj.get("preset") or "default"
-        if name not in PRESETS:
+        if not isinstance(name, str) or name not in PRESETS:
             raise HTTPError(400, f"field 'preset': unknown preset {name!r} (use "
                                  f"{' or '.join(PRESETS)})")
         source = obj.get("source") or "detected"
@@ -259,6 +259,12 @@ class BeatsFiles:
                 _, (old, _n, _t) = self._files.popitem(last=False)
                 old.unlink(missing_ok=True)
         return info
+
+    def name(self, fid: str | None) -> str:
+        """The name the page gave upload ``fid`` (its file name; ``fid`` when unknown)."""
+        with self._lock:
+            item = self._files.get(fid or "")
+        return item[1] if item is not None else str(fid)
 
     def path(self, fid: str | None) -> Path:
         """The file of upload ``fid`` (HTTP 404 when unknown or expired)."""

@@ -10,6 +10,7 @@ header, see :mod:`dancegraph.web.handler`)::
 
     GET    /api/config                  limits, versions, the request token, MP4 export
     GET    /api/songs                   [{id, name, duration, sr, kind, edits, source}]
+                                        (and unreadable: the --songs files that do not decode)
     POST   /api/upload                  raw audio bytes as the body (X-Filename: name)
     GET    /api/songs/<id>/audio        the song as 16-bit WAV (Range requests supported)
     GET    /api/songs/<id>/analysis     waveform peaks, beats, downbeats, bpm, sections
@@ -175,13 +176,15 @@ class Handler(RequestHandler):
                          "search_params": SearchParams().as_dict()})
 
     def get_songs(self) -> None:
-        self._send_json({"songs": [s.info() for s in self.app.songs.list()]})
+        songs = [s.info() for s in self.app.songs.list()]
+        bad = [{"name": k, "error": v} for k, v in sorted(self.app.songs.unreadable.items())]
+        self._send_json({"songs": songs, **({"unreadable": bad} if bad else {})})
 
     def get_song_audio(self, song_id: str) -> None:
         self._send_file(self.app.songs.get(song_id).path)
 
     def get_song_analysis(self, song_id: str) -> None:
-        query = self._query(BEATS_FIELDS, "analysis parameter")
+        query = self._query(BEATS_FIELDS, "analysis")
         self._send_json(self.app.songs.analysis(song_id, BeatsChoice.parse(query)))
 
     def _query(self, fields: tuple[str, ...], kind: str) -> dict[str, str]:
@@ -209,18 +212,18 @@ class Handler(RequestHandler):
 
     def get_plan(self, dance_id: str) -> None:
         session = self.app.sessions.get(dance_id)
-        self._send_json(session.summary(self._version(self._query(("v",), "plan parameter"),
+        self._send_json(session.summary(self._version(self._query(("v",), "plan"),
                                                       session)))
 
     def get_motion(self, dance_id: str) -> None:
         session = self.app.sessions.get(dance_id)
-        v = self._version(self._query(("v",), "motion parameter"), session)
+        v = self._version(self._query(("v",), "motion"), session)
         body = self.app.pool.run(None, lambda: session.motion(v))
         self._send(body, 200, "application/octet-stream", {"Cache-Control": "no-store"})
 
     def get_candidates(self, dance_id: str) -> None:
         session = self.app.sessions.get(dance_id)
-        q = self._query(("v", "i"), "candidates parameter")
+        q = self._query(("v", "i"), "candidates")
         if not re.fullmatch(r"\d{1,6}", q.get("i", "")):
             raise HTTPError(400, "field 'i' must be a segment index")
         v = self._version(q, session)

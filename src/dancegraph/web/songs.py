@@ -205,6 +205,8 @@ class SongStore:
         self._lock = threading.Lock()
         self.audio_cache: BytesLRU[str, tuple[np.ndarray, int]] = BytesLRU(
             int(config.audio_cache_mb * 1024 * 1024), size=lambda v: v[0].nbytes)
+        #: ``--songs`` files that do not decode: name -> why (listed by ``/api/songs``)
+        self.unreadable: dict[str, str] = {}
         self._scan_songs_dir()
 
     # -- listing ------------------------------------------------------------------------
@@ -214,7 +216,8 @@ class SongStore:
             return
         d = Path(d)
         if not d.is_dir():
-            raise InputError("songs folder not found", path=d)
+            raise InputError("is a file: --songs takes a folder of songs" if d.is_file()
+                             else "songs folder not found", path=d)
         for p in sorted(d.rglob("*")):
             if p.is_file() and p.suffix.lower() in AUDIO_EXTENSIONS:
                 sid = "lib-" + secrets.token_hex(6)
@@ -235,14 +238,19 @@ class SongStore:
             return self._songs.setdefault("demo", song)
 
     def list(self) -> list[Song]:
-        """Every song offered, demo first."""
+        """Every song offered, demo first; a ``--songs`` file that does not decode is left
+        out of the list and named in :attr:`unreadable` (it made the whole list a 422)."""
         out = [self._demo()] if self.config.demo else []
         with self._lock:
             out += sorted((s for s in self._songs.values() if s.id != "demo"),
                           key=lambda s: (s.kind != "library", s.created))
+        kept = []
         for s in out:
-            self._describe(s)
-        return out
+            try:
+                kept.append(self._describe(s))
+            except HTTPError as exc:
+                self.unreadable[s.name] = exc.message
+        return kept
 
     def get(self, song_id: str) -> Song:
         """The song ``song_id`` (HTTP 404 if unknown or expired); marks it used."""
@@ -460,6 +468,9 @@ class SongStore:
         song = self.get(song_id)
         if not (math.isfinite(start) and math.isfinite(end)) or not 0 <= start < end:
             raise HTTPError(400, "the region needs 0 <= start < end (seconds)")
+        if start >= song.duration:
+            raise HTTPError(400, f"the region starts after the song's end "
+                                 f"({song.duration:.2f} s)")
         end = min(end, song.duration)
         if end - start < MIN_EDIT_SECONDS:
             raise HTTPError(400, f"select a region of at least {MIN_EDIT_SECONDS:g} s")
