@@ -146,6 +146,22 @@ def test_eval_beats_refuses_reference_beats_after_the_song(tmp_path, capsys):
     assert "b.downbeats:3: time 9.0 s is after the end" in capsys.readouterr().err
 
 
+def test_a_click_track_the_format_cannot_hold_is_refused_before_tracking(tmp_path, capsys,
+                                                                         monkeypatch):
+    # `beats song96k.wav --click c.mp3` tracked the whole song, then refused the MP3
+    import dancegraph.audio.beats as beats_mod
+
+    song = tmp_path / "song.wav"
+    kick_song(song, sr=96000, seconds=3.0)
+    tracked = []
+    real = beats_mod.detect_beats
+    monkeypatch.setattr(beats_mod, "detect_beats",
+                        lambda *a, **k: tracked.append(1) or real(*a, **k))
+    assert main(["beats", str(song), "--click", str(tmp_path / "c.mp3")]) == 2
+    assert "c.mp3: MP3 cannot hold 96000 Hz audio" in capsys.readouterr().err
+    assert tracked == [] and not (tmp_path / "c.mp3").exists()
+
+
 def test_eval_beats_on_shared_midi(tmp_path, capsys):
     midi = require_path(MUSIC / "midi")
     d = tmp_path / "m"

@@ -99,6 +99,21 @@ def click_track(samples, sr: int, beats, *, gain: float = 0.5):
     return np.clip(out, -1.0, 1.0)
 
 
+def _check_click_rate(song: Path, click: str) -> None:
+    """Refuse a click track its format cannot hold at the song's rate (a 96 kHz song to
+    ``.mp3``) from the file's header, before the song is tracked; a song whose header
+    cannot be read is left to the loading, which says why."""
+    import soundfile as sf
+
+    from ..audio.io import check_audio_output
+
+    try:
+        rate = sf.info(str(song)).samplerate
+    except Exception:  # noqa: BLE001 - load_audio reports the file's problem
+        return
+    check_audio_output(click, int(rate))
+
+
 def cmd_beats(args: argparse.Namespace) -> int:
     """``dancegraph beats``."""
     from .._util import StageProgress, check_distinct, check_writable
@@ -120,6 +135,8 @@ def cmd_beats(args: argparse.Namespace) -> int:
         check_plot_path(args.plot, force=args.force)
     tracker, tracker_params = tracker_choice(args)
     ref = read_beats_file(args.ref) if args.ref else None
+    if args.click:
+        _check_click_rate(path, args.click)        # before the tracking's work
     y, sr, beats, seconds = _track(path, tracker or "default", tracker_params,
                                    args.tempo_octave)
     if args.click:
