@@ -156,3 +156,22 @@ def test_plots_and_the_click_track_show_their_stages(tmp_path, monkeypatch, caps
         for stage in stages:
             assert f"{stage}: " in term.getvalue()
     capsys.readouterr()
+
+
+def test_dance_plan_shows_its_stages(tmp_path, monkeypatch, capsys):
+    # `dance --plan` of a 30-minute song played for 13 s with nothing on screen
+    from dancegraph.examples import example_graph
+
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    lib = example_graph().save(tmp_path / "example.graph")
+    song = tmp_path / "song.wav"
+    y = np.zeros(22050 * 8, np.float32)
+    y[(np.arange(16) * 0.5 * 22050).astype(int)] = 1.0
+    save_audio(song, y, 22050)
+    assert main(["dance", str(song), "--library", str(lib), "-o", str(tmp_path / "a")]) == 0
+    term = _Terminal()
+    monkeypatch.setattr("sys.stderr", term)
+    assert main(["dance", "--plan", str(tmp_path / "a" / "plan.json"), "--library", str(lib),
+                 "-o", str(tmp_path / "b")]) == 0
+    assert "playing the plan: " in term.getvalue()
+    capsys.readouterr()

@@ -211,8 +211,13 @@ def cmd_dance(args: argparse.Namespace) -> int:
             raise InputError(f"--plan plays the plan as it was made: {', '.join(ignored)} "
                              "cannot change it (use `dancegraph edit PLAN.json`, or dance "
                              "the song again)")
-        print(summary(run_plan(args.plan, args.output, library=args.library, video=args.video,
-                               force=args.force)))
+        bars = _progress(args)
+        try:
+            result = run_plan(args.plan, args.output, library=args.library, video=args.video,
+                              force=args.force, on_progress=bars)
+        finally:
+            _close(bars)
+        print(summary(result))
         return 0
     if args.audio is None:
         raise InputError("give the song AUDIO (or --plan PLAN.json)")
