@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import soundfile as sf
@@ -9,6 +14,8 @@ from conftest import MUSIC, require_path
 
 from dancegraph.audio.io import AUDIO_EXTENSIONS, load_audio, resample_audio, save_audio
 from dancegraph.errors import InputError, OutputExistsError
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 
 def tone(sr: int, seconds: float = 0.5, f: float = 440.0, amp: float = 0.5) -> np.ndarray:
@@ -201,6 +208,62 @@ def test_save_audio(tmp_path):
         y, _ = load_audio(q, mono=False)
         assert y.shape[1] == 2
     assert set(AUDIO_EXTENSIONS) == {".wav", ".flac", ".ogg", ".mp3"}
+
+
+def test_a_long_ogg_is_written_without_crashing(tmp_path):
+    # one write of a 75 s OGG overflowed libvorbis's stack: `stretch song.wav out.ogg`
+    # of any song over about a minute died with SIGSEGV; a subprocess, so a crash fails
+    code = ("import sys, numpy as np; from dancegraph.audio.io import save_audio; "
+            "y = np.random.default_rng(0).uniform(-0.3, 0.3, 44100 * 75).astype('float32'); "
+            "save_audio(sys.argv[1], y, 44100)")
+    out = tmp_path / "long.ogg"
+    run = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True,
+                         text=True, timeout=600, env={**os.environ, "PYTHONPATH": SRC})
+    assert run.returncode == 0, run.stderr[-500:] or f"exit status {run.returncode}"
+    info = sf.info(out)
+    assert info.samplerate == 44100 and info.frames == 44100 * 75
+
+
+def test_an_ogg_over_200_khz_is_refused_not_a_crash(tmp_path):
+    # libvorbis dies with SIGSEGV on a rate over 200 kHz: `stretch a_384k.wav out.ogg`
+    # crashed after the stretching; now exit 2 and a one-line error, before the work
+    sf.write(tmp_path / "in.wav", tone(384000, 0.5), 384000)
+    out = tmp_path / "out.ogg"
+    run = subprocess.run([sys.executable, "-m", "dancegraph", "stretch", str(tmp_path / "in.wav"),
+                          str(out), "--rate", "1.1"], capture_output=True, text=True,
+                         timeout=600, env={**os.environ, "PYTHONPATH": SRC})
+    assert run.returncode == 2, f"exit status {run.returncode}"
+    assert "out.ogg: OGG Vorbis holds at most 200000 Hz, the audio has 384000 Hz" in run.stderr
+    assert "Traceback" not in run.stderr and not out.exists()
+    save_audio(tmp_path / "ok.ogg", tone(200000, 0.5), 200000)     # the limit itself holds
+    assert sf.info(tmp_path / "ok.ogg").samplerate == 200000
+
+
+def test_channels_that_cancel_in_the_mono_mix_are_an_input_error(tmp_path):
+    # a stereo song with one channel's polarity inverted mixed to silence: `beats` said
+    # "audio is silent" of a loud file and `dance` found no beats; now it says why
+    x = tone(22050, 4.0)
+    p = tmp_path / "inverted.wav"
+    sf.write(p, np.stack([x, -x], axis=1), 22050)
+    with pytest.raises(InputError, match=r"inverted\.wav: its channels cancel out when "
+                       r"mixed to mono .*polarity is inverted"):
+        load_audio(p)
+    assert load_audio(p, mono=False)[0].shape == (len(x), 2)     # the channels load
+    quiet = tmp_path / "quiet.wav"                               # a quiet file is not that
+    sf.write(quiet, np.stack([x, -x], axis=1) * 1e-4, 22050, subtype="FLOAT")
+    assert len(load_audio(quiet)[0]) == len(x)
+    partial = tmp_path / "partial.wav"                           # nor a mix that keeps sound
+    sf.write(partial, np.stack([x, -0.5 * x], axis=1), 22050)
+    assert len(load_audio(partial)[0]) == len(x)
+
+
+def test_a_folder_is_not_called_missing(tmp_path):
+    # `dancegraph beats songs.wav/` (a folder) said "no such audio file"
+    (tmp_path / "songs.wav").mkdir()
+    with pytest.raises(InputError, match=r"songs\.wav: is a folder, not an audio file"):
+        load_audio(tmp_path / "songs.wav")
+    with pytest.raises(InputError, match="no such audio file"):
+        load_audio(tmp_path / "missing.wav")
 
 
 def test_shared_music_loads():

@@ -128,6 +128,40 @@ def test_eval_beats_json_csv_and_skips(tmp_path, capsys):
     assert main(["eval-beats", str(empty)]) == 2
 
 
+def test_eval_beats_refuses_reference_beats_after_the_song(tmp_path, capsys):
+    # a 6 s song with a .beats file of a longer song was scored (F 0, in the mean) in silence
+    d = tmp_path / "set"
+    d.mkdir()
+    ref = kick_song(d / "a.wav", seconds=15.0)
+    (d / "a.beats").write_text("".join(f"{t:.4f}\n" for t in ref))
+    kick_song(d / "b.wav", seconds=6.0)
+    (d / "b.beats").write_text("".join(f"{t:.4f}\n" for t in ref))   # a's beats
+    assert main(["eval-beats", str(d)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0
+    assert f"{d / 'b.beats'}:" in err and "after the end of the song (6.000 s)" in err
+    (d / "b.beats").write_text("".join(f"{t:.4f}\n" for t in ref if t <= 6.0))
+    (d / "b.downbeats").write_text("0.25\n2.25\n9.0\n")
+    assert main(["eval-beats", str(d)]) == 2
+    assert "b.downbeats:3: time 9.0 s is after the end" in capsys.readouterr().err
+
+
+def test_a_click_track_the_format_cannot_hold_is_refused_before_tracking(tmp_path, capsys,
+                                                                         monkeypatch):
+    # `beats song96k.wav --click c.mp3` tracked the whole song, then refused the MP3
+    import dancegraph.audio.beats as beats_mod
+
+    song = tmp_path / "song.wav"
+    kick_song(song, sr=96000, seconds=3.0)
+    tracked = []
+    real = beats_mod.detect_beats
+    monkeypatch.setattr(beats_mod, "detect_beats",
+                        lambda *a, **k: tracked.append(1) or real(*a, **k))
+    assert main(["beats", str(song), "--click", str(tmp_path / "c.mp3")]) == 2
+    assert "c.mp3: MP3 cannot hold 96000 Hz audio" in capsys.readouterr().err
+    assert tracked == [] and not (tmp_path / "c.mp3").exists()
+
+
 def test_eval_beats_on_shared_midi(tmp_path, capsys):
     midi = require_path(MUSIC / "midi")
     d = tmp_path / "m"
@@ -197,3 +231,22 @@ def test_stretch_and_structure_outputs_are_not_their_inputs(tmp_path, capsys):
                  "--force"]) == 2
     assert "--plot would overwrite the input --beats" in capsys.readouterr().err
     assert beats.read_bytes() == before and not (tmp_path / "x.wav").exists()
+
+
+def test_structure_analyses_the_song_once(tmp_path, capsys, monkeypatch):
+    # `structure` ran the spectrogram and chromagram twice (for the beats, then again for
+    # the sections): a 10-minute song took 10 s instead of 4; now one analysis, as `dance`
+    import dancegraph.audio.onset as onset
+
+    song = tmp_path / "song.wav"
+    kick_song(song, seconds=20.0)
+    calls = []
+    real = onset._stft_mag
+    monkeypatch.setattr(onset, "_stft_mag", lambda *a: calls.append(a[1:]) or real(*a))
+    y, sr = sf.read(song, dtype="float32")
+    onset.onset_features(y, sr, chroma=True)
+    once = len(calls)
+    calls.clear()
+    assert main(["structure", str(song), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["sections"]
+    assert len(calls) == once, calls

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import re
+import threading
 
 import numpy as np
 from conftest import require_tool
@@ -71,3 +72,106 @@ def _report(d):
     p = d / "report.json"
     p.write_text('{"beats": [0.5, 1.0, 1.5]}')
     return p
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_an_error_on_a_terminal_starts_a_line_of_its_own(tmp_path, monkeypatch):
+    # it ran on after the stage's bar: "finding the beats: 0.0 sdancegraph: error: ..."
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    term = _Terminal()
+    monkeypatch.setattr("sys.stderr", term)
+    silent = tmp_path / "silent.wav"
+    save_audio(silent, np.zeros(4 * 22050, np.float32), 22050)
+    assert main(["dance", str(silent), "-o", str(tmp_path / "o")]) == 2
+    text = term.getvalue()
+    assert "finding the beats: " in text           # the bars were drawn
+    lines = re.split(r"[\r\n]", text)
+    errors = [ln for ln in lines if "dancegraph: error:" in ln]
+    assert errors and all(ln.startswith("dancegraph: error: ") for ln in errors), lines
+
+
+def test_beats_and_structure_show_their_stages_on_a_terminal(tmp_path, monkeypatch, capsys):
+    # a 30-minute song took 15 s (`beats`) and 26 s (`structure`) with nothing on screen
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    song = tmp_path / "song.wav"
+    y = np.zeros(22050 * 8, np.float32)
+    y[(np.arange(16) * 0.5 * 22050).astype(int)] = 1.0           # clicks at 120 bpm
+    save_audio(song, y, 22050)
+    for argv, stages in ((["beats", str(song)], ["reading the song", "finding the beats"]),
+                         (["structure", str(song)], ["reading the song", "finding the beats",
+                                                     "finding the sections"])):
+        term = _Terminal()
+        monkeypatch.setattr("sys.stderr", term)
+        assert main(argv) == 0
+        for stage in stages:
+            assert f"{stage}: " in term.getvalue()
+        assert "finding" not in capsys.readouterr().out         # stdout stays clean
+        monkeypatch.setenv("DANCEGRAPH_NO_PROGRESS", "1")
+        term = _Terminal()
+        monkeypatch.setattr("sys.stderr", term)
+        assert main(argv) == 0 and "finding" not in term.getvalue()
+        monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS")
+
+
+def test_a_stage_clock_runs_while_the_stage_works():
+    # a stage drew "choreographing: 0.0 s" once and nothing more until it ended (a minute
+    # on a 30-minute song: it looked hung); its clock is now redrawn while it works
+    out = io.StringIO()
+    bars = StageProgress(enable=True, file=out)
+    bars.tick = 0.02
+    bars(0.5, "choreographing")
+    moved = re.compile(r"choreographing: (?!0\.0 s)\d+\.\d s")
+    for _ in range(500):                     # wait for a redraw (at most ~10 s)
+        if moved.search(out.getvalue()):
+            break
+        threading.Event().wait(0.02)
+    assert moved.search(out.getvalue())
+    bars(1.0, "done")
+    assert bars._ticker is None and out.getvalue().endswith("\n")
+    text = out.getvalue()
+    bars.tick = 0.01
+    threading.Event().wait(0.1)
+    assert out.getvalue() == text            # nothing drawn after the stage closed
+
+
+def test_plots_and_the_click_track_show_their_stages(tmp_path, monkeypatch, capsys):
+    # `beats --plot --click` of a 30-minute song spent 30 s after the beats with nothing
+    # on screen (15 s to plot, 15 s to encode an OGG click track)
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    song = tmp_path / "song.wav"
+    y = np.zeros(22050 * 8, np.float32)
+    y[(np.arange(16) * 0.5 * 22050).astype(int)] = 1.0
+    save_audio(song, y, 22050)
+    for argv, stages in (
+            (["beats", str(song), "--plot", str(tmp_path / "b.png"), "--click",
+              str(tmp_path / "c.wav")], ["plotting", "writing the click track"]),
+            (["structure", str(song), "--plot", str(tmp_path / "s.png")], ["plotting"])):
+        term = _Terminal()
+        monkeypatch.setattr("sys.stderr", term)
+        assert main(argv) == 0
+        for stage in stages:
+            assert f"{stage}: " in term.getvalue()
+    capsys.readouterr()
+
+
+def test_dance_plan_shows_its_stages(tmp_path, monkeypatch, capsys):
+    # `dance --plan` of a 30-minute song played for 13 s with nothing on screen
+    from dancegraph.examples import example_graph
+
+    monkeypatch.delenv("DANCEGRAPH_NO_PROGRESS", raising=False)
+    lib = example_graph().save(tmp_path / "example.graph")
+    song = tmp_path / "song.wav"
+    y = np.zeros(22050 * 8, np.float32)
+    y[(np.arange(16) * 0.5 * 22050).astype(int)] = 1.0
+    save_audio(song, y, 22050)
+    assert main(["dance", str(song), "--library", str(lib), "-o", str(tmp_path / "a")]) == 0
+    term = _Terminal()
+    monkeypatch.setattr("sys.stderr", term)
+    assert main(["dance", "--plan", str(tmp_path / "a" / "plan.json"), "--library", str(lib),
+                 "-o", str(tmp_path / "b")]) == 0
+    assert "playing the plan: " in term.getvalue()
+    capsys.readouterr()

@@ -219,8 +219,8 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     Returns
     -------
     Beats
-        Zero beats (and a ``UserWarning``) for silent audio or audio too short to hold
-        two beats.
+        Zero beats (and a ``UserWarning``) for silent audio (a constant DC offset
+        counts as silence) or audio too short to hold two beats.
 
     Raises
     ------
@@ -268,6 +268,11 @@ def detect_beats(samples: np.ndarray, sr: int, *, method: str = "default",
     if dur < 1.0:
         warnings.warn(f"audio is {dur:.2f} s long: too short to hold two beats (need 1 s)",
                       UserWarning, stacklevel=2)
+        return make_beats([], [], [], method=method)
+    if float(np.std(y.astype(np.float64))) < SILENCE_RMS:
+        # a constant (a DC offset) holds no beats however loud it is
+        warnings.warn(f"audio is silent: a constant {float(np.mean(y)):+.3f} (a DC offset, "
+                      "no sound): no beats", UserWarning, stacklevel=2)
         return make_beats([], [], [], method=method)
     if isinstance(p, PaperParams):
         times, curve, strength = paper_beats(y, int(sr), **p.as_dict())

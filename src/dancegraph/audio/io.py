@@ -12,7 +12,7 @@ from .._util import atomic_path
 from ..errors import InputError
 
 __all__ = ["load_audio", "save_audio", "resample_audio", "check_audio_output",
-           "check_audio_extension", "AUDIO_EXTENSIONS", "MP3_RATES"]
+           "check_audio_extension", "AUDIO_EXTENSIONS", "MP3_RATES", "OGG_MAX_RATE"]
 
 _FORMATS = {".wav": ("WAV", "PCM_16"), ".flac": ("FLAC", "PCM_16"),
             ".ogg": ("OGG", "VORBIS"), ".mp3": ("MP3", "MPEG_LAYER_III")}
@@ -92,6 +92,14 @@ def _wav_truncation(p: Path) -> tuple[int, int] | None:
     return None
 
 
+_QUIET_RMS = 3e-4
+"""The RMS (about -70 dBFS) below which a mono mix counts as silence."""
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x, dtype=np.float64))))
+
+
 def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
                mono: bool = True) -> tuple[np.ndarray, int]:
     """Read an audio file.
@@ -115,8 +123,9 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     Raises
     ------
     InputError
-        The file is missing, not audio, corrupt, holds no samples or NaN/inf samples, or
-        is a WAV file cut short of the audio its header declares.
+        The file is missing, not audio, corrupt, holds no samples or NaN/inf samples, is
+        a WAV file cut short of the audio its header declares, or (``mono``) its channels
+        cancel out in the mix (a channel of inverted polarity).
 
     Examples
     --------
@@ -132,6 +141,8 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     import soundfile as sf
 
     p = Path(path)
+    if p.is_dir():
+        raise InputError("is a folder, not an audio file", path=p)
     if not p.is_file():
         raise InputError("no such audio file", path=p)
     try:
@@ -148,12 +159,24 @@ def load_audio(path: str | os.PathLike[str], *, sr: int | None = None,
     if data.size and not np.all(np.isfinite(data)):
         raise InputError("audio holds NaN or infinite samples", path=p)
     out = data.mean(axis=1) if mono else data
+    if mono and data.shape[1] > 1 and _rms(out) < _QUIET_RMS:
+        loud = max(_rms(data[:, c]) for c in range(data.shape[1]))
+        if loud > 10 * _QUIET_RMS:
+            # a channel of inverted polarity: the mix is silence, the song is not
+            raise InputError(f"its channels cancel out when mixed to mono (a channel at "
+                             f"{20 * np.log10(loud):.0f} dBFS, the mix below -70 dBFS: one "
+                             "channel's polarity is inverted); mix it to mono yourself, "
+                             "e.g. ffmpeg -af 'pan=mono|c0=c0-c1'", path=p)
     if sr is not None and int(sr) != int(file_sr):
         if int(sr) <= 0:
             raise InputError(f"sample rate must be positive, got {sr}")
         out = resample_audio(out, int(file_sr), int(sr))
         file_sr = int(sr)
     return np.ascontiguousarray(out, dtype=np.float32), int(file_sr)
+
+
+_WRITE_BLOCK = 1 << 16
+"""Frames per write call of :func:`save_audio`."""
 
 
 def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
@@ -208,7 +231,12 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
     fmt, subtype = _FORMATS[p.suffix.lower()]
     with atomic_path(p, force=force) as tmp:
         try:
-            sf.write(str(tmp), data, int(sr), format=fmt, subtype=subtype)
+            # in blocks: libvorbis copies one write onto the stack (alloca), so an OGG of
+            # more than about a minute written in one call crashes the process (SIGSEGV)
+            with sf.SoundFile(str(tmp), "w", int(sr), 1 if data.ndim == 1 else
+                              int(data.shape[1]), subtype=subtype, format=fmt) as fh:
+                for i in range(0, max(len(data), 1), _WRITE_BLOCK):
+                    fh.write(data[i:i + _WRITE_BLOCK])
         except (sf.LibsndfileError, RuntimeError, ValueError, TypeError) as exc:
             reason = str(exc).splitlines()[-1] if str(exc) else type(exc).__name__
             raise InputError(f"cannot write audio ({reason})", path=p) from None
@@ -217,6 +245,10 @@ def save_audio(path: str | os.PathLike[str], samples: np.ndarray, sr: int, *,
 
 MP3_RATES = (8000, 11025, 12000, 16000, 22050, 24000, 32000, 44100, 48000)
 """The sample rates an MP3 file holds (MPEG-1, 2 and 2.5)."""
+
+
+OGG_MAX_RATE = 200000
+"""The highest sample rate an OGG Vorbis file holds (Hz)."""
 
 
 def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1) -> Path:
@@ -241,7 +273,8 @@ def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1)
     ------
     InputError
         An unknown extension, or an MP3 of more than 2 channels or of a rate not in
-        :data:`MP3_RATES`, or a FLAC of more than 8 channels.
+        :data:`MP3_RATES`, an OGG of a rate over :data:`OGG_MAX_RATE`, or a FLAC of
+        more than 8 channels.
 
     Examples
     --------
@@ -259,6 +292,10 @@ def check_audio_output(path: str | os.PathLike[str], sr: int, channels: int = 1)
         raise InputError(f"MP3 cannot hold {int(sr)} Hz audio (its rates: "
                          f"{', '.join(map(str, MP3_RATES))}); write .wav, .flac or .ogg",
                          path=p)
+    if ext == ".ogg" and int(sr) > OGG_MAX_RATE:
+        # libvorbis crashes the process (SIGSEGV) on a higher rate
+        raise InputError(f"OGG Vorbis holds at most {OGG_MAX_RATE} Hz, the audio has "
+                         f"{int(sr)} Hz; write .wav or .flac", path=p)
     if ext == ".flac" and channels > 8:
         raise InputError(f"FLAC holds at most 8 channels, the audio has {channels}; write "
                          ".wav or .ogg", path=p)

@@ -47,19 +47,28 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _track(path: Path, method: str, params: dict | None = None,
            tempo_octave: str | None = None):
-    """Load and track one file, relaying warnings; returns (samples, sr, beats, seconds)."""
+    """Load and track one file, relaying warnings; returns (samples, sr, beats, seconds).
+
+    On a terminal a bar line per stage (reading, finding the beats) shows the work."""
     import time
     import warnings
 
+    from .._util import StageProgress
     from ..audio.beats import detect_beats
     from ..audio.io import load_audio
 
+    bars = StageProgress()
     t0 = time.perf_counter()
-    y, sr = load_audio(path)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        beats = detect_beats(y, sr, method=method, tempo_octave=tempo_octave,
-                             **(params or {}))
+    try:
+        bars(0.0, "reading the song")
+        y, sr = load_audio(path)
+        bars(0.3, "finding the beats")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            beats = detect_beats(y, sr, method=method, tempo_octave=tempo_octave,
+                                 **(params or {}))
+    finally:
+        bars.close()
     seconds = time.perf_counter() - t0
     for w in caught:
         warn(f"{path}: {w.message}")
@@ -90,9 +99,24 @@ def click_track(samples, sr: int, beats, *, gain: float = 0.5):
     return np.clip(out, -1.0, 1.0)
 
 
+def _check_click_rate(song: Path, click: str) -> None:
+    """Refuse a click track its format cannot hold at the song's rate (a 96 kHz song to
+    ``.mp3``) from the file's header, before the song is tracked; a song whose header
+    cannot be read is left to the loading, which says why."""
+    import soundfile as sf
+
+    from ..audio.io import check_audio_output
+
+    try:
+        rate = sf.info(str(song)).samplerate
+    except Exception:  # noqa: BLE001 - load_audio reports the file's problem
+        return
+    check_audio_output(click, int(rate))
+
+
 def cmd_beats(args: argparse.Namespace) -> int:
     """``dancegraph beats``."""
-    from .._util import check_distinct, check_writable
+    from .._util import StageProgress, check_distinct, check_writable
     from ..audio.beats import read_beats_file, write_beats_file
     from ..audio.io import check_audio_extension, check_audio_output
     from ..metrics.beats import TRIM_NOTE, beat_scores
@@ -111,6 +135,8 @@ def cmd_beats(args: argparse.Namespace) -> int:
         check_plot_path(args.plot, force=args.force)
     tracker, tracker_params = tracker_choice(args)
     ref = read_beats_file(args.ref) if args.ref else None
+    if args.click:
+        _check_click_rate(path, args.click)        # before the tracking's work
     y, sr, beats, seconds = _track(path, tracker or "default", tracker_params,
                                    args.tempo_octave)
     if args.click:
@@ -118,16 +144,22 @@ def cmd_beats(args: argparse.Namespace) -> int:
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:
         write_beats_file(args.output, beats.times, force=args.force)
-    if args.plot:
-        from ..render.plots import plot_beats
+    bars = StageProgress()          # 15 s each for a 30-minute song: shown on a terminal
+    try:
+        if args.plot:
+            from ..render.plots import plot_beats
 
-        plot_beats(y, sr, beats, args.plot, reference=ref, force=args.force,
-                   title=f"{path.name}: {len(beats.times)} beats, {beats.bpm:.1f} bpm "
-                   f"({beats.method})")
-    if args.click:
-        from ..audio.io import save_audio
+            bars(0.8, "plotting")
+            plot_beats(y, sr, beats, args.plot, reference=ref, force=args.force,
+                       title=f"{path.name}: {len(beats.times)} beats, {beats.bpm:.1f} bpm "
+                       f"({beats.method})")
+        if args.click:
+            from ..audio.io import save_audio
 
-        save_audio(args.click, click_track(y, sr, beats), sr, force=args.force)
+            bars(0.9, "writing the click track")
+            save_audio(args.click, click_track(y, sr, beats), sr, force=args.force)
+    finally:
+        bars.close()
     if args.json:
         obj = {"file": str(path), "method": beats.method, "bpm": round(beats.bpm, 3),
                "meter": beats.meter, "tempo_octave": beats.octave,

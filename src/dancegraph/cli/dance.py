@@ -139,6 +139,13 @@ def _progress(args: argparse.Namespace):
     return bars if bars.enable else None
 
 
+def _close(bars) -> None:
+    """End the stage under way's bar line, so an error (or a note) starts a line of its
+    own instead of running on after ``finding the beats: 0.0 s``."""
+    if bars is not None:
+        bars.close()
+
+
 def _notes(result: dict[str, Any]) -> None:
     for note in result["report"].get("notes") or ():
         _say(f"note: {note}")
@@ -204,8 +211,13 @@ def cmd_dance(args: argparse.Namespace) -> int:
             raise InputError(f"--plan plays the plan as it was made: {', '.join(ignored)} "
                              "cannot change it (use `dancegraph edit PLAN.json`, or dance "
                              "the song again)")
-        print(summary(run_plan(args.plan, args.output, library=args.library, video=args.video,
-                               force=args.force)))
+        bars = _progress(args)
+        try:
+            result = run_plan(args.plan, args.output, library=args.library, video=args.video,
+                              force=args.force, on_progress=bars)
+        finally:
+            _close(bars)
+        print(summary(result))
         return 0
     if args.audio is None:
         raise InputError("give the song AUDIO (or --plan PLAN.json)")
@@ -215,10 +227,14 @@ def cmd_dance(args: argparse.Namespace) -> int:
     options = dance_options(args)
     from ..pipeline import run_dance
 
-    result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
-                       beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
-                       video=args.video, force=args.force, on_progress=_progress(args),
-                       params=params, **options)
+    bars = _progress(args)
+    try:
+        result = run_dance(args.audio, args.output, library=args.library, seed=args.seed,
+                           beats_file=args.beats, bpm=args.bpm, edits=tuple(args.edit),
+                           video=args.video, force=args.force, on_progress=bars,
+                           params=params, **options)
+    finally:
+        _close(bars)
     _notes(result)
     print(summary(result))
     return 0
@@ -229,11 +245,27 @@ def cmd_demo(args: argparse.Namespace) -> int:
     check_output_dir(args.output)
     params = search_params(args)
     options = dance_options(args)
+    from ..batch import _DANCE_REMEDY
+    from ..errors import DanceGraphError
     from ..pipeline import run_demo
 
-    result = run_demo(args.music, library=args.library, out_dir=args.output, force=args.force,
-                      seed=args.seed, on_progress=_progress(args), notify=_say, params=params,
-                      **options)
+    bars = _progress(args)
+    try:
+        result = run_demo(args.music, library=args.library, out_dir=args.output,
+                          force=args.force, seed=args.seed, on_progress=bars, notify=_say,
+                          params=params, **options)
+    except DanceGraphError as exc:
+        if not exc.reason.endswith(_DANCE_REMEDY):
+            raise
+        # dance's remedy names --bpm and --beats, which demo does not have
+        new = type(exc)(exc.reason[:-len(_DANCE_REMEDY)] + "; give the tempo with "
+                        f"`dancegraph dance {args.music} --bpm B` (or beat times with "
+                        "--beats FILE)", path=exc.path, line=exc.line)
+        if "remedy" in exc.__dict__:
+            new.remedy = exc.remedy
+        raise new from None
+    finally:
+        _close(bars)
     _notes(result)
     print(summary(result))
     print(f"music: {result['music']}")
