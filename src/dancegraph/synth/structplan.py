@@ -556,6 +556,7 @@ def repeat_notes(plan: StructuredPlan, tab: GraphTables, played: list) -> list[s
         if plan.repeats == "vary":
             text += (f"; of the {with_big} whose motif holds a big action, {kept} keep it"
                      f"; {fallback} fall back to the motif as is "
-                     "(repeats=same: no other tiny chain joins the big actions around them)")
+                     "(as --repeats same would: no other tiny chain joins the big actions around "
+                     "them)")
         notes.append(text)
     return notes
