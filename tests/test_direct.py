@@ -143,45 +143,49 @@ def test_plan_validation_names_the_bad_field(change, message):
     assert "\n" not in str(err.value)
 
 
+def _realised_plan_json():
+    """The example graph and its realised plan's ``plan.json`` content, to edit by hand."""
+    graph, plan, _ = _example()
+    return graph, plan_json(realise_plan(plan, graph).plan, graph)
+
+
+def _load_json(tmp_path, data, graph):
+    """``load_plan`` of ``data`` written as ``tmp_path/plan.json``."""
+    path = tmp_path / "plan.json"
+    path.write_text(json.dumps(data))
+    return load_plan(path, graph)
+
+
 @pytest.mark.parametrize("blend", [{"k": 0}, {"a0": 10**9}, {"target": -5}])
 def test_a_fresh_blend_that_does_not_fit_the_graph_is_refused(tmp_path, blend):
     # k 0 was a ZeroDivisionError traceback, a0 past the graph an IndexError
-    graph, plan, _ = _example()
-    data = plan_json(realise_plan(plan, graph).plan, graph)
+    graph, data = _realised_plan_json()
     i = next(k for k, d in enumerate(data["segments"]) if d["set"] >= 0)
     data["segments"][i].update(segment=-1, blend={"source": 0, "target": 1, "theta": 0.0,
                                                   "x0": 0.0, "z0": 0.0, "k": 5, "a0": 0,
                                                   "b0": 10, **blend})
-    path = tmp_path / "plan.json"
-    path.write_text(json.dumps(data))
     with pytest.raises(InputError, match=rf"segments\[{i}\]: field 'blend' does not fit"):
-        load_plan(path, graph)
+        _load_json(tmp_path, data, graph)
 
 
 def test_anchors_whose_times_do_not_increase_are_refused(tmp_path):
     # a scipy traceback ('`x` must be strictly increasing sequence') in dance --plan
-    graph, plan, _ = _example()
-    data = plan_json(realise_plan(plan, graph).plan, graph)
+    graph, data = _realised_plan_json()
     i = max(k for k, d in enumerate(data["segments"]) if d["anchors"])
     data["segments"][i]["anchors"] = [[0.0, 0.0]]
-    path = tmp_path / "plan.json"
-    path.write_text(json.dumps(data))
     with pytest.raises(InputError, match=rf"segments\[{i}\]: field 'anchors': the times"):
-        load_plan(path, graph)
+        _load_json(tmp_path, data, graph)
 
 
 def test_a_segment_naming_another_clip_is_refused(tmp_path):
     # the clip was ignored: a plan edited to name clip '99_99' played segment 65's clip
-    graph, plan, _ = _example()
-    data = plan_json(realise_plan(plan, graph).plan, graph)
+    graph, data = _realised_plan_json()
     data["segments"][2]["clip"] = "99_99"
-    path = tmp_path / "plan.json"
-    path.write_text(json.dumps(data))
     with pytest.raises(InputError, match=r"segments\[2\]: field 'clip' is '99_99', but segm"):
-        load_plan(path, graph)
+        _load_json(tmp_path, data, graph)
     del data["segments"][2]["clip"]         # a label only: without it the plan reads
-    path.write_text(json.dumps(data))
-    assert load_plan(path, graph).entries[2].segment == data["segments"][2]["segment"]
+    assert _load_json(tmp_path, data, graph).entries[2].segment == \
+        data["segments"][2]["segment"]
 
 
 def test_a_folder_given_as_the_plan_names_its_plan_json(tmp_path):

@@ -480,6 +480,12 @@ class StageProgress:
             self._ticker = (ticker, stop)
             ticker.start()
 
+    def __enter__(self) -> StageProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()        # also on an error: it starts a line of its own, not the bar's
+
     def close(self) -> None:
         """Close the current stage's bar (its line stays, with the time taken)."""
         self._counting = None

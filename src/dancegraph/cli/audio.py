@@ -57,9 +57,8 @@ def _track(path: Path, method: str, params: dict | None = None,
     from ..audio.beats import detect_beats
     from ..audio.io import load_audio
 
-    bars = StageProgress()
     t0 = time.perf_counter()
-    try:
+    with StageProgress() as bars:
         bars(0.0, "reading the song")
         y, sr = load_audio(path)
         bars(0.3, "finding the beats")
@@ -67,8 +66,6 @@ def _track(path: Path, method: str, params: dict | None = None,
             warnings.simplefilter("always")
             beats = detect_beats(y, sr, method=method, tempo_octave=tempo_octave,
                                  **(params or {}))
-    finally:
-        bars.close()
     seconds = time.perf_counter() - t0
     for w in caught:
         warn(f"{path}: {w.message}")
@@ -144,8 +141,7 @@ def cmd_beats(args: argparse.Namespace) -> int:
     scores = beat_scores(ref, beats.times) if ref is not None else None
     if args.output:
         write_beats_file(args.output, beats.times, force=args.force)
-    bars = StageProgress()          # 15 s each for a 30-minute song: shown on a terminal
-    try:
+    with StageProgress() as bars:   # 15 s each for a 30-minute song: shown on a terminal
         if args.plot:
             from ..render.plots import plot_beats
 
@@ -158,8 +154,6 @@ def cmd_beats(args: argparse.Namespace) -> int:
 
             bars(0.9, "writing the click track")
             save_audio(args.click, click_track(y, sr, beats), sr, force=args.force)
-    finally:
-        bars.close()
     if args.json:
         obj = {"file": str(path), "method": beats.method, "bpm": round(beats.bpm, 3),
                "meter": beats.meter, "tempo_octave": beats.octave,

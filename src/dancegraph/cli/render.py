@@ -101,22 +101,19 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if motion.n_frames < 1:
         raise InputError("the motion has no frames (Frames: 0)", path=args.motion)
     beats = report_beats(args.report) if args.report else None
-    bars = StageProgress()
     frames: dict[str, Any] = {"n": 0, "n0": 0, "t0": None}
-
-    def on_progress(fraction: float, message: str) -> None:
-        bars(fraction, message)
-        if message.startswith("frame "):
-            frames["n"] = int(message.split()[1].split("/")[0])
-            if frames["t0"] is None:        # the rate is timed from the first report on
-                frames["t0"], frames["n0"] = time.perf_counter(), frames["n"]
-
     t0 = time.perf_counter()
-    try:
+    with StageProgress() as bars:   # closed on an error too: it starts a line of its own
+
+        def on_progress(fraction: float, message: str) -> None:
+            bars(fraction, message)
+            if message.startswith("frame "):
+                frames["n"] = int(message.split()[1].split("/")[0])
+                if frames["t0"] is None:    # the rate is timed from the first report on
+                    frames["t0"], frames["n0"] = time.perf_counter(), frames["n"]
+
         out = render(motion, args.music, args.output, beats=beats, size=args.size,
                      fps=args.fps, force=args.force, on_progress=on_progress)
-    finally:
-        bars.close()          # an error starts a line of its own, not the bar's
     t1 = time.perf_counter()
     print(out)
     n = frames["n"]

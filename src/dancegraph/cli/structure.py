@@ -40,9 +40,8 @@ def cmd_structure(args: argparse.Namespace) -> int:
         from ..render.plots import check_plot_path
 
         check_plot_path(args.plot, args.force)
-    bars = StageProgress()          # a bar line per stage, on a terminal only
     st = None
-    try:
+    with StageProgress() as bars:   # a bar line per stage, on a terminal only
         bars(0.0, "reading the song")
         y, sr = load_audio(args.audio)
         bars(0.2, "finding the beats")
@@ -56,8 +55,6 @@ def cmd_structure(args: argparse.Namespace) -> int:
         if len(beats.times) >= 2:
             bars(0.7, "finding the sections")
             st = analyze_structure(y, sr, beats, features=features)
-    finally:
-        bars.close()
     for w in caught:
         warn(f"{args.audio}: {w.message}")
     if st is None:
@@ -75,11 +72,8 @@ def cmd_structure(args: argparse.Namespace) -> int:
     if args.plot:
         from ..render.plots import plot_structure
 
-        bars = StageProgress()
-        try:
+        with StageProgress() as bars:
             bars(0.9, "plotting")
             plot_structure(y, sr, st, args.plot, force=args.force,
                            title=Path(args.audio).name)
-        finally:
-            bars.close()
     return 0

@@ -283,10 +283,10 @@ def library_styles(graph, styles: dict[str, tuple[str, ...]] | None = None) -> l
     return sorted({t for name, tags in styles.items() if name in present for t in tags})
 
 
-def check_styles(graph, wanted, styles: dict[str, tuple[str, ...]] | None = None
-                 ) -> list[str]:
+def check_styles(graph, wanted, have: list[str] | None = None) -> list[str]:
     """The wanted styles (``--style``), normalised; an unknown one is an InputError
     naming the library's styles, so a batch or a server can refuse before any work.
+    ``have``: the library's styles when the caller has them (:func:`library_styles`).
 
     Examples
     --------
@@ -298,7 +298,8 @@ def check_styles(graph, wanted, styles: dict[str, tuple[str, ...]] | None = None
     unknown style 'nope': the library's styles are none (its clips carry no style tags)
     """
     names = [s.strip().lower() for s in (wanted or ()) if s.strip()]
-    have = library_styles(graph, styles)
+    if have is None:
+        have = library_styles(graph)
     unknown = [s for s in names if s not in have]
     if unknown:
         raise InputError(
@@ -406,7 +407,7 @@ def structured_sets(graph, tab: GraphTables, times: np.ndarray, downbeats: np.nd
     # styles: the wanted ones (or all the library has), one per section label
     styles = clip_styles(graph.clip_names, getattr(graph, "library", None))
     have = library_styles(graph, styles)
-    wanted = check_styles(graph, p.style, styles)
+    wanted = check_styles(graph, p.style, have)
     pools: dict[str, frozenset] = {}
     if not have:
         notes.append("the library's clips carry no style tags: the dance is untagged")
